@@ -1,0 +1,1 @@
+"""Sub-commands of ``terrain-rl``: one module each, with ``add_parser(subparsers)`` and ``run(args)``."""

@@ -1,0 +1,258 @@
+"""The range image: what a tilting 2-D LIDAR delivers, from hardware, the emulator or the ray caster.
+
+A :class:`RangeImage` holds one row per tilt line and one column per beam. It is the one type every range
+source produces (``drivers.acquisition``, ``sim.lidar``) and every consumer reads (``drivers.geometry``), so
+nothing downstream can tell simulation from hardware.
+
+Frames (see DESIGN.md):
+
+* **Sensor scan plane.** The LMS200 measures range ρ at beam angle θ, 0° at the scanner's right, 90° straight
+  ahead, 180° at its left. Before tilting, a sample lies at forward = ρ sin θ, left = −ρ cos θ.
+* **Tilt.** The paper rotates each planar scan about the lateral (tilt) axis by φ with
+  ``[[1, 0, 0], [0, cos φ, −sin φ], [0, sin φ, cos φ]]`` in its (lateral, forward, up) frame: positive φ tilts
+  the scan plane up, negative φ looks down at the ground (the mount allows −75° … +15°).
+* **Base frame.** ROS REP-103 (x forward, y left, z up), origin on the ground below the front mounting face.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+
+from .errors import FileFormatError, InputError
+
+INCH = 0.0254
+
+#: Tilt limits of the paper's mount, degrees.
+TILT_MIN_DEG = -75.0
+TILT_MAX_DEG = 15.0
+
+#: One mirror turn of the LMS200, seconds (75 Hz).
+MIRROR_TURN_S = 0.01332
+
+#: (field of view in degrees, resolution in degrees) pairs the LMS200 supports.
+LMS200_VARIANTS = ((180, 1.0), (180, 0.5), (100, 1.0), (100, 0.5), (100, 0.25))
+
+RANGE_IMAGE_FORMAT = "terrain_rl.range_image"
+RANGE_IMAGE_VERSION = 1
+
+
+class Reason(IntEnum):
+    """Why a sample holds the value it does. ``OK`` samples have a finite range; all others are NaN."""
+
+    OK = 0
+    NO_ECHO = 1  # 1FFF: nothing came back (low reflectivity, open sky)
+    DAZZLE = 2  # 1FFE or the dazzle bit: the receiver was blinded
+    OVERFLOW = 3  # 1FFD: operation overflow
+    LOW_SNR = 4  # 1FFB: signal-to-noise ratio too small
+    READ_ERROR = 5  # 1FFA
+    OUT_OF_RANGE = 6  # 1FF7 or beyond the configured maximum range
+    MISSING = 7  # the line or sample was never received
+
+
+def validate_variant(fov_deg: float, resolution_deg: float) -> None:
+    """Raise :class:`InputError` unless (FOV, resolution) is one the LMS200 supports."""
+    if (int(round(fov_deg)), float(resolution_deg)) not in LMS200_VARIANTS or abs(
+        fov_deg - round(fov_deg)
+    ) > 1e-9:
+        allowed = ", ".join(f"{f}°/{r:g}°" for f, r in LMS200_VARIANTS)
+        raise InputError(
+            f"the LMS200 has no {fov_deg:g}° field of view at {resolution_deg:g}° resolution; "
+            f"allowed pairs are {allowed}"
+        )
+
+
+def validate_tilt(tilt_deg) -> None:
+    """Raise :class:`InputError` if any tilt angle (degrees) lies outside the mount's −75° … +15°."""
+    tilt = np.atleast_1d(np.asarray(tilt_deg, dtype=float))
+    if not np.all(np.isfinite(tilt)):
+        raise InputError("tilt angles must be finite numbers of degrees within -75 … +15")
+    bad = tilt[(tilt < TILT_MIN_DEG - 1e-9) | (tilt > TILT_MAX_DEG + 1e-9)]
+    if bad.size:
+        raise InputError(
+            f"tilt angle {bad[0]:g}° is outside the mount's range {TILT_MIN_DEG:g}° … {TILT_MAX_DEG:g}°"
+        )
+
+
+def beam_angles_deg(fov_deg: float, resolution_deg: float) -> np.ndarray:
+    """Beam angles in degrees of the scanner frame (90° ahead) for an LMS200 variant."""
+    validate_variant(fov_deg, resolution_deg)
+    start = 90.0 - fov_deg / 2.0
+    count = int(round(fov_deg / resolution_deg)) + 1
+    return start + resolution_deg * np.arange(count)
+
+
+@dataclass(frozen=True)
+class Mount:
+    """Where the scanner sits on the rover, in metres of the REP-103 base frame.
+
+    The paper's mount (defaults): the assembly's top is 1 m above the ground, the tilt pivot is 4.0 in below
+    the top and 8.3 in forward of the mounting face. ``scan_offset`` is the scan centre relative to the pivot
+    in the untilted sensor frame (lateral, forward, up); it rotates with the tilt. The paper places the pivot
+    near the scanner's optical centre, so it defaults to zero.
+    """
+
+    top_height: float = 1.0
+    pivot_below_top: float = 4.0 * INCH
+    pivot_forward: float = 8.3 * INCH
+    scan_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        values = (self.top_height, self.pivot_below_top, self.pivot_forward, *self.scan_offset)
+        if not all(np.isfinite(v) for v in values):
+            raise InputError("mount dimensions must be finite numbers of metres")
+        if self.top_height - self.pivot_below_top <= 0:
+            raise InputError("the tilt pivot must be above the ground: top_height must exceed pivot_below_top")
+
+    @property
+    def pivot(self) -> np.ndarray:
+        """Tilt pivot in the base frame (x forward, y left, z up)."""
+        return np.array([self.pivot_forward, 0.0, self.top_height - self.pivot_below_top])
+
+    def to_dict(self) -> dict:
+        return {
+            "top_height": self.top_height,
+            "pivot_below_top": self.pivot_below_top,
+            "pivot_forward": self.pivot_forward,
+            "scan_offset": list(self.scan_offset),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Mount:
+        return cls(
+            top_height=float(data["top_height"]),
+            pivot_below_top=float(data["pivot_below_top"]),
+            pivot_forward=float(data["pivot_forward"]),
+            scan_offset=tuple(float(v) for v in data["scan_offset"]),
+        )
+
+
+def sensor_rays(mount: Mount, beam_angles_rad, tilt_angles_rad):
+    """Ray origins and unit directions in the base frame for every (tilt line, beam).
+
+    Returns ``origins`` of shape (lines, 3) and ``directions`` of shape (lines, beams, 3). A sample of range ρ
+    lies at ``origins[i] + ρ * directions[i, j]``. This is the paper's rotation about the tilt axis, written
+    in REP-103 axes; the simulator casts these rays and the drivers' geometry turns ranges into points with
+    them, so both agree by construction.
+    """
+    theta = np.asarray(beam_angles_rad, dtype=float)
+    phi = np.asarray(tilt_angles_rad, dtype=float)
+    cos_p, sin_p = np.cos(phi)[:, None], np.sin(phi)[:, None]
+    # Untilted plane (lateral, forward, up) = (cos θ, sin θ, 0); rotate about lateral by φ.
+    lateral = np.broadcast_to(np.cos(theta)[None, :], (phi.size, theta.size))
+    forward = np.sin(theta)[None, :] * cos_p
+    up = np.sin(theta)[None, :] * sin_p
+    directions = np.stack([forward, -lateral, up], axis=-1)
+    ox, oy, oz = mount.scan_offset  # lateral, forward, up
+    offset_forward = oy * cos_p[:, 0] - oz * sin_p[:, 0]
+    offset_up = oy * sin_p[:, 0] + oz * cos_p[:, 0]
+    origins = mount.pivot[None, :] + np.stack(
+        [offset_forward, np.full(phi.size, -ox), offset_up], axis=-1
+    )
+    return origins, directions
+
+
+@dataclass
+class RangeImage:
+    """Ranges of a tilting scan: one row per tilt line, one column per beam.
+
+    Attributes:
+        ranges: (lines, beams) float64 metres, NaN where there is no valid echo.
+        reasons: (lines, beams) uint8 :class:`Reason` codes; ``OK`` exactly where ``ranges`` is finite.
+        beam_angles: (beams,) radians in the scanner frame, π/2 straight ahead.
+        tilt_angles: (lines,) radians about the lateral axis, positive up; the encoder's angle per line.
+        timestamps: (lines,) seconds since the scan started, one per line.
+        mount: the :class:`Mount` geometry.
+        labels: optional (lines, beams) int ground-truth class per sample (simulation only), −1 = none.
+        meta: free-form JSON-serialisable metadata (source, device, units, timing …).
+    """
+
+    ranges: np.ndarray
+    reasons: np.ndarray
+    beam_angles: np.ndarray
+    tilt_angles: np.ndarray
+    timestamps: np.ndarray
+    mount: Mount = field(default_factory=Mount)
+    labels: np.ndarray | None = None
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.ranges = np.asarray(self.ranges, dtype=np.float64)
+        self.reasons = np.asarray(self.reasons, dtype=np.uint8)
+        self.beam_angles = np.asarray(self.beam_angles, dtype=np.float64)
+        self.tilt_angles = np.asarray(self.tilt_angles, dtype=np.float64)
+        self.timestamps = np.asarray(self.timestamps, dtype=np.float64)
+        if self.ranges.ndim != 2:
+            raise InputError(f"ranges must be a (lines, beams) array, got shape {self.ranges.shape}")
+        lines, beams = self.ranges.shape
+        if self.reasons.shape != self.ranges.shape:
+            raise InputError(f"reasons has shape {self.reasons.shape}, ranges {self.ranges.shape}")
+        if self.beam_angles.shape != (beams,):
+            raise InputError(f"beam_angles must have shape ({beams},), got {self.beam_angles.shape}")
+        if self.tilt_angles.shape != (lines,) or self.timestamps.shape != (lines,):
+            raise InputError(f"tilt_angles and timestamps must have shape ({lines},)")
+        if self.labels is not None:
+            self.labels = np.asarray(self.labels, dtype=np.int16)
+            if self.labels.shape != self.ranges.shape:
+                raise InputError(f"labels has shape {self.labels.shape}, ranges {self.ranges.shape}")
+        finite = np.isfinite(self.ranges)
+        if np.any(finite != (self.reasons == Reason.OK)):
+            raise InputError("reasons must be OK exactly where ranges are finite (NaN marks no echo)")
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.ranges.shape
+
+    @property
+    def valid(self) -> np.ndarray:
+        return self.reasons == Reason.OK
+
+    def save(self, path) -> None:
+        """Write the image as ``.npz`` (no pickle)."""
+        arrays = {
+            "format": np.array(RANGE_IMAGE_FORMAT),
+            "version": np.array(RANGE_IMAGE_VERSION),
+            "ranges": self.ranges,
+            "reasons": self.reasons,
+            "beam_angles": self.beam_angles,
+            "tilt_angles": self.tilt_angles,
+            "timestamps": self.timestamps,
+            "mount": np.array(json.dumps(self.mount.to_dict())),
+            "meta": np.array(json.dumps(self.meta)),
+        }
+        if self.labels is not None:
+            arrays["labels"] = self.labels
+        np.savez_compressed(path, **arrays)
+
+    @classmethod
+    def load(cls, path) -> RangeImage:
+        """Read an image written by :meth:`save`; a wrong or corrupt file raises :class:`FileFormatError`."""
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                if "format" not in data or str(data["format"]) != RANGE_IMAGE_FORMAT:
+                    raise FileFormatError(f"{path}: not a terrain_rl range image (.npz from RangeImage.save)")
+                version = int(data["version"])
+                if version > RANGE_IMAGE_VERSION:
+                    raise FileFormatError(
+                        f"{path}: range image format version {version} is newer than this terrain_rl "
+                        f"reads ({RANGE_IMAGE_VERSION}); upgrade terrain_rl"
+                    )
+                return cls(
+                    ranges=data["ranges"],
+                    reasons=data["reasons"],
+                    beam_angles=data["beam_angles"],
+                    tilt_angles=data["tilt_angles"],
+                    timestamps=data["timestamps"],
+                    mount=Mount.from_dict(json.loads(str(data["mount"]))),
+                    labels=data["labels"] if "labels" in data else None,
+                    meta=json.loads(str(data["meta"])),
+                )
+        except FileFormatError:
+            raise
+        except FileNotFoundError as exc:
+            raise FileFormatError(f"{path}: no such file") from exc
+        except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
+            raise FileFormatError(f"{path}: corrupt or unreadable range image ({exc})") from exc
