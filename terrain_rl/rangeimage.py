@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from enum import IntEnum
+from typing import Protocol
 
 import numpy as np
 
@@ -256,3 +257,88 @@ class RangeImage:
             raise FileFormatError(f"{path}: no such file") from exc
         except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
             raise FileFormatError(f"{path}: corrupt or unreadable range image ({exc})") from exc
+
+
+@dataclass(frozen=True)
+class ScanPlan:
+    """What a tilting scan covers: the shared request of every range source.
+
+    Args:
+        lines: tilt lines per image (the paper: 90 at 1°, or two interlaced images of 180).
+        tilt_start_deg, tilt_end_deg: first and last tilt angle, degrees within −75 … +15 (inclusive ends).
+        fov_deg, resolution_deg: an LMS200 variant (180/1, 180/0.5, 100/1, 100/0.5, 100/0.25).
+        interlaced: take a second image offset by half a tilt step and merge the two.
+        units: "mm" or "cm", the LMS200's range unit (quantisation).
+    """
+
+    lines: int = 90
+    tilt_start_deg: float = TILT_MIN_DEG
+    tilt_end_deg: float = TILT_MAX_DEG
+    fov_deg: float = 100.0
+    resolution_deg: float = 1.0
+    interlaced: bool = False
+    units: str = "mm"
+
+    def __post_init__(self):
+        if int(self.lines) != self.lines or self.lines < 1:
+            raise InputError(f"a scan needs a positive whole number of lines, got {self.lines}")
+        validate_tilt([self.tilt_start_deg, self.tilt_end_deg])
+        validate_variant(self.fov_deg, self.resolution_deg)
+        if self.units not in ("mm", "cm"):
+            raise InputError(f"units must be 'mm' or 'cm', got {self.units!r}")
+
+    @classmethod
+    def paper_default(cls) -> ScanPlan:
+        """90 lines over −75° … +15°, 100° at 1° (a 90 × 101 image)."""
+        return cls()
+
+    @classmethod
+    def paper_interlaced(cls) -> ScanPlan:
+        """The paper's main configuration: two interlaced 180-line images at 0.5° (180° field)."""
+        return cls(lines=180, fov_deg=180.0, resolution_deg=0.5, interlaced=True)
+
+    @property
+    def tilt_step_deg(self) -> float:
+        return 0.0 if self.lines == 1 else (self.tilt_end_deg - self.tilt_start_deg) / (self.lines - 1)
+
+    def tilt_angles_deg(self, second_pass: bool = False) -> np.ndarray:
+        """Tilt angle of each line; the interlaced second pass is offset by half a step (kept in range)."""
+        angles = np.linspace(self.tilt_start_deg, self.tilt_end_deg, int(self.lines))
+        if second_pass:
+            angles = angles + self.tilt_step_deg / 2.0
+            angles = np.clip(angles, TILT_MIN_DEG, TILT_MAX_DEG)
+        return angles
+
+    def beam_angles_deg(self) -> np.ndarray:
+        return beam_angles_deg(self.fov_deg, self.resolution_deg)
+
+    @property
+    def line_period_s(self) -> float:
+        """Mirror turns per line: 1 at 1°, 2 at 0.5°, 4 at 0.25° (the LMS200 interlaces its mirror turns)."""
+        return MIRROR_TURN_S * {1.0: 1, 0.5: 2, 0.25: 4}[float(self.resolution_deg)]
+
+    def to_dict(self) -> dict:
+        return {
+            "lines": int(self.lines), "tilt_start_deg": self.tilt_start_deg, "tilt_end_deg": self.tilt_end_deg,
+            "fov_deg": self.fov_deg, "resolution_deg": self.resolution_deg, "interlaced": self.interlaced,
+            "units": self.units,
+        }
+
+
+class LineSource(Protocol):
+    """Something that measures one planar scan at a tilt angle: the simulator's ray caster, or what the
+    LMS200 emulator answers with.
+
+    ``measure_line`` returns ``(ranges, reasons, labels)``: ranges in metres (NaN where no echo), uint8
+    :class:`Reason` codes, and int16 ground-truth class labels (−1 where unknown), each of shape (beams,).
+    """
+
+    def measure_line(self, tilt_rad: float, beam_angles_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                                                   np.ndarray]: ...
+
+
+class RangeSource(Protocol):
+    """Anything that delivers a whole :class:`RangeImage` for a :class:`ScanPlan`: the hardware acquisition
+    (``drivers.acquisition``), the emulated acquisition, or the simulator (``sim.lidar``)."""
+
+    def scan(self, plan: ScanPlan) -> RangeImage: ...
