@@ -1,0 +1,230 @@
+"""Point clouds in and out: ``.npy``, ``.npz``, ``.xyz``/``.csv``/``.txt``, ``.ply`` and ``.las``/``.laz``.
+
+:func:`read_points` returns a :class:`PointCloud`: the (N, 3) float64 coordinates plus whatever per-point
+fields the file has (``classification`` and ``intensity`` for LAS, any extra PLY vertex properties or
+``.npz`` arrays). :func:`write_points` writes the same formats back. Coordinates are kept in float64
+throughout, so projected LAS coordinates (10^5–10^6 m) lose nothing.
+"""
+
+from __future__ import annotations
+
+import io as _io
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import FileFormatError, InputError
+from .features.grid import as_points
+
+TEXT_SUFFIXES = (".xyz", ".csv", ".txt")
+SUPPORTED_SUFFIXES = (".npy", ".npz", *TEXT_SUFFIXES, ".ply", ".las", ".laz")
+_SUPPORTED = ", ".join(SUPPORTED_SUFFIXES)
+
+
+@dataclass
+class PointCloud:
+    """Points (N, 3) in metres and optional per-point fields of length N."""
+
+    points: np.ndarray
+    fields: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.points = as_points(self.points)
+        for name, values in self.fields.items():
+            if len(values) != len(self.points):
+                raise InputError(f"field {name!r} has {len(values)} values for {len(self.points)} points")
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+
+def _suffix(path: Path) -> str:
+    return path.suffix.lower()
+
+
+def read_points(path) -> PointCloud:
+    """Read a point cloud, choosing the reader by file extension.
+
+    Raises :class:`FileFormatError` naming the file and the supported formats when the extension is unknown,
+    the file is missing, or its content does not parse as the format its name claims.
+    """
+    path = Path(path)
+    suffix = _suffix(path)
+    if suffix not in SUPPORTED_SUFFIXES:
+        raise FileFormatError(f"{path}: unknown point-cloud format {suffix or '(no extension)'}; "
+                              f"supported formats are {_SUPPORTED}")
+    if not path.is_file():
+        raise FileFormatError(f"{path}: no such file")
+    reader = {".npy": _read_npy, ".npz": _read_npz, ".ply": _read_ply, ".las": _read_las, ".laz": _read_las}
+    try:
+        cloud = reader.get(suffix, _read_text)(path)
+    except (FileFormatError, InputError):
+        raise
+    except Exception as exc:  # every third-party parser has its own error types; name the file instead
+        raise FileFormatError(f"{path}: not a readable {suffix} point cloud ({type(exc).__name__}: {exc}); "
+                              f"supported formats are {_SUPPORTED}") from exc
+    return cloud
+
+
+def _columns_to_cloud(path: Path, array: np.ndarray) -> PointCloud:
+    if array.ndim != 2 or array.shape[1] < 3:
+        raise FileFormatError(f"{path}: expected rows of at least x, y, z, got an array of shape {array.shape}")
+    return PointCloud(array[:, :3].astype(np.float64), {})
+
+
+def _read_npy(path: Path) -> PointCloud:
+    try:
+        array = np.load(path, allow_pickle=False)
+    except ValueError as exc:
+        raise FileFormatError(f"{path}: not a plain .npy array (pickled objects are not read)") from exc
+    return _columns_to_cloud(path, np.asarray(array, dtype=np.float64))
+
+
+def _read_npz(path: Path) -> PointCloud:
+    with np.load(path, allow_pickle=False) as data:
+        files = data.files
+        if "points" in files:
+            points = data["points"]
+        elif {"x", "y", "z"} <= set(files):
+            points = np.stack([data["x"], data["y"], data["z"]], axis=1)
+        elif "__format__" in files or "format" in files:
+            raise FileFormatError(f"{path}: this .npz is a terrain_rl cost map or range image, not a point "
+                                  "cloud; pass a range image to `terrain-rl costmap` directly")
+        else:
+            raise FileFormatError(f"{path}: an .npz point cloud needs an array 'points' (N, 3) or arrays x, y, z; "
+                                  f"found {files}")
+        points = np.asarray(points, dtype=np.float64)
+        if points.ndim != 2 or points.shape[1] != 3:
+            raise FileFormatError(f"{path}: 'points' must have shape (N, 3), got {points.shape}")
+        fields = {name: data[name] for name in files
+                  if name not in ("points", "x", "y", "z") and data[name].shape[:1] == (len(points),)}
+    return PointCloud(points, fields)
+
+
+def _read_text(path: Path) -> PointCloud:
+    text = path.read_text(encoding="utf-8", errors="strict")
+    lines = [line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")]
+    if not lines:
+        raise FileFormatError(f"{path}: the file holds no points")
+    delimiter = "," if "," in lines[0] or (len(lines) > 1 and "," in lines[1]) else None
+
+    def split(line):
+        return [v.strip() for v in (line.split(delimiter) if delimiter else line.split())]
+
+    header = None
+    first = split(lines[0])
+    try:
+        [float(v) for v in first]
+    except ValueError:
+        header = [h.strip().strip('"').lower() for h in first]
+        lines = lines[1:]
+        if not lines:
+            raise FileFormatError(f"{path}: the file has a header but no points") from None
+    try:
+        array = np.loadtxt(_io.StringIO("\n".join(lines)), delimiter=delimiter, ndmin=2, dtype=np.float64)
+    except ValueError as exc:
+        raise FileFormatError(f"{path}: rows must be numbers separated by {'commas' if delimiter else 'spaces'} "
+                              f"({exc})") from exc
+    if header is None:
+        return _columns_to_cloud(path, array)
+    if len(header) != array.shape[1]:
+        raise FileFormatError(f"{path}: the header names {len(header)} columns, rows have {array.shape[1]}")
+    try:
+        xyz = [header.index(axis) for axis in ("x", "y", "z")]
+    except ValueError:
+        if array.shape[1] < 3:
+            raise FileFormatError(f"{path}: need x, y, z columns, header is {header}") from None
+        xyz = [0, 1, 2]
+    fields = {name: array[:, i] for i, name in enumerate(header) if i not in xyz}
+    if "classification" in fields:
+        fields["classification"] = fields["classification"].astype(np.int64)
+    return PointCloud(array[:, xyz], fields)
+
+
+def _read_ply(path: Path) -> PointCloud:
+    from plyfile import PlyData
+
+    ply = PlyData.read(str(path))
+    if "vertex" not in ply:
+        raise FileFormatError(f"{path}: a PLY point cloud needs a 'vertex' element")
+    vertex = ply["vertex"].data
+    names = vertex.dtype.names or ()
+    if not {"x", "y", "z"} <= set(names):
+        raise FileFormatError(f"{path}: PLY vertices need x, y, z properties, found {names}")
+    points = np.stack([np.asarray(vertex[a], dtype=np.float64) for a in ("x", "y", "z")], axis=1)
+    fields = {name: np.asarray(vertex[name]) for name in names if name not in ("x", "y", "z")}
+    return PointCloud(points, fields)
+
+
+def _read_las(path: Path) -> PointCloud:
+    import laspy
+
+    las = laspy.read(str(path))
+    # Scaled coordinates straight from the integer records keep full float64 precision.
+    points = np.stack([np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)], axis=1).astype(np.float64)
+    fields = {}
+    dims = set(las.point_format.dimension_names)
+    if "classification" in dims:
+        fields["classification"] = np.asarray(las.classification, dtype=np.int64)
+    if "intensity" in dims:
+        fields["intensity"] = np.asarray(las.intensity, dtype=np.float64)
+    return PointCloud(points, fields)
+
+
+def _ply_type(values: np.ndarray) -> str:
+    """PLY has no 64-bit integers: narrow them when the values fit, else store float64."""
+    kind = values.dtype.kind
+    if kind == "b":
+        return "u1"
+    if kind in "iu" and values.dtype.itemsize == 8:
+        info = np.iinfo(np.int32 if kind == "i" else np.uint32)
+        if values.size == 0 or (values.min() >= info.min and values.max() <= info.max):
+            return "i4" if kind == "i" else "u4"
+        return "f8"
+    return values.dtype.newbyteorder("<").str.lstrip("<|")
+
+
+def write_points(path, points, fields: dict | None = None) -> None:
+    """Write points (and optional per-point fields) in the format the extension names."""
+    path = Path(path)
+    cloud = PointCloud(points, dict(fields or {}))
+    suffix = _suffix(path)
+    if suffix == ".npy":
+        np.save(path, cloud.points)
+    elif suffix == ".npz":
+        np.savez_compressed(path, points=cloud.points, **cloud.fields)
+    elif suffix in TEXT_SUFFIXES:
+        names = ["x", "y", "z", *cloud.fields]
+        columns = np.column_stack([cloud.points, *[np.asarray(v, dtype=np.float64) for v in cloud.fields.values()]])
+        delimiter = "," if suffix == ".csv" else " "
+        np.savetxt(path, columns, delimiter=delimiter, header=delimiter.join(names), comments="", fmt="%.17g")
+    elif suffix == ".ply":
+        from plyfile import PlyData, PlyElement
+
+        dtype = [("x", "f8"), ("y", "f8"), ("z", "f8")]
+        dtype += [(name, _ply_type(np.asarray(v))) for name, v in cloud.fields.items()]
+        vertex = np.empty(len(cloud), dtype=dtype)
+        for i, axis in enumerate("xyz"):
+            vertex[axis] = cloud.points[:, i]
+        for name, values in cloud.fields.items():
+            vertex[name] = values
+        PlyData([PlyElement.describe(vertex, "vertex")]).write(str(path))
+    elif suffix in (".las", ".laz"):
+        import laspy
+
+        header = laspy.LasHeader(point_format=3, version="1.2")
+        finite = cloud.points[np.isfinite(cloud.points).all(axis=1)]
+        if finite.size == 0:
+            raise InputError("cannot write an empty or all-NaN cloud to LAS")
+        header.offsets = np.floor(finite.min(axis=0))
+        header.scales = np.array([1e-4, 1e-4, 1e-4])
+        las = laspy.LasData(header)
+        las.x, las.y, las.z = cloud.points[:, 0], cloud.points[:, 1], cloud.points[:, 2]
+        if "classification" in cloud.fields:
+            las.classification = np.asarray(cloud.fields["classification"], dtype=np.uint8)
+        if "intensity" in cloud.fields:
+            las.intensity = np.asarray(cloud.fields["intensity"], dtype=np.uint16)
+        las.write(str(path))
+    else:
+        raise FileFormatError(f"{path}: cannot write {suffix or '(no extension)'}; supported formats are {_SUPPORTED}")
