@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import time
 import warnings
+import zipfile
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -129,7 +130,7 @@ class CostMap:
             raise
         except FileNotFoundError as exc:
             raise FileFormatError(f"{path}: no such file") from exc
-        except (OSError, ValueError, KeyError, TypeError, EOFError, json.JSONDecodeError) as exc:
+        except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
             raise FileFormatError(f"{path}: corrupt or unreadable cost map ({exc})") from exc
         try:
             return cls(grid, layers, metadata)

@@ -17,6 +17,7 @@ Frames (see DESIGN.md):
 from __future__ import annotations
 
 import json
+import zipfile
 from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import Protocol
@@ -255,7 +256,7 @@ class RangeImage:
             raise
         except FileNotFoundError as exc:
             raise FileFormatError(f"{path}: no such file") from exc
-        except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
             raise FileFormatError(f"{path}: corrupt or unreadable range image ({exc})") from exc
 
 

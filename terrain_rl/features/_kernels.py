@@ -19,7 +19,7 @@ def bin_kernel(points, x0, y0, resolution, rows, cols):
     """Per-cell count, mean, z range and covariance sums; see ``grid.bin_points``.
 
     Returns (flat cell index per point, −1 outside / −2 non-finite), count, mean (size, 3) relative to
-    (x0, y0, z_ref), z_min, z_max relative to z_ref, covariance (size, 6) as xx, xy, xz, yy, yz, zz,
+    (x0, y0, z_ref), z_min, z_max (absolute), covariance (size, 6) as xx, xy, xz, yy, yz, zz,
     z_ref, dropped, outside.
     """
     n = points.shape[0]
@@ -59,10 +59,10 @@ def bin_kernel(points, x0, y0, resolution, rows, cols):
         sums[k, 0] += dx
         sums[k, 1] += dy
         sums[k, 2] += dz
-        if dz < z_min[k]:
-            z_min[k] = dz
-        if dz > z_max[k]:
-            z_max[k] = dz
+        if z < z_min[k]:
+            z_min[k] = z
+        if z > z_max[k]:
+            z_max[k] = z
     mean = np.full((size, 3), np.nan)
     for k in range(size):
         if count[k] > 0:

@@ -220,8 +220,6 @@ def bin_points(points, grid: GridSpec) -> GridStats:
         )
     mean = mean + np.array([x0, y0, z_ref])
     empty = count == 0
-    z_min = z_min + z_ref
-    z_max = z_max + z_ref
     z_min[empty] = np.nan
     z_max[empty] = np.nan
     return GridStats(

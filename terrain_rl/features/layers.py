@@ -114,8 +114,8 @@ def fill_holes(values):
     horizontal, span_h = _interpolate_along_rows(v)
     vertical_t, span_v_t = _interpolate_along_rows(v.T)
     vertical, span_v = vertical_t.T, span_v_t.T
-    w_h = np.where(np.isfinite(horizontal), 1.0 / span_h, 0.0)
-    w_v = np.where(np.isfinite(vertical), 1.0 / span_v, 0.0)
+    w_h = np.divide(1.0, span_h, out=np.zeros_like(span_h), where=np.isfinite(horizontal) & (span_h > 0))
+    w_v = np.divide(1.0, span_v, out=np.zeros_like(span_v), where=np.isfinite(vertical) & (span_v > 0))
     total = w_h + w_v
     with np.errstate(invalid="ignore"):
         blended = (np.nan_to_num(horizontal) * w_h + np.nan_to_num(vertical) * w_v) / total

@@ -1,0 +1,39 @@
+"""Helpers shared by the sub-commands."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def load_points(path):
+    """Points from a point-cloud file, or from a range image .npz (converted in the base frame).
+
+    Returns (points, source description).
+    """
+    from pathlib import Path
+
+    path = Path(path)
+    if path.suffix.lower() == ".npz" and path.is_file():
+        with np.load(path, allow_pickle=False) as data:
+            is_range_image = "format" in data.files and str(data["format"]) == "terrain_rl.range_image"
+        if is_range_image:
+            from ..drivers.geometry import to_points
+            from ..rangeimage import RangeImage
+
+            image = RangeImage.load(path)
+            return to_points(image), f"range image {path.name} ({image.shape[0]} × {image.shape[1]})"
+    from ..io import read_points
+
+    return read_points(path).points, f"point cloud {path.name}"
+
+
+def print_summary(cost_map, seconds: float) -> None:
+    s = cost_map.summary()
+    meta = cost_map.metadata
+    rows, cols = cost_map.grid.shape
+    print(f"grid        {rows} × {cols} cells of {cost_map.grid.resolution:.4g} m")
+    print(f"cells       passable {s['passable']}, impassable {s['impassable']}, unknown {s['unknown']}")
+    dropped = meta.get("points_dropped_nonfinite", 0)
+    print(f"points      used {meta.get('points_used', 0)}, dropped (NaN/inf) {dropped}, "
+          f"outside grid {meta.get('points_outside', 0)}")
+    print(f"time        {seconds * 1000:.1f} ms total, {meta.get('seconds', 0.0) * 1000:.2f} ms cost map")

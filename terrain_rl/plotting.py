@@ -1,0 +1,64 @@
+"""Figures: the paper's four cost-map panels (its Figs 14–17) and map overlays.
+
+matplotlib runs with the non-interactive Agg backend, so figures render on machines with no display.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .costmap import CostMap  # noqa: E402
+
+
+def _imshow(ax, cost_map: CostMap, values, title: str, cmap: str, label: str, **kwargs):
+    masked = np.ma.masked_invalid(values)
+    image = ax.imshow(masked, origin="lower", extent=cost_map.grid.extent, cmap=cmap, interpolation="nearest",
+                      **kwargs)
+    ax.set_title(title, fontsize=10)
+    ax.set_xlabel("x (m, forward)")
+    ax.set_ylabel("y (m, left)")
+    ax.set_facecolor("#bbbbbb")  # unknown cells
+    cbar = plt.colorbar(image, ax=ax, fraction=0.046, pad=0.04)
+    cbar.set_label(label)
+    return image
+
+
+def paper_panels(cost_map: CostMap, path=None, title: str | None = None):
+    """The paper's four panels: discretised terrain, gradient magnitude, continuity hazards, roughness cost.
+
+    Grey is unknown. Returns the matplotlib Figure; writes it to ``path`` when given.
+    """
+    fig = plt.figure(figsize=(12, 10))
+    ax3d = fig.add_subplot(2, 2, 1, projection="3d")
+    x, y = cost_map.grid.cell_centers()
+    xx, yy = np.meshgrid(x, y)
+    z = cost_map["elevation"].astype(float)
+    ax3d.plot_surface(xx, yy, np.ma.masked_invalid(z), cmap="terrain", linewidth=0, antialiased=False,
+                      rcount=min(100, z.shape[0]), ccount=min(100, z.shape[1]))
+    ax3d.set_title("Discretised terrain (Fig 14)", fontsize=10)
+    ax3d.set_xlabel("x (m)")
+    ax3d.set_ylabel("y (m)")
+    ax3d.set_zlabel("z (m)")
+    _imshow(fig.add_subplot(2, 2, 2), cost_map, cost_map["gradient"], "Gradient magnitude (Fig 15)", "gray",
+            "|∇h| (m/m)", vmin=0, vmax=max(float(np.nanpercentile(cost_map["gradient"], 99)), 1e-6)
+            if np.isfinite(cost_map["gradient"]).any() else 1.0)
+    threshold = cost_map.metadata.get("method", {}).get("continuity_threshold", 0.10)
+    hazard = np.where(np.isfinite(cost_map["continuity"]), cost_map["continuity"] > threshold, np.nan)
+    _imshow(fig.add_subplot(2, 2, 3), cost_map, hazard,
+            f"Continuity hazards > {threshold * 100:g} cm (Fig 16)", "Reds", "impassable", vmin=0, vmax=1)
+    _imshow(fig.add_subplot(2, 2, 4), cost_map, cost_map["cost"], "Roughness cost (Fig 17)", "viridis",
+            "cost (0 free … 1 lethal)", vmin=0, vmax=1)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    if path is not None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+    return fig
