@@ -77,7 +77,11 @@ def _read_npy(path: Path) -> PointCloud:
     try:
         array = np.load(path, allow_pickle=False)
     except ValueError as exc:
-        raise FileFormatError(f"{path}: not a plain .npy array (pickled objects are not read)") from exc
+        if "pickle" in str(exc):
+            raise FileFormatError(f"{path}: holds pickled objects, which are never loaded; save a plain "
+                                  "(N, 3) float array") from exc
+        raise FileFormatError(f"{path}: not a readable .npy point cloud ({exc}); supported formats are "
+                              f"{_SUPPORTED}") from exc
     return _columns_to_cloud(path, np.asarray(array, dtype=np.float64))
 
 

@@ -1,0 +1,70 @@
+import numpy as np
+import pytest
+
+from terrain_rl import FileFormatError, build_costmap
+from terrain_rl.io import SUPPORTED_SUFFIXES, read_points, write_points
+
+
+@pytest.mark.parametrize("suffix", [".npy", ".npz", ".xyz", ".csv", ".txt", ".ply", ".las", ".laz"])
+def test_roundtrip_every_format(tmp_path, rng, suffix):
+    points = np.round(rng.uniform([6e5, 4e6, 100], [6e5 + 50, 4e6 + 50, 120], (200, 3)), 4)
+    fields = {} if suffix == ".npy" else {"classification": rng.integers(0, 7, 200)}
+    path = tmp_path / f"cloud{suffix}"
+    write_points(path, points, fields)
+    cloud = read_points(path)
+    np.testing.assert_allclose(cloud.points, points, rtol=0, atol=1e-6)  # LAS stores 0.1 mm integers
+    if fields:
+        np.testing.assert_array_equal(cloud.fields["classification"], fields["classification"])
+
+
+def test_real_las_file_has_classes_and_intensity(data_dir):
+    cloud = read_points(data_dir / "laspy-simple.las")
+    assert len(cloud) == 1065
+    assert set(np.unique(cloud.fields["classification"])) == {1, 2}
+    assert cloud.fields["intensity"].shape == (1065,)
+    assert cloud.points[:, 0].min() > 6e5  # projected coordinates
+    cost_map = build_costmap(cloud.points, cells=20)
+    assert cost_map.metadata["points_used"] == 1065
+
+
+def test_text_with_header_and_comma(tmp_path):
+    path = tmp_path / "pts.csv"
+    path.write_text("# exported\nX,Y,Z,intensity\n1,2,3,10\n4,5,6,20\n")
+    cloud = read_points(path)
+    np.testing.assert_array_equal(cloud.points, [[1, 2, 3], [4, 5, 6]])
+    np.testing.assert_array_equal(cloud.fields["intensity"], [10, 20])
+    plain = tmp_path / "pts.xyz"
+    plain.write_text("1 2 3\n4 5 6\n")
+    np.testing.assert_array_equal(read_points(plain).points, [[1, 2, 3], [4, 5, 6]])
+
+
+@pytest.mark.parametrize(
+    "name, content, message",
+    [
+        ("cloud.obj", b"v 1 2 3", "unknown point-cloud format"),
+        ("cloud.las", b"not a las file at all", "not a readable .las"),
+        ("cloud.ply", b"ply\nformat nonsense\n", "not a readable .ply"),
+        ("cloud.xyz", b"1 2\n3 4 five\n", "numbers"),
+        ("cloud.xyz", b"", "no points"),
+        ("cloud.npy", b"\x93NUMPY garbage", "not a readable .npy"),
+    ],
+)
+def test_unreadable_files_name_the_file_and_formats(tmp_path, name, content, message):
+    path = tmp_path / name
+    path.write_bytes(content)
+    with pytest.raises(FileFormatError, match=message) as info:
+        read_points(path)
+    assert name in str(info.value)
+    if "format" in message:
+        assert all(s in str(info.value) for s in SUPPORTED_SUFFIXES)
+
+
+def test_missing_file_and_wrong_shapes(tmp_path):
+    with pytest.raises(FileFormatError, match="no such file"):
+        read_points(tmp_path / "none.las")
+    np.save(tmp_path / "flat.npy", np.zeros((4, 2)))
+    with pytest.raises(FileFormatError, match="x, y, z"):
+        read_points(tmp_path / "flat.npy")
+    np.savez(tmp_path / "bad.npz", values=np.zeros(3))
+    with pytest.raises(FileFormatError, match="'points'"):
+        read_points(tmp_path / "bad.npz")
