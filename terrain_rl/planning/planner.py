@@ -1,0 +1,244 @@
+"""Minimum-cost paths on a :class:`~terrain_rl.costmap.CostMap`.
+
+The search is ``skimage.graph.MCP_Geometric`` (Dijkstra in compiled code, 8-connected): a move between
+neighbouring cell centres a → b of length ℓ (the resolution, or √2 × it diagonally) costs
+``ℓ · (c_a + c_b) / 2`` with the per-metre cost ``c = 1 + weight · cost``, so a path's cost is its length in
+metres weighted by the cost it crosses, and a free path costs exactly its length. Impassable cells have
+``c = ∞``:
+
+* lethal cells (``passable == 0``);
+* with :class:`~terrain_rl.planning.inflation.Inflation`, cells within the inscribed radius of a lethal cell
+  (Nav2 cost ≥ 253); outside it the inflation cost ``v`` (1 … 252) raises the cell's cost to
+  ``max(cost, v / 252)``, the same scale as :func:`~terrain_rl.planning.costvalues.costmap_values`;
+* unknown cells (``passable`` or ``cost`` NaN) when ``unknown="lethal"``. ``unknown="free"`` gives them cost 0
+  and a number in [0, 1] that fixed cost, like Nav2's ``allow_unknown`` and traversability_estimation's
+  default value for unknown cells.
+
+Diagonal moves may pass between two impassable cells that touch at a corner (as in Nav2's NavFn); inflate to
+keep the footprint off such gaps. Paths are the centres of the cells crossed, from the start's cell to the
+goal's.
+
+:class:`Planner` prepares the cost field once and plans many times on it (the environments' baseline);
+:func:`plan_path` is the one-shot form.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+from skimage.graph import MCP_Geometric
+
+from ..costmap import CostMap
+from ..errors import InputError
+from .costvalues import INSCRIBED_INFLATED_OBSTACLE, LETHAL_OBSTACLE, MAX_NON_OBSTACLE, costmap_values
+from .inflation import Inflation
+
+UNKNOWN_POLICIES = ("lethal", "free")
+
+
+class PlanStatus(str, Enum):
+    """Why a plan succeeded or failed."""
+
+    OK = "ok"
+    START_OFF_MAP = "start_off_map"
+    GOAL_OFF_MAP = "goal_off_map"
+    START_BLOCKED = "start_blocked"
+    GOAL_BLOCKED = "goal_blocked"
+    NO_PATH = "no_path"
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """The outcome of one plan.
+
+    Attributes:
+        status: :class:`PlanStatus`; ``success`` is ``status is PlanStatus.OK``.
+        path: (K, 2) x, y in metres of the cell centres from start to goal; (0, 2) on failure.
+        cells: (K, 2) row, col of the same cells.
+        cost: the path's cost in weighted metres (see the module docstring); ``inf`` on failure.
+        length: the path's length in metres; ``inf`` on failure.
+        seconds: planning time (search and traceback; not the cost-field preparation).
+        message: what happened, in words.
+    """
+
+    status: PlanStatus
+    path: np.ndarray = field(repr=False)
+    cells: np.ndarray = field(repr=False)
+    cost: float
+    length: float
+    seconds: float
+    message: str
+
+    @property
+    def success(self) -> bool:
+        return self.status is PlanStatus.OK
+
+    def to_dict(self) -> dict:
+        """JSON-ready form (``cost``/``length`` are ``None`` on failure)."""
+        return {
+            "success": self.success,
+            "status": self.status.value,
+            "message": self.message,
+            "cost": self.cost if self.success else None,
+            "length": self.length if self.success else None,
+            "seconds": self.seconds,
+            "path": self.path.tolist(),
+        }
+
+
+def _check_weight(weight) -> float:
+    try:
+        value = float(weight)
+    except (TypeError, ValueError):
+        raise InputError(f"weight must be a number ≥ 0, got {weight!r}") from None
+    if not math.isfinite(value) or value < 0:
+        raise InputError(f"weight must be a finite number ≥ 0, got {weight!r}")
+    return value
+
+
+def _unknown_cost(unknown) -> float:
+    """The cost of an unknown cell (0 … 1) or ``inf`` for the ``"lethal"`` policy."""
+    if isinstance(unknown, str):
+        if unknown == "lethal":
+            return math.inf
+        if unknown == "free":
+            return 0.0
+        raise InputError(f"unknown must be 'lethal', 'free' or a cost in [0, 1], got {unknown!r}")
+    if isinstance(unknown, bool):
+        raise InputError(f"unknown must be 'lethal', 'free' or a cost in [0, 1], got {unknown!r}")
+    try:
+        value = float(unknown)
+    except (TypeError, ValueError):
+        raise InputError(f"unknown must be 'lethal', 'free' or a cost in [0, 1], got {unknown!r}") from None
+    if not 0.0 <= value <= 1.0:
+        raise InputError(f"a fixed cost for unknown cells must be in [0, 1], got {unknown!r}")
+    return value
+
+
+def traversal_cost(cost_map: CostMap, *, weight: float = 5.0, unknown="lethal",
+                   inflation: Inflation | None = None) -> np.ndarray:
+    """Per-metre cost of every cell, ``1 + weight · cost``, ``inf`` where impassable (float64, grid shape).
+
+    See the module docstring for lethal, inflated and unknown cells.
+    """
+    if not isinstance(cost_map, CostMap):
+        raise InputError(f"expected a CostMap, got {type(cost_map).__name__}")
+    weight = _check_weight(weight)
+    unknown_cost = _unknown_cost(unknown)
+    if inflation is not None and not isinstance(inflation, Inflation):
+        raise InputError(f"inflation must be an Inflation or None, got {type(inflation).__name__}")
+    cost = cost_map.cost.astype(np.float64)
+    passable = cost_map.passable
+    with np.errstate(invalid="ignore"):
+        known = (passable == 1) & np.isfinite(cost)
+    lethal = passable == 0
+    unknown_cells = ~known & ~lethal
+    effective = np.where(known, np.clip(cost, 0.0, 1.0), 0.0)
+    effective[unknown_cells] = 0.0 if math.isinf(unknown_cost) else unknown_cost
+    blocked = lethal.copy()
+    if math.isinf(unknown_cost):
+        blocked |= unknown_cells
+    if inflation is not None:
+        inflated = inflation.apply(costmap_values(cost_map), cost_map.grid.resolution)
+        blocked |= (inflated == INSCRIBED_INFLATED_OBSTACLE) | (inflated == LETHAL_OBSTACLE)
+        raised = inflated <= MAX_NON_OBSTACLE
+        if not inflation.inflate_unknown:
+            raised &= ~unknown_cells
+        effective[raised] = np.maximum(effective[raised], inflated[raised] / MAX_NON_OBSTACLE)
+    out = 1.0 + weight * effective
+    out[blocked] = np.inf
+    return out
+
+
+def _as_xy(value, name: str) -> tuple[float, float]:
+    try:
+        array = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be two numbers x, y in metres, got {value!r}") from None
+    if array.shape != (2,) or not np.isfinite(array).all():
+        raise InputError(f"{name} must be two finite numbers x, y in metres, got {value!r}")
+    return float(array[0]), float(array[1])
+
+
+class Planner:
+    """Plans minimum-cost paths on one cost map; prepare once, call :meth:`plan` many times.
+
+    Args:
+        cost_map: the :class:`CostMap`.
+        weight: ``w`` in the per-metre cost ``1 + w · cost`` (0 plans the shortest path through passable cells).
+        unknown: ``"lethal"`` (default: unknown cells are impassable), ``"free"`` or a fixed cost in [0, 1].
+        inflation: an :class:`Inflation` (Nav2 inflation layer) or ``None`` for a point robot.
+    """
+
+    def __init__(self, cost_map: CostMap, *, weight: float = 5.0, unknown="lethal",
+                 inflation: Inflation | None = None):
+        self.costs = traversal_cost(cost_map, weight=weight, unknown=unknown, inflation=inflation)
+        self.grid = cost_map.grid
+        self._passable = cost_map.passable
+        self.weight = float(weight)
+        self.unknown = unknown
+        self.inflation = inflation
+        self._mcp = MCP_Geometric(self.costs, fully_connected=True)
+
+    def _cell(self, xy, name: str):
+        x, y = _as_xy(xy, name)
+        row, col, inside = self.grid.world_to_cell(x, y)
+        return (int(row), int(col)) if bool(inside) else None
+
+    def _blocked_reason(self, cell) -> str:
+        passable = self._passable[cell]
+        if passable == 0:
+            return "a lethal cell"
+        if not np.isfinite(passable):
+            return "an unknown cell (unknown='lethal')"
+        return "within the inscribed radius of a lethal cell (inflation)"
+
+    def plan(self, start_xy, goal_xy) -> PlanResult:
+        """Plan from ``start_xy`` to ``goal_xy`` (world metres). Failures come back as a :class:`PlanResult`
+        with ``success`` false and a status; malformed coordinates raise :class:`InputError`."""
+        began = time.perf_counter()
+        start = self._cell(start_xy, "start")
+        goal = self._cell(goal_xy, "goal")
+        extent = self.grid.extent
+        bounds = f"x {extent[0]:g} … {extent[1]:g}, y {extent[2]:g} … {extent[3]:g}"
+        if start is None:
+            return self._fail(PlanStatus.START_OFF_MAP, f"the start {tuple(start_xy)} is off the map ({bounds})",
+                              began)
+        if goal is None:
+            return self._fail(PlanStatus.GOAL_OFF_MAP, f"the goal {tuple(goal_xy)} is off the map ({bounds})", began)
+        if not np.isfinite(self.costs[start]):
+            return self._fail(PlanStatus.START_BLOCKED, f"the start is in {self._blocked_reason(start)}", began)
+        if not np.isfinite(self.costs[goal]):
+            return self._fail(PlanStatus.GOAL_BLOCKED, f"the goal is in {self._blocked_reason(goal)}", began)
+        cumulative, _ = self._mcp.find_costs([start], [goal])
+        total = float(cumulative[goal])
+        if not np.isfinite(total):
+            return self._fail(PlanStatus.NO_PATH, "no path joins the start and the goal through passable cells",
+                              began)
+        cells = np.asarray(self._mcp.traceback(goal), dtype=np.intp).reshape(-1, 2)
+        res = self.grid.resolution
+        x, y = self.grid.cell_to_world(cells[:, 0], cells[:, 1])
+        path = np.column_stack([x, y])
+        steps = np.diff(cells, axis=0)
+        length = float(np.hypot(steps[:, 0], steps[:, 1]).sum() * res)
+        return PlanResult(PlanStatus.OK, path, cells, total * res, length, time.perf_counter() - began,
+                          f"path of {len(cells)} cells, {length:.3f} m")
+
+    def _fail(self, status: PlanStatus, message: str, began: float) -> PlanResult:
+        empty = np.zeros((0, 2))
+        return PlanResult(status, empty, empty.astype(np.intp), math.inf, math.inf,
+                          time.perf_counter() - began, message)
+
+
+def plan_path(cost_map: CostMap, start_xy, goal_xy, *, weight: float = 5.0, unknown="lethal",
+              inflation: Inflation | None = None) -> PlanResult:
+    """Minimum-cost path from ``start_xy`` to ``goal_xy`` (world metres) on ``cost_map``.
+
+    See :class:`Planner` for the arguments and the module docstring for the cost model. For many plans on one
+    map build a :class:`Planner` once.
+    """
+    return Planner(cost_map, weight=weight, unknown=unknown, inflation=inflation).plan(start_xy, goal_xy)
