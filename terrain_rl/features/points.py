@@ -1,0 +1,412 @@
+"""Per-point saliency features (Vandapel et al. 2004) at one or more neighbourhood scales, and per-cell ones.
+
+For every point, the covariance of its neighbourhood (from a ``scipy.spatial.cKDTree``) gives eigenvalues
+λ0 ≥ λ1 ≥ λ2 and the λ2 eigenvector (the normal). From them: scatter λ2, linear λ0 − λ1, surface λ1 − λ2
+(divided by λ0 when ``normalize``), verticality 1 − |n_z|, and height statistics of the neighbourhood.
+
+Why compiled kernels: the k-d tree's ``query_pairs`` at the largest radius lists each neighbouring pair once
+(about 5 × faster than per-point neighbour lists); one pass over the pairs adds each point's offset to the
+other's moments at every scale it falls within. Deviations are taken from the point that owns the moments, so
+projected coordinates of 10^6 m lose no precision (the difference of two nearby doubles is exact). The
+eigen-solver is the foundation's closed-form ``eigh3`` kernel.
+
+Per-cell features (:func:`cell_feature_table`) are derived from :func:`~terrain_rl.features.layers.grid_features`
+layers, the same code path cost maps use; ``point_features(..., grid=...)`` attaches them to each point.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+from scipy.ndimage import minimum_filter
+from scipy.spatial import cKDTree
+
+from ..errors import InputError
+from ._kernels import eigh3_kernel
+from .grid import GridSpec, as_points, bin_points
+
+#: Fewest neighbours (the point included) whose covariance has a meaningful λ2: a plane needs 3.
+DEFAULT_MIN_NEIGHBORS = 5
+
+#: Per-scale point feature names, in column order (each gets an ``@<scale>`` suffix).
+POINT_FEATURES = ("linear", "surface", "scatter", "verticality", "z_std", "z_range", "z_above_min",
+                  "z_below_max")
+
+#: Per-cell features derived from ``grid_features`` layers, in column order.
+CELL_FEATURES = ("cell:log_roughness", "cell:linear", "cell:surface", "cell:scatter", "cell:slope",
+                 "cell:continuity", "cell:step_up", "cell:drop", "cell:z_range", "cell:gradient")
+
+#: λ floor (m²) inside logs, well below a LIDAR's range noise squared, so a perfect plane is finite.
+_LOG_FLOOR = 1e-8
+
+
+@dataclass
+class FeatureTable:
+    """A feature matrix with its column names: what the classifiers are fitted on and predict from.
+
+    ``numpy.asarray(table)`` gives the (N, F) float64 values, so any scikit-learn estimator takes it; the
+    terrain_rl classifiers also record ``names`` and refuse a table with a different feature set.
+
+    Attributes:
+        values: (N, F) float64; NaN where a feature is undefined (too few neighbours).
+        names: F column names.
+        neighbors: (N, S) neighbour counts per scale (point features only), else None.
+    """
+
+    values: np.ndarray
+    names: tuple[str, ...]
+    neighbors: np.ndarray | None = None
+    info: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.values = np.asarray(self.values, dtype=np.float64)
+        self.names = tuple(str(n) for n in self.names)
+        if self.values.ndim != 2 or self.values.shape[1] != len(self.names):
+            raise InputError(f"a feature table needs (N, {len(self.names)}) values for its {len(self.names)} "
+                             f"names, got shape {self.values.shape}")
+
+    def __array__(self, dtype=None, copy=None):
+        return self.values if dtype is None else self.values.astype(dtype)
+
+    def __len__(self) -> int:
+        return self.values.shape[0]
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.values.shape
+
+    @property
+    def feature_names(self) -> tuple[str, ...]:
+        return self.names
+
+    @property
+    def valid(self) -> np.ndarray:
+        """Rows whose features are all finite."""
+        return np.isfinite(self.values).all(axis=1)
+
+    def column(self, name: str) -> np.ndarray:
+        try:
+            return self.values[:, self.names.index(name)]
+        except ValueError:
+            raise KeyError(f"no feature {name!r}; this table has {list(self.names)}") from None
+
+    def select(self, rows) -> FeatureTable:
+        """The table restricted to ``rows`` (mask or indices)."""
+        neighbors = None if self.neighbors is None else self.neighbors[rows]
+        return FeatureTable(self.values[rows], self.names, neighbors, dict(self.info))
+
+    def join(self, other: FeatureTable) -> FeatureTable:
+        """Columns of both tables side by side (same rows)."""
+        if len(other) != len(self):
+            raise InputError(f"cannot join feature tables of {len(self)} and {len(other)} rows")
+        clash = set(self.names) & set(other.names)
+        if clash:
+            raise InputError(f"feature tables share the columns {sorted(clash)}")
+        return FeatureTable(np.hstack([self.values, other.values]), self.names + other.names,
+                            self.neighbors if self.neighbors is not None else other.neighbors,
+                            {**other.info, **self.info})
+
+
+@numba.njit(cache=True, nogil=True)
+def pair_moments_kernel(points, pairs, radii2, moments, z_lo, z_hi):
+    """Accumulate neighbourhood moments from the k-d tree's pairs within the largest radius.
+
+    ``pairs`` (P, 2) holds each unordered pair once; both points gain the other as a neighbour, at every scale
+    s (``radii2`` ascending) with |d|² ≤ radii2[s]. ``moments`` (N, S, 10) must start as count 1 (the point
+    itself) and zeros: count, Σdx, Σdy, Σdz, Σdx², Σdxdy, Σdxdz, Σdy², Σdydz, Σdz², with d taken from the
+    point that owns the row, so offsets of the cloud never enter. ``z_lo``/``z_hi`` (N, S) start at 0.
+    """
+    scales = radii2.shape[0]
+    for p in range(pairs.shape[0]):
+        a = pairs[p, 0]
+        b = pairs[p, 1]
+        dx = points[b, 0] - points[a, 0]
+        dy = points[b, 1] - points[a, 1]
+        dz = points[b, 2] - points[a, 2]
+        d2 = dx * dx + dy * dy + dz * dz
+        xx = dx * dx
+        xy = dx * dy
+        xz = dx * dz
+        yy = dy * dy
+        yz = dy * dz
+        zz = dz * dz
+        s = scales - 1
+        while s >= 0 and d2 <= radii2[s]:
+            ma = moments[a, s]
+            mb = moments[b, s]
+            ma[0] += 1.0
+            mb[0] += 1.0
+            ma[1] += dx
+            mb[1] -= dx
+            ma[2] += dy
+            mb[2] -= dy
+            ma[3] += dz
+            mb[3] -= dz
+            ma[4] += xx
+            mb[4] += xx
+            ma[5] += xy
+            mb[5] += xy
+            ma[6] += xz
+            mb[6] += xz
+            ma[7] += yy
+            mb[7] += yy
+            ma[8] += yz
+            mb[8] += yz
+            ma[9] += zz
+            mb[9] += zz
+            if dz < z_lo[a, s]:
+                z_lo[a, s] = dz
+            if dz > z_hi[a, s]:
+                z_hi[a, s] = dz
+            if -dz < z_lo[b, s]:
+                z_lo[b, s] = -dz
+            if -dz > z_hi[b, s]:
+                z_hi[b, s] = -dz
+            s -= 1
+
+
+@numba.njit(cache=True, nogil=True)
+def knn_moments_kernel(points, index, limits, moments, z_lo, z_hi):
+    """Moments (as in :func:`pair_moments_kernel`) over each point's nearest neighbours, sorted by distance.
+
+    ``index`` (N, K) from a k-d tree query, the point itself first; scale s uses the first ``limits[s]``.
+    """
+    n = points.shape[0]
+    width = index.shape[1]
+    scales = limits.shape[0]
+    for i in range(n):
+        px = points[i, 0]
+        py = points[i, 1]
+        pz = points[i, 2]
+        for t in range(width):
+            j = index[i, t]
+            if j >= n or j == i:
+                continue
+            dx = points[j, 0] - px
+            dy = points[j, 1] - py
+            dz = points[j, 2] - pz
+            for s in range(scales):
+                if t >= limits[s]:
+                    continue
+                m = moments[i, s]
+                m[0] += 1.0
+                m[1] += dx
+                m[2] += dy
+                m[3] += dz
+                m[4] += dx * dx
+                m[5] += dx * dy
+                m[6] += dx * dz
+                m[7] += dy * dy
+                m[8] += dy * dz
+                m[9] += dz * dz
+                if dz < z_lo[i, s]:
+                    z_lo[i, s] = dz
+                if dz > z_hi[i, s]:
+                    z_hi[i, s] = dz
+
+
+@numba.njit(cache=True, nogil=True)
+def moments_to_covariance_kernel(moments, cov):
+    """Population covariance (S, N, 6) packed xx, xy, xz, yy, yz, zz from (N, S, 10) moments."""
+    n = moments.shape[0]
+    scales = moments.shape[1]
+    for i in range(n):
+        for s in range(scales):
+            m = moments[i, s]
+            c = m[0]
+            mx = m[1] / c
+            my = m[2] / c
+            mz = m[3] / c
+            cov[s, i, 0] = m[4] / c - mx * mx
+            cov[s, i, 1] = m[5] / c - mx * my
+            cov[s, i, 2] = m[6] / c - mx * mz
+            cov[s, i, 3] = m[7] / c - my * my
+            cov[s, i, 4] = m[8] / c - my * mz
+            cov[s, i, 5] = m[9] / c - mz * mz
+
+
+def _scales(radius, scales, k):
+    """Validated (radii, limits, labels) per scale, ordered from the smallest neighbourhood."""
+    if k is not None:
+        ks = (k,) if np.ndim(k) == 0 else tuple(k)
+        if not ks or any(int(v) != v or v < 2 for v in ks):
+            raise InputError(f"k must be one or more integers ≥ 2 (neighbours, the point included), got {k}")
+        if radius is not None or scales is not None:
+            raise InputError("give either k (nearest neighbours) or radius/scales (metres), not both")
+        ks = tuple(sorted(int(v) for v in ks))
+        return np.full(len(ks), np.inf), np.array(ks, dtype=np.int64), tuple(f"k{v}" for v in ks)
+    if scales is None:
+        scales = (0.5 if radius is None else radius,)
+    elif radius is not None:
+        raise InputError("give either radius (one scale) or scales (several radii), not both")
+    radii = (scales,) if np.ndim(scales) == 0 else tuple(scales)
+    if not radii or any(not (np.isfinite(r) and r > 0) for r in radii):
+        raise InputError(f"neighbourhood radii must be positive numbers of metres, got {scales}")
+    radii = tuple(sorted(float(r) for r in radii))
+    return np.array(radii), np.full(len(radii), np.iinfo(np.int64).max), tuple(f"{r:g}" for r in radii)
+
+
+def point_features(points, radius: float | None = None, scales=None, *, k=None,
+                   min_neighbors: int = DEFAULT_MIN_NEIGHBORS, normalize: bool = True, grid: GridSpec | None = None,
+                   ground_window: float | None = None, ground_cell: float = 1.0, warn: bool = True) -> FeatureTable:
+    """Saliency features of every point's neighbourhood at one or more scales.
+
+    Args:
+        points: (N, 3) x, y, z in metres; rows with NaN/inf get NaN features.
+        radius: one neighbourhood radius in metres (default 0.5 when neither radius, scales nor k is given).
+        scales: several radii in metres (multi-scale features), instead of ``radius``.
+        k: nearest-neighbour neighbourhoods instead of radii: an int or several ints (the point included).
+        min_neighbors: fewer neighbours (the point included) than this give NaN features; such points are
+            counted in ``info["too_few_neighbors"]`` and reported with a warning. No identity or zero
+            covariance is ever substituted.
+        normalize: divide linear, surface and scatter by λ0 (scale-free, in [0, 1]); else they are in m².
+        grid: also attach the per-cell features (:data:`CELL_FEATURES`) of each point's cell in this grid,
+            computed by the same ``grid_features`` path cost maps use; points outside get NaN.
+        ground_window: also add ``height_above_ground``: z minus the lowest point within a square window of
+            this side (metres), from a ``ground_cell`` grid of minimum heights.
+        warn: warn about points with too few neighbours.
+
+    Returns:
+        a :class:`FeatureTable`: columns ``<feature>@<scale>`` for each of :data:`POINT_FEATURES` and scale
+        (``@0.5`` for a radius, ``@k20`` for 20 nearest neighbours), then the optional extras.
+    """
+    array = as_points(points)
+    radii, limits, labels = _scales(radius, scales, k)
+    if int(min_neighbors) != min_neighbors or min_neighbors < 3:
+        raise InputError(f"min_neighbors must be an integer ≥ 3 (a plane needs 3 points), got {min_neighbors}")
+    n = array.shape[0]
+    if n == 0:
+        raise InputError("the point cloud is empty: there are no points to compute features for")
+    finite = np.isfinite(array).all(axis=1)
+    if not finite.any():
+        raise InputError(f"all {n} points have NaN or infinite coordinates: there are no features to compute")
+    # Centre on a point of the cloud so the tree's squared distances keep their digits at 10^6 m offsets.
+    centred = np.ascontiguousarray(array[finite] - array[finite][0])
+    m = centred.shape[0]
+    scales_n = len(radii)
+    tree = cKDTree(centred)
+    moments = np.zeros((m, scales_n, 10))
+    moments[:, :, 0] = 1.0
+    z_lo = np.zeros((m, scales_n))
+    z_hi = np.zeros((m, scales_n))
+    if k is None:
+        pairs = tree.query_pairs(float(radii.max()), output_type="ndarray")
+        pair_moments_kernel(centred, pairs.astype(np.int64, copy=False), np.square(radii), moments, z_lo, z_hi)
+    else:
+        # Querying in the tree's own order keeps consecutive queries in cache (about 25 % faster).
+        order = tree.indices
+        width = min(int(limits.max()), m)
+        _, found = tree.query(centred[order], k=width)
+        index = np.empty((m, width), dtype=np.int64)
+        index[order] = found.reshape(m, width)
+        knn_moments_kernel(centred, index, limits, moments, z_lo, z_hi)
+    cov = np.empty((scales_n, m, 6))
+    moments_to_covariance_kernel(moments, cov)
+    counts = moments[:, :, 0].T.astype(np.int64)
+    z_lo = z_lo.T
+    z_hi = z_hi.T
+    columns, names = [], []
+    for s, label in enumerate(labels):
+        enough = counts[s] >= min_neighbors
+        eig = np.empty((m, 3))
+        normal = np.empty((m, 3))
+        c = cov[s]
+        c[~enough] = np.nan
+        eigh3_kernel(*(np.ascontiguousarray(c[:, j]) for j in range(6)), eig, normal)
+        # Round-off can leave a planar neighbourhood's λ2 a hair below zero; a variance is never negative.
+        eig = np.maximum(eig, 0.0)
+        linear = eig[:, 0] - eig[:, 1]
+        surface = eig[:, 1] - eig[:, 2]
+        scatter = eig[:, 2]
+        if normalize:
+            with np.errstate(invalid="ignore", divide="ignore"):
+                denom = np.where(eig[:, 0] > 0, eig[:, 0], np.nan)
+                linear, surface, scatter = linear / denom, surface / denom, scatter / denom
+        z_lo_s = np.where(enough, z_lo[s], np.nan)
+        z_hi_s = np.where(enough, z_hi[s], np.nan)
+        per_scale = (linear, surface, scatter, 1.0 - np.abs(normal[:, 2]), np.sqrt(np.maximum(c[:, 5], 0.0)),
+                     z_hi_s - z_lo_s, -z_lo_s, z_hi_s)
+        columns.extend(per_scale)
+        names.extend(f"{feature}@{label}" for feature in POINT_FEATURES)
+    values = np.full((n, len(columns)), np.nan)
+    values[finite] = np.column_stack(columns)
+    neighbors = np.zeros((n, scales_n), dtype=np.int64)
+    neighbors[finite] = counts.T
+    table = FeatureTable(values, tuple(names), neighbors)
+    too_few = int(np.count_nonzero(finite & (neighbors < min_neighbors).any(axis=1)))
+    table.info = {"too_few_neighbors": too_few, "nonfinite_points": int(n - np.count_nonzero(finite)),
+                  "scales": list(labels), "min_neighbors": int(min_neighbors), "normalize": bool(normalize)}
+    if too_few and warn:
+        warnings.warn(f"{too_few} of {n} points have fewer than {min_neighbors} neighbours at some scale "
+                      f"({', '.join(labels)}); their features are NaN", stacklevel=2)
+    if ground_window is not None:
+        table = table.join(_height_above_ground(array, finite, ground_window, ground_cell))
+    if grid is not None:
+        table = table.join(_cell_features_of_points(array, grid))
+    return table
+
+
+def _height_above_ground(points, finite, window, cell) -> FeatureTable:
+    if not (np.isfinite(window) and window > 0 and np.isfinite(cell) and 0 < cell <= window):
+        raise InputError(f"ground_window must be a positive number of metres ≥ ground_cell, got "
+                         f"ground_window={window}, ground_cell={cell}")
+    grid = GridSpec.covering(points, resolution=cell)
+    stats = bin_points(points, grid)
+    z_min = np.where(np.isfinite(stats.z_min), stats.z_min, np.inf)
+    size = max(1, int(round(window / cell)) | 1)
+    ground = minimum_filter(z_min, size=size, mode="nearest").ravel()
+    out = np.full(points.shape[0], np.nan)
+    idx = stats.cell_index
+    inside = idx >= 0
+    out[inside] = points[inside, 2] - ground[idx[inside]]
+    out[~finite] = np.nan
+    return FeatureTable(out[:, None], ("height_above_ground",))
+
+
+def cell_feature_table(layers: dict, mask=None) -> FeatureTable:
+    """Per-cell classifier features (:data:`CELL_FEATURES`) from ``grid_features`` layers, one row per cell.
+
+    Rows are the grid's cells in row-major order (or those selected by the boolean grid ``mask``). Cells with
+    too few points for PCA have NaN eigen features; cells without a known neighbour have NaN continuity.
+    """
+    missing = [k for k in ("lambda0", "lambda1", "lambda2", "slope", "continuity", "step_up", "drop", "z_min",
+                           "z_max", "gradient") if k not in layers]
+    if missing:
+        raise InputError(f"cell features need the grid_features layers {missing}; compute them with "
+                         "terrain_rl.features.grid_features(stats)")
+    lam0 = np.asarray(layers["lambda0"], dtype=np.float64)
+    lam1 = np.asarray(layers["lambda1"], dtype=np.float64)
+    lam2 = np.asarray(layers["lambda2"], dtype=np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        denom = np.where(lam0 > 0, lam0, np.nan)
+        columns = (
+            np.log10(np.maximum(lam2, 0.0) + _LOG_FLOOR),
+            (lam0 - lam1) / denom,
+            (lam1 - lam2) / denom,
+            lam2 / denom,
+            layers["slope"],
+            layers["continuity"],
+            layers["step_up"],
+            layers["drop"],
+            np.asarray(layers["z_max"]) - np.asarray(layers["z_min"]),
+            layers["gradient"],
+        )
+    values = np.stack([np.asarray(c, dtype=np.float64) for c in columns], axis=-1)
+    values = values.reshape(-1, len(CELL_FEATURES))
+    if mask is not None:
+        values = values[np.asarray(mask, dtype=bool).ravel()]
+    return FeatureTable(values, CELL_FEATURES)
+
+
+def _cell_features_of_points(points, grid: GridSpec) -> FeatureTable:
+    from .layers import grid_features
+
+    stats = bin_points(points, grid)
+    cells = cell_feature_table(grid_features(stats, fill=False))
+    out = np.full((points.shape[0], len(CELL_FEATURES)), np.nan)
+    inside = stats.cell_index >= 0
+    out[inside] = cells.values[stats.cell_index[inside]]
+    return FeatureTable(out, CELL_FEATURES)
