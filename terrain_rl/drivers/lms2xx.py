@@ -1,0 +1,651 @@
+"""Driver for the SICK LMS2xx family (LMS200 and kin) over a serial line.
+
+The byte-level facts (frame, checksum, handshake, timing, command codes) follow SICK's telegram listing; see
+``docs/drivers.md``. The port is opened with :func:`serial.serial_for_url`, so a device path, a pseudo-terminal
+(the emulator), ``loop://`` or ``socket://host:port`` all work.
+
+Every read has a deadline. A bad reply is retried (the LMS can miss a request during a mirror turn) and a
+reply that does not come ends in :class:`~terrain_rl.errors.DeviceTimeout`; either error names the device, the
+port and the step.
+"""
+
+from __future__ import annotations
+
+import struct
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import serial
+
+from ..errors import DeviceError, DeviceTimeout, InputError
+from ..rangeimage import Reason, validate_variant
+
+STX = 0x02
+ACK = 0x06
+NAK = 0x15
+MAX_FRAME = 812
+RESPONSE_ADDRESS_BIT = 0x80
+NOT_ALLOWED = 0x92
+
+# Operating modes (data of command 20).
+MODE_INSTALLATION = 0x00
+MODE_STREAM = 0x24
+MODE_ON_REQUEST = 0x25
+INSTALLATION_PASSWORD = b"SICK_LMS"
+
+#: Baud rate → mode byte of command 20, and the baud word in the status reply.
+BAUD_MODES = {38400: 0x40, 19200: 0x41, 9600: 0x42, 500000: 0x48}
+BAUD_WORDS = {9600: 0x8067, 19200: 0x8033, 38400: 0x8019, 500000: 0x8001}
+#: Order in which :meth:`LMS2xx.detect_baud` probes the line (power-on default first).
+BAUD_PROBE_ORDER = (9600, 38400, 19200, 500000)
+
+# Status reply (B1) offsets, counting the B1 byte as index 0.
+STATUS_MODE, STATUS_STATUS, STATUS_ANGLE, STATUS_RESOLUTION, STATUS_BAUD, STATUS_UNITS = 8, 9, 107, 109, 116, 122
+STATUS_PAYLOAD_LEN = 154  # B1 byte + 152 data bytes + status byte (the length field)
+
+#: Configuration (74 / 77): 34 data bytes; byte E (data offset 6) is the range unit: 00 cm, 01 mm.
+CONFIG_LEN = 34
+CONFIG_UNITS_OFFSET = 6
+UNITS_CODES = {"cm": 0x00, "mm": 0x01}
+
+# 13-bit range codes that are not distances.
+RANGE_MASK = 0x1FFF
+FIELD_A_BIT, FIELD_B_BIT, DAZZLE_BIT = 0x2000, 0x4000, 0x8000
+CODE_REASONS = {
+    0x1FFF: Reason.NO_ECHO,
+    0x1FFE: Reason.DAZZLE,
+    0x1FFD: Reason.OVERFLOW,
+    0x1FFB: Reason.LOW_SNR,
+    0x1FFA: Reason.READ_ERROR,
+    0x1FF7: Reason.OUT_OF_RANGE,
+}
+FIRST_CODE = 0x1FF7  # every 13-bit value from here up is a code (unlisted ones count as read errors)
+UNIT_SCALE = {0: 0.01, 1: 0.001}  # word A bits 14-15 → metres per count
+UNIT_NAMES = {0: "cm", 1: "mm"}
+
+
+class LMSProtocolError(DeviceError):
+    """A frame from (or for) the LMS2xx is malformed: the driver's one error type for bad bytes."""
+
+
+# ---------------------------------------------------------------------------------------------- checksum
+def _crc_tables(max_len: int = MAX_FRAME + 16) -> np.ndarray:
+    """``table[k, b]`` = the register contribution of byte value ``b`` shifted ``k`` times.
+
+    The LMS register shifts once per byte (multiply by x modulo x^16 + 0x8005) and XORs in the 16-bit word
+    ``prev << 8 | b``. That is linear over GF(2), so the final register is the XOR of each byte's contribution
+    after the shifts that follow it: a table lookup per byte that numpy can do for a whole frame at once.
+    """
+    table = np.empty((max_len, 256), dtype=np.uint32)
+    row = np.arange(256, dtype=np.uint32)
+    for k in range(max_len):
+        table[k] = row
+        carry = (row & 0x8000) != 0
+        row = (row << 1) & 0xFFFF
+        row[carry] ^= 0x8005
+    return table
+
+
+_CRC_TABLE = _crc_tables()
+
+
+def crc16_reference(data: bytes) -> int:
+    """The checksum exactly as the fact sheet states it (one shift per byte); the slow reference."""
+    reg = 0
+    prev = 0
+    for b in data:
+        carry = reg & 0x8000
+        reg = (reg << 1) & 0xFFFF
+        if carry:
+            reg ^= 0x8005
+        reg ^= (prev << 8) | b
+        prev = b
+    return reg
+
+
+def crc16(data) -> int:
+    """The LMS2xx checksum of ``data`` (every byte from STX through the last byte before the CRC)."""
+    buf = np.frombuffer(bytes(data), dtype=np.uint8)
+    n = buf.size
+    if n == 0:
+        return 0
+    if n > _CRC_TABLE.shape[0] - 8:
+        return crc16_reference(bytes(data))
+    shifts = np.arange(n - 1, -1, -1)
+    value = np.bitwise_xor.reduce(_CRC_TABLE[shifts, buf])
+    # The high byte of byte i's word is byte i-1: it is shifted 8 more times than the low byte.
+    value ^= np.bitwise_xor.reduce(_CRC_TABLE[shifts[1:] + 8, buf[:-1]]) if n > 1 else 0
+    return int(value)
+
+
+# ---------------------------------------------------------------------------------------------- telegrams
+@dataclass(frozen=True)
+class Telegram:
+    """One parsed frame. ``status`` is the trailing status byte of a response (None for a request)."""
+
+    address: int
+    command: int
+    data: bytes
+    status: int | None = None
+
+    @property
+    def is_response(self) -> bool:
+        return bool(self.address & RESPONSE_ADDRESS_BIT)
+
+
+def build_telegram(payload: bytes, address: int = 0) -> bytes:
+    """Frame ``payload`` (command byte + data, and the status byte of a response) with STX, address, length
+    and checksum."""
+    payload = bytes(payload)
+    if not payload:
+        raise InputError("an LMS2xx telegram needs at least a command byte")
+    if not 0 <= address <= 0xFF:
+        raise InputError(f"LMS2xx address must be a byte, got {address}")
+    if len(payload) + 6 > MAX_FRAME:
+        raise InputError(f"LMS2xx telegram of {len(payload) + 6} bytes exceeds the {MAX_FRAME}-byte maximum")
+    head = bytes([STX, address]) + struct.pack("<H", len(payload)) + payload
+    return head + struct.pack("<H", crc16(head))
+
+
+def parse_telegram(frame) -> Telegram:
+    """Parse one whole frame; raise :class:`LMSProtocolError` for anything that is not a valid telegram."""
+    try:
+        frame = bytes(frame)
+    except (TypeError, ValueError) as exc:
+        raise LMSProtocolError(f"LMS2xx frame must be bytes, got {type(frame).__name__}") from exc
+    if len(frame) < 7:
+        raise LMSProtocolError(f"LMS2xx frame too short ({len(frame)} bytes; at least 7)")
+    if frame[0] != STX:
+        raise LMSProtocolError(f"LMS2xx frame starts with {frame[0]:02X}, not STX 02")
+    length = frame[2] | (frame[3] << 8)
+    if length + 6 != len(frame):
+        raise LMSProtocolError(f"LMS2xx frame length field says {length} payload bytes but the frame has "
+                               f"{len(frame) - 6}")
+    if len(frame) > MAX_FRAME:
+        raise LMSProtocolError(f"LMS2xx frame of {len(frame)} bytes exceeds the {MAX_FRAME}-byte maximum")
+    expected = crc16(frame[:-2])
+    got = frame[-2] | (frame[-1] << 8)
+    if expected != got:
+        raise LMSProtocolError(f"LMS2xx frame CRC mismatch (got {got:04X}, computed {expected:04X})")
+    address = frame[1]
+    payload = frame[4:-2]
+    if address & RESPONSE_ADDRESS_BIT:
+        if len(payload) < 2:
+            raise LMSProtocolError("LMS2xx response has no status byte")
+        return Telegram(address, payload[0], payload[1:-1], payload[-1])
+    return Telegram(address, payload[0], payload[1:], None)
+
+
+# ---------------------------------------------------------------------------------------------- B0 scans
+@dataclass
+class Scan:
+    """One planar scan decoded from a B0 frame.
+
+    ``ranges`` in metres (NaN where the value is a code or dazzled), ``reasons`` per sample, the field bits,
+    the raw 16-bit words, the unit, and the host time it arrived.
+    """
+
+    ranges: np.ndarray
+    reasons: np.ndarray
+    field_a: np.ndarray
+    field_b: np.ndarray
+    raw: np.ndarray
+    units: str
+    partial: int = 0
+    interlaced: bool = False
+    status: int = 0
+    extra: bytes = b""
+    received_at: float = 0.0
+
+    def __len__(self) -> int:
+        return self.ranges.size
+
+
+def decode_values(raw: np.ndarray, unit_code: int) -> tuple[np.ndarray, np.ndarray]:
+    """Ranges (m) and reasons from raw 16-bit B0 value words in the default measuring mode."""
+    raw = np.asarray(raw, dtype=np.uint16)
+    value = raw & RANGE_MASK
+    reasons = np.zeros(raw.shape, dtype=np.uint8)
+    codes = value >= FIRST_CODE
+    if codes.any():
+        reasons[codes] = Reason.READ_ERROR
+        for code, reason in CODE_REASONS.items():
+            reasons[value == code] = reason
+    reasons[(raw & DAZZLE_BIT) != 0] = Reason.DAZZLE
+    ranges = value.astype(np.float64) * UNIT_SCALE[unit_code]
+    ranges[reasons != Reason.OK] = np.nan
+    return ranges, reasons
+
+
+def parse_b0(telegram: Telegram, received_at: float = 0.0) -> Scan:
+    """Decode a B0 telegram into a :class:`Scan`; raise :class:`LMSProtocolError` if it is inconsistent."""
+    if telegram.command != 0xB0:
+        raise LMSProtocolError(f"expected a B0 measured-values reply, got {telegram.command:02X}")
+    data = telegram.data
+    if len(data) < 2:
+        raise LMSProtocolError("B0 reply too short for its word A")
+    word_a = data[0] | (data[1] << 8)
+    count = word_a & 0x3FF
+    unit_code = (word_a >> 14) & 0x3
+    if unit_code not in UNIT_SCALE:
+        raise LMSProtocolError(f"B0 reply has unknown unit code {unit_code} in word A")
+    end = 2 + 2 * count
+    if len(data) < end:
+        raise LMSProtocolError(f"B0 reply announces {count} values but carries only {(len(data) - 2) // 2}")
+    raw = np.frombuffer(data, dtype="<u2", count=count, offset=2).astype(np.uint16)
+    ranges, reasons = decode_values(raw, unit_code)
+    return Scan(
+        ranges=ranges, reasons=reasons, field_a=(raw & FIELD_A_BIT) != 0, field_b=(raw & FIELD_B_BIT) != 0,
+        raw=raw, units=UNIT_NAMES[unit_code], partial=(word_a >> 11) & 0x3, interlaced=bool(word_a & 0x2000),
+        status=telegram.status or 0, extra=bytes(data[end:]), received_at=received_at,
+    )
+
+
+def encode_b0(raw_values, unit_code: int = 1, status: int = 0x10, address: int = 0x80) -> bytes:
+    """A B0 frame for raw value words (used by the emulator and the tests)."""
+    raw = np.asarray(raw_values, dtype="<u2")
+    if raw.size > 0x3FF:
+        raise InputError("a B0 frame carries at most 1023 values")
+    word_a = raw.size | (unit_code << 14)
+    payload = b"\xb0" + struct.pack("<H", word_a) + raw.tobytes() + bytes([status])
+    return build_telegram(payload, address)
+
+
+def frame_bytes(values: int) -> int:
+    """Bytes on the wire of a B0 frame with ``values`` values (372 for 181, 732 for 361, 812 for 401)."""
+    return 4 + 1 + 2 + 2 * values + 1 + 2
+
+
+def transmit_time_s(n_bytes: int, baud: int) -> float:
+    """Seconds to send ``n_bytes`` at ``baud`` (8N1: 10 bits per byte)."""
+    return n_bytes * 10.0 / baud
+
+
+# ---------------------------------------------------------------------------------------------- the driver
+@dataclass(frozen=True)
+class LMSTimeouts:
+    """Timeouts and retries in seconds; the defaults are the fact sheet's (mature drivers' values)."""
+
+    ack: float = 0.06
+    reply: float = 1.0
+    mode_switch: float = 3.0
+    config_write: float = 15.0
+    nak_wait: float = 0.03
+    retries: int = 3
+    baud_settle: float = 0.25
+    probe: float = 0.3  # per baud rate probed during detection
+    read_slice: float = 0.02  # the longest single blocking read
+
+
+@dataclass
+class LMSStatus:
+    """The fields of a B1 status reply the driver uses."""
+
+    mode: int
+    status: int
+    fov_deg: int
+    resolution_deg: float
+    baud: int | None
+    units: str
+    raw: bytes = field(repr=False, default=b"")
+
+
+class LMS2xx:
+    """A SICK LMS2xx on a serial port.
+
+    Args:
+        port: a device path or any pyserial URL (``loop://``, ``socket://``, a pty path).
+        address: device address (00 = broadcast).
+        timeouts: :class:`LMSTimeouts`.
+        name: used in error messages.
+
+    Use as a context manager, or call :meth:`open` / :meth:`close`. :meth:`initialise` detects the line rate,
+    switches to the wanted one and sets mode, variant and units.
+    """
+
+    def __init__(self, port: str, *, address: int = 0, timeouts: LMSTimeouts | None = None, name: str = "LMS200"):
+        self.port_url = str(port)
+        self.address = int(address)
+        self.timeouts = timeouts or LMSTimeouts()
+        self.name = name
+        self.serial: serial.SerialBase | None = None
+        self.baud = 9600
+        self.fov_deg: int | None = None
+        self.resolution_deg: float | None = None
+        self.units: str | None = None
+        self.type_string: str | None = None
+        self.stats = {"retries": 0, "naks": 0, "crc_errors": 0, "resyncs": 0, "requests": 0}
+        self._buffer = bytearray()
+        self._streaming = False
+
+    # --------------------------------------------------------------------------- port handling
+    def _where(self, step: str) -> str:
+        return f"{self.name} on {self.port_url}: {step}"
+
+    def open(self) -> LMS2xx:
+        if self.serial is not None:
+            return self
+        try:
+            self.serial = serial.serial_for_url(self.port_url, baudrate=self.baud, bytesize=8, parity="N",
+                                                stopbits=1, timeout=self.timeouts.read_slice,
+                                                write_timeout=self.timeouts.reply)
+        except (serial.SerialException, OSError, ValueError) as exc:
+            raise DeviceError(f"{self._where('open')}: cannot open the port ({exc})") from exc
+        return self
+
+    def __enter__(self) -> LMS2xx:
+        return self.open()
+
+    def __exit__(self, *exc_info) -> None:
+        self.close(restore=exc_info[0] is None)
+
+    def _port(self, step: str) -> serial.SerialBase:
+        if self.serial is None:
+            raise DeviceError(f"{self._where(step)}: the port is not open (call open() or use 'with')")
+        return self.serial
+
+    def _set_host_baud(self, baud: int, step: str) -> None:
+        try:
+            self._port(step).baudrate = baud
+        except (serial.SerialException, OSError, ValueError) as exc:
+            raise DeviceError(f"{self._where(step)}: cannot set the port to {baud} Bd ({exc})") from exc
+        self.baud = baud
+
+    def _write(self, data: bytes, step: str) -> None:
+        port = self._port(step)
+        try:
+            port.reset_input_buffer()
+            self._buffer.clear()
+            port.write(data)
+            port.flush()
+        except (serial.SerialException, OSError) as exc:
+            raise DeviceError(f"{self._where(step)}: the device vanished while writing ({exc})") from exc
+
+    def _read(self, size: int, deadline: float, step: str) -> bytes:
+        """Up to ``size`` bytes, returning early on a short read; never blocks past ``deadline``."""
+        port = self._port(step)
+        if time.monotonic() >= deadline:
+            return b""
+        try:
+            return port.read(size)
+        except (serial.SerialException, OSError) as exc:
+            raise DeviceError(f"{self._where(step)}: the device vanished while reading ({exc})") from exc
+
+    def _fill(self, need: int, deadline: float, step: str) -> bool:
+        while len(self._buffer) < need:
+            chunk = self._read(need - len(self._buffer), deadline, step)
+            if not chunk and time.monotonic() >= deadline:
+                return False
+            self._buffer.extend(chunk)
+        return True
+
+    # --------------------------------------------------------------------------- frames
+    def _wait_ack(self, deadline: float, step: str) -> str:
+        """'ack', 'nak', 'frame' (a frame began without its ACK: the ACK byte was lost) or 'timeout'."""
+        while True:
+            if not self._fill(1, deadline, step):
+                return "timeout"
+            byte = self._buffer[0]
+            if byte == ACK:
+                del self._buffer[0]
+                return "ack"
+            if byte == NAK:
+                del self._buffer[0]
+                return "nak"
+            if byte == STX:
+                return "frame"
+            del self._buffer[0]  # noise before the ACK
+
+    def read_frame(self, deadline: float, step: str = "read frame") -> Telegram | None:
+        """The next valid response frame before ``deadline``, resynchronising on ``02 80``; None on timeout."""
+        header = bytes([STX, (self.address | RESPONSE_ADDRESS_BIT) & 0xFF])
+        while True:
+            if not self._fill(2, deadline, step):
+                return None
+            start = self._buffer.find(header)
+            if start < 0:
+                # Keep a trailing STX: it may be the first half of the header.
+                keep = 1 if self._buffer[-1] == STX else 0
+                del self._buffer[: len(self._buffer) - keep]
+                continue
+            if start:
+                del self._buffer[:start]
+            if not self._fill(4, deadline, step):
+                return None
+            length = self._buffer[2] | (self._buffer[3] << 8)
+            if length + 6 > MAX_FRAME or length < 2:
+                self._resync()
+                continue
+            if not self._fill(length + 6, deadline, step):
+                return None
+            frame = bytes(self._buffer[: length + 6])
+            try:
+                telegram = parse_telegram(frame)
+            except LMSProtocolError:
+                self.stats["crc_errors"] += 1
+                self._resync()
+                continue
+            del self._buffer[: length + 6]
+            return telegram
+
+    def _resync(self) -> None:
+        """Drop the current STX so the search restarts at the next ``02 80``."""
+        self.stats["resyncs"] += 1
+        del self._buffer[:1]
+
+    def request(self, payload: bytes, step: str, *, timeout: float | None = None, expect: int | None = None,
+                need_ack: bool = True) -> Telegram:
+        """Send a request and return its response telegram, with ACK/NAK handling and retries.
+
+        ``expect`` is the response code (default: request code + 80). 92 ("not allowed") raises at once.
+        """
+        timeouts = self.timeouts
+        timeout = timeouts.reply if timeout is None else timeout
+        expect = (payload[0] | 0x80) if expect is None else expect
+        frame = build_telegram(payload, self.address)
+        failures = []
+        for attempt in range(timeouts.retries + 1):
+            if attempt:
+                self.stats["retries"] += 1
+            self.stats["requests"] += 1
+            self._write(frame, step)
+            sent = time.monotonic()
+            if need_ack:
+                answer = self._wait_ack(sent + timeouts.ack + transmit_time_s(len(frame), self.baud), step)
+                if answer == "nak":
+                    self.stats["naks"] += 1
+                    failures.append("NAK")
+                    time.sleep(timeouts.nak_wait)
+                    continue
+                if answer == "timeout":
+                    failures.append(f"no ACK within {timeouts.ack * 1000:.0f} ms")
+                    continue
+            deadline = sent + timeout
+            while True:
+                telegram = self.read_frame(deadline, step)
+                if telegram is None:
+                    failures.append(f"no reply within {timeout:g} s")
+                    break
+                if telegram.command == NOT_ALLOWED:
+                    raise DeviceError(f"{self._where(step)}: the device answered 'command not allowed' (92)")
+                if telegram.command == expect:
+                    return telegram
+                # A stale frame (e.g. a streamed B0): keep looking for ours.
+            if need_ack:
+                time.sleep(timeouts.nak_wait)
+        tried = "; ".join(failures)
+        error = DeviceTimeout if all(not f.startswith("NAK") for f in failures) else DeviceError
+        raise error(f"{self._where(step)}: no valid answer after {timeouts.retries + 1} tries at {self.baud} Bd "
+                    f"({tried}); check the cable, the port and the baud rate")
+
+    # --------------------------------------------------------------------------- commands
+    def status(self, step: str = "status (31)", *, timeout: float | None = None, retries: int | None = None
+               ) -> LMSStatus:
+        """Request and decode the B1 status reply."""
+        saved = self.timeouts
+        if retries is not None:
+            self.timeouts = replace(saved, retries=retries)
+        try:
+            telegram = self.request(b"\x31", step, timeout=timeout)
+        finally:
+            self.timeouts = saved
+        raw = bytes([telegram.command]) + telegram.data
+        if len(raw) <= STATUS_UNITS:
+            raise LMSProtocolError(f"{self._where(step)}: status reply too short ({len(raw)} bytes)")
+        baud_word = struct.unpack_from("<H", raw, STATUS_BAUD)[0]
+        bauds = {w: b for b, w in BAUD_WORDS.items()}
+        return LMSStatus(
+            mode=raw[STATUS_MODE], status=raw[STATUS_STATUS],
+            fov_deg=struct.unpack_from("<H", raw, STATUS_ANGLE)[0],
+            resolution_deg=struct.unpack_from("<H", raw, STATUS_RESOLUTION)[0] / 100.0,
+            baud=bauds.get(baud_word), units="mm" if raw[STATUS_UNITS] else "cm", raw=raw,
+        )
+
+    def detect_baud(self) -> int:
+        """Find the rate the LMS is listening at: 9600 first (power-on), then the others, by status request."""
+        self.open()
+        for baud in BAUD_PROBE_ORDER:
+            self._set_host_baud(baud, "detect baud rate")
+            try:
+                self.status(f"detect baud rate (status at {baud} Bd)", timeout=self.timeouts.probe, retries=0)
+            except DeviceError:
+                continue
+            return baud
+        raise DeviceTimeout(f"{self._where('detect baud rate')}: no status reply at any of "
+                            f"{', '.join(map(str, BAUD_PROBE_ORDER))} Bd; is the scanner powered and connected?")
+
+    def set_baud(self, baud: int) -> None:
+        """Switch the LMS and then the host port to ``baud``."""
+        if baud not in BAUD_MODES:
+            raise InputError(f"the LMS2xx has no {baud} Bd rate; choose one of {sorted(BAUD_MODES)}")
+        if baud == self.baud:
+            return
+        step = f"switch to {baud} Bd (20 {BAUD_MODES[baud]:02X})"
+        self._mode_request(BAUD_MODES[baud], step)
+        self._set_host_baud(baud, step)
+        time.sleep(self.timeouts.baud_settle)
+
+    def _mode_request(self, mode_data, step: str, *, need_ack: bool = True) -> None:
+        payload = b"\x20" + (bytes([mode_data]) if isinstance(mode_data, int) else bytes(mode_data))
+        reply = self.request(payload, step, timeout=self.timeouts.mode_switch, need_ack=need_ack)
+        if not reply.data or reply.data[0] != 0x00:
+            raise DeviceError(f"{self._where(step)}: the device refused the mode switch (A0 {reply.data.hex()})")
+
+    def set_mode(self, mode: int) -> None:
+        """Switch the operating mode (25 on request, 24 streaming, 00 installation)."""
+        data = bytes([MODE_INSTALLATION]) + INSTALLATION_PASSWORD if mode == MODE_INSTALLATION else bytes([mode])
+        # While streaming, B0 bytes surround the ACK: wait for the A0 frame itself.
+        self._mode_request(data, f"mode {mode:02X} (20 {mode:02X})", need_ack=not self._streaming)
+        self._streaming = mode == MODE_STREAM
+
+    def read_type(self) -> str:
+        reply = self.request(b"\x3a", "type (3A)")
+        self.type_string = reply.data.decode("ascii", "replace").strip("\x00 ")
+        return self.type_string
+
+    def set_variant(self, fov_deg: float, resolution_deg: float) -> None:
+        """Angular range and resolution (100°/180°; 1°, 0.5°, 0.25°)."""
+        validate_variant(fov_deg, resolution_deg)
+        angle, res = int(round(fov_deg)), int(round(resolution_deg * 100))
+        step = f"variant {angle}°/{resolution_deg:g}° (3B)"
+        reply = self.request(b"\x3b" + struct.pack("<HH", angle, res), step)
+        if len(reply.data) < 5 or reply.data[0] != 0x01:
+            raise DeviceError(f"{self._where(step)}: the device refused the variant (BB {reply.data.hex()})")
+        got = struct.unpack_from("<HH", reply.data, 1)
+        if got != (angle, res):
+            raise DeviceError(f"{self._where(step)}: the device confirmed {got[0]}°/{got[1] / 100:g}° instead")
+        self.fov_deg, self.resolution_deg = angle, float(resolution_deg)
+
+    def read_config(self) -> bytes:
+        reply = self.request(b"\x74", "read configuration (74)")
+        if len(reply.data) < CONFIG_LEN:
+            raise LMSProtocolError(f"{self._where('read configuration (74)')}: reply has {len(reply.data)} bytes, "
+                                   f"expected {CONFIG_LEN}")
+        return bytes(reply.data[:CONFIG_LEN])
+
+    def set_units(self, units: str) -> bool:
+        """Range unit mm or cm by read-modify-write of the configuration, only if it changes (the EEPROM wears).
+
+        Returns True when the configuration was written."""
+        if units not in UNITS_CODES:
+            raise InputError(f"units must be 'mm' or 'cm', got {units!r}")
+        config = bytearray(self.read_config())
+        if config[CONFIG_UNITS_OFFSET] == UNITS_CODES[units]:
+            self.units = units
+            return False
+        config[CONFIG_UNITS_OFFSET] = UNITS_CODES[units]
+        self.set_mode(MODE_INSTALLATION)
+        step = f"write configuration (77, units {units})"
+        reply = self.request(b"\x77" + bytes(config), step, timeout=self.timeouts.config_write)
+        if not reply.data or reply.data[0] != 0x01:
+            raise DeviceError(f"{self._where(step)}: the device refused the configuration (F7 {reply.data[:1].hex()})")
+        self.set_mode(MODE_ON_REQUEST)
+        self.units = units
+        return True
+
+    def initialise(self, *, baud: int = 38400, fov_deg: float = 100, resolution_deg: float = 1.0,
+                   units: str = "mm") -> LMSStatus:
+        """Detect the rate, switch to ``baud``, mode 25, read type and status, set variant and units."""
+        validate_variant(fov_deg, resolution_deg)
+        if baud not in BAUD_MODES:
+            raise InputError(f"the LMS2xx has no {baud} Bd rate; choose one of {sorted(BAUD_MODES)}")
+        self.open()
+        self.detect_baud()
+        self.set_baud(baud)
+        self.set_mode(MODE_ON_REQUEST)
+        self.read_type()
+        self.status()
+        self.set_variant(fov_deg, resolution_deg)
+        self.set_units(units)
+        return self.status()
+
+    def read_scan(self) -> Scan:
+        """One scan on request (30 01)."""
+        step = "read scan (30 01)"
+        reply = self.request(b"\x30\x01", step)
+        try:
+            return parse_b0(reply, time.monotonic())
+        except LMSProtocolError as exc:
+            raise LMSProtocolError(f"{self._where(step)}: {exc}") from exc
+
+    def stream(self, max_scans: int | None = None) -> Iterator[Scan]:
+        """Yield scans as the LMS streams them (mode 24); closing the generator returns to mode 25."""
+        self.set_mode(MODE_STREAM)
+        step = "stream (mode 24)"
+        count = 0
+        try:
+            while max_scans is None or count < max_scans:
+                telegram = self.read_frame(time.monotonic() + self.timeouts.reply, step)
+                if telegram is None:
+                    raise DeviceTimeout(f"{self._where(step)}: no B0 frame within {self.timeouts.reply:g} s")
+                if telegram.command != 0xB0:
+                    continue
+                yield parse_b0(telegram, time.monotonic())
+                count += 1
+        finally:
+            if self.serial is not None:
+                try:
+                    self.set_mode(MODE_ON_REQUEST)
+                except DeviceError:
+                    self._streaming = False
+                    raise
+
+    def close(self, restore: bool = True) -> None:
+        """Return the LMS to mode 25 and 9600 Bd (best effort), then close the port."""
+        if self.serial is None:
+            return
+        try:
+            if restore:
+                try:
+                    self.set_mode(MODE_ON_REQUEST)
+                    self.set_baud(9600)
+                except DeviceError:
+                    pass  # the device is gone or unresponsive; closing must still succeed
+        finally:
+            try:
+                self.serial.close()
+            finally:
+                self.serial = None
+
