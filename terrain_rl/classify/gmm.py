@@ -1,0 +1,311 @@
+"""The EM/Bayesian saliency classifier: one Gaussian mixture per class, posteriors by Bayes' rule.
+
+Vandapel et al. (2004) fit each terrain class's distribution of eigenvalue saliencies with EM and classify by
+Bayes' rule; the paper names learned classification as its future work. Here each class c gets a
+``sklearn.mixture.GaussianMixture`` p(x | c) on standardised features, and
+
+    log P(c | x) = log p(x | c) + log π_c − logsumexp_c' (log p(x | c') + log π_c'),
+
+all in log space, so a sample far from every class never underflows to 0/0. The best class log-likelihood
+max_c log p(x | c) is the "familiarity" of a sample: below ``reject_threshold`` the prediction is the unknown
+label, so a terrain unlike anything in training is not called safe.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+from scipy.special import logsumexp
+from sklearn.base import BaseEstimator, ClassifierMixin
+from sklearn.mixture import GaussianMixture
+from sklearn.utils.multiclass import check_classification_targets
+from sklearn.utils.validation import check_is_fitted, validate_data
+
+from ..classes import TerrainClass
+from ..errors import InputError
+
+#: Largest number of mixture components tried per class by ``n_components="bic"``.
+DEFAULT_MAX_COMPONENTS = 4
+
+_LOG_2PI = np.log(2.0 * np.pi)
+
+
+def _feature_names_of(X):
+    names = getattr(X, "feature_names", None)
+    return None if names is None else tuple(str(n) for n in names)
+
+
+class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
+    """Class-conditional Gaussian mixtures fitted by EM, classification by Bayes' rule in log space.
+
+    Args:
+        n_components: components per class: an int, or ``"bic"`` to choose 1 … ``max_components`` per class
+            by the Bayesian information criterion.
+        covariance_type: ``GaussianMixture``'s ``"full"``, ``"tied"``, ``"diag"`` or ``"spherical"``.
+        priors: ``"empirical"`` (class frequencies in training), ``"uniform"``, or a dict label → prior
+            (normalised; every class needs one).
+        reject_threshold: best-class log-likelihood (standardised feature space) below which ``predict``
+            returns ``unknown_label``. None: never reject (unless ``reject_quantile`` is given).
+        reject_quantile: instead of a fixed threshold, reject below this quantile (0 … 1) of the training
+            samples' own best-class log-likelihood, e.g. 0.005.
+        unknown_label: the label of rejected samples and of rows with NaN features; None means
+            ``TerrainClass.UNKNOWN`` (7) for integer labels and ``"unknown"`` for string labels.
+        max_components: upper limit for ``"bic"``.
+        reg_covar: added to covariance diagonals (features are standardised, so this is relative).
+        max_iter, n_init, random_state: passed to each ``GaussianMixture``.
+
+    Fitted attributes: ``classes_``, ``n_features_in_``, ``feature_set_`` (column names when fitted on a
+    :class:`~terrain_rl.features.points.FeatureTable`, else None), ``mixtures_`` (one per class),
+    ``n_components_`` (chosen per class), ``class_log_prior_``, ``mean_``/``scale_`` (standardisation),
+    ``threshold_`` (the rejection threshold in use, or None), ``n_dropped_nan_`` (training rows dropped),
+    ``n_iter_`` (the most EM iterations any class took).
+    """
+
+    def __init__(self, n_components="bic", covariance_type="full", priors="empirical", reject_threshold=None,
+                 random_state=None, *, reject_quantile=None, unknown_label=None,
+                 max_components=DEFAULT_MAX_COMPONENTS, reg_covar=1e-3, max_iter=200, n_init=1):
+        self.n_components = n_components
+        self.covariance_type = covariance_type
+        self.priors = priors
+        self.reject_threshold = reject_threshold
+        self.random_state = random_state
+        self.reject_quantile = reject_quantile
+        self.unknown_label = unknown_label
+        self.max_components = max_components
+        self.reg_covar = reg_covar
+        self.max_iter = max_iter
+        self.n_init = n_init
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.input_tags.allow_nan = True
+        return tags
+
+    # ----------------------------------------------------------------------------------------------- fitting
+    def _check_params(self):
+        if isinstance(self.n_components, str):
+            if self.n_components != "bic":
+                raise InputError(f'n_components must be a positive int or "bic", got {self.n_components!r}')
+        elif int(self.n_components) != self.n_components or self.n_components < 1:
+            raise InputError(f'n_components must be a positive int or "bic", got {self.n_components!r}')
+        if self.covariance_type not in ("full", "tied", "diag", "spherical"):
+            raise InputError(f"covariance_type must be full, tied, diag or spherical, got {self.covariance_type!r}")
+        if int(self.max_components) != self.max_components or self.max_components < 1:
+            raise InputError(f"max_components must be a positive int, got {self.max_components!r}")
+        if self.reject_threshold is not None and self.reject_quantile is not None:
+            raise InputError("give reject_threshold or reject_quantile, not both")
+        if self.reject_threshold is not None and not np.isfinite(self.reject_threshold):
+            raise InputError(f"reject_threshold must be a finite log-likelihood, got {self.reject_threshold}")
+        if self.reject_quantile is not None and not 0 < self.reject_quantile < 1:
+            raise InputError(f"reject_quantile must be in (0, 1), got {self.reject_quantile}")
+
+    def fit(self, X, y):
+        """Fit one Gaussian mixture per class by EM. Rows with NaN features are dropped (with a warning).
+
+        Raises :class:`InputError` for a single class, a class with fewer samples than components, all-NaN
+        features, or priors that do not match the classes.
+        """
+        self._check_params()
+        names = _feature_names_of(X)
+        X, y = validate_data(self, X, y, ensure_all_finite="allow-nan", dtype=np.float64)
+        check_classification_targets(y)
+        keep = np.isfinite(X).all(axis=1)
+        dropped = int(X.shape[0] - np.count_nonzero(keep))
+        if dropped == X.shape[0]:
+            raise InputError(f"all {dropped} training samples have NaN features: there is nothing to fit; "
+                             "check the neighbourhood radius (too few neighbours give NaN features)")
+        if dropped:
+            warnings.warn(f"dropped {dropped} of {X.shape[0]} training samples with NaN features", stacklevel=2)
+        X, y = X[keep], y[keep]
+        classes, y_index, counts = np.unique(y, return_inverse=True, return_counts=True)
+        if classes.size < 2:
+            raise InputError(f"fitting needs at least two classes, got one class ({classes[0]!r}) in "
+                             f"{y.size} samples: a classifier of one class has nothing to decide")
+        if not isinstance(self.n_components, str):
+            small = [(c, int(n)) for c, n in zip(classes, counts, strict=True) if n < self.n_components]
+            if small:
+                listed = ", ".join(f"{c!r}: {n}" for c, n in small)
+                raise InputError(f"n_components={self.n_components} needs at least that many samples per class; "
+                                 f"these classes have fewer ({listed}); lower n_components or use 'bic'")
+        self.classes_ = classes
+        self.feature_set_ = names
+        self.n_dropped_nan_ = dropped
+        self.mean_ = X.mean(axis=0)
+        scale = X.std(axis=0)
+        self.scale_ = np.where(scale > 0, scale, 1.0)
+        Z = (X - self.mean_) / self.scale_
+        self.class_log_prior_ = self._log_priors(classes, counts)
+        self.mixtures_ = []
+        self.n_components_ = []
+        for index in range(classes.size):
+            mixture = self._fit_class(Z[y_index == index])
+            self.mixtures_.append(mixture)
+            self.n_components_.append(int(mixture.n_components))
+        self.n_iter_ = max(int(mixture.n_iter_) for mixture in self.mixtures_)
+        self.threshold_ = None
+        if self.reject_threshold is not None:
+            self.threshold_ = float(self.reject_threshold)
+        elif self.reject_quantile is not None:
+            self.threshold_ = float(np.quantile(self._best_class_loglik(self._class_loglik(Z)),
+                                                self.reject_quantile))
+        return self
+
+    def _log_priors(self, classes, counts):
+        if isinstance(self.priors, str):
+            if self.priors == "empirical":
+                prior = counts / counts.sum()
+            elif self.priors == "uniform":
+                prior = np.full(classes.size, 1.0 / classes.size)
+            else:
+                raise InputError(f'priors must be "empirical", "uniform" or a dict label → prior, '
+                                 f"got {self.priors!r}")
+        elif isinstance(self.priors, dict):
+            keyed = {self._label_key(k): float(v) for k, v in self.priors.items()}
+            missing = [c for c in classes if self._label_key(c) not in keyed]
+            if missing:
+                raise InputError(f"priors has no entry for the classes {[str(c) for c in missing]}")
+            prior = np.array([keyed[self._label_key(c)] for c in classes])
+            if not np.all(np.isfinite(prior)) or np.any(prior <= 0):
+                raise InputError(f"priors must be positive numbers, got {self.priors}")
+            prior = prior / prior.sum()
+        else:
+            raise InputError(f'priors must be "empirical", "uniform" or a dict label → prior, got {self.priors!r}')
+        return np.log(prior)
+
+    @staticmethod
+    def _label_key(label):
+        value = label.item() if isinstance(label, np.generic) else label
+        return str(int(value)) if isinstance(value, (int, np.integer)) else str(value)
+
+    def _mixture(self, k):
+        return GaussianMixture(n_components=k, covariance_type=self.covariance_type, reg_covar=self.reg_covar,
+                               max_iter=self.max_iter, n_init=self.n_init, random_state=self.random_state)
+
+    def _fit_class(self, Z):
+        with warnings.catch_warnings():
+            # A class of a few identical samples converges in one step; EM's warning says nothing useful.
+            warnings.filterwarnings("ignore", message=".*did not converge.*")
+            warnings.filterwarnings("ignore", message=".*Number of distinct clusters.*")
+            if not isinstance(self.n_components, str):
+                return self._mixture(int(self.n_components)).fit(Z)
+            best, best_bic = None, np.inf
+            for k in range(1, min(int(self.max_components), Z.shape[0]) + 1):
+                mixture = self._mixture(k).fit(Z)
+                bic = mixture.bic(Z)
+                if bic < best_bic:
+                    best, best_bic = mixture, bic
+            return best
+
+    # -------------------------------------------------------------------------------------------- prediction
+    def _validated(self, X):
+        check_is_fitted(self, "mixtures_")
+        names = _feature_names_of(X)
+        if self.feature_set_ is not None and names is not None and names != self.feature_set_:
+            extra = [n for n in names if n not in self.feature_set_]
+            absent = [n for n in self.feature_set_ if n not in names]
+            detail = f"missing {absent}, unexpected {extra}" if (extra or absent) else "in another column order"
+            raise InputError(f"this model was trained on the feature set {list(self.feature_set_)}; the input "
+                             f"has a different one ({detail}); compute the features as in training")
+        if self.feature_set_ is not None and np.ndim(X) == 2 and np.shape(X)[1] != len(self.feature_set_):
+            raise InputError(f"this model was trained on {len(self.feature_set_)} features "
+                             f"{list(self.feature_set_)}; the input has {np.shape(X)[1]} columns")
+        X = validate_data(self, X, reset=False, ensure_all_finite="allow-nan", dtype=np.float64)
+        return X
+
+    def _class_loglik(self, Z):
+        """log p(z | c) for every finite row, shape (n, classes)."""
+        out = np.empty((Z.shape[0], len(self.mixtures_)))
+        for index, mixture in enumerate(self.mixtures_):
+            out[:, index] = _mixture_loglik(mixture, Z)
+        return out
+
+    @staticmethod
+    def _best_class_loglik(loglik):
+        return loglik.max(axis=1)
+
+    def _joint(self, X):
+        """(finite-row mask, log p(x | c) of those rows)."""
+        finite = np.isfinite(X).all(axis=1)
+        Z = (X[finite] - self.mean_) / self.scale_
+        return finite, self._class_loglik(Z)
+
+    def predict_log_proba(self, X):
+        """log P(c | x), shape (n, classes); NaN rows for samples with NaN features."""
+        X = self._validated(X)
+        finite, loglik = self._joint(X)
+        joint = loglik + self.class_log_prior_
+        out = np.full((X.shape[0], self.classes_.size), np.nan)
+        out[finite] = joint - logsumexp(joint, axis=1, keepdims=True)
+        return out
+
+    def predict_proba(self, X):
+        """P(c | x) by Bayes' rule, shape (n, classes); rows sum to 1 (NaN for samples with NaN features)."""
+        return np.exp(self.predict_log_proba(X))
+
+    def score_samples(self, X):
+        """The best class log-likelihood max_c log p(x | c) (familiarity; rejection compares it)."""
+        X = self._validated(X)
+        finite, loglik = self._joint(X)
+        out = np.full(X.shape[0], np.nan)
+        out[finite] = self._best_class_loglik(loglik)
+        return out
+
+    def predict(self, X):
+        """The maximum-posterior class; ``unknown_label`` for rejected samples and NaN features."""
+        return self._predict_with_details(X)[0]
+
+    def _unknown(self):
+        if self.unknown_label is not None:
+            return self.unknown_label
+        return "unknown" if self.classes_.dtype.kind in "USO" else int(TerrainClass.UNKNOWN)
+
+    def _predict_with_details(self, X):
+        """(labels, posteriors (n, classes), rejected mask); shared by predict and the cost map."""
+        X = self._validated(X)
+        finite, loglik = self._joint(X)
+        joint = loglik + self.class_log_prior_
+        proba = np.full((X.shape[0], self.classes_.size), np.nan)
+        proba[finite] = np.exp(joint - logsumexp(joint, axis=1, keepdims=True))
+        best = np.argmax(joint, axis=1)
+        rejected = np.zeros(X.shape[0], dtype=bool)
+        if self.threshold_ is not None:
+            rejected[finite] = self._best_class_loglik(loglik) < self.threshold_
+        if rejected.any() or not finite.all():
+            # The unknown label joins the classes in one array, so labels keep a common dtype.
+            choices = np.concatenate([self.classes_, np.asarray([self._unknown()])])
+            pick = np.full(X.shape[0], self.classes_.size)
+            pick[finite] = np.where(rejected[finite], self.classes_.size, best)
+            labels = choices[pick]
+        else:
+            labels = self.classes_[best]
+        return labels, proba, rejected
+
+    # --------------------------------------------------------------------------------------- cost-map method
+    def decide(self, features: dict) -> dict:
+        """Use the fitted classifier as a ``build_costmap`` method with the default K10 cost table."""
+        from .costs import ClassifierCostMethod
+
+        return ClassifierCostMethod(self).decide(features)
+
+    def describe(self) -> dict:
+        from .costs import ClassifierCostMethod
+
+        return ClassifierCostMethod(self).describe()
+
+
+def _mixture_loglik(mixture: GaussianMixture, Z: np.ndarray) -> np.ndarray:
+    """log p(z) of a fitted mixture: the same quantity as ``mixture.score_samples`` in fewer passes."""
+    if mixture.covariance_type != "full":
+        return mixture.score_samples(Z)
+    n, d = Z.shape
+    per_component = np.empty((n, mixture.n_components))
+    log_weights = np.log(mixture.weights_)
+    for k in range(mixture.n_components):
+        chol = mixture.precisions_cholesky_[k]
+        log_det = np.sum(np.log(np.diag(chol)))
+        y = Z @ chol - mixture.means_[k] @ chol
+        per_component[:, k] = log_weights[k] + log_det - 0.5 * (d * _LOG_2PI + np.einsum("ij,ij->i", y, y))
+    if mixture.n_components == 1:
+        return per_component[:, 0]
+    return logsumexp(per_component, axis=1)
