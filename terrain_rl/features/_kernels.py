@@ -1,9 +1,9 @@
-"""Compiled kernels behind binning and the 3 × 3 eigen-solver.
+"""Compiled kernels behind binning, the 3 × 3 eigen-solver and the grid layers.
 
 numpy's ``bincount`` binning takes about 8 ms for 72,000 points on the CI machines and ``eigvalsh`` about 5 ms
-for 10,000 matrices, while the whole map has a 5 ms budget. These kernels make one or two passes over the data
-in compiled code (numba, cached on disk after the first call). The public, validated entry points are
-``grid.bin_points`` and ``eigen.eigh3``.
+for 10,000 matrices, while the whole map has a budget of about 1 ms (500× the per-cell loop). These kernels make
+one pass over the data in compiled code (numba, cached on disk after the first call). The public, validated
+entry points are ``grid.bin_points``, ``eigen.eigh3`` and the functions of ``layers``.
 """
 
 from __future__ import annotations
@@ -14,26 +14,26 @@ import numba
 import numpy as np
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, fastmath={"contract", "arcp"})
 def bin_kernel(points, x0, y0, resolution, rows, cols):
-    """Per-cell count, mean, z range and covariance sums; see ``grid.bin_points``.
+    """Per-cell count, mean, z range and covariance in one pass; see ``grid.bin_points``.
 
-    Returns (flat cell index per point, −1 outside / −2 non-finite), count, mean (size, 3) relative to
-    (x0, y0, z_ref), z_min, z_max (absolute), covariance (size, 6) as xx, xy, xz, yy, yz, zz,
-    z_ref, dropped, outside.
+    Sums are taken relative to a per-cell shift (the "shifted data" algorithm): the cell's lower-left corner
+    for x and y, and the cell's first point for z. Deviations are then bounded by the cell size and the cell's
+    own relief, so the covariance keeps full precision whatever the coordinates' offset (10^6 m in projected
+    LAS files) without a second pass over the points.
+
+    Returns (count, mean (size, 3) absolute, z_min, z_max, covariance (size, 6) as xx, xy, xz, yy, yz, zz,
+    dropped, outside).
     """
     n = points.shape[0]
     size = rows * cols
-    flat = np.empty(n, np.int64)
+    inv = 1.0 / resolution
     count = np.zeros(size, np.int64)
-    sums = np.zeros((size, 3))
-    z_min = np.full(size, np.inf)
-    z_max = np.full(size, -np.inf)
-    z_ref = 0.0
-    for i in range(n):
-        if math.isfinite(points[i, 0]) and math.isfinite(points[i, 1]) and math.isfinite(points[i, 2]):
-            z_ref = points[i, 2]
-            break
+    z_shift = np.empty(size)
+    acc = np.zeros((size, 9))  # Σdx Σdy Σdz Σdx² Σdxdy Σdxdz Σdy² Σdydz Σdz²
+    z_min = np.full(size, np.nan)
+    z_max = np.full(size, np.nan)
     dropped = 0
     outside = 0
     for i in range(n):
@@ -41,70 +41,77 @@ def bin_kernel(points, x0, y0, resolution, rows, cols):
         y = points[i, 1]
         z = points[i, 2]
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
-            flat[i] = -2
             dropped += 1
             continue
-        dx = x - x0
-        dy = y - y0
-        c = math.floor(dx / resolution)
-        r = math.floor(dy / resolution)
-        if r < 0 or r >= rows or c < 0 or c >= cols:
-            flat[i] = -1
+        fc = (x - x0) * inv
+        fr = (y - y0) * inv
+        if fc < 0.0 or fr < 0.0 or fc >= cols or fr >= rows:
             outside += 1
             continue
-        k = int(r) * cols + int(c)
-        flat[i] = k
-        count[k] += 1
-        dz = z - z_ref
-        sums[k, 0] += dx
-        sums[k, 1] += dy
-        sums[k, 2] += dz
-        if z < z_min[k]:
+        c = min(int(fc), cols - 1)
+        r = min(int(fr), rows - 1)
+        k = r * cols + c
+        if count[k] == 0:
+            z_shift[k] = z
             z_min[k] = z
-        if z > z_max[k]:
             z_max[k] = z
+        elif z < z_min[k]:
+            z_min[k] = z
+        elif z > z_max[k]:
+            z_max[k] = z
+        count[k] += 1
+        dx = (x - x0) - c * resolution
+        dy = (y - y0) - r * resolution
+        dz = z - z_shift[k]
+        acc[k, 0] += dx
+        acc[k, 1] += dy
+        acc[k, 2] += dz
+        acc[k, 3] += dx * dx
+        acc[k, 4] += dx * dy
+        acc[k, 5] += dx * dz
+        acc[k, 6] += dy * dy
+        acc[k, 7] += dy * dz
+        acc[k, 8] += dz * dz
     mean = np.full((size, 3), np.nan)
-    for k in range(size):
-        if count[k] > 0:
-            for a in range(3):
-                mean[k, a] = sums[k, a] / count[k]
-    # Second pass over deviations from the cell mean (stable), with the rounding of the mean corrected.
-    dev_sum = np.zeros((size, 3))
-    prod = np.zeros((size, 6))
-    for i in range(n):
-        k = flat[i]
-        if k < 0:
-            continue
-        ex = (points[i, 0] - x0) - mean[k, 0]
-        ey = (points[i, 1] - y0) - mean[k, 1]
-        ez = (points[i, 2] - z_ref) - mean[k, 2]
-        dev_sum[k, 0] += ex
-        dev_sum[k, 1] += ey
-        dev_sum[k, 2] += ez
-        prod[k, 0] += ex * ex
-        prod[k, 1] += ex * ey
-        prod[k, 2] += ex * ez
-        prod[k, 3] += ey * ey
-        prod[k, 4] += ey * ez
-        prod[k, 5] += ez * ez
     cov = np.full((size, 6), np.nan)
     for k in range(size):
         m = count[k]
         if m == 0:
             continue
-        sx = dev_sum[k, 0]
-        sy = dev_sum[k, 1]
-        sz = dev_sum[k, 2]
-        cov[k, 0] = (prod[k, 0] - sx * sx / m) / m
-        cov[k, 1] = (prod[k, 1] - sx * sy / m) / m
-        cov[k, 2] = (prod[k, 2] - sx * sz / m) / m
-        cov[k, 3] = (prod[k, 3] - sy * sy / m) / m
-        cov[k, 4] = (prod[k, 4] - sy * sz / m) / m
-        cov[k, 5] = (prod[k, 5] - sz * sz / m) / m
-        mean[k, 0] += sx / m
-        mean[k, 1] += sy / m
-        mean[k, 2] += sz / m
-    return flat, count, mean, z_min, z_max, cov, z_ref, dropped, outside
+        mx = acc[k, 0] / m
+        my = acc[k, 1] / m
+        mz = acc[k, 2] / m
+        mean[k, 0] = x0 + (k % cols) * resolution + mx
+        mean[k, 1] = y0 + (k // cols) * resolution + my
+        mean[k, 2] = z_shift[k] + mz
+        cov[k, 0] = acc[k, 3] / m - mx * mx
+        cov[k, 1] = acc[k, 4] / m - mx * my
+        cov[k, 2] = acc[k, 5] / m - mx * mz
+        cov[k, 3] = acc[k, 6] / m - my * my
+        cov[k, 4] = acc[k, 7] / m - my * mz
+        cov[k, 5] = acc[k, 8] / m - mz * mz
+    return count, mean, z_min, z_max, cov, dropped, outside
+
+
+@numba.njit(cache=True, nogil=True)
+def cell_index_kernel(points, x0, y0, resolution, rows, cols):
+    """Flat cell index of every point (row * cols + col), −1 outside the grid, −2 for NaN/inf rows."""
+    n = points.shape[0]
+    inv = 1.0 / resolution
+    out = np.empty(n, np.int64)
+    for i in range(n):
+        x = points[i, 0]
+        y = points[i, 1]
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(points[i, 2])):
+            out[i] = -2
+            continue
+        fc = (x - x0) * inv
+        fr = (y - y0) * inv
+        if fc < 0.0 or fr < 0.0 or fc >= cols or fr >= rows:
+            out[i] = -1
+            continue
+        out[i] = min(int(fr), rows - 1) * cols + min(int(fc), cols - 1)
+    return out
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -115,16 +122,123 @@ def _cross_norm2(ax, ay, az, bx, by, bz):
     return cx, cy, cz, cx * cx + cy * cy + cz * cz
 
 
-@numba.njit(cache=True, nogil=True)
-def eigh3_kernel(a00, a01, a02, a11, a12, a22, eig, normal):
-    """Eigenvalues (descending) and the λ2 eigenvector of symmetric 3 × 3 matrices given by their upper triangle.
+@numba.njit(cache=True, nogil=True, inline="always")
+def _eigh3_one(m00, m01, m02, m11, m12, m22):
+    """(λ0, λ1, λ2, nx, ny, nz) of one symmetric matrix: descending eigenvalues and the up-pointing λ2 vector.
 
     Trigonometric solution for the isolated eigenvalue only, refined by the Rayleigh quotient of its
     eigenvector; the other two come from the deflated 2 × 2 matrix (no cancellation). Accurate to ~1e-15 × λmax
     even with two equal eigenvalues, where the plain trigonometric formula loses half the digits.
     """
-    n = a00.shape[0]
-    for i in range(n):
+    scale = max(abs(m00), abs(m01), abs(m02), abs(m11), abs(m12), abs(m22))
+    if scale == 0.0:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 1.0
+    inv_scale = 1.0 / scale
+    m00 *= inv_scale
+    m01 *= inv_scale
+    m02 *= inv_scale
+    m11 *= inv_scale
+    m12 *= inv_scale
+    m22 *= inv_scale
+    q = (m00 + m11 + m22) / 3.0
+    b00 = m00 - q
+    b11 = m11 - q
+    b22 = m22 - q
+    p2 = b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * (m01 * m01 + m02 * m02 + m12 * m12)
+    if p2 == 0.0:
+        lam = q * scale
+        return lam, lam, lam, 0.0, 0.0, 1.0
+    p = math.sqrt(p2 / 6.0)
+    inv_p = 1.0 / p
+    c00 = b00 * inv_p
+    c11 = b11 * inv_p
+    c22 = b22 * inv_p
+    c01 = m01 * inv_p
+    c02 = m02 * inv_p
+    c12 = m12 * inv_p
+    det = c00 * (c11 * c22 - c12 * c12) - c01 * (c01 * c22 - c12 * c02) + c02 * (c01 * c12 - c11 * c02)
+    r = min(1.0, max(-1.0, det / 2.0))
+    # r ≥ 0: the top eigenvalue is the isolated one (the other two are the closer pair).
+    top_isolated = r >= 0.0
+    phi = math.acos(r) / 3.0
+    if top_isolated:
+        iso = 2.0 * math.cos(phi)
+    else:
+        iso = 2.0 * math.cos(phi + 2.0 * math.pi / 3.0)
+    # Rows of C − iso·I; their largest cross product is the isolated eigenvector.
+    ux, uy, uz, n01 = _cross_norm2(c00 - iso, c01, c02, c01, c11 - iso, c12)
+    wx, wy, wz, n02 = _cross_norm2(c00 - iso, c01, c02, c02, c12, c22 - iso)
+    if n02 > n01:
+        ux, uy, uz, n01 = wx, wy, wz, n02
+    wx, wy, wz, n12 = _cross_norm2(c01, c11 - iso, c12, c02, c12, c22 - iso)
+    if n12 > n01:
+        ux, uy, uz, n01 = wx, wy, wz, n12
+    inv = 1.0 / math.sqrt(n01)
+    vx = ux * inv
+    vy = uy * inv
+    vz = uz * inv
+    if abs(vx) > abs(vy):
+        inv = 1.0 / math.sqrt(vx * vx + vz * vz)
+        ux, uy, uz = -vz * inv, 0.0, vx * inv
+    else:
+        inv = 1.0 / math.sqrt(vy * vy + vz * vz)
+        ux, uy, uz = 0.0, vz * inv, -vy * inv
+    wx = vy * uz - vz * uy
+    wy = vz * ux - vx * uz
+    wz = vx * uy - vy * ux
+    # Quadratic forms with the shifted matrix B (scaled units).
+    bvx = b00 * vx + m01 * vy + m02 * vz
+    bvy = m01 * vx + b11 * vy + m12 * vz
+    bvz = m02 * vx + m12 * vy + b22 * vz
+    lam_iso = vx * bvx + vy * bvy + vz * bvz
+    bux = b00 * ux + m01 * uy + m02 * uz
+    buy = m01 * ux + b11 * uy + m12 * uz
+    buz = m02 * ux + m12 * uy + b22 * uz
+    d_uu = ux * bux + uy * buy + uz * buz
+    d_uw = wx * bux + wy * buy + wz * buz
+    bwx = b00 * wx + m01 * wy + m02 * wz
+    bwy = m01 * wx + b11 * wy + m12 * wz
+    bwz = m02 * wx + m12 * wy + b22 * wz
+    d_ww = wx * bwx + wy * bwy + wz * bwz
+    half_sum = 0.5 * (d_uu + d_ww)
+    half_diff = 0.5 * (d_uu - d_ww)
+    radius = math.sqrt(half_diff * half_diff + d_uw * d_uw)
+    hi = half_sum + radius
+    lo = half_sum - radius
+    if top_isolated:
+        l0, l1, l2 = lam_iso, hi, lo
+        # Eigenvector of the smaller 2 × 2 eigenvalue in the (u, w) plane, from the better-conditioned row.
+        if half_diff >= 0.0:
+            eu, ew = d_uw, lo - d_uu
+        else:
+            eu, ew = lo - d_ww, d_uw
+        norm = math.sqrt(eu * eu + ew * ew)
+        if norm == 0.0:
+            eu, ew, norm = 0.0, 1.0, 1.0
+        eu /= norm
+        ew /= norm
+        nx = eu * ux + ew * wx
+        ny = eu * uy + ew * wy
+        nz = eu * uz + ew * wz
+    else:
+        l0, l1, l2 = hi, lo, lam_iso
+        nx, ny, nz = vx, vy, vz
+    # Guard the tie where the deflated pair straddles the isolated value.
+    if l1 > l0:
+        l0, l1 = l1, l0
+    if l2 > l1:
+        l1, l2 = l2, l1
+        if l1 > l0:
+            l0, l1 = l1, l0
+    if nz < 0.0:
+        nx, ny, nz = -nx, -ny, -nz
+    return (l0 + q) * scale, (l1 + q) * scale, (l2 + q) * scale, nx, ny, nz
+
+
+@numba.njit(cache=True, nogil=True)
+def eigh3_kernel(a00, a01, a02, a11, a12, a22, eig, normal):
+    """Eigenvalues (descending) and the λ2 eigenvector of symmetric 3 × 3 matrices given by upper triangles."""
+    for i in range(a00.shape[0]):
         m00 = a00[i]
         m01 = a01[i]
         m02 = a02[i]
@@ -137,104 +251,184 @@ def eigh3_kernel(a00, a01, a02, a11, a12, a22, eig, normal):
                 eig[i, a] = np.nan
                 normal[i, a] = np.nan
             continue
-        scale = max(abs(m00), abs(m01), abs(m02), abs(m11), abs(m12), abs(m22))
-        if scale == 0.0:
-            scale = 1.0
-        m00 /= scale
-        m01 /= scale
-        m02 /= scale
-        m11 /= scale
-        m12 /= scale
-        m22 /= scale
-        q = (m00 + m11 + m22) / 3.0
-        b00 = m00 - q
-        b11 = m11 - q
-        b22 = m22 - q
-        p2 = b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * (m01 * m01 + m02 * m02 + m12 * m12)
-        p = math.sqrt(p2 / 6.0)
-        if p == 0.0:
-            for a in range(3):
-                eig[i, a] = q * scale
-            normal[i, 0] = 0.0
-            normal[i, 1] = 0.0
-            normal[i, 2] = 1.0
-            continue
-        c00 = b00 / p
-        c11 = b11 / p
-        c22 = b22 / p
-        c01 = m01 / p
-        c02 = m02 / p
-        c12 = m12 / p
-        det = c00 * (c11 * c22 - c12 * c12) - c01 * (c01 * c22 - c12 * c02) + c02 * (c01 * c12 - c11 * c02)
-        r = min(1.0, max(-1.0, det / 2.0))
-        phi = math.acos(r) / 3.0
-        top = 2.0 * math.cos(phi)
-        bottom = 2.0 * math.cos(phi + 2.0 * math.pi / 3.0)
-        middle = -top - bottom
-        top_isolated = (top - middle) >= (middle - bottom)
-        iso = top if top_isolated else bottom
-        # Rows of C − iso·I; their largest cross product is the isolated eigenvector.
-        ux, uy, uz, n01 = _cross_norm2(c00 - iso, c01, c02, c01, c11 - iso, c12)
-        wx, wy, wz, n02 = _cross_norm2(c00 - iso, c01, c02, c02, c12, c22 - iso)
-        if n02 > n01:
-            ux, uy, uz, n01 = wx, wy, wz, n02
-        wx, wy, wz, n12 = _cross_norm2(c01, c11 - iso, c12, c02, c12, c22 - iso)
-        if n12 > n01:
-            ux, uy, uz, n01 = wx, wy, wz, n12
-        inv = 1.0 / math.sqrt(n01)
-        vx = ux * inv
-        vy = uy * inv
-        vz = uz * inv
-        if abs(vx) > abs(vy):
-            inv = 1.0 / math.sqrt(vx * vx + vz * vz)
-            ux, uy, uz = -vz * inv, 0.0, vx * inv
-        else:
-            inv = 1.0 / math.sqrt(vy * vy + vz * vz)
-            ux, uy, uz = 0.0, vz * inv, -vy * inv
-        wx = vy * uz - vz * uy
-        wy = vz * ux - vx * uz
-        wz = vx * uy - vy * ux
-        # Quadratic forms with the shifted matrix B (scaled units).
-        bvx = b00 * vx + m01 * vy + m02 * vz
-        bvy = m01 * vx + b11 * vy + m12 * vz
-        bvz = m02 * vx + m12 * vy + b22 * vz
-        lam_iso = vx * bvx + vy * bvy + vz * bvz
-        bux = b00 * ux + m01 * uy + m02 * uz
-        buy = m01 * ux + b11 * uy + m12 * uz
-        buz = m02 * ux + m12 * uy + b22 * uz
-        d_uu = ux * bux + uy * buy + uz * buz
-        d_uw = wx * bux + wy * buy + wz * buz
-        bwx = b00 * wx + m01 * wy + m02 * wz
-        bwy = m01 * wx + b11 * wy + m12 * wz
-        bwz = m02 * wx + m12 * wy + b22 * wz
-        d_ww = wx * bwx + wy * bwy + wz * bwz
-        half_sum = 0.5 * (d_uu + d_ww)
-        radius = math.hypot(0.5 * (d_uu - d_ww), d_uw)
-        hi = half_sum + radius
-        lo = half_sum - radius
-        if top_isolated:
-            l0, l1, l2 = lam_iso, hi, lo
-            angle = 0.5 * math.atan2(2.0 * d_uw, d_uu - d_ww)
-            s = math.sin(angle)
-            c = math.cos(angle)
-            nx = -s * ux + c * wx
-            ny = -s * uy + c * wy
-            nz = -s * uz + c * wz
-        else:
-            l0, l1, l2 = hi, lo, lam_iso
-            nx, ny, nz = vx, vy, vz
-        # Guard the tie where the deflated pair straddles the isolated value.
-        if l1 > l0:
-            l0, l1 = l1, l0
-        if l2 > l1:
-            l1, l2 = l2, l1
-            if l1 > l0:
-                l0, l1 = l1, l0
-        if nz < 0.0:
-            nx, ny, nz = -nx, -ny, -nz
-        eig[i, 0] = (l0 + q) * scale
-        eig[i, 1] = (l1 + q) * scale
-        eig[i, 2] = (l2 + q) * scale
+        l0, l1, l2, nx, ny, nz = _eigh3_one(m00, m01, m02, m11, m12, m22)
+        eig[i, 0] = l0
+        eig[i, 1] = l1
+        eig[i, 2] = l2
         normal[i, 0] = nx
         normal[i, 1] = ny
         normal[i, 2] = nz
+
+
+#: Rows of the array ``cell_eigen_kernel`` fills.
+CELL_EIGEN_LAYERS = ("lambda0", "lambda1", "lambda2", "normal_x", "normal_y", "normal_z", "slope",
+                     "scatter", "linear", "surface")
+
+
+@numba.njit(cache=True, nogil=True)
+def cell_eigen_kernel(count, cov, min_points, out):
+    """Eigen features of every cell with at least ``min_points`` points (NaN elsewhere) into
+    ``out`` (len(CELL_EIGEN_LAYERS), size). A variance is never negative: round-off below zero is clipped."""
+    for k in range(count.shape[0]):
+        if count[k] < min_points:
+            for j in range(out.shape[0]):
+                out[j, k] = np.nan
+            continue
+        l0, l1, l2, nx, ny, nz = _eigh3_one(cov[k, 0], cov[k, 1], cov[k, 2], cov[k, 3], cov[k, 4], cov[k, 5])
+        l0 = max(l0, 0.0)
+        l1 = max(l1, 0.0)
+        l2 = max(l2, 0.0)
+        out[0, k] = l0
+        out[1, k] = l1
+        out[2, k] = l2
+        out[3, k] = nx
+        out[4, k] = ny
+        out[5, k] = nz
+        out[6, k] = math.acos(min(1.0, abs(nz)))
+        out[7, k] = l2
+        out[8, k] = l0 - l1
+        out[9, k] = l1 - l2
+
+
+@numba.njit(cache=True, nogil=True)
+def finite_bounds_kernel(points):
+    """(x_min, x_max, y_min, y_max, finite count) over the rows with three finite coordinates."""
+    x_min = np.inf
+    x_max = -np.inf
+    y_min = np.inf
+    y_max = -np.inf
+    n_finite = 0
+    for i in range(points.shape[0]):
+        x = points[i, 0]
+        y = points[i, 1]
+        if math.isfinite(x) and math.isfinite(y) and math.isfinite(points[i, 2]):
+            n_finite += 1
+            x_min = min(x_min, x)
+            x_max = max(x_max, x)
+            y_min = min(y_min, y)
+            y_max = max(y_max, y)
+    return x_min, x_max, y_min, y_max, n_finite
+
+
+@numba.njit(cache=True, nogil=True)
+def height_steps_kernel(h, continuity, step_up, drop):
+    """Largest rise, fall and absolute step from each cell to its known 8-neighbours (NaN if none known)."""
+    rows, cols = h.shape
+    for r in range(rows):
+        for c in range(cols):
+            center = h[r, c]
+            rise = -np.inf
+            fall = -np.inf
+            if math.isfinite(center):
+                for dr in range(-1, 2):
+                    rr = r + dr
+                    if rr < 0 or rr >= rows:
+                        continue
+                    for dc in range(-1, 2):
+                        cc = c + dc
+                        if (dr == 0 and dc == 0) or cc < 0 or cc >= cols:
+                            continue
+                        other = h[rr, cc]
+                        if math.isfinite(other):
+                            d = other - center
+                            if d > rise:
+                                rise = d
+                            if -d > fall:
+                                fall = -d
+            if rise == -np.inf:
+                continuity[r, c] = np.nan
+                step_up[r, c] = np.nan
+                drop[r, c] = np.nan
+            else:
+                up = max(rise, 0.0)
+                down = max(fall, 0.0)
+                step_up[r, c] = up
+                drop[r, c] = down
+                continuity[r, c] = max(up, down)
+
+
+@numba.njit(cache=True, nogil=True)
+def _interpolate_lines(values, out, span):
+    """Per row: linear interpolation of NaN gaps closed on both sides; span = gap support in cells."""
+    rows, cols = values.shape
+    for r in range(rows):
+        last = -1
+        for c in range(cols):
+            if math.isfinite(values[r, c]):
+                if last >= 0 and c - last > 1:
+                    v0 = values[r, last]
+                    v1 = values[r, c]
+                    width = c - last
+                    for k in range(last + 1, c):
+                        t = (k - last) / width
+                        out[r, k] = v0 + t * (v1 - v0)
+                        span[r, k] = width
+                last = c
+
+
+@numba.njit(cache=True, nogil=True)
+def fill_holes_kernel(values, filled, mask):
+    """Bilinear hole filling: row and column interpolants blended by inverse support span."""
+    rows, cols = values.shape
+    horizontal = np.full((rows, cols), np.nan)
+    span_h = np.zeros((rows, cols))
+    _interpolate_lines(values, horizontal, span_h)
+    vertical_t = np.full((cols, rows), np.nan)
+    span_v_t = np.zeros((cols, rows))
+    _interpolate_lines(values.T.copy(), vertical_t, span_v_t)
+    for r in range(rows):
+        for c in range(cols):
+            v = values[r, c]
+            if math.isfinite(v):
+                filled[r, c] = v
+                mask[r, c] = False
+                continue
+            weight = 0.0
+            total = 0.0
+            if math.isfinite(horizontal[r, c]):
+                w = 1.0 / span_h[r, c]
+                weight += w
+                total += w * horizontal[r, c]
+            if math.isfinite(vertical_t[c, r]):
+                w = 1.0 / span_v_t[c, r]
+                weight += w
+                total += w * vertical_t[c, r]
+            if weight > 0.0:
+                filled[r, c] = total / weight
+                mask[r, c] = True
+            else:
+                filled[r, c] = np.nan
+                mask[r, c] = False
+
+
+@numba.njit(cache=True, nogil=True)
+def gradient_kernel(h, resolution, out):
+    """|∇h| by central differences, one-sided where a neighbour is unknown; NaN where h is unknown."""
+    rows, cols = h.shape
+    for r in range(rows):
+        for c in range(cols):
+            center = h[r, c]
+            if not math.isfinite(center):
+                out[r, c] = np.nan
+                continue
+            right = h[r, c + 1] if c + 1 < cols else np.nan
+            left = h[r, c - 1] if c > 0 else np.nan
+            up = h[r + 1, c] if r + 1 < rows else np.nan
+            down = h[r - 1, c] if r > 0 else np.nan
+            if math.isfinite(right) and math.isfinite(left):
+                gx = (right - left) / (2.0 * resolution)
+            elif math.isfinite(right):
+                gx = (right - center) / resolution
+            elif math.isfinite(left):
+                gx = (center - left) / resolution
+            else:
+                gx = np.nan
+            if math.isfinite(up) and math.isfinite(down):
+                gy = (up - down) / (2.0 * resolution)
+            elif math.isfinite(up):
+                gy = (up - center) / resolution
+            elif math.isfinite(down):
+                gy = (center - down) / resolution
+            else:
+                gy = np.nan
+            out[r, c] = math.hypot(gx, gy)

@@ -7,12 +7,13 @@ rows follow y and columns follow x, and arrays are row-major with x fastest. Cel
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
 from ..errors import InputError
-from ._kernels import bin_kernel
+from ._kernels import bin_kernel, cell_index_kernel, finite_bounds_kernel
 
 
 def as_points(points, name: str = "points") -> np.ndarray:
@@ -78,12 +79,12 @@ class GridSpec:
         fits the longer extent, centred on the shorter one. With ``resolution`` instead, the shape follows
         from the extent. NaN/inf points are ignored.
         """
-        array = as_points(points)
-        array = array[finite_rows(array)]
-        if array.shape[0] == 0:
+        array = np.ascontiguousarray(as_points(points))
+        x_min, x_max, y_min, y_max, n_finite = finite_bounds_kernel(array)
+        if n_finite == 0:
             raise InputError("cannot build a grid over an empty cloud (no finite points)")
-        lo = array[:, :2].min(axis=0) - margin
-        hi = array[:, :2].max(axis=0) + margin
+        lo = np.array([x_min, y_min]) - margin
+        hi = np.array([x_max, y_max]) + margin
         extent = hi - lo
         if resolution is not None:
             if not np.isfinite(resolution) or resolution <= 0:
@@ -166,8 +167,6 @@ class GridStats:
         z_min, z_max: lowest and highest z; NaN where empty.
         covariance: (rows, cols, 6) population covariance (divided by n) packed as xx, xy, xz, yy, yz, zz;
             NaN where empty. ``covariance_matrix()`` unpacks it to (rows, cols, 3, 3).
-        cell_index: (N,) flat cell index of every input point (row * cols + col), −1 outside the grid,
-            −2 for NaN/inf rows; lets per-point code share the grid's statistics.
         points_used: points that fell inside the grid.
         points_dropped_nonfinite: rows with NaN/inf coordinates.
         points_outside: finite points outside the grid.
@@ -179,24 +178,30 @@ class GridStats:
     z_min: np.ndarray
     z_max: np.ndarray
     covariance: np.ndarray
-    cell_index: np.ndarray
     points_used: int
     points_dropped_nonfinite: int
     points_outside: int
+    points: np.ndarray | None = field(default=None, repr=False)
 
     def covariance_matrix(self) -> np.ndarray:
         c = self.covariance
-        return np.stack(
-            [c[..., [0, 1, 2]], c[..., [1, 3, 4]], c[..., [2, 4, 5]]], axis=-2
-        )
+        return np.stack([c[..., [0, 1, 2]], c[..., [1, 3, 4]], c[..., [2, 4, 5]]], axis=-2)
+
+    @cached_property
+    def cell_index(self) -> np.ndarray:
+        """(N,) flat cell index of every binned point (row * cols + col), −1 outside the grid, −2 for NaN/inf
+        rows; lets per-point code share the grid's statistics."""
+        if self.points is None:
+            raise InputError("these statistics were built without their points; pass them to bin_points")
+        g = self.grid
+        return cell_index_kernel(self.points, g.origin[0], g.origin[1], g.resolution, g.rows, g.cols)
 
 
 def bin_points(points, grid: GridSpec) -> GridStats:
     """Bin points into ``grid``: per-cell count, mean xyz, min/max z and 3 × 3 covariance.
 
-    One compiled pass accumulates counts and sums, a second the products of deviations from the cell mean
-    (two-pass covariance), all relative to the grid origin and a reference height, so offsets of 10^6 m
-    (projected LAS coordinates) cost no precision. Rows with NaN/inf are dropped and counted. Raises
+    One compiled pass, with sums taken relative to each cell's first point (shifted-data covariance), so offsets
+    of 10^6 m (projected LAS coordinates) cost no precision. Rows with NaN/inf are dropped and counted. Raises
     ``InputError`` for an empty cloud or when no point lies inside the grid.
     """
     if not isinstance(grid, GridSpec):
@@ -205,9 +210,8 @@ def bin_points(points, grid: GridSpec) -> GridStats:
     if array.shape[0] == 0:
         raise InputError("the point cloud is empty: there is nothing to bin")
     rows, cols = grid.shape
-    x0, y0 = grid.origin
-    flat, count, mean, z_min, z_max, cov, z_ref, dropped, outside = bin_kernel(
-        array, x0, y0, grid.resolution, rows, cols
+    count, mean, z_min, z_max, cov, dropped, outside = bin_kernel(
+        array, grid.origin[0], grid.origin[1], grid.resolution, rows, cols
     )
     used = array.shape[0] - dropped - outside
     if dropped == array.shape[0]:
@@ -218,10 +222,6 @@ def bin_points(points, grid: GridSpec) -> GridStats:
             f"x {grid.extent[0]:g} … {grid.extent[1]:g}, y {grid.extent[2]:g} … {grid.extent[3]:g}; "
             "check the grid origin and resolution, or build it with GridSpec.covering(points)"
         )
-    mean = mean + np.array([x0, y0, z_ref])
-    empty = count == 0
-    z_min[empty] = np.nan
-    z_max[empty] = np.nan
     return GridStats(
         grid=grid,
         count=count.reshape(rows, cols),
@@ -229,8 +229,8 @@ def bin_points(points, grid: GridSpec) -> GridStats:
         z_min=z_min.reshape(rows, cols),
         z_max=z_max.reshape(rows, cols),
         covariance=cov.reshape(rows, cols, 6),
-        cell_index=flat,
         points_used=int(used),
         points_dropped_nonfinite=int(dropped),
         points_outside=int(outside),
+        points=array,
     )
