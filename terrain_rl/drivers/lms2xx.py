@@ -419,7 +419,14 @@ class LMS2xx:
                 self._resync()
                 continue
             if not self._fill(length + 6, deadline, step):
-                return None
+                # A false start (noise that looked like a header) can announce a length that swallows the real
+                # frame behind it: try any later header already received before giving up.
+                later = self._buffer.find(header, 1)
+                if later < 0:
+                    return None
+                self.stats["resyncs"] += 1
+                del self._buffer[:later]
+                continue
             frame = bytes(self._buffer[: length + 6])
             try:
                 telegram = parse_telegram(frame)
@@ -446,6 +453,7 @@ class LMS2xx:
         expect = (payload[0] | 0x80) if expect is None else expect
         frame = build_telegram(payload, self.address)
         failures = []
+        crc_before = self.stats["crc_errors"]
         for attempt in range(timeouts.retries + 1):
             if attempt:
                 self.stats["retries"] += 1
@@ -476,6 +484,9 @@ class LMS2xx:
             if need_ack:
                 time.sleep(timeouts.nak_wait)
         tried = "; ".join(failures)
+        bad = self.stats["crc_errors"] - crc_before
+        if bad:
+            tried += f"; {bad} frame(s) with a bad CRC discarded"
         error = DeviceTimeout if all(not f.startswith("NAK") for f in failures) else DeviceError
         raise error(f"{self._where(step)}: no valid answer after {timeouts.retries + 1} tries at {self.baud} Bd "
                     f"({tried}); check the cable, the port and the baud rate")
