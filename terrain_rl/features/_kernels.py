@@ -14,14 +14,15 @@ import numba
 import numpy as np
 
 
-@numba.njit(cache=True, nogil=True, fastmath={"contract", "arcp"})
+@numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract", "arcp"})
 def bin_kernel(points, x0, y0, resolution, rows, cols):
     """Per-cell count, mean, z range and covariance in one pass; see ``grid.bin_points``.
 
-    Sums are taken relative to a per-cell shift (the "shifted data" algorithm): the cell's lower-left corner
-    for x and y, and the cell's first point for z. Deviations are then bounded by the cell size and the cell's
-    own relief, so the covariance keeps full precision whatever the coordinates' offset (10^6 m in projected
-    LAS files) without a second pass over the points.
+    Sums are taken relative to a shift (the "shifted data" algorithm): the cell's own lower-left corner for x
+    and y, so x-y deviations are bounded by the cell size whatever the coordinates' offset (10^6 m in projected
+    LAS files), and the cloud's first finite height for z, so a translation of the whole cloud changes nothing.
+    The z-variance then carries an absolute round-off of about 2.2e-16 · Δz² (Δz: the cell's height above or
+    below that reference), 5e-13 m² for 50 m of relief, far below any surface's roughness.
 
     Returns (count, mean (size, 3) absolute, z_min, z_max, covariance (size, 6) as xx, xy, xz, yy, yz, zz,
     dropped, outside).
@@ -30,10 +31,14 @@ def bin_kernel(points, x0, y0, resolution, rows, cols):
     size = rows * cols
     inv = 1.0 / resolution
     count = np.zeros(size, np.int64)
-    z_shift = np.empty(size)
     acc = np.zeros((size, 9))  # Σdx Σdy Σdz Σdx² Σdxdy Σdxdz Σdy² Σdydz Σdz²
-    z_min = np.full(size, np.nan)
-    z_max = np.full(size, np.nan)
+    z_min = np.full(size, np.inf)
+    z_max = np.full(size, -np.inf)
+    z_ref = 0.0
+    for i in range(n):
+        if math.isfinite(points[i, 0]) and math.isfinite(points[i, 1]) and math.isfinite(points[i, 2]):
+            z_ref = points[i, 2]
+            break
     dropped = 0
     outside = 0
     for i in range(n):
@@ -51,18 +56,12 @@ def bin_kernel(points, x0, y0, resolution, rows, cols):
         c = min(int(fc), cols - 1)
         r = min(int(fr), rows - 1)
         k = r * cols + c
-        if count[k] == 0:
-            z_shift[k] = z
-            z_min[k] = z
-            z_max[k] = z
-        elif z < z_min[k]:
-            z_min[k] = z
-        elif z > z_max[k]:
-            z_max[k] = z
         count[k] += 1
+        z_min[k] = min(z_min[k], z)
+        z_max[k] = max(z_max[k], z)
         dx = (x - x0) - c * resolution
         dy = (y - y0) - r * resolution
-        dz = z - z_shift[k]
+        dz = z - z_ref
         acc[k, 0] += dx
         acc[k, 1] += dy
         acc[k, 2] += dz
@@ -77,13 +76,15 @@ def bin_kernel(points, x0, y0, resolution, rows, cols):
     for k in range(size):
         m = count[k]
         if m == 0:
+            z_min[k] = np.nan
+            z_max[k] = np.nan
             continue
         mx = acc[k, 0] / m
         my = acc[k, 1] / m
         mz = acc[k, 2] / m
         mean[k, 0] = x0 + (k % cols) * resolution + mx
         mean[k, 1] = y0 + (k // cols) * resolution + my
-        mean[k, 2] = z_shift[k] + mz
+        mean[k, 2] = z_ref + mz
         cov[k, 0] = acc[k, 3] / m - mx * mx
         cov[k, 1] = acc[k, 4] / m - mx * my
         cov[k, 2] = acc[k, 5] / m - mx * mz
@@ -93,7 +94,7 @@ def bin_kernel(points, x0, y0, resolution, rows, cols):
     return count, mean, z_min, z_max, cov, dropped, outside
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def cell_index_kernel(points, x0, y0, resolution, rows, cols):
     """Flat cell index of every point (row * cols + col), −1 outside the grid, −2 for NaN/inf rows."""
     n = points.shape[0]
@@ -114,7 +115,7 @@ def cell_index_kernel(points, x0, y0, resolution, rows, cols):
     return out
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _cross_norm2(ax, ay, az, bx, by, bz):
     cx = ay * bz - az * by
     cy = az * bx - ax * bz
@@ -122,7 +123,7 @@ def _cross_norm2(ax, ay, az, bx, by, bz):
     return cx, cy, cz, cx * cx + cy * cy + cz * cz
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _eigh3_one(m00, m01, m02, m11, m12, m22):
     """(λ0, λ1, λ2, nx, ny, nz) of one symmetric matrix: descending eigenvalues and the up-pointing λ2 vector.
 
@@ -235,7 +236,7 @@ def _eigh3_one(m00, m01, m02, m11, m12, m22):
     return (l0 + q) * scale, (l1 + q) * scale, (l2 + q) * scale, nx, ny, nz
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def eigh3_kernel(a00, a01, a02, a11, a12, a22, eig, normal):
     """Eigenvalues (descending) and the λ2 eigenvector of symmetric 3 × 3 matrices given by upper triangles."""
     for i in range(a00.shape[0]):
@@ -265,7 +266,7 @@ CELL_EIGEN_LAYERS = ("lambda0", "lambda1", "lambda2", "normal_x", "normal_y", "n
                      "scatter", "linear", "surface")
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def cell_eigen_kernel(count, cov, min_points, out):
     """Eigen features of every cell with at least ``min_points`` points (NaN elsewhere) into
     ``out`` (len(CELL_EIGEN_LAYERS), size). A variance is never negative: round-off below zero is clipped."""
@@ -290,7 +291,7 @@ def cell_eigen_kernel(count, cov, min_points, out):
         out[9, k] = l1 - l2
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def finite_bounds_kernel(points):
     """(x_min, x_max, y_min, y_max, finite count) over the rows with three finite coordinates."""
     x_min = np.inf
@@ -310,7 +311,7 @@ def finite_bounds_kernel(points):
     return x_min, x_max, y_min, y_max, n_finite
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def height_steps_kernel(h, continuity, step_up, drop):
     """Largest rise, fall and absolute step from each cell to its known 8-neighbours (NaN if none known)."""
     rows, cols = h.shape
@@ -347,7 +348,7 @@ def height_steps_kernel(h, continuity, step_up, drop):
                 continuity[r, c] = max(up, down)
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _interpolate_lines(values, out, span):
     """Per row: linear interpolation of NaN gaps closed on both sides; span = gap support in cells."""
     rows, cols = values.shape
@@ -366,7 +367,7 @@ def _interpolate_lines(values, out, span):
                 last = c
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def fill_holes_kernel(values, filled, mask):
     """Bilinear hole filling: row and column interpolants blended by inverse support span."""
     rows, cols = values.shape
@@ -401,7 +402,7 @@ def fill_holes_kernel(values, filled, mask):
                 mask[r, c] = False
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def gradient_kernel(h, resolution, out):
     """|∇h| by central differences, one-sided where a neighbour is unknown; NaN where h is unknown."""
     rows, cols = h.shape
