@@ -315,12 +315,15 @@ def expected_occupancy(occupancy: np.ndarray, mode: str) -> np.ndarray:
 
 
 def write_pgm(path, grey: np.ndarray) -> None:
-    """Binary 8-bit PGM (P5)."""
+    """Binary 8-bit PGM (P5) to a path or a binary file object."""
     grey = np.ascontiguousarray(grey, dtype=np.uint8)
     height, width = grey.shape
+    payload = f"P5\n{width} {height}\n255\n".encode("ascii") + grey.tobytes()
+    if hasattr(path, "write"):
+        path.write(payload)
+        return
     with open(path, "wb") as handle:
-        handle.write(f"P5\n{width} {height}\n255\n".encode("ascii"))
-        handle.write(grey.tobytes())
+        handle.write(payload)
 
 
 def _write_png(path, grey: np.ndarray, alpha: np.ndarray | None) -> None:

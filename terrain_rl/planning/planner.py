@@ -179,6 +179,7 @@ class Planner:
         self.costs = traversal_cost(cost_map, weight=weight, unknown=unknown, inflation=inflation)
         self.grid = cost_map.grid
         self._passable = cost_map.passable
+        self._cost = cost_map.cost
         self.weight = float(weight)
         self.unknown = unknown
         self.inflation = inflation
@@ -192,9 +193,9 @@ class Planner:
     def _blocked_reason(self, cell) -> str:
         passable = self._passable[cell]
         if passable == 0:
-            return "a lethal cell"
-        if not np.isfinite(passable):
-            return "an unknown cell (unknown='lethal')"
+            return "lethal"
+        if not np.isfinite(passable) or not np.isfinite(self._cost[cell]):
+            return "unknown and unknown='lethal'"
         return "within the inscribed radius of a lethal cell (inflation)"
 
     def plan(self, start_xy, goal_xy) -> PlanResult:
@@ -211,9 +212,9 @@ class Planner:
         if goal is None:
             return self._fail(PlanStatus.GOAL_OFF_MAP, f"the goal {tuple(goal_xy)} is off the map ({bounds})", began)
         if not np.isfinite(self.costs[start]):
-            return self._fail(PlanStatus.START_BLOCKED, f"the start is in {self._blocked_reason(start)}", began)
+            return self._fail(PlanStatus.START_BLOCKED, f"the start cell is {self._blocked_reason(start)}", began)
         if not np.isfinite(self.costs[goal]):
-            return self._fail(PlanStatus.GOAL_BLOCKED, f"the goal is in {self._blocked_reason(goal)}", began)
+            return self._fail(PlanStatus.GOAL_BLOCKED, f"the goal cell is {self._blocked_reason(goal)}", began)
         cumulative, _ = self._mcp.find_costs([start], [goal])
         total = float(cumulative[goal])
         if not np.isfinite(total):

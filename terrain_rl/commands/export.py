@@ -1,0 +1,40 @@
+"""``terrain-rl export map.npz --format nav2|occupancy|costmap -o DIR``: cost map → files planners load."""
+
+from __future__ import annotations
+
+from .plan import add_inflation_arguments, inflation_from_args
+
+
+def add_parser(subparsers):
+    p = subparsers.add_parser(
+        "export", help="export a cost map for Nav2 (map_server YAML + image, OccupancyGrid, costmap_2d)",
+        description="Export a cost map .npz as a Nav2 map_server YAML + PGM/PNG (nav2), a nav_msgs/OccupancyGrid "
+        "int8 array + metadata (occupancy) or a Nav2 costmap_2d uint8 array (costmap). No inflation unless an "
+        "inflation option is given (Nav2 inflates on its own).",
+    )
+    p.add_argument("map", help="cost map .npz")
+    p.add_argument("--format", required=True, choices=("nav2", "occupancy", "costmap"), help="what to write")
+    p.add_argument("-o", "--output", required=True, help="output folder")
+    p.add_argument("--name", default="map", help="file name stem (default map)")
+    p.add_argument("--mode", default="trinary", choices=("trinary", "scale", "raw"),
+                   help="map_server mode for --format nav2 (default trinary)")
+    p.add_argument("--image-format", choices=("pgm", "png"), help="image for --format nav2 (default pgm; png "
+                   "in scale mode)")
+    p.add_argument("--occupied-thresh", type=float, default=0.65, help="map_server occupied_thresh (default 0.65)")
+    p.add_argument("--free-thresh", type=float, default=0.196, help="map_server free_thresh (default 0.196)")
+    add_inflation_arguments(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..costmap import CostMap
+    from ..planning.export import export_costmap
+
+    cost_map = CostMap.load(args.map)
+    inflation = inflation_from_args(args, default_on=False)
+    files = export_costmap(cost_map, args.output, args.format, name=args.name, mode=args.mode,
+                           image_format=args.image_format, inflation=inflation,
+                           occupied_thresh=args.occupied_thresh, free_thresh=args.free_thresh)
+    for path in files:
+        print(f"wrote {path}")
+    return 0
