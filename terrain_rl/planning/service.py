@@ -3,7 +3,7 @@
 In the paper the robot requests a cost map and waits for it; ``POST /scan`` is that request. Endpoints:
 
 =========================  ===================================================================================
-``GET  /health``           ``{"status": "ok", "maps": n, "scanning": bool}``
+``GET  /health``           ``{"status": "ok", "maps": n, "scanning": bool, "waiting": requests}``
 ``POST /scan``             scan (hardware, emulator or simulator, as configured), build and store a cost map;
                            answers its metadata. Body: empty or ``{}`` (``{"timeout": s}`` to wait less).
 ``GET  /map``              the latest map's metadata as JSON (``/map.json`` too)
@@ -130,6 +130,7 @@ class CostMapService:
         self._planner_key = None
         self._planner: Planner | None = None
         self.scans_started = 0
+        self.waiting = 0
 
     # -- scanning ---------------------------------------------------------------------------------------------
 
@@ -148,11 +149,15 @@ class CostMapService:
                 self._inflight = self._executor.submit(self._scan)
                 self.scans_started += 1
             future = self._inflight
+            self.waiting += 1
         try:
             return future.result(timeout=timeout)
         except FutureTimeout:
             raise TimeoutError(f"the scan is still running after {timeout:g} s; request again to wait for it")\
                 from None
+        finally:
+            with self._lock:
+                self.waiting -= 1
 
     def _scan(self) -> MapRecord:
         began = time.perf_counter()
@@ -387,7 +392,8 @@ class _Handler(BaseHTTPRequestHandler):
 
     def _route_health(self, query, body):
         service = self.server.service
-        self._send_json({"status": "ok", "maps": service.map_count, "scanning": service.scanning})
+        self._send_json({"status": "ok", "maps": service.map_count, "scanning": service.scanning,
+                         "waiting": service.waiting})
 
     def _route_scan(self, query, body):
         body = body or {}
@@ -423,8 +429,8 @@ class _Handler(BaseHTTPRequestHandler):
 
         from .export import DEFAULT_FREE_THRESH, DEFAULT_OCCUPIED_THRESH
 
-        record = self._map_record(query)
         mode = self._mode(query)
+        record = self._map_record(query)
         grid = record.cost_map.grid
         document = {"image": "map.png" if mode == "scale" else "map.pgm", "mode": mode,
                     "resolution": float(grid.resolution),
@@ -434,10 +440,10 @@ class _Handler(BaseHTTPRequestHandler):
         self._send(text.encode(), "application/yaml", headers={"X-Map-Id": str(record.map_id)})
 
     def _image(self, query, image_format: str):
-        record = self._map_record(query)
         mode = self._mode(query, "scale" if image_format == "png" else "trinary")
         if mode == "scale" and image_format == "pgm":
             raise HTTPError(HTTPStatus.BAD_REQUEST, "scale mode needs alpha: fetch /map.png?mode=scale")
+        record = self._map_record(query)
         grey, alpha = nav2_image(to_occupancy_grid(record.cost_map).array, mode)
         buffer = io.BytesIO()
         if image_format == "pgm":
