@@ -1,0 +1,96 @@
+import json
+import os
+import signal
+import subprocess
+import sys
+import urllib.request
+
+import numpy as np
+from planning_helpers import make_map
+
+from terrain_rl.cli import main
+from terrain_rl.planning.export import OccupancyGrid, load_costmap_2d, load_nav2_map
+
+
+def write_map(tmp_path):
+    passable = np.ones((40, 60))
+    passable[0:30, 30] = 0
+    cost = np.where(passable == 1, 0.1, 1.0)
+    path = tmp_path / "map.npz"
+    make_map(cost, passable).save(path)
+    return path
+
+
+def test_plan_prints_length_cost_time_and_draws(tmp_path, capsys):
+    path = write_map(tmp_path)
+    rc = main(["plan", str(path), "--start", "0.5,0.5", "--goal", "5.5,0.5", "--inscribed-radius", "0.15",
+               "--inflation-radius", "0.3", "--figure", str(tmp_path / "plan.png")])
+    out = capsys.readouterr().out
+    assert rc == 0
+    lines = {line.split()[0]: line for line in out.splitlines() if line}
+    length = float(lines["length"].split()[1])
+    cost = float(lines["cost"].split()[1])
+    # around the wall's end at (3.05, 3.0): at least 2 · |(2.5, 2.45)| = 7.0 m
+    assert 7.0 < length < 9.0 and cost > length
+    assert "ms planning" in lines["time"]
+    assert (tmp_path / "plan.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_plan_failure_and_bad_arguments(tmp_path, capsys):
+    path = write_map(tmp_path)
+    assert main(["plan", str(path), "--start", "0.5,0.5", "--goal", "50,0.5"]) == 1
+    assert "goal_off_map" in capsys.readouterr().out
+    assert main(["plan", str(path), "--start", "0.5;0.5", "--goal", "5,0.5"]) == 2
+    assert "--start must be X,Y" in capsys.readouterr().err
+
+
+def test_export_every_format(tmp_path, capsys):
+    path = write_map(tmp_path)
+    out = tmp_path / "out"
+    for fmt in ("nav2", "occupancy", "costmap"):
+        assert main(["export", str(path), "--format", fmt, "-o", str(out)]) == 0
+    assert main(["export", str(path), "--format", "nav2", "--mode", "scale", "--name", "scaled", "-o", str(out)]) == 0
+    assert load_nav2_map(out / "map.yaml").array[0, 30] == 100
+    assert load_nav2_map(out / "scaled.yaml").array[0, 0] == 1 + (97 * (25 - 1)) // 251  # cost 0.1 → 25 → 10
+    grid = OccupancyGrid.load(out / "map_occupancy.npz")
+    assert grid.data.reshape(40, 60)[0, 30] == 100
+    assert json.loads((out / "map_occupancy.json").read_text())["info"]["width"] == 60
+    values, _ = load_costmap_2d(out / "map_costmap.npz")
+    assert values[0, 30] == 254 and values[0, 0] == 25
+
+
+def test_serve_answers_a_real_client_and_stops_on_sigint(tmp_path):
+    path = write_map(tmp_path)
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    process = subprocess.Popen(
+        [sys.executable, "-m", "terrain_rl.cli", "serve", "--port", "0", "--source", f"file:{path}",
+         "--maps-dir", str(tmp_path / "served"), "--quiet"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        first = process.stdout.readline()
+        assert "serving cost maps" in first, first + process.stderr.read()
+        url = first.split(" at ")[1].split()[0]
+        request = urllib.request.Request(url + "/scan", data=b"{}", method="POST")
+        with urllib.request.urlopen(request, timeout=30) as response:
+            assert json.loads(response.read())["map_id"] == 1
+        body = json.dumps({"start": [0.5, 0.5], "goal": [5.5, 0.5], "inflation": None}).encode()
+        with urllib.request.urlopen(urllib.request.Request(url + "/plan", data=body, method="POST"),
+                                    timeout=30) as response:
+            assert json.loads(response.read())["success"] is True
+        assert len(list((tmp_path / "served").glob("costmap-*-000001.npz"))) == 1
+    finally:
+        process.send_signal(signal.SIGINT)
+        try:
+            process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+    assert process.returncode == 0
+
+
+def test_serve_refuses_public_address_without_token(tmp_path):
+    result = subprocess.run([sys.executable, "-m", "terrain_rl.cli", "serve", "--host", "0.0.0.0", "--port", "0",
+                             "--maps-dir", str(tmp_path / "m")], capture_output=True, text=True, timeout=60,
+                            env={k: v for k, v in os.environ.items() if k != "TERRAIN_RL_TOKEN"})
+    assert result.returncode == 2
+    assert "pass a token" in result.stderr and "Traceback" not in result.stderr
