@@ -13,6 +13,7 @@ Faults are injected with :meth:`PtyDevice.inject` (see ``docs/drivers.md`` for h
 
 from __future__ import annotations
 
+import inspect
 import os
 import select
 import struct
@@ -32,7 +33,7 @@ from . import lms2xx as L
 from . import tilt as T
 
 #: Faults the emulators can inject.
-FAULT_KINDS = ("crc", "drop", "garble", "split", "nak", "slow", "silence", "baud", "vanish", "stall", "fault")
+FAULT_KINDS = ("crc", "drop", "garble", "noise", "split", "nak", "slow", "silence", "baud", "vanish", "stall", "fault")
 
 _SPEEDS = {getattr(termios, f"B{b}"): b for b in (9600, 19200, 38400, 57600, 115200, 500000) if
            hasattr(termios, f"B{b}")}
@@ -43,7 +44,11 @@ class Fault:
     """One injected fault.
 
     Args:
-        kind: one of :data:`FAULT_KINDS`.
+        kind: one of :data:`FAULT_KINDS`: ``crc`` (corrupt checksum), ``drop`` / ``garble`` (one byte lost or
+            changed), ``noise`` (junk and a false frame start before the frame), ``split`` (the reply in pieces),
+            ``nak``, ``slow`` (reply after ``delay``), ``silence`` (no reply), ``baud`` (the device restarts at
+            ``rate``), ``vanish`` (the port disappears), ``stall`` (the tilt drive stops half way, no ACK),
+            ``fault`` (the tilt controller reports fault ``code``).
         count: replies it affects (``None`` = every one from now on).
         skip: replies to let through first (e.g. vanish after 30 scans).
         on: only replies to this request/command code (e.g. 0x30 for scans, 0x02 for tilt moves).
@@ -206,6 +211,9 @@ class PtyDevice:
                     del data[index]
                 else:
                     data[index] ^= int(self.rng.integers(1, 256))
+        if fault is not None and fault.kind == "noise":
+            # Junk with a false frame start after the first byte (the ACK), before the real frame.
+            data[1:1] = b"\x55\x02\x80\x10\x00\xaa" + bytes(self.rng.integers(0, 256, 4, dtype=np.uint8))
         if fault is not None and fault.kind == "split" and len(data) > 2:
             cuts = sorted({1, len(data) // 2, len(data) - 1})
             pieces = [data[a:b] for a, b in zip([0, *cuts], [*cuts, len(data)], strict=True)]
@@ -408,6 +416,11 @@ class LMS200Emulator(PtyDevice):
                  variant: tuple[int, float] = (180, 1.0), realtime: bool = False, seed: int = 0):
         super().__init__(baud=baud, realtime=realtime, seed=seed)
         self.line_source = line_source or FlatGround()
+        # The simulator can quantise in the configured unit itself; then the emulator's rounding is exact.
+        try:
+            self._source_takes_units = "units" in inspect.signature(self.line_source.measure_line).parameters
+        except (TypeError, ValueError):
+            self._source_takes_units = False
         self.tilt_rad = tilt_rad or (lambda: 0.0)
         self.mode = L.MODE_ON_REQUEST
         self.fov, self.resolution = int(variant[0]), float(variant[1])
@@ -490,7 +503,7 @@ class LMS200Emulator(PtyDevice):
             self.baud = fault.rate  # a power glitch: the device restarts at another rate and misses this one
             return
         if kind == "slow":
-            time.sleep(fault.delay)
+            self._stop.wait(fault.delay)
         after = None
         response = None
         data = telegram.data
@@ -568,7 +581,10 @@ class LMS200Emulator(PtyDevice):
         # A retried request at the same pose repeats the same measurement, so a retry cannot change the image.
         if self._cache is None or self._cache[0] != key:
             beams = self.beam_angles_rad()
-            ranges, reasons, labels = self.line_source.measure_line(tilt, beams)
+            if self._source_takes_units:
+                ranges, reasons, labels = self.line_source.measure_line(tilt, beams, units=self.units)
+            else:
+                ranges, reasons, labels = self.line_source.measure_line(tilt, beams)
             self._cache = (key, np.asarray(ranges, float), np.asarray(reasons, np.uint8),
                            np.asarray(labels, np.int16))
             self.measurements.append((tilt, self._cache[3]))
@@ -597,13 +613,15 @@ def default_scene(preset: str = "office", seed: int = 0, mount: Mount | None = N
 
 def emulated_scan(plan: ScanPlan | None = None, line_source=None, seed: int = 0, *, realtime: bool = False,
                   out_dir=None, preset: str = "office", progress: bool = False, mount: Mount | None = None,
-                  lms_baud: int = 38400, lms_faults=(), tilt_faults=(), resume: bool = False) -> RangeImage:
+                  lms_baud: int = 38400, lms_faults=(), tilt_faults=(), resume: bool = False,
+                  lms_timeouts=None, tilt_timeouts=None, record_path=None) -> RangeImage:
     """Run the real drivers and the acquisition sequence against both emulators on ptys.
 
     Starts an LMS200 emulator (at 9600 Bd, cm, as after power-on) and a tilt emulator, scans ``plan`` (the
     paper's 90-line default if None) through :class:`~terrain_rl.drivers.acquisition.TiltingScanner`, writing
-    the line record into ``out_dir`` (a temporary folder if None), and shuts everything down. The emulator's
-    ground-truth labels are attached to the image when the scene provides them.
+    the line record into ``out_dir`` (a temporary folder if None) or ``record_path``, and shuts everything
+    down. The emulator's ground-truth labels are attached to the image when the scene provides them. ``lms_faults`` and
+    ``tilt_faults`` are :class:`Fault` objects or keyword dicts for :meth:`PtyDevice.inject`.
     """
     from .acquisition import TiltingScanner
 
@@ -615,12 +633,14 @@ def emulated_scan(plan: ScanPlan | None = None, line_source=None, seed: int = 0,
         folder.mkdir(parents=True, exist_ok=True)
         with TiltEmulator(realtime=realtime, seed=seed) as tilt_emu, \
                 LMS200Emulator(scene, lambda: tilt_emu.angle_rad, realtime=realtime, seed=seed) as lms_emu:
-            for fault in lms_faults:
-                lms_emu.inject(**fault) if isinstance(fault, dict) else lms_emu._faults.append(fault)
-            for fault in tilt_faults:
-                tilt_emu.inject(**fault) if isinstance(fault, dict) else tilt_emu._faults.append(fault)
+            for device, faults in ((lms_emu, lms_faults), (tilt_emu, tilt_faults)):
+                for fault in faults:
+                    fault = fault if isinstance(fault, Fault) else Fault(**fault)
+                    device.inject(**fault.__dict__)
             scanner = TiltingScanner.open(lms_emu.path, tilt_emu.path, mount=mount, lms_baud=lms_baud,
-                                          record_dir=folder, progress=progress)
+                                          record_dir=folder, record_path=record_path, progress=progress,
+                                          lms_timeouts=lms_timeouts,
+                                          tilt_timeouts=tilt_timeouts)
             with scanner:
                 image = scanner.scan(plan, resume=resume)
             labels = _labels_for(image, lms_emu.measurements)

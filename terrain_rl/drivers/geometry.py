@@ -1,5 +1,8 @@
 """Range image → points in the REP-103 base frame, and interlacing of two images.
 
+The mount is configurable (:class:`~terrain_rl.rangeimage.Mount`: height of the top, pivot below the top and
+forward of the mounting face, scan-centre offset); the paper's 1 m / 4.0 in / 8.3 in are its defaults.
+
 The paper maps each planar scan (ρ, θ, 0) to Cartesian coordinates with a rotation through the tilt angle φ
 about the scanner's lateral axis, not a spherical transform (pitch and beam angle are dependent axes). The
 rotation and the mount offsets live in :func:`terrain_rl.rangeimage.sensor_rays`, shared with the ray caster.
@@ -72,3 +75,31 @@ def interlace(first: RangeImage, second: RangeImage) -> RangeImage:
         labels=labels,
         meta={"interlaced": [first.meta, second.meta]},
     )
+
+
+def tilt_rotation(tilt_rad: float) -> np.ndarray:
+    """The paper's rotation by φ about the sensor's lateral axis, in its (lateral, forward, up) frame:
+    ``[[1, 0, 0], [0, cos φ, −sin φ], [0, sin φ, cos φ]]``."""
+    c, s = np.cos(tilt_rad), np.sin(tilt_rad)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def paper_points(image: RangeImage, mount: Mount | None = None) -> np.ndarray:
+    """Points written literally as the paper does it, line by line: the planar sample (ρ cos θ, ρ sin θ, 0)
+    plus the scan offset, rotated by :func:`tilt_rotation`, moved to the pivot and re-axed to REP-103.
+
+    The reference that :func:`to_points` (vectorised through ``sensor_rays``) is tested against."""
+    if not isinstance(image, RangeImage):
+        raise InputError(f"paper_points needs a RangeImage, got {type(image).__name__}")
+    mount = image.mount if mount is None else mount
+    # (lateral, forward, up) → REP-103 (x forward, y left, z up); lateral points to the scanner's right (θ = 0).
+    to_base = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    offset = np.asarray(mount.scan_offset, dtype=float)
+    out = []
+    for line, phi in enumerate(image.tilt_angles):
+        ok = image.valid[line]
+        rho, theta = image.ranges[line, ok], image.beam_angles[ok]
+        planar = np.stack([rho * np.cos(theta), rho * np.sin(theta), np.zeros_like(rho)], axis=1) + offset
+        sensor = planar @ tilt_rotation(phi).T
+        out.append(mount.pivot + sensor @ to_base.T)
+    return np.concatenate(out) if out else np.empty((0, 3))

@@ -22,6 +22,13 @@ import serial
 from ..errors import DeviceError, DeviceTimeout, InputError
 from ..rangeimage import Reason, validate_variant
 
+try:  # a vanished pty makes termios calls fail with termios.error, which is not an OSError
+    from termios import error as _TermiosError
+except ImportError:  # pragma: no cover - non-POSIX
+    _TermiosError = OSError
+
+PORT_ERRORS = (serial.SerialException, OSError, ValueError, _TermiosError)
+
 STX = 0x02
 ACK = 0x06
 NAK = 0x15
@@ -349,7 +356,7 @@ class LMS2xx:
     def _set_host_baud(self, baud: int, step: str) -> None:
         try:
             self._port(step).baudrate = baud
-        except (serial.SerialException, OSError, ValueError) as exc:
+        except PORT_ERRORS as exc:
             raise DeviceError(f"{self._where(step)}: cannot set the port to {baud} Bd ({exc})") from exc
         self.baud = baud
 
@@ -360,7 +367,7 @@ class LMS2xx:
             self._buffer.clear()
             port.write(data)
             port.flush()
-        except (serial.SerialException, OSError) as exc:
+        except PORT_ERRORS as exc:
             raise DeviceError(f"{self._where(step)}: the device vanished while writing ({exc})") from exc
 
     def _read(self, size: int, deadline: float, step: str) -> bytes:
@@ -370,7 +377,7 @@ class LMS2xx:
             return b""
         try:
             return port.read(size)
-        except (serial.SerialException, OSError) as exc:
+        except PORT_ERRORS as exc:
             raise DeviceError(f"{self._where(step)}: the device vanished while reading ({exc})") from exc
 
     def _fill(self, need: int, deadline: float, step: str) -> bool:
@@ -657,6 +664,8 @@ class LMS2xx:
         finally:
             try:
                 self.serial.close()
+            except PORT_ERRORS:
+                pass  # the port is already gone
             finally:
                 self.serial = None
 

@@ -18,6 +18,7 @@ import serial
 
 from ..errors import DeviceError, DeviceTimeout, InputError
 from ..rangeimage import TILT_MAX_DEG, TILT_MIN_DEG, validate_tilt
+from .lms2xx import PORT_ERRORS
 
 SYNC = 0xA5
 MAX_PAYLOAD = 16
@@ -185,6 +186,8 @@ class TiltUnit:
         if self.serial is not None:
             try:
                 self.serial.close()
+            except PORT_ERRORS:
+                pass  # the port is already gone
             finally:
                 self.serial = None
 
@@ -198,7 +201,7 @@ class TiltUnit:
                 self._buffer.clear()
             self.serial.write(build_frame(msg_type, payload))
             self.serial.flush()
-        except (serial.SerialException, OSError) as exc:
+        except PORT_ERRORS as exc:
             raise DeviceError(f"{self._where(step)}: the device vanished while writing ({exc})") from exc
 
     def _fill(self, need: int, deadline: float, step: str) -> bool:
@@ -207,7 +210,7 @@ class TiltUnit:
                 return False
             try:
                 chunk = self.serial.read(need - len(self._buffer))
-            except (serial.SerialException, OSError) as exc:
+            except PORT_ERRORS as exc:
                 raise DeviceError(f"{self._where(step)}: the device vanished while reading ({exc})") from exc
             self._buffer.extend(chunk)
         return True

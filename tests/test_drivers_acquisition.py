@@ -1,0 +1,154 @@
+"""The acquisition sequence through both emulators: same points as the simulator's direct scan, interlacing,
+the append-only line record, the timing model, the paper's geometry, and the ``scan`` command."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from terrain_rl.cli import main
+from terrain_rl.drivers import lms2xx as L
+from terrain_rl.drivers.acquisition import LineRecorder, load_partial, modelled_scan_time, read_record
+from terrain_rl.drivers.emulate import FlatGround, emulated_scan, quantise
+from terrain_rl.drivers.geometry import paper_points, to_points
+from terrain_rl.errors import FileFormatError, InputError
+from terrain_rl.rangeimage import Mount, RangeImage, Reason, ScanPlan
+from terrain_rl.sim.lidar import LidarErrorModel, SimulatedLidar
+from terrain_rl.sim.terrain import generate_terrain
+
+
+@pytest.fixture(scope="module")
+def office_scan(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("office")
+    return emulated_scan(ScanPlan.paper_default(), seed=0, preset="office", out_dir=folder), folder
+
+
+def test_full_90_line_acquisition_gives_the_simulators_points(office_scan):
+    image, _ = office_scan
+    plan = ScanPlan.paper_default()
+    assert image.shape == (90, 101) and image.meta["lines_missing"] == 0
+    # The simulator's direct measurement, line by line at the encoder-reported angles, from a fresh seed.
+    sim = SimulatedLidar(generate_terrain(0, preset="office"), seed=0)
+    direct = [sim.measure_line(t, image.beam_angles) for t in image.tilt_angles]
+    reference = RangeImage(np.array([d[0] for d in direct]), np.array([d[1] for d in direct]), image.beam_angles,
+                           image.tilt_angles, image.timestamps, labels=np.array([d[2] for d in direct]))
+    np.testing.assert_array_equal(image.reasons, reference.reasons)
+    np.testing.assert_array_equal(to_points(image), to_points(reference))
+    np.testing.assert_array_equal(image.labels, reference.labels)
+    # The encoder angles are the plan's within the controller's arrival threshold (8 counts ≈ 0.011°).
+    np.testing.assert_allclose(np.rad2deg(image.tilt_angles), plan.tilt_angles_deg(), atol=8 / 737.5)
+    assert image.valid.sum() > 5000
+
+
+def test_emulated_scan_matches_the_simulators_own_scan_without_noise():
+    plan = ScanPlan(lines=30, tilt_start_deg=-60, tilt_end_deg=0)
+    sim = SimulatedLidar(generate_terrain(1, preset="office"), errors=LidarErrorModel(noise_sigma=0.0), seed=1)
+    direct = sim.scan(plan)
+    sim_again = SimulatedLidar(generate_terrain(1, preset="office"), errors=LidarErrorModel(noise_sigma=0.0), seed=1)
+    image = emulated_scan(plan, sim_again, seed=1)
+    both = image.valid & direct.valid
+    assert both.sum() > 0.9 * direct.valid.sum()
+    # Only the encoder's stopping error (≤ 0.006°) separates them: millimetres on nearby surfaces.
+    diff = np.abs(image.ranges - direct.ranges)[both]
+    assert np.median(diff) <= 0.002 and np.percentile(diff, 90) <= 0.01
+
+
+def test_interlaced_plan_gives_two_merged_passes(tmp_path):
+    plan = ScanPlan(lines=8, tilt_start_deg=-50, tilt_end_deg=-10, fov_deg=180, resolution_deg=0.5,
+                    interlaced=True, units="cm")
+    image = emulated_scan(plan, FlatGround(), seed=2, out_dir=tmp_path)
+    assert image.shape == (16, 361) and np.all(np.diff(image.tilt_angles) > 0)
+    assert image.meta["lines_captured"] == 16 and image.meta["lms_baud"] == 38400
+    # cm quantisation: every range is a whole number of centimetres.
+    ok = image.valid
+    np.testing.assert_allclose(np.round(image.ranges[ok] * 100), image.ranges[ok] * 100, atol=1e-9)
+    flat = to_points(image)
+    np.testing.assert_allclose(flat[:, 2], 0.0, atol=0.006)  # flat ground, within half a centimetre
+
+
+def test_record_is_append_only_and_a_torn_tail_is_ignored(tmp_path):
+    plan = ScanPlan(lines=4, tilt_start_deg=-40, tilt_end_deg=-10)
+    beams = plan.beam_angles_deg().size
+    path = tmp_path / "scan.lines"
+    header = {"plan": plan.to_dict(), "beam_angles": np.deg2rad(plan.beam_angles_deg()).tolist(),
+              "mount": Mount().to_dict()}
+    with LineRecorder(path, header) as rec:
+        for i in (0, 2):
+            ranges = np.full(beams, 1.5 + i)
+            rec.append(0, i, np.deg2rad(-40 + 10 * i), 0.1 * i, ranges, np.zeros(beams, np.uint8))
+    size = path.stat().st_size
+    with open(path, "ab") as f:
+        f.write(b"LN\x00\x03\x00" + bytes(20))  # power lost half way through line 3
+    _, records = read_record(path)
+    assert [r[1] for r in records] == [0, 2]
+    image = load_partial(path)
+    assert image.meta["lines_captured"] == 2 and (image.reasons[[1, 3]] == Reason.MISSING).all()
+    np.testing.assert_array_equal(image.ranges[2], 3.5)
+    assert path.stat().st_size == size + 25
+    with pytest.raises(FileFormatError, match="not a terrain_rl line record"):
+        read_record(_write(tmp_path / "x", b"junk" * 4))
+    with pytest.raises(FileFormatError, match="no such"):
+        read_record(tmp_path / "missing.lines")
+
+
+def _write(path, data):
+    path.write_bytes(data)
+    return path
+
+
+def test_resume_refuses_a_different_plan(tmp_path):
+    emulated_scan(ScanPlan(lines=3, tilt_start_deg=-30, tilt_end_deg=-10), FlatGround(), out_dir=tmp_path)
+    with pytest.raises(InputError, match="different scan plan"):
+        emulated_scan(ScanPlan(lines=4, tilt_start_deg=-30, tilt_end_deg=-10), FlatGround(), out_dir=tmp_path,
+                      resume=True)
+
+
+def test_timing_is_measured_and_modelled(office_scan):
+    image, _ = office_scan
+    timing = image.meta["timing"]
+    assert 0 < timing["measured_s"] < 5
+    paper = modelled_scan_time(ScanPlan.paper_default(), 500000)
+    assert paper["mirror_s"] == pytest.approx(90 * 0.01332) and paper["mirror_s"] >= 1.19
+    fine = modelled_scan_time(ScanPlan(resolution_deg=0.25), 500000)
+    assert fine["mirror_s"] == pytest.approx(4.8, abs=0.01)
+    slow = modelled_scan_time(ScanPlan.paper_default(), 9600)
+    assert slow["transmit_s"] == pytest.approx(90 * (8 + 1 + L.frame_bytes(101)) * 10 / 9600)
+    assert timing["modelled"]["baud"] == 38400 and timing["modelled"]["total_s"] > paper["total_s"]
+
+
+def test_to_points_is_the_papers_rotation_about_the_tilt_axis():
+    rng = np.random.default_rng(0)
+    beams = np.deg2rad(np.arange(40, 141, 1.0))
+    tilt = np.deg2rad(rng.uniform(-75, 15, 7))
+    ranges = rng.uniform(0.5, 8, (7, beams.size))
+    mount = Mount(top_height=1.2, pivot_below_top=0.1, pivot_forward=0.3, scan_offset=(0.0, 0.05, 0.02))
+    image = RangeImage(ranges, np.zeros(ranges.shape, np.uint8), beams, tilt, np.arange(7.0), mount=mount)
+    np.testing.assert_allclose(to_points(image), paper_points(image), atol=1e-12)
+    default = RangeImage(ranges, np.zeros(ranges.shape, np.uint8), beams, tilt, np.arange(7.0))
+    pivot = to_points(default)[0] - ranges[0, 0] * np.array(
+        [np.sin(beams[0]) * np.cos(tilt[0]), -np.cos(beams[0]), np.sin(beams[0]) * np.sin(tilt[0])])
+    np.testing.assert_allclose(pivot, [8.3 * 0.0254, 0.0, 1.0 - 4.0 * 0.0254], atol=1e-12)
+
+
+def test_scan_command_with_emulators_writes_a_range_image(tmp_path, capsys):
+    out = tmp_path / "scan.npz"
+    code = main(["scan", "--emulate", "--preset", "office", "--seed", "0", "--lines", "12", "-o", str(out)])
+    assert code == 0
+    image = RangeImage.load(out)
+    assert image.shape == (12, 101) and image.meta["lines_missing"] == 0
+    assert (tmp_path / "scan.npz.lines").exists()
+    assert "12 lines" in capsys.readouterr().out
+
+
+def test_scan_command_reports_a_missing_port_as_one_line(tmp_path, capsys):
+    code = main(["scan", "--lms", str(tmp_path / "no-such-tty"), "--tilt", str(tmp_path / "nor-this"),
+                 "-o", str(tmp_path / "s.npz")])
+    err = capsys.readouterr().err
+    assert code == 2 and "LMS200 on" in err and "cannot open the port" in err and err.count("\n") == 1
+
+
+def test_emulated_b0_uses_the_documented_codes():
+    ranges = np.array([1.0, np.nan, np.nan, 9.0])
+    reasons = np.array([Reason.OK, Reason.NO_ECHO, Reason.DAZZLE, Reason.OK], dtype=np.uint8)
+    decoded, why = L.decode_values(quantise(ranges, reasons, "mm"), 1)
+    assert list(why) == [Reason.OK, Reason.NO_ECHO, Reason.DAZZLE, Reason.OUT_OF_RANGE] and decoded[0] == 1.0
