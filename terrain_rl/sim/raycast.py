@@ -268,8 +268,10 @@ def _walk_block(zdata, sz, ncol, nrow, bx, by, blk, gx0, gy0, gdx, gdy, lz, dz, 
 
 
 @numba.njit(cache=True, nogil=True)
-def _side_wall_hit(zdata, sz, nrow, ncol, gx, gy, lz_at):
+def _side_wall_hit(zdata, sz, nrow, ncol, gx, gy, lz_at, base):
     """A ray entering the field from outside at grid coords (gx, gy): hit the prism side below the edge?"""
+    if lz_at < -base:
+        return False
     if gx <= 1e-9 or gx >= ncol - 1 - 1e-9:
         col = 0 if gx <= 1e-9 else ncol - 1
         y0 = min(max(math.floor(gy), 0.0), nrow - 2.0)
@@ -324,12 +326,21 @@ def _cast_one(ox, oy, oz, dx, dy, dz, cutoff, hpos, hsize, zdata, bmax, bmin, bl
         t_in = max(t_in, t1)
         t_out = min(t_out, t2)
     if t_in > t_out:
-        if best <= cutoff:
+        if target >= 0 and best <= cutoff:
+            return best, target
+        return np.inf, -1
+    base = hsize[3]
+    if lz < -base:  # below the base box: only its bottom face can be hit, from below
+        if dz > 0:
+            tb = (-base - lz) / dz
+            if t_in <= tb <= t_out and tb < best:
+                return tb, 0
+        if target >= 0 and best <= cutoff:
             return best, target
         return np.inf, -1
     gx = min(max(gx0 + t_in * gdx, 0.0), ncol - 1.0)
     gy = min(max(gy0 + t_in * gdy, 0.0), nrow - 1.0)
-    if t_in > 0 and _side_wall_hit(zdata, sz, nrow, ncol, gx, gy, lz + t_in * dz):
+    if t_in > 0 and _side_wall_hit(zdata, sz, nrow, ncol, gx, gy, lz + t_in * dz, base):
         if t_in < best:
             return t_in, 0
         return best, target

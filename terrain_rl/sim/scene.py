@@ -128,6 +128,7 @@ def build_scene(terrain: Terrain, rover: RoverProfile = K10, mount: Mount | None
     spec = mujoco.MjSpec()
     spec.modelname = f"terrain_rl_{terrain.preset or 'terrain'}"
     spec.option.timestep = timestep
+    spec.compiler.degree = False  # every angle below is in radians
     hf = terrain.heightfield
     spec.add_hfield(name="terrain", nrow=hf.nrow, ncol=hf.ncol, size=list(hf.size),
                     userdata=hf.data.ravel().astype(float).tolist())
@@ -159,7 +160,7 @@ def build_scene(terrain: Terrain, rover: RoverProfile = K10, mount: Mount | None
     chassis_z = rover.clearance + chassis_half[2]
     common = {"group": ROVER_GROUP, "rgba": [0.8, 0.8, 0.85, 1]}
     body.add_geom(name="chassis", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[-length / 2, 0, chassis_z],
-                  size=chassis_half, mass=chassis_mass * 0.9, **common)
+                  size=chassis_half, mass=chassis_mass * 0.9 - 0.5, **common)
     top = mount.top_height
     pivot = mount.pivot
     mast_top = max(pivot[2] - SCANNER_BOX[2] / 2, chassis_z + 0.1)

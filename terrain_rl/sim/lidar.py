@@ -1,0 +1,331 @@
+"""A simulated tilting SICK LMS200: the same :class:`~terrain_rl.rangeimage.RangeSource` as the hardware.
+
+``SimulatedLidar(terrain).scan(plan)`` returns a :class:`~terrain_rl.rangeimage.RangeImage` exactly like the
+acquisition sequence of the drivers: one row per tilt line, beams of the LMS200 variant, per-line tilt angles
+and timestamps, ``Reason`` codes, plus per-sample ground-truth class labels. ``measure_line`` is the
+:class:`~terrain_rl.rangeimage.LineSource` the LMS200 device emulator calls for each line it is asked for.
+
+Frames. Rays come from :func:`terrain_rl.rangeimage.sensor_rays` in the REP-103 base frame (origin on the
+ground below the front mounting face), so ``drivers.geometry.to_points`` inverts them exactly and the image's
+points are in the **base frame**, as with hardware. The base frame's pose in the world — (x, y, z, yaw), the
+base level on the ground — travels in ``image.meta["pose"]``; :func:`world_points` applies it.
+
+Error model (``LidarErrorModel``), from the LMS200 technical description:
+
+* range noise: Gaussian, σ = 5 mm (the datasheet's statistical error, 1 σ, mm mode, ≤ 8 m);
+* quantisation: the range unit, 1 mm or 1 cm (``plan.units``);
+* maximum range: 8.182 m in mm mode (8183 mm and up are error codes), 80 m in cm mode; echoes beyond it are
+  ``OUT_OF_RANGE``;
+* dropouts: a diffuse target of reflectivity ρ at incidence α returns enough light up to about
+  ``R10 · sqrt((ρ / 0.1) · cos α)`` with R10 = 30 m (the datasheet's range at 10 % reflectivity); beyond
+  that (with a 5 % jitter of the threshold) the sample is ``NO_ECHO``. Dark cloth, and regolith seen at grazing
+  incidence far away, drop out; rays that leave the map or hit nothing are ``NO_ECHO`` too;
+* timing: one mirror turn is 13.32 ms; a line takes ``plan.line_period_s`` (1, 2 or 4 turns at 1°, 0.5°,
+  0.25°), lines are stamped at their start; the second interlaced pass follows the first.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..drivers.geometry import interlace, to_points
+from ..errors import InputError
+from ..rangeimage import (
+    TILT_MAX_DEG,
+    TILT_MIN_DEG,
+    Mount,
+    RangeImage,
+    Reason,
+    ScanPlan,
+    sensor_rays,
+    validate_tilt,
+)
+from .terrain import Terrain
+
+#: Datasheet figures of the LMS200.
+SIGMA_MM_MODE = 0.005
+MAX_RANGE = {"mm": 8.182, "cm": 80.0}
+QUANTUM = {"mm": 0.001, "cm": 0.01}
+RANGE_AT_10_PERCENT = 30.0
+
+
+@dataclass(frozen=True)
+class LidarErrorModel:
+    """The simulated scanner's imperfections; ``LidarErrorModel.exact()`` turns all of them off.
+
+    Args:
+        noise_sigma: Gaussian range noise, m (≥ 0).
+        quantize: round ranges to the unit of the plan (1 mm or 1 cm).
+        max_range: metres, or None for the LMS200's limit in the plan's unit (8.182 m in mm, 80 m in cm).
+        dropouts: drop weak echoes (low reflectivity, grazing incidence, long range) as NO_ECHO.
+        range_at_10_percent: m, detection range of a 10 % diffuse target at normal incidence.
+        threshold_jitter: relative spread of the detection threshold.
+    """
+
+    noise_sigma: float = SIGMA_MM_MODE
+    quantize: bool = True
+    max_range: float | None = None
+    dropouts: bool = True
+    range_at_10_percent: float = RANGE_AT_10_PERCENT
+    threshold_jitter: float = 0.05
+
+    def __post_init__(self):
+        if not math.isfinite(self.noise_sigma) or self.noise_sigma < 0:
+            raise InputError(f"noise_sigma must be a non-negative number of metres, got {self.noise_sigma}")
+        if self.max_range is not None and (not math.isfinite(self.max_range) or self.max_range <= 0):
+            raise InputError(f"max_range must be a positive number of metres, got {self.max_range}")
+        if not math.isfinite(self.range_at_10_percent) or self.range_at_10_percent <= 0:
+            raise InputError("range_at_10_percent must be a positive number of metres")
+        if not 0 <= self.threshold_jitter < 1:
+            raise InputError(f"threshold_jitter must be in [0, 1), got {self.threshold_jitter}")
+
+    @classmethod
+    def exact(cls) -> LidarErrorModel:
+        return cls(noise_sigma=0.0, quantize=False, max_range=1e9, dropouts=False)
+
+    def limit(self, units: str) -> float:
+        return MAX_RANGE[units] if self.max_range is None else self.max_range
+
+    def to_dict(self) -> dict:
+        return {"noise_sigma": self.noise_sigma, "quantize": self.quantize, "max_range": self.max_range,
+                "dropouts": self.dropouts, "range_at_10_percent": self.range_at_10_percent,
+                "threshold_jitter": self.threshold_jitter}
+
+
+def _yaw_rotation(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def base_to_world(points, pose) -> np.ndarray:
+    """Points (N, 3) of the base frame → world frame, for a pose (x, y, z, yaw)."""
+    x, y, z, yaw = pose
+    return np.asarray(points, dtype=float) @ _yaw_rotation(yaw).T + np.array([x, y, z])
+
+
+def world_points(image: RangeImage, *, return_labels: bool = False):
+    """The valid samples of a simulated image as world-frame points (uses ``image.meta["pose"]``).
+
+    Interlaced images carry the pose of their first pass (both passes share it).
+    """
+    meta = image.meta
+    pose = meta.get("pose") or (meta.get("interlaced") or [{}])[0].get("pose")
+    if pose is None:
+        raise InputError("this range image has no pose in its metadata (only simulated scans carry one)")
+    out = to_points(image, return_labels=return_labels)
+    if return_labels:
+        return base_to_world(out[0], pose), out[1]
+    return base_to_world(out, pose)
+
+
+def _primitive_normals(terrain: Terrain, targets: np.ndarray, points: np.ndarray) -> np.ndarray:
+    normals = np.zeros_like(points)
+    for k in np.unique(targets):
+        prim = terrain.primitives[k - 1]
+        sel = targets == k
+        rot = prim.rotation
+        local = (points[sel] - np.asarray(prim.pos)) @ rot
+        if prim.shape == "sphere":
+            n = local
+        elif prim.shape == "box":
+            scaled = np.abs(local) / np.maximum(np.asarray(prim.size), 1e-12)
+            axis = np.argmax(scaled, axis=1)
+            n = np.zeros_like(local)
+            n[np.arange(len(axis)), axis] = np.sign(local[np.arange(len(axis)), axis])
+        elif prim.shape == "capsule":
+            n = local.copy()
+            n[:, 2] -= np.clip(local[:, 2], -prim.size[1], prim.size[1])
+        else:
+            cap = np.abs(local[:, 2]) >= prim.size[1] - 1e-9
+            n = local.copy()
+            n[:, 2] = 0.0
+            n[cap] = np.stack([np.zeros(cap.sum()), np.zeros(cap.sum()), np.sign(local[cap, 2])], axis=1)
+        normals[sel] = n @ rot.T
+    return normals
+
+
+def _heightfield_normals(terrain: Terrain, points: np.ndarray) -> np.ndarray:
+    eps = terrain.grid.resolution / 2.0
+    x, y = points[:, 0], points[:, 1]
+    hx = terrain.height_at(x + eps, y) - terrain.height_at(x - eps, y)
+    hy = terrain.height_at(x, y + eps) - terrain.height_at(x, y - eps)
+    n = np.stack([-np.nan_to_num(hx) / (2 * eps), -np.nan_to_num(hy) / (2 * eps), np.ones_like(x)], axis=1)
+    return n
+
+
+class SimulatedLidar:
+    """A tilting LMS200 on a rover standing on a :class:`Terrain`.
+
+    Args:
+        terrain: the world.
+        mount: the scanner mount (default the paper's: 1 m top, tilt pivot 4.0 in below, 8.3 in forward).
+        pose: (x, y, yaw) or (x, y, z, yaw) of the base frame in the world; z defaults to the ground height at
+            (x, y) (the base frame sits on the ground, level). Default ``terrain.start``.
+        errors: the :class:`LidarErrorModel` (default: the LMS200's).
+        units: range unit for ``measure_line`` ("mm" or "cm"); ``scan`` uses the plan's.
+        seed: seed or ``numpy.random.Generator`` of the noise and dropouts.
+    """
+
+    def __init__(self, terrain: Terrain, mount: Mount | None = None, pose=None,
+                 errors: LidarErrorModel | None = None, units: str = "mm", seed=None):
+        if not isinstance(terrain, Terrain):
+            raise InputError(f"SimulatedLidar needs a Terrain, got {type(terrain).__name__}")
+        if units not in QUANTUM:
+            raise InputError(f"units must be 'mm' or 'cm', got {units!r}")
+        self.terrain = terrain
+        self.mount = Mount() if mount is None else mount
+        self.errors = LidarErrorModel() if errors is None else errors
+        self.units = units
+        self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+        self.seed = seed if isinstance(seed, (int, np.integer)) else None
+        self.pose = self._resolve_pose(terrain.start if pose is None else pose)
+        self._rotation = _yaw_rotation(self.pose[3])
+
+    def _resolve_pose(self, pose) -> tuple[float, float, float, float]:
+        values = tuple(float(v) for v in pose)
+        if len(values) == 3:
+            x, y, yaw = values
+            z = self.terrain.height_at(x, y)
+        elif len(values) == 4:
+            x, y, z, yaw = values
+        else:
+            raise InputError(f"pose must be (x, y, yaw) or (x, y, z, yaw), got {pose!r}")
+        if not all(math.isfinite(v) for v in (x, y, yaw)) or not math.isfinite(z):
+            raise InputError(f"the pose ({x:g}, {y:g}) is outside the terrain or not finite; the terrain covers "
+                             f"x {self.terrain.grid.extent[0]:g} … {self.terrain.grid.extent[1]:g}, "
+                             f"y {self.terrain.grid.extent[2]:g} … {self.terrain.grid.extent[3]:g}")
+        return (x, y, z, yaw)
+
+    # --- geometry
+    def world_rays(self, tilt_rad, beam_angles_rad):
+        """World-frame ray origins (lines, 3) and unit directions (lines, beams, 3)."""
+        origins, directions = sensor_rays(self.mount, beam_angles_rad, np.atleast_1d(tilt_rad))
+        origins = base_to_world(origins, self.pose)
+        directions = directions @ self._rotation.T
+        return origins, directions
+
+    def exact_ranges(self, tilt_rad, beam_angles_rad):
+        """Noise-free ranges (lines, beams) (inf where nothing is hit) and targets (see ``RayCaster.cast``)."""
+        origins, directions = self.world_rays(tilt_rad, beam_angles_rad)
+        lines, beams = directions.shape[:2]
+        per_ray = np.repeat(origins, beams, axis=0)
+        dist, target = self.terrain.cast_rays(per_ray, directions.reshape(-1, 3))
+        return dist.reshape(lines, beams), target.reshape(lines, beams)
+
+    # --- the error model
+    def _measure(self, tilt_rad: np.ndarray, beam_angles_rad: np.ndarray, units: str):
+        origins, directions = self.world_rays(tilt_rad, beam_angles_rad)
+        lines, beams = directions.shape[:2]
+        dirs = directions.reshape(-1, 3)
+        per_ray = np.repeat(origins, beams, axis=0)
+        dist, target = self.terrain.cast_rays(per_ray, dirs)
+        hit = np.isfinite(dist)
+        points = per_ray + np.where(hit, dist, 0.0)[:, None] * dirs
+        labels = np.full(dist.shape, -1, dtype=np.int16)
+        labels[hit] = self.terrain.target_classes(target[hit], points[hit])
+        reasons = np.full(dist.shape, Reason.NO_ECHO, dtype=np.uint8)
+        ranges = np.full(dist.shape, np.nan)
+        model = self.errors
+        measured = dist.copy()
+        if model.noise_sigma > 0:
+            measured = measured + self.rng.normal(0.0, model.noise_sigma, size=dist.shape)
+        if model.quantize:
+            q = QUANTUM[units]
+            measured = np.round(measured / q) * q
+        measured = np.maximum(measured, 0.0)
+        detected = hit.copy()
+        if model.dropouts and hit.any():
+            idx = np.nonzero(hit)[0]
+            reflect = self._reflectivity(target[idx], points[idx])
+            normals = np.zeros((idx.size, 3))
+            prim = target[idx] > 0
+            normals[prim] = _primitive_normals(self.terrain, target[idx][prim], points[idx][prim])
+            normals[~prim] = _heightfield_normals(self.terrain, points[idx][~prim])
+            norm = np.linalg.norm(normals, axis=1)
+            cos_inc = np.abs(np.einsum("ij,ij->i", normals, dirs[idx])) / np.maximum(norm, 1e-12)
+            reach = model.range_at_10_percent * np.sqrt(np.clip(reflect / 0.1 * cos_inc, 0.0, None))
+            if model.threshold_jitter > 0:
+                reach = reach * (1.0 + model.threshold_jitter * self.rng.standard_normal(idx.size))
+            detected[idx[dist[idx] > reach]] = False
+        limit = model.limit(units)
+        ok = detected & (measured <= limit)
+        ranges[ok] = measured[ok]
+        reasons[ok] = Reason.OK
+        reasons[detected & (measured > limit)] = Reason.OUT_OF_RANGE
+        return ranges.reshape(lines, beams), reasons.reshape(lines, beams), labels.reshape(lines, beams)
+
+    def _reflectivity(self, targets: np.ndarray, points: np.ndarray) -> np.ndarray:
+        out = np.empty(targets.shape)
+        prim = targets > 0
+        if prim.any():
+            table = np.array([p.reflectivity for p in self.terrain.primitives])
+            out[prim] = table[targets[prim] - 1]
+        if (~prim).any():
+            row, col, _ = self.terrain.grid.world_to_cell(points[~prim, 0], points[~prim, 1])
+            row = np.clip(row, 0, self.terrain.grid.rows - 1)
+            col = np.clip(col, 0, self.terrain.grid.cols - 1)
+            out[~prim] = self.terrain.reflectivity[row, col]
+        return out
+
+    # --- LineSource and RangeSource
+    def measure_line(self, tilt_rad: float, beam_angles_rad, units: str | None = None):
+        """One planar scan at tilt ``tilt_rad``: ``(ranges, reasons, labels)``, each of shape (beams,).
+
+        The error model applies (in ``units``, default the scanner's). Raises :class:`InputError` for a tilt
+        outside the mount's −75° … +15°.
+        """
+        units = self.units if units is None else units
+        if units not in QUANTUM:
+            raise InputError(f"units must be 'mm' or 'cm', got {units!r}")
+        tilt = float(tilt_rad)
+        validate_tilt(math.degrees(tilt))
+        beams = np.atleast_1d(np.asarray(beam_angles_rad, dtype=float))
+        if beams.ndim != 1 or beams.size == 0 or not np.all(np.isfinite(beams)):
+            raise InputError("beam_angles_rad must be a non-empty 1-D array of finite angles in radians")
+        ranges, reasons, labels = self._measure(np.array([tilt]), beams, units)
+        return ranges[0], reasons[0], labels[0]
+
+    def scan(self, plan: ScanPlan | None = None) -> RangeImage:
+        """A whole tilting scan; with ``plan.interlaced`` two passes merged by ``drivers.geometry.interlace``."""
+        plan = ScanPlan() if plan is None else plan
+        if not isinstance(plan, ScanPlan):
+            raise InputError(f"scan needs a ScanPlan, got {type(plan).__name__}")
+        first = self._pass(plan, second=False, t0=0.0)
+        if not plan.interlaced:
+            return first
+        second = self._pass(plan, second=True, t0=plan.lines * plan.line_period_s)
+        merged = interlace(first, second)
+        merged.meta.update(self._meta(plan))
+        merged.meta["passes"] = 2
+        return merged
+
+    def _pass(self, plan: ScanPlan, second: bool, t0: float) -> RangeImage:
+        tilt = np.radians(plan.tilt_angles_deg(second_pass=second))
+        beams = np.radians(plan.beam_angles_deg())
+        ranges, reasons, labels = self._measure(tilt, beams, plan.units)
+        timestamps = t0 + plan.line_period_s * np.arange(plan.lines)
+        return RangeImage(ranges=ranges, reasons=reasons, beam_angles=beams, tilt_angles=tilt,
+                          timestamps=timestamps, mount=self.mount, labels=labels, meta=self._meta(plan))
+
+    def _meta(self, plan: ScanPlan) -> dict:
+        return {
+            "source": "simulator", "device": "LMS200 (simulated)", "frame": "base",
+            "pose": list(self.pose), "pose_fields": ["x", "y", "z", "yaw"],
+            "terrain": {"preset": self.terrain.preset, "seed": self.terrain.seed,
+                        "grid": self.terrain.grid.to_dict()},
+            "plan": plan.to_dict(), "errors": self.errors.to_dict(), "seed": self.seed,
+            "line_period_s": plan.line_period_s, "units": plan.units,
+        }
+
+
+def cast_rays(terrain: Terrain, origins, directions, cutoff: float = np.inf):
+    """The exact, noise-free caster in the world frame: ``(distance, target)``; class labels of the hits come
+    from ``terrain.target_classes(target, origins + distance · directions)``."""
+    return terrain.cast_rays(origins, directions, cutoff)
+
+
+__all__ = ["LidarErrorModel", "SimulatedLidar", "base_to_world", "cast_rays", "world_points",
+           "TILT_MIN_DEG", "TILT_MAX_DEG"]
