@@ -110,7 +110,7 @@ def main(argv=None) -> int:
             print(f"planner failed on {size} × {size}: {result.message}", file=sys.stderr)
             return 1
         costs = planner.costs
-        for _ in range(max(1, args.repeats if size <= 400 else 1)):
+        for _ in range(max(1, args.repeats if size <= 400 else min(args.repeats, 2))):
             t0 = time.perf_counter()
             reference = astar(costs, (0, 0), (size - 1, size - 1)) * res
             ref.append(time.perf_counter() - t0)
@@ -119,7 +119,7 @@ def main(argv=None) -> int:
         worst = max(worst, diff)
         print(f"| {size} × {size} | {size * size} | {p_prep * 1e3:.1f} | {p_plan * 1e3:.1f} | {p_ref * 1e3:.0f} | "
               f"{p_ref / p_plan:.1f}× | {p_ref / (p_prep + p_plan):.1f}× | {result.cost:.4f} | {diff:.1e} |")
-    print(f"\nbest of {args.repeats} runs (A*: best of {args.repeats} at ≤ 400 cells a side, else one run); "
+    print(f"\nbest of {args.repeats} runs (A*: best of {args.repeats} at ≤ 400 cells a side, else of at most 2); "
           f"seed {args.seed}; weight 5, unknown lethal, no inflation; start and goal at opposite corners.")
     return 0 if worst <= 1e-6 else 1
 

@@ -15,6 +15,15 @@ from .costvalues import (
     costmap_values,
     occupancy_to_costmap,
 )
+from .export import (
+    OccupancyGrid,
+    costmap_2d,
+    export_costmap,
+    load_nav2_map,
+    save_costmap_2d,
+    save_nav2_map,
+    to_occupancy_grid,
+)
 from .inflation import Inflation
 from .planner import Planner, PlanResult, PlanStatus, plan_path, traversal_cost
 
@@ -25,12 +34,19 @@ __all__ = [
     "MAX_NON_OBSTACLE",
     "NO_INFORMATION",
     "Inflation",
+    "OccupancyGrid",
     "PlanResult",
     "PlanStatus",
     "Planner",
+    "costmap_2d",
     "costmap_to_occupancy",
     "costmap_values",
+    "export_costmap",
+    "load_nav2_map",
     "occupancy_to_costmap",
     "plan_path",
+    "save_costmap_2d",
+    "save_nav2_map",
+    "to_occupancy_grid",
     "traversal_cost",
 ]
