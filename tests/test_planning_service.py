@@ -248,3 +248,14 @@ def test_synthetic_source_builds_cost_maps_from_points(tmp_path):
                               equal_nan=True)
     with pytest.raises(InputError, match="unknown scan source"):
         CostMapService("lidar-on-the-moon")
+
+
+def test_simulator_source_scans_the_simulated_lms200(tmp_path):
+    service = CostMapService("simulator", maps_dir=tmp_path / "maps", seed=1)
+    try:
+        record = service.request_scan(timeout=120)
+    finally:
+        service.close()
+    summary = record.cost_map.summary()
+    assert summary["points_used"] > 1000 and summary["passable"] > 0
+    assert "simulated LMS200" in record.source
