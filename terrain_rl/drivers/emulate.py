@@ -13,6 +13,7 @@ Faults are injected with :meth:`PtyDevice.inject` (see ``docs/drivers.md`` for h
 
 from __future__ import annotations
 
+import copy
 import inspect
 import os
 import select
@@ -504,6 +505,10 @@ class LMS200Emulator(PtyDevice):
             return
         if kind == "slow":
             self._stop.wait(fault.delay)
+        byte_fault = kind in ("crc", "drop", "garble", "noise", "split")
+        if not byte_fault:
+            # The real device acknowledges within 60 ms, before it assembles the answer (a scan may take a turn).
+            self.write(bytes([L.ACK]))
         after = None
         response = None
         data = telegram.data
@@ -535,14 +540,16 @@ class LMS200Emulator(PtyDevice):
             self.config_writes += 1
             response = self._response(b"\xf7\x01" + bytes(self.config))
         elif code == 0x10:
-            self.write(bytes([L.ACK]))
+            if byte_fault:
+                self.write(bytes([L.ACK]))
             self.write(self._response(b"\x91"))
             self.baud, self.mode = 9600, L.MODE_ON_REQUEST
             self.write(self._response(b"\x90"))
             return
         if response is None:
             response = L.build_telegram(b"\x92\x10", 0x80)  # valid but not allowed
-        self.send_reply(bytes([L.ACK]) + response, fault)
+        # A byte-level fault applies to ACK and frame together (so "drop index 0" loses the ACK).
+        self.send_reply((bytes([L.ACK]) if byte_fault else b"") + response, fault)
         if after is not None:
             after()
 
@@ -628,6 +635,7 @@ def emulated_scan(plan: ScanPlan | None = None, line_source=None, seed: int = 0,
     plan = plan or ScanPlan.paper_default()
     mount = mount or Mount()
     scene = line_source if line_source is not None else default_scene(preset, seed, mount)
+    _warm_up(scene, plan)
     with tempfile.TemporaryDirectory(prefix="terrain_rl_scan_") as tmp:
         folder = Path(out_dir) if out_dir is not None else Path(tmp)
         folder.mkdir(parents=True, exist_ok=True)
@@ -649,6 +657,15 @@ def emulated_scan(plan: ScanPlan | None = None, line_source=None, seed: int = 0,
         image.meta["emulated"] = {"realtime": realtime, "seed": seed, "scene": type(scene).__name__,
                                   "lms_faults": list(lms_emu.log), "tilt_faults": list(tilt_emu.log)}
     return image
+
+
+def _warm_up(scene, plan: ScanPlan) -> None:
+    """Measure one line on a copy of the scene, so one-off costs (JIT compilation, caches) are paid before the
+    drivers' timeouts run, without advancing the scene's own random stream."""
+    try:
+        copy.deepcopy(scene).measure_line(np.deg2rad(plan.tilt_start_deg), np.deg2rad(plan.beam_angles_deg()))
+    except Exception:  # noqa: BLE001 - a scene that cannot be copied is simply not warmed up
+        pass
 
 
 def _labels_for(image: RangeImage, measurements) -> np.ndarray | None:
