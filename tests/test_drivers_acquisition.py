@@ -152,3 +152,13 @@ def test_emulated_b0_uses_the_documented_codes():
     reasons = np.array([Reason.OK, Reason.NO_ECHO, Reason.DAZZLE, Reason.OK], dtype=np.uint8)
     decoded, why = L.decode_values(quantise(ranges, reasons, "mm"), 1)
     assert list(why) == [Reason.OK, Reason.NO_ECHO, Reason.DAZZLE, Reason.OUT_OF_RANGE] and decoded[0] == 1.0
+
+
+def test_realtime_emulation_spends_the_modelled_device_time():
+    plan = ScanPlan(lines=3, tilt_start_deg=-20, tilt_end_deg=-10)
+    image = emulated_scan(plan, FlatGround(), seed=4, realtime=True)
+    timing = image.meta["timing"]
+    model = timing["modelled"]
+    # Every line waits a mirror turn and the frame's transmit time at 38400 Bd; travel adds more.
+    assert timing["measured_s"] >= model["mirror_s"] + model["transmit_s"]
+    assert image.meta["lines_missing"] == 0
