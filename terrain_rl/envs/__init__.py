@@ -1,0 +1,47 @@
+"""Gymnasium rover environments on the cost map; importing this module registers them.
+
+    import gymnasium as gym
+    import terrain_rl.envs  # noqa: F401  (registers the ids)
+    env = gym.make("TerrainRL/RoverGrid-v0", sensing="lidar", action_type="arcs")
+
+* ``TerrainRL/RoverGrid-v0`` (:class:`RoverGridEnv`): unicycle kinematics, numpy steps between LIDAR stops;
+* ``TerrainRL/RoverMujoco-v0`` (:class:`RoverMujocoEnv`): the simulator's MuJoCo rover on its heightfield;
+* :class:`RoverGridVectorEnv`: N rovers stepped in one numpy call (a Gymnasium 1.x ``VectorEnv``), and
+  :func:`make_vector_env` with ``gym.make_vec("TerrainRL/RoverGrid-v0", num_envs=N, vectorization_mode=
+  "vector_entry_point")``.
+
+Terrain seeds are split into :data:`TRAIN_SEEDS` and :data:`HELDOUT_SEEDS`.
+"""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
+
+from .rover_grid import RoverGridEnv
+from .world import HELDOUT_SEEDS, TRAIN_SEEDS, World, get_world, path_cost
+
+GRID_ID = "TerrainRL/RoverGrid-v0"
+MUJOCO_ID = "TerrainRL/RoverMujoco-v0"
+
+if GRID_ID not in registry:
+    register(id=GRID_ID, entry_point="terrain_rl.envs.rover_grid:RoverGridEnv",
+             vector_entry_point="terrain_rl.envs.vector:RoverGridVectorEnv")
+if MUJOCO_ID not in registry:
+    register(id=MUJOCO_ID, entry_point="terrain_rl.envs.rover_mujoco:RoverMujocoEnv")
+
+
+def __getattr__(name):
+    # the vector env and the MuJoCo env load on first use (MuJoCo is a heavy import)
+    if name in ("RoverGridVectorEnv", "SB3VecEnvAdapter"):
+        from . import vector
+
+        return getattr(vector, name)
+    if name == "RoverMujocoEnv":
+        from .rover_mujoco import RoverMujocoEnv
+
+        return RoverMujocoEnv
+    raise AttributeError(name)
+
+
+__all__ = ["GRID_ID", "HELDOUT_SEEDS", "MUJOCO_ID", "RoverGridEnv", "RoverGridVectorEnv", "RoverMujocoEnv",
+           "SB3VecEnvAdapter", "TRAIN_SEEDS", "World", "get_world", "path_cost"]

@@ -1,0 +1,244 @@
+"""What both rover environments share: arguments, spaces, observation, reward, sensing stops and rendering."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from ..errors import InputError
+from ..rangeimage import ScanPlan
+from ..rover import K10, RoverProfile
+from .crop import CropSampler
+from .sensing import SensedMap
+from .world import PATH_COST_WEIGHT, World, get_world, resolve_seeds, sample_episode
+
+SENSING = ("lidar", "oracle")
+ACTION_TYPES = ("continuous", "arcs")
+#: Goal distance normalisation (m): the observation carries min(distance / GOAL_SCALE, 1).
+GOAL_SCALE = 10.0
+
+
+@dataclass
+class RoverConfig:
+    """The arguments of the rover environments (see the env docstrings)."""
+
+    terrain_seeds: object = "train"
+    preset: str = "lunar"
+    size_m: float = 16.0
+    resolution: float = 0.125
+    map_resolution: float = 0.25
+    crop_size: int = 32
+    crop_back: int = 8
+    sensing: str = "lidar"
+    scan_every: int = 8
+    scan_distance: float = 2.0
+    scan_plan: ScanPlan | None = None
+    cost_method: object = None
+    action_type: str = "continuous"
+    dt: float = 0.5
+    max_steps: int = 120
+    goal_distance: tuple = (4.0, 7.0)
+    goal_radius: float = 0.5
+    profile: RoverProfile = field(default_factory=lambda: K10)
+    progress_reward: float = 1.0
+    cost_penalty: float = 1.0
+    time_penalty: float = 0.05
+    goal_reward: float = 10.0
+    crash_penalty: float = 10.0
+
+    @classmethod
+    def from_kwargs(cls, env_name: str, kwargs: dict) -> RoverConfig:
+        valid = [f.name for f in fields(cls)]
+        unknown = sorted(set(kwargs) - set(valid))
+        if unknown:
+            raise InputError(f"{env_name} got unknown argument(s) {', '.join(unknown)}; "
+                             f"valid arguments are {', '.join(valid)}")
+        cfg = cls(**kwargs)
+        cfg.validate()
+        return cfg
+
+    def validate(self) -> None:
+        if self.sensing not in SENSING:
+            raise InputError(f"sensing must be one of {SENSING}, got {self.sensing!r}")
+        if self.action_type not in ACTION_TYPES:
+            raise InputError(f"action_type must be one of {ACTION_TYPES}, got {self.action_type!r}")
+        if not isinstance(self.profile, RoverProfile):
+            raise InputError(f"profile must be a RoverProfile, got {type(self.profile).__name__}")
+        if self.scan_plan is not None and not isinstance(self.scan_plan, ScanPlan):
+            raise InputError(f"scan_plan must be a ScanPlan, got {type(self.scan_plan).__name__}")
+        for name in ("dt", "goal_radius", "scan_distance", "size_m", "resolution", "map_resolution"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+                raise InputError(f"{name} must be a positive number, got {value!r}")
+        for name in ("max_steps", "scan_every"):
+            value = getattr(self, name)
+            if int(value) != value or value < 1:
+                raise InputError(f"{name} must be a whole number ≥ 1, got {value!r}")
+        lo, hi = (float(v) for v in self.goal_distance)
+        if not 0 < lo <= hi:
+            raise InputError(f"goal_distance must be (low, high) metres with 0 < low ≤ high, got {self.goal_distance}")
+        self.goal_distance = (lo, hi)
+        self.terrain_seeds = resolve_seeds(self.terrain_seeds)
+
+    def world_kwargs(self) -> dict:
+        return {"preset": self.preset, "size_m": float(self.size_m), "resolution": float(self.resolution),
+                "map_resolution": float(self.map_resolution), "profile": self.profile}
+
+
+def arc_table(profile: RoverProfile) -> np.ndarray:
+    """The discrete arc set, (9, 2) of (v, ω): seven curvatures at full speed and two turns on the spot."""
+    w = profile.max_turn_rate
+    arcs = [(profile.max_speed, k * w) for k in np.linspace(-1.0, 1.0, 7)]
+    arcs += [(0.0, -w), (0.0, w)]
+    return np.array(arcs, dtype=np.float64)
+
+
+def make_spaces(cfg: RoverConfig):
+    size = cfg.crop_size
+    observation = spaces.Dict({
+        "map": spaces.Box(0, 255, (3, size, size), dtype=np.uint8),
+        "goal": spaces.Box(-1.0, 1.0, (3,), dtype=np.float32),
+        "speed": spaces.Box(-1.0, 1.0, (2,), dtype=np.float32),
+    })
+    if cfg.action_type == "arcs":
+        action = spaces.Discrete(len(arc_table(cfg.profile)))
+    else:
+        action = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+    return observation, action
+
+
+def goal_features(x, y, yaw, gx, gy):
+    """(distance / GOAL_SCALE clipped to 1, sin bearing, cos bearing) of the goal seen from the rover."""
+    dx, dy = gx - x, gy - y
+    distance = math.hypot(dx, dy)
+    bearing = math.atan2(dy, dx) - yaw
+    return min(distance / GOAL_SCALE, 1.0), math.sin(bearing), math.cos(bearing), distance
+
+
+class RoverEnvBase(gym.Env):
+    """Common machinery; subclasses implement the motion (``_drive``) and their own docstring."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+    env_name = "RoverEnv"
+
+    def __init__(self, render_mode: str | None = None, **kwargs):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise InputError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.cfg = RoverConfig.from_kwargs(self.env_name, kwargs)
+        self.observation_space, self.action_space = make_spaces(self.cfg)
+        self.arcs = arc_table(self.cfg.profile)
+        self.world: World | None = None
+        self._sampler: CropSampler | None = None
+        self._padded = None
+        self._flat = None
+        self.sensed: SensedMap | None = None
+        self.path: list = []
+
+    # --- episode set-up
+    def _setup_world(self, seed_value: int) -> None:
+        world = get_world(seed_value, **self.cfg.world_kwargs())
+        if self._sampler is None or self._sampler.grid != world.map_grid:
+            self._sampler = CropSampler(world.map_grid, self.cfg.crop_size, self.cfg.crop_back)
+            self._padded = self._sampler.pad_channels(np.zeros((3,) + world.map_grid.shape, np.uint8))
+            self._flat = self._padded.reshape(3, -1)
+        self.world = world
+        interior = self._sampler.interior(self._padded)
+        if self.cfg.sensing == "oracle":
+            interior[:] = world.oracle_channels
+            self.sensed = None
+        else:
+            self.sensed = SensedMap(world, interior, self.cfg.scan_plan, self.cfg.cost_method, self.np_random)
+
+    def _new_episode(self, options: dict | None) -> None:
+        options = options or {}
+        seeds = self.cfg.terrain_seeds
+        terrain_seed = options.get("terrain_seed")
+        if terrain_seed is None:
+            terrain_seed = seeds[int(self.np_random.integers(len(seeds)))]
+        self._setup_world(int(terrain_seed))
+        if "start" in options and "goal" in options:
+            start = tuple(float(v) for v in options["start"])
+            goal = tuple(float(v) for v in options["goal"])
+        else:
+            start, goal = sample_episode(self.world, self.np_random, self.cfg.goal_distance)
+        self.terrain_seed = int(terrain_seed)
+        self.x, self.y, self.yaw = start
+        self.goal = goal
+        self.v = 0.0
+        self.omega = 0.0
+        self.steps = 0
+        self.path = [(self.x, self.y)]
+        self.path_cost = 0.0
+        self.path_length = 0.0
+        self.since_scan_steps = 0
+        self.since_scan_m = 0.0
+        self.status = "running"
+        self._distance = math.hypot(goal[0] - self.x, goal[1] - self.y)
+        self._sense(force=True)
+
+    def _sense(self, force: bool = False) -> bool:
+        """Scan if a stop is due (every ``scan_every`` steps or ``scan_distance`` metres)."""
+        if self.sensed is None:
+            return False
+        if not force and self.since_scan_steps < self.cfg.scan_every and self.since_scan_m < self.cfg.scan_distance:
+            return False
+        self.sensed.scan(self.x, self.y, self.yaw)
+        self.since_scan_steps = 0
+        self.since_scan_m = 0.0
+        return True
+
+    # --- observation, reward, termination
+    def _observation(self) -> dict:
+        g0, g1, g2, _ = goal_features(self.x, self.y, self.yaw, *self.goal)
+        p = self.cfg.profile
+        return {
+            "map": self._sampler.crop(self._flat, self.x, self.y, self.yaw),
+            "goal": np.array((g0, g1, g2), dtype=np.float32),
+            "speed": np.array((self.v / p.max_speed, self.omega / p.max_turn_rate), dtype=np.float32),
+        }
+
+    def _command(self, action) -> tuple[float, float]:
+        """(v, ω) of an action: arcs index the table; continuous maps [−1, 1]² to [0, v_max] × [−ω_max, ω_max]."""
+        p = self.cfg.profile
+        if self.cfg.action_type == "arcs":
+            a = int(np.asarray(action).reshape(-1)[0]) if np.ndim(action) else int(action)
+            if not 0 <= a < len(self.arcs):
+                raise InputError(f"arc index must be in 0 … {len(self.arcs) - 1}, got {a}")
+            v, w = self.arcs[a]
+            return float(v), float(w)
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape != (2,) or not np.all(np.isfinite(a)):
+            raise InputError(f"a continuous action is two finite numbers (speed, turn) in [−1, 1], got {action!r}")
+        a0 = min(max(a[0], -1.0), 1.0)
+        a1 = min(max(a[1], -1.0), 1.0)
+        return (a0 + 1.0) * 0.5 * p.max_speed, a1 * p.max_turn_rate
+
+    def _reward(self, ds: float, mean_cost: float, crashed: bool, reached: bool) -> float:
+        cfg = self.cfg
+        distance = math.hypot(self.goal[0] - self.x, self.goal[1] - self.y)
+        reward = cfg.progress_reward * (self._distance - distance)
+        reward -= cfg.cost_penalty * PATH_COST_WEIGHT * mean_cost * ds + cfg.time_penalty
+        self._distance = distance
+        if crashed:
+            reward -= cfg.crash_penalty
+        elif reached:
+            reward += cfg.goal_reward
+        return reward
+
+    def _info(self) -> dict:
+        return {"status": self.status, "is_success": self.status == "goal", "terrain_seed": self.terrain_seed,
+                "path_cost": self.path_cost, "path_length": self.path_length, "steps": self.steps,
+                "scans": 0 if self.sensed is None else self.sensed.scans}
+
+    # --- rendering
+    def render(self):
+        if self.render_mode != "rgb_array" or self.world is None:
+            return None
+        from .render import draw_episode
+
+        return draw_episode(self)
