@@ -193,7 +193,7 @@ class Primitive:
 # The terrain
 
 
-@dataclass
+@dataclass(eq=False)
 class Terrain:
     """A generated terrain and its ground truth.
 
