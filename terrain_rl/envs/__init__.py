@@ -32,10 +32,14 @@ if MUJOCO_ID not in registry:
 
 def __getattr__(name):
     # the vector env and the MuJoCo env load on first use (MuJoCo is a heavy import)
-    if name in ("RoverGridVectorEnv", "SB3VecEnvAdapter"):
-        from . import vector
+    if name == "RoverGridVectorEnv":
+        from .vector import RoverGridVectorEnv
 
-        return getattr(vector, name)
+        return RoverGridVectorEnv
+    if name == "SB3VecEnvAdapter":
+        from .sb3 import SB3VecEnvAdapter
+
+        return SB3VecEnvAdapter
     if name == "RoverMujocoEnv":
         from .rover_mujoco import RoverMujocoEnv
 

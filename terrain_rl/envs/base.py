@@ -211,11 +211,14 @@ class RoverEnvBase(gym.Env):
                 raise InputError(f"arc index must be in 0 … {len(self.arcs) - 1}, got {a}")
             v, w = self.arcs[a]
             return float(v), float(w)
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.shape != (2,) or not np.all(np.isfinite(a)):
-            raise InputError(f"a continuous action is two finite numbers (speed, turn) in [−1, 1], got {action!r}")
-        a0 = min(max(a[0], -1.0), 1.0)
-        a1 = min(max(a[1], -1.0), 1.0)
+        try:
+            a0, a1 = (float(v) for v in np.asarray(action).reshape(-1))
+        except (TypeError, ValueError):
+            raise InputError(f"a continuous action is two numbers (speed, turn) in [−1, 1], got {action!r}") from None
+        if not (math.isfinite(a0) and math.isfinite(a1)):
+            raise InputError(f"a continuous action must be finite, got {action!r}")
+        a0 = min(max(a0, -1.0), 1.0)
+        a1 = min(max(a1, -1.0), 1.0)
         return (a0 + 1.0) * 0.5 * p.max_speed, a1 * p.max_turn_rate
 
     def _reward(self, ds: float, mean_cost: float, crashed: bool, reached: bool) -> float:

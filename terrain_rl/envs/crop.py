@@ -47,17 +47,21 @@ class CropSampler:
         left = self.size / 2.0 - np.arange(self.size) - 0.5  # per crop column
         f, lat = np.meshgrid(forward, left, indexing="ij")
         radius = float(np.hypot(f, lat).max())
-        self.pad = int(math.ceil(radius + slack / res)) + 2
+        self.pad = int(math.ceil(radius + slack / res)) + 2  # the crop of a rover ≤ slack off the map stays inside
         theta = 2.0 * math.pi * np.arange(self.headings) / self.headings
         c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
         f, lat = f.ravel()[None, :], lat.ravel()[None, :]
         # offsets in cells; + pad so that indices into the padded map are non-negative before truncation
-        self.d_row = (f * s + lat * c + self.pad).astype(np.float64)
-        self.d_col = (f * c - lat * s + self.pad).astype(np.float64)
+        self.d_row = (f * s + lat * c + self.pad).astype(np.float32)
+        self.d_col = (f * c - lat * s + self.pad).astype(np.float32)
         self.padded_shape = (grid.rows + 2 * self.pad, grid.cols + 2 * self.pad)
         self._inv_res = 1.0 / res
         self._x0, self._y0 = grid.origin
         self._scale = self.headings / (2.0 * math.pi)
+        margin = slack / res
+        self._lo = -margin
+        self._hi_r = grid.rows + margin
+        self._hi_c = grid.cols + margin
 
     def pad_channels(self, channels: np.ndarray) -> np.ndarray:
         """(3, rows, cols) uint8 → padded (3, rows + 2 pad, cols + 2 pad), off-map values outside."""
@@ -79,12 +83,11 @@ class CropSampler:
     def indices(self, x: float, y: float, yaw: float) -> np.ndarray:
         """Flat indices into the padded map of every crop cell, (size²,)."""
         h = int(round(yaw * self._scale)) % self.headings
-        fr = (y - self._y0) * self._inv_res
-        fc = (x - self._x0) * self._inv_res
+        # the padding covers the crop of a rover up to ``slack`` off the map; clamp a scalar, not the arrays
+        fr = min(max((y - self._y0) * self._inv_res, self._lo), self._hi_r)
+        fc = min(max((x - self._x0) * self._inv_res, self._lo), self._hi_c)
         rows = (self.d_row[h] + fr).astype(np.intp)
         cols = (self.d_col[h] + fc).astype(np.intp)
-        np.clip(rows, 0, self.padded_shape[0] - 1, out=rows)
-        np.clip(cols, 0, self.padded_shape[1] - 1, out=cols)
         return rows * self.padded_shape[1] + cols
 
     def crop(self, padded_flat: np.ndarray, x: float, y: float, yaw: float) -> np.ndarray:
@@ -95,10 +98,8 @@ class CropSampler:
     def batch_indices(self, x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> np.ndarray:
         """(N, size²) flat indices for N rovers."""
         h = np.rint(yaw * self._scale).astype(np.intp) % self.headings
-        fr = ((y - self._y0) * self._inv_res)[:, None]
-        fc = ((x - self._x0) * self._inv_res)[:, None]
+        fr = np.clip((y - self._y0) * self._inv_res, self._lo, self._hi_r).astype(np.float32)[:, None]
+        fc = np.clip((x - self._x0) * self._inv_res, self._lo, self._hi_c).astype(np.float32)[:, None]
         rows = (self.d_row[h] + fr).astype(np.intp)
         cols = (self.d_col[h] + fc).astype(np.intp)
-        np.clip(rows, 0, self.padded_shape[0] - 1, out=rows)
-        np.clip(cols, 0, self.padded_shape[1] - 1, out=cols)
         return rows * self.padded_shape[1] + cols

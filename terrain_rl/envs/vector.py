@@ -1,0 +1,247 @@
+"""N rovers of ``RoverGrid-v0`` stepped in one numpy call: a Gymnasium 1.x ``VectorEnv``.
+
+Every per-rover quantity is an array over the batch; each rover's ground truth (blocked mask, cost) and padded
+map channels live in one stacked array, so kinematics, crash tests, rewards and the egocentric crops of all
+rovers are a handful of numpy operations. Only the LIDAR stops (one scan each, about 3 ms) and resets loop over
+the rovers that need them.
+
+Autoreset is ``SAME_STEP``: a rover whose episode ended is reset within the same ``step``; the observation
+returned is its new episode's first, and ``infos["final_obs"]`` / ``infos["final_info"]`` carry the last one
+(masked by ``infos["_final_obs"]``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from ..errors import InputError
+from .base import GOAL_SCALE, RoverConfig, arc_table, make_spaces
+from .crop import CropSampler
+from .rover_grid import SUBSTEPS
+from .sensing import SensedMap
+from .world import PATH_COST_WEIGHT, get_world, sample_episode
+
+STATUS = ("running", "goal", "crash", "off_map", "timeout")
+RUNNING, GOAL, CRASH, OFF_MAP, TIMEOUT = range(5)
+
+
+class RoverGridVectorEnv(VectorEnv):
+    """``num_envs`` rovers of :class:`~terrain_rl.envs.RoverGridEnv` in one batched env (same arguments).
+
+    Observations are the single env's, batched (``"map"`` (N, 3, H, W) uint8 …); actions (N, 2) or (N,).
+    ``infos`` holds per-rover arrays ``status`` (index into :data:`STATUS`), ``is_success``, ``path_cost``,
+    ``path_length``, ``steps``, ``scans`` and ``terrain_seed`` of the episode that ran in that step.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4, "autoreset_mode": AutoresetMode.SAME_STEP}
+
+    def __init__(self, num_envs: int = 8, render_mode: str | None = None, **kwargs):
+        if int(num_envs) != num_envs or num_envs < 1:
+            raise InputError(f"num_envs must be a whole number ≥ 1, got {num_envs!r}")
+        self.num_envs = int(num_envs)
+        self.render_mode = render_mode
+        self.cfg = RoverConfig.from_kwargs("TerrainRL/RoverGrid-v0 (vector)", kwargs)
+        self.single_observation_space, self.single_action_space = make_spaces(self.cfg)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.arcs = arc_table(self.cfg.profile)
+        n = self.num_envs
+        world = get_world(self.cfg.terrain_seeds[0], **self.cfg.world_kwargs())
+        self.fine = world.fine
+        self.sampler = CropSampler(world.map_grid, self.cfg.crop_size, self.cfg.crop_back)
+        padded = self.sampler.pad_channels(np.zeros((3,) + world.map_grid.shape, np.uint8))
+        # channels packed 4 bytes per cell (cost, lethal, unknown, 0), so a crop is one uint32 gather
+        packed = np.zeros(self.sampler.padded_shape + (4,), dtype=np.uint8)
+        packed[..., :3] = padded.transpose(1, 2, 0)
+        self.packed = np.repeat(packed[None], n, axis=0)  # (N, Rp, Cp, 4)
+        self._words = self.packed.view(np.uint32).reshape(-1)
+        self._offsets = (np.arange(n) * (packed.shape[0] * packed.shape[1]))[:, None]
+        cells = self.fine.rows * self.fine.cols
+        self.blocked = np.zeros((n, cells), dtype=bool)
+        self.cost = np.zeros((n, cells), dtype=np.float32)
+        self.worlds = [None] * n
+        self.sensed = [None] * n
+        f64 = np.zeros(n)
+        self.x, self.y, self.yaw, self.v, self.w = (f64.copy() for _ in range(5))
+        self.gx, self.gy, self.dist = f64.copy(), f64.copy(), f64.copy()
+        self.path_cost, self.path_length, self.since_m = f64.copy(), f64.copy(), f64.copy()
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.since_steps = np.zeros(n, dtype=np.int64)
+        self.terrain_seed = np.zeros(n, dtype=np.int64)
+        self.scans = np.zeros(n, dtype=np.int64)
+        self._rows = np.arange(n)
+        self.path0: list = []
+
+    # --- resets
+    def _reset_one(self, i: int, options: dict | None = None) -> None:
+        cfg, rng = self.cfg, self.np_random
+        options = options or {}
+        seed = options.get("terrain_seed")
+        if seed is None:
+            seed = cfg.terrain_seeds[int(rng.integers(len(cfg.terrain_seeds)))]
+        world = get_world(int(seed), **cfg.world_kwargs())
+        self.worlds[i] = world
+        self.terrain_seed[i] = int(seed)
+        self.blocked[i] = world.blocked.ravel()
+        self.cost[i] = world.cost.ravel()
+        interior = self.sampler.interior(self.channel_view(i))
+        if cfg.sensing == "oracle":
+            interior[:] = world.oracle_channels
+            self.sensed[i] = None
+        else:
+            self.sensed[i] = SensedMap(world, interior, cfg.scan_plan, cfg.cost_method, rng)
+        (x, y, yaw), (gx, gy) = sample_episode(world, rng, cfg.goal_distance)
+        self.x[i], self.y[i], self.yaw[i], self.gx[i], self.gy[i] = x, y, yaw, gx, gy
+        self.v[i] = self.w[i] = 0.0
+        self.dist[i] = math.hypot(gx - x, gy - y)
+        self.steps[i] = 0
+        self.path_cost[i] = self.path_length[i] = 0.0
+        if i == 0:
+            self.path0 = [(x, y)]
+        self._scan(i)
+
+    def _scan(self, i: int) -> None:
+        self.since_steps[i] = 0
+        self.since_m[i] = 0.0
+        if self.sensed[i] is not None:
+            self.sensed[i].scan(float(self.x[i]), float(self.y[i]), float(self.yaw[i]))
+            self.scans[i] = self.sensed[i].scans
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        for i in range(self.num_envs):
+            self._reset_one(i, options)
+        return self._observations(), {}
+
+    def channel_view(self, i: int) -> np.ndarray:
+        """Rover ``i``'s padded channels as a (3, Rp, Cp) view (writes go through)."""
+        return self.packed[i, :, :, :3].transpose(2, 0, 1)
+
+    # --- observation
+    def _observations(self) -> dict:
+        idx = self.sampler.batch_indices(self.x, self.y, self.yaw)
+        words = self._words[idx + self._offsets]
+        size = self.cfg.crop_size
+        crop = words.view(np.uint8).reshape(self.num_envs, size * size, 4)[:, :, :3].transpose(0, 2, 1)
+        dx, dy = self.gx - self.x, self.gy - self.y
+        bearing = np.arctan2(dy, dx) - self.yaw
+        goal = np.stack([np.minimum(np.hypot(dx, dy) / GOAL_SCALE, 1.0), np.sin(bearing), np.cos(bearing)], axis=1)
+        p = self.cfg.profile
+        speed = np.stack([self.v / p.max_speed, self.w / p.max_turn_rate], axis=1)
+        return {"map": np.ascontiguousarray(crop).reshape(self.num_envs, 3, size, size), "goal": goal.astype(np.float32),
+                "speed": speed.astype(np.float32)}
+
+    def _commands(self, actions) -> tuple[np.ndarray, np.ndarray]:
+        p = self.cfg.profile
+        a = np.asarray(actions)
+        if self.cfg.action_type == "arcs":
+            a = a.reshape(self.num_envs).astype(np.intp)
+            if a.min() < 0 or a.max() >= len(self.arcs):
+                raise InputError(f"arc indices must be in 0 … {len(self.arcs) - 1}")
+            return self.arcs[a, 0], self.arcs[a, 1]
+        a = np.clip(np.asarray(a, dtype=np.float64).reshape(self.num_envs, 2), -1.0, 1.0)
+        if not np.isfinite(a).all():
+            raise InputError("continuous actions must be finite")
+        return (a[:, 0] + 1.0) * 0.5 * p.max_speed, a[:, 1] * p.max_turn_rate
+
+    # --- step
+    def step(self, actions):
+        cfg = self.cfg
+        v, w = self._commands(actions)
+        dt = cfg.dt
+        fine = self.fine
+        x0, y0 = fine.origin
+        inv = 1.0 / fine.resolution
+        rows, cols = fine.shape
+        x, y, yaw = self.x, self.y, self.yaw
+        turning = np.abs(w) > 1e-9
+        safe_w = np.where(turning, w, 1.0)
+        radius = v / safe_w
+        sin0, cos0 = np.sin(yaw), np.cos(yaw)
+        crashed = np.zeros(self.num_envs, dtype=bool)
+        off_map = np.zeros(self.num_envs, dtype=bool)
+        total_cost = np.zeros(self.num_envs)
+        h = dt / SUBSTEPS
+        for k in range(1, SUBSTEPS + 1):
+            t = h * k
+            th = yaw + w * t
+            nx = np.where(turning, x + radius * (np.sin(th) - sin0), x + v * t * cos0)
+            ny = np.where(turning, y - radius * (np.cos(th) - cos0), y + v * t * sin0)
+            r = np.floor((ny - y0) * inv).astype(np.intp)
+            c = np.floor((nx - x0) * inv).astype(np.intp)
+            inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
+            flat = np.where(inside, r * cols + c, 0)
+            off_map |= ~inside
+            crashed |= inside & self.blocked[self._rows, flat]
+            total_cost += np.where(inside, self.cost[self._rows, flat], 1.0)
+        ds = np.abs(v) * dt
+        mean_cost = total_cost / SUBSTEPS
+        self.x, self.y = nx, ny
+        self.yaw = np.remainder(th + np.pi, 2.0 * np.pi) - np.pi
+        self.v, self.w = v.astype(np.float64), w.astype(np.float64)
+        self.steps += 1
+        self.path_cost += ds * (1.0 + PATH_COST_WEIGHT * mean_cost)
+        self.path_length += ds
+        self.since_steps += 1
+        self.since_m += ds
+        if self.path0 is not None:
+            self.path0.append((float(nx[0]), float(ny[0])))
+        distance = np.hypot(self.gx - nx, self.gy - ny)
+        reward = cfg.progress_reward * (self.dist - distance)
+        reward -= cfg.cost_penalty * PATH_COST_WEIGHT * mean_cost * ds + cfg.time_penalty
+        self.dist = distance
+        failed = crashed | off_map
+        reached = (distance <= cfg.goal_radius) & ~failed
+        reward = reward - cfg.crash_penalty * failed + cfg.goal_reward * reached
+        terminated = failed | reached
+        truncated = ~terminated & (self.steps >= cfg.max_steps)
+        status = np.full(self.num_envs, RUNNING)
+        status[truncated] = TIMEOUT
+        status[reached] = GOAL
+        status[crashed] = CRASH
+        status[off_map] = OFF_MAP
+        done = terminated | truncated
+        due = ~done & ((self.since_steps >= cfg.scan_every) | (self.since_m >= cfg.scan_distance))
+        for i in np.nonzero(due)[0]:
+            self._scan(i)
+        infos = {"status": status, "is_success": reached, "path_cost": self.path_cost.copy(),
+                 "path_length": self.path_length.copy(), "steps": self.steps.copy(), "scans": self.scans.copy(),
+                 "terrain_seed": self.terrain_seed.copy()}
+        if done.any():
+            final = self._observations()
+            for i in np.nonzero(done)[0]:
+                self._reset_one(i)
+            infos["final_obs"] = final
+            infos["_final_obs"] = done
+            infos["final_info"] = {k: v.copy() for k, v in infos.items() if k not in ("final_obs", "_final_obs")}
+            infos["_final_info"] = done
+        return self._observations(), reward.astype(np.float64), terminated, truncated, infos
+
+    def render(self):
+        if self.render_mode != "rgb_array" or self.worlds[0] is None:
+            return None
+        from .render import _sensed_image, _truth_image, draw_panel
+
+        world = self.worlds[0]
+        view = _View(self, world)
+        pose = (float(self.x[0]), float(self.y[0]), float(self.yaw[0]))
+        goal = (float(self.gx[0]), float(self.gy[0]))
+        left = draw_panel(world, _truth_image(world), self.path0, pose, goal)
+        right = draw_panel(world, _sensed_image(view), self.path0, pose, goal)
+        return np.concatenate([left, np.full((left.shape[0], 4, 3), 255, np.uint8), right], axis=1)
+
+
+class _View:
+    """What the renderer reads from a single env, for rover 0 of the batch."""
+
+    def __init__(self, env: RoverGridVectorEnv, world):
+        self.world = world
+        self._sampler = env.sampler
+        self._padded = env.channel_view(0)
+
+
+__all__ = ["RoverGridVectorEnv", "STATUS"]
