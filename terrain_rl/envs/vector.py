@@ -132,8 +132,8 @@ class RoverGridVectorEnv(VectorEnv):
         goal = np.stack([np.minimum(np.hypot(dx, dy) / GOAL_SCALE, 1.0), np.sin(bearing), np.cos(bearing)], axis=1)
         p = self.cfg.profile
         speed = np.stack([self.v / p.max_speed, self.w / p.max_turn_rate], axis=1)
-        return {"map": np.ascontiguousarray(crop).reshape(self.num_envs, 3, size, size), "goal": goal.astype(np.float32),
-                "speed": speed.astype(np.float32)}
+        crop = np.ascontiguousarray(crop).reshape(self.num_envs, 3, size, size)
+        return {"map": crop, "goal": goal.astype(np.float32), "speed": speed.astype(np.float32)}
 
     def _commands(self, actions) -> tuple[np.ndarray, np.ndarray]:
         p = self.cfg.profile

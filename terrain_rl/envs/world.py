@@ -31,10 +31,12 @@ from ..features.grid import GridSpec
 from ..rover import K10, RoverProfile
 from ..sim.terrain import PRESETS, Terrain, generate_terrain
 
-#: Terrain seeds for training and the held-out seeds for evaluation; the two never overlap.
+#: Terrain seeds: training, validation (the EvalCallback's model selection during training) and the held-out
+#: test seeds of ``evaluate-policy``. The three never overlap, so the reported figures are not selected on.
 TRAIN_SEEDS = tuple(range(0, 256))
+VALIDATION_SEEDS = tuple(range(50_000, 50_050))
 HELDOUT_SEEDS = tuple(range(100_000, 100_100))
-SEED_SETS = {"train": TRAIN_SEEDS, "heldout": HELDOUT_SEEDS}
+SEED_SETS = {"train": TRAIN_SEEDS, "validation": VALIDATION_SEEDS, "heldout": HELDOUT_SEEDS}
 
 #: Weight ``w`` of the per-metre path cost ``1 + w · cost`` (the planner's default, so both measure alike).
 PATH_COST_WEIGHT = 5.0
