@@ -62,3 +62,57 @@ def paper_panels(cost_map: CostMap, path=None, title: str | None = None):
         fig.savefig(path, dpi=110)
         plt.close(fig)
     return fig
+
+
+def path_figure(cost_map: CostMap, result, path, *, start=None, goal=None, title: str | None = None):
+    """A planned path over the cost map: cost colours, lethal in red, unknown grey. ``result`` is a
+    :class:`~terrain_rl.planning.planner.PlanResult`."""
+    cost = np.where(cost_map.lethal, np.nan, cost_map.cost)
+    fig, ax = plt.subplots(figsize=(6, 6))
+    ax.set_facecolor("0.6")
+    shown = ax.imshow(cost, origin="lower", extent=cost_map.grid.extent, cmap="viridis", vmin=0, vmax=1,
+                      interpolation="nearest")
+    lethal = np.where(cost_map.lethal, 1.0, np.nan)
+    ax.imshow(lethal, origin="lower", extent=cost_map.grid.extent, cmap="Reds", vmin=0, vmax=1.2,
+              interpolation="nearest")
+    if result.success:
+        ax.plot(result.path[:, 0], result.path[:, 1], color="white", lw=2, label=f"path {result.length:.2f} m")
+        start = result.path[0] if start is None else start
+        goal = result.path[-1] if goal is None else goal
+    if start is not None:
+        ax.plot(*start, "o", color="cyan", label="start")
+    if goal is not None:
+        ax.plot(*goal, "*", color="magenta", ms=12, label="goal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    status = "plan" if result.success else f"no plan: {result.status.value}"
+    ax.set_title(f"{title + ': ' if title else ''}{status} (red lethal, grey unknown)", fontsize=10)
+    fig.colorbar(shown, ax=ax, label="cost", shrink=0.8)
+    ax.legend(loc="upper right", fontsize=8)
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+
+
+def class_map_figure(cost_map: CostMap, path, title: str | None = None):
+    """The per-cell terrain class (the ``class`` layer of a classifier's cost map) with a legend."""
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    from .classes import CLASS_NAMES
+
+    colours = ["#c8e6a0", "#e0c068", "#8b5a2b", "#3050c0", "#d07030", "#2e8b57", "#c02090", "#bbbbbb"]
+    classes = cost_map["class"].astype(float)
+    fig, ax = plt.subplots(figsize=(7, 6))
+    ax.set_facecolor("#bbbbbb")
+    ax.imshow(np.ma.masked_invalid(classes), origin="lower", extent=cost_map.grid.extent,
+              cmap=ListedColormap(colours), vmin=-0.5, vmax=len(colours) - 0.5, interpolation="nearest")
+    present = sorted({int(v) for v in np.unique(classes[np.isfinite(classes)])})
+    ax.legend(handles=[Patch(color=colours[i], label=CLASS_NAMES[i]) for i in present], loc="upper left",
+              fontsize=8, framealpha=0.8)
+    ax.set_xlabel("x (m, forward)")
+    ax.set_ylabel("y (m, left)")
+    ax.set_title(title or "terrain classes", fontsize=10)
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)

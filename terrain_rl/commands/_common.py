@@ -37,3 +37,18 @@ def print_summary(cost_map, seconds: float) -> None:
     print(f"points      used {meta.get('points_used', 0)}, dropped (NaN/inf) {dropped}, "
           f"outside grid {meta.get('points_outside', 0)}")
     print(f"time        {seconds * 1000:.1f} ms total, {meta.get('seconds', 0.0) * 1000:.2f} ms cost map")
+
+
+
+def parse_xy(text: str, name: str) -> tuple[float, float]:
+    """'X,Y' in metres → (x, y); ``name`` is the option without dashes, for the error message."""
+    from ..errors import InputError
+
+    parts = str(text).split(",")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        x, y = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise InputError(f"--{name} must be X,Y in metres (e.g. 1.5,-0.25), got {text!r}") from None
+    return x, y

@@ -1,35 +1,90 @@
-"""``terrain-rl demo``: the main job on built-in defaults, with figures."""
+"""``terrain-rl demo``: the main job on built-in defaults, with figures.
+
+The paper's sequence end to end, with no hardware: the simulator's ``office`` scene (floor, walls, a door with
+rumpled dark cloth in front of it, a person, a box) is scanned through the real LMS200 and tilt-unit drivers
+talking to their byte-exact emulators on pseudo-terminals, in the paper's main configuration (two interlaced
+180-line images at 0.5°). The range image becomes points, the points the paper's cost map, then terrain
+classes (the saliency classifier) and a plan to the door, exported for Nav2.
+"""
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
-from ._common import print_summary
+#: m²; normalised roughness 0.5 (the paper's hazard threshold) is then λmin = 4e-4 m², a 2 cm rms surface.
+ROUGHNESS_SCALE = 8e-4
 
 
 def add_parser(subparsers):
     p = subparsers.add_parser(
-        "demo", help="run the whole pipeline on a built-in scene and write figures",
-        description="Run the pipeline on built-in defaults and write figures and the map to --out.",
+        "demo", help="emulated scan → cost map → classes → plan, with figures (built-in defaults)",
+        description=__doc__.split("\n\n", 1)[1], formatter_class=__import__("argparse").RawDescriptionHelpFormatter,
     )
     p.add_argument("--out", default="demo_output", help="output folder (default demo_output)")
-    p.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="scene and sensor-noise seed (default 0)")
+    p.add_argument("--preset", default="office", choices=("office", "lunar", "field"),
+                   help="simulated scene (default office, the paper's test scene)")
+    p.add_argument("--lines", type=int, default=180, help="tilt lines per interlaced image (default 180)")
+    p.add_argument("--goal", default="3.5,0.4", help="plan goal X,Y in metres (default 3.5,0.4: at the door)")
+    p.add_argument("--resolution", type=float, default=0.1,
+                   help="cost-map cell size in metres (default 0.1: about the paper's 20 points per bin at 4 m)")
     p.set_defaults(func=run)
 
 
+def _step(name: str, start: float) -> float:
+    now = time.perf_counter()
+    print(f"  {name:<44s} {now - start:6.2f} s")
+    return now
+
+
 def run(args) -> int:
-    from ..costmap import build_costmap
-    from ..plotting import paper_panels
-    from ..scenes import office_points
+    from ..costmap import ThresholdBaseline, build_costmap
+    from ..drivers.emulate import emulated_scan
+    from ..drivers.geometry import to_points
+    from ..planning.export import export_costmap
+    from ..planning.inflation import Inflation
+    from ..planning.planner import plan_path
+    from ..plotting import paper_panels, path_figure
+    from ..rangeimage import ScanPlan
+    from ._common import parse_xy, print_summary
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    start = time.perf_counter()
-    points = office_points(seed=args.seed)
-    cost_map = build_costmap(points, source="built-in office scene")
+    goal = parse_xy(args.goal, "goal")
+    plan = ScanPlan(lines=args.lines, fov_deg=180.0, resolution_deg=0.5, interlaced=True)
+    print(f"terrain-rl demo: {args.preset} scene, seed {args.seed}, {plan.lines} × 2 interlaced lines, "
+          f"{plan.fov_deg:g}° at {plan.resolution_deg:g}°")
+    t0 = time.perf_counter()
+    image = emulated_scan(plan, seed=args.seed, preset=args.preset, out_dir=out / "scan_record")
+    image.save(out / "scan.npz")
+    t = _step(f"emulated scan through the drivers ({image.shape[0]} × {image.shape[1]})", t0)
+    points, labels = to_points(image, return_labels=True)
+    # The paper's min-max normalisation rates the sensor-noise floor of a flat office floor as "rough" whenever
+    # nothing rougher is in view; a fixed scale keeps the 0.5 threshold meaning the same in every scan.
+    method = ThresholdBaseline(normalization="fixed", roughness_scale=ROUGHNESS_SCALE)
+    cost_map = build_costmap(points, cells=None, resolution=args.resolution, method=method,
+                             source=f"emulated {args.preset} scan, seed {args.seed}")
     cost_map.save(out / "costmap.npz")
-    paper_panels(cost_map, out / "costmap_panels.png", title="Built-in office scene")
-    print(f"wrote {out / 'costmap.npz'} and {out / 'costmap_panels.png'}")
-    print_summary(cost_map, time.perf_counter() - start)
+    paper_panels(cost_map, out / "costmap_panels.png", title=f"Paper's cost map: emulated {args.preset} scan")
+    t = _step("points → the paper's cost map (+ four panels)", t)
+    outputs = ["scan.npz", "costmap.npz", "costmap_panels.png"]
+    inflation = Inflation.from_rover()
+    start = (0.6, 0.0)
+    # Unseen cells (shadows, dark cloth, sparse far field) cost as much as the roughest passable ground.
+    result = plan_path(cost_map, start, goal, unknown=1.0, inflation=inflation)
+    path_figure(cost_map, result, out / "plan.png", start=start, goal=goal, title="Plan on the paper's cost map")
+    export_costmap(cost_map, out / "nav2", "nav2")
+    (out / "plan.json").write_text(json.dumps(result.to_dict(), indent=1))
+    outputs += ["plan.png", "plan.json", "nav2/"]
+    t = _step("plan (Nav2 inflation, K10) + Nav2 map export", t)
+    print()
+    print_summary(cost_map, t - t0)
+    if result.success:
+        print(f"plan        {result.length:.2f} m, cost {result.cost:.2f}, {result.seconds * 1000:.1f} ms")
+    else:
+        print(f"plan        failed: {result.message}")
+    print(f"wrote       {', '.join(str(out / name) for name in outputs)}")
     return 0
+

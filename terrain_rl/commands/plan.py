@@ -3,18 +3,7 @@
 from __future__ import annotations
 
 from ..errors import InputError
-
-
-def parse_xy(text: str, name: str) -> tuple[float, float]:
-    """'X,Y' in metres → (x, y)."""
-    parts = str(text).split(",")
-    try:
-        if len(parts) != 2:
-            raise ValueError
-        x, y = float(parts[0]), float(parts[1])
-    except ValueError:
-        raise InputError(f"--{name} must be X,Y in metres (e.g. 1.5,-0.25), got {text!r}") from None
-    return x, y
+from ._common import parse_xy
 
 
 def parse_unknown(text: str):
@@ -82,7 +71,9 @@ def run(args) -> int:
     prepared = time.perf_counter() - began
     result = planner.plan(start, goal)
     if args.figure:
-        draw_plan(cost_map, result, start, goal, args.figure)
+        from ..plotting import path_figure
+
+        path_figure(cost_map, result, args.figure, start=start, goal=goal)
         print(f"wrote {args.figure}")
     if not result.success:
         print(f"no plan ({result.status.value}): {result.message}")
@@ -91,32 +82,3 @@ def run(args) -> int:
     print(f"cost        {result.cost:.3f} (weighted metres, w = {args.weight:g})")
     print(f"time        {result.seconds * 1000:.2f} ms planning, {prepared * 1000:.2f} ms cost field")
     return 0
-
-
-def draw_plan(cost_map, result, start, goal, path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    cost = np.where(cost_map.lethal, np.nan, cost_map.cost)
-    fig, ax = plt.subplots(figsize=(6, 6))
-    ax.set_facecolor("0.6")
-    shown = ax.imshow(cost, origin="lower", extent=cost_map.grid.extent, cmap="viridis", vmin=0, vmax=1,
-                      interpolation="nearest")
-    lethal = np.where(cost_map.lethal, 1.0, np.nan)
-    ax.imshow(lethal, origin="lower", extent=cost_map.grid.extent, cmap="Reds", vmin=0, vmax=1.2,
-              interpolation="nearest")
-    if result.success:
-        ax.plot(result.path[:, 0], result.path[:, 1], color="white", lw=2, label=f"path {result.length:.2f} m")
-    ax.plot(*start, "o", color="cyan", label="start")
-    ax.plot(*goal, "*", color="magenta", ms=12, label="goal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    title = "plan" if result.success else f"no plan: {result.status.value}"
-    ax.set_title(f"{title} (red lethal, grey unknown)")
-    fig.colorbar(shown, ax=ax, label="cost", shrink=0.8)
-    ax.legend(loc="upper right", fontsize=8)
-    fig.savefig(path, dpi=120, bbox_inches="tight")
-    plt.close(fig)

@@ -320,6 +320,8 @@ class TiltEmulator(PtyDevice):
         self.moves += 1
         half = self.threshold_counts // 2
         final = target + int(self.rng.integers(-half, half + 1))
+        # The crossbar is a mechanical stop: settling never carries the scanner past the tilt limits.
+        final = min(max(final, self.drive.deg_to_counts(-75.0)), self.drive.deg_to_counts(15.0))
         if fault is not None and fault.kind == "stall":
             final = self.counts + (target - self.counts) // 2  # the belt slips half way; no ACK ever comes
         distance = abs(self.drive.counts_to_deg(final - self.counts))
