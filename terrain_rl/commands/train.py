@@ -1,0 +1,32 @@
+"""``terrain-rl train --config CONFIG.yaml [--timesteps N] [--out runs/NAME] [--resume CKPT.zip]``: PPO training."""
+
+from __future__ import annotations
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("train", help="train a PPO rover policy on TerrainRL/RoverGrid-v0 (stable-baselines3)",
+                              description="Train PPO (MultiInputPolicy with a small CNN) on the natively batched "
+                                          "RoverGrid env, as an RL-Zoo-style YAML config says. Writes the best "
+                                          "model (validation seeds), checkpoints, TensorBoard logs and "
+                                          "train.json under --out.")
+    p.add_argument("--config", required=True, help="YAML config, e.g. experiments/configs/ppo_rovergrid.yaml")
+    p.add_argument("--timesteps", type=int, default=None, help="override the config's n_timesteps")
+    p.add_argument("--out", default=None, help="output folder (default runs/<config name>)")
+    p.add_argument("--resume", default=None, help="continue from a checkpoint .zip (same observation space)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (0, 1, 2)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from ..train import load_config, train
+
+    config = load_config(args.config)
+    out = Path(args.out) if args.out else Path("runs") / Path(args.config).stem
+    summary = train(config, out, timesteps=args.timesteps, resume=args.resume, progress_bar=not args.no_progress,
+                    verbose=args.verbose)
+    print(f"trained {summary['timesteps']} steps in {summary['seconds']:.0f} s "
+          f"({summary['steps_per_second']:.0f} steps/s); best model {out / 'best_model.zip'}")
+    return 0

@@ -1,0 +1,347 @@
+"""stable-baselines3 training and evaluation of rover policies on ``TerrainRL/RoverGrid-v0``.
+
+Configs are YAML in the style of RL Baselines3 Zoo: one top-level key, the env id, holding ``n_envs``,
+``n_timesteps``, ``policy`` (``MultiInputPolicy``), ``policy_kwargs`` (a ``dict(...)`` string as in the Zoo, or a
+mapping), ``env_kwargs``, every PPO argument by its SB3 name, and this module's own keys (:data:`OWN_KEYS`).
+A key that is neither raises :class:`~terrain_rl.errors.InputError` naming it and the valid ones.
+
+Training: the native batched env behind :class:`~terrain_rl.envs.sb3.SB3VecEnvAdapter` (``vec_env: native``)
+or ``SubprocVecEnv`` of single envs (``vec_env: subproc``), ``VecMonitor`` and ``VecCheckNan``; an
+``EvalCallback`` on the validation seeds (best model), a ``CheckpointCallback``, TensorBoard logs and SB3's
+progress bar. ``policy_kwargs`` are rebuilt for every model, because SB3 mutates the dict it is given.
+"""
+
+from __future__ import annotations
+
+import ast
+import copy
+import inspect
+import json
+import math
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import FileFormatError, InputError
+
+ENV_ID = "TerrainRL/RoverGrid-v0"
+
+#: Keys of a config that are not PPO arguments.
+OWN_KEYS = ("n_envs", "n_timesteps", "policy", "policy_kwargs", "env_kwargs", "vec_env", "eval_freq",
+            "eval_episodes", "eval_envs", "checkpoint_freq", "torch_threads", "seed")
+VEC_ENVS = ("native", "subproc")
+#: PPO arguments the config may not set (the trainer owns them).
+RESERVED = ("self", "policy", "env", "tensorboard_log", "policy_kwargs", "verbose", "seed", "device",
+            "_init_setup_model")
+
+
+def ppo_keys() -> tuple[str, ...]:
+    from stable_baselines3 import PPO
+
+    return tuple(k for k in inspect.signature(PPO.__init__).parameters if k not in RESERVED)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The features extractor
+
+
+def small_cnn_class():
+    """:class:`SmallCNN`, built on first use so that importing this module does not import torch."""
+    import torch
+    from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+    from torch import nn
+
+    class SmallCNN(BaseFeaturesExtractor):
+        """Three strided 3 × 3 convolutions over the (3, 32, 32) map crop, concatenated with goal and speed.
+
+        SB3's NatureCNN needs crops of 36 × 36 or more (its 8 × 8 stride-4 first layer); this one works from
+        8 × 8 up and has about 40 k parameters.
+        """
+
+        def __init__(self, observation_space, features_dim: int = 128, channels=(16, 32, 32)):
+            image = observation_space["map"]
+            extra = sum(int(np.prod(observation_space[k].shape)) for k in observation_space.spaces if k != "map")
+            super().__init__(observation_space, features_dim + extra)
+            layers, c_in = [], image.shape[0]
+            for c_out in channels:
+                layers += [nn.Conv2d(c_in, c_out, 3, stride=2, padding=1), nn.ReLU()]
+                c_in = c_out
+            layers.append(nn.Flatten())
+            self.cnn = nn.Sequential(*layers)
+            with torch.no_grad():
+                n_flat = self.cnn(torch.zeros((1,) + image.shape)).shape[1]
+            self.linear = nn.Sequential(nn.Linear(n_flat, features_dim), nn.ReLU())
+            self.keys = [k for k in observation_space.spaces if k != "map"]
+
+        def forward(self, observations):
+            parts = [self.linear(self.cnn(observations["map"]))]
+            parts += [observations[k].flatten(1) for k in self.keys]
+            return torch.cat(parts, dim=1)
+
+    return SmallCNN
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Configs
+
+_ACTIVATIONS = {"nn.ReLU": "ReLU", "nn.Tanh": "Tanh", "nn.ELU": "ELU", "nn.LeakyReLU": "LeakyReLU"}
+
+
+def _literal(node):
+    """A restricted evaluation of a Zoo ``policy_kwargs`` string: literals, dict(...) and nn activations."""
+    if isinstance(node, ast.Constant):
+        return node.value
+    if isinstance(node, (ast.List, ast.Tuple)):
+        return [_literal(e) for e in node.elts]
+    if isinstance(node, ast.Dict):
+        return {_literal(k): _literal(v) for k, v in zip(node.keys, node.values, strict=True)}
+    if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict" and not node.args:
+        return {kw.arg: _literal(kw.value) for kw in node.keywords}
+    if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name):
+        name = f"{node.value.id}.{node.attr}"
+        if name in _ACTIVATIONS:
+            return ("activation", _ACTIVATIONS[name])
+    raise InputError(f"policy_kwargs may hold only numbers, strings, lists, dict(...) and {sorted(_ACTIVATIONS)}; "
+                     f"cannot read {ast.unparse(node)!r}")
+
+
+def parse_policy_kwargs(value) -> dict:
+    if value is None:
+        return {}
+    if isinstance(value, str):
+        try:
+            tree = ast.parse(value, mode="eval")
+        except SyntaxError as exc:
+            raise InputError(f"policy_kwargs is not a valid dict(...) expression: {exc.msg}") from None
+        value = _literal(tree.body)
+    if not isinstance(value, dict):
+        raise InputError(f"policy_kwargs must be a mapping or a dict(...) string, got {type(value).__name__}")
+    return value
+
+
+def _materialise(value):
+    from torch import nn
+
+    if isinstance(value, tuple) and len(value) == 2 and value[0] == "activation":
+        return getattr(nn, value[1])
+    if isinstance(value, dict):
+        return {k: _materialise(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_materialise(v) for v in value]
+    return value
+
+
+@dataclass
+class TrainConfig:
+    """A validated config: the env id, the trainer's own keys, PPO's keyword arguments."""
+
+    env_id: str
+    own: dict
+    ppo: dict
+    source: str = ""
+
+    def policy_kwargs(self) -> dict:
+        """A fresh ``policy_kwargs`` dict (SB3 mutates the one it is given), with the small CNN."""
+        kwargs = _materialise(copy.deepcopy(parse_policy_kwargs(self.own.get("policy_kwargs"))))
+        kwargs.setdefault("features_extractor_class", small_cnn_class())
+        return kwargs
+
+    def env_kwargs(self) -> dict:
+        return dict(self.own.get("env_kwargs") or {})
+
+    def to_dict(self) -> dict:
+        return {self.env_id: {**self.own, **self.ppo}}
+
+
+def load_config(path) -> TrainConfig:
+    """Read and validate a Zoo-style YAML config (see the module docstring)."""
+    import yaml
+
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such config file") from None
+    except yaml.YAMLError as exc:
+        raise FileFormatError(f"{path}: not valid YAML ({exc})") from None
+    return config_from_dict(data, source=str(path))
+
+
+def config_from_dict(data, source: str = "config") -> TrainConfig:
+    if not isinstance(data, dict) or len(data) != 1:
+        raise InputError(f"{source}: a config has one top-level key, the env id (e.g. {ENV_ID}:), holding the "
+                         "hyperparameters")
+    (env_id, params), = data.items()
+    import terrain_rl.envs  # noqa: F401  (registers the ids)
+    from gymnasium.envs.registration import registry
+
+    if env_id not in registry:
+        known = sorted(k for k in registry if k.startswith("TerrainRL/"))
+        raise InputError(f"{source}: unknown env id {env_id!r}; terrain_rl registers {', '.join(known)}")
+    if env_id != ENV_ID:
+        raise InputError(f"{source}: training is supported on {ENV_ID} (the MuJoCo env is for evaluation and "
+                         f"transfer), got {env_id!r}")
+    params = dict(params or {})
+    valid = set(OWN_KEYS) | set(ppo_keys())
+    unknown = sorted(set(params) - valid)
+    if unknown:
+        raise InputError(f"{source}: unknown config key(s) {', '.join(unknown)}; stable-baselines3 PPO and the "
+                         f"trainer accept {', '.join(sorted(valid))}")
+    own = {k: params.pop(k) for k in list(params) if k in OWN_KEYS}
+    own.setdefault("n_envs", 16)
+    own.setdefault("n_timesteps", 100_000)
+    own.setdefault("policy", "MultiInputPolicy")
+    own.setdefault("vec_env", "native")
+    own.setdefault("eval_freq", 20_000)
+    own.setdefault("eval_episodes", 50)
+    own.setdefault("eval_envs", 10)
+    own.setdefault("checkpoint_freq", 50_000)
+    own.setdefault("torch_threads", 1)
+    own.setdefault("seed", 0)
+    if own["policy"] != "MultiInputPolicy":
+        raise InputError(f"{source}: policy must be MultiInputPolicy (the observation is a Dict), got "
+                         f"{own['policy']!r}")
+    if own["vec_env"] not in VEC_ENVS:
+        raise InputError(f"{source}: vec_env must be one of {VEC_ENVS}, got {own['vec_env']!r}")
+    for key in ("n_envs", "n_timesteps", "eval_freq", "eval_episodes", "eval_envs", "checkpoint_freq",
+                "torch_threads"):
+        value = own[key]
+        if not isinstance(value, (int, float)) or int(value) != value or value < 1:
+            raise InputError(f"{source}: {key} must be a whole number ≥ 1, got {value!r}")
+        own[key] = int(value)
+    if not isinstance(own.get("env_kwargs") or {}, dict):
+        raise InputError(f"{source}: env_kwargs must be a mapping of env arguments")
+    parse_policy_kwargs(own.get("policy_kwargs"))
+    return TrainConfig(env_id=env_id, own=own, ppo=params, source=source)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Environments
+
+
+def make_vec_env(config: TrainConfig, n_envs: int, seeds: str, seed: int):
+    """The SB3 vectorised env of a config on a seed set, with VecMonitor and VecCheckNan."""
+    from stable_baselines3.common.vec_env import SubprocVecEnv, VecCheckNan, VecMonitor
+
+    env_kwargs = {**config.env_kwargs(), "terrain_seeds": seeds}
+    if config.own["vec_env"] == "subproc" and n_envs > 1:
+        venv = SubprocVecEnv([_single_env_factory(config.env_id, env_kwargs) for _ in range(n_envs)])
+    else:
+        from .envs.sb3 import SB3VecEnvAdapter
+
+        venv = SB3VecEnvAdapter(num_envs=n_envs, **env_kwargs)
+    venv.seed(seed)
+    return VecCheckNan(VecMonitor(venv), raise_exception=True)
+
+
+def _single_env_factory(env_id: str, env_kwargs: dict):
+    def make():
+        import gymnasium as gym
+
+        import terrain_rl.envs  # noqa: F401
+
+        return gym.make(env_id, **env_kwargs)
+
+    return make
+
+
+def check_compatible(model, observation_space, action_space, what: str) -> None:
+    """Raise :class:`InputError` if a loaded model's spaces are not the env's."""
+    if model.observation_space != observation_space:
+        raise InputError(f"{what} was trained on a different observation space ({model.observation_space}); this "
+                         f"env has {observation_space}. Use the env_kwargs it was trained with (crop_size …)")
+    if model.action_space != action_space:
+        raise InputError(f"{what} was trained on a different action space ({model.action_space}); this env has "
+                         f"{action_space}. Use the same action_type")
+
+
+def load_model(path, env=None):
+    from stable_baselines3 import PPO
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such model file (a .zip saved by stable-baselines3)")
+    try:
+        model = PPO.load(path, device="cpu")
+    except (ValueError, KeyError, OSError, EOFError) as exc:
+        raise FileFormatError(f"{path}: not a readable stable-baselines3 PPO model ({exc})") from None
+    if env is not None:
+        check_compatible(model, env.observation_space, env.action_space, str(path))
+        model.set_env(env)
+    return model
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Training
+
+
+def train(config: TrainConfig, out, timesteps: int | None = None, resume=None, progress_bar: bool = True,
+          verbose: int = 0) -> dict:
+    """Train PPO as ``config`` says; writes ``out/best_model.zip``, ``out/final_model.zip``, checkpoints,
+    ``out/evaluations.npz``, TensorBoard logs under ``out/tb`` and ``out/train.json``. Returns a summary."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    own = config.own
+    torch.set_num_threads(own["torch_threads"])
+    timesteps = int(own["n_timesteps"] if timesteps is None else timesteps)
+    if timesteps < 1:
+        raise InputError(f"timesteps must be ≥ 1, got {timesteps}")
+    n_envs = own["n_envs"]
+    env = make_vec_env(config, n_envs, "train", own["seed"])
+    eval_env = make_vec_env(config, own["eval_envs"], "validation", own["seed"] + 1)
+    (out / "config.yaml").write_text(_dump_yaml(config.to_dict()))
+    if resume is not None:
+        model = load_model(resume, env)
+        model.tensorboard_log = str(out / "tb")
+        reset = False
+    else:
+        try:
+            model = PPO(own["policy"], env, policy_kwargs=config.policy_kwargs(), tensorboard_log=str(out / "tb"),
+                        seed=own["seed"], device="cpu", verbose=verbose, **config.ppo)
+        except TypeError as exc:
+            raise InputError(f"{config.source}: stable-baselines3 rejected the config ({exc})") from None
+        reset = True
+    eval_cb = EvalCallback(eval_env, n_eval_episodes=own["eval_episodes"],
+                           eval_freq=max(own["eval_freq"] // n_envs, 1), best_model_save_path=str(out),
+                           log_path=str(out), deterministic=True, verbose=verbose)
+    ckpt_cb = CheckpointCallback(save_freq=max(own["checkpoint_freq"] // n_envs, 1),
+                                 save_path=str(out / "checkpoints"), name_prefix="ppo")
+    if progress_bar and not _progress_bar_available():
+        warnings.warn("SB3's progress bar needs tqdm and rich; training without it", stacklevel=2)
+        progress_bar = False
+    began = time.perf_counter()
+    model.learn(total_timesteps=timesteps, callback=CallbackList([eval_cb, ckpt_cb]), progress_bar=progress_bar,
+                reset_num_timesteps=reset, tb_log_name="ppo")
+    seconds = time.perf_counter() - began
+    model.save(out / "final_model.zip")
+    if not (out / "best_model.zip").exists():
+        model.save(out / "best_model.zip")
+    summary = {"timesteps": int(model.num_timesteps), "seconds": seconds,
+               "steps_per_second": timesteps / seconds if seconds > 0 else math.inf,
+               "best_mean_reward": float(eval_cb.best_mean_reward), "resumed_from": str(resume) if resume else None}
+    (out / "train.json").write_text(json.dumps(summary, indent=2))
+    env.close()
+    eval_env.close()
+    return summary
+
+
+def _progress_bar_available() -> bool:
+    try:
+        import rich  # noqa: F401
+        import tqdm  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _dump_yaml(data) -> str:
+    import yaml
+
+    return yaml.safe_dump(data, sort_keys=False)
