@@ -175,8 +175,9 @@ def config_from_dict(data, source: str = "config") -> TrainConfig:
         raise InputError(f"{source}: a config has one top-level key, the env id (e.g. {ENV_ID}:), holding the "
                          "hyperparameters")
     (env_id, params), = data.items()
-    import terrain_rl.envs  # noqa: F401  (registers the ids)
     from gymnasium.envs.registration import registry
+
+    import terrain_rl.envs  # noqa: F401  (registers the ids)
 
     if env_id not in registry:
         known = sorted(k for k in registry if k.startswith("TerrainRL/"))
