@@ -346,3 +346,181 @@ def _dump_yaml(data) -> str:
     import yaml
 
     return yaml.safe_dump(data, sort_keys=False)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Evaluation
+
+AGENTS = ("policy", "planner (sensed)", "planner (oracle)")
+
+
+def env_kwargs_for_model(model_path, config_path=None) -> dict:
+    """The env_kwargs a model was trained with: from ``config_path`` or the run's ``config.yaml`` beside it."""
+    candidates = [Path(config_path)] if config_path else [Path(model_path).parent / "config.yaml"]
+    for path in candidates:
+        if path.is_file():
+            return load_config(path).env_kwargs()
+    if config_path:
+        raise InputError(f"{config_path}: no such config file")
+    return {}
+
+
+def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict | None = None,
+             agents=AGENTS, record: int = 6) -> dict:
+    """Run ``episodes`` episodes (terrain ``seeds[k % len]``, start and goal from ``reset(seed=k)``) for each
+    agent on the same episodes. Returns ``{"rows": {agent: metrics}, "trajectories": [...], ...}``."""
+    import gymnasium as gym
+
+    from .envs import world as world_mod
+    from .envs.baselines import PlannerAgent
+
+    seed_list = world_mod.resolve_seeds(seeds)
+    overlap = sorted(set(seed_list) & set(world_mod.TRAIN_SEEDS))
+    if overlap:
+        warnings.warn(f"evaluating on {len(overlap)} terrain seed(s) that are in the training set (e.g. "
+                      f"{overlap[:3]}); the figures will not measure generalisation", stacklevel=2)
+    if int(episodes) != episodes or episodes < 1:
+        raise InputError(f"episodes must be a whole number ≥ 1, got {episodes!r}")
+    env_kwargs = {**(env_kwargs or {}), "terrain_seeds": list(seed_list)}
+    env = gym.make(ENV_ID, **env_kwargs).unwrapped
+    model = None
+    if "policy" in agents:
+        model = load_model(model_path)
+        check_compatible(model, env.observation_space, env.action_space, str(model_path))
+    rows, trajectories = {}, []
+    for agent in agents:
+        results = []
+        planner = None if agent == "policy" else PlannerAgent(env, "sensed" if "sensed" in agent else "oracle")
+        decide = 0.0
+        for k in range(int(episodes)):
+            obs, info = env.reset(seed=k, options={"terrain_seed": seed_list[k % len(seed_list)]})
+            if planner is not None:
+                planner.reset()
+            done = False
+            while not done:
+                t0 = time.perf_counter()
+                if planner is None:
+                    action, _ = model.predict(obs, deterministic=True)
+                else:
+                    action = planner.act(obs)
+                decide += time.perf_counter() - t0
+                obs, _, terminated, truncated, info = env.step(action)
+                done = terminated or truncated
+            results.append({"status": info["status"], "cost": info["path_cost"], "length": info["path_length"],
+                            "steps": info["steps"], "terrain_seed": info["terrain_seed"]})
+            if k < record:
+                trajectories.append({"agent": agent, "episode": k, "terrain_seed": info["terrain_seed"],
+                                     "path": np.asarray(env.path).tolist(), "goal": list(env.goal),
+                                     "status": info["status"]})
+        rows[agent] = {"results": results, "decide_seconds": decide}
+    return {"rows": rows, "trajectories": trajectories, "episodes": int(episodes), "seeds": list(seed_list),
+            "dt": env.cfg.dt, "env_kwargs": {k: v for k, v in env_kwargs.items() if k != "terrain_seeds"}}
+
+
+def summarise(evaluation: dict) -> dict:
+    """Per agent: success and crash rates, mean path length and cost (successful episodes), the cost ratio to
+    the oracle on the episodes both reached, mean episode time and decision time per step."""
+    rows = evaluation["rows"]
+    oracle = rows.get("planner (oracle)")
+    table = {}
+    for agent, row in rows.items():
+        res = row["results"]
+        n = len(res)
+        ok = [r for r in res if r["status"] == "goal"]
+        crash = [r for r in res if r["status"] in ("crash", "off_map")]
+        steps = sum(r["steps"] for r in res)
+        entry = {
+            "success_rate": len(ok) / n, "crash_rate": len(crash) / n,
+            "timeout_rate": sum(r["status"] == "timeout" for r in res) / n,
+            "mean_length": float(np.mean([r["length"] for r in ok])) if ok else math.nan,
+            "mean_cost": float(np.mean([r["cost"] for r in ok])) if ok else math.nan,
+            "mean_time_s": float(np.mean([r["steps"] for r in ok]) * evaluation["dt"]) if ok else math.nan,
+            "decide_ms_per_step": 1000.0 * row["decide_seconds"] / max(steps, 1),
+        }
+        if oracle is not None:
+            both = [(a["cost"], b["cost"]) for a, b in zip(res, oracle["results"], strict=True)
+                    if a["status"] == "goal" and b["status"] == "goal"]
+            entry["cost_vs_oracle"] = float(np.mean([a for a, _ in both]) / np.mean([b for _, b in both])) \
+                if both else math.nan
+        table[agent] = entry
+    return table
+
+
+def markdown_table(table: dict, episodes: int) -> str:
+    lines = [f"| agent ({episodes} held-out episodes) | success | crash | timeout | mean path length (m) | "
+             "mean path cost | cost / oracle | mean time (s) | decision (ms/step) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for agent, e in table.items():
+        lines.append(f"| {agent} | {e['success_rate']:.0%} | {e['crash_rate']:.0%} | {e['timeout_rate']:.0%} | "
+                     f"{e['mean_length']:.2f} | {e['mean_cost']:.2f} | {e.get('cost_vs_oracle', math.nan):.2f} | "
+                     f"{e['mean_time_s']:.1f} | {e['decide_ms_per_step']:.2f} |")
+    return "\n".join(lines) + "\n"
+
+
+def trajectory_figure(evaluation: dict, path, env_kwargs: dict | None = None) -> None:
+    """Ground-truth maps of the recorded episodes with each agent's path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .envs.base import RoverConfig
+    from .envs.world import get_world
+
+    cfg = RoverConfig.from_kwargs(ENV_ID, {**(env_kwargs or evaluation.get("env_kwargs") or {})})
+    episodes = sorted({t["episode"] for t in evaluation["trajectories"]})
+    cols = min(3, len(episodes))
+    rows = int(math.ceil(len(episodes) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 4.2 * rows), squeeze=False)
+    colors = {"policy": "tab:blue", "planner (sensed)": "tab:orange", "planner (oracle)": "tab:green"}
+    for ax, ep in zip(axes.ravel(), episodes, strict=False):
+        tr = [t for t in evaluation["trajectories"] if t["episode"] == ep]
+        world = get_world(tr[0]["terrain_seed"], **cfg.world_kwargs())
+        shade = np.where(world.blocked, 0.55, 1.0 - 0.5 * world.cost)
+        shade[world.truth_map.passable == 0] = 0.15
+        ax.imshow(shade, origin="lower", extent=world.fine.extent, cmap="gray", vmin=0, vmax=1)
+        for t in tr:
+            p = np.asarray(t["path"])
+            ax.plot(p[:, 0], p[:, 1], color=colors.get(t["agent"], "k"), lw=1.6,
+                    label=f"{t['agent']}: {t['status']}")
+        ax.plot(*p[0], "o", color="gold", ms=7)
+        ax.plot(*tr[0]["goal"], "*", color="tab:red", ms=12)
+        ax.set_title(f"terrain {tr[0]['terrain_seed']}, episode {ep}", fontsize=9)
+        ax.legend(fontsize=6, loc="lower left")
+        ax.set_xticks([])
+        ax.set_yticks([])
+    for ax in axes.ravel()[len(episodes):]:
+        ax.axis("off")
+    fig.suptitle("held-out terrains: hazards black, crash zone grey; start ● goal ★", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def learning_curve_figure(run_dir, path) -> None:
+    """Validation success rate and mean reward against timesteps from ``run_dir/evaluations.npz``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    file = Path(run_dir) / "evaluations.npz"
+    if not file.is_file():
+        raise InputError(f"{file}: no evaluations (the EvalCallback writes it during training)")
+    with np.load(file) as data:
+        steps = data["timesteps"]
+        reward = data["results"].mean(axis=1)
+        success = data["successes"].mean(axis=1) if "successes" in data.files and data["successes"].size else None
+    fig, ax = plt.subplots(figsize=(6, 3.4))
+    ax.plot(steps, reward, color="tab:blue", label="mean return")
+    ax.set_xlabel("timesteps")
+    ax.set_ylabel("mean return (validation)")
+    if success is not None:
+        ax2 = ax.twinx()
+        ax2.plot(steps, success, color="tab:green", label="success rate")
+        ax2.set_ylabel("success rate (validation)")
+        ax2.set_ylim(0, 1)
+    ax.set_title("PPO on TerrainRL/RoverGrid-v0 (validation terrains)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

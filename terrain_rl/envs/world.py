@@ -41,6 +41,9 @@ SEED_SETS = {"train": TRAIN_SEEDS, "validation": VALIDATION_SEEDS, "heldout": HE
 #: Weight ``w`` of the per-metre path cost ``1 + w · cost`` (the planner's default, so both measure alike).
 PATH_COST_WEIGHT = 5.0
 
+#: Extra clearance (m) beyond the inscribed radius of start and goal cells.
+START_ROOM = 0.25
+
 #: uint8 levels of the observation channels.
 FULL = 255
 
@@ -70,6 +73,7 @@ class World:
     fine: GridSpec
     map_grid: GridSpec
     blocked: np.ndarray  # (rows, cols) bool, fine grid
+    clearance: np.ndarray  # (rows, cols) float32, distance (m) to the nearest ground-truth lethal cell
     cost: np.ndarray  # (rows, cols) float32 in [0, 1], fine grid
     component: np.ndarray  # (rows, cols) int32 label of free space (0 = blocked)
     free_cells: np.ndarray  # (K, 2) row, col of free fine cells in the interior
@@ -131,7 +135,9 @@ def build_world(seed: int, preset: str = "lunar", size_m: float = 16.0, resoluti
     interior = np.zeros_like(blocked)
     interior[edge:-edge, edge:-edge] = True
     component, _ = ndimage.label(~blocked)
-    free_cells = np.argwhere(interior & ~blocked).astype(np.int32)
+    # starts and goals keep a little room around the footprint, so no episode begins or ends jammed on a hazard
+    roomy = distance > profile.inscribed_radius + START_ROOM
+    free_cells = np.argwhere(interior & roomy).astype(np.int32)
 
     k = int(round(ratio))
     rows, cols = fine.rows // k, fine.cols // k
@@ -146,7 +152,8 @@ def build_world(seed: int, preset: str = "lunar", size_m: float = 16.0, resoluti
         "certainty": np.full(fine.shape, np.inf), "cost": np.where(lethal, 1.0, cost),
         "passable": (~lethal).astype(np.float32),
     }, {"method": "ground truth", "source": f"terrain {preset} seed {seed}"})
-    return World(terrain=terrain, profile=profile, fine=fine, map_grid=map_grid, blocked=blocked, cost=cost,
+    return World(terrain=terrain, profile=profile, fine=fine, map_grid=map_grid, blocked=blocked,
+                 clearance=distance.astype(np.float32), cost=cost,
                  component=component.astype(np.int32), free_cells=free_cells, oracle_channels=channels,
                  truth_map=truth)
 
@@ -202,7 +209,8 @@ def sample_episode(world: World, rng: np.random.Generator, goal_distance=(4.0, 7
         edge = int(math.ceil(1.0 / res))
         if not (edge <= gr < world.fine.rows - edge and edge <= gc < world.fine.cols - edge):
             continue
-        if world.blocked[gr, gc] or world.component[gr, gc] != world.component[r, c]:
+        room = world.clearance[gr, gc] > world.profile.inscribed_radius + START_ROOM
+        if not room or world.component[gr, gc] != world.component[r, c]:
             continue
         yaw = rng.uniform(-math.pi, math.pi)
         return (x, y, yaw), (float(gx), float(gy))

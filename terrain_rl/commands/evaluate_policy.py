@@ -1,0 +1,52 @@
+"""``terrain-rl evaluate-policy MODEL.zip [--episodes 100]``: the policy and the planner baselines on held-out
+terrains, as a Markdown table and a trajectory figure."""
+
+from __future__ import annotations
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("evaluate-policy", help="evaluate a trained policy against planner baselines",
+                              description="Run a trained PPO policy, the planner replanning on the sensed map and "
+                                          "the planner on the ground truth (oracle) on the same held-out "
+                                          "episodes; report success and crash rates, path length and cost, time.")
+    p.add_argument("model", help="a model .zip saved by terrain-rl train (e.g. runs/NAME/best_model.zip)")
+    p.add_argument("--episodes", type=int, default=100, help="episodes (default 100)")
+    p.add_argument("--seeds", default="heldout",
+                   help="terrain seed set: heldout (default), validation, train, or comma-separated integers")
+    p.add_argument("--config", default=None, help="training config (default: config.yaml beside the model)")
+    p.add_argument("--table", default=None, help="write the Markdown table here")
+    p.add_argument("--figure", default=None, help="write the trajectory figure (PNG) here")
+    p.add_argument("--json", default=None, help="write the per-episode results as JSON here")
+    p.set_defaults(func=run)
+
+
+def parse_seeds(text: str):
+    from ..errors import InputError
+
+    if text in ("heldout", "validation", "train"):
+        return text
+    try:
+        return [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise InputError(f"--seeds must be heldout, validation, train or integers separated by commas, "
+                         f"got {text!r}") from None
+
+
+def run(args) -> int:
+    import json
+    from pathlib import Path
+
+    from ..train import env_kwargs_for_model, evaluate, markdown_table, summarise, trajectory_figure
+
+    env_kwargs = env_kwargs_for_model(args.model, args.config)
+    evaluation = evaluate(args.model, episodes=args.episodes, seeds=parse_seeds(args.seeds), env_kwargs=env_kwargs)
+    table = markdown_table(summarise(evaluation), evaluation["episodes"])
+    print(table, end="")
+    if args.table:
+        Path(args.table).write_text(table)
+    if args.figure:
+        trajectory_figure(evaluation, args.figure)
+        print(f"trajectories: {args.figure}")
+    if args.json:
+        Path(args.json).write_text(json.dumps({k: v for k, v in evaluation.items()}, indent=1, default=str))
+    return 0
