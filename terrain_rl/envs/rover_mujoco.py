@@ -1,0 +1,239 @@
+"""``TerrainRL/RoverMujoco-v0``: the simulator's MuJoCo rover on its heightfield, one LMS200 line per step."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from ..errors import InputError
+from ..rangeimage import Reason, sensor_rays
+from ..sim.lidar import SimulatedLidar, base_to_world
+from .base import RoverEnvBase
+
+#: Physics time step (s) and control rate (Hz): 50 physics steps per env step.
+PHYSICS_DT = 0.002
+CONTROL_HZ = 10.0
+#: Tip-over when the chassis' up axis leans more than this from vertical.
+TIP_ANGLE = math.radians(45.0)
+#: Stuck: commanded speed above STUCK_SPEED for STUCK_STEPS steps with less than STUCK_DISTANCE of motion.
+STUCK_STEPS = 20
+STUCK_SPEED = 0.3
+STUCK_DISTANCE = 0.1
+#: Scenes kept per env (compiling one takes a few ms, but the LIDAR caster and contacts warm up per scene).
+SCENE_CACHE = 8
+
+
+class RoverMujocoEnv(RoverEnvBase):
+    """Drive the simulator's MuJoCo rover (``sim.scene``) on the terrain's heightfield to a goal.
+
+    ## Description
+    The terrain, the goal, the sensed map and the observation are those of ``TerrainRL/RoverGrid-v0``; the
+    motion is physics: a 100 kg K10-like rover with four velocity-servo wheels (skid steering) and a tilting
+    scanner on a free joint, MuJoCo at a 2 ms step, controlled at 10 Hz (50 physics steps per env step). The
+    scanner nods through the lines of the scan plan, **one simulated LMS200 line per step** at the tilt joint's
+    actual angle and the rover's pose of that step; when a sweep completes its points (world frame, each line
+    with its own pose) are fused into the sensed map with ``build_costmap``. The episode starts with a full scan
+    at rest. The simulated scanner casts from a level base frame at the rover's (x, y, yaw): chassis pitch and
+    roll are not applied to the rays.
+
+    ## Action space
+    As ``RoverGrid-v0`` (continuous (speed, turn) or ``action_type="arcs"``); the (v, ω) command becomes wheel
+    angular velocities ``(v ∓ ω · track / 2) / wheel_radius`` for the left and right wheels.
+
+    ## Observation space
+    As ``RoverGrid-v0``: ``Dict(map=(3, H, W) uint8 [cost, lethal, unknown], goal=(3,), speed=(2,))`` with the
+    measured forward speed and yaw rate. The pose is the chassis centre.
+
+    ## Rewards
+    As ``RoverGrid-v0``; tip-over, stuck and collision count as crashes.
+
+    ## Episode end
+    Terminated on the goal, a ground-truth crash cell, leaving the map, **tip-over** (chassis tilted over 45°),
+    **stuck** (commanded over 0.3 m/s for 2 s but moved under 0.1 m), or **collision** (a chassis, mast or
+    scanner geom touching anything, or any rover geom touching an obstacle primitive); ``info["status"]`` says
+    which (``"tipped"``, ``"stuck"``, ``"collision"``). Truncated after ``max_steps`` (default 600, 60 s).
+
+    ## Arguments
+    Those of ``RoverGrid-v0`` (``dt`` is fixed at 0.1 s), and ``render_mode="rgb_array"`` (the map panels).
+
+    ## Seeding
+    ``reset(seed=s)``: the same seed gives the same terrain, start, goal, scanner noise and physics.
+    """
+
+    env_name = "TerrainRL/RoverMujoco-v0"
+
+    def __init__(self, render_mode: str | None = None, **kwargs):
+        if "dt" in kwargs and abs(float(kwargs["dt"]) - 1.0 / CONTROL_HZ) > 1e-12:
+            raise InputError(f"RoverMujoco-v0 runs at {CONTROL_HZ:g} Hz; dt is fixed at {1 / CONTROL_HZ:g} s")
+        kwargs.setdefault("max_steps", 600)
+        kwargs["dt"] = 1.0 / CONTROL_HZ
+        super().__init__(render_mode=render_mode, **kwargs)
+        self._scenes: dict = {}
+        self.scene = None
+
+    # --- scene
+    def _scene(self):
+        import mujoco
+
+        from ..sim.scene import build_scene
+
+        key = self.terrain_seed
+        scene = self._scenes.get(key)
+        if scene is None:
+            scene = build_scene(self.world.terrain, self.cfg.profile, timestep=PHYSICS_DT)
+            if len(self._scenes) >= SCENE_CACHE:
+                self._scenes.pop(next(iter(self._scenes)))
+            self._scenes[key] = scene
+            m = scene.model
+            scene.ids = {
+                "root_q": m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "rover_root")],
+                "root_v": m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "rover_root")],
+                "tilt_q": m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "tilt")],
+                "body": mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "rover"),
+                "tyres": {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{w}_tyre")
+                          for w in ("wheel_front_left", "wheel_front_right", "wheel_rear_left", "wheel_rear_right")},
+            }
+            scene.rover_set = set(int(g) for g in scene.rover_geoms)
+            scene.obstacle_set = set(int(g) for g in scene.obstacle_geoms)
+        return scene
+
+    def _place(self, scene) -> None:
+        import mujoco
+
+        m, d = scene.model, scene.data
+        mujoco.mj_resetData(m, d)
+        half = self.cfg.profile.length / 2.0
+        bx, by = self.x + half * math.cos(self.yaw), self.y + half * math.sin(self.yaw)
+        ground = float(self.world.terrain.height_at(bx, by))
+        q = scene.ids["root_q"]
+        d.qpos[q:q + 3] = (bx, by, ground + 0.03)
+        d.qpos[q + 3:q + 7] = (math.cos(self.yaw / 2), 0.0, 0.0, math.sin(self.yaw / 2))
+        d.ctrl[:] = 0.0
+        d.ctrl[4] = math.radians(self._tilts[0])
+        d.qpos[scene.ids["tilt_q"]] = math.radians(self._tilts[0])
+        mujoco.mj_forward(m, d)
+        for _ in range(100):  # settle on the wheels
+            mujoco.mj_step(m, d)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self._new_episode(options)
+        plan = self.cfg.scan_plan or _default_plan()
+        self._tilts = np.concatenate([plan.tilt_angles_deg(), plan.tilt_angles_deg()[::-1]])
+        self._beams = np.radians(plan.beam_angles_deg())
+        self._line = 0
+        self._sweep: list = []
+        self.scene = self._scene()
+        self._place(self.scene)
+        self._sync_pose()
+        self._recent = deque(maxlen=STUCK_STEPS)
+        return self._observation(), self._info()
+
+    def _sync_pose(self) -> None:
+        d = self.scene.data
+        body = self.scene.ids["body"]
+        mat = d.xmat[body].reshape(3, 3)
+        yaw = math.atan2(mat[1, 0], mat[0, 0])
+        half = self.cfg.profile.length / 2.0
+        bx, by = float(d.xpos[body][0]), float(d.xpos[body][1])
+        self.x, self.y, self.yaw = bx - half * math.cos(yaw), by - half * math.sin(yaw), yaw
+        self._up = float(mat[2, 2])
+
+    # --- sensing: one line per step
+    def _sense(self, force: bool = False) -> bool:
+        if force:
+            return super()._sense(force=True)
+        return False
+
+    def _measure_line(self) -> None:
+        if self.sensed is None:
+            return
+        d = self.scene.data
+        tilt = float(d.qpos[self.scene.ids["tilt_q"]])
+        tilt = min(max(tilt, math.radians(-75.0)), math.radians(15.0))
+        half = self.cfg.profile.length / 2.0
+        pose = (self.x + half * math.cos(self.yaw), self.y + half * math.sin(self.yaw), self.yaw)
+        lidar = SimulatedLidar(self.world.terrain, pose=pose, seed=self.sensed.rng)
+        ranges, reasons, _ = lidar.measure_line(tilt, self._beams)
+        ok = reasons == Reason.OK
+        if ok.any():
+            origins, directions = sensor_rays(lidar.mount, self._beams[ok], np.array([tilt]))
+            points = origins[0] + ranges[ok][:, None] * directions[0]
+            self._sweep.append(base_to_world(points, lidar.pose))
+        self._line += 1
+        if self._line % (len(self._tilts) // 2) == 0:
+            self.sensed.fuse_points(np.concatenate(self._sweep) if self._sweep else np.zeros((0, 3)))
+            self._sweep = []
+        next_tilt = self._tilts[self._line % len(self._tilts)]
+        d.ctrl[4] = math.radians(next_tilt)
+
+    # --- step
+    def step(self, action):
+        import mujoco
+
+        if self.scene is None:
+            raise RuntimeError("call reset() before step()")
+        v, w = self._command(action)
+        p = self.cfg.profile
+        scene = self.scene
+        m, d = scene.model, scene.data
+        track = p.width - 2 * min(0.08, p.width / 6)
+        left = (v - w * track / 2.0) / p.wheel_radius
+        right = (v + w * track / 2.0) / p.wheel_radius
+        d.ctrl[0], d.ctrl[1], d.ctrl[2], d.ctrl[3] = left, right, left, right
+        x_prev, y_prev = self.x, self.y
+        n = int(round(self.cfg.dt / PHYSICS_DT))
+        collided = False
+        for _ in range(n):
+            mujoco.mj_step(m, d)
+        collided = self._collided()
+        self._sync_pose()
+        ds = math.hypot(self.x - x_prev, self.y - y_prev)
+        vel = d.qvel[scene.ids["root_v"]:scene.ids["root_v"] + 6]
+        self.v = float(vel[0] * math.cos(self.yaw) + vel[1] * math.sin(self.yaw))
+        self.omega = float(vel[5])
+        self.v = min(max(self.v, -p.max_speed), p.max_speed)
+        self.omega = min(max(self.omega, -p.max_turn_rate), p.max_turn_rate)
+        self.steps += 1
+        off_map = not bool(self.world.fine.contains(self.x, self.y))
+        crashed = bool(self.world.is_blocked(self.x, self.y))
+        mean_cost = float(self.world.cost_at((self.x + x_prev) / 2, (self.y + y_prev) / 2))
+        self.path_cost += ds * (1.0 + 5.0 * mean_cost)
+        self.path_length += ds
+        self.path.append((self.x, self.y))
+        self._recent.append((v, self.x, self.y))
+        tipped = self._up < math.cos(TIP_ANGLE)
+        stuck = (len(self._recent) == STUCK_STEPS and all(c > STUCK_SPEED for c, _, _ in self._recent)
+                 and math.hypot(self._recent[-1][1] - self._recent[0][1],
+                                self._recent[-1][2] - self._recent[0][2]) < STUCK_DISTANCE)
+        failed = off_map or crashed or tipped or stuck or collided
+        reached = not failed and math.hypot(self.goal[0] - self.x, self.goal[1] - self.y) <= self.cfg.goal_radius
+        reward = self._reward(ds, mean_cost, failed, reached)
+        terminated = failed or reached
+        truncated = not terminated and self.steps >= self.cfg.max_steps
+        for flag, name in ((truncated, "timeout"), (reached, "goal"), (stuck, "stuck"), (collided, "collision"),
+                           (tipped, "tipped"), (crashed, "crash"), (off_map, "off_map")):
+            if flag:
+                self.status = name
+        if not terminated:
+            self._measure_line()
+        return self._observation(), reward, terminated, truncated, self._info()
+
+    def _collided(self) -> bool:
+        scene = self.scene
+        d = scene.data
+        rover, obstacles, tyres = scene.rover_set, scene.obstacle_set, scene.ids["tyres"]
+        for i in range(d.ncon):
+            g1, g2 = int(d.contact[i].geom1), int(d.contact[i].geom2)
+            for a, b in ((g1, g2), (g2, g1)):
+                if a in rover and b not in rover and (a not in tyres or b in obstacles):
+                    return True
+        return False
+
+
+def _default_plan():
+    from .sensing import ENV_SCAN_PLAN
+
+    return ENV_SCAN_PLAN
