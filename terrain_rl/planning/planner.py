@@ -1,10 +1,9 @@
 """Minimum-cost paths on a :class:`~terrain_rl.costmap.CostMap`.
 
-The search is ``skimage.graph.MCP_Geometric`` (Dijkstra in compiled code, 8-connected): a move between
-neighbouring cell centres a → b of length ℓ (the resolution, or √2 × it diagonally) costs
-``ℓ · (c_a + c_b) / 2`` with the per-metre cost ``c = 1 + weight · cost``, so a path's cost is its length in
-metres weighted by the cost it crosses, and a free path costs exactly its length. Impassable cells have
-``c = ∞``:
+The graph is 8-connected: a move between neighbouring cell centres a → b of length ℓ (the resolution, or √2 ×
+it diagonally) costs ``ℓ · (c_a + c_b) / 2`` with the per-metre cost ``c = 1 + weight · cost``, so a path's cost
+is its length in metres weighted by the cost it crosses, and a free path costs exactly its length. Impassable
+cells have ``c = ∞``:
 
 * lethal cells (``passable == 0``);
 * with :class:`~terrain_rl.planning.inflation.Inflation`, cells within the inscribed radius of a lethal cell
@@ -17,6 +16,21 @@ metres weighted by the cost it crosses, and a free path costs exactly its length
 Diagonal moves may pass between two impassable cells that touch at a corner (as in Nav2's NavFn); inflate to
 keep the footprint off such gaps. Paths are the centres of the cells crossed, from the start's cell to the
 goal's.
+
+Two searches, same graph, same optimal cost:
+
+* ``backend="astar"`` (default): a numba-compiled A* (:mod:`terrain_rl.planning._astar`) with the octile
+  distance × the map's smallest per-metre cost as heuristic (admissible and consistent, so optimal).
+* ``backend="mcp"``: ``skimage.graph.MCP_Geometric`` (compiled Dijkstra), whose edge cost is the one above.
+
+Why a hand-written search although skimage has one: MCP_Geometric is Dijkstra and explores almost the whole map,
+and measured against the plain heapq A* of ``benchmarks/planning.py`` (same process) it was only 9.2–14× faster
+at 1000 × 1000, missing the ≥ 10× target in some runs. The compiled A* costs far less per expanded cell (a 4-ary
+heap in preallocated arrays, a padded cost field without bounds checks) and, where most cells are cheap,
+expands fewer of them; on the benchmark it plans 1.5–2.5× faster than MCP_Geometric, 20–30× faster than the
+reference, with path costs equal to 1e-15 (see ``benchmarks/planning.py`` for the figures of a run). On that
+map the heuristic is weak (the cheapest cell costs 1, the typical one about 3.5), so the gain there is the cost
+per cell, not fewer cells.
 
 :class:`Planner` prepares the cost field once and plans many times on it (the environments' baseline);
 :func:`plan_path` is the one-shot form.
@@ -34,10 +48,14 @@ from skimage.graph import MCP_Geometric
 
 from ..costmap import CostMap
 from ..errors import InputError
+from ._astar import astar, pad_costs
 from .costvalues import INSCRIBED_INFLATED_OBSTACLE, LETHAL_OBSTACLE, MAX_NON_OBSTACLE, costmap_values
 from .inflation import Inflation
 
 UNKNOWN_POLICIES = ("lethal", "free")
+BACKENDS = ("astar", "mcp")
+# The A* indexes cells of the padded field with int32.
+_MAX_ASTAR_CELLS = 2**31 - 1
 
 
 class PlanStatus(str, Enum):
@@ -172,10 +190,14 @@ class Planner:
         weight: ``w`` in the per-metre cost ``1 + w · cost`` (0 plans the shortest path through passable cells).
         unknown: ``"lethal"`` (default: unknown cells are impassable), ``"free"`` or a fixed cost in [0, 1].
         inflation: an :class:`Inflation` (Nav2 inflation layer) or ``None`` for a point robot.
+        backend: ``"astar"`` (default, the compiled A*) or ``"mcp"`` (skimage's MCP_Geometric); both return an
+            optimal path of the same cost (see the module docstring).
     """
 
     def __init__(self, cost_map: CostMap, *, weight: float = 5.0, unknown="lethal",
-                 inflation: Inflation | None = None):
+                 inflation: Inflation | None = None, backend: str = "astar"):
+        if backend not in BACKENDS:
+            raise InputError(f"backend must be one of {', '.join(map(repr, BACKENDS))}, got {backend!r}")
         self.costs = traversal_cost(cost_map, weight=weight, unknown=unknown, inflation=inflation)
         self.grid = cost_map.grid
         self._passable = cost_map.passable
@@ -183,7 +205,18 @@ class Planner:
         self.weight = float(weight)
         self.unknown = unknown
         self.inflation = inflation
-        self._mcp = MCP_Geometric(self.costs, fully_connected=True)
+        self.backend = backend
+        if backend == "mcp":
+            self._mcp = MCP_Geometric(self.costs, fully_connected=True)
+        else:
+            rows, cols = self.costs.shape
+            if (rows + 2) * (cols + 2) > _MAX_ASTAR_CELLS:
+                raise InputError(f"a {rows} × {cols} map is too large for backend='astar' (at most "
+                                 f"{_MAX_ASTAR_CELLS} cells with its border); use backend='mcp'")
+            self._padded = pad_costs(self.costs)
+            finite = self.costs[np.isfinite(self.costs)]
+            # Every passable cell costs ≥ 1 per metre, so 1 is a safe bound for a map without any.
+            self._h_scale = float(finite.min()) if finite.size else 1.0
 
     def _cell(self, xy, name: str):
         x, y = _as_xy(xy, name)
@@ -215,12 +248,10 @@ class Planner:
             return self._fail(PlanStatus.START_BLOCKED, f"the start cell is {self._blocked_reason(start)}", began)
         if not np.isfinite(self.costs[goal]):
             return self._fail(PlanStatus.GOAL_BLOCKED, f"the goal cell is {self._blocked_reason(goal)}", began)
-        cumulative, _ = self._mcp.find_costs([start], [goal])
-        total = float(cumulative[goal])
+        total, cells = self._search(start, goal)
         if not np.isfinite(total):
             return self._fail(PlanStatus.NO_PATH, "no path joins the start and the goal through passable cells",
                               began)
-        cells = np.asarray(self._mcp.traceback(goal), dtype=np.intp).reshape(-1, 2)
         res = self.grid.resolution
         x, y = self.grid.cell_to_world(cells[:, 0], cells[:, 1])
         path = np.column_stack([x, y])
@@ -229,6 +260,17 @@ class Planner:
         return PlanResult(PlanStatus.OK, path, cells, total * res, length, time.perf_counter() - began,
                           f"path of {len(cells)} cells, {length:.3f} m")
 
+    def _search(self, start, goal) -> tuple[float, np.ndarray | None]:
+        """The optimal cost in cell units (``inf`` if none) and the (K, 2) cells of the path."""
+        if self.backend == "mcp":
+            cumulative, _ = self._mcp.find_costs([start], [goal])
+            total = float(cumulative[goal])
+            if not np.isfinite(total):
+                return math.inf, None
+            return total, np.asarray(self._mcp.traceback(goal), dtype=np.intp).reshape(-1, 2)
+        total, cells, _ = astar(self._padded, start[0], start[1], goal[0], goal[1], self._h_scale)
+        return float(total), cells.astype(np.intp, copy=False)
+
     def _fail(self, status: PlanStatus, message: str, began: float) -> PlanResult:
         empty = np.zeros((0, 2))
         return PlanResult(status, empty, empty.astype(np.intp), math.inf, math.inf,
@@ -236,10 +278,11 @@ class Planner:
 
 
 def plan_path(cost_map: CostMap, start_xy, goal_xy, *, weight: float = 5.0, unknown="lethal",
-              inflation: Inflation | None = None) -> PlanResult:
+              inflation: Inflation | None = None, backend: str = "astar") -> PlanResult:
     """Minimum-cost path from ``start_xy`` to ``goal_xy`` (world metres) on ``cost_map``.
 
     See :class:`Planner` for the arguments and the module docstring for the cost model. For many plans on one
     map build a :class:`Planner` once.
     """
-    return Planner(cost_map, weight=weight, unknown=unknown, inflation=inflation).plan(start_xy, goal_xy)
+    return Planner(cost_map, weight=weight, unknown=unknown, inflation=inflation,
+                   backend=backend).plan(start_xy, goal_xy)
