@@ -112,12 +112,13 @@ def _search(flat, cols, goal, goal_row, goal_col, h_scale, g, parent, heap_f, he
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def astar(padded, start_row, start_col, goal_row, goal_col, h_scale):
+def astar(padded, start_row, start_col, goal_row, goal_col, h_scale, capacity=1 << 14):
     """Minimum-cost path on ``padded`` (from :func:`pad_costs`) between cells of the unpadded grid.
 
     ``h_scale`` is the smallest per-metre cost of a passable cell (any positive lower bound keeps the search
     optimal; 0 makes it Dijkstra). Returns ``(cost, cells, expanded)``: the path cost in cell units (``inf`` if
     none), the (K, 2) row, col of the cells from start to goal ((0, 2) if none) and the number of expansions.
+    ``capacity`` is the heap's initial size; it doubles whenever an expansion might not fit.
     """
     cols = padded.shape[1]
     flat = padded.ravel()
@@ -125,7 +126,7 @@ def astar(padded, start_row, start_col, goal_row, goal_col, h_scale):
     parent = np.empty(flat.size, dtype=np.int32)
     start = (start_row + 1) * cols + start_col + 1
     goal = (goal_row + 1) * cols + goal_col + 1
-    capacity = 1 << 14
+    capacity = max(capacity, 1)
     heap_f = np.empty(capacity)
     heap_g = np.empty(capacity)
     heap_node = np.empty(capacity, dtype=np.int32)
