@@ -326,8 +326,11 @@ AGENTS = ("policy", "planner (sensed)", "planner (oracle)")
 
 
 def env_kwargs_for_model(model_path, config_path=None) -> dict:
-    """The env_kwargs a model was trained with: from ``config_path`` or the run's ``config.yaml`` beside it."""
-    candidates = [Path(config_path)] if config_path else [Path(model_path).parent / "config.yaml"]
+    """The env_kwargs a model was trained with: from ``config_path``, else ``MODEL.yaml`` or the run's
+    ``config.yaml`` beside the model."""
+    model_path = Path(model_path)
+    candidates = [Path(config_path)] if config_path else [model_path.with_suffix(".yaml"),
+                                                          model_path.parent / "config.yaml"]
     for path in candidates:
         if path.is_file():
             return load_config(path).env_kwargs()

@@ -1,0 +1,115 @@
+"""Train the shipped PPO config on RoverGrid-v0, evaluate it on 100 held-out terrains, regenerate the results.
+
+    python experiments/train_rovergrid.py                 # train (≈ 30 min on 2 cores), evaluate, write results
+    python experiments/train_rovergrid.py --skip-training # evaluate runs/ppo_rovergrid/best_model.zip again
+    python experiments/train_rovergrid.py --model experiments/policies/ppo_rovergrid.zip --skip-training
+
+Writes docs/results/rovergrid.md (the table), docs/figures/rovergrid_learning_curve.png,
+docs/figures/rovergrid_trajectories.png, copies the best model to experiments/policies/ppo_rovergrid.zip (with
+its config) and refreshes the README's section between the ``rovergrid-results`` markers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+CONFIG = ROOT / "experiments" / "configs" / "ppo_rovergrid.yaml"
+RUN = ROOT / "runs" / "ppo_rovergrid"
+POLICY = ROOT / "experiments" / "policies" / "ppo_rovergrid.zip"
+RESULTS = ROOT / "docs" / "results" / "rovergrid.md"
+CURVE = ROOT / "docs" / "figures" / "rovergrid_learning_curve.png"
+TRAJ = ROOT / "docs" / "figures" / "rovergrid_trajectories.png"
+BEGIN, END = "<!-- rovergrid-results:begin -->", "<!-- rovergrid-results:end -->"
+
+
+def main(argv=None) -> int:
+    from terrain_rl.train import (
+        evaluate,
+        learning_curve_figure,
+        load_config,
+        markdown_table,
+        summarise,
+        train,
+        trajectory_figure,
+    )
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--skip-training", action="store_true")
+    parser.add_argument("--timesteps", type=int, default=None)
+    parser.add_argument("--model", default=None, help="model to evaluate (default the run's best model)")
+    parser.add_argument("--episodes", type=int, default=100)
+    args = parser.parse_args(argv)
+
+    config = load_config(CONFIG)
+    if not args.skip_training:
+        summary = train(config, RUN, timesteps=args.timesteps, progress_bar=True)
+    else:
+        summary = json.loads((RUN / "train.json").read_text()) if (RUN / "train.json").is_file() else {}
+    model = Path(args.model) if args.model else RUN / "best_model.zip"
+    began = time.perf_counter()
+    evaluation = evaluate(model, episodes=args.episodes, seeds="heldout", env_kwargs=config.env_kwargs())
+    seconds = time.perf_counter() - began
+    table = summarise(evaluation)
+    text = markdown_table(table, evaluation["episodes"])
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    CURVE.parent.mkdir(parents=True, exist_ok=True)
+    if (RUN / "evaluations.npz").is_file():
+        learning_curve_figure(RUN, CURVE)
+    trajectory_figure(evaluation, TRAJ, config.env_kwargs())
+    policy, oracle = table["policy"], table["planner (oracle)"]
+    train_line = (f"Training: {summary.get('timesteps', '?')} steps in {summary.get('seconds', 0) / 60:.1f} min "
+                  f"({summary.get('steps_per_second', 0):.0f} steps/s) on this 2-core machine."
+                  if summary else "Training: see runs/ppo_rovergrid/train.json.")
+    verdict = (f"Targets: success ≥ 90 % → {policy['success_rate']:.0%}; path cost ≤ 1.3 × oracle → "
+               f"{policy['cost_vs_oracle']:.2f} × (on the episodes both reached); oracle success "
+               f"{oracle['success_rate']:.0%}.")
+    body = "\n".join([
+        "## RoverGrid-v0: PPO against the planner baselines",
+        "",
+        f"`python experiments/train_rovergrid.py` ({CONFIG.relative_to(ROOT)}); "
+        f"{evaluation['episodes']} episodes on the held-out terrain seeds "
+        f"{evaluation['seeds'][0]} … {evaluation['seeds'][-1]}, the same start and goal for every agent "
+        "(`reset(seed=k)`). Path cost is ∫ (1 + 5 · cost) ds on the ground truth, means over the successful "
+        "episodes; the ratio to the oracle is over the episodes both reached. The sensed planner replans on "
+        "the fused LIDAR map after every stop (unknown = free); the oracle plans once on the ground truth.",
+        "",
+        text.rstrip(),
+        "",
+        train_line,
+        verdict,
+        f"Evaluation took {seconds:.0f} s.",
+        "",
+        f"![learning curve]({CURVE.relative_to(ROOT)})",
+        f"![trajectories]({TRAJ.relative_to(ROOT)})",
+        "",
+    ])
+    RESULTS.write_text(body)
+    if model.resolve() != POLICY.resolve() and model.is_file() and model.stat().st_size < 5 * 2**20:
+        POLICY.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(model, POLICY)
+        shutil.copyfile(CONFIG, POLICY.with_suffix(".yaml"))
+    _update_readme(body)
+    print(body)
+    return 0
+
+
+def _update_readme(body: str) -> None:
+    readme = ROOT / "README.md"
+    text = readme.read_text()
+    block = f"{BEGIN}\n{body}{END}"
+    if BEGIN in text and END in text:
+        head, rest = text.split(BEGIN, 1)
+        _, tail = rest.split(END, 1)
+        text = head + block + tail
+    else:
+        text = text.rstrip("\n") + "\n\n" + block + "\n"
+    readme.write_text(text)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
