@@ -1,13 +1,16 @@
-"""Planner speed: terrain_rl's MCP_Geometric planner against a plain heapq A* written here, same process.
+"""Planner speed: terrain_rl's two planner backends against a plain heapq A* written here, same process.
 
-Both search the same 8-connected graph with the same edge cost ``ℓ · (c_a + c_b) / 2`` (per-metre cost
-``c = 1 + w · cost``, ``inf`` impassable), so their optimal path costs must agree to 1e-6 relative. The A* uses
-the admissible, consistent heuristic ``euclidean distance × min(c)``.
+``astar`` (the default, compiled A*) and ``mcp`` (skimage's MCP_Geometric, Dijkstra) and the reference all search
+the same 8-connected graph with the same edge cost ``ℓ · (c_a + c_b) / 2`` (per-metre cost
+``c = 1 + w · cost``, ``inf`` impassable), so their optimal path costs must agree to 1e-6 relative. The reference uses
+the admissible, consistent heuristic ``euclidean distance × min(c)``; terrain_rl's A* the (tighter, also
+consistent) ``octile distance × min(c)``.
 
     python benchmarks/planning.py [--sizes 200 1000] [--repeats 3] [--seed 0]
 
-Prints a Markdown table: absolute times, the speed-up ratio and the relative cost difference. Target: ≥ 10×
-at 1000 × 1000 with equal cost.
+Prints a Markdown table per backend: absolute times, the speed-up ratio (best and slowest run) and the
+relative cost difference, then the targets: ≥ 10× at 1000 × 1000 with equal cost (1e-6 relative). Exits 1 if
+a path cost disagrees. Results of a run: docs/results/planning_benchmark.md.
 """
 
 from __future__ import annotations
@@ -82,46 +85,76 @@ def astar(costs: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) -> f
     return inf
 
 
+BACKENDS = ("astar", "mcp")
+TARGET_SIZE, TARGET_SPEEDUP, COST_TOLERANCE = 1000, 10.0, 1e-6
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[200, 1000])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
-    print("| map | cells | planner prepare (ms) | planner plan (ms) | heapq A* (ms) | speed-up (plan) | "
-          "speed-up (prepare + plan) | path cost | relative cost difference |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    # Compile (or load from numba's on-disk cache) before timing anything.
+    Planner(synthetic_map(20, args.seed)).plan((0.05, 0.05), (1.95, 1.95))
+    print("| map | cells | backend | prepare (ms) | plan (ms) | heapq A* (ms) | speed-up (plan) | "
+          "speed-up (worst plan) | speed-up (prepare + plan) | path cost | relative cost difference |")
+    print("|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     worst = 0.0
+    speedups = {}
     for size in args.sizes:
         cost_map = synthetic_map(size, args.seed)
         res = cost_map.grid.resolution
         start_xy = (0.5 * res, 0.5 * res)
         goal_xy = ((size - 0.5) * res, (size - 0.5) * res)
-        prepare, plan, ref = [], [], []
+        timings = {backend: ([], []) for backend in BACKENDS}
+        results = {}
+        # Interleave the backends so a busy machine slows both alike.
         for _ in range(args.repeats):
-            t0 = time.perf_counter()
-            planner = Planner(cost_map, weight=5.0, unknown="lethal")
-            t1 = time.perf_counter()
-            result = planner.plan(start_xy, goal_xy)
-            t2 = time.perf_counter()
-            prepare.append(t1 - t0)
-            plan.append(t2 - t1)
-        if not result.success:
-            print(f"planner failed on {size} × {size}: {result.message}", file=sys.stderr)
-            return 1
-        costs = planner.costs
+            for backend in BACKENDS:
+                t0 = time.perf_counter()
+                planner = Planner(cost_map, weight=5.0, unknown="lethal", backend=backend)
+                t1 = time.perf_counter()
+                result = planner.plan(start_xy, goal_xy)
+                t2 = time.perf_counter()
+                timings[backend][0].append(t1 - t0)
+                timings[backend][1].append(t2 - t1)
+                results[backend] = (planner, result)
+        for backend, (_, result) in results.items():
+            if not result.success:
+                print(f"planner ({backend}) failed on {size} × {size}: {result.message}", file=sys.stderr)
+                return 1
+        costs = results["astar"][0].costs
+        ref = []
         for _ in range(max(1, args.repeats if size <= 400 else min(args.repeats, 2))):
             t0 = time.perf_counter()
             reference = astar(costs, (0, 0), (size - 1, size - 1)) * res
             ref.append(time.perf_counter() - t0)
-        p_prep, p_plan, p_ref = min(prepare), min(plan), min(ref)
-        diff = abs(result.cost - reference) / reference
-        worst = max(worst, diff)
-        print(f"| {size} × {size} | {size * size} | {p_prep * 1e3:.1f} | {p_plan * 1e3:.1f} | {p_ref * 1e3:.0f} | "
-              f"{p_ref / p_plan:.1f}× | {p_ref / (p_prep + p_plan):.1f}× | {result.cost:.4f} | {diff:.1e} |")
-    print(f"\nbest of {args.repeats} runs (A*: best of {args.repeats} at ≤ 400 cells a side, else of at most 2); "
-          f"seed {args.seed}; weight 5, unknown lethal, no inflation; start and goal at opposite corners.")
-    return 0 if worst <= 1e-6 else 1
+        p_ref = min(ref)
+        for backend in BACKENDS:
+            prepare, plan = timings[backend]
+            result = results[backend][1]
+            p_prep, p_plan = min(prepare), min(plan)
+            diff = abs(result.cost - reference) / reference
+            worst = max(worst, diff)
+            speedups[(size, backend)] = (p_ref / p_plan, p_ref / max(plan))
+            print(f"| {size} × {size} | {size * size} | {backend} | {p_prep * 1e3:.1f} | {p_plan * 1e3:.1f} | "
+                  f"{p_ref * 1e3:.0f} | {p_ref / p_plan:.1f}× | {p_ref / max(plan):.1f}× | "
+                  f"{p_ref / (p_prep + p_plan):.1f}× | {result.cost:.4f} | {diff:.1e} |")
+    print(f"\nbest of {args.repeats} runs per backend, interleaved (A*: best of {args.repeats} at ≤ 400 cells a "
+          f"side, else of at most 2); 'worst plan' is the slowest of the runs against the best reference. Seed "
+          f"{args.seed}; weight 5, unknown lethal, no inflation; start and goal at opposite corners.\n")
+    print("| target | required | measured | met |")
+    print("|---|---|---|---|")
+    for backend in BACKENDS:
+        if (TARGET_SIZE, backend) in speedups:
+            best, slowest = speedups[(TARGET_SIZE, backend)]
+            met = "yes" if slowest >= TARGET_SPEEDUP else ("best run only" if best >= TARGET_SPEEDUP else "no")
+            print(f"| {backend} plan vs heapq A*, {TARGET_SIZE} × {TARGET_SIZE} | ≥ {TARGET_SPEEDUP:g}× | "
+                  f"{slowest:.1f}× (worst) … {best:.1f}× (best) | {met} |")
+    print(f"| relative path-cost difference, all runs | ≤ {COST_TOLERANCE:g} | {worst:.1e} | "
+          f"{'yes' if worst <= COST_TOLERANCE else 'no'} |")
+    return 0 if worst <= COST_TOLERANCE else 1
 
 
 if __name__ == "__main__":

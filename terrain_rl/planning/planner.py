@@ -25,12 +25,15 @@ Two searches, same graph, same optimal cost:
 
 Why a hand-written search although skimage has one: MCP_Geometric is Dijkstra and explores almost the whole map,
 and measured against the plain heapq A* of ``benchmarks/planning.py`` (same process) it was only 9.2–14× faster
-at 1000 × 1000, missing the ≥ 10× target in some runs. The compiled A* costs far less per expanded cell (a 4-ary
-heap in preallocated arrays, a padded cost field without bounds checks) and, where most cells are cheap,
-expands fewer of them; on the benchmark it plans 1.5–2.5× faster than MCP_Geometric, 20–30× faster than the
-reference, with path costs equal to 1e-15 (see ``benchmarks/planning.py`` for the figures of a run). On that
-map the heuristic is weak (the cheapest cell costs 1, the typical one about 3.5), so the gain there is the cost
-per cell, not fewer cells.
+at 1000 × 1000, missing the ≥ 10× target in some runs (9.7–11.2× again in the recorded runs). The compiled A*
+costs less per expanded cell (a 4-ary heap in preallocated arrays, a cost field padded with ``inf`` so there are
+no bounds checks) and, where most cells are cheap, expands fewer of them. On the benchmark's 1000 × 1000 map
+it plans in about 0.2 s against MCP_Geometric's 0.33 s, 15–18× faster than the reference over every run, with
+equal path costs (docs/results/planning_benchmark.md; 2 shared, busy CPU cores). There the heuristic is weak
+(the cheapest cell costs 1 per metre, a typical one about 3.5), so A* expands 892,581 cells, as many as Dijkstra
+(h = 0) does: the gain is the cost per cell, not fewer cells.
+
+The first plan in a fresh install compiles the search (a few seconds); numba caches it on disk after that.
 
 :class:`Planner` prepares the cost field once and plans many times on it (the environments' baseline);
 :func:`plan_path` is the one-shot form.
