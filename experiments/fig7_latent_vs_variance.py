@@ -1,7 +1,8 @@
 """The paper's Figure 7: the smallest PCA eigenvalue (latent value) of a patch against its known surface variance.
 
 10,000 simulated terrain patches, each a 0.2 m × 0.2 m bin (the 100 × 100 grid over 20 m) of 20 points (the
-paper's "about 20 points per bin") whose heights have a known variance σ² drawn uniformly from 1e-6 to 1e-4 m² (1 mm to 1 cm roughness).
+paper's "about 20 points per bin") whose heights have a known variance σ² drawn uniformly from 1e-6 to
+1e-4 m² (1 mm to 1 cm roughness).
 The paper could only test level patches; a second set is tilted by up to 30° to show what it argued: the z
 variance stops measuring roughness on a slope, λmin does not.
 
