@@ -323,6 +323,7 @@ def _dump_yaml(data) -> str:
 # Evaluation
 
 AGENTS = ("policy", "planner (sensed)", "planner (oracle)")
+#: Also available: "policy (stochastic)", the policy sampling its actions instead of taking the most likely.
 
 
 def env_kwargs_for_model(model_path, config_path=None) -> dict:
@@ -344,6 +345,7 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
     """Run ``episodes`` episodes (terrain ``seeds[k % len]``, start and goal from ``reset(seed=k)``) for each
     agent on the same episodes. Returns ``{"rows": {agent: metrics}, "trajectories": [...], ...}``."""
     import gymnasium as gym
+    import torch
 
     from .envs import world as world_mod
     from .envs.baselines import PlannerAgent
@@ -357,14 +359,17 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
         raise InputError(f"episodes must be a whole number ≥ 1, got {episodes!r}")
     env_kwargs = {**(env_kwargs or {}), "terrain_seeds": list(seed_list)}
     env = gym.make(ENV_ID, **env_kwargs).unwrapped
+    torch.set_num_threads(1)  # one observation at a time: threads only add overhead
     model = None
-    if "policy" in agents:
+    if any(a.startswith("policy") for a in agents):
         model = load_model(model_path)
         check_compatible(model, env.observation_space, env.action_space, str(model_path))
     rows, trajectories = {}, []
     for agent in agents:
         results = []
-        planner = None if agent == "policy" else PlannerAgent(env, "sensed" if "sensed" in agent else "oracle")
+        learned = agent.startswith("policy")
+        planner = None if learned else PlannerAgent(env, "sensed" if "sensed" in agent else "oracle")
+        deterministic = agent != "policy (stochastic)"
         decide = 0.0
         for k in range(int(episodes)):
             obs, info = env.reset(seed=k, options={"terrain_seed": seed_list[k % len(seed_list)]})
@@ -374,7 +379,7 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
             while not done:
                 t0 = time.perf_counter()
                 if planner is None:
-                    action, _ = model.predict(obs, deterministic=True)
+                    action, _ = model.predict(obs, deterministic=deterministic)
                 else:
                     action = planner.act(obs)
                 decide += time.perf_counter() - t0
@@ -446,7 +451,8 @@ def trajectory_figure(evaluation: dict, path, env_kwargs: dict | None = None) ->
     cols = min(3, len(episodes))
     rows = int(math.ceil(len(episodes) / cols))
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 4.2 * rows), squeeze=False)
-    colors = {"policy": "tab:blue", "planner (sensed)": "tab:orange", "planner (oracle)": "tab:green"}
+    colors = {"policy": "tab:blue", "policy (stochastic)": "tab:purple", "planner (sensed)": "tab:orange",
+              "planner (oracle)": "tab:green"}
     for ax, ep in zip(axes.ravel(), episodes, strict=False):
         tr = [t for t in evaluation["trajectories"] if t["episode"] == ep]
         world = get_world(tr[0]["terrain_seed"], **cfg.world_kwargs())

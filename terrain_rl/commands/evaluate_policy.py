@@ -17,6 +17,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--table", default=None, help="write the Markdown table here")
     p.add_argument("--figure", default=None, help="write the trajectory figure (PNG) here")
     p.add_argument("--json", default=None, help="write the per-episode results as JSON here")
+    p.add_argument("--stochastic", action="store_true",
+                   help="also run the policy sampling its actions (a 'policy (stochastic)' row)")
     p.set_defaults(func=run)
 
 
@@ -36,10 +38,12 @@ def run(args) -> int:
     import json
     from pathlib import Path
 
-    from ..train import env_kwargs_for_model, evaluate, markdown_table, summarise, trajectory_figure
+    from ..train import AGENTS, env_kwargs_for_model, evaluate, markdown_table, summarise, trajectory_figure
 
     env_kwargs = env_kwargs_for_model(args.model, args.config)
-    evaluation = evaluate(args.model, episodes=args.episodes, seeds=parse_seeds(args.seeds), env_kwargs=env_kwargs)
+    agents = AGENTS[:1] + (("policy (stochastic)",) if args.stochastic else ()) + AGENTS[1:]
+    evaluation = evaluate(args.model, episodes=args.episodes, seeds=parse_seeds(args.seeds), env_kwargs=env_kwargs,
+                          agents=agents)
     table = markdown_table(summarise(evaluation), evaluation["episodes"])
     print(table, end="")
     if args.table:
