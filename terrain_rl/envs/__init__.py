@@ -10,7 +10,8 @@
   :func:`make_vector_env` with ``gym.make_vec("TerrainRL/RoverGrid-v0", num_envs=N, vectorization_mode=
   "vector_entry_point")``.
 
-Terrain seeds are split into :data:`TRAIN_SEEDS` and :data:`HELDOUT_SEEDS`.
+Terrain seeds are split into :data:`TRAIN_SEEDS`, ``VALIDATION_SEEDS`` (model selection during training) and
+:data:`HELDOUT_SEEDS` (the reported evaluation); the three never overlap.
 """
 
 from __future__ import annotations
