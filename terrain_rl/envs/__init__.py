@@ -6,9 +6,9 @@
 
 * ``TerrainRL/RoverGrid-v0`` (:class:`RoverGridEnv`): unicycle kinematics, numpy steps between LIDAR stops;
 * ``TerrainRL/RoverMujoco-v0`` (:class:`RoverMujocoEnv`): the simulator's MuJoCo rover on its heightfield;
-* :class:`RoverGridVectorEnv`: N rovers stepped in one numpy call (a Gymnasium 1.x ``VectorEnv``), and
-  :func:`make_vector_env` with ``gym.make_vec("TerrainRL/RoverGrid-v0", num_envs=N, vectorization_mode=
-  "vector_entry_point")``.
+* :class:`RoverGridVectorEnv`: N rovers stepped in one numpy call (a Gymnasium 1.x ``VectorEnv``), also what
+  ``gym.make_vec("TerrainRL/RoverGrid-v0", num_envs=N, vectorization_mode="vector_entry_point")`` builds;
+  :class:`SB3VecEnvAdapter` presents it to stable-baselines3.
 
 Terrain seeds are split into :data:`TRAIN_SEEDS`, ``VALIDATION_SEEDS`` (model selection during training) and
 :data:`HELDOUT_SEEDS` (the reported evaluation); the three never overlap.
