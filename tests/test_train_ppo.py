@@ -20,7 +20,7 @@ from terrain_rl.train import (
 )
 
 SMOKE = {"TerrainRL/RoverGrid-v0": {
-    "n_envs": 4, "n_timesteps": 2048, "policy": "MultiInputPolicy",
+    "n_envs": 4, "n_timesteps": 3072, "policy": "MultiInputPolicy",
     "policy_kwargs": "dict(net_arch=[32], features_extractor_kwargs=dict(features_dim=32))",
     "env_kwargs": {"action_type": "arcs", "sensing": "lidar", "goal_distance": [3.0, 4.0]},
     "n_steps": 128, "batch_size": 128, "n_epochs": 1, "eval_freq": 1024, "eval_episodes": 4, "eval_envs": 2,
@@ -33,13 +33,13 @@ def smoke_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
     cfg_path = out / "smoke.yaml"
     cfg_path.write_text(yaml.safe_dump(SMOKE))
-    summary = train(load_config(cfg_path), out, timesteps=2048, progress_bar=False)
+    summary = train(load_config(cfg_path), out, timesteps=3072, progress_bar=False)
     return out, cfg_path, summary
 
 
 def test_smoke_training_saves_loads_and_predicts(smoke_run):
     out, _, summary = smoke_run
-    assert summary["timesteps"] >= 2048
+    assert summary["timesteps"] >= 3072
     for name in ("best_model.zip", "final_model.zip", "evaluations.npz", "config.yaml", "train.json"):
         assert (out / name).is_file(), name
     assert list((out / "checkpoints").glob("ppo_*_steps.zip"))
