@@ -162,8 +162,17 @@ class RoverEnvBase(gym.Env):
             terrain_seed = seeds[int(self.np_random.integers(len(seeds)))]
         self._setup_world(int(terrain_seed))
         if "start" in options and "goal" in options:
-            start = tuple(float(v) for v in options["start"])
-            goal = tuple(float(v) for v in options["goal"])
+            try:
+                start = tuple(float(v) for v in options["start"])
+                goal = tuple(float(v) for v in options["goal"])
+            except (TypeError, ValueError):
+                raise InputError("options start must be (x, y, yaw) and goal (x, y), numbers in metres/radians") \
+                    from None
+            if len(start) != 3 or len(goal) != 2 or not all(map(math.isfinite, start + goal)):
+                raise InputError(f"options start must be (x, y, yaw) and goal (x, y), finite; got {start}, {goal}")
+            if not (self.world.fine.contains(start[0], start[1]) and self.world.fine.contains(goal[0], goal[1])):
+                x0, x1, y0, y1 = self.world.fine.extent
+                raise InputError(f"start and goal must lie on the terrain (x {x0:g} … {x1:g}, y {y0:g} … {y1:g})")
         else:
             start, goal = sample_episode(self.world, self.np_random, self.cfg.goal_distance)
         self.terrain_seed = int(terrain_seed)
