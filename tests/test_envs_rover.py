@@ -209,3 +209,9 @@ def test_mujoco_env_drives_and_senses_line_by_line():
     moved = np.hypot(env.x - x0, env.y - y0)
     assert moved > 0.5 or info["status"] in ("crash", "collision", "stuck", "tipped", "off_map")
     assert info["scans"] > scans0 or term  # a 30-line sweep completes every 30 steps
+
+
+def test_a_pinned_start_off_the_terrain_is_refused():
+    env = RoverGridEnv(terrain_seeds=FEW)
+    with pytest.raises(InputError, match="must lie on the terrain"):
+        env.reset(seed=0, options={"terrain_seed": 0, "start": (50.0, 0.0, 0.0), "goal": (0.0, 0.0)})
