@@ -299,6 +299,16 @@ class LMSStatus:
     raw: bytes = field(repr=False, default=b"")
 
 
+
+def open_port(url: str, baud: int, read_timeout: float, write_timeout: float, where: str):
+    """Open a serial port (device path, pty, ``loop://``, ``socket://``) at 8N1 with both timeouts set, so no
+    read or write can hang; failures become a :class:`DeviceError` naming ``where``."""
+    try:
+        return serial.serial_for_url(url, baudrate=baud, bytesize=8, parity="N", stopbits=1, timeout=read_timeout,
+                                     write_timeout=write_timeout)
+    except (serial.SerialException, OSError, ValueError) as exc:
+        raise DeviceError(f"{where}: cannot open the port ({exc})") from exc
+
 class LMS2xx:
     """A SICK LMS2xx on a serial port.
 
@@ -334,12 +344,8 @@ class LMS2xx:
     def open(self) -> LMS2xx:
         if self.serial is not None:
             return self
-        try:
-            self.serial = serial.serial_for_url(self.port_url, baudrate=self.baud, bytesize=8, parity="N",
-                                                stopbits=1, timeout=self.timeouts.read_slice,
-                                                write_timeout=self.timeouts.reply)
-        except (serial.SerialException, OSError, ValueError) as exc:
-            raise DeviceError(f"{self._where('open')}: cannot open the port ({exc})") from exc
+        self.serial = open_port(self.port_url, self.baud, self.timeouts.read_slice, self.timeouts.reply,
+                                self._where("open"))
         return self
 
     def __enter__(self) -> LMS2xx:

@@ -18,7 +18,7 @@ import serial
 
 from ..errors import DeviceError, DeviceTimeout, InputError
 from ..rangeimage import TILT_MAX_DEG, TILT_MIN_DEG, validate_tilt
-from .lms2xx import PORT_ERRORS
+from .lms2xx import PORT_ERRORS, open_port
 
 SYNC = 0xA5
 MAX_PAYLOAD = 16
@@ -169,11 +169,8 @@ class TiltUnit:
 
     def open(self) -> TiltUnit:
         if self.serial is None:
-            try:
-                self.serial = serial.serial_for_url(self.port_url, baudrate=self.baud, timeout=self.timeouts.read_slice,
-                                                    write_timeout=self.timeouts.reply)
-            except (serial.SerialException, OSError, ValueError) as exc:
-                raise DeviceError(f"{self._where('open')}: cannot open the port ({exc})") from exc
+            self.serial = open_port(self.port_url, self.baud, self.timeouts.read_slice, self.timeouts.reply,
+                                    self._where("open"))
         return self
 
     def __enter__(self) -> TiltUnit:
