@@ -230,14 +230,16 @@ def check_compatible(model, observation_space, action_space, what: str) -> None:
                          f"{action_space}. Use the same action_type")
 
 
-def load_model(path, env=None):
+def load_model(path, env=None, hyperparameters: dict | None = None):
+    """Load a PPO model; with ``env`` check its spaces and attach it; ``hyperparameters`` (PPO arguments)
+    replace the saved ones (a resumed run trains under its config's settings)."""
     from stable_baselines3 import PPO
 
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such model file (a .zip saved by stable-baselines3)")
     try:
-        model = PPO.load(path, device="cpu")
+        model = PPO.load(path, device="cpu", custom_objects=dict(hyperparameters or {}) or None)
     except (ValueError, KeyError, OSError, EOFError) as exc:
         raise FileFormatError(f"{path}: not a readable stable-baselines3 PPO model ({exc})") from None
     if env is not None:
@@ -270,7 +272,7 @@ def train(config: TrainConfig, out, timesteps: int | None = None, resume=None, p
     eval_env = make_vec_env(config, own["eval_envs"], "validation", own["seed"] + 1)
     (out / "config.yaml").write_text(_dump_yaml(config.to_dict()))
     if resume is not None:
-        model = load_model(resume, env)
+        model = load_model(resume, env, hyperparameters=config.ppo)
         model.tensorboard_log = str(out / "tb")
         reset = False
     else:
