@@ -41,7 +41,8 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
 
     Args:
         n_components: components per class: an int, or ``"bic"`` to choose 1 … ``max_components`` per class
-            by the Bayesian information criterion.
+            by the Bayesian information criterion (the search stops once two larger mixtures in a row score
+            worse).
         covariance_type: ``GaussianMixture``'s ``"full"``, ``"tied"``, ``"diag"`` or ``"spherical"``.
         priors: ``"empirical"`` (class frequencies in training), ``"uniform"``, or a dict label → prior
             (normalised; every class needs one).
@@ -52,6 +53,8 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
         unknown_label: the label of rejected samples and of rows with NaN features; None means
             ``TerrainClass.UNKNOWN`` (7) for integer labels and ``"unknown"`` for string labels.
         max_components: upper limit for ``"bic"``.
+        max_fit_samples: fit each class's mixture on at most this many of its samples (a seeded random
+            subset; priors still count them all), which bounds EM's time on large classes. None: all.
         reg_covar: added to covariance diagonals (features are standardised, so this is relative).
         max_iter, n_init, random_state: passed to each ``GaussianMixture``.
 
@@ -64,7 +67,8 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
 
     def __init__(self, n_components="bic", covariance_type="full", priors="empirical", reject_threshold=None,
                  random_state=None, *, reject_quantile=None, unknown_label=None,
-                 max_components=DEFAULT_MAX_COMPONENTS, reg_covar=1e-3, max_iter=200, n_init=1):
+                 max_components=DEFAULT_MAX_COMPONENTS, max_fit_samples=None, reg_covar=1e-3, max_iter=200,
+                 n_init=1):
         self.n_components = n_components
         self.covariance_type = covariance_type
         self.priors = priors
@@ -73,6 +77,7 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
         self.reject_quantile = reject_quantile
         self.unknown_label = unknown_label
         self.max_components = max_components
+        self.max_fit_samples = max_fit_samples
         self.reg_covar = reg_covar
         self.max_iter = max_iter
         self.n_init = n_init
@@ -93,6 +98,9 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
             raise InputError(f"covariance_type must be full, tied, diag or spherical, got {self.covariance_type!r}")
         if int(self.max_components) != self.max_components or self.max_components < 1:
             raise InputError(f"max_components must be a positive int, got {self.max_components!r}")
+        if self.max_fit_samples is not None and (int(self.max_fit_samples) != self.max_fit_samples
+                                                 or self.max_fit_samples < 1):
+            raise InputError(f"max_fit_samples must be a positive int or None, got {self.max_fit_samples!r}")
         if self.reject_threshold is not None and self.reject_quantile is not None:
             raise InputError("give reject_threshold or reject_quantile, not both")
         if self.reject_threshold is not None and not np.isfinite(self.reject_threshold):
@@ -138,8 +146,13 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
         self.class_log_prior_ = self._log_priors(classes, counts)
         self.mixtures_ = []
         self.n_components_ = []
+        subsample = np.random.default_rng(self.random_state if isinstance(self.random_state, (int, np.integer))
+                                          else None)
         for index in range(classes.size):
-            mixture = self._fit_class(Z[y_index == index])
+            rows = np.flatnonzero(y_index == index)
+            if self.max_fit_samples is not None and rows.size > self.max_fit_samples:
+                rows = np.sort(subsample.choice(rows, size=int(self.max_fit_samples), replace=False))
+            mixture = self._fit_class(Z[rows])
             self.mixtures_.append(mixture)
             self.n_components_.append(int(mixture.n_components))
         self.n_iter_ = max(int(mixture.n_iter_) for mixture in self.mixtures_)
@@ -189,12 +202,16 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
             warnings.filterwarnings("ignore", message=".*Number of distinct clusters.*")
             if not isinstance(self.n_components, str):
                 return self._mixture(int(self.n_components)).fit(Z)
-            best, best_bic = None, np.inf
+            best, best_bic, worse = None, np.inf, 0
             for k in range(1, min(int(self.max_components), Z.shape[0]) + 1):
                 mixture = self._mixture(k).fit(Z)
                 bic = mixture.bic(Z)
                 if bic < best_bic:
-                    best, best_bic = mixture, bic
+                    best, best_bic, worse = mixture, bic, 0
+                else:
+                    worse += 1
+                    if worse == 2:  # BIC has turned: two larger mixtures in a row were worse
+                        break
             return best
 
     # -------------------------------------------------------------------------------------------- prediction

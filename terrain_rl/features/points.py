@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numba
 import numpy as np
-from scipy.ndimage import minimum_filter
+from scipy.ndimage import maximum_filter, minimum_filter, uniform_filter
 from scipy.spatial import cKDTree
 
 from ..errors import InputError
@@ -37,7 +37,12 @@ POINT_FEATURES = ("linear", "surface", "scatter", "verticality", "z_std", "z_ran
 
 #: Per-cell features derived from ``grid_features`` layers, in column order.
 CELL_FEATURES = ("cell:log_roughness", "cell:linear", "cell:surface", "cell:scatter", "cell:slope",
-                 "cell:continuity", "cell:step_up", "cell:drop", "cell:z_range", "cell:gradient")
+                 "cell:continuity", "cell:step_up", "cell:drop", "cell:z_range", "cell:gradient",
+                 "cell:relief@3", "cell:relief@7", "cell:relief@11", "cell:rise@5", "cell:fall@5", "cell:empty@5",
+                 "cell:slope@7", "cell:grade@7", "cell:grade@11")
+
+#: Context windows (cells) of the neighbourhood features: local relief, rise/fall, emptiness and slope.
+CONTEXT_WINDOWS = {"relief": (3, 7, 11), "step": 5, "empty": 5, "slope": 7, "grade": (7, 11)}
 
 #: λ floor (m²) inside logs, well below a LIDAR's range noise squared, so a perfect plane is finite.
 _LOG_FLOOR = 1e-8
@@ -350,6 +355,13 @@ def point_features(points, radius: float | None = None, scales=None, *, k=None,
 
 
 def _height_above_ground(points, finite, window, cell) -> FeatureTable:
+    """z above the lowest point within a square window (a grey erosion of the grid of lowest points).
+
+    The window must be wider than the widest building or canopy, or their tops become "ground". An opening
+    (erosion then dilation) would keep sloping ground level, but it turns a building that runs off the edge
+    of the data back into ground, so the plain erosion is used; on a slope of gradient g it reads up to
+    g × window / 2 too high.
+    """
     if not (np.isfinite(window) and window > 0 and np.isfinite(cell) and 0 < cell <= window):
         raise InputError(f"ground_window must be a positive number of metres ≥ ground_cell, got "
                          f"ground_window={window}, ground_cell={cell}")
@@ -358,6 +370,7 @@ def _height_above_ground(points, finite, window, cell) -> FeatureTable:
     z_min = np.where(np.isfinite(stats.z_min), stats.z_min, np.inf)
     size = max(1, int(round(window / cell)) | 1)
     ground = minimum_filter(z_min, size=size, mode="nearest").ravel()
+    ground = np.where(np.isfinite(ground), ground, np.nan)
     out = np.full(points.shape[0], np.nan)
     idx = stats.cell_index
     inside = idx >= 0
@@ -394,11 +407,51 @@ def cell_feature_table(layers: dict, mask=None) -> FeatureTable:
             np.asarray(layers["z_max"]) - np.asarray(layers["z_min"]),
             layers["gradient"],
         )
+        columns = columns + _context_columns(layers)
     values = np.stack([np.asarray(c, dtype=np.float64) for c in columns], axis=-1)
     values = values.reshape(-1, len(CELL_FEATURES))
     if mask is not None:
         values = values[np.asarray(mask, dtype=bool).ravel()]
     return FeatureTable(values, CELL_FEATURES)
+
+
+def _window_mean(values, size):
+    """NaN-aware mean over a size × size window (NaN where the window holds no known value)."""
+    known = np.isfinite(values)
+    total = uniform_filter(np.where(known, values, 0.0), size=size, mode="constant")
+    count = uniform_filter(known.astype(np.float64), size=size, mode="constant")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 1e-9, total / np.maximum(count, 1e-12), np.nan), count
+
+
+def _context_columns(layers) -> tuple:
+    """Neighbourhood context of each cell: what a ditch rim, a rock's shadow or a slope look like around it.
+
+    ``relief@w``: height above the mean of the w × w window; ``rise@5``/``fall@5``: highest rise / deepest
+    fall to any cell of the 5 × 5 window; ``grade@w``: arctan of the mean height gradient over the w × w
+    window (rad, the rover-scale slope); ``empty@5``: share of the window without points (occlusion
+    shadows behind rocks and inside ditches); ``slope@7``: mean surface slope over the 7 × 7 window (rad).
+    """
+    h = np.asarray(layers["measured_elevation"] if "measured_elevation" in layers else layers["elevation"],
+                   dtype=np.float64)
+    known = np.isfinite(h)
+    out = []
+    for size in CONTEXT_WINDOWS["relief"]:
+        mean, _ = _window_mean(h, size)
+        out.append(np.where(known, h - mean, np.nan))
+    size = CONTEXT_WINDOWS["step"]
+    high = maximum_filter(np.where(known, h, -np.inf), size=size, mode="constant", cval=-np.inf)
+    low = minimum_filter(np.where(known, h, np.inf), size=size, mode="constant", cval=np.inf)
+    out.append(np.where(known, high - h, np.nan))
+    out.append(np.where(known, h - low, np.nan))
+    _, count = _window_mean(h, CONTEXT_WINDOWS["empty"])
+    out.append(np.where(known, 1.0 - count, np.nan))
+    slope, _ = _window_mean(np.asarray(layers["slope"], dtype=np.float64), CONTEXT_WINDOWS["slope"])
+    out.append(np.where(known, slope, np.nan))
+    for size in CONTEXT_WINDOWS["grade"]:
+        grade, _ = _window_mean(np.asarray(layers["gradient"], dtype=np.float64), size)
+        out.append(np.where(known, np.arctan(grade), np.nan))
+    return tuple(out)
 
 
 def _cell_features_of_points(points, grid: GridSpec) -> FeatureTable:
