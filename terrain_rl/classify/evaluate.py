@@ -300,6 +300,7 @@ def evaluate_las(train_path, test_path, mapping: LabelMapping | None = None, cla
         "seconds": {"read": t_read, "features_train": t_feat_train, "features_test": t_feat, "fit": t_fit,
                     "predict": t_pred},
         "test_points_per_second_features": int(m_test.size / t_feat) if t_feat > 0 else None,
+        "test_points_without_features": int(np.count_nonzero(~f_test.valid[m_test])),
     }
 
 
@@ -430,3 +431,42 @@ def write_report(synthetic: dict | None, las: list[dict], out_md, figure_dir, sp
     numbers.write_text(json.dumps({"synthetic": synthetic, "las": las, "speed": speed}, indent=1))
     written.append(numbers)
     return written
+
+
+# ------------------------------------------------------------------------------------------ orchestration
+#: Quick mode's seeds (CI-sized): still disjoint.
+QUICK_TRAIN_SEEDS = TRAIN_SEEDS[:2]
+QUICK_TEST_SEEDS = TEST_SEEDS[:1]
+
+
+def run_evaluation(las_pairs=(), mapping: LabelMapping | None = None, synthetic: bool = True, quick: bool = False,
+                   out_md=None, figure_dir=None, model_path=None, log=print) -> dict:
+    """The whole evaluation: the synthetic benchmark and each (train, test) LAS pair; optionally the report.
+
+    ``model_path`` also saves the synthetic benchmark's fitted classifier (.npz/.json).
+    """
+    synthetic_result, las_results = None, []
+    if synthetic:
+        classifier = default_classifier()
+        if quick:
+            classifier.set_params(max_components=3, max_fit_samples=1000)
+        log("synthetic benchmark: generating and scanning terrains …")
+        synthetic_result = evaluate_synthetic(QUICK_TRAIN_SEEDS if quick else TRAIN_SEEDS,
+                                              QUICK_TEST_SEEDS if quick else TEST_SEEDS, classifier=classifier)
+        gmm = synthetic_result["methods"]["SaliencyGMMClassifier"]
+        base = synthetic_result["methods"]["ThresholdBaseline"]
+        log(f"synthetic: GMM macro-F1 {gmm['macro_f1']:.3f}, hazard F1 {gmm['hazard']['f1']:.3f}; "
+            f"threshold macro-F1 {base['macro_f1']:.3f}, hazard F1 {base['hazard']['f1']:.3f}")
+        if model_path is not None:
+            from .persistence import save_model
+
+            save_model(classifier, model_path)
+            log(f"wrote {model_path}")
+    for train, test in las_pairs:
+        result = evaluate_las(train, test, mapping)
+        las_results.append(result)
+        log(f"LAS {result['train']} → {result['test']}: overall accuracy {result['accuracy']:.3f}")
+    if out_md is not None:
+        for path in write_report(synthetic_result, las_results, out_md, figure_dir or Path(out_md).parent):
+            log(f"wrote {path}")
+    return {"synthetic": synthetic_result, "las": las_results}

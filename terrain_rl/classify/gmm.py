@@ -233,6 +233,8 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
     def _class_loglik(self, Z):
         """log p(z | c) for every finite row, shape (n, classes)."""
         out = np.empty((Z.shape[0], len(self.mixtures_)))
+        if Z.shape[0] == 0:
+            return out
         for index, mixture in enumerate(self.mixtures_):
             out[:, index] = _mixture_loglik(mixture, Z)
         return out
