@@ -133,7 +133,7 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
         if not isinstance(self.n_components, str):
             small = [(c, int(n)) for c, n in zip(classes, counts, strict=True) if n < self.n_components]
             if small:
-                listed = ", ".join(f"{c!r}: {n}" for c, n in small)
+                listed = ", ".join(f"{c.item() if isinstance(c, np.generic) else c!r}: {n}" for c, n in small)
                 raise InputError(f"n_components={self.n_components} needs at least that many samples per class; "
                                  f"these classes have fewer ({listed}); lower n_components or use 'bic'")
         self.classes_ = classes

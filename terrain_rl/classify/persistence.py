@@ -14,6 +14,7 @@ import numpy as np
 from sklearn.mixture import GaussianMixture
 
 from ..errors import FileFormatError, InputError
+from ..features.points import CELL_FEATURES
 from .gmm import SaliencyGMMClassifier
 from .threshold import ThresholdClassifier
 
@@ -114,7 +115,7 @@ def load_model(path):
     header, arrays = _read(path)
     try:
         if header["estimator"] == "ThresholdClassifier":
-            return ThresholdClassifier(**header["params"]).fit(np.empty((0, 10)))
+            return ThresholdClassifier(**header["params"]).fit(np.empty((0, len(CELL_FEATURES))))
         model = SaliencyGMMClassifier(**header["params"])
         dtype = object if header["classes_dtype"] == "O" else np.dtype(header["classes_dtype"])
         model.classes_ = np.array(header["classes"], dtype=dtype)
