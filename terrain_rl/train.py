@@ -38,6 +38,32 @@ RESERVED = ("self", "policy", "env", "tensorboard_log", "policy_kwargs", "verbos
             "_init_setup_model")
 
 
+#: PPO arguments that may be a Zoo-style linear schedule ``lin_<initial value>``.
+SCHEDULED = ("learning_rate", "clip_range")
+
+
+def _schedule(value):
+    if isinstance(value, str):
+        if not value.startswith("lin_"):
+            raise InputError(f"a schedule is written lin_<initial value> (e.g. lin_3e-4), got {value!r}")
+        try:
+            initial = float(value[4:])
+        except ValueError:
+            raise InputError(f"a schedule is written lin_<initial value> (e.g. lin_3e-4), got {value!r}") from None
+        return _Linear(initial)
+    return value
+
+
+class _Linear:
+    """``initial × progress_remaining`` (1 → 0 over training), as the Zoo's ``lin_`` schedules."""
+
+    def __init__(self, initial: float):
+        self.initial = initial
+
+    def __call__(self, progress_remaining: float) -> float:
+        return progress_remaining * self.initial
+
+
 def ppo_keys() -> tuple[str, ...]:
     from stable_baselines3 import PPO
 
@@ -121,7 +147,11 @@ class TrainConfig:
         return kwargs
 
     def env_kwargs(self) -> dict:
-        return dict(self.own.get("env_kwargs") or {})
+        return copy.deepcopy(dict(self.own.get("env_kwargs") or {}))
+
+    def ppo_kwargs(self) -> dict:
+        """PPO's keyword arguments, with the Zoo's ``lin_<value>`` schedules as functions of progress."""
+        return {k: _schedule(v) if k in SCHEDULED else v for k, v in self.ppo.items()}
 
     def to_dict(self) -> dict:
         return {self.env_id: {**self.own, **self.ppo}}
@@ -187,6 +217,9 @@ def config_from_dict(data, source: str = "config") -> TrainConfig:
     if not isinstance(own.get("env_kwargs") or {}, dict):
         raise InputError(f"{source}: env_kwargs must be a mapping of env arguments")
     parse_policy_kwargs(own.get("policy_kwargs"))
+    for key in SCHEDULED:
+        if key in params:
+            _schedule(params[key])
     return TrainConfig(env_id=env_id, own=own, ppo=params, source=source)
 
 
@@ -272,13 +305,13 @@ def train(config: TrainConfig, out, timesteps: int | None = None, resume=None, p
     eval_env = make_vec_env(config, own["eval_envs"], "validation", own["seed"] + 1)
     (out / "config.yaml").write_text(_dump_yaml(config.to_dict()))
     if resume is not None:
-        model = load_model(resume, env, hyperparameters=config.ppo)
+        model = load_model(resume, env, hyperparameters=config.ppo_kwargs())
         model.tensorboard_log = str(out / "tb")
         reset = False
     else:
         try:
             model = PPO(own["policy"], env, policy_kwargs=config.policy_kwargs(), tensorboard_log=str(out / "tb"),
-                        seed=own["seed"], device="cpu", verbose=verbose, **config.ppo)
+                        seed=own["seed"], device="cpu", verbose=verbose, **config.ppo_kwargs())
         except TypeError as exc:
             raise InputError(f"{config.source}: stable-baselines3 rejected the config ({exc})") from None
         reset = True

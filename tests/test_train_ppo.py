@@ -158,3 +158,18 @@ def test_smoke_model_actions_are_valid_over_an_episode(smoke_run):
         assert np.isfinite(reward)
         if term or trunc:
             break
+
+
+def test_zoo_linear_schedules_and_scan_plan_mappings_are_read():
+    cfg = config_from_dict({"TerrainRL/RoverGrid-v0": {
+        "learning_rate": "lin_1e-3", "env_kwargs": {"scan_plan": {"lines": 12, "tilt_start_deg": -50.0}}}})
+    lr = cfg.ppo_kwargs()["learning_rate"]
+    assert lr(1.0) == pytest.approx(1e-3) and lr(0.25) == pytest.approx(2.5e-4)
+    from terrain_rl.envs import RoverGridEnv
+
+    env = RoverGridEnv(**cfg.env_kwargs())
+    assert env.cfg.scan_plan.lines == 12
+    with pytest.raises(InputError, match="lin_"):
+        config_from_dict({"TerrainRL/RoverGrid-v0": {"learning_rate": "cos_1e-3"}})
+    with pytest.raises(InputError, match="ScanPlan fields"):
+        RoverGridEnv(scan_plan={"lines": 12, "tilt_deg": 3})

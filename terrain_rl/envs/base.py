@@ -68,8 +68,15 @@ class RoverConfig:
             raise InputError(f"action_type must be one of {ACTION_TYPES}, got {self.action_type!r}")
         if not isinstance(self.profile, RoverProfile):
             raise InputError(f"profile must be a RoverProfile, got {type(self.profile).__name__}")
+        if isinstance(self.scan_plan, dict):  # from a YAML config
+            try:
+                self.scan_plan = ScanPlan(**self.scan_plan)
+            except TypeError as exc:
+                raise InputError(f"scan_plan takes the ScanPlan fields (lines, tilt_start_deg, tilt_end_deg, "
+                                 f"fov_deg, resolution_deg, interlaced, units): {exc}") from None
         if self.scan_plan is not None and not isinstance(self.scan_plan, ScanPlan):
-            raise InputError(f"scan_plan must be a ScanPlan, got {type(self.scan_plan).__name__}")
+            raise InputError(f"scan_plan must be a ScanPlan or a mapping of its fields, "
+                             f"got {type(self.scan_plan).__name__}")
         for name in ("dt", "goal_radius", "scan_distance", "size_m", "resolution", "map_resolution"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
