@@ -39,18 +39,20 @@ def main(argv=None) -> int:
     )
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--skip-training", action="store_true")
-    parser.add_argument("--timesteps", type=int, default=None)
+    parser.add_argument("--skip-training", action="store_true", help="evaluate the run's best model only")
+    parser.add_argument("--timesteps", type=int, default=None, help="override the config's n_timesteps")
     parser.add_argument("--model", default=None, help="model to evaluate (default the run's best model)")
-    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--episodes", type=int, default=100, help="held-out episodes (default 100)")
+    parser.add_argument("--config", default=str(CONFIG), help="training config (default the shipped one)")
+    parser.add_argument("--run", default=str(RUN), help="run folder (default runs/ppo_rovergrid)")
     args = parser.parse_args(argv)
-
-    config = load_config(CONFIG)
+    config_path, run = Path(args.config).resolve(), Path(args.run).resolve()
+    config = load_config(config_path)
     if not args.skip_training:
-        summary = train(config, RUN, timesteps=args.timesteps, progress_bar=True)
+        summary = train(config, run, timesteps=args.timesteps, progress_bar=True)
     else:
-        summary = json.loads((RUN / "train.json").read_text()) if (RUN / "train.json").is_file() else {}
-    model = Path(args.model) if args.model else RUN / "best_model.zip"
+        summary = json.loads((run / "train.json").read_text()) if (run / "train.json").is_file() else {}
+    model = Path(args.model) if args.model else run / "best_model.zip"
     began = time.perf_counter()
     evaluation = evaluate(model, episodes=args.episodes, seeds="heldout", env_kwargs=config.env_kwargs())
     seconds = time.perf_counter() - began
@@ -58,8 +60,8 @@ def main(argv=None) -> int:
     text = markdown_table(table, evaluation["episodes"])
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     CURVE.parent.mkdir(parents=True, exist_ok=True)
-    if (RUN / "evaluations.npz").is_file():
-        learning_curve_figure(RUN, CURVE)
+    if (run / "evaluations.npz").is_file():
+        learning_curve_figure(run, CURVE)
     trajectory_figure(evaluation, TRAJ, config.env_kwargs())
     policy, oracle = table["policy"], table["planner (oracle)"]
     train_line = (f"Training: {summary.get('timesteps', '?')} steps in {summary.get('seconds', 0) / 60:.1f} min "
@@ -71,7 +73,7 @@ def main(argv=None) -> int:
     body = "\n".join([
         "## RoverGrid-v0: PPO against the planner baselines",
         "",
-        f"`python experiments/train_rovergrid.py` ({CONFIG.relative_to(ROOT)}); "
+        f"`python experiments/train_rovergrid.py` ({config_path.relative_to(ROOT)}); "
         f"{evaluation['episodes']} episodes on the held-out terrain seeds "
         f"{evaluation['seeds'][0]} … {evaluation['seeds'][-1]}, the same start and goal for every agent "
         "(`reset(seed=k)`). Path cost is ∫ (1 + 5 · cost) ds on the ground truth, means over the successful "
@@ -92,7 +94,7 @@ def main(argv=None) -> int:
     if model.resolve() != POLICY.resolve() and model.is_file() and model.stat().st_size < 5 * 2**20:
         POLICY.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(model, POLICY)
-        shutil.copyfile(CONFIG, POLICY.with_suffix(".yaml"))
+        shutil.copyfile(config_path, POLICY.with_suffix(".yaml"))
     _update_readme(body)
     print(body)
     return 0
