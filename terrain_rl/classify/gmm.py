@@ -16,7 +16,6 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
-from scipy.special import logsumexp
 from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.mixture import GaussianMixture
 from sklearn.utils.multiclass import check_classification_targets
@@ -255,7 +254,7 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
         finite, loglik = self._joint(X)
         joint = loglik + self.class_log_prior_
         out = np.full((X.shape[0], self.classes_.size), np.nan)
-        out[finite] = joint - logsumexp(joint, axis=1, keepdims=True)
+        out[finite] = joint - _logsumexp_rows(joint)[:, None]
         return out
 
     def predict_proba(self, X):
@@ -285,7 +284,7 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
         finite, loglik = self._joint(X)
         joint = loglik + self.class_log_prior_
         proba = np.full((X.shape[0], self.classes_.size), np.nan)
-        proba[finite] = np.exp(joint - logsumexp(joint, axis=1, keepdims=True))
+        proba[finite] = np.exp(joint - _logsumexp_rows(joint)[:, None])
         best = np.argmax(joint, axis=1)
         rejected = np.zeros(X.shape[0], dtype=bool)
         if self.threshold_ is not None:
@@ -313,18 +312,45 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
         return ClassifierCostMethod(self).describe()
 
 
+def _logsumexp_rows(a: np.ndarray) -> np.ndarray:
+    """log Σ exp over axis 1 (finite inputs), without scipy's generic-array overhead."""
+    top = a.max(axis=1)
+    return top + np.log(np.exp(a - top[:, None]).sum(axis=1))
+
+
+#: Rows per block in prediction: keeps each component's temporaries in cache.
+_BLOCK = 32768
+
+
 def _mixture_loglik(mixture: GaussianMixture, Z: np.ndarray) -> np.ndarray:
-    """log p(z) of a fitted mixture: the same quantity as ``mixture.score_samples`` in fewer passes."""
-    if mixture.covariance_type != "full":
+    """log p(z) of a fitted mixture: the quantity of ``mixture.score_samples``, in cache-sized blocks."""
+    if mixture.covariance_type not in ("full", "diag"):
         return mixture.score_samples(Z)
     n, d = Z.shape
-    per_component = np.empty((n, mixture.n_components))
+    k_count = mixture.n_components
     log_weights = np.log(mixture.weights_)
-    for k in range(mixture.n_components):
-        chol = mixture.precisions_cholesky_[k]
-        log_det = np.sum(np.log(np.diag(chol)))
-        y = Z @ chol - mixture.means_[k] @ chol
-        per_component[:, k] = log_weights[k] + log_det - 0.5 * (d * _LOG_2PI + np.einsum("ij,ij->i", y, y))
-    if mixture.n_components == 1:
-        return per_component[:, 0]
-    return logsumexp(per_component, axis=1)
+    chol = mixture.precisions_cholesky_
+    if mixture.covariance_type == "full":
+        log_det = np.array([np.sum(np.log(np.diag(c))) for c in chol])
+        shift = np.einsum("kd,kde->ke", mixture.means_, chol)
+    else:
+        log_det = np.sum(np.log(chol), axis=1)
+        precision = chol**2
+        linear = (mixture.means_ * precision).T
+        offset = np.sum(mixture.means_**2 * precision, axis=1)
+    const = log_weights + log_det - 0.5 * d * _LOG_2PI
+    out = np.empty(n)
+    for start in range(0, n, _BLOCK):
+        block = Z[start:start + _BLOCK]
+        per_component = np.empty((block.shape[0], k_count))
+        if mixture.covariance_type == "full":
+            for k in range(k_count):
+                y = block @ chol[k]
+                y -= shift[k]
+                per_component[:, k] = np.einsum("ij,ij->i", y, y)
+        else:
+            per_component[:] = (block * block) @ precision.T - 2.0 * (block @ linear) + offset
+        per_component *= -0.5
+        per_component += const
+        out[start:start + _BLOCK] = per_component[:, 0] if k_count == 1 else _logsumexp_rows(per_component)
+    return out
