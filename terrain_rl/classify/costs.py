@@ -140,8 +140,7 @@ class ClassifierCostMethod:
         if valid.any():
             rows = table.select(valid)
             if hasattr(self.classifier, "_predict_with_details"):
-                labels, p, rej = self.classifier._predict_with_details(rows)
-                familiarity[valid] = self.classifier.score_samples(rows)
+                labels, p, rej, familiarity[valid] = self.classifier._predict_with_details(rows)
             else:
                 p = self.classifier.predict_proba(rows)
                 labels, rej = classes[np.argmax(p, axis=1)], np.zeros(p.shape[0], dtype=bool)

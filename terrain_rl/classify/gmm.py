@@ -279,7 +279,7 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
         return "unknown" if self.classes_.dtype.kind in "USO" else int(TerrainClass.UNKNOWN)
 
     def _predict_with_details(self, X):
-        """(labels, posteriors (n, classes), rejected mask); shared by predict and the cost map."""
+        """(labels, posteriors (n, classes), rejected mask, best class log-likelihood); for predict and cost maps."""
         X = self._validated(X)
         finite, loglik = self._joint(X)
         joint = loglik + self.class_log_prior_
@@ -287,8 +287,10 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
         proba[finite] = np.exp(joint - _logsumexp_rows(joint)[:, None])
         best = np.argmax(joint, axis=1)
         rejected = np.zeros(X.shape[0], dtype=bool)
+        familiarity = np.full(X.shape[0], np.nan)
+        familiarity[finite] = self._best_class_loglik(loglik)
         if self.threshold_ is not None:
-            rejected[finite] = self._best_class_loglik(loglik) < self.threshold_
+            rejected[finite] = familiarity[finite] < self.threshold_
         if rejected.any() or not finite.all():
             # The unknown label joins the classes in one array, so labels keep a common dtype.
             choices = np.concatenate([self.classes_, np.asarray([self._unknown()])])
@@ -297,7 +299,7 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
             labels = choices[pick]
         else:
             labels = self.classes_[best]
-        return labels, proba, rejected
+        return labels, proba, rejected, familiarity
 
     # --------------------------------------------------------------------------------------- cost-map method
     def decide(self, features: dict) -> dict:
