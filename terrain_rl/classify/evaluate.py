@@ -163,9 +163,14 @@ def _stack(scans):
 
 
 def default_classifier(random_state: int = 0) -> SaliencyGMMClassifier:
-    """The classifier configuration of the benchmark."""
+    """The classifier configuration of the benchmark.
+
+    ``reg_covar`` = 0.1 (on standardised features) was chosen on a validation split of the *training* seeds
+    (seeds 1000–1006 against 1007–1009): macro-F1 tied with 1e-3 and 1e-2, hazard F1 0.871 against 0.854,
+    and a 3 × faster fit. The held-out seeds played no part in the choice.
+    """
     return SaliencyGMMClassifier(n_components="bic", covariance_type="full", priors="empirical",
-                                 random_state=random_state, max_components=8, max_fit_samples=3000)
+                                 random_state=random_state, max_components=8, max_fit_samples=3000, reg_covar=0.1)
 
 
 def evaluate_synthetic(train_seeds=TRAIN_SEEDS, test_seeds=TEST_SEEDS, presets=PRESETS, classifier=None,
