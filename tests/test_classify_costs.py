@@ -60,12 +60,21 @@ def test_a_step_over_max_step_is_lethal_whatever_the_classifier_says(rng):
     points = ground_cloud(rng, step=(1.0, 0.2))
     method = ClassifierCostMethod(model)
     cost_map = build_costmap(points, grid=grid, method=method)
-    steps = cost_map["continuity"] > 0.10
+    steps = cost_map["drop"] > 0.10  # the upper cell of every step over 10 cm
     assert steps.sum() > 10
     assert (cost_map.passable[steps] == 0).all()
     assert (cost_map.cost[steps] == 1).all()
     # The classifier alone calls those cells drivable ground: the fuse, not the classifier, made them lethal.
     assert np.isin(cost_map["class"][steps], [TerrainClass.SMOOTH, TerrainClass.ROUGH]).mean() > 0.9
+    # Every step is blocked: from each cell at the foot of a step, the neighbour above it is lethal.
+    height = cost_map["measured_elevation"].astype(float)
+    rows, cols = height.shape
+    feet = np.argwhere(cost_map["step_up"] > 0.10)
+    assert len(feet) > 10
+    for r, c in feet:
+        window = (slice(max(r - 1, 0), min(r + 2, rows)), slice(max(c - 1, 0), min(c + 2, cols)))
+        above = height[window] - height[r, c] > 0.10
+        assert (cost_map.passable[window][above] == 0).all()
     # A rover that can climb 0.3 m drives over the same step.
     tall = ClassifierCostMethod(model, rover=RoverProfile(max_step=0.3))
     assert (build_costmap(points, grid=grid, method=tall).passable[steps] == 1).mean() > 0.9

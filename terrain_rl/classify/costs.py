@@ -17,7 +17,8 @@ unknown        1.0      unfamiliar terrain (rejected by the classifier) is never
 
 A class with cost 1 is *lethal*. A cell is impassable when the posterior mass of the lethal classes reaches
 ``hazard_probability`` (0.5), when the classifier rejects it as unknown, or — whatever the classifier says —
-when its continuity (largest height step to a neighbour) exceeds the rover's ``max_step`` (the paper's 10 cm).
+when it is the upper side of a height step to a neighbour over the rover's ``max_step`` (the paper's 10 cm): every
+such step keeps one lethal cell, whatever the classifier says.
 The cost of a passable cell is its expected class cost Σ P(c | x) cost(c).
 """
 
@@ -32,6 +33,10 @@ from ..errors import InputError
 from ..features.layers import DEFAULT_MIN_POINTS
 from ..features.points import CELL_FEATURES, cell_feature_table
 from ..rover import K10, RoverProfile
+
+#: Cell size (m) of the cost maps the classifiers are trained and evaluated on; per-cell features (continuity,
+#: point counts) depend on it, so a trained classifier expects grids of this resolution.
+CELL_RESOLUTION = 0.15
 
 #: Clearance (m) above which vegetation is passable at a cost rather than lethal.
 VEGETATION_CLEARANCE = 0.15
@@ -91,8 +96,8 @@ class ClassifierCostMethod:
 
     Layers added: ``p_<class>`` per class of the classifier, ``class`` (label code; ``unknown`` = 7 for
     rejected cells; NaN where features are missing), ``familiarity`` (best class log-likelihood when the
-    classifier has ``score_samples``), ``hazard_class`` (1/0/NaN), ``hazard_continuity`` (1/0/NaN),
-    ``cost`` and ``passable``.
+    classifier has ``score_samples``), ``hazard_class`` (1/0/NaN), ``hazard_continuity`` (1/0/NaN: the upper
+    side of a step over ``max_step``), ``cost`` and ``passable``.
     """
 
     def __init__(self, classifier, cost_table: CostTable | None = None, rover: RoverProfile = K10,
@@ -152,8 +157,12 @@ class ClassifierCostMethod:
         expected = proba @ self._costs
         hazard_class = np.where(valid, (p_lethal >= self.hazard_probability) | rejected, np.nan)
         continuity = np.asarray(features["continuity"], dtype=float).ravel()
+        # Every step over max_step has one lethal cell: the upper one (the rock's top, the ditch's brink), whose
+        # drop to a neighbour exceeds the limit. Marking the lower one too, as the symmetric continuity does,
+        # blocks the free ground at the foot of every obstacle without blocking any step more.
+        drop = np.asarray(features["drop"], dtype=float).ravel()
         with np.errstate(invalid="ignore"):
-            step = continuity > self.rover.max_step
+            step = drop > self.rover.max_step
         passable = np.full(n, np.nan)
         passable[valid] = np.where(hazard_class[valid] == 1, 0.0, 1.0)
         passable[step] = 0.0

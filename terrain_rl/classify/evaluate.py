@@ -31,7 +31,7 @@ from ..features.grid import GridSpec, bin_points
 from ..features.layers import DEFAULT_MIN_POINTS, grid_features
 from ..features.points import FeatureTable, cell_feature_table, point_features
 from ..rover import K10, RoverProfile
-from .costs import ClassifierCostMethod, CostTable
+from .costs import CELL_RESOLUTION, ClassifierCostMethod, CostTable
 from .gmm import SaliencyGMMClassifier
 from .labels import LabelMapping
 from .threshold import ThresholdClassifier
@@ -42,7 +42,6 @@ TEST_SEEDS = tuple(range(5000, 5006))
 PRESETS = ("lunar", "field", "office")
 
 #: Cell side of the synthetic benchmark's grid, metres (about the paper's 100 × 100 over a 15 m scan).
-CELL_RESOLUTION = 0.15
 
 #: Classes whose cells are hazards for the rover in the default cost table.
 HAZARD_CLASSES = (TerrainClass.ROCK, TerrainClass.DITCH, TerrainClass.SLOPE, TerrainClass.LINEAR)
@@ -232,7 +231,7 @@ def evaluate_synthetic(train_seeds=TRAIN_SEEDS, test_seeds=TEST_SEEDS, presets=P
             "decide_seconds": seconds,
             "cells_per_second": truth.size / seconds if seconds > 0 else float("inf"),
         }
-    # The classifier's own hazard call, before the continuity fuse (which marks both sides of every step).
+    # The classifier's own hazard call, before the continuity fuse.
     results["methods"]["SaliencyGMMClassifier"]["hazard_before_fuse"] = hazard_metrics(hazard,
                                                                                       np.concatenate(gmm_only))
     results["methods"]["SaliencyGMMClassifier"]["fit_seconds"] = t_fit
@@ -384,10 +383,10 @@ def markdown_report(synthetic: dict | None, las: list[dict], speed: dict | None 
                          f"{_fmt(m['hazard']['recall'])} | {_fmt(m['hazard']['f1'])} | "
                          f"{m['cells_per_second']:,.0f} |")
         pre = gmm["hazard_before_fuse"]
-        lines += ["", f"Hazard truth is the simulator's lethal mask for the K10 rover. Both methods' hazards include "
-                  f"the 10 cm continuity rule, which marks both sides of every step; the classifier's own call "
-                  f"before that fuse: precision {pre['precision']:.3f}, recall {pre['recall']:.3f}, "
-                  f"F1 {pre['f1']:.3f}.",
+        lines += ["", f"Hazard truth is the simulator's lethal mask for the K10 rover. Both methods keep every step "
+                  f"over 10 cm lethal: the paper's continuity rule marks both cells of each step, the classifier's "
+                  f"fuse the upper one (the rock's top, the ditch's brink). The classifier's own call before that "
+                  f"fuse: precision {pre['precision']:.3f}, recall {pre['recall']:.3f}, F1 {pre['f1']:.3f}.",
                   "", f"GMM fit: {gmm['fit_seconds']:.2f} s; components per class {gmm['n_components']}.", ""]
     if las:
         lines += [
