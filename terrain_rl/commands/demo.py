@@ -40,13 +40,14 @@ def _step(name: str, start: float) -> float:
 
 
 def run(args) -> int:
+    from ..classify import DEFAULT_MODEL_RESOLUTION, default_model
     from ..costmap import ThresholdBaseline, build_costmap
     from ..drivers.emulate import emulated_scan
     from ..drivers.geometry import to_points
     from ..planning.export import export_costmap
     from ..planning.inflation import Inflation
     from ..planning.planner import plan_path
-    from ..plotting import paper_panels, path_figure
+    from ..plotting import class_map_figure, paper_panels, path_figure
     from ..rangeimage import ScanPlan
     from ._common import parse_xy, print_summary
 
@@ -60,7 +61,7 @@ def run(args) -> int:
     image = emulated_scan(plan, seed=args.seed, preset=args.preset, out_dir=out / "scan_record")
     image.save(out / "scan.npz")
     t = _step(f"emulated scan through the drivers ({image.shape[0]} × {image.shape[1]})", t0)
-    points, labels = to_points(image, return_labels=True)
+    points = to_points(image)
     # The paper's min-max normalisation rates the sensor-noise floor of a flat office floor as "rough" whenever
     # nothing rougher is in view; a fixed scale keeps the 0.5 threshold meaning the same in every scan.
     method = ThresholdBaseline(normalization="fixed", roughness_scale=ROUGHNESS_SCALE)
@@ -70,6 +71,12 @@ def run(args) -> int:
     paper_panels(cost_map, out / "costmap_panels.png", title=f"Paper's cost map: emulated {args.preset} scan")
     t = _step("points → the paper's cost map (+ four panels)", t)
     outputs = ["scan.npz", "costmap.npz", "costmap_panels.png"]
+    classes_map = build_costmap(points, cells=None, resolution=DEFAULT_MODEL_RESOLUTION, method=default_model(),
+                                source=f"emulated {args.preset} scan, seed {args.seed}, saliency classifier")
+    classes_map.save(out / "classes.npz")
+    class_map_figure(classes_map, out / "classes.png", title="Terrain classes: saliency EM/Bayes classifier")
+    outputs += ["classes.npz", "classes.png"]
+    t = _step("points → terrain classes (saliency EM/Bayes)", t)
     inflation = Inflation.from_rover()
     start = (0.6, 0.0)
     # Unseen cells (shadows, dark cloth, sparse far field) cost as much as the roughest passable ground.
