@@ -82,7 +82,8 @@ def test_driving_into_a_hazard_crashes_and_reaching_the_goal_succeeds():
     k = np.argmin(np.abs(d - 1.5))
     sx, sy = world.fine.cell_to_world(*free[k])
     yaw = float(np.arctan2(hy - sy, hx - sx))
-    env.reset(seed=0, options={"terrain_seed": 0, "start": (sx, sy, yaw), "goal": (hx + 5, hy)})
+    beyond = (float(np.clip(hx + 3 * np.cos(yaw), -7.5, 7.5)), float(np.clip(hy + 3 * np.sin(yaw), -7.5, 7.5)))
+    env.reset(seed=0, options={"terrain_seed": 0, "start": (sx, sy, yaw), "goal": beyond})
     for _ in range(10):
         _, reward, term, _, info = env.step(np.array([1.0, 0.0], np.float32))
         if term:
