@@ -71,7 +71,7 @@ def main(argv=None) -> int:
                f"{policy['cost_vs_oracle']:.2f} × (on the episodes both reached); oracle success "
                f"{oracle['success_rate']:.0%}.")
     body = "\n".join([
-        "## RoverGrid-v0: PPO against the planner baselines",
+        "### Navigation training: PPO on RoverGrid-v0 against the planner baselines",
         "",
         f"`python experiments/train_rovergrid.py` ({config_path.relative_to(ROOT)}); "
         f"{evaluation['episodes']} episodes on the held-out terrain seeds "
