@@ -10,12 +10,12 @@ from __future__ import annotations
 import json
 import time
 import warnings
-import zipfile
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from ._npz import read_versioned_npz
 from .errors import FileFormatError, InputError
 from .features.grid import GridSpec, as_points, bin_points
 from .features.layers import DEFAULT_MIN_POINTS, grid_features
@@ -109,29 +109,12 @@ class CostMap:
     @classmethod
     def load(cls, path) -> CostMap:
         """Read a map written by :meth:`save`. Wrong or corrupt files raise :class:`FileFormatError`."""
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                if not hasattr(data, "files") or "__format__" not in data.files:
-                    raise FileFormatError(
-                        f"{path}: not a terrain_rl cost map (expected an .npz written by CostMap.save)"
-                    )
-                if str(data["__format__"]) != COSTMAP_FORMAT:
-                    raise FileFormatError(f"{path}: holds {data['__format__']}, not a terrain_rl cost map")
-                version = int(data["__version__"])
-                if version > COSTMAP_VERSION:
-                    raise FileFormatError(
-                        f"{path}: cost map format version {version} is newer than this terrain_rl reads "
-                        f"({COSTMAP_VERSION}); upgrade terrain_rl"
-                    )
-                grid = GridSpec.from_dict(json.loads(str(data["__grid__"])))
-                metadata = json.loads(str(data["__metadata__"]))
-                layers = {name[len("layer:"):]: data[name] for name in data.files if name.startswith("layer:")}
-        except FileFormatError:
-            raise
-        except FileNotFoundError as exc:
-            raise FileFormatError(f"{path}: no such file") from exc
-        except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
-            raise FileFormatError(f"{path}: corrupt or unreadable cost map ({exc})") from exc
+        with read_versioned_npz(path, format_key="__format__", version_key="__version__",
+                                expected_format=COSTMAP_FORMAT, max_version=COSTMAP_VERSION, kind="cost map",
+                                writer="CostMap.save") as data:
+            grid = GridSpec.from_dict(json.loads(str(data["__grid__"])))
+            metadata = json.loads(str(data["__metadata__"]))
+            layers = {name[len("layer:"):]: data[name] for name in data.files if name.startswith("layer:")}
         try:
             return cls(grid, layers, metadata)
         except InputError as exc:

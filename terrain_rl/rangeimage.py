@@ -17,14 +17,14 @@ Frames (see DESIGN.md):
 from __future__ import annotations
 
 import json
-import zipfile
 from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import Protocol
 
 import numpy as np
 
-from .errors import FileFormatError, InputError
+from ._npz import read_versioned_npz
+from .errors import InputError
 
 INCH = 0.0254
 
@@ -232,32 +232,19 @@ class RangeImage:
     @classmethod
     def load(cls, path) -> RangeImage:
         """Read an image written by :meth:`save`; a wrong or corrupt file raises :class:`FileFormatError`."""
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                if "format" not in data or str(data["format"]) != RANGE_IMAGE_FORMAT:
-                    raise FileFormatError(f"{path}: not a terrain_rl range image (.npz from RangeImage.save)")
-                version = int(data["version"])
-                if version > RANGE_IMAGE_VERSION:
-                    raise FileFormatError(
-                        f"{path}: range image format version {version} is newer than this terrain_rl "
-                        f"reads ({RANGE_IMAGE_VERSION}); upgrade terrain_rl"
-                    )
-                return cls(
-                    ranges=data["ranges"],
-                    reasons=data["reasons"],
-                    beam_angles=data["beam_angles"],
-                    tilt_angles=data["tilt_angles"],
-                    timestamps=data["timestamps"],
-                    mount=Mount.from_dict(json.loads(str(data["mount"]))),
-                    labels=data["labels"] if "labels" in data else None,
-                    meta=json.loads(str(data["meta"])),
-                )
-        except FileFormatError:
-            raise
-        except FileNotFoundError as exc:
-            raise FileFormatError(f"{path}: no such file") from exc
-        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
-            raise FileFormatError(f"{path}: corrupt or unreadable range image ({exc})") from exc
+        with read_versioned_npz(path, format_key="format", version_key="version",
+                                expected_format=RANGE_IMAGE_FORMAT, max_version=RANGE_IMAGE_VERSION,
+                                kind="range image", writer="RangeImage.save") as data:
+            return cls(
+                ranges=data["ranges"],
+                reasons=data["reasons"],
+                beam_angles=data["beam_angles"],
+                tilt_angles=data["tilt_angles"],
+                timestamps=data["timestamps"],
+                mount=Mount.from_dict(json.loads(str(data["mount"]))),
+                labels=data["labels"] if "labels" in data else None,
+                meta=json.loads(str(data["meta"])),
+            )
 
 
 @dataclass(frozen=True)
