@@ -42,3 +42,13 @@ def test_every_command_has_help():
     assert {"costmap", "demo"} <= set(sub.choices)
     for name, sub_parser in sub.choices.items():
         assert sub_parser.format_help().startswith("usage: terrain-rl " + name)
+
+
+def test_sparse_clouds_get_a_grid_size_hint(tmp_path, capsys):
+    rng = np.random.default_rng(0)
+    write_points(tmp_path / "sparse.npy", rng.uniform([0, 0, 0], [5, 5, 0.01], (2000, 3)))
+    assert main(["costmap", str(tmp_path / "sparse.npy"), "-o", str(tmp_path / "m.npz")]) == 0
+    out = capsys.readouterr().out
+    assert "0.2 points per cell" in out and "--cells 10" in out
+    assert main(["costmap", str(tmp_path / "sparse.npy"), "-o", str(tmp_path / "m.npz"), "--cells", "10"]) == 0
+    assert "hint" not in capsys.readouterr().out

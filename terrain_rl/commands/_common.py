@@ -37,6 +37,12 @@ def print_summary(cost_map, seconds: float) -> None:
     print(f"points      used {meta.get('points_used', 0)}, dropped (NaN/inf) {dropped}, "
           f"outside grid {meta.get('points_outside', 0)}")
     print(f"time        {seconds * 1000:.1f} ms total, {meta.get('seconds', 0.0) * 1000:.2f} ms cost map")
+    per_cell = meta.get("points_used", 0) / max(rows * cols, 1)
+    if per_cell < 5:
+        # The paper: PCA wants about 20 points per bin; a 1° scan suits a 20 × 20 grid.
+        suggestion = max(int((meta.get("points_used", 0) / 20) ** 0.5), 1)
+        print(f"hint        {per_cell:.1f} points per cell on average, too few for PCA in most cells (the paper "
+              f"wants about 20); try --cells {suggestion}")
 
 
 
