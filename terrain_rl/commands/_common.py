@@ -58,3 +58,30 @@ def parse_xy(text: str, name: str) -> tuple[float, float]:
     except ValueError:
         raise InputError(f"--{name} must be X,Y in metres (e.g. 1.5,-0.25), got {text!r}") from None
     return x, y
+
+
+def add_scan_plan_arguments(p, units_default: str = "mm") -> None:
+    """The options of a :class:`~terrain_rl.rangeimage.ScanPlan`, shared by ``scan`` and ``simulate``."""
+    p.add_argument("--lines", type=int, default=90, help="tilt lines (default 90)")
+    p.add_argument("--tilt-start", type=float, default=-75.0, help="first tilt angle, degrees, -75 … 15 (default -75)")
+    p.add_argument("--tilt-end", type=float, default=15.0, help="last tilt angle, degrees, -75 … 15 (default 15)")
+    p.add_argument("--fov", type=float, default=100.0, help="field of view, 100 or 180 degrees (default 100)")
+    p.add_argument("--resolution", type=float, default=1.0, help="beam resolution 1, 0.5 or 0.25° (default 1)")
+    p.add_argument("--interlaced", action="store_true", help="a second pass offset by half a tilt step")
+    p.add_argument("--paper", action="store_true",
+                   help="the paper's main configuration: two interlaced 180-line images, 180° at 0.5°")
+    maximum = {"mm": "8.2 m", "cm": "80 m"}
+    p.add_argument("--units", choices=("mm", "cm"), default=units_default,
+                   help=f"LMS200 range unit: mm ({maximum['mm']} max) or cm ({maximum['cm']} max; "
+                        f"default {units_default})")
+
+
+def scan_plan_from_args(args):
+    """The ScanPlan the options of :func:`add_scan_plan_arguments` describe (``--paper`` overrides lines/FOV)."""
+    from ..rangeimage import ScanPlan
+
+    if args.paper:
+        return ScanPlan(lines=180, tilt_start_deg=args.tilt_start, tilt_end_deg=args.tilt_end, fov_deg=180.0,
+                        resolution_deg=0.5, interlaced=True, units=args.units)
+    return ScanPlan(lines=args.lines, tilt_start_deg=args.tilt_start, tilt_end_deg=args.tilt_end, fov_deg=args.fov,
+                    resolution_deg=args.resolution, interlaced=args.interlaced, units=args.units)

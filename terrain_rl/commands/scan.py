@@ -6,6 +6,8 @@ import sys
 import time
 from pathlib import Path
 
+from ._common import add_scan_plan_arguments, scan_plan_from_args
+
 
 def add_parser(subparsers):
     p = subparsers.add_parser(
@@ -19,13 +21,7 @@ def add_parser(subparsers):
     source.add_argument("--emulate", action="store_true",
                         help="run against byte-exact LMS200 and tilt-unit emulators on pseudo-terminals")
     p.add_argument("--tilt", metavar="PORT", help="tilt unit serial port (required with --lms)")
-    p.add_argument("--lines", type=int, default=90, help="tilt lines (default 90)")
-    p.add_argument("--tilt-start", type=float, default=-75.0, help="first tilt angle, degrees (default -75)")
-    p.add_argument("--tilt-end", type=float, default=15.0, help="last tilt angle, degrees (default 15)")
-    p.add_argument("--fov", type=float, default=100.0, help="field of view, 100 or 180 degrees (default 100)")
-    p.add_argument("--resolution", type=float, default=1.0, help="beam resolution 1, 0.5 or 0.25° (default 1)")
-    p.add_argument("--interlaced", action="store_true", help="a second pass offset by half a tilt step")
-    p.add_argument("--units", choices=("mm", "cm"), default="mm", help="LMS200 range unit (default mm)")
+    add_scan_plan_arguments(p, units_default="mm")
     p.add_argument("--baud", type=int, default=38400, help="LMS200 line rate to switch to (default 38400)")
     p.add_argument("--tilt-baud", type=int, default=19200, help="tilt unit line rate (default 19200)")
     p.add_argument("--preset", default="office", help="emulated scene preset (default office)")
@@ -39,10 +35,8 @@ def add_parser(subparsers):
 
 def run(args) -> int:
     from ..errors import InputError
-    from ..rangeimage import ScanPlan
 
-    plan = ScanPlan(lines=args.lines, tilt_start_deg=args.tilt_start, tilt_end_deg=args.tilt_end,
-                    fov_deg=args.fov, resolution_deg=args.resolution, interlaced=args.interlaced, units=args.units)
+    plan = scan_plan_from_args(args)
     output = Path(args.output)
     record = output.with_name(output.name + ".lines")
     progress = not args.no_progress and sys.stderr.isatty()

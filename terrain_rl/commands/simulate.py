@@ -5,6 +5,8 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from ._common import add_scan_plan_arguments, scan_plan_from_args
+
 
 def add_parser(subparsers):
     p = subparsers.add_parser(
@@ -18,16 +20,7 @@ def add_parser(subparsers):
     p.add_argument("--seed", type=int, default=0, help="terrain and noise seed (default 0)")
     p.add_argument("--size", type=float, default=20.0, help="terrain side, m (default 20)")
     p.add_argument("--terrain-resolution", type=float, default=0.05, help="terrain cell, m (default 0.05)")
-    p.add_argument("--lines", type=int, default=90, help="tilt lines (default 90)")
-    p.add_argument("--tilt-start", type=float, default=-75.0, help="first tilt angle, degrees, -75 … 15")
-    p.add_argument("--tilt-end", type=float, default=15.0, help="last tilt angle, degrees, -75 … 15")
-    p.add_argument("--fov", type=float, default=100.0, help="field of view, 100 or 180 degrees (default 100)")
-    p.add_argument("--resolution", type=float, default=1.0, help="beam resolution 1, 0.5 or 0.25° (default 1)")
-    p.add_argument("--interlaced", action="store_true", help="a second pass offset by half a tilt step")
-    p.add_argument("--paper", action="store_true",
-                   help="the paper's main configuration: two interlaced 180-line images, 180° at 0.5°")
-    p.add_argument("--units", choices=("mm", "cm"), default="cm",
-                   help="LMS200 range unit: mm (8.2 m max) or cm (80 m max; default)")
+    add_scan_plan_arguments(p, units_default="cm")
     p.add_argument("--noise", type=float, default=None, help="range noise σ, m (default 0.005, the datasheet)")
     p.add_argument("--exact", action="store_true", help="no noise, quantisation or dropouts")
     p.add_argument("-o", "--output", required=True, help="range image to write (.npz)")
@@ -35,17 +28,11 @@ def add_parser(subparsers):
 
 
 def run(args) -> int:
-    from ..rangeimage import Reason, ScanPlan
+    from ..rangeimage import Reason
     from ..sim.lidar import LidarErrorModel, SimulatedLidar
     from ..sim.terrain import generate_terrain
 
-    if args.paper:
-        plan = ScanPlan(lines=180, tilt_start_deg=args.tilt_start, tilt_end_deg=args.tilt_end, fov_deg=180.0,
-                        resolution_deg=0.5, interlaced=True, units=args.units)
-    else:
-        plan = ScanPlan(lines=args.lines, tilt_start_deg=args.tilt_start, tilt_end_deg=args.tilt_end,
-                        fov_deg=args.fov, resolution_deg=args.resolution, interlaced=args.interlaced,
-                        units=args.units)
+    plan = scan_plan_from_args(args)
     if args.exact:
         errors = LidarErrorModel.exact()
     elif args.noise is not None:
