@@ -38,18 +38,6 @@ def eigh3(matrices):
     return eig.reshape(*batch, 3), normal.reshape(*batch, 3)
 
 
-def eigh3_packed(cov6):
-    """Like :func:`eigh3` for covariances packed as (..., 6): xx, xy, xz, yy, yz, zz."""
-    c = np.asarray(cov6, dtype=np.float64)
-    batch = c.shape[:-1]
-    flat = c.reshape(-1, 6)
-    eig = np.empty((flat.shape[0], 3))
-    normal = np.empty((flat.shape[0], 3))
-    cols = [np.ascontiguousarray(flat[:, k]) for k in range(6)]
-    eigh3_kernel(*cols, eig, normal)
-    return eig.reshape(*batch, 3), normal.reshape(*batch, 3)
-
-
 def eigvalsh3(matrices) -> np.ndarray:
     """Eigenvalues of symmetric 3 × 3 matrices, descending (λ0 ≥ λ1 ≥ λ2)."""
     return eigh3(matrices)[0]

@@ -30,11 +30,6 @@ def as_points(points, name: str = "points") -> np.ndarray:
     return array
 
 
-def finite_rows(points: np.ndarray) -> np.ndarray:
-    """Boolean mask of rows with three finite coordinates."""
-    return np.isfinite(points).all(axis=1)
-
-
 @dataclass(frozen=True)
 class GridSpec:
     """A regular grid of square cells.
