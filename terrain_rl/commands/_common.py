@@ -12,10 +12,12 @@ def load_points(path):
     """
     from pathlib import Path
 
+    from ..rangeimage import RANGE_IMAGE_FORMAT
+
     path = Path(path)
     if path.suffix.lower() == ".npz" and path.is_file():
         with np.load(path, allow_pickle=False) as data:
-            is_range_image = "format" in data.files and str(data["format"]) == "terrain_rl.range_image"
+            is_range_image = "format" in data.files and str(data["format"]) == RANGE_IMAGE_FORMAT
         if is_range_image:
             from ..drivers.geometry import to_points
             from ..rangeimage import RangeImage
