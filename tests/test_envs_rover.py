@@ -1,5 +1,8 @@
 """The rover environments: both checkers, seeding, observations, rendering, the batched env, bad input."""
 
+import dataclasses
+import math
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -8,10 +11,28 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import terrain_rl.envs  # noqa: F401
 from terrain_rl.envs import GRID_ID, MUJOCO_ID, RoverGridEnv, RoverGridVectorEnv
+from terrain_rl.envs import base as env_base
+from terrain_rl.envs.vector import CRASH, GOAL, RUNNING, TIMEOUT
 from terrain_rl.envs.world import HELDOUT_SEEDS, TRAIN_SEEDS, VALIDATION_SEEDS, get_world, path_cost
 from terrain_rl.errors import InputError
 
 FEW = [0, 1, 2]
+FULL_AHEAD = np.array([1.0, 0.0], np.float32)  # 0.9 m/s straight on: 0.45 m a step, sampled at 0.15, 0.30, 0.45 m
+STAND = np.array([-1.0, 0.0], np.float32)  # speed 0, no turn
+ROW_Y = -8.0 + 64.5 * 0.125  # the centre of fine row 64 of the default 16 m world (origin −8 m, 0.125 m cells)
+
+
+def hand_world(wall_col=None):
+    """Terrain 0's world with a hand-made ground truth: no hazard, zero cost everywhere, and optionally one lethal
+    column of fine cells (cost 1) at ``wall_col``: x ∈ [−8 + 0.125 · wall_col, −8 + 0.125 · (wall_col + 1))."""
+    world = get_world(0)
+    assert world.fine.origin == (-8.0, -8.0) and world.fine.resolution == 0.125
+    blocked = np.zeros_like(world.blocked)
+    cost = np.zeros_like(world.cost)
+    if wall_col is not None:
+        blocked[:, wall_col] = True
+        cost[:, wall_col] = 1.0
+    return dataclasses.replace(world, blocked=blocked, cost=cost)
 
 
 @pytest.mark.parametrize("kwargs", [{}, {"action_type": "arcs"}, {"sensing": "oracle"}])
@@ -63,14 +84,64 @@ def test_observations_are_finite_and_unknown_is_a_channel():
     assert (m[2] == 255).any() and (m[2] == 0).any()
     ahead, behind = m[2][:16], m[2][-6:]
     assert (ahead == 0).mean() > (behind == 0).mean()
+    rng = np.random.default_rng(3)
     for _ in range(40):
-        obs, _, term, trunc, _ = env.step(env.action_space.sample())
-        assert np.isfinite(obs["goal"]).all() and np.isfinite(obs["speed"]).all()
+        action = rng.uniform(-1.2, 1.2, 2).astype(np.float32)  # a little outside the box: clipped to ±1
+        obs, _, term, trunc, _ = env.step(action)
+        # the goal seen from the rover, from its pose: distance / 10 m (at most 1), sin and cos of the bearing
+        dx, dy = env.goal[0] - env.x, env.goal[1] - env.y
+        bearing = math.atan2(dy, dx) - env.yaw
+        goal = [min(math.hypot(dx, dy) / 10.0, 1.0), math.sin(bearing), math.cos(bearing)]
+        np.testing.assert_allclose(obs["goal"], goal, rtol=0, atol=1e-7)  # float32 of numbers in [−1, 1]
+        # speed (−1 … 1 → 0 … v_max) and turn rate over their limits: (a0 + 1) / 2 and a1, clipped
+        a0, a1 = np.clip(action.astype(float), -1.0, 1.0)
+        np.testing.assert_allclose(obs["speed"], [(a0 + 1.0) / 2.0, a1], rtol=0, atol=1e-7)
         if term or trunc:
             obs, _ = env.reset()
 
 
-def test_driving_into_a_hazard_crashes_and_reaching_the_goal_succeeds():
+def test_driving_into_a_wall_crashes_on_the_step_worked_by_hand(monkeypatch):
+    world = hand_world(wall_col=80)  # lethal x ∈ [2.0, 2.125): thinner than a step, so every sample must be tested
+    monkeypatch.setattr(env_base, "get_world", lambda seed, **kwargs: world)
+    env = RoverGridEnv(terrain_seeds=[0], sensing="oracle")
+    env.reset(seed=0, options={"terrain_seed": 0, "start": (1.01, ROW_Y, 0.0), "goal": (4.0, ROW_Y)})
+    # steps 1 and 2 end at x = 1.46 and 1.91, every sample short of the wall: progress 0.45 less 0.05 per step
+    for x in (1.46, 1.91):
+        _, reward, term, trunc, info = env.step(FULL_AHEAD)
+        assert not term and not trunc and info["status"] == "running"
+        assert env.x == pytest.approx(x, abs=1e-12) and env.y == ROW_Y
+        assert reward == pytest.approx(0.40, abs=1e-12)
+    # step 3's first sample, x = 2.06, is in the wall: the rover stops there, 0.15 m on
+    _, reward, term, trunc, info = env.step(FULL_AHEAD)
+    assert term and not trunc and info["status"] == "crash" and not info["is_success"] and info["steps"] == 3
+    assert env.x == pytest.approx(2.06, abs=1e-12)
+    assert info["path_length"] == pytest.approx(0.45 + 0.45 + 0.15, abs=1e-12)
+    # the crash sample costs 1: 0.15 m at 1 + 5 · 1 per metre; reward 0.15 − 5 · 1 · 0.15 − 0.05 − 10
+    assert info["path_cost"] == pytest.approx(0.9 + 0.15 * 6.0, abs=1e-12)
+    assert reward == pytest.approx(0.15 - 0.75 - 0.05 - 10.0, abs=1e-12)
+
+
+def test_reaching_the_goal_ends_the_episode_on_the_step_worked_by_hand(monkeypatch):
+    world = hand_world()
+    monkeypatch.setattr(env_base, "get_world", lambda seed, **kwargs: world)
+    env = RoverGridEnv(terrain_seeds=[0], sensing="oracle")
+    env.reset(seed=0, options={"terrain_seed": 0, "start": (-2.0, ROW_Y, 0.0), "goal": (0.0, ROW_Y)})
+    # 2 m to go at 0.45 m a step: 1.55, 1.10, 0.65 m left (outside the 0.5 m goal radius), then 0.20 m
+    for _ in range(3):
+        _, reward, term, trunc, info = env.step(FULL_AHEAD)
+        assert not term and not trunc and reward == pytest.approx(0.40, abs=1e-12)
+    _, reward, term, trunc, info = env.step(FULL_AHEAD)
+    assert term and not trunc and info["status"] == "goal" and info["is_success"] and info["steps"] == 4
+    assert reward == pytest.approx(0.45 - 0.05 + 10.0, abs=1e-12)
+    assert info["path_length"] == pytest.approx(1.8, abs=1e-12) and info["path_cost"] == pytest.approx(1.8, abs=1e-12)
+    # already within the goal radius and standing still: the goal on the first step, time penalty only
+    env.reset(seed=0, options={"terrain_seed": 0, "start": (-2.0, ROW_Y, 0.0), "goal": (-1.7, ROW_Y)})
+    _, reward, term, _, info = env.step(STAND)
+    assert term and info["status"] == "goal" and info["steps"] == 1 and info["path_length"] == 0.0
+    assert reward == pytest.approx(10.0 - 0.05, abs=1e-12)
+
+
+def test_driving_at_a_real_hazard_stops_in_its_footprint_cells():
     env = RoverGridEnv(terrain_seeds=FEW, sensing="oracle")
     world = get_world(0, **env.cfg.world_kwargs())
     rows, cols = np.nonzero(world.blocked & (world.clearance < 0.05))
@@ -85,13 +156,15 @@ def test_driving_into_a_hazard_crashes_and_reaching_the_goal_succeeds():
     beyond = (float(np.clip(hx + 3 * np.cos(yaw), -7.5, 7.5)), float(np.clip(hy + 3 * np.sin(yaw), -7.5, 7.5)))
     env.reset(seed=0, options={"terrain_seed": 0, "start": (sx, sy, yaw), "goal": beyond})
     for _ in range(10):
-        _, reward, term, _, info = env.step(np.array([1.0, 0.0], np.float32))
+        _, reward, term, _, info = env.step(FULL_AHEAD)
         if term:
             break
-    assert info["status"] in ("crash", "off_map") and reward < -5
-    env.reset(seed=0, options={"terrain_seed": 0, "start": (sx, sy, 0.0), "goal": (sx + 0.3, sy)})
-    _, reward, term, _, info = env.step(np.array([-1.0, 0.0], np.float32))
-    assert term and info["status"] == "goal" and info["is_success"] and reward > 5
+    # it reaches the lethal cell's centre on step 4 (1.5 m / 0.45 m), so it crashes on that step or before, and
+    # stops at the sample that entered a crash cell: the ground truth's mask says so, not the env
+    assert info["status"] == "crash" and info["steps"] <= 4
+    path = np.asarray(env.path)
+    assert world.is_blocked(*path[-1]) and not world.is_blocked(path[:-1, 0], path[:-1, 1]).any()
+    assert reward < -10.0 + 0.45
 
 
 def test_render_draws_map_rover_and_path():
@@ -101,9 +174,18 @@ def test_render_draws_map_rover_and_path():
     for _ in range(3):
         env.step(np.array([-1.0, 1.0], np.float32))
     frame = env.render()
-    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
-    assert (np.all(frame == (250, 200, 40), axis=-1)).sum() > 50  # the rover disc
-    assert (np.all(frame == (40, 170, 60), axis=-1)).sum() > 10  # the goal
+    # two panels of 2 px per 0.125 m cell (16 m → 256 px) with a 4 px gap
+    assert frame.shape == (256, 256 + 4 + 256, 3) and frame.dtype == np.uint8
+    # discs of the inscribed radius (0.45 m = 7.2 px) at the rover and of 0.5 m (8 px) at the goal, north up, in
+    # each panel; the rover's heading line covers up to R + 1 of its pixels. A disc of radius R holds between
+    # π (R − √2/2)² and π (R + √2/2)² pixel centres.
+    for color, (x, y), radius, covered in (((250, 200, 40), (env.x, env.y), 7.2, 9),
+                                          ((40, 170, 60), env.goal, 8.0, 0)):
+        for offset in (0, 260):
+            rr, cc = np.nonzero(np.all(frame[:, offset:offset + 256] == color, axis=-1))
+            assert math.pi * (radius - 0.5**0.5) ** 2 - covered <= rr.size <= math.pi * (radius + 0.5**0.5) ** 2
+            assert abs(cc.mean() - (x + 8.0) / 0.125 * 2) < 1.5
+            assert abs(rr.mean() - (256 - (y + 8.0) / 0.125 * 2)) < 1.5
     assert not np.array_equal(first, frame)
 
 
@@ -133,25 +215,60 @@ def test_path_cost_of_a_straight_free_line_is_its_length():
     rough = path_cost(world, [(x0, y), (x1, y)], weight=5.0)[0]
     world_cost = world.cost.copy()
     try:
+        # samples every half cell at segment midpoints: every sample lies in the run, so 1 + 5 · 0.5 per metre
         world.cost[r, c - run + 1:c + 1] = 0.5
-        assert path_cost(world, [(x0, y), (x1, y)])[0] == pytest.approx(rough + 2.5 * (x1 - x0), rel=0.1)
+        assert rough == x1 - x0
+        assert path_cost(world, [(x0, y), (x1, y)])[0] == pytest.approx(3.5 * (x1 - x0), rel=1e-12)
+        # cost 0.5 on the first m cells only: the first cell holds one sample, the others two each, of the
+        # 2 (run − 1) samples, so 2m − 1 samples cost 0.5 (their mean is taken in float32, the cost layer's type)
+        m = 5
+        world.cost[r, c - run + 1 + m:c + 1] = 0.0
+        share = (2 * m - 1) / (2 * (run - 1))
+        assert path_cost(world, [(x0, y), (x1, y)])[0] == pytest.approx((x1 - x0) * (1 + 2.5 * share), rel=1e-6)
     finally:
         world.cost[:] = world_cost
 
 
 def test_vector_env_matches_spaces_and_resets_in_the_same_step():
-    env = RoverGridVectorEnv(4, terrain_seeds=FEW, sensing="oracle")
+    env = RoverGridVectorEnv(4, terrain_seeds=[0], sensing="oracle", max_steps=5)
     obs, _ = env.reset(seed=0)
     assert env.observation_space.contains(obs)
-    ended = 0
-    for _ in range(60):
-        obs, rew, term, trunc, info = env.step(env.action_space.sample())
-        assert env.observation_space.contains(obs) and np.isfinite(rew).all()
-        if (term | trunc).any():
-            ended += 1
-            final = info["final_obs"]
-            assert final["map"].shape == obs["map"].shape and info["_final_obs"].tolist() == (term | trunc).tolist()
-    assert ended > 0
+    # hand-made ground truth per rover: rover 0 drives at a wall 0.99 m ahead (crash on step 3), rover 1 at its goal
+    # 2 m ahead (goal on step 4), rover 2 stands 3 m from its goal and rover 3 drives away from its goal (both time
+    # out on step 5)
+    wall = hand_world(wall_col=80)
+    clear = hand_world()
+    for i, (x, gx, world) in enumerate(((1.01, 4.0, wall), (-2.0, 0.0, clear), (-2.0, 1.0, clear),
+                                        (-2.0, -5.0, clear))):
+        env.blocked[i], env.cost[i] = world.blocked.ravel(), world.cost.ravel()
+        env.x[i], env.y[i], env.yaw[i], env.gx[i], env.gy[i] = x, ROW_Y, 0.0, gx, ROW_Y
+        env.dist[i] = abs(gx - x)
+    actions = np.array([FULL_AHEAD, FULL_AHEAD, STAND, FULL_AHEAD])
+    ends = {3: {0: CRASH}, 4: {1: GOAL}, 5: {2: TIMEOUT, 3: TIMEOUT}}
+    steps = np.zeros(4, dtype=int)
+    for step in range(1, 6):
+        if step > 3:
+            actions[0] = STAND  # rover 0's new episode (a random start on terrain 0) waits where it is
+        obs, rew, term, trunc, info = env.step(actions)
+        assert env.observation_space.contains(obs)
+        steps += 1
+        done = ends.get(step, {})
+        expected_term = [i in done and done[i] != TIMEOUT for i in range(4)]
+        expected_trunc = [i in done and done[i] == TIMEOUT for i in range(4)]
+        assert term.tolist() == expected_term and trunc.tolist() == expected_trunc, step
+        assert info["status"].tolist() == [done.get(i, RUNNING) for i in range(4)], step
+        if step <= 2:
+            np.testing.assert_allclose(rew, [0.40, 0.40, -0.05, -0.50], rtol=0, atol=1e-12)
+        if step == 4:
+            assert rew[1] == pytest.approx(0.45 - 0.05 + 10.0, abs=1e-12)
+        if done:
+            assert info["_final_obs"].tolist() == (term | trunc).tolist()
+            assert info["final_info"]["steps"][list(done)].tolist() == [step] * len(done)
+            assert info["final_obs"]["map"].shape == obs["map"].shape
+            for i in done:
+                steps[i] = 0  # reset in the same step: the returned observation is the new episode's first
+        assert env.steps.tolist() == steps.tolist(), step
+    assert rew[2] == pytest.approx(-0.05, abs=1e-12) and rew[3] == pytest.approx(-0.50, abs=1e-12)
 
 
 def test_vector_crop_equals_the_single_env_crop():
@@ -201,15 +318,20 @@ def test_bad_actions_raise():
 def test_mujoco_env_drives_and_senses_line_by_line():
     env = gym.make(MUJOCO_ID, terrain_seeds=FEW, max_steps=80).unwrapped
     env.reset(seed=2)
-    x0, y0 = env.x, env.y
-    scans0 = env.sensed.scans
-    for _ in range(35):
-        _, _, term, trunc, info = env.step(np.array([1.0, 0.0], np.float32))
-        if term or trunc:
-            break
-    moved = np.hypot(env.x - x0, env.y - y0)
-    assert moved > 0.5 or info["status"] in ("crash", "collision", "stuck", "tipped", "off_map")
-    assert info["scans"] > scans0 or term  # a 30-line sweep completes every 30 steps
+    x0, y0, yaw0 = env.x, env.y, env.yaw
+    assert env.sensed.scans == 1  # the full scan at rest
+    # the ground truth is clear 4 m straight ahead, so 35 steps (3.5 s) at 0.9 m/s end nowhere
+    ahead = np.linspace(0.0, 4.0, 81)
+    assert not get_world(2).is_blocked(x0 + ahead * math.cos(yaw0), y0 + ahead * math.sin(yaw0)).any()
+    for step in range(1, 36):
+        _, _, term, trunc, info = env.step(FULL_AHEAD)
+        assert not term and not trunc and info["status"] == "running", (step, info["status"])
+        assert info["scans"] == 1 + step // 30  # one scan per 30-line sweep, a line a step
+    # the wheels turn at 0.9 m/s: at most 3.15 m in 3.5 s, and most of it (spin-up from rest costs a little)
+    along = (env.x - x0) * math.cos(yaw0) + (env.y - y0) * math.sin(yaw0)
+    across = -(env.x - x0) * math.sin(yaw0) + (env.y - y0) * math.cos(yaw0)
+    assert 0.8 * 3.15 < along <= 3.15 * 1.01 and abs(across) < 0.2
+    assert abs(math.remainder(env.yaw - yaw0, 2 * math.pi)) < 0.1
 
 
 def test_a_pinned_start_off_the_terrain_is_refused():
