@@ -5,7 +5,9 @@ Workload (issue 2): the paper's main configuration, two interlaced range images 
 The reference is how the paper's Matlab did it: a boolean mask per cell, ``numpy.cov`` and
 ``numpy.linalg.eigvalsh`` per cell, and a loop over the 8 neighbours for continuity. Both must agree to 1e-9.
 
-Run: ``python benchmarks/costmap.py [--repeats 200] [--skip-million]``. Prints a Markdown table.
+Run: ``python benchmarks/costmap.py [--repeats 200] [--skip-million]``. Prints a Markdown table and the targets
+(≥ 500× the reference and ≤ 5 ms median at 72k points, ≤ 10× extra peak memory, agreement ≤ 1e-9); exits 1 if
+one is missed.
 """
 
 from __future__ import annotations
@@ -25,6 +27,12 @@ from terrain_rl import GridSpec, ThresholdBaseline, bin_points, build_costmap
 from terrain_rl.drivers.geometry import interlace, to_points
 from terrain_rl.features import grid_features
 from terrain_rl.rangeimage import Mount, RangeImage, Reason, ScanPlan, sensor_rays
+from terrain_rl.results import Target, check_targets
+
+TARGET_SPEEDUP = 500.0
+TARGET_MEDIAN_S = 5e-3
+TARGET_MEMORY = 10.0
+TARGET_AGREEMENT = 1e-9
 
 
 def scan_like_cloud(seed: int = 0) -> np.ndarray:
@@ -169,9 +177,13 @@ def main() -> int:
         print(f"| {name} | {ours * 1e3:.2f} ms | {ref * 1e3:.0f} ms | {ref / ours:,.0f}× | {how} | {mem:.2f}× |")
     print(f"\nmax relative difference to the reference (elevation, roughness, continuity, normalised roughness, "
           f"cost, passable): {worst:.2e}")
-    targets = [ref_72k / ours_72k >= 500, ours_72k <= 5e-3, all(r[4] <= 10 for r in rows), worst <= 1e-9]
-    print(f"targets (≥ 500×, ≤ 5 ms, ≤ 10× memory, agreement ≤ 1e-9): {'met' if all(targets) else 'NOT met'}")
-    return 0
+    targets = [
+        Target("speed-up over the per-cell loop, 72k points", ref_72k / ours_72k, ">=", TARGET_SPEEDUP, "×"),
+        Target("median per 72k-point map", ours_72k * 1e3, "<=", TARGET_MEDIAN_S * 1e3, " ms"),
+        *(Target(f"extra peak memory / input, {name}", mem, "<=", TARGET_MEMORY, "×") for name, *_, mem in rows),
+        Target("max relative difference to the reference", worst, "<=", TARGET_AGREEMENT),
+    ]
+    return check_targets(targets)
 
 
 if __name__ == "__main__":

@@ -5,12 +5,14 @@
 Targets (issue 4): B0 parsing of 361-value frames ≥ 20,000 frames/s; a 90-line emulated acquisition with
 realtime=False ≤ 2 s wall; the modelled duration of the paper's configurations (≥ 1.2 s for 90 lines at 1°,
 4.8 s at 0.25°). References measured in the same run: a straightforward per-value Python parser (per-byte
-CRC loop and struct per value) and the simulator's direct scan of the same plan.
+CRC loop and struct per value) and the simulator's direct scan of the same plan. Exits 1 if the parsing or the
+acquisition target is missed; the modelled durations are printed beside the paper's figures for comparison.
 """
 
 from __future__ import annotations
 
 import struct
+import sys
 import time
 
 import numpy as np
@@ -19,6 +21,10 @@ from terrain_rl.drivers import lms2xx as L
 from terrain_rl.drivers.acquisition import modelled_scan_time
 from terrain_rl.drivers.emulate import FlatGround, emulated_scan
 from terrain_rl.rangeimage import ScanPlan
+from terrain_rl.results import Target, check_targets
+
+TARGET_FRAMES_PER_S = 20_000
+TARGET_ACQUISITION_S = 2.0
 
 
 def reference_parse(frame: bytes):
@@ -56,7 +62,7 @@ def rate(fn, frames, min_time=1.0):
             return n / elapsed
 
 
-def main():
+def main() -> int:
     rng = np.random.default_rng(0)
     frames = [L.encode_b0(rng.integers(0, 8183, 361)) for _ in range(64)]
     fast = rate(lambda f: L.parse_b0(L.parse_telegram(f)), frames)
@@ -67,8 +73,9 @@ def main():
     print("## LMS2xx drivers\n")
     print("| measure | this | reference | ratio | target | met |")
     print("|---|---|---|---|---|---|")
+    targets = [Target("B0 parse, 361-value frames", fast, ">=", TARGET_FRAMES_PER_S, " frames/s")]
     print(f"| B0 parse, 361 values (732-byte frames), frames/s | {fast:,.0f} | {ref:,.0f} (per-value Python) "
-          f"| {fast / ref:.1f}× | ≥ 20,000 | {'yes' if fast >= 20000 else 'NO'} |")
+          f"| {fast / ref:.1f}× | {targets[0].required} | {'yes' if targets[0].met else 'NO'} |")
 
     plan = ScanPlan.paper_default()
     for name, scene_factory in (("flat ground", FlatGround), ("office (simulator)", None)):
@@ -90,8 +97,10 @@ def main():
         else:
             reference, ratio = "—", "—"
         assert image.meta["lines_missing"] == 0
+        targets.append(Target(f"90-line emulated acquisition, {name}, realtime=False (best of 3)", wall, "<=",
+                              TARGET_ACQUISITION_S, " s"))
         print(f"| 90-line emulated acquisition, {name}, realtime=False, s wall (best of 3) | {wall:.3f} | "
-              f"{reference} | {ratio} | ≤ 2 s | {'yes' if wall <= 2 else 'NO'} |")
+              f"{reference} | {ratio} | {targets[-1].required} | {'yes' if targets[-1].met else 'NO'} |")
 
     print("\n## Modelled real-time scan duration (stop-and-go: mirror turns + transmit + tilt travel at 75 °/s)\n")
     print("| configuration | baud | mirror bound s | transmit s | motion s | total s | paper |")
@@ -107,7 +116,8 @@ def main():
             m = modelled_scan_time(cfg, baud)
             print(f"| {name} | {baud} | {m['mirror_s']:.2f} | {m['transmit_s']:.2f} | {m['motion_s']:.2f} | "
                   f"{m['total_s']:.2f} | {paper if baud == 500000 else ''} |")
+    return check_targets(targets)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -10,7 +10,7 @@ References measured in the same run:
 
 Targets: RoverGrid-v0 ≥ 20,000 steps/s between scans (one process), the batched env ≥ 100,000 steps/s at 64
 rovers, RoverMujoco-v0 ≥ 250 steps/s with one LMS200 line per step. Figures with scans and resets are reported
-too (a goal-seeking controller, so episodes last as long as a policy's).
+too (a goal-seeking controller, so episodes last as long as a policy's). Exits 1 if a target is missed.
 """
 
 from __future__ import annotations
@@ -24,8 +24,12 @@ import numpy as np
 from terrain_rl.envs import RoverGridEnv, RoverGridVectorEnv
 from terrain_rl.envs.base import GOAL_SCALE
 from terrain_rl.envs.world import get_world, sample_episode
+from terrain_rl.results import Target, check_targets
 
 SEEDS = list(range(8))
+TARGET_GRID = 20_000
+TARGET_VECTOR = 100_000
+TARGET_MUJOCO = 250
 
 
 class NaiveRoverGrid:
@@ -170,28 +174,33 @@ def main(argv=None) -> int:
         get_world(s)
     r = {**bench_single(args.seconds), **bench_vector(args.seconds), **bench_mujoco(args.seconds)}
     naive = r["naive"]
+    grid = Target("RoverGrid-v0, between scans (1 process)", r["grid_between_scans"], ">=", TARGET_GRID,
+                  " steps/s")
+    vector = Target("RoverGridVectorEnv × 64, between scans", r["vector_between_scans"], ">=", TARGET_VECTOR,
+                    " steps/s")
+    mujoco_env = Target("RoverMujoco-v0, 10 Hz, one LMS200 line per step", r["mujoco_env"], ">=", TARGET_MUJOCO,
+                        " steps/s")
     rows = [
-        ("naive one-env numpy RoverGrid (reference)", r["naive"], None, "≈ 7,000"),
-        ("RoverGrid-v0, between scans (1 process)", r["grid_between_scans"], 20_000, "≥ 20,000"),
-        ("RoverGrid-v0, with scans and resets", r["grid_with_scans"], None, "reported"),
-        ("RoverGridVectorEnv × 64, between scans", r["vector_between_scans"], 100_000, "≥ 100,000"),
-        ("RoverGridVectorEnv × 64, with scans and resets", r["vector_with_scans"], None, "reported"),
+        ("naive one-env numpy RoverGrid (reference)", r["naive"], "≈ 7,000"),
+        (grid.name, grid.measured, grid),
+        ("RoverGrid-v0, with scans and resets", r["grid_with_scans"], "reported"),
+        (vector.name, vector.measured, vector),
+        ("RoverGridVectorEnv × 64, with scans and resets", r["vector_with_scans"], "reported"),
     ]
     print("| env | steps/s | × naive | target | met |")
     print("|---|---|---|---|---|")
-    for name, value, target, text in rows:
-        met = "—" if target is None else ("yes" if value >= target else "no")
-        print(f"| {name} | {value:,.0f} | {value / naive:.1f} | {text} | {met} |")
+    for name, value, target in rows:
+        cells = f"{target} | —" if isinstance(target, str) else f"{target.required} | {'yes' if target.met else 'no'}"
+        print(f"| {name} | {value:,.0f} | {value / naive:.1f} | {cells} |")
     print()
     print("| env | steps/s | × physics alone | target | met |")
     print("|---|---|---|---|---|")
     phys = r["physics_alone"]
     print(f"| MuJoCo physics alone (50 × mj_step at 2 ms per 10 Hz step, reference) | {phys:,.0f} | 1.0 | "
           f"≈ 440 (22,000 mj_step/s) | — |")
-    met = "yes" if r["mujoco_env"] >= 250 else "no"
-    print(f"| RoverMujoco-v0, 10 Hz, one LMS200 line per step | {r['mujoco_env']:,.0f} | "
-          f"{r['mujoco_env'] / phys:.2f} | ≥ 250 | {met} |")
-    return 0
+    print(f"| {mujoco_env.name} | {r['mujoco_env']:,.0f} | {r['mujoco_env'] / phys:.2f} | {mujoco_env.required} | "
+          f"{'yes' if mujoco_env.met else 'no'} |")
+    return check_targets([grid, vector, mujoco_env])
 
 
 if __name__ == "__main__":

@@ -9,7 +9,9 @@ of the sizes used here (the per-point model of the LAS benchmark, and the 19-fea
 1,000,000 rows.
 
 Run: ``python benchmarks/features.py [--repeats 5]``. Prints a Markdown table. Targets: features at least as
-fast as pgeof on one thread; classification ≥ 1,000,000 points/s.
+fast as pgeof on one thread (both neighbourhoods); classification ≥ 1,000,000 points/s (every model size).
+Exits 1 if one is missed, or if pgeof is not installed (``pip install -e ".[bench]"``): then the feature
+target is not measured.
 """
 
 from __future__ import annotations
@@ -30,11 +32,14 @@ import numpy as np  # noqa: E402
 
 from terrain_rl.classify import SaliencyGMMClassifier  # noqa: E402
 from terrain_rl.features.points import CELL_FEATURES, point_features  # noqa: E402
+from terrain_rl.results import Target, check_targets  # noqa: E402
 
 N_POINTS = 100_000
 SIDE = 30.0
 RADIUS = float(np.sqrt(20 / (np.pi * N_POINTS / SIDE**2)))  # ≈ 20 neighbours on the surface
 K = 20
+TARGET_RATIO = 1.0
+TARGET_POINTS_PER_S = 1_000_000
 
 
 def surface(seed: int = 0) -> np.ndarray:
@@ -126,13 +131,16 @@ def main(argv=None) -> int:
     print()
     print("| neighbourhood | terrain_rl best / median (s) | pgeof best / median (s) | pgeof ÷ terrain_rl | target |")
     print("|---|---:|---:|---:|---|")
+    targets = []
     for label, ours, theirs in rows:
+        ratio = None if theirs is None else theirs[0] / ours[0]
+        targets.append(Target(f"features, {label}: pgeof ÷ terrain_rl (best times)", ratio, ">=", TARGET_RATIO,
+                              note="pgeof not installed: pip install -e '.[bench]'"))
         if theirs is None:
-            print(f"| {label} | {ours[0]:.3f} / {ours[1]:.3f} | not installed | — | ≥ 1 |")
+            print(f"| {label} | {ours[0]:.3f} / {ours[1]:.3f} | not installed | — | {targets[-1].required} |")
         else:
-            ratio = theirs[0] / ours[0]
             print(f"| {label} | {ours[0]:.3f} / {ours[1]:.3f} | {theirs[0]:.3f} / {theirs[1]:.3f} | "
-                  f"**{ratio:.2f}** | ≥ 1: {'met' if ratio >= 1 else 'missed'} |")
+                  f"**{ratio:.2f}** | {targets[-1].required}: {'met' if targets[-1].met else 'missed'} |")
     if ref is not None:
         print(f"\npgeof {ref['version']} (float32 coordinates, its own nanoflann search, compute_features).")
     print()
@@ -140,9 +148,10 @@ def main(argv=None) -> int:
     print("|---|---:|---:|---|")
     for label, size in MODELS:
         n, best, median = classification_rate(args.repeats, *size)
-        rate = n / best
-        print(f"| {label} | {best:.3f} / {median:.3f} | {rate:,.0f} | {'met' if rate >= 1e6 else 'missed'} |")
-    return 0
+        targets.append(Target(f"classification, {label}", n / best, ">=", TARGET_POINTS_PER_S, " points/s"))
+        print(f"| {label} | {best:.3f} / {median:.3f} | {n / best:,.0f} | "
+              f"{'met' if targets[-1].met else 'missed'} |")
+    return check_targets(targets)
 
 
 if __name__ == "__main__":

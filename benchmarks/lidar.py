@@ -13,7 +13,8 @@ max) over rays both hit; hit/miss disagreements; hits on the rover's geometry (o
 group filter; MuJoCo without it, for contrast, hits the scanner housing it starts inside); and the full
 ``SimulatedLidar.scan`` (caster + error model + labels) of each volume.
 
-Run: ``python benchmarks/lidar.py [--repeats 20]``. Prints a Markdown table.
+Run: ``python benchmarks/lidar.py [--repeats 20]``. Prints a Markdown table and the targets; exits 1 if one is
+missed.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ import mujoco
 import numpy as np
 
 from terrain_rl.rangeimage import Mount, ScanPlan, sensor_rays
+from terrain_rl.results import Target, check_targets
 from terrain_rl.sim.lidar import SimulatedLidar
 from terrain_rl.sim.scene import build_scene
 from terrain_rl.sim.terrain import generate_terrain
@@ -128,27 +130,18 @@ def main(argv=None) -> int:
     v180 = next(r for r in ref if r["volume"] == "180 × 201")
     total_rays = sum(r["rays"] for r in rows)
     total_disagree = sum(r["disagree"] for r in rows)
-    checks = [
-        ("rays/s (lunar 256², 180 × 201)", f"≥ {TARGET_RAYS_PER_S:,}", f"{v180['ours_rps']:,.0f}",
-         v180["ours_rps"] >= TARGET_RAYS_PER_S),
-        ("90 × 101 volume", f"≤ {TARGET_90_MS:g} ms and ≥ {TARGET_SPEEDUP:g}× mj_multiRay",
-         f"{v90['ours_ms']:.2f} ms, {v90['speedup']:.0f}×",
-         v90["ours_ms"] <= TARGET_90_MS and v90["speedup"] >= TARGET_SPEEDUP),
-        ("180 × 201 volume", f"≤ {TARGET_180_MS:g} ms", f"{v180['ours_ms']:.2f} ms", v180["ours_ms"] <= TARGET_180_MS),
-        ("p99 hit-distance error, all scenes", f"≤ {TARGET_P99:g} m", f"{max(r['p99'] for r in rows):.1e} m",
-         max(r["p99"] for r in rows) <= TARGET_P99),
-        ("hit/miss disagreement, all scenes", f"≤ {TARGET_DISAGREE:g}",
-         f"{total_disagree} of {total_rays} ({total_disagree / total_rays:.1e})",
-         total_disagree / total_rays <= TARGET_DISAGREE),
-        ("hits on the rover (ours, mj with group filter)", "0",
-         f"{sum(r['rover_ours'] + r['rover_mj'] for r in rows)}",
-         sum(r["rover_ours"] + r["rover_mj"] for r in rows) == 0),
-    ]
-    print("\n| target | required | measured | met |")
-    print("|---|---|---|---|")
-    for name, required, measured, ok in checks:
-        print(f"| {name} | {required} | {measured} | {'yes' if ok else 'NO'} |")
-    return 0 if all(ok for *_, ok in checks) else 1
+    rover_hits = sum(r["rover_ours"] + r["rover_mj"] for r in rows)
+    return check_targets([
+        Target("rays/s (lunar 256², 180 × 201)", v180["ours_rps"], ">=", TARGET_RAYS_PER_S),
+        Target("90 × 101 volume, time", v90["ours_ms"], "<=", TARGET_90_MS, " ms"),
+        Target("90 × 101 volume, speed-up over mj_multiRay", v90["speedup"], ">=", TARGET_SPEEDUP, "×"),
+        Target("180 × 201 volume, time", v180["ours_ms"], "<=", TARGET_180_MS, " ms"),
+        Target("p99 hit-distance error, all scenes", float(np.max([r["p99"] for r in rows])), "<=",
+               TARGET_P99, " m"),
+        Target(f"hit/miss disagreement, all scenes ({total_disagree} of {total_rays} rays)",
+               total_disagree / total_rays, "<=", TARGET_DISAGREE),
+        Target("hits on the rover (ours, mj with group filter)", rover_hits, "<=", 0),
+    ])
 
 
 if __name__ == "__main__":

@@ -9,8 +9,10 @@ consistent) ``octile distance × min(c)``.
     python benchmarks/planning.py [--sizes 200 1000] [--repeats 3] [--seed 0]
 
 Prints a Markdown table per backend: absolute times, the speed-up ratio (best and slowest run) and the
-relative cost difference, then the targets: ≥ 10× at 1000 × 1000 with equal cost (1e-6 relative). Exits 1 if
-a path cost disagrees. Results of a run: docs/results/planning_benchmark.md.
+relative cost difference, then the targets: each backend's slowest plan ≥ 10× faster than the reference at
+1000 × 1000, and equal cost (1e-6 relative) on every map. Exits 1 if a target is missed (a run without the
+1000 × 1000 map misses the speed targets: they are not measured). Results of a run:
+docs/results/planning_benchmark.md.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import numpy as np
 
 from terrain_rl import CostMap, GridSpec
 from terrain_rl.planning import Planner
+from terrain_rl.results import Target, check_targets
 
 
 def synthetic_map(size: int, seed: int) -> CostMap:
@@ -143,18 +146,17 @@ def main(argv=None) -> int:
                   f"{p_ref / (p_prep + p_plan):.1f}× | {result.cost:.4f} | {diff:.1e} |")
     print(f"\nbest of {args.repeats} runs per backend, interleaved (A*: best of {args.repeats} at ≤ 400 cells a "
           f"side, else of at most 2); 'worst plan' is the slowest of the runs against the best reference. Seed "
-          f"{args.seed}; weight 5, unknown lethal, no inflation; start and goal at opposite corners.\n")
-    print("| target | required | measured | met |")
-    print("|---|---|---|---|")
+          f"{args.seed}; weight 5, unknown lethal, no inflation; start and goal at opposite corners.")
+    targets = []
     for backend in BACKENDS:
-        if (TARGET_SIZE, backend) in speedups:
-            best, slowest = speedups[(TARGET_SIZE, backend)]
-            met = "yes" if slowest >= TARGET_SPEEDUP else ("best run only" if best >= TARGET_SPEEDUP else "no")
-            print(f"| {backend} plan vs heapq A*, {TARGET_SIZE} × {TARGET_SIZE} | ≥ {TARGET_SPEEDUP:g}× | "
-                  f"{slowest:.1f}× (worst) … {best:.1f}× (best) | {met} |")
-    print(f"| relative path-cost difference, all runs | ≤ {COST_TOLERANCE:g} | {worst:.1e} | "
-          f"{'yes' if worst <= COST_TOLERANCE else 'no'} |")
-    return 0 if worst <= COST_TOLERANCE else 1
+        best, slowest = speedups.get((TARGET_SIZE, backend), (None, None))
+        name = f"{backend} plan vs heapq A*, {TARGET_SIZE} × {TARGET_SIZE}, slowest of {args.repeats} runs"
+        if best is not None:
+            name += f" (best {best:.1f}×)"
+        targets.append(Target(name, slowest, ">=", TARGET_SPEEDUP, "×",
+                              note=f"no {TARGET_SIZE} × {TARGET_SIZE} map in --sizes"))
+    targets.append(Target("relative path-cost difference, all runs", worst, "<=", COST_TOLERANCE))
+    return check_targets(targets)
 
 
 if __name__ == "__main__":
