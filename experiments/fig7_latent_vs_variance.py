@@ -7,12 +7,15 @@ The paper could only test level patches; a second set is tilted by up to 30° to
 variance stops measuring roughness on a slope, λmin does not.
 
 Run: ``python experiments/fig7_latent_vs_variance.py [--out docs/figures]``. Prints Pearson r and the fitted
-slope, writes the figure and docs/results/fig7.md.
+slope, writes the figure, and replaces the generated block ``fig7`` of docs/results/fig7.md (the table and the
+command line as it was run; text outside the markers is kept).
 """
 
 from __future__ import annotations
 
 import argparse
+import shlex
+import sys
 from pathlib import Path
 
 import matplotlib
@@ -23,7 +26,10 @@ import numpy as np  # noqa: E402
 from scipy import stats  # noqa: E402
 
 from terrain_rl.features import eigvalsh3  # noqa: E402
+from terrain_rl.results import require_markers, write_generated  # noqa: E402
 
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "docs" / "results" / "fig7.md"
 PATCHES = 10_000
 POINTS_PER_PATCH = 20
 PATCH_SIZE = 0.2
@@ -52,11 +58,13 @@ def simulate(seed: int, tilted: bool):
     return cov, variance
 
 
-def main() -> int:
+def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--out", default="docs/figures")
+    parser.add_argument("--out", default="docs/figures", help="figure folder, relative to the repository root")
     parser.add_argument("--seed", type=int, default=7)
-    args = parser.parse_args()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = parser.parse_args(argv)
+    require_markers(RESULTS, "fig7")
 
     rows = []
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
@@ -83,7 +91,7 @@ def main() -> int:
             ax.set_ylim(0, 2.5)
     fig.suptitle("Fig 7: correlation of latent values with surface variance")
     fig.tight_layout()
-    out = Path(args.out)
+    out = ROOT / args.out
     out.mkdir(parents=True, exist_ok=True)
     fig.savefig(out / "fig7_latent_vs_variance.png", dpi=110)
 
@@ -92,10 +100,9 @@ def main() -> int:
     table += [f"| {label} | {r:.4f} | {slope:.4f} | {icpt:.2e} | {r_z:.4f} |" for label, r, slope, icpt, r_z in rows]
     text = "\n".join(table)
     print(text)
-    results = Path("docs/results")
-    results.mkdir(parents=True, exist_ok=True)
-    (results / "fig7.md").write_text(text + "\n")
-    print(f"wrote {out / 'fig7_latent_vs_variance.png'} and {results / 'fig7.md'}")
+    command = shlex.join(["python", "experiments/fig7_latent_vs_variance.py", *argv])
+    write_generated(RESULTS, "fig7", f"`{command}`\n\n{text}")
+    print(f"wrote {out / 'fig7_latent_vs_variance.png'} and {RESULTS}")
     return 0
 
 

@@ -4,27 +4,37 @@
     python experiments/train_rovergrid.py --skip-training # evaluate runs/ppo_rovergrid/best_model.zip again
     python experiments/train_rovergrid.py --model experiments/policies/ppo_rovergrid.zip --skip-training
 
-Writes docs/results/rovergrid.md (the table), docs/figures/rovergrid_learning_curve.png,
-docs/figures/rovergrid_trajectories.png, copies the best model to experiments/policies/ppo_rovergrid.zip (with
-its config) and refreshes the README's section between the ``rovergrid-results`` markers.
+Writes docs/figures/rovergrid_learning_curve.png, docs/figures/rovergrid_trajectories.png, copies the best model
+to experiments/policies/ppo_rovergrid.zip (with its config), and replaces the generated block ``rovergrid`` (the
+text between ``<!-- BEGIN GENERATED: rovergrid -->`` and ``<!-- END GENERATED: rovergrid -->``) in
+docs/results/rovergrid.md and in the README; the text around the markers is hand-written and kept. The block
+quotes this script's command line as it was run. Exits 1 if a target is missed (success ≥ 90 %, path cost
+≤ 1.3 × the oracle's, training ≤ 30 min).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import shlex
 import shutil
+import sys
 import time
 from pathlib import Path
+
+from terrain_rl.results import Target, check_targets, require_markers, write_generated
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "experiments" / "configs" / "ppo_rovergrid.yaml"
 RUN = ROOT / "runs" / "ppo_rovergrid"
 POLICY = ROOT / "experiments" / "policies" / "ppo_rovergrid.zip"
 RESULTS = ROOT / "docs" / "results" / "rovergrid.md"
+README = ROOT / "README.md"
 CURVE = ROOT / "docs" / "figures" / "rovergrid_learning_curve.png"
 TRAJ = ROOT / "docs" / "figures" / "rovergrid_trajectories.png"
-BEGIN, END = "<!-- rovergrid-results:begin -->", "<!-- rovergrid-results:end -->"
+BLOCK = "rovergrid"
+TARGET_SUCCESS, TARGET_COST_VS_ORACLE, TARGET_TRAINING_MIN = 0.90, 1.3, 30.0
 
 
 def main(argv=None) -> int:
@@ -45,7 +55,11 @@ def main(argv=None) -> int:
     parser.add_argument("--episodes", type=int, default=100, help="held-out episodes (default 100)")
     parser.add_argument("--config", default=str(CONFIG), help="training config (default the shipped one)")
     parser.add_argument("--run", default=str(RUN), help="run folder (default runs/ppo_rovergrid)")
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
+    command = shlex.join(["python", "experiments/train_rovergrid.py", *argv])
+    for path in (RESULTS, README):
+        require_markers(path, BLOCK)  # refuse now, not after 30 minutes of training
     config_path, run = Path(args.config).resolve(), Path(args.run).resolve()
     config = load_config(config_path)
     if not args.skip_training:
@@ -58,7 +72,6 @@ def main(argv=None) -> int:
     seconds = time.perf_counter() - began
     table = summarise(evaluation)
     text = markdown_table(table, evaluation["episodes"])
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
     CURVE.parent.mkdir(parents=True, exist_ok=True)
     if (run / "evaluations.npz").is_file():
         learning_curve_figure(run, CURVE)
@@ -67,50 +80,53 @@ def main(argv=None) -> int:
     train_line = (f"Training: {summary.get('timesteps', '?')} steps in {summary.get('seconds', 0) / 60:.1f} min "
                   f"({summary.get('steps_per_second', 0):.0f} steps/s) on this 2-core machine."
                   if summary else "Training: see runs/ppo_rovergrid/train.json.")
-    verdict = (f"Targets: success ≥ 90 % → {policy['success_rate']:.0%}; path cost ≤ 1.3 × oracle → "
-               f"{policy['cost_vs_oracle']:.2f} × (on the episodes both reached); oracle success "
-               f"{oracle['success_rate']:.0%}.")
-    body = "\n".join([
-        "### Navigation training: PPO on RoverGrid-v0 against the planner baselines",
-        "",
-        f"`python experiments/train_rovergrid.py` ({config_path.relative_to(ROOT)}); "
-        f"{evaluation['episodes']} episodes on the held-out terrain seeds "
-        f"{evaluation['seeds'][0]} … {evaluation['seeds'][-1]}, the same start and goal for every agent "
-        "(`reset(seed=k)`). Path cost is ∫ (1 + 5 · cost) ds on the ground truth, means over the successful "
-        "episodes; the ratio to the oracle is over the episodes both reached. The sensed planner replans on "
-        "the fused LIDAR map after every stop (unknown = free); the oracle plans once on the ground truth.",
-        "",
-        text.rstrip(),
-        "",
-        train_line,
-        verdict,
-        f"Evaluation took {seconds:.0f} s.",
-        "",
-        f"![learning curve]({CURVE.relative_to(ROOT)})",
-        f"![trajectories]({TRAJ.relative_to(ROOT)})",
-        "",
-    ])
-    RESULTS.write_text(body)
+    verdict = (f"Targets: success ≥ {TARGET_SUCCESS * 100:g} % → {policy['success_rate']:.0%}; path cost ≤ "
+               f"{TARGET_COST_VS_ORACLE:g} × oracle → {policy['cost_vs_oracle']:.2f} × (on the episodes both "
+               f"reached); oracle success {oracle['success_rate']:.0%}.")
+
+    def body(folder: Path) -> str:
+        """The generated block, with figure links relative to ``folder`` (where the file lives)."""
+        return "\n".join([
+            f"`{command}` ({config_path.relative_to(ROOT)}); "
+            f"{evaluation['episodes']} episodes on the held-out terrain seeds "
+            f"{evaluation['seeds'][0]} … {evaluation['seeds'][-1]}, the same start and goal for every agent "
+            "(`reset(seed=k)`). Path cost is ∫ (1 + 5 · cost) ds on the ground truth, means over the successful "
+            "episodes; the ratio to the oracle is over the episodes both reached. The sensed planner replans on "
+            "the fused LIDAR map after every stop (unknown = free); the oracle plans once on the ground truth.",
+            "",
+            text.rstrip(),
+            "",
+            train_line,
+            verdict,
+            f"Evaluation took {seconds:.0f} s.",
+            "",
+            f"![learning curve]({os.path.relpath(CURVE, folder)})",
+            f"![trajectories]({os.path.relpath(TRAJ, folder)})",
+        ])
+
     if model.resolve() != POLICY.resolve() and model.is_file() and model.stat().st_size < 5 * 2**20:
         POLICY.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(model, POLICY)
         shutil.copyfile(config_path, POLICY.with_suffix(".yaml"))
-    _update_readme(body)
-    print(body)
-    return 0
+    publish(body)
+    print(body(ROOT))
+    minutes = summary["seconds"] / 60 if "seconds" in summary else None
+    return check_targets([
+        Target(f"policy success, {evaluation['episodes']} held-out episodes", policy["success_rate"], ">=",
+               TARGET_SUCCESS),
+        Target("policy path cost / oracle's (episodes both reached)", policy["cost_vs_oracle"], "<=",
+               TARGET_COST_VS_ORACLE, "×"),
+        Target("training time", minutes, "<=", TARGET_TRAINING_MIN, " min", note=f"no train.json in {run}"),
+    ])
 
 
-def _update_readme(body: str) -> None:
-    readme = ROOT / "README.md"
-    text = readme.read_text()
-    block = f"{BEGIN}\n{body}{END}"
-    if BEGIN in text and END in text:
-        head, rest = text.split(BEGIN, 1)
-        _, tail = rest.split(END, 1)
-        text = head + block + tail
-    else:
-        text = text.rstrip("\n") + "\n\n" + block + "\n"
-    readme.write_text(text)
+def publish(body, results: Path = RESULTS, readme: Path = README) -> None:
+    """Replace the generated block of docs/results/rovergrid.md and of the README by ``body(folder)``.
+
+    Only the text between the block's markers changes; a file without them is refused, not overwritten.
+    """
+    for path in (results, readme):
+        write_generated(path, BLOCK, body(path.parent))
 
 
 if __name__ == "__main__":
