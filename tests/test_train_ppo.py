@@ -1,10 +1,13 @@
 """Training and evaluation: smoke training → save → load → predict, resume, configs, bad input."""
 
+import json
+import math
 import warnings
 
 import numpy as np
 import pytest
 import yaml
+from PIL import Image
 
 from terrain_rl.cli import main
 from terrain_rl.errors import InputError
@@ -18,6 +21,14 @@ from terrain_rl.train import (
     summarise,
     train,
 )
+
+TAB_BLUE, TAB_GREEN = (31, 119, 180), (44, 160, 44)  # matplotlib's tab:blue and tab:green
+
+
+def pixels_of(path, color):
+    """(rows, cols) of the pixels of a PNG that are exactly ``color``."""
+    rgb = np.asarray(Image.open(path).convert("RGB"))
+    return np.nonzero(np.all(rgb == color, axis=-1))
 
 SMOKE = {"TerrainRL/RoverGrid-v0": {
     "n_envs": 4, "n_timesteps": 3072, "policy": "MultiInputPolicy",
@@ -38,11 +49,21 @@ def smoke_run(tmp_path_factory):
 
 
 def test_smoke_training_saves_loads_and_predicts(smoke_run):
-    out, _, summary = smoke_run
-    assert summary["timesteps"] >= 3072
-    for name in ("best_model.zip", "final_model.zip", "evaluations.npz", "config.yaml", "train.json"):
+    out, cfg_path, summary = smoke_run
+    # 4 envs × n_steps 128 = 512 steps a rollout; 3072 is exactly 6 rollouts
+    assert summary["timesteps"] == 3072
+    assert json.loads((out / "train.json").read_text())["timesteps"] == 3072
+    assert load_config(out / "config.yaml").to_dict() == load_config(cfg_path).to_dict()
+    for name in ("best_model.zip", "final_model.zip"):
         assert (out / name).is_file(), name
-    assert list((out / "checkpoints").glob("ppo_*_steps.zip"))
+    # a checkpoint and an evaluation of 4 episodes every 1024 steps (256 vector steps of 4 envs)
+    assert sorted(p.name for p in (out / "checkpoints").glob("*.zip")) == [
+        "ppo_1024_steps.zip", "ppo_2048_steps.zip", "ppo_3072_steps.zip"]
+    with np.load(out / "evaluations.npz") as ev:
+        assert ev["timesteps"].tolist() == [1024, 2048, 3072]
+        assert ev["results"].shape == ev["ep_lengths"].shape == (3, 4)
+        assert ((ev["ep_lengths"] >= 1) & (ev["ep_lengths"] <= 120)).all()  # max_steps
+        successes = ev["successes"] if "successes" in ev.files else np.zeros((0,))
     assert list((out / "tb").rglob("events.out.tfevents*"))
     import gymnasium as gym
 
@@ -54,15 +75,22 @@ def test_smoke_training_saves_loads_and_predicts(smoke_run):
     again, _ = load_model(out / "final_model.zip").predict(obs, deterministic=True)
     assert int(again) == int(action)
     learning_curve_figure(out, out / "curve.png")
-    assert (out / "curve.png").stat().st_size > 1000
+    assert Image.open(out / "curve.png").size == (660, 374)  # 6 × 3.4 in at 110 dpi
+    # the mean-return line joins the three evaluations: it spans most of the plot's width (matplotlib pads the
+    # data range by 5 % a side); the success-rate line is drawn where the callback logged successes
+    _, cols = pixels_of(out / "curve.png", TAB_BLUE)
+    assert cols.size and cols.max() - cols.min() > 0.6 * 660
+    assert bool(pixels_of(out / "curve.png", TAB_GREEN)[0].size) == bool(successes.size)
 
 
 def test_training_resumes_from_a_checkpoint(smoke_run, tmp_path):
     out, cfg_path, _ = smoke_run
     ckpt = sorted((out / "checkpoints").glob("ppo_*_steps.zip"))[-1]
     before = int(ckpt.stem.split("_")[1])
+    assert before == 3072
     summary = train(load_config(cfg_path), tmp_path, timesteps=512, resume=ckpt, progress_bar=False)
-    assert summary["timesteps"] >= before + 512
+    assert summary["timesteps"] == before + 512  # one more rollout, counted on from the checkpoint
+    assert summary["resumed_from"] == str(ckpt)
 
 
 def test_a_checkpoint_from_another_observation_space_is_refused(smoke_run, tmp_path):
@@ -82,11 +110,57 @@ def test_evaluation_compares_policy_and_planners_on_the_same_episodes(smoke_run)
     table = summarise(ev)
     assert set(table) == {"policy", "planner (sensed)", "planner (oracle)"}
     seeds = [[r["terrain_seed"] for r in row["results"]] for row in ev["rows"].values()]
-    assert seeds[0] == seeds[1] == seeds[2]
+    assert seeds[0] == seeds[1] == seeds[2] == [100_000, 100_001, 100_002]  # heldout seed k % 100 for episode k
+    # The oracle plans on the ground truth with the crash cells inflated: it reaches every goal (the documented
+    # target, 100 % on the 100 held-out episodes) and never crashes.
     oracle = table["planner (oracle)"]
-    assert oracle["success_rate"] > 0 and oracle["cost_vs_oracle"] == pytest.approx(1.0)
+    assert oracle["success_rate"] == 1.0 and oracle["crash_rate"] == 0.0
+    # Every recorded episode obeys the geometry: the rover ends within the 0.5 m goal radius, so it drove at least
+    # the start-goal distance less 0.5 m; arcs are no shorter than their chords; cost per metre is 1 + 5 cost ≥ 1.
+    results = {agent: row["results"] for agent, row in ev["rows"].items()}
+    assert len(ev["trajectories"]) == 9
+    for tr in ev["trajectories"]:
+        r = results[tr["agent"]][tr["episode"]]
+        path = np.asarray(tr["path"])
+        assert len(path) == r["steps"] + 1 and r["status"] == tr["status"]
+        chords = np.hypot(*np.diff(path, axis=0).T).sum()
+        assert chords <= r["length"] + 1e-9 and r["cost"] >= r["length"] - 1e-9
+        if r["status"] == "goal":
+            assert np.hypot(*(path[-1] - tr["goal"])) <= 0.5
+            assert r["length"] >= np.hypot(*(path[0] - tr["goal"])) - 0.5
     text = markdown_table(table, 3)
     assert text.count("\n") == 5 and "| policy |" in text
+
+
+def test_summary_of_a_hand_made_evaluation():
+    def res(status, cost, length, steps):
+        return {"status": status, "cost": cost, "length": length, "steps": steps, "terrain_seed": 0}
+
+    evaluation = {"dt": 0.5, "rows": {
+        "policy": {"decide_seconds": 0.3, "results": [
+            res("goal", 6.0, 5.0, 12), res("crash", 2.0, 2.0, 5), res("goal", 9.0, 7.0, 20),
+            res("timeout", 4.0, 3.0, 120), res("off_map", 1.0, 1.0, 3)]},
+        "never": {"decide_seconds": 0.0, "results": [res("crash", 1.0, 1.0, 1)] * 5},
+        "planner (oracle)": {"decide_seconds": 0.01, "results": [
+            res("goal", 4.0, 4.0, 10), res("goal", 3.0, 3.0, 8), res("crash", 2.0, 2.0, 4),
+            res("goal", 5.0, 5.0, 11), res("goal", 2.0, 2.0, 6)]},
+    }}
+    table = summarise(evaluation)
+    policy = table["policy"]
+    # 2 goals, a crash and an off-map (both crashes), a timeout, of 5
+    assert (policy["success_rate"], policy["crash_rate"], policy["timeout_rate"]) == (0.4, 0.4, 0.2)
+    # means over the two goals: length (5 + 7) / 2, cost (6 + 9) / 2, time (12 + 20) / 2 steps × 0.5 s
+    assert (policy["mean_length"], policy["mean_cost"], policy["mean_time_s"]) == (6.0, 7.5, 8.0)
+    assert policy["decide_ms_per_step"] == pytest.approx(300.0 / 160, rel=1e-15)
+    # both reached only episode 0 (the oracle crashed in episode 2): 6 / 4
+    assert policy["cost_vs_oracle"] == 1.5
+    assert table["planner (oracle)"]["success_rate"] == 0.8 and table["planner (oracle)"]["crash_rate"] == 0.2
+    never = table["never"]
+    assert never["crash_rate"] == 1.0 and math.isnan(never["mean_cost"]) and math.isnan(never["cost_vs_oracle"])
+    lines = markdown_table(table, 5).splitlines()
+    assert lines[0].startswith("| agent (5 held-out episodes) |")
+    assert lines[2] == "| policy | 40% | 40% | 20% | 6.00 | 7.50 | 1.50 | 8.0 | 1.88 |"
+    assert lines[3] == "| never | 0% | 100% | 0% | nan | nan | nan | nan | 0.00 |"
 
 
 def test_evaluating_on_training_seeds_warns(smoke_run):
@@ -124,8 +198,19 @@ def test_policy_kwargs_are_fresh_for_every_model():
 
 
 def test_the_shipped_config_is_valid():
-    cfg = load_config("experiments/configs/ppo_rovergrid.yaml")
-    assert cfg.own["policy"] == "MultiInputPolicy" and cfg.ppo["n_steps"] > 0
+    path = "experiments/configs/ppo_rovergrid.yaml"
+    raw = yaml.safe_load(open(path))["TerrainRL/RoverGrid-v0"]
+    cfg = load_config(path)
+    assert {**cfg.own, **cfg.ppo} == {**cfg.own, **raw}  # every key of the file kept, as written
+    assert cfg.own["policy"] == "MultiInputPolicy" and cfg.own["n_envs"] == raw["n_envs"]
+    # a rollout of n_envs × n_steps splits into whole mini-batches (SB3 warns about a truncated one otherwise)
+    assert cfg.own["n_envs"] * cfg.ppo["n_steps"] % cfg.ppo["batch_size"] == 0
+    lr = cfg.ppo_kwargs()["learning_rate"]
+    assert lr(1.0) == 5e-4 and lr(0.5) == 2.5e-4 and lr(0.0) == 0.0  # lin_5e-4
+    from terrain_rl.envs import RoverGridEnv
+
+    env = RoverGridEnv(**cfg.env_kwargs())
+    assert env.cfg.scan_plan.lines == 36 and env.cfg.scan_distance == 1.5 and env.action_space.n == 9
 
 
 def test_cli_reports_config_errors_in_one_line(tmp_path, capsys):
@@ -141,7 +226,15 @@ def test_cli_evaluate_policy_writes_table_and_figure(smoke_run, tmp_path, capsys
     table, figure = tmp_path / "t.md", tmp_path / "f.png"
     assert main(["evaluate-policy", str(out / "final_model.zip"), "--episodes", "2", "--table", str(table),
                  "--figure", str(figure)]) == 0
-    assert "planner (oracle)" in table.read_text() and figure.stat().st_size > 1000
+    lines = table.read_text().splitlines()
+    assert lines[0].startswith("| agent (2 held-out episodes) | success | crash |") and len(lines) == 5
+    assert [line.split(" | ")[0] for line in lines[2:]] == ["| policy", "| planner (sensed)", "| planner (oracle)"]
+    assert lines[4].split(" | ")[1:3] == ["100%", "0%"]  # the oracle reaches both goals
+    assert table.read_text() in capsys.readouterr().out
+    # both episodes side by side, 4.2 in square each at 110 dpi, with the three agents' paths in their colours
+    assert Image.open(figure).size == (2 * 462, 462)
+    for color in (TAB_BLUE, (255, 127, 14), TAB_GREEN):  # policy, planner (sensed), planner (oracle)
+        assert pixels_of(figure, color)[0].size, color
     assert main(["evaluate-policy", str(out / "missing.zip")]) == 2
 
 
@@ -151,11 +244,21 @@ def test_smoke_model_actions_are_valid_over_an_episode(smoke_run):
 
     env = RoverGridEnv(action_type="arcs", terrain_seeds="heldout")
     model = load_model(out / "final_model.zip")
-    obs, _ = env.reset(seed=1)
+    obs, info = env.reset(seed=1)
+    arcs = env.arcs
     for _ in range(20):
         action, _ = model.predict(obs)
-        obs, reward, term, trunc, _ = env.step(action)
-        assert np.isfinite(reward)
+        assert env.action_space.contains(int(action))
+        before = (math.hypot(env.goal[0] - env.x, env.goal[1] - env.y), info["path_cost"], info["path_length"])
+        obs, reward, term, trunc, info = env.step(action)
+        # reward = progress − (path cost − length) of the step − 0.05, ± 10 at the end (the env's docstring)
+        progress = before[0] - math.hypot(env.goal[0] - env.x, env.goal[1] - env.y)
+        ds = info["path_length"] - before[2]
+        extra = info["path_cost"] - before[1] - ds
+        end = {"goal": 10.0, "crash": -10.0, "off_map": -10.0}.get(info["status"], 0.0)
+        assert reward == pytest.approx(progress - extra - 0.05 + end, abs=1e-9)
+        if info["status"] == "running":
+            assert ds == pytest.approx(arcs[int(action)][0] * 0.5, abs=1e-12)  # the arc's speed for dt = 0.5 s
         if term or trunc:
             break
 
