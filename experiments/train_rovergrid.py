@@ -100,8 +100,7 @@ def main(argv=None) -> int:
             verdict,
             f"Evaluation took {seconds:.0f} s.",
             "",
-            f"![learning curve]({os.path.relpath(CURVE, folder)})",
-            f"![trajectories]({os.path.relpath(TRAJ, folder)})",
+            *figure_links(folder),
         ])
 
     if model.resolve() != POLICY.resolve() and model.is_file() and model.stat().st_size < 5 * 2**20:
@@ -118,6 +117,12 @@ def main(argv=None) -> int:
                TARGET_COST_VS_ORACLE, "×"),
         Target("training time", minutes, "<=", TARGET_TRAINING_MIN, " min", note=f"no train.json in {run}"),
     ])
+
+
+def figure_links(folder: Path) -> list[str]:
+    """The Markdown images of the two figures, with paths relative to ``folder`` (where the file lives)."""
+    return [f"![learning curve]({os.path.relpath(CURVE, folder)})",
+            f"![trajectories]({os.path.relpath(TRAJ, folder)})"]
 
 
 def publish(body, results: Path = RESULTS, readme: Path = README) -> None:

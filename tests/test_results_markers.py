@@ -202,15 +202,17 @@ def test_rovergrid_refuses_a_readme_without_markers(tmp_path):
     assert readme.read_text() == before
 
 
-def test_rovergrid_figure_links_resolve_from_each_file():
-    for relative in ("README.md", "docs/results/rovergrid.md"):
-        path = ROOT / relative
-        begin, end = markers("rovergrid")
-        generated = path.read_text().split(begin)[1].split(end)[0]
-        links = [line.split("](")[1].rstrip(")") for line in generated.splitlines() if line.startswith("![")]
-        assert len(links) == 2
-        for link in links:
-            assert (path.parent / link).resolve() == (ROOT / "docs" / "figures" / Path(link).name)
+@pytest.mark.parametrize("relative", ["README.md", "docs/results/rovergrid.md"])
+def test_rovergrid_figure_links_resolve_from_each_file(relative):
+    script = load_script("experiments/train_rovergrid.py")
+    path = ROOT / relative
+    links = script.figure_links(path.parent)
+    targets = [(path.parent / line.split("](")[1].rstrip(")")).resolve() for line in links]
+    assert targets == [ROOT / "docs" / "figures" / "rovergrid_learning_curve.png",
+                       ROOT / "docs" / "figures" / "rovergrid_trajectories.png"]
+    begin, end = markers("rovergrid")
+    generated = path.read_text().split(begin)[1].split(end)[0]
+    assert generated.rstrip("\n").endswith("\n".join(links))  # the committed block links the same way
 
 
 def test_fig7_regenerates_its_committed_block_and_keeps_hand_written_text(tmp_path):
