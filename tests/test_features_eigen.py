@@ -5,7 +5,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from terrain_rl import GridSpec, InputError, bin_points
-from terrain_rl.features import eigh3, eigvalsh3, grid_features, saliencies
+from terrain_rl.features import eigh3, eigvalsh3, grid_features
+
+#: ~1e-15 × λmax is what the solver achieves (README); 1e-14 leaves room for eigvalsh's own round-off, while the
+#: textbook trigonometric formula misses it by five orders of magnitude on the degenerate spectra.
+TOLERANCE = 1e-14
 
 
 def _reference(matrices):
@@ -21,7 +25,7 @@ def test_random_covariances_agree_with_eigvalsh(rng):
     a = rng.normal(size=(5000, 3, 3))
     c = a @ a.transpose(0, 2, 1)
     ours, ref = eigvalsh3(c), _reference(c)
-    assert np.all(np.abs(ours - ref) <= 1e-9 * ref[:, :1])
+    assert np.all(np.abs(ours - ref) <= TOLERANCE * ref[:, :1])
 
 
 @pytest.mark.parametrize(
@@ -33,7 +37,7 @@ def test_random_covariances_agree_with_eigvalsh(rng):
 def test_degenerate_spectra_stay_accurate(rng, spectrum):
     c = _rotated(rng, np.tile(spectrum, (500, 1)))
     ours, ref = eigvalsh3(c), _reference(c)
-    assert np.all(np.abs(ours - ref) <= 1e-9 * ref[:, :1])
+    assert np.all(np.abs(ours - ref) <= TOLERANCE * ref[:, :1])
     assert np.all(np.diff(ours, axis=1) <= 0)
 
 
@@ -56,13 +60,6 @@ def test_identity_and_nan(rng):
         eigh3(np.ones((4, 2, 2)))
 
 
-def test_saliencies_definition():
-    s = saliencies(np.array([[3.0, 2.0, 0.5]]))
-    assert s["scatter"][0] == 0.5 and s["linear"][0] == 1.0 and s["surface"][0] == 1.5
-    n = saliencies(np.array([[4.0, 2.0, 1.0]]), normalize=True)
-    assert n["linear"][0] == 0.5
-
-
 @settings(max_examples=25, deadline=None)
 @given(st.integers(0, 2**32 - 1))
 def test_roughness_is_translation_invariant(seed):
@@ -76,3 +73,23 @@ def test_roughness_is_translation_invariant(seed):
     np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
     scale = np.nanmax(grid_features(bin_points(points, grid))["lambda0"])
     assert np.nanmax(np.abs(a - b)) <= 1e-9 * scale
+
+
+def test_zero_and_exactly_degenerate_matrices_give_exact_answers():
+    eig, normal = eigh3(np.stack([np.zeros((3, 3)), np.diag([2.0, 1.0, 1.0]), np.diag([1.0, 1.0, 3.0]),
+                                  np.diag([0.5, 0.5, 0.5])]))
+    np.testing.assert_array_equal(eig[0], [0.0, 0.0, 0.0])
+    np.testing.assert_array_equal(normal[0], [0.0, 0.0, 1.0])  # no spread: the level-ground convention
+    np.testing.assert_allclose(eig[1], [2.0, 1.0, 1.0], rtol=0, atol=1e-15)
+    # λ1 = λ2: any unit vector orthogonal to the isolated axis x is a λ2 eigenvector, and it points up
+    assert abs(np.linalg.norm(normal[1]) - 1.0) < 1e-15 and abs(normal[1][0]) < 1e-15 and normal[1][2] >= 0
+    np.testing.assert_allclose(eig[2], [3.0, 1.0, 1.0], rtol=0, atol=1e-15)
+    assert abs(np.linalg.norm(normal[2]) - 1.0) < 1e-15 and abs(normal[2][2]) < 1e-15
+    np.testing.assert_array_equal(eig[3], [0.5, 0.5, 0.5])
+
+
+def test_a_vertical_wall_has_a_horizontal_normal_and_ninety_degrees_of_slope(rng):
+    wall = np.column_stack([np.full(300, 1.25), rng.uniform(0, 0.5, 300), rng.uniform(0, 0.5, 300)])
+    wall[:, 0] += rng.normal(0, 1e-4, 300)
+    f = grid_features(bin_points(wall, GridSpec((1.0, 0.0), 0.5, (1, 1))))
+    assert abs(abs(f["normal_x"][0, 0]) - 1.0) < 1e-6 and f["slope"][0, 0] == pytest.approx(np.pi / 2, abs=1e-4)

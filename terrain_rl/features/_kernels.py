@@ -53,8 +53,9 @@ def bin_kernel(points, x0, y0, resolution, rows, cols):
         if fc < 0.0 or fr < 0.0 or fc >= cols or fr >= rows:
             outside += 1
             continue
-        c = min(int(fc), cols - 1)
-        r = min(int(fr), rows - 1)
+        # 0 ≤ fc < cols here, so int() (truncation) is the floor and stays inside the grid
+        c = int(fc)
+        r = int(fr)
         k = r * cols + c
         count[k] += 1
         z_min[k] = min(z_min[k], z)
@@ -111,7 +112,7 @@ def cell_index_kernel(points, x0, y0, resolution, rows, cols):
         if fc < 0.0 or fr < 0.0 or fc >= cols or fr >= rows:
             out[i] = -1
             continue
-        out[i] = min(int(fr), rows - 1) * cols + min(int(fc), cols - 1)
+        out[i] = int(fr) * cols + int(fc)
     return out
 
 

@@ -26,6 +26,7 @@ from scipy.spatial import cKDTree
 
 from ..errors import InputError
 from ._kernels import eigh3_kernel
+from .eigen import saliencies
 from .grid import GridSpec, as_points, bin_points
 
 #: Fewest neighbours (the point included) whose covariance has a meaningful λ2: a plane needs 3.
@@ -323,13 +324,8 @@ def point_features(points, radius: float | None = None, scales=None, *, k=None,
         eigh3_kernel(*(np.ascontiguousarray(c[:, j]) for j in range(6)), eig, normal)
         # Round-off can leave a planar neighbourhood's λ2 a hair below zero; a variance is never negative.
         eig = np.maximum(eig, 0.0)
-        linear = eig[:, 0] - eig[:, 1]
-        surface = eig[:, 1] - eig[:, 2]
-        scatter = eig[:, 2]
-        if normalize:
-            with np.errstate(invalid="ignore", divide="ignore"):
-                denom = np.where(eig[:, 0] > 0, eig[:, 0], np.nan)
-                linear, surface, scatter = linear / denom, surface / denom, scatter / denom
+        salient = saliencies(eig, normalize=normalize)
+        linear, surface, scatter = salient["linear"], salient["surface"], salient["scatter"]
         z_lo_s = np.where(enough, z_lo[s], np.nan)
         z_hi_s = np.where(enough, z_hi[s], np.nan)
         per_scale = (linear, surface, scatter, 1.0 - np.abs(normal[:, 2]), np.sqrt(np.maximum(c[:, 5], 0.0)),
@@ -393,13 +389,13 @@ def cell_feature_table(layers: dict, mask=None) -> FeatureTable:
     lam0 = np.asarray(layers["lambda0"], dtype=np.float64)
     lam1 = np.asarray(layers["lambda1"], dtype=np.float64)
     lam2 = np.asarray(layers["lambda2"], dtype=np.float64)
+    salient = saliencies(np.stack([lam0, lam1, lam2], axis=-1), normalize=True)
     with np.errstate(invalid="ignore", divide="ignore"):
-        denom = np.where(lam0 > 0, lam0, np.nan)
         columns = (
             np.log10(np.maximum(lam2, 0.0) + _LOG_FLOOR),
-            (lam0 - lam1) / denom,
-            (lam1 - lam2) / denom,
-            lam2 / denom,
+            salient["linear"],
+            salient["surface"],
+            salient["scatter"],
             layers["slope"],
             layers["continuity"],
             layers["step_up"],
