@@ -1,0 +1,130 @@
+"""SaliencyGMMClassifier's Bayes rule on overlapping classes with skewed priors, where the priors decide.
+
+The oracle is built outside the classifier: the standardisation from the training data, each class's mixture
+scored by scikit-learn's own ``GaussianMixture.score_samples``, the priors counted from the labels, and the
+posterior normalised with ``scipy.special.logsumexp``.
+"""
+
+import numpy as np
+import pytest
+from scipy.special import logsumexp
+from scipy.stats import multivariate_normal
+
+from terrain_rl.classify import SaliencyGMMClassifier
+
+MEANS = {0: np.array([0.0, 0.0]), 1: np.array([1.2, 0.6])}
+COUNTS = {0: 9000, 1: 1000}  # a 90 / 10 split: the rare class needs clearly more evidence
+
+
+def _overlapping(rng, counts=COUNTS):
+    X = np.vstack([rng.normal(MEANS[c], 1.0, (n, 2)) for c, n in counts.items()])
+    y = np.concatenate([np.full(n, c) for c, n in counts.items()])
+    return X, y
+
+
+def _oracle_log_posterior(model, X_train, y_train, X, priors="empirical"):
+    mean, scale = X_train.mean(axis=0), X_train.std(axis=0)
+    Z = (X - mean) / scale
+    loglik = np.column_stack([mixture.score_samples(Z) for mixture in model.mixtures_])
+    labels, counts = np.unique(y_train, return_counts=True)
+    prior = counts / counts.sum() if priors == "empirical" else np.full(len(labels), 1 / len(labels))
+    joint = loglik + np.log(prior)
+    return joint - logsumexp(joint, axis=1, keepdims=True), loglik
+
+
+@pytest.fixture(scope="module")
+def data():
+    rng = np.random.default_rng(7)
+    X, y = _overlapping(rng)
+    X_test, y_test = _overlapping(rng, {0: 4500, 1: 500})
+    return X, y, X_test, y_test
+
+
+@pytest.fixture(scope="module")
+def model(data):
+    X, y, _, _ = data
+    return SaliencyGMMClassifier(n_components=1, random_state=0).fit(X, y)
+
+
+def test_posteriors_are_bayes_rule_over_the_class_mixtures(model, data):
+    X, y, X_test, _ = data
+    oracle, _ = _oracle_log_posterior(model, X, y, X_test)
+    np.testing.assert_allclose(model.predict_log_proba(X_test), oracle, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(model.predict_proba(X_test), np.exp(oracle), rtol=0, atol=1e-12)
+
+
+def test_predict_is_the_maximum_posterior_class_and_the_priors_matter(model, data):
+    X, y, X_test, _ = data
+    oracle, loglik = _oracle_log_posterior(model, X, y, X_test)
+    predicted = model.predict(X_test)
+    np.testing.assert_array_equal(predicted, model.classes_[np.argmax(model.predict_proba(X_test), axis=1)])
+    np.testing.assert_array_equal(predicted, model.classes_[np.argmax(oracle, axis=1)])
+    # The test has teeth only if ignoring the priors would change answers: here it changes many.
+    by_likelihood = model.classes_[np.argmax(loglik, axis=1)]
+    assert np.mean(by_likelihood != predicted) > 0.05
+
+
+def test_posteriors_approach_the_generating_distribution(model, data):
+    # Independent of any fit: the true posterior of two unit Gaussians with a 9:1 prior.
+    _, _, X_test, _ = data
+    true_joint = np.column_stack([np.log(COUNTS[c] / 10000) + multivariate_normal(MEANS[c], np.eye(2)).logpdf(X_test)
+                                  for c in (0, 1)])
+    true_posterior = np.exp(true_joint - logsumexp(true_joint, axis=1, keepdims=True))
+    error = np.abs(model.predict_proba(X_test)[:, 1] - true_posterior[:, 1])
+    # estimation error of 1,000 rare-class samples, largest in the far tails
+    assert np.mean(error) < 0.01 and np.quantile(error, 0.99) < 0.05
+
+
+def test_bayes_rule_beats_the_likelihood_rule_on_skewed_data(model, data):
+    # Maximum posterior minimises the expected error; maximum likelihood alone does measurably worse here.
+    X, y, X_test, y_test = data
+    _, loglik = _oracle_log_posterior(model, X, y, X_test)
+    posterior_error = np.mean(model.predict(X_test) != y_test)
+    likelihood_error = np.mean(model.classes_[np.argmax(loglik, axis=1)] != y_test)
+    assert posterior_error < likelihood_error - 0.03
+
+
+def test_uniform_and_given_priors_enter_bayes_rule(data):
+    X, y, X_test, _ = data
+    uniform = SaliencyGMMClassifier(n_components=1, priors="uniform", random_state=0).fit(X, y)
+    oracle, loglik = _oracle_log_posterior(uniform, X, y, X_test, priors="uniform")
+    np.testing.assert_allclose(uniform.predict_log_proba(X_test), oracle, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(uniform.predict(X_test), uniform.classes_[np.argmax(loglik, axis=1)])
+    given = SaliencyGMMClassifier(n_components=1, priors={0: 1.0, 1: 99.0}, random_state=0).fit(X, y)
+    np.testing.assert_allclose(given.class_log_prior_, np.log([0.01, 0.99]), rtol=0, atol=1e-15)
+    # with 99:1 for the rare class nearly everything is called rare
+    assert np.mean(given.predict(X_test) == 1) > 0.8
+
+
+def test_rejection_uses_the_best_class_likelihood(model, data):
+    X, y, X_test, _ = data
+    _, loglik = _oracle_log_posterior(model, X, y, X_test)
+    best = loglik.max(axis=1)
+    np.testing.assert_allclose(model.score_samples(X_test), best, rtol=0, atol=1e-9)
+    threshold = float(np.quantile(best, 0.2))
+    rejecting = SaliencyGMMClassifier(n_components=1, reject_threshold=threshold, unknown_label=-1,
+                                      random_state=0).fit(X, y)
+    labels = rejecting.predict(X_test)
+    np.testing.assert_array_equal(labels == -1, best < threshold)
+    kept = best >= threshold
+    np.testing.assert_array_equal(labels[kept], model.predict(X_test)[kept])
+
+
+def test_nan_rows_are_unknown_and_do_not_disturb_the_others(model, data):
+    _, _, X_test, _ = data
+    X_nan = X_test[:50].copy()
+    X_nan[::7, 1] = np.nan
+    labels = model.predict(X_nan)
+    proba = model.predict_proba(X_nan)
+    bad = np.isnan(X_nan).any(axis=1)
+    assert np.all(labels[bad] == 7) and np.isnan(proba[bad]).all()
+    np.testing.assert_array_equal(labels[~bad], model.predict(X_test[:50][~bad]))
+    np.testing.assert_allclose(proba[~bad].sum(axis=1), 1.0, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("covariance_type", ["full", "diag", "tied", "spherical"])
+def test_block_loglik_matches_scikit_learn_for_every_covariance_type(covariance_type, data):
+    X, y, X_test, _ = data
+    model = SaliencyGMMClassifier(n_components=3, covariance_type=covariance_type, random_state=0).fit(X, y)
+    _, loglik = _oracle_log_posterior(model, X, y, X_test)
+    np.testing.assert_allclose(model.score_samples(X_test), loglik.max(axis=1), rtol=0, atol=1e-9)
