@@ -126,6 +126,26 @@ def goal_features(x, y, yaw, gx, gy):
     return min(distance / GOAL_SCALE, 1.0), math.sin(bearing), math.cos(bearing), distance
 
 
+def pinned_start_goal(world: World, options: dict) -> tuple[tuple, tuple] | None:
+    """The (start (x, y, yaw), goal (x, y)) that reset options pin, validated; None when they pin neither."""
+    if "start" not in options and "goal" not in options:
+        return None
+    if "start" not in options or "goal" not in options:
+        raise InputError("reset options pin an episode with both start (x, y, yaw) and goal (x, y); got only "
+                         f"{'start' if 'start' in options else 'goal'}")
+    try:
+        start = tuple(float(v) for v in options["start"])
+        goal = tuple(float(v) for v in options["goal"])
+    except (TypeError, ValueError):
+        raise InputError("options start must be (x, y, yaw) and goal (x, y), numbers in metres/radians") from None
+    if len(start) != 3 or len(goal) != 2 or not all(map(math.isfinite, start + goal)):
+        raise InputError(f"options start must be (x, y, yaw) and goal (x, y), finite; got {start}, {goal}")
+    if not (world.fine.contains(start[0], start[1]) and world.fine.contains(goal[0], goal[1])):
+        x0, x1, y0, y1 = world.fine.extent
+        raise InputError(f"start and goal must lie on the terrain (x {x0:g} … {x1:g}, y {y0:g} … {y1:g})")
+    return start, goal
+
+
 class RoverEnvBase(gym.Env):
     """Common machinery; subclasses implement the motion (``_drive``) and their own docstring."""
 
@@ -168,20 +188,11 @@ class RoverEnvBase(gym.Env):
         if terrain_seed is None:
             terrain_seed = seeds[int(self.np_random.integers(len(seeds)))]
         self._setup_world(int(terrain_seed))
-        if "start" in options and "goal" in options:
-            try:
-                start = tuple(float(v) for v in options["start"])
-                goal = tuple(float(v) for v in options["goal"])
-            except (TypeError, ValueError):
-                raise InputError("options start must be (x, y, yaw) and goal (x, y), numbers in metres/radians") \
-                    from None
-            if len(start) != 3 or len(goal) != 2 or not all(map(math.isfinite, start + goal)):
-                raise InputError(f"options start must be (x, y, yaw) and goal (x, y), finite; got {start}, {goal}")
-            if not (self.world.fine.contains(start[0], start[1]) and self.world.fine.contains(goal[0], goal[1])):
-                x0, x1, y0, y1 = self.world.fine.extent
-                raise InputError(f"start and goal must lie on the terrain (x {x0:g} … {x1:g}, y {y0:g} … {y1:g})")
-        else:
+        pinned = pinned_start_goal(self.world, options)
+        if pinned is None:
             start, goal = sample_episode(self.world, self.np_random, self.cfg.goal_distance)
+        else:
+            start, goal = pinned
         self.terrain_seed = int(terrain_seed)
         self.x, self.y, self.yaw = start
         self.goal = goal

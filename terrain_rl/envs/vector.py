@@ -19,7 +19,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..errors import InputError
-from .base import GOAL_SCALE, RoverConfig, arc_table, make_spaces
+from .base import GOAL_SCALE, RoverConfig, arc_table, make_spaces, pinned_start_goal
 from .crop import CropSampler
 from .rover_grid import SUBSTEPS
 from .sensing import SensedMap
@@ -78,6 +78,7 @@ class RoverGridVectorEnv(VectorEnv):
 
     # --- resets
     def _reset_one(self, i: int, options: dict | None = None) -> None:
+        """A new episode for rover ``i``, in the single env's order of random draws (terrain, sensor, start)."""
         cfg, rng = self.cfg, self.np_random
         options = options or {}
         seed = options.get("terrain_seed")
@@ -94,7 +95,8 @@ class RoverGridVectorEnv(VectorEnv):
             self.sensed[i] = None
         else:
             self.sensed[i] = SensedMap(world, interior, cfg.scan_plan, cfg.cost_method, rng)
-        (x, y, yaw), (gx, gy) = sample_episode(world, rng, cfg.goal_distance)
+        pinned = pinned_start_goal(world, options)
+        (x, y, yaw), (gx, gy) = sample_episode(world, rng, cfg.goal_distance) if pinned is None else pinned
         self.x[i], self.y[i], self.yaw[i], self.gx[i], self.gy[i] = x, y, yaw, gx, gy
         self.v[i] = self.w[i] = 0.0
         self.dist[i] = math.hypot(gx - x, gy - y)
@@ -112,10 +114,26 @@ class RoverGridVectorEnv(VectorEnv):
             self.scans[i] = self.sensed[i].scans
 
     def reset(self, *, seed=None, options=None):
+        """Reset every rover. ``options`` takes the single env's keys (``terrain_seed``, ``start``, ``goal``),
+        each either one value for all rovers or a sequence of ``num_envs`` values, one per rover."""
         super().reset(seed=seed)
         for i in range(self.num_envs):
-            self._reset_one(i, options)
+            self._reset_one(i, self._rover_options(options, i))
         return self._observations(), {}
+
+    def _rover_options(self, options: dict | None, i: int) -> dict:
+        if not options:
+            return {}
+        single_ndim = {"terrain_seed": 0, "start": 1, "goal": 1}
+        out = {}
+        for key, value in options.items():
+            if key in single_ndim and np.ndim(value) == single_ndim[key] + 1:
+                if len(value) != self.num_envs:
+                    raise InputError(f"reset option {key!r} has {len(value)} per-rover values for "
+                                     f"{self.num_envs} rovers; give one value, or one per rover")
+                value = value[i]
+            out[key] = value
+        return out
 
     def channel_view(self, i: int) -> np.ndarray:
         """Rover ``i``'s padded channels as a (3, Rp, Cp) view (writes go through)."""
@@ -162,24 +180,34 @@ class RoverGridVectorEnv(VectorEnv):
         safe_w = np.where(turning, w, 1.0)
         radius = v / safe_w
         sin0, cos0 = np.sin(yaw), np.cos(yaw)
-        crashed = np.zeros(self.num_envs, dtype=bool)
-        off_map = np.zeros(self.num_envs, dtype=bool)
-        total_cost = np.zeros(self.num_envs)
+        n = self.num_envs
+        crashed = np.zeros(n, dtype=bool)
+        off_map = np.zeros(n, dtype=bool)
+        moving = np.ones(n, dtype=bool)  # a rover stops at the sample that crashed or left the map
+        samples = np.zeros(n)
+        total_cost = np.zeros(n)
+        nx, ny, th = x.copy(), y.copy(), yaw.copy()
         h = dt / SUBSTEPS
         for k in range(1, SUBSTEPS + 1):
             t = h * k
-            th = yaw + w * t
-            nx = np.where(turning, x + radius * (np.sin(th) - sin0), x + v * t * cos0)
-            ny = np.where(turning, y - radius * (np.cos(th) - cos0), y + v * t * sin0)
-            r = np.floor((ny - y0) * inv).astype(np.intp)
-            c = np.floor((nx - x0) * inv).astype(np.intp)
+            th_k = np.where(turning, yaw + w * t, yaw)
+            px = np.where(turning, x + radius * (np.sin(th_k) - sin0), x + v * t * cos0)
+            py = np.where(turning, y - radius * (np.cos(th_k) - cos0), y + v * t * sin0)
+            r = np.floor((py - y0) * inv).astype(np.intp)
+            c = np.floor((px - x0) * inv).astype(np.intp)
             inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
             flat = np.where(inside, r * cols + c, 0)
-            off_map |= ~inside
-            crashed |= inside & self.blocked[self._rows, flat]
-            total_cost += np.where(inside, self.cost[self._rows, flat], 1.0)
-        ds = np.abs(v) * dt
-        mean_cost = total_cost / SUBSTEPS
+            hit = inside & self.blocked[self._rows, flat]
+            total_cost += np.where(moving, np.where(inside, self.cost[self._rows, flat], 1.0), 0.0)
+            samples += moving
+            nx = np.where(moving, px, nx)
+            ny = np.where(moving, py, ny)
+            th = np.where(moving, th_k, th)
+            off_map |= moving & ~inside
+            crashed |= moving & hit
+            moving &= inside & ~hit
+        ds = np.abs(v) * h * samples
+        mean_cost = total_cost / samples
         self.x, self.y = nx, ny
         self.yaw = np.remainder(th + np.pi, 2.0 * np.pi) - np.pi
         self.v, self.w = v.astype(np.float64), w.astype(np.float64)
@@ -205,7 +233,8 @@ class RoverGridVectorEnv(VectorEnv):
         status[crashed] = CRASH
         status[off_map] = OFF_MAP
         done = terminated | truncated
-        due = ~done & ((self.since_steps >= cfg.scan_every) | (self.since_m >= cfg.scan_distance))
+        # as the single env: a truncated episode's last observation still gets its due scan
+        due = ~terminated & ((self.since_steps >= cfg.scan_every) | (self.since_m >= cfg.scan_distance))
         for i in np.nonzero(due)[0]:
             self._scan(i)
         infos = {"status": status, "is_success": reached, "path_cost": self.path_cost.copy(),

@@ -1,0 +1,171 @@
+"""Rover dynamics: the footprint crash against a brute-force distance, and the batched env against single envs."""
+
+import math
+
+import numpy as np
+import pytest
+
+from terrain_rl.envs import RoverGridEnv, RoverGridVectorEnv
+from terrain_rl.envs.vector import STATUS
+from terrain_rl.envs.world import get_world
+from terrain_rl.rover import K10
+
+FULL_AHEAD = np.array([1.0, 0.0], np.float32)  # 0.9 m/s for 0.5 s: samples 0.15 m apart
+
+
+def _hazard_and_approach():
+    """A ground-truth lethal cell of terrain 0 with open ground on one side, and a straight approach to it.
+
+    Returns (start pose, goal, expected samples): the rover's centre positions every 0.15 m, up to and including
+    the first whose cell centre lies within the inscribed radius of a lethal cell centre, by brute force over all
+    lethal cells of ``Terrain.hazards`` (not the env's own mask).
+    """
+    world = get_world(0)
+    _, lethal = world.terrain.hazards(K10)
+    grid = world.fine
+    lethal_rc = np.argwhere(lethal)
+    lx, ly = grid.cell_to_world(lethal_rc[:, 0], lethal_rc[:, 1])
+    lethal_xy = np.column_stack([lx, ly])
+
+    def nearest(x, y):
+        r, c, inside = grid.world_to_cell(x, y)
+        cx, cy = grid.cell_to_world(r, c)
+        return float(np.min(np.hypot(lethal_xy[:, 0] - cx, lethal_xy[:, 1] - cy)))
+
+    rng = np.random.default_rng(0)
+    for index in rng.permutation(len(lethal_rc)):
+        hx, hy = lethal_xy[index]
+        for bearing in np.linspace(-math.pi, math.pi, 16, endpoint=False):
+            sx, sy = hx - 2.0 * math.cos(bearing), hy - 2.0 * math.sin(bearing)
+            if not (-7.0 < sx < 7.0 and -7.0 < sy < 7.0) or nearest(sx, sy) < 1.0:
+                continue
+            path = []
+            for k in range(1, 40):
+                x, y = sx + 0.15 * k * math.cos(bearing), sy + 0.15 * k * math.sin(bearing)
+                path.append((x, y))
+                if nearest(x, y) <= K10.inscribed_radius:
+                    break
+            # the crash happens inside the footprint, at least a cell short of the lethal cell itself
+            if nearest(*path[-1]) > 1.5 * grid.resolution:
+                goal = (hx + 1.0 * math.cos(bearing), hy + 1.0 * math.sin(bearing))
+                return (sx, sy, bearing), goal, path
+    raise AssertionError("terrain 0 has no approachable hazard")
+
+
+@pytest.mark.parametrize("batched", [False, True], ids=["single", "vector"])
+def test_the_rover_crashes_when_its_footprint_touches_a_hazard_not_its_centre(batched):
+    start, goal, expected = _hazard_and_approach()
+    options = {"terrain_seed": 0, "start": start, "goal": goal}
+    if batched:
+        env = RoverGridVectorEnv(num_envs=1, terrain_seeds=[0], sensing="oracle")
+        env.reset(seed=0, options=options)
+    else:
+        env = RoverGridEnv(terrain_seeds=[0], sensing="oracle")
+        env.reset(seed=0, options=options)
+    steps_needed = math.ceil(len(expected) / 3)
+    for step in range(1, steps_needed + 1):
+        action = FULL_AHEAD[None] if batched else FULL_AHEAD
+        _, _, terminated, _, info = env.step(action)
+        status = STATUS[int(info["status"][0])] if batched else info["status"]
+        position = (float(np.ravel(env.x)[0]), float(np.ravel(env.y)[0]))
+        if step < steps_needed:
+            assert status == "running", f"step {step}: {status} before the footprint reached the hazard"
+    assert status == "crash" and bool(np.ravel(terminated)[0])
+    if not batched:  # the vector env has reset the rover already; on a straight line the length says where
+        assert position == pytest.approx(expected[-1], abs=1e-9)
+    length = float(np.ravel(info["path_length"])[0])
+    assert length == pytest.approx(0.15 * len(expected), abs=1e-9)
+
+
+def _random_actions(rng, n):
+    return rng.uniform(-1, 1, (n, 2)).astype(np.float32)
+
+
+def _assert_same_step(single_out, vector_out, i, where, compare_map=True):
+    obs, reward, terminated, truncated, info = single_out
+    v_obs, v_reward, v_terminated, v_truncated, v_info = vector_out
+    done = bool(v_terminated[i] or v_truncated[i])
+    if done:  # the vector env has already reset rover i: its last observation is in final_obs
+        v_obs, v_info = v_info["final_obs"], v_info["final_info"]
+    for key in ("map", "goal", "speed") if compare_map else ("goal", "speed"):
+        np.testing.assert_array_equal(obs[key], v_obs[key][i], err_msg=f"{where}: observation {key}")
+    assert reward == pytest.approx(float(v_reward[i]), abs=1e-9), where
+    assert (terminated, truncated) == (bool(v_terminated[i]), bool(v_truncated[i])), where
+    assert info["status"] == STATUS[int(v_info["status"][i])], where
+    for key in ("path_cost", "path_length"):
+        assert info[key] == pytest.approx(float(v_info[key][i]), abs=1e-9), f"{where}: {key}"
+    for key in ("steps", "scans", "terrain_seed"):
+        assert info[key] == int(v_info[key][i]), f"{where}: {key}"
+    return done
+
+
+@pytest.mark.parametrize("sensing", ["oracle", "lidar"])
+def test_the_vector_env_steps_as_n_single_envs(sensing):
+    # Three rovers pinned to three episodes, stepped with the same random actions, until each one's episode ends.
+    seeds = [0, 1, 2]
+    kwargs = dict(terrain_seeds=seeds, sensing=sensing, max_steps=60)
+    singles = [RoverGridEnv(**kwargs) for _ in seeds]
+    episodes = []
+    for env, terrain_seed in zip(singles, seeds, strict=True):
+        env.reset(seed=terrain_seed)
+        episodes.append(((env.x, env.y, env.yaw), tuple(env.goal)))
+    vector = RoverGridVectorEnv(num_envs=3, **kwargs)
+    options = {"terrain_seed": seeds, "start": [e[0] for e in episodes], "goal": [e[1] for e in episodes]}
+    v_obs, _ = vector.reset(seed=5, options=options)
+    for i, env in enumerate(singles):
+        obs, _ = env.reset(seed=5, options={"terrain_seed": seeds[i], "start": episodes[i][0],
+                                            "goal": episodes[i][1]})
+        np.testing.assert_array_equal(obs["goal"], v_obs["goal"][i])
+        if sensing == "oracle":  # the lidar's noise comes from each env's own generator
+            np.testing.assert_array_equal(obs["map"], v_obs["map"][i])
+    rng = np.random.default_rng(11)
+    alive = [True] * 3
+    ended = {"crash": 0, "goal": 0, "off_map": 0, "timeout": 0}
+    for step in range(60):
+        actions = _random_actions(rng, 3)
+        actions[:, 0] = np.abs(actions[:, 0])  # mostly forward, so episodes end in crashes and goals too
+        v_out = vector.step(actions)
+        for i, env in enumerate(singles):
+            if not alive[i]:
+                continue
+            out = env.step(actions[i])
+            # the lidar's noise comes from each env's own generator, so only the oracle's maps are identical
+            if _assert_same_step(out, v_out, i, f"step {step}, rover {i}", compare_map=sensing == "oracle"):
+                alive[i] = False
+                ended[out[4]["status"]] += 1
+            else:
+                assert (env.x, env.y, env.yaw) == pytest.approx(
+                    (float(vector.x[i]), float(vector.y[i]), float(vector.yaw[i])), abs=1e-9)
+        if not any(alive):
+            break
+    assert not any(alive)
+    assert ended["crash"] + ended["off_map"] >= 1  # the crash check was exercised, not just timeouts
+
+
+def test_a_one_rover_vector_env_is_the_single_env_across_resets():
+    # Same seed, same actions: every random draw (terrain, start, goal, scanner noise) happens in the same order,
+    # so observations, rewards and episode ends agree through many episodes and autoresets.
+    kwargs = dict(terrain_seeds=[0, 1, 2, 3], max_steps=25)
+    single = RoverGridEnv(**kwargs)
+    vector = RoverGridVectorEnv(num_envs=1, **kwargs)
+    obs, _ = single.reset(seed=3)
+    v_obs, _ = vector.reset(seed=3)
+    for key in obs:
+        np.testing.assert_array_equal(obs[key], v_obs[key][0])
+    rng = np.random.default_rng(4)
+    episodes = 0
+    statuses = set()
+    for step in range(400):
+        action = _random_actions(rng, 1)
+        out = single.step(action[0])
+        v_out = vector.step(action)
+        if _assert_same_step(out, v_out, 0, f"step {step}"):
+            episodes += 1
+            statuses.add(out[4]["status"])
+            obs, _ = single.reset()
+            for key in obs:
+                np.testing.assert_array_equal(obs[key], v_out[0][key][0], err_msg=f"reset after step {step}")
+        else:
+            assert (single.x, single.y, single.yaw) == pytest.approx(
+                (float(vector.x[0]), float(vector.y[0]), float(vector.yaw[0])), abs=1e-9)
+    assert episodes >= 10 and statuses - {"timeout"}, statuses
