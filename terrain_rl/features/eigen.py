@@ -1,7 +1,7 @@
 """Batched eigen-analysis of symmetric 3 × 3 matrices and the features built on it.
 
 ``numpy.linalg.eigvalsh`` costs a LAPACK call per matrix and a 100 × 100 grid needs 10,000 of them. The solver
-here (``_kernels.eigh3_kernel``) is closed-form and accurate where the plain trigonometric formula is not (two
+here (``_eigen_kernel.eigh3_kernel``) is closed-form and accurate where the plain trigonometric formula is not (two
 nearly equal eigenvalues, e.g. a wire's λ1 ≈ λ2 ≈ 0): it takes only the *isolated* eigenvalue from the
 trigonometric solution, refines it with the Rayleigh quotient of its eigenvector, and gets the other two from
 the 2 × 2 matrix deflated onto the orthogonal plane, whose eigenvalues have a cancellation-free formula.
@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InputError
-from ._kernels import eigh3_kernel
+from ._eigen_kernel import eigh3_kernel
 
 
 def eigh3(matrices):

@@ -13,7 +13,7 @@ from functools import cached_property
 import numpy as np
 
 from ..errors import InputError
-from ._kernels import bin_kernel, cell_index_kernel, finite_bounds_kernel
+from ._binning import bin_kernel, cell_index_kernel, finite_bounds_kernel
 
 
 def as_points(points, name: str = "points") -> np.ndarray:

@@ -8,7 +8,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InputError
-from ._kernels import CELL_EIGEN_LAYERS, cell_eigen_kernel, fill_holes_kernel, gradient_kernel, height_steps_kernel
+from ._eigen_kernel import CELL_EIGEN_LAYERS, cell_eigen_kernel
+from ._layer_kernels import fill_holes_kernel, gradient_kernel, height_steps_kernel
 from .grid import GridStats
 
 #: The paper: PCA is unstable in bins with too few points (its edge spikes); below this, roughness is NaN.

@@ -25,7 +25,7 @@ from scipy.ndimage import maximum_filter, minimum_filter, uniform_filter
 from scipy.spatial import cKDTree
 
 from ..errors import InputError
-from ._kernels import eigh3_kernel
+from ._eigen_kernel import eigh3_kernel
 from .eigen import saliencies
 from .grid import GridSpec, as_points, bin_points
 
