@@ -259,6 +259,10 @@ def test_vector_env_matches_spaces_and_resets_in_the_same_step():
         assert info["status"].tolist() == [done.get(i, RUNNING) for i in range(4)], step
         if step <= 2:
             np.testing.assert_allclose(rew, [0.40, 0.40, -0.05, -0.50], rtol=0, atol=1e-12)
+        if step == 3:  # as the single env: stopped at the sample in the wall, 0.15 m on
+            assert rew[0] == pytest.approx(0.15 - 0.75 - 0.05 - 10.0, abs=1e-12)
+            assert info["final_info"]["path_length"][0] == pytest.approx(1.05, abs=1e-12)
+            assert info["final_info"]["path_cost"][0] == pytest.approx(1.8, abs=1e-12)
         if step == 4:
             assert rew[1] == pytest.approx(0.45 - 0.05 + 10.0, abs=1e-12)
         if done:
