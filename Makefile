@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 # The CPU build of torch on the CI machines' disk; an unpinned torch pulls a multi-GB CUDA build.
 TORCH_PIN ?= torch==2.13.0
 
-.PHONY: install demo test lint bench clean
+.PHONY: install demo test lint bench mutation clean
 
 $(BIN)/terrain-rl: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -28,6 +28,13 @@ lint: install
 
 bench: install
 	$(BIN)/python benchmarks/costmap.py
+
+# Mutation testing of the core modules (not part of `make test`: it takes about an hour on 2 cores).
+# The planted bugs of issue 10 first, then cosmic-ray per module; scores and survivors in mutation/report.md.
+mutation: install
+	$(BIN)/python -m pip install -q -e ".[mutation]"
+	$(BIN)/python mutation/planted.py
+	$(BIN)/python mutation/run.py
 
 clean:
 	rm -rf $(VENV) demo_output .pytest_cache

@@ -1,0 +1,115 @@
+"""The planted bugs of issue 10: each is planted in a copy of the tree and the suite's tests must fail.
+
+These are the hand-made bugs that once survived the suite (five of thirteen did), kept as a standing check
+beside the mutation run: a bug a reviewer would plausibly write, in the code that decides what is lethal.
+Each names the text it replaces, so a refactor that moves the code makes this script fail loudly until the plant
+follows it.
+
+Run: ``python mutation/planted.py`` (part of ``make mutation``). Exits 1 if any plant survives or cannot be placed.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from run import WORK, copy_tree, environment  # noqa: E402
+
+
+@dataclass(frozen=True)
+class Plant:
+    name: str
+    path: str
+    old: str
+    new: str
+    tests: tuple[str, ...]
+
+
+FEATURES = ("tests/test_features_reference.py", "tests/test_features_layers.py", "tests/test_features_eigen.py",
+            "tests/test_costmap.py")
+ENVS = ("tests/test_envs_dynamics.py", "tests/test_envs_rover.py")
+BINNING = "terrain_rl/features/_binning.py"
+EIGEN = "terrain_rl/features/_eigen_kernel.py"
+LAYERS = "terrain_rl/features/_layer_kernels.py"
+
+PLANTS = [
+    Plant("continuity = rise + drop", LAYERS,
+          "continuity[r, c] = max(up, down)", "continuity[r, c] = up + down", FEATURES),
+    Plant("continuity skips the diagonals", LAYERS,
+          "if (dr == 0 and dc == 0) or cc < 0", "if dr * dc != 0 or (dr == 0 and dc == 0) or cc < 0", FEATURES),
+    Plant("linear saliency λ0 − λ2", EIGEN, "out[8, k] = l0 - l1", "out[8, k] = l0 - l2", FEATURES),
+    Plant("surface saliency λ0 − λ2", EIGEN, "out[9, k] = l1 - l2", "out[9, k] = l0 - l2", FEATURES),
+    Plant("the textbook eigen formula", EIGEN,
+          "    return (l0 + q) * scale, (l1 + q) * scale, (l2 + q) * scale, nx, ny, nz",
+          "    b0 = 2.0 * math.cos(phi)\n    b2 = 2.0 * math.cos(phi + 2.0 * math.pi / 3.0)\n"
+          "    b1 = -b0 - b2\n"
+          "    return (q + p * b0) * scale, (q + p * b1) * scale, (q + p * b2) * scale, nx, ny, nz",
+          FEATURES),
+    Plant("binning rounds instead of flooring", BINNING,
+          "        c = int(fc)\n        r = int(fr)\n        k = r * cols + c",
+          "        c = min(int(fc + 0.5), cols - 1)\n"
+          "        r = min(int(fr + 0.5), rows - 1)\n        k = r * cols + c",
+          FEATURES),
+    Plant("continuity threshold ≥ instead of >", "terrain_rl/costmap.py",
+          "steep = continuity > self.continuity_threshold", "steep = continuity >= self.continuity_threshold",
+          FEATURES),
+    Plant("predict ignores the class priors", "terrain_rl/classify/gmm.py",
+          "best = np.argmax(joint, axis=1)", "best = np.argmax(loglik, axis=1)",
+          ("tests/test_classify_predict.py", "tests/test_classify_gmm.py")),
+    Plant("crash test without the footprint", "terrain_rl/envs/world.py",
+          "blocked = distance <= profile.inscribed_radius", "blocked = distance <= 0.0", ENVS),
+    Plant("single env's crash check deleted", "terrain_rl/envs/rover_grid.py",
+          "            if blocked[r, c]:\n                crashed = True",
+          "            if False:\n                crashed = True", ENVS),
+    Plant("vector env's crash check deleted", "terrain_rl/envs/vector.py",
+          "hit = inside & self.blocked[self._rows, flat]", "hit = inside & False", ENVS),
+    Plant("Nav2 image without the row flip", "terrain_rl/planning/export.py",
+          "occ = np.asarray(occupancy, dtype=np.int16)[::-1]", "occ = np.asarray(occupancy, dtype=np.int16)",
+          ("tests/test_planning_export.py",)),
+    Plant("CRC polynomial slip (0x8005 → 0x8850)", "terrain_rl/drivers/lms2xx.py",
+          "reg ^= 0x8005", "reg ^= 0x8850", ("tests/test_drivers_lms2xx.py",)),
+    Plant("CRC over the frame without STX", "terrain_rl/drivers/lms2xx.py",
+          "return head + struct.pack(\"<H\", crc16(head))", "return head + struct.pack(\"<H\", crc16(head[1:]))",
+          ("tests/test_drivers_lms2xx.py",)),
+]
+
+
+def check(plant: Plant, copy: Path) -> tuple[str, float]:
+    """'caught', 'SURVIVED' or 'NOT PLACED', and the seconds the tests took."""
+    target = copy / plant.path
+    original = target.read_text()
+    if original.count(plant.old) != 1:
+        return "NOT PLACED", 0.0
+    target.write_text(original.replace(plant.old, plant.new))
+    start = time.perf_counter()
+    try:
+        result = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
+                                 *plant.tests], cwd=copy, env=environment(copy), capture_output=True, text=True,
+                                timeout=900)
+    finally:
+        target.write_text(original)
+    return ("caught" if result.returncode == 1 else
+            "SURVIVED" if result.returncode == 0 else f"error {result.returncode}"), time.perf_counter() - start
+
+
+def main() -> int:
+    copy = WORK / "planted"
+    copy_tree(copy)
+    failures = 0
+    print("| planted bug | file | tests | outcome |\n|---|---|---|---|")
+    for plant in PLANTS:
+        outcome, seconds = check(plant, copy)
+        failures += outcome != "caught"
+        tests = ", ".join(os.path.basename(t) for t in plant.tests)
+        print(f"| {plant.name} | `{plant.path}` | {tests} | {outcome} ({seconds:.0f} s) |", flush=True)
+    print(f"\n{len(PLANTS) - failures} of {len(PLANTS)} planted bugs caught")
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

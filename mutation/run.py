@@ -1,0 +1,306 @@
+"""``make mutation``: cosmic-ray over the core modules, a score per module, the survivors in a report.
+
+Why cosmic-ray and not mutmut: mutmut 3 rewrites every function into a trampoline that picks the mutant from an
+environment variable at call time; numba cannot compile such a function, so the compiled kernels (binning, the
+eigen-solver, continuity) could not be mutated at all. cosmic-ray writes each mutant into the source file and runs
+the tests in a fresh process, so numba compiles the mutant itself: the compiled code is what gets tested.
+
+Each target (``targets.toml``) runs in its own copy of the working tree (tracked and untracked-but-not-ignored
+files), so mutants never touch the checkout, and two targets run at once on a 2-core machine. Each copy keeps its
+own numba cache: only the mutated file's kernels are recompiled per mutant (which is why the kernels live in three
+files, binning, eigen and layers: a mutant recompiles a third of them).
+
+Outcome per mutant: *killed* (a test failed, or the run timed out), *survived*, *equivalent* (listed with a reason
+in ``equivalent.toml``) or *incompetent* (cosmic-ray could not run it). Score = killed / (killed + survived).
+
+Run: ``python mutation/run.py [--only NAME ...] [--jobs 2] [--survivors]``. Writes ``mutation/report.md`` and exits
+1 when any target scores below ``--target`` (0.85).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import json
+import os
+import shutil
+import sqlite3
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
+ROOT = Path(__file__).resolve().parents[1]
+HERE = ROOT / "mutation"
+WORK = Path(os.environ.get("MUTATION_WORKDIR", "/tmp/terrain_rl_mutation"))
+
+#: Operators left out, with the reason. cosmic-ray's core set replaces every binary operator by all eleven
+#: others and every comparison by all seven; most of those (a float ``>>``, ``a is b`` for numbers) only raise
+#: TypeError and say nothing about the tests. What remains is mutmut's classic set: + ↔ −, * ↔ /, // → /,
+#: < ↔ <=, > ↔ >=, each comparison negated, == ↔ !=, and/or, not, True/False, numbers, break/continue, the
+#: loop that never runs, unary minus dropped, and the exception caught.
+EXCLUDED_OPERATORS = [
+    r"core/ReplaceBinaryOperator_\w+_(Mod|Pow|RShift|LShift|BitOr|BitAnd|BitXor|FloorDiv)$",
+    r"core/ReplaceBinaryOperator_(Add|Sub)_(Mul|Div)$",
+    r"core/ReplaceBinaryOperator_(Mul|Div)_(Add|Sub)$",
+    r"core/ReplaceBinaryOperator_FloorDiv_(Add|Sub|Mul)$",
+    r"core/ReplaceBinaryOperator_(Mod|Pow|RShift|LShift|BitOr|BitAnd|BitXor)_\w+$",
+    r"core/ReplaceComparisonOperator_\w+_(Is|IsNot)$",
+    r"core/ReplaceComparisonOperator_(Is|IsNot)_(Lt|LtE|Gt|GtE|Eq|NotEq)$",
+    r"core/ReplaceComparisonOperator_(Eq|NotEq)_(Lt|LtE|Gt|GtE)$",
+    r"core/ReplaceComparisonOperator_(Lt|LtE|Gt|GtE)_(Eq|NotEq)$",
+    r"core/ReplaceComparisonOperator_Lt_Gt$", r"core/ReplaceComparisonOperator_Gt_Lt$",
+    r"core/ReplaceComparisonOperator_LtE_GtE$", r"core/ReplaceComparisonOperator_GtE_LtE$",
+    r"core/ReplaceUnaryOperator_\w+_(Invert|UAdd|USub)$",
+    r"core/ReplaceUnaryOperator_(Invert|UAdd)_\w+$",
+    # Deleting @numba.njit leaves the same function in Python: equivalent by design.
+    r"core/RemoveDecorator$",
+    # Swapping or inserting arbitrary variable names: thousands of mutants, mostly NameErrors.
+    r"core/VariableReplacer$", r"core/VariableInserter$",
+]
+
+
+def load_targets() -> list[dict]:
+    return tomllib.loads((HERE / "targets.toml").read_text())["target"]
+
+
+def load_equivalents() -> list[dict]:
+    path = HERE / "equivalent.toml"
+    return tomllib.loads(path.read_text()).get("equivalent", []) if path.exists() else []
+
+
+def function_lines(source: str, names: list[str]) -> list[str]:
+    """Line ranges ("first-last") of the named functions, methods ("Class.method") or classes in a module."""
+    tree = ast.parse(source)
+    found: dict[str, tuple[int, int]] = {}
+
+    def visit(node, prefix=""):
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                name = prefix + child.name
+                # from the def line: a decorator's arguments (numba's cache=True) are not the function's logic
+                found[name] = (child.lineno, child.end_lineno)
+                if isinstance(child, ast.ClassDef):
+                    visit(child, name + ".")
+
+    visit(tree)
+    missing = [n for n in names if n not in found]
+    if missing:
+        raise SystemExit(f"mutation/targets.toml names {missing}, which the module does not define")
+    return [f"{found[n][0]}-{found[n][1]}" for n in names]
+
+
+def copy_tree(destination: Path) -> None:
+    """The working tree as git sees it (tracked + untracked, not ignored) into ``destination``."""
+    if destination.exists():
+        shutil.rmtree(destination)
+    listed = subprocess.run(["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"], cwd=ROOT,
+                            check=True, capture_output=True).stdout.decode().split("\0")
+    for name in filter(None, listed):
+        source = ROOT / name
+        if source.is_file():
+            target = destination / name
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source, target)
+
+
+def environment(copy: Path) -> dict:
+    # Bounds checks on: a mutant indexing past an array fails cleanly instead of reading whatever memory is there.
+    env = dict(os.environ, PYTHONPATH=str(copy), NUMBA_CACHE_DIR=str(copy / ".numba_cache"), NUMBA_BOUNDSCHECK="1",
+               MPLBACKEND="Agg",
+               OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1", PYTHONHASHSEED="0")
+    env.pop("PYTEST_ADDOPTS", None)
+    return env
+
+
+def test_command(target: dict) -> list[str]:
+    return [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *target["tests"]]
+
+
+def write_config(target: dict, copy: Path, timeout: float) -> Path:
+    module = target["module"]
+    lines = ""
+    if target.get("functions"):
+        ranges = function_lines((copy / module).read_text(), target["functions"])
+        lines = f'[cosmic-ray.filters.line-filter]\nlines = {{ "{module}" = {json.dumps(ranges)} }}\n'
+    command = " ".join(test_command(target))
+    config = (f'[cosmic-ray]\nmodule-path = "{module}"\ntimeout = {timeout}\nexcluded-modules = []\n'
+              f'test-command = {json.dumps(command)}\n\n[cosmic-ray.distributor]\nname = "local"\n\n'
+              f"[cosmic-ray.filters.operators-filter]\nexclude-operators = {json.dumps(EXCLUDED_OPERATORS)}\n\n"
+              f"{lines}")
+    path = copy / "mutation.toml"
+    path.write_text(config)
+    return path
+
+
+def run_target(target: dict, timeout: float, log, survivors_only: bool = False) -> dict:
+    """One target's session. ``survivors_only``: keep the last session's verdicts and retest only the mutants
+    that survived it (and any not yet run), against the current tests; the module itself must be unchanged."""
+    name = target["name"]
+    copy = WORK / name
+    session = copy / "session.sqlite"
+    kept = WORK / f"{name}.session.sqlite"
+    if survivors_only:
+        if not session.exists():
+            raise SystemExit(f"{name}: no earlier session to retest; run without --survivors first")
+        if (copy / target["module"]).read_bytes() != (ROOT / target["module"]).read_bytes():
+            raise SystemExit(f"{name}: {target['module']} changed since the last session; run without --survivors")
+        shutil.copy2(session, kept)
+    copy_tree(copy)
+    env = environment(copy)
+    config = write_config(target, copy, timeout)
+    bin_dir = Path(sys.executable).parent
+    start = time.perf_counter()
+
+    def call(*args):
+        subprocess.run([str(a) for a in args], cwd=copy, env=env, check=True, capture_output=True)
+
+    baseline = subprocess.run(test_command(target), cwd=copy, env=env, capture_output=True, text=True)
+    if baseline.returncode != 0:
+        log(f"{name}: the tests fail before any mutation; nothing mutated:\n{baseline.stdout[-3000:]}")
+        return {"name": name, "module": target["module"], "killed": 0, "equivalent": 0, "incompetent": 0,
+                "survivors": [], "equivalent_items": [], "score": 0.0, "seconds": 0.0, "error": "tests fail"}
+    if survivors_only:
+        shutil.move(kept, session)
+        with sqlite3.connect(session) as db:
+            db.execute("DELETE FROM work_results WHERE test_outcome = 'SURVIVED'")
+    else:
+        call(bin_dir / "cosmic-ray", "init", config, session)
+        call(bin_dir / "cr-filter-operators", session, config)
+        if target.get("functions"):
+            call(bin_dir / "cr-filter-lines", "--config", config, session)
+        call(bin_dir / "cr-filter-pragma", session)
+    log(f"{name}: mutating {target['module']}")
+    call(bin_dir / "cosmic-ray", "exec", config, session)
+    dump = subprocess.run([bin_dir / "cosmic-ray", "dump", session], cwd=copy, env=env, check=True,
+                          capture_output=True, text=True).stdout
+    result = classify(target, copy, dump)
+    result["seconds"] = time.perf_counter() - start
+    log(f"{name}: {result['killed']} killed, {len(result['survivors'])} survived, "
+        f"{result['equivalent']} equivalent in {result['seconds']:.0f} s")
+    return result
+
+
+def guarded(target: dict, timeout: float, survivors_only: bool) -> dict:
+    """run_target, with a failure reported as that target's result instead of ending the other targets' runs."""
+    try:
+        return run_target(target, timeout, lambda message: print(message, flush=True), survivors_only)
+    except (OSError, subprocess.CalledProcessError, SystemExit) as exc:
+        detail = getattr(exc, "stderr", b"") or b""
+        print(f"{target['name']}: failed: {exc} {detail[-2000:]!r}", flush=True)
+        return {"name": target["name"], "module": target["module"], "killed": 0, "equivalent": 0,
+                "incompetent": 0, "survivors": [], "equivalent_items": [], "score": 0.0, "seconds": 0.0,
+                "error": str(exc)}
+
+
+def classify(target: dict, copy: Path, dump: str) -> dict:
+    source_lines = (copy / target["module"]).read_text().splitlines()
+    equivalents = [e for e in load_equivalents() if e["module"] == target["module"]]
+    out = {"name": target["name"], "module": target["module"], "killed": 0, "equivalent": 0, "incompetent": 0,
+           "survivors": [], "equivalent_items": []}
+    for line in filter(None, dump.splitlines()):
+        item, result = json.loads(line)
+        if result is None or result.get("worker_outcome") == "skipped":
+            continue
+        mutation = item["mutations"][0]
+        line_no = mutation["start_pos"][0]
+        text = source_lines[line_no - 1].strip()
+        record = {"line": line_no, "operator": mutation["operator_name"], "occurrence": mutation["occurrence"],
+                  "source": text, "diff": result.get("diff") or ""}
+        outcome = result.get("test_outcome")
+        match = next((e for e in equivalents if e["operator"] == record["operator"] and e["line"].strip() == text),
+                     None)
+        if outcome == "killed":
+            out["killed"] += 1
+        elif outcome == "incompetent":
+            out["incompetent"] += 1
+        elif match is not None:
+            out["equivalent"] += 1
+            out["equivalent_items"].append({**record, "reason": match["reason"]})
+        else:
+            out["survivors"].append(record)
+    tested = out["killed"] + len(out["survivors"])
+    out["score"] = out["killed"] / tested if tested else 1.0
+    return out
+
+
+def write_report(results: list[dict], threshold: float, total_seconds: float) -> Path:
+    lines = ["# Mutation testing report", "",
+             "Generated by `make mutation` (`python mutation/run.py`); do not edit by hand. Operators, targets and",
+             "the reasons for equivalent mutants: `mutation/run.py`, `mutation/targets.toml`, "
+             "`mutation/equivalent.toml`.", "",
+             f"Time: {total_seconds / 60:.1f} min of target runs (two run at once) on {os.cpu_count()} cores.", "",
+             "| target | module | mutants run | killed | survived | equivalent | score | target met |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        run = r["killed"] + len(r["survivors"]) + r["equivalent"]
+        lines.append(f"| {r['name']} | `{r['module']}` | {run} | {r['killed']} | {len(r['survivors'])} | "
+                     f"{r['equivalent']} | {r['score']:.1%} | {'yes' if r['score'] >= threshold else 'NO'} |")
+    for r in results:
+        if r["survivors"]:
+            lines += ["", f"## Survivors: {r['name']}", ""]
+            for s in r["survivors"]:
+                lines += [f"- line {s['line']}, `{s['operator']}` #{s['occurrence']}: `{s['source']}`"]
+                diff = [d for d in s["diff"].splitlines() if d.startswith(("+", "-")) and not d.startswith(("+++",
+                                                                                                               "---"))]
+                lines += [f"  - `{d}`" for d in diff[:4]]
+        if r["equivalent_items"]:
+            lines += ["", f"## Equivalent: {r['name']}", ""]
+            lines += [f"- line {e['line']}, `{e['operator']}`: `{e['source']}` — {e['reason']}"
+                      for e in r["equivalent_items"]]
+    path = HERE / "report.md"
+    temporary = path.with_suffix(".md.tmp")
+    temporary.write_text("\n".join(lines) + "\n")
+    os.replace(temporary, path)
+    return path
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--only", nargs="*", help="target names (default: all)")
+    parser.add_argument("--jobs", type=int, default=2, help="targets run at once (default 2)")
+    parser.add_argument("--timeout", type=float, default=120.0, help="seconds per mutant before it counts killed")
+    parser.add_argument("--target", type=float, default=0.85, help="required score per target")
+    parser.add_argument("--survivors", action="store_true",
+                        help="retest only the last session's survivors against the current tests (fast)")
+    args = parser.parse_args()
+    targets = load_targets()
+    if args.only:
+        unknown = set(args.only) - {t["name"] for t in targets}
+        if unknown:
+            raise SystemExit(f"unknown targets {sorted(unknown)}; targets.toml has {[t['name'] for t in targets]}")
+        targets = [t for t in targets if t["name"] in args.only]
+    WORK.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        results = list(pool.map(lambda t: guarded(t, args.timeout, args.survivors), targets))
+    total = time.perf_counter() - start
+    # Results of earlier runs stay in the report, so `--only NAME` updates its own rows.
+    state = HERE / "results.json"
+    merged = {r["name"]: r for r in (json.loads(state.read_text()) if state.exists() else [])}
+    merged.update({r["name"]: r for r in results})
+    ordered = [merged[t["name"]] for t in load_targets() if t["name"] in merged]
+    temporary = state.with_suffix(".json.tmp")
+    temporary.write_text(json.dumps(ordered, indent=1))
+    os.replace(temporary, state)
+    report = write_report(ordered, args.target, sum(r["seconds"] for r in ordered))
+    print(f"\n{'target':24} {'score':>7}  killed/tested")
+    for r in results:
+        tested = r["killed"] + len(r["survivors"])
+        print(f"{r['name']:24} {r['score']:7.1%}  {r['killed']}/{tested}")
+    print(f"report: {report.relative_to(ROOT)}; {total / 60:.1f} min")
+    missed = [r["name"] for r in results if r["score"] < args.target]
+    if missed:
+        print(f"below the {args.target:.0%} target: {', '.join(missed)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

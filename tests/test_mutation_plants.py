@@ -1,0 +1,45 @@
+"""The mutation set-up stays in step with the code it mutates (the mutation runs themselves are `make mutation`)."""
+
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "mutation"))
+
+import planted  # noqa: E402
+import run  # noqa: E402
+
+
+@pytest.mark.parametrize("plant", planted.PLANTS, ids=lambda p: p.name)
+def test_every_planted_bug_still_has_its_place(plant):
+    # a refactor that moves the code must move the plant with it, or the planted-bug run would test nothing
+    source = (ROOT / plant.path).read_text()
+    assert source.count(plant.old) == 1, f"{plant.path} no longer has exactly one {plant.old!r}"
+    assert plant.old != plant.new
+    for test in plant.tests:
+        assert (ROOT / test).is_file(), test
+
+
+@pytest.mark.parametrize("target", run.load_targets(), ids=lambda t: t["name"])
+def test_every_mutation_target_names_real_code_and_tests(target):
+    source = (ROOT / target["module"]).read_text()
+    if target.get("functions"):
+        ranges = run.function_lines(source, target["functions"])
+        assert len(ranges) == len(target["functions"])
+    for test in target["tests"]:
+        assert (ROOT / test).is_file(), test
+
+
+def test_equivalent_mutants_each_give_a_reason_and_a_line_that_exists():
+    for entry in run.load_equivalents():
+        assert len(entry["reason"]) > 20, entry
+        lines = [line.strip() for line in (ROOT / entry["module"]).read_text().splitlines()]
+        assert entry["line"].strip() in lines, entry
+
+
+def test_function_lines_start_at_the_def_not_the_decorator():
+    source = "import numba\n\n\n@numba.njit(cache=True)\ndef f(x):\n    return x + 1\n\n\nclass A:\n    def g(self):\n" \
+             "        return 2\n"
+    assert run.function_lines(source, ["f", "A.g", "A"]) == ["5-6", "10-11", "9-11"]
