@@ -40,6 +40,6 @@ def test_equivalent_mutants_each_give_a_reason_and_a_line_that_exists():
 
 
 def test_function_lines_start_at_the_def_not_the_decorator():
-    source = "import numba\n\n\n@numba.njit(cache=True)\ndef f(x):\n    return x + 1\n\n\nclass A:\n    def g(self):\n" \
-             "        return 2\n"
+    source = ("import numba\n\n\n@numba.njit(cache=True)\ndef f(x):\n    return x + 1\n\n\n"
+              "class A:\n    def g(self):\n        return 2\n")
     assert run.function_lines(source, ["f", "A.g", "A"]) == ["5-6", "10-11", "9-11"]
