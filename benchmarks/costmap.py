@@ -20,6 +20,7 @@ import statistics
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -28,6 +29,10 @@ from terrain_rl.drivers.geometry import interlace, to_points
 from terrain_rl.features import grid_features
 from terrain_rl.rangeimage import Mount, RangeImage, Reason, ScanPlan, sensor_rays
 from terrain_rl.results import Target, check_targets
+
+# The per-cell loop lives with the tests, which check the library against it too.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from oracles import paper_reference as reference_features  # noqa: E402
 
 TARGET_SPEEDUP = 500.0
 TARGET_MEDIAN_S = 5e-3
@@ -54,37 +59,6 @@ def scan_like_cloud(seed: int = 0) -> np.ndarray:
         images.append(RangeImage(ranges, reasons, beams, tilt, np.arange(len(tilt)) * plan.line_period_s,
                                  Mount()))
     return to_points(interlace(*images))
-
-
-def reference_features(points: np.ndarray, grid: GridSpec, min_points: int = 5) -> dict[str, np.ndarray]:
-    """The per-cell loop: a mask per cell, numpy.cov, numpy.linalg.eigvalsh, neighbour loop for continuity."""
-    rows, cols = grid.shape
-    col = np.floor((points[:, 0] - grid.origin[0]) / grid.resolution)
-    row = np.floor((points[:, 1] - grid.origin[1]) / grid.resolution)
-    height = np.full(grid.shape, np.nan)
-    roughness = np.full(grid.shape, np.nan)
-    for r in range(rows):
-        for c in range(cols):
-            member = points[(row == r) & (col == c)]
-            if len(member) == 0:
-                continue
-            height[r, c] = member[:, 2].mean()
-            if len(member) >= min_points:
-                roughness[r, c] = max(np.linalg.eigvalsh(np.cov(member.T, bias=True))[0], 0.0)
-    continuity = np.full(grid.shape, np.nan)
-    for r in range(rows):
-        for c in range(cols):
-            if np.isnan(height[r, c]):
-                continue
-            steps = []
-            for dr in (-1, 0, 1):
-                for dc in (-1, 0, 1):
-                    rr, cc = r + dr, c + dc
-                    if (dr or dc) and 0 <= rr < rows and 0 <= cc < cols and not np.isnan(height[rr, cc]):
-                        steps.append(abs(height[rr, cc] - height[r, c]))
-            if steps:
-                continuity[r, c] = max(steps)
-    return {"roughness": roughness, "continuity": continuity, "measured_elevation": height}
 
 
 def reference_costmap(points, grid):

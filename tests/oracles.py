@@ -58,6 +58,27 @@ def reference_steps(height: np.ndarray) -> dict[str, np.ndarray]:
     return out
 
 
+def paper_reference(points: np.ndarray, grid, min_points: int = 5) -> dict[str, np.ndarray]:
+    """The paper's three layers as its Matlab computed them: a mask per cell, ``numpy.cov``,
+    ``numpy.linalg.eigvalsh`` for the smallest eigenvalue, and the neighbour loop for continuity. This is also the
+    reference ``benchmarks/costmap.py`` times the library against, so it does no more work than those layers need.
+    """
+    rows, cols = grid.shape
+    row, col = cell_of(points, grid)
+    height = np.full(grid.shape, np.nan)
+    roughness = np.full(grid.shape, np.nan)
+    for r in range(rows):
+        for c in range(cols):
+            member = points[(row == r) & (col == c)]
+            if len(member) == 0:
+                continue
+            height[r, c] = member[:, 2].mean()
+            if len(member) >= min_points:
+                roughness[r, c] = max(np.linalg.eigvalsh(np.cov(member.T, bias=True))[0], 0.0)
+    return {"roughness": roughness, "continuity": reference_steps(height)["continuity"],
+            "measured_elevation": height}
+
+
 def reference_features(points: np.ndarray, grid, min_points: int = 5,
                        eigen: bool = True) -> dict[str, np.ndarray]:
     """The per-cell loop: count, mean height, z range, eigen features (≥ ``min_points``), continuity and steps."""

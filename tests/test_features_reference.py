@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from oracles import SALIENCY_DEFINITIONS, reference_features, reference_steps
+from oracles import SALIENCY_DEFINITIONS, paper_reference, reference_features, reference_steps
 from oracles import cell_of as oracles_cell_of
 
 from terrain_rl import GridSpec, ThresholdBaseline, bin_points, build_costmap
@@ -214,3 +214,12 @@ def test_gradient_matches_the_finite_difference_definition(rng):
     # a plane z = 0.3 x − 0.4 y has |∇h| = 0.5 everywhere, edges included
     x, y = np.meshgrid(np.arange(5) * 0.1, np.arange(4) * 0.1)
     np.testing.assert_allclose(gradient_magnitude(0.3 * x - 0.4 * y, 0.1), 0.5, rtol=1e-12)
+
+
+def test_the_paper_layers_agree_with_the_benchmarks_per_cell_loop(rng):
+    points = _mixed_terrain(rng)
+    grid = GridSpec((0.0, 0.0), 0.5, (12, 12))
+    ours = grid_features(bin_points(points, grid), fill=False)
+    for name, ref in paper_reference(points, grid).items():
+        np.testing.assert_array_equal(np.isnan(ours[name]), np.isnan(ref), err_msg=name)
+        np.testing.assert_allclose(ours[name], ref, rtol=0, atol=1e-12 * np.nanmax(np.abs(ref)), err_msg=name)
