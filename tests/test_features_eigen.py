@@ -5,7 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from terrain_rl import GridSpec, InputError, bin_points
-from terrain_rl.features import eigh3, eigvalsh3, grid_features
+from terrain_rl.features import eigh3, eigvalsh3, grid_features, slope_from_normal
 
 #: ~1e-15 × λmax is what the solver achieves (README); 1e-14 leaves room for eigvalsh's own round-off, while the
 #: textbook trigonometric formula misses it by five orders of magnitude on the degenerate spectra.
@@ -93,3 +93,18 @@ def test_a_vertical_wall_has_a_horizontal_normal_and_ninety_degrees_of_slope(rng
     wall[:, 0] += rng.normal(0, 1e-4, 300)
     f = grid_features(bin_points(wall, GridSpec((1.0, 0.0), 0.5, (1, 1))))
     assert abs(abs(f["normal_x"][0, 0]) - 1.0) < 1e-6 and f["slope"][0, 0] == pytest.approx(np.pi / 2, abs=1e-4)
+
+
+def test_slope_keeps_its_digits_on_nearly_level_ground(rng):
+    # z = 1e-9 · x exactly: a slope of 1e-9 rad, which acos(|nz|) would round to 0 (nz = 1 − 5e-19)
+    xy = rng.uniform(0, 0.5, (400, 2))
+    tilted = np.column_stack([xy, 1e-9 * xy[:, 0]])
+    f = grid_features(bin_points(tilted, GridSpec((0.0, 0.0), 0.5, (1, 1))))
+    assert f["slope"][0, 0] == pytest.approx(1e-9, rel=1e-6)
+
+
+@pytest.mark.parametrize("normal, slope", [((0.0, 0.0, 1.0), 0.0), ((0.0, 0.0, -1.0), 0.0),
+                                           ((np.sin(0.35), 0.0, np.cos(0.35)), 0.35), ((0.6, 0.8, 0.0), np.pi / 2),
+                                           ((1e-10, 0.0, 1.0), 1e-10), ((0.0, -3.0, 3.0), np.pi / 4)])
+def test_slope_from_normal_is_the_angle_to_the_vertical(normal, slope):
+    assert slope_from_normal(np.array(normal)) == pytest.approx(slope, rel=1e-12, abs=1e-15)

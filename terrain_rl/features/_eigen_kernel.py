@@ -182,7 +182,8 @@ def cell_eigen_kernel(count, cov, min_points, out):
         out[3, k] = nx
         out[4, k] = ny
         out[5, k] = nz
-        out[6, k] = math.acos(min(1.0, abs(nz)))
+        # atan2 of the horizontal and vertical parts: exact for level ground, where acos(|nz|) loses half its digits
+        out[6, k] = math.atan2(math.hypot(nx, ny), abs(nz))
         out[7, k] = l2
         out[8, k] = l0 - l1
         out[9, k] = l1 - l2

@@ -63,5 +63,5 @@ def saliencies(eigenvalues, normalize: bool = False) -> dict[str, np.ndarray]:
 
 def slope_from_normal(normal) -> np.ndarray:
     """Angle in radians between a unit normal and the vertical."""
-    nz = np.clip(np.asarray(normal, dtype=float)[..., 2], -1.0, 1.0)
-    return np.arccos(np.abs(nz))
+    n = np.asarray(normal, dtype=float)
+    return np.arctan2(np.hypot(n[..., 0], n[..., 1]), np.abs(n[..., 2]))
