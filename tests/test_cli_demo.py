@@ -1,9 +1,18 @@
 import json
 
 import numpy as np
+import pytest
+import yaml
+from PIL import Image
 
 from terrain_rl import CostMap, RangeImage
+from terrain_rl.classes import TerrainClass
 from terrain_rl.cli import main
+from terrain_rl.rover import K10
+
+#: class_map_figure's colours of smooth, rough and rock (the classes the office floor, cloth and obstacles get)
+CLASS_RGB = {TerrainClass.SMOOTH: (200, 230, 160), TerrainClass.ROUGH: (224, 192, 104),
+             TerrainClass.ROCK: (139, 90, 43)}
 
 
 def test_demo_runs_the_whole_pipeline(tmp_path, capsys):
@@ -15,13 +24,57 @@ def test_demo_runs_the_whole_pipeline(tmp_path, capsys):
     assert image.shape == (80, 361) and image.labels is not None
     assert np.all(np.diff(image.tilt_angles) >= 0)  # two interlaced passes merged in tilt order
     cost_map = CostMap.load(out / "costmap.npz")
-    assert cost_map.summary()["impassable"] > 0 and cost_map.summary()["passable"] > 0
+    grid, passable = cost_map.grid, cost_map.passable
+
+    def at(layer, x, y, g=grid):
+        r, c, inside = g.world_to_cell(x, y)
+        assert inside
+        return layer[int(r), int(c)]
+
+    # The office scene (sim.terrain._office): floor ahead of the rover, the person's legs at (2.6, −1.2 ± 0.1) m,
+    # the front wall at x = 4 m right of the doorway.
+    for (x, y), expected in (((1.5, 0.0), 1), ((1.0, -1.0), 1), ((2.6, -1.1), 0), ((2.6, -1.3), 0),
+                             ((4.0, -1.0), 0)):
+        assert at(passable, x, y) == expected, (x, y)
     classes = CostMap.load(out / "classes.npz")
     assert {"p_smooth", "p_rock", "class"} <= set(classes.layers)
     assert np.isin(np.unique(classes["class"][np.isfinite(classes["class"])]), np.arange(8)).all()
     assert (classes["class"] == 0).sum() > (classes["class"] == 2).sum() > 0  # mostly floor, some obstacles
+    assert at(classes["class"], 1.5, 0.0, classes.grid) == TerrainClass.SMOOTH
+    assert at(classes["class"], 2.6, -1.1, classes.grid) == TerrainClass.ROCK
+
+    # The plan: from the start (0.6, 0) to the door (3.5, 0.4), within a cell of each; a polyline of the length
+    # it reports, no shorter than the straight line, cost ≥ length (1 + w · cost per metre); every point clear
+    # of every lethal cell by more than the K10's inscribed radius (the planner's inflation).
     plan = json.loads((out / "plan.json").read_text())
     assert plan["success"], plan["message"]
-    assert plan["path"][0][0] < 1.0 and plan["path"][-1][0] > 3.0
-    for name in ("costmap_panels.png", "classes.png", "plan.png", "nav2/map.yaml"):
-        assert (out / name).stat().st_size > 0
+    path = np.asarray(plan["path"])
+    assert np.hypot(*(path[0] - (0.6, 0.0))) <= 0.1 / 2**0.5 + 1e-9
+    assert np.hypot(*(path[-1] - (3.5, 0.4))) <= 0.1 / 2**0.5 + 1e-9
+    assert plan["length"] == pytest.approx(np.hypot(*np.diff(path, axis=0).T).sum(), rel=1e-12)
+    assert np.hypot(2.9, 0.4) <= plan["length"] <= plan["cost"]
+    lx, ly = grid.cell_to_world(*np.nonzero(passable == 0))
+    clearance = np.hypot(path[:, :1] - lx, path[:, 1:] - ly).min(axis=1)
+    assert clearance.min() > K10.inscribed_radius
+
+    # The Nav2 export, read back by map_server's rules: the YAML's fields, and the trinary image with its top row
+    # the map's last: lethal 0, unknown 205, free 254 (every passable cell here costs < 0.1, under free_thresh).
+    doc = yaml.safe_load((out / "nav2" / "map.yaml").read_text())
+    assert doc["image"] == "map.pgm" and doc["mode"] == "trinary" and doc["negate"] == 0
+    assert doc["resolution"] == 0.1 and doc["origin"] == [grid.origin[0], grid.origin[1], 0.0]
+    assert (doc["occupied_thresh"], doc["free_thresh"]) == (0.65, 0.196)  # map_server's defaults
+    pgm = np.asarray(Image.open(out / "nav2" / doc["image"]))
+    assert np.nanmax(cost_map.cost[passable == 1]) < 0.1
+    np.testing.assert_array_equal(pgm[::-1], np.where(passable == 0, 0, np.where(np.isnan(passable), 205, 254)))
+
+    # The figures: the four panels at 12 × 10 in, 110 dpi; the class map's colours in the share of the cells of
+    # each class (equal cells; legend patches and antialiased edges move a share by a percent or two)
+    assert Image.open(out / "costmap_panels.png").size == (1320, 1100)
+    rgb = np.asarray(Image.open(out / "classes.png").convert("RGB"))
+    pixels = {k: np.all(rgb == v, axis=-1).sum() for k, v in CLASS_RGB.items()}
+    cells = {k: (classes["class"] == k).sum() for k in CLASS_RGB}
+    for k in CLASS_RGB:
+        assert abs(pixels[k] / sum(pixels.values()) - cells[k] / sum(cells.values())) < 0.03, k
+    for name in ("classes.png", "plan.png"):
+        width, height = Image.open(out / name).size  # bbox "tight" crops the 7 × 6 or 6 × 6 in figure
+        assert 300 < width <= 840 and 300 < height <= 720, name
