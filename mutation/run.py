@@ -123,12 +123,34 @@ def test_command(target: dict) -> list[str]:
     return [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *target["tests"]]
 
 
+def decorator_lines(source: str) -> set[int]:
+    """Lines of decorators: ``@numba.njit(cache=True, nogil=True)`` changes where code is cached, not what it does."""
+    lines: set[int] = set()
+    for node in ast.walk(ast.parse(source)):
+        for decorator in getattr(node, "decorator_list", []):
+            lines.update(range(decorator.lineno, decorator.end_lineno + 1))
+    return lines
+
+
+def mutated_lines(source: str, functions: list[str] | None) -> list[str]:
+    """Line ranges to mutate: the named functions (or the whole module), less decorator lines."""
+    spans = function_lines(source, functions) if functions else [f"1-{len(source.splitlines())}"]
+    skip = decorator_lines(source)
+    keep = sorted({line for span in spans for line in range(int(span.split("-")[0]), int(span.split("-")[1]) + 1)}
+                  - skip)
+    runs: list[list[int]] = []
+    for line in keep:
+        if runs and line == runs[-1][1] + 1:
+            runs[-1][1] = line
+        else:
+            runs.append([line, line])
+    return [f"{first}-{last}" for first, last in runs]
+
+
 def write_config(target: dict, copy: Path, timeout: float) -> Path:
     module = target["module"]
-    lines = ""
-    if target.get("functions"):
-        ranges = function_lines((copy / module).read_text(), target["functions"])
-        lines = f'[cosmic-ray.filters.line-filter]\nlines = {{ "{module}" = {json.dumps(ranges)} }}\n'
+    ranges = mutated_lines((copy / module).read_text(), target.get("functions"))
+    lines = f'[cosmic-ray.filters.line-filter]\nlines = {{ "{module}" = {json.dumps(ranges)} }}\n'
     command = " ".join(test_command(target))
     config = (f'[cosmic-ray]\nmodule-path = "{module}"\ntimeout = {timeout}\nexcluded-modules = []\n'
               f'test-command = {json.dumps(command)}\n\n[cosmic-ray.distributor]\nname = "local"\n\n'
@@ -173,8 +195,7 @@ def run_target(target: dict, timeout: float, log, survivors_only: bool = False) 
     else:
         call(bin_dir / "cosmic-ray", "init", config, session)
         call(bin_dir / "cr-filter-operators", session, config)
-        if target.get("functions"):
-            call(bin_dir / "cr-filter-lines", "--config", config, session)
+        call(bin_dir / "cr-filter-lines", "--config", config, session)
         call(bin_dir / "cr-filter-pragma", session)
     log(f"{name}: mutating {target['module']}")
     call(bin_dir / "cosmic-ray", "exec", config, session)

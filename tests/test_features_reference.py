@@ -5,8 +5,8 @@ import pytest
 from oracles import SALIENCY_DEFINITIONS, paper_reference, reference_features, reference_steps
 from oracles import cell_of as oracles_cell_of
 
-from terrain_rl import GridSpec, ThresholdBaseline, bin_points, build_costmap
-from terrain_rl.features import gradient_magnitude, grid_features, height_steps, saliencies
+from terrain_rl import GridSpec, InputError, ThresholdBaseline, bin_points, build_costmap
+from terrain_rl.features import fill_holes, gradient_magnitude, grid_features, height_steps, saliencies
 
 nan = np.nan
 
@@ -223,3 +223,27 @@ def test_the_paper_layers_agree_with_the_benchmarks_per_cell_loop(rng):
     for name, ref in paper_reference(points, grid).items():
         np.testing.assert_array_equal(np.isnan(ours[name]), np.isnan(ref), err_msg=name)
         np.testing.assert_allclose(ours[name], ref, rtol=0, atol=1e-12 * np.nanmax(np.abs(ref)), err_msg=name)
+
+
+def test_fill_holes_never_extrapolates_past_the_first_or_last_known_cell():
+    x, y = np.meshgrid(np.arange(6.0), np.arange(5.0))
+    plane = 0.1 * x + 0.2 * y
+    edge = plane.copy()
+    edge[:, 0] = nan  # a whole column open to the left: nothing to interpolate between
+    edge[:, 5] = nan
+    filled, mask = fill_holes(edge)
+    assert np.isnan(filled[:, [0, 5]]).all() and not mask[:, [0, 5]].any()
+    np.testing.assert_array_equal(filled[:, 1:5], plane[:, 1:5])
+    one_known = np.full((3, 4), nan)
+    one_known[1, 2] = 0.7  # a single known cell has no gap closed on both sides
+    filled, mask = fill_holes(one_known)
+    assert np.isnan(filled).sum() == 11 and not mask.any()
+
+
+def test_grid_covering_ignores_points_with_any_non_finite_coordinate():
+    cloud = np.array([[0.0, 0.0, 0.0], [2.0, 1.0, 0.0], [50.0, 60.0, nan], [nan, 70.0, 0.0], [80.0, nan, 0.0]])
+    grid = GridSpec.covering(cloud, resolution=0.5)
+    x0, x1, y0, y1 = grid.extent
+    assert x0 <= 0.0 and x1 >= 2.0 and x1 < 5.0 and y1 < 5.0
+    with pytest.raises(InputError, match="empty"):
+        GridSpec.covering(np.array([[1.0, 2.0, nan], [nan, 1.0, 0.0]]))

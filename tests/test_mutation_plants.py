@@ -43,3 +43,6 @@ def test_function_lines_start_at_the_def_not_the_decorator():
     source = ("import numba\n\n\n@numba.njit(cache=True)\ndef f(x):\n    return x + 1\n\n\n"
               "class A:\n    def g(self):\n        return 2\n")
     assert run.function_lines(source, ["f", "A.g", "A"]) == ["5-6", "10-11", "9-11"]
+    # decorators are never mutated, whether a target names functions or takes the whole module
+    assert run.mutated_lines(source, None) == ["1-3", "5-11"]
+    assert run.mutated_lines(source, ["A.g", "f"]) == ["5-6", "10-11"]
