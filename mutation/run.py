@@ -194,9 +194,9 @@ def run_target(target: dict, timeout: float, log, survivors_only: bool = False) 
             db.execute("DELETE FROM work_results WHERE test_outcome = 'SURVIVED'")
     else:
         call(bin_dir / "cosmic-ray", "init", config, session)
-        call(bin_dir / "cr-filter-operators", session, config)
-        call(bin_dir / "cr-filter-lines", "--config", config, session)
-        call(bin_dir / "cr-filter-pragma", session)
+    call(bin_dir / "cr-filter-operators", session, config)
+    call(bin_dir / "cr-filter-lines", "--config", config, session)
+    call(bin_dir / "cr-filter-pragma", session)
     log(f"{name}: mutating {target['module']}")
     call(bin_dir / "cosmic-ray", "exec", config, session)
     dump = subprocess.run([bin_dir / "cosmic-ray", "dump", session], cwd=copy, env=env, check=True,
