@@ -43,11 +43,24 @@ def test_posteriors_are_bayes_rule_over_per_class_mixtures(rng):
 
 
 def test_log_space_posteriors_survive_samples_far_from_every_class(rng):
-    X, y = blobs(rng)
-    model = SaliencyGMMClassifier(n_components=1, random_state=0).fit(X, y)
-    far = np.full((1, 3), 1e4)
-    proba = model.predict_proba(far)
-    assert np.isfinite(proba).all() and proba.sum() == pytest.approx(1.0)
+    # class 0: unit spread at the origin; class 5: twice the spread at 4. Far from both, the quadratic term wins:
+    # the wider class takes all the posterior in every direction.
+    X = np.vstack([rng.normal(0.0, 1.0, (200, 3)), rng.normal(4.0, 2.0, (200, 3))])
+    y = np.repeat([0, 5], 200)
+    model = SaliencyGMMClassifier(n_components=1, random_state=0, priors={0: 0.5, 5: 0.5}).fit(X, y)
+    far = np.array([[1e4] * 3, [-1e4] * 3, [1e4, -1e4, 0.0], [1.0] * 3])
+    # log-likelihoods near −10^8, whose exp is 0 in double precision: Bayes' rule in log space (scikit-learn's
+    # mixture scores, scipy's logsumexp) is the reference
+    Z, Zx = (far - model.mean_) / model.scale_, (X - model.mean_) / model.scale_
+    loglik = np.column_stack([GaussianMixture(n_components=1, reg_covar=model.reg_covar, random_state=0,
+                                              max_iter=model.max_iter).fit(Zx[y == c]).score_samples(Z)
+                              for c in (0, 5)]) + np.log(0.5)
+    assert loglik[:3].max() < -1e6
+    expected = np.exp(loglik - logsumexp(loglik, axis=1, keepdims=True))
+    assert expected[:3].tolist() == [[0.0, 1.0]] * 3
+    np.testing.assert_allclose(model.predict_proba(far), expected, rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(model.predict_log_proba(far)[:3, 1], 0.0, atol=1e-9)
+    assert model.predict(far[:3]).tolist() == [5, 5, 5]
 
 
 def test_bic_picks_more_components_for_a_multimodal_class(rng):
