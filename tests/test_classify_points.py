@@ -68,17 +68,34 @@ def test_projected_coordinate_offsets_change_nothing(rng):
     far = point_features(points + np.array([2.4e6, 6.0e5, 1.4e3]), radius=0.5)
     # Every pairwise difference is exact at 10^6 m, so the features agree to round-off of the moments.
     np.testing.assert_allclose(far.values, near.values, rtol=1e-9, atol=1e-12)
-    assert np.isfinite(far.values).all()
-    assert far.values[:, POINT_FEATURES.index("scatter")].max() > 0  # the noise is seen, not lost to round-off
+    # and both are the direct eigen-decomposition of the neighbourhoods: the 1 cm noise's scatter is seen at
+    # 10^6 m, not lost to round-off (a NaN or floored λ2 would pass the comparison above, not this one)
+    tree = cKDTree(points)
+    for i in rng.choice(len(points), 25, replace=False):
+        members = tree.query_ball_point(points[i], 0.5)
+        np.testing.assert_allclose(far.values[i], reference_features(points[members], points[i]),
+                                   rtol=1e-9, atol=1e-12)
 
 
 def test_isolated_points_get_nan_and_a_report_not_an_identity_covariance(rng):
-    points = np.vstack([surface_cloud(rng, n=500, size=2.0), [[50.0, 50.0, 0.0], [60.0, 60.0, 1.0]]])
-    with pytest.warns(UserWarning, match="2 of 502 points have fewer than 5 neighbours"):
+    # two lone points, a clump of 4 (one short of the 5 a covariance needs) and a clump of exactly 5
+    four = np.array([30.0, 30.0, 0.0]) + rng.uniform(-0.05, 0.05, (4, 3))
+    five = np.array([40.0, 40.0, 0.0]) + rng.uniform(-0.05, 0.05, (5, 3))
+    points = np.vstack([surface_cloud(rng, n=500, size=2.0), [[50.0, 50.0, 0.0], [60.0, 60.0, 1.0]], four, five])
+    with pytest.warns(UserWarning, match="6 of 511 points have fewer than 5 neighbours"):
         table = point_features(points, radius=0.3)
-    assert table.info["too_few_neighbors"] == 2
-    assert np.isnan(table.values[-2:]).all()
-    assert np.isfinite(table.values[:-2]).all()
+    assert table.info["too_few_neighbors"] == 6
+    # NaN exactly where a brute-force count finds fewer than 5 points within 0.3 m (the point itself included)
+    tree = cKDTree(points)
+    few = tree.query_ball_point(points, 0.3, return_length=True) < 5
+    assert few[500:506].all() and not few[506:].any()
+    np.testing.assert_array_equal(np.isnan(table.values).any(axis=1), few)
+    np.testing.assert_array_equal(np.isnan(table.values).all(axis=1), few)
+    # the clump of 5 and a sample of the surface have their neighbourhoods' eigen features
+    for i in [*range(506, 511), *rng.choice(500, 10, replace=False)]:
+        members = tree.query_ball_point(points[i], 0.3)
+        np.testing.assert_allclose(table.values[i], reference_features(points[members], points[i]),
+                                   rtol=1e-9, atol=1e-12)
 
 
 def test_nonfinite_rows_get_nan_features(rng):
