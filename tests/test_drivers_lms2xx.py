@@ -44,7 +44,9 @@ RESPONSE_VECTORS = {
 }
 B0_VECTOR = bytes.fromhex("02 80 0E 00 B0 05 40 E8 03 C4 09 FF 1F FE 1F 7B 20 10 76 B1")
 
-FAST = L.LMSTimeouts(ack=0.2, reply=0.4, mode_switch=0.6, config_write=0.6, probe=0.15, baud_settle=0.01)
+# Deadlines far above the few ms the emulator needs to answer (even with both cores of a 2-core machine busy),
+# so only a probe at a rate the emulator does not listen at can time out.
+PATIENT = L.LMSTimeouts(ack=0.5, reply=1.0, mode_switch=3.0, config_write=3.0, probe=0.5, baud_settle=0.01)
 
 
 @pytest.mark.parametrize("name", sorted(REQUEST_VECTORS))
@@ -160,13 +162,13 @@ def test_fuzz_b0_round_trip_and_fast_crc_matches_reference(values, unit):
 
 def test_loop_url_reads_a_response_frame_with_resync():
     port = serial.serial_for_url("loop://", timeout=0.05)
-    driver = L.LMS2xx("loop://", timeouts=FAST)
+    driver = L.LMS2xx("loop://", timeouts=PATIENT)
     driver.serial = port
     try:
         port.write(b"\x02\x00garbage\x02\x80\x03" + B0_VECTOR)  # noise and a false start before the frame
         import time
 
-        telegram = driver.read_frame(time.monotonic() + 0.5)
+        telegram = driver.read_frame(time.monotonic() + 5.0)  # the bytes are there: returns at once
         assert telegram is not None and telegram.command == 0xB0
         assert driver.stats["resyncs"] >= 1
         assert driver.read_frame(time.monotonic() + 0.1) is None  # nothing more: returns on time, no hang
@@ -190,7 +192,7 @@ def emulator():
 
 
 def test_initialise_detects_baud_switches_rate_variant_and_writes_units_once(emulator):
-    with L.LMS2xx(emulator.path, timeouts=FAST) as lms:
+    with L.LMS2xx(emulator.path, timeouts=PATIENT) as lms:
         status = lms.initialise(baud=38400, fov_deg=100, resolution_deg=0.5, units="mm")
         assert lms.baud == 38400 and emulator.baud == 38400
         assert (status.mode, status.fov_deg, status.resolution_deg, status.baud, status.units) == (
@@ -208,13 +210,13 @@ def test_initialise_detects_baud_switches_rate_variant_and_writes_units_once(emu
 
 @pytest.mark.parametrize("start_baud", [19200, 38400])
 def test_detect_baud_finds_a_device_left_at_another_rate(start_baud):
-    with LMS200Emulator(FlatGround(), baud=start_baud) as emu, L.LMS2xx(emu.path, timeouts=FAST) as lms:
+    with LMS200Emulator(FlatGround(), baud=start_baud) as emu, L.LMS2xx(emu.path, timeouts=PATIENT) as lms:
         assert lms.detect_baud() == start_baud
         assert lms.status().baud == start_baud
 
 
 def test_stream_yields_scans_and_returns_to_mode_25(emulator):
-    with L.LMS2xx(emulator.path, timeouts=FAST) as lms:
+    with L.LMS2xx(emulator.path, timeouts=PATIENT) as lms:
         lms.initialise(baud=38400, fov_deg=180, resolution_deg=1.0, units="cm")
         stream = lms.stream()
         scans = [next(stream) for _ in range(5)]
@@ -225,7 +227,7 @@ def test_stream_yields_scans_and_returns_to_mode_25(emulator):
 
 
 def test_not_allowed_and_refused_variant_raise_clear_errors(emulator):
-    with L.LMS2xx(emulator.path, timeouts=FAST) as lms:
+    with L.LMS2xx(emulator.path, timeouts=PATIENT) as lms:
         lms.detect_baud()
         with pytest.raises(InputError, match="no 100° field of view at 0.3"):
             lms.set_variant(100, 0.3)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import struct
+import time
 
 import numpy as np
 import pytest
@@ -11,7 +12,11 @@ from terrain_rl.drivers import tilt as T
 from terrain_rl.drivers.emulate import TiltEmulator
 from terrain_rl.errors import InputError
 
-FAST = T.TiltTimeouts(reply=0.3, move_margin=0.5, poll=0.1)
+# Every answer here must come in time: deadlines far above the few ms the emulator needs, even under load.
+PATIENT = T.TiltTimeouts(reply=2.0, move_margin=1.0, poll=0.3)
+# The paper's drive and top speed, independent of the code: 500 counts/rev through 531:1, 75 °/s.
+COUNTS_PER_DEG = 500 * 531 / 360
+TOP_SPEED_DEG_S = 75.0
 
 
 def test_crc8_check_value_and_frame_layout():
@@ -54,7 +59,7 @@ def test_counts_degrees_from_the_paper_drive():
 
 
 def test_home_and_move_report_encoder_angles_near_the_target():
-    with TiltEmulator(seed=1) as emu, T.TiltUnit(emu.path, timeouts=FAST) as unit:
+    with TiltEmulator(seed=1) as emu, T.TiltUnit(emu.path, timeouts=PATIENT) as unit:
         home = unit.home()
         assert abs(home.motor_counts) <= unit.threshold_counts
         for target in (-75.0, -31.5, 15.0):
@@ -65,34 +70,49 @@ def test_home_and_move_report_encoder_angles_near_the_target():
         assert emu.moves == 4
 
 
-def test_realtime_motion_sends_position_updates_and_takes_travel_time():
-    import time
-
-    with TiltEmulator(speed_deg_s=75.0, realtime=True) as emu, T.TiltUnit(emu.path, timeouts=FAST) as unit:
+@pytest.mark.parametrize("realtime", [False, True])
+def test_motion_follows_the_top_speed_with_position_updates_on_the_way(realtime):
+    """The emulator's motion model, checked on its own clock (simulated, or measured in realtime): every position
+    update lies on the 75 °/s trajectory and the ACK comes once the travel is covered, however loaded the host."""
+    with TiltEmulator(speed_deg_s=TOP_SPEED_DEG_S, realtime=realtime) as emu, \
+            T.TiltUnit(emu.path, timeouts=PATIENT) as unit:
         unit.home()
-        start = time.monotonic()
-        unit.move_to(-15.0)
-        elapsed = time.monotonic() - start
-        assert 0.15 <= elapsed < 0.6  # 15° at 75 °/s = 0.2 s
-        assert unit.stats["position_updates"] >= 5
+        start, updates_before = emu.counts, unit.stats["position_updates"]
+        began = time.monotonic()
+        reading = unit.move_to(-45.0)
+        waited_s = time.monotonic() - began
+    final = reading.motor_counts
+    travel_s = abs(final - start) / COUNTS_PER_DEG / TOP_SPEED_DEG_S  # 45° at 75 °/s: 0.6 s
+    assert travel_s == pytest.approx(0.6, abs=0.001)
+    log = emu.position_log
+    assert unit.stats["position_updates"] - updates_before == len(log)  # the host got every update sent
+    assert len(log) >= (5 if realtime else 3)
+    times = np.array([t for t, _ in log])
+    counts = np.array([c for _, c in log])
+    assert np.all((times >= 0) & (times < travel_s)) and np.all(np.diff(times) > 0)
+    on_trajectory = start + np.sign(final - start) * TOP_SPEED_DEG_S * COUNTS_PER_DEG * times
+    np.testing.assert_allclose(counts, on_trajectory, atol=0.5 + 1e-6)  # within the rounding to whole counts
+    assert emu.arrival_s >= travel_s
+    if realtime:
+        assert waited_s >= travel_s  # and the host really waited out the travel (load can only add to it)
 
 
 @pytest.mark.parametrize("angle", [-75.5, 15.01, float("nan"), 90.0])
 def test_limits_are_enforced_before_anything_is_sent(angle):
-    with TiltEmulator() as emu, T.TiltUnit(emu.path, timeouts=FAST) as unit:
+    with TiltEmulator() as emu, T.TiltUnit(emu.path, timeouts=PATIENT) as unit:
         with pytest.raises(InputError, match="tilt angle|finite"):
             unit.move_to(angle)
         assert emu.moves == 0 and emu.replies == 0
 
 
 def test_narrower_configured_limits_are_enforced_too():
-    with TiltEmulator() as emu, T.TiltUnit(emu.path, timeouts=FAST, limits_deg=(-40.0, 0.0)) as unit:
+    with TiltEmulator() as emu, T.TiltUnit(emu.path, timeouts=PATIENT, limits_deg=(-40.0, 0.0)) as unit:
         with pytest.raises(InputError, match="-40"):
             unit.move_to(-50.0)
         assert emu.moves == 0
 
 
 def test_query_returns_the_encoder_report():
-    with TiltEmulator(start_deg=-20.0) as emu, T.TiltUnit(emu.path, timeouts=FAST) as unit:
+    with TiltEmulator(start_deg=-20.0) as emu, T.TiltUnit(emu.path, timeouts=PATIENT) as unit:
         reading = unit.query()
         assert reading.motor_counts == emu.counts == T.TiltDrive().deg_to_counts(-20.0)

@@ -23,6 +23,7 @@ import termios
 import threading
 import time
 import tty
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -47,9 +48,9 @@ class Fault:
     Args:
         kind: one of :data:`FAULT_KINDS`: ``crc`` (corrupt checksum), ``drop`` / ``garble`` (one byte lost or
             changed), ``noise`` (junk and a false frame start before the frame), ``split`` (the reply in pieces),
-            ``nak``, ``slow`` (reply after ``delay``), ``silence`` (no reply), ``baud`` (the device restarts at
-            ``rate``), ``vanish`` (the port disappears), ``stall`` (the tilt drive stops half way, no ACK),
-            ``fault`` (the tilt controller reports fault ``code``).
+            ``nak``, ``slow`` (reply after ``delay``, or as ``hold`` / ``until_resent`` say), ``silence`` (no
+            reply), ``baud`` (the device restarts at ``rate``), ``vanish`` (the port disappears), ``stall`` (the
+            tilt drive stops half way, no ACK), ``fault`` (the tilt controller reports fault ``code``).
         count: replies it affects (``None`` = every one from now on).
         skip: replies to let through first (e.g. vanish after 30 scans).
         on: only replies to this request/command code (e.g. 0x30 for scans, 0x02 for tilt moves).
@@ -57,6 +58,11 @@ class Fault:
         index: byte index for ``drop``/``garble`` (default: random, from the emulator's seed).
         rate: the new line rate for ``baud``.
         code: the controller fault code for ``fault`` (04 motor stall, 05 over-current).
+        hold: for ``slow`` on the LMS200: withhold the reply until this event is set (``delay`` is ignored), so
+            a test decides when it comes, e.g. only after the driver has given up.
+        until_resent: for ``slow`` on the LMS200: withhold the reply until the host sends again (its retry),
+            then send it before answering the retry: a reply late by exactly one ACK timeout, whatever the
+            machine's load.
     """
 
     kind: str
@@ -67,6 +73,8 @@ class Fault:
     index: int | None = None
     rate: int = 9600
     code: int = 0x04
+    hold: threading.Event | None = None
+    until_resent: bool = False
 
     def __post_init__(self):
         if self.kind not in FAULT_KINDS:
@@ -252,6 +260,11 @@ class TiltEmulator(PtyDevice):
         self.counts = self.drive.deg_to_counts(start_deg)
         self.state = T.STATE_IDLE
         self.moves = 0
+        #: The motion model's record of the latest move: (seconds since the move began, counts) of every
+        #: position update sent, and the second its ARRIVED was sent (None until then). The seconds are the
+        #: emulator's clock in realtime, the simulated time of the update otherwise.
+        self.position_log: list[tuple[float, int]] = []
+        self.arrival_s: float | None = None
         self._buffer = bytearray()
         self._motion: tuple | None = None  # (command, start_counts, final_counts, t0, duration, target, fault)
 
@@ -326,6 +339,7 @@ class TiltEmulator(PtyDevice):
             final = self.counts + (target - self.counts) // 2  # the belt slips half way; no ACK ever comes
         distance = abs(self.drive.counts_to_deg(final - self.counts))
         self.state = T.STATE_MOVING
+        self.position_log, self.arrival_s = [], None
         self._motion = (msg_type, self.counts, final, time.monotonic(), distance / self.speed_deg_s, target, fault)
 
     def _advance(self) -> None:
@@ -343,20 +357,24 @@ class TiltEmulator(PtyDevice):
             frac = 1.0 if duration <= 0 else min(1.0, elapsed / duration)
             self.counts = int(round(start + (final - start) * frac))
             if frac < 1.0:
+                self.position_log.append((elapsed, self.counts))
                 self.write(self._frame(T.MSG_POSITION, struct.pack("<i", self.counts)))
                 return
         else:
+            elapsed = duration
             # A few intermediate updates, as the unit sends during motion, without the waiting.
             steps = max(1, min(4, int(np.ceil(duration / self.update_s))))
             for k in range(1, steps):
-                self.write(self._frame(T.MSG_POSITION, struct.pack("<i", int(round(start + (final - start)
-                                                                                        * k / steps)))))
+                counts = int(round(start + (final - start) * k / steps))
+                self.position_log.append((duration * k / steps, counts))
+                self.write(self._frame(T.MSG_POSITION, struct.pack("<i", counts)))
             self.counts = final
         if fault is not None and fault.kind == "stall":
             self._motion = (command, final, final, time.monotonic(), 0.0, target, fault)
             return  # stuck: answers queries (still moving), never acknowledges
         self._motion = None
         self.state = T.STATE_IDLE
+        self.arrival_s = elapsed
         # The ACK and then the unrequested encoder report; reply faults (crc, drop, silence …) hit the ACK.
         if fault is not None and fault.kind == "silence":
             return
@@ -431,6 +449,7 @@ class LMS200Emulator(PtyDevice):
         self.config[L.CONFIG_UNITS_OFFSET] = L.UNITS_CODES[units]
         self.config_writes = 0
         self.scans_sent = 0
+        self.requests: Counter[int] = Counter()  # valid requests received, by command code
         self.measurements: list[tuple[float, np.ndarray]] = []  # (tilt, labels) for every measured line
         self._cache: tuple | None = None
         self._buffer = bytearray()
@@ -487,11 +506,32 @@ class LMS200Emulator(PtyDevice):
             self._next_stream = time.monotonic() + (MIRROR_TURN_S * self._turns() if self.realtime else 0.002)
             self.write(self._b0())
 
+    def _hold_reply(self, fault: Fault) -> None:
+        """Wait out a ``slow`` fault: until the host sends again, until ``fault.hold`` is set, or ``fault.delay``
+        seconds; closing the emulator ends any of them."""
+        if fault.until_resent:
+            while not self._stop.is_set() and not self._buffer:
+                master = self._master
+                if master is None:
+                    return
+                try:
+                    ready, _, _ = select.select([master], [], [], 0.05)  # left unread for the serving loop
+                except (OSError, ValueError):
+                    return
+                if ready:
+                    return
+        elif fault.hold is not None:
+            while not fault.hold.wait(0.05) and not self._stop.is_set():
+                pass
+        else:
+            self._stop.wait(fault.delay)
+
     def _response(self, payload: bytes, status: int = 0x10) -> bytes:
         return L.build_telegram(payload + bytes([status]), 0x80)
 
     def _request(self, telegram: L.Telegram) -> None:
         code = telegram.command
+        self.requests[code] += 1
         fault = self.take_fault(code)
         kind = fault.kind if fault is not None else None
         if kind == "silence":
@@ -506,7 +546,7 @@ class LMS200Emulator(PtyDevice):
             self.baud = fault.rate  # a power glitch: the device restarts at another rate and misses this one
             return
         if kind == "slow":
-            self._stop.wait(fault.delay)
+            self._hold_reply(fault)
         byte_fault = kind in ("crc", "drop", "garble", "noise", "split")
         if not byte_fault:
             # The real device acknowledges within 60 ms, before it assembles the answer (a scan may take a turn).
