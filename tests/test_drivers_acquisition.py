@@ -8,6 +8,7 @@ import pytest
 
 from terrain_rl.cli import main
 from terrain_rl.drivers import lms2xx as L
+from terrain_rl.drivers import tilt as T
 from terrain_rl.drivers.acquisition import LineRecorder, load_partial, modelled_scan_time, read_record
 from terrain_rl.drivers.emulate import FlatGround, emulated_scan, quantise
 from terrain_rl.drivers.geometry import paper_points, to_points
@@ -16,11 +17,24 @@ from terrain_rl.rangeimage import Mount, RangeImage, Reason, ScanPlan
 from terrain_rl.sim.lidar import LidarErrorModel, SimulatedLidar
 from terrain_rl.sim.terrain import generate_terrain
 
+# Published mirror times, independent of the code's MIRROR_TURN_S, each with the tolerance its rounding allows.
+# SICK fact sheet (docs lms2xx-protocol.md, "Scan timing"): a line takes 13.32 ms at 1°, 26.64 ms at 0.5° and
+# 53.28 ms at 0.25°, given to 0.01 ms. The paper: 90 lines at 1° take "a minimum of 1.2 seconds", at full
+# precision "4.8 seconds", given to 0.1 s.
+FACT_SHEET_LINE_S = {1.0: 13.32e-3, 0.5: 26.64e-3, 0.25: 53.28e-3}
+FACT_SHEET_TOL_S = 0.005e-3
+PAPER_90_LINES_S = {1.0: 1.2, 0.25: 4.8}
+PAPER_TOL_S = 0.05
+# Deadlines far above the few ms the emulators need to answer, so that no timeout fires in a clean scan even on
+# a loaded machine.
+PATIENT = {"lms_timeouts": L.LMSTimeouts(ack=0.5, reply=1.0, probe=0.5),
+           "tilt_timeouts": T.TiltTimeouts(reply=2.0, poll=1.0)}
+
 
 @pytest.fixture(scope="module")
 def office_scan(tmp_path_factory):
     folder = tmp_path_factory.mktemp("office")
-    return emulated_scan(ScanPlan.paper_default(), seed=0, preset="office", out_dir=folder), folder
+    return emulated_scan(ScanPlan.paper_default(), seed=0, preset="office", out_dir=folder, **PATIENT), folder
 
 
 def test_full_90_line_acquisition_gives_the_simulators_points(office_scan):
@@ -103,16 +117,33 @@ def test_resume_refuses_a_different_plan(tmp_path):
                       resume=True)
 
 
-def test_timing_is_measured_and_modelled(office_scan):
+def test_a_clean_scan_needs_no_second_try_and_its_time_covers_every_line(office_scan):
+    image, _ = office_scan
+    lms, tilt = image.meta["lms_stats"], image.meta["tilt_stats"]
+    # Counted, not timed: no timeout fired, nothing was resent, no frame was bad or needed a resync.
+    assert lms["retries"] == lms["naks"] == lms["crc_errors"] == lms["resyncs"] == 0
+    assert tilt["queries"] == tilt["bad_frames"] == 0
+    # The measured duration spans every line's time stamp, and the stamps increase line by line.
+    stamps = image.timestamps
+    assert 0 < stamps[0] and np.all(np.diff(stamps) > 0) and stamps[-1] <= image.meta["timing"]["measured_s"]
+
+
+@pytest.mark.parametrize("resolution", [1.0, 0.25])
+def test_modelled_mirror_time_is_the_published_one(resolution):
+    model = modelled_scan_time(ScanPlan(resolution_deg=resolution), 500000)
+    assert model["lines"] == 90
+    assert model["mirror_s"] == pytest.approx(90 * FACT_SHEET_LINE_S[resolution], abs=90 * FACT_SHEET_TOL_S)
+    assert model["mirror_s"] == pytest.approx(PAPER_90_LINES_S[resolution], abs=PAPER_TOL_S)
+
+
+def test_modelled_transmit_time_and_the_measured_scans_model(office_scan):
     image, _ = office_scan
     timing = image.meta["timing"]
-    assert 0 < timing["measured_s"] < 5
-    paper = modelled_scan_time(ScanPlan.paper_default(), 500000)
-    assert paper["mirror_s"] == pytest.approx(90 * 0.01332) and paper["mirror_s"] >= 1.19
-    fine = modelled_scan_time(ScanPlan(resolution_deg=0.25), 500000)
-    assert fine["mirror_s"] == pytest.approx(4.8, abs=0.01)
     slow = modelled_scan_time(ScanPlan.paper_default(), 9600)
-    assert slow["transmit_s"] == pytest.approx(90 * (8 + 1 + L.frame_bytes(101)) * 10 / 9600)
+    # Per line: the 8-byte 30 01 request, the ACK and a B0 frame of 101 values (STX, address, 2 length bytes,
+    # B0, word A, 202 value bytes, status, 2 CRC bytes = 212), 10 bits a byte.
+    assert slow["transmit_s"] == pytest.approx(90 * (8 + 1 + 212) * 10 / 9600)
+    paper = modelled_scan_time(ScanPlan.paper_default(), 500000)
     assert timing["modelled"]["baud"] == 38400 and timing["modelled"]["total_s"] > paper["total_s"]
 
 

@@ -4,6 +4,11 @@ import pytest
 from terrain_rl import FileFormatError, InputError, Mount, RangeImage, Reason
 from terrain_rl.rangeimage import INCH, ScanPlan, beam_angles_deg, sensor_rays, validate_tilt, validate_variant
 
+# The SICK fact sheet's line times (docs lms2xx-protocol.md, "Scan timing"): one mirror turn, 13.32 ms, at 1°;
+# 2 turns (26.64 ms) at 0.5°; 4 (53.28 ms) at 0.25°. Given to 0.01 ms, so they hold to ± 0.005 ms.
+FACT_SHEET_LINE_S = {1.0: 13.32e-3, 0.5: 26.64e-3, 0.25: 53.28e-3}
+FACT_SHEET_TOL_S = 0.005e-3
+
 
 def _image(lines=4, beams=5):
     ranges = np.full((lines, beams), 2.0)
@@ -12,7 +17,7 @@ def _image(lines=4, beams=5):
     reasons[0, 0] = Reason.NO_ECHO
     beam_angles = np.radians(np.linspace(40, 140, beams))
     tilt_angles = np.radians(np.linspace(-30, -10, lines))
-    return RangeImage(ranges, reasons, beam_angles, tilt_angles, np.arange(lines) * 0.01332,
+    return RangeImage(ranges, reasons, beam_angles, tilt_angles, np.arange(lines) * FACT_SHEET_LINE_S[1.0],
                       labels=np.zeros((lines, beams), np.int16), meta={"source": "test"})
 
 
@@ -45,8 +50,10 @@ def test_variants_and_limits():
         ScanPlan(tilt_end_deg=20)
     with pytest.raises(InputError, match="units"):
         ScanPlan(units="inch")
+    for resolution, line_s in FACT_SHEET_LINE_S.items():
+        assert ScanPlan(resolution_deg=resolution).line_period_s == pytest.approx(line_s, abs=FACT_SHEET_TOL_S)
     plan = ScanPlan.paper_interlaced()
-    assert plan.line_period_s == pytest.approx(2 * 0.01332)
+    assert plan.line_period_s == pytest.approx(FACT_SHEET_LINE_S[0.5], abs=FACT_SHEET_TOL_S)
     second = plan.tilt_angles_deg(second_pass=True)
     assert np.all(second >= -75) and np.all(second <= 15)
     assert second[0] - plan.tilt_angles_deg()[0] == pytest.approx(plan.tilt_step_deg / 2)

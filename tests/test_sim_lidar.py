@@ -10,11 +10,15 @@ from terrain_rl import build_costmap
 from terrain_rl.classes import TerrainClass
 from terrain_rl.drivers.geometry import to_points
 from terrain_rl.errors import InputError
-from terrain_rl.rangeimage import MIRROR_TURN_S, Mount, RangeImage, Reason, ScanPlan, sensor_rays
+from terrain_rl.rangeimage import Mount, RangeImage, Reason, ScanPlan, sensor_rays
 from terrain_rl.sim.lidar import LidarErrorModel, SimulatedLidar, world_points
 from terrain_rl.sim.terrain import Primitive, flat_terrain, generate_terrain
 
 EXACT = LidarErrorModel.exact()
+# The SICK fact sheet (docs lms2xx-protocol.md, "Scan timing"): a 0.5° line interlaces 2 mirror turns, 26.64 ms,
+# given to 0.01 ms; independent of the code's MIRROR_TURN_S.
+FACT_SHEET_HALF_DEGREE_LINE_S = 26.64e-3
+FACT_SHEET_TOL_S = 0.005e-3
 
 
 def test_flat_ground_gives_the_analytic_ranges():
@@ -111,13 +115,14 @@ def test_interlaced_scan_timing_and_merge():
     image = SimulatedLidar(terrain, seed=2).scan(plan)
     assert image.shape == (60, 361)
     assert np.all(np.diff(image.tilt_angles) > 0)
-    period = 2 * MIRROR_TURN_S
+    period = FACT_SHEET_HALF_DEGREE_LINE_S
     first = np.arange(30) * period
     second = 30 * period + np.arange(30) * period
-    np.testing.assert_allclose(np.sort(image.timestamps), np.sort(np.concatenate([first, second])))
-    np.testing.assert_allclose(image.timestamps[::2], first)
+    tol = 60 * FACT_SHEET_TOL_S  # the published rounding, accumulated over 60 lines: 0.3 ms, ≪ one line
+    np.testing.assert_allclose(np.sort(image.timestamps), np.sort(np.concatenate([first, second])), rtol=0, atol=tol)
+    np.testing.assert_allclose(image.timestamps[::2], first, rtol=0, atol=tol)
     assert image.labels is not None and image.meta["source"] == "simulator"
-    assert plan.line_period_s == pytest.approx(0.02664)
+    assert plan.line_period_s == pytest.approx(period, abs=FACT_SHEET_TOL_S)
 
 
 def test_dark_cloth_drops_out_as_no_echo():
