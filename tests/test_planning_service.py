@@ -15,6 +15,8 @@ from terrain_rl.planning.export import expected_occupancy, load_nav2_map, to_occ
 from terrain_rl.planning.service import CostMapServer, CostMapService
 
 TOKEN = "s3cret-token-for-tests"
+# Only a guard against a test that forgets to release a scan: nothing here waits that long when it passes.
+HANG_GUARD_S = 120.0
 
 
 def open_map():
@@ -26,7 +28,9 @@ def open_map():
 
 
 class GatedSource:
-    """A scan source that waits for the test to release it, then returns a map or fails part-way."""
+    """A scan source held until the test releases it, then returns a map or fails part-way.
+
+    It never goes on by a timeout of its own: a scan ends when the test says so, however loaded the machine."""
 
     def __init__(self):
         self.calls = 0
@@ -36,7 +40,8 @@ class GatedSource:
 
     def __call__(self):
         self.calls += 1
-        self.release.wait(10)
+        if not self.release.wait(HANG_GUARD_S):
+            raise AssertionError("the test never released the scan")
         self.release.clear()
         if self.fail_next:
             self.fail_next = False
@@ -72,7 +77,7 @@ def call(url, method="GET", body=None, headers=None, raw=None, timeout=20):
         return exc.code, exc.read(), dict(exc.headers)
 
 
-def wait_for(predicate, timeout=10.0):
+def wait_for(predicate, timeout=HANG_GUARD_S / 4):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if predicate():
@@ -202,11 +207,15 @@ def test_a_scan_failing_midway_reaches_every_waiter_and_keeps_the_last_map(serve
 
 
 def test_a_slow_scan_times_out_with_504_and_still_completes(server):
+    # The scan is held until released below, so the request's 0.2 s wait runs out whatever the load.
     status, body, _ = call(server.url + "/scan", "POST", {"timeout": 0.2})
-    assert status == 504 and "still running" in json.loads(body)["error"]
-    assert server.service.scanning
-    server.source.release.set()
-    assert wait_for(lambda: server.service.map_count == 1)
+    assert status == 504 and "still running after 0.2 s" in json.loads(body)["error"]
+    assert wait_for(lambda: server.source.calls == 1), "the scan never started"
+    assert server.service.scanning and server.service.waiting == 0
+    # The scan goes on: a request arriving now joins it, and gets its map when it completes.
+    results = scan_concurrently(server, 1)
+    assert results[0][0] == 200 and json.loads(results[0][1])["map_id"] == 1
+    assert server.source.calls == 1 and server.service.scans_started == 1 and server.service.map_count == 1
     assert call(server.url + "/map")[0] == 200
 
 
