@@ -22,7 +22,15 @@ def test_real_las_file_has_classes_and_intensity(data_dir):
     assert len(cloud) == 1065
     assert set(np.unique(cloud.fields["classification"])) == {1, 2}
     assert cloud.fields["intensity"].shape == (1065,)
-    assert cloud.points[:, 0].min() > 6e5  # projected coordinates
+    # coordinates by the LAS formula from the integer records: X · scale + offset (projected, ~6.4e5 m)
+    import laspy
+
+    las = laspy.read(str(data_dir / "laspy-simple.las"))
+    records = np.column_stack([np.asarray(las.X), np.asarray(las.Y), np.asarray(las.Z)]).astype(np.float64)
+    np.testing.assert_allclose(cloud.points, records * las.header.scales + las.header.offsets, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(cloud.points.min(axis=0), las.header.mins, rtol=0, atol=las.header.scales.max())
+    np.testing.assert_allclose(cloud.points.max(axis=0), las.header.maxs, rtol=0, atol=las.header.scales.max())
+    np.testing.assert_array_equal(cloud.fields["intensity"], np.asarray(las.intensity))
     cost_map = build_costmap(cloud.points, cells=20)
     assert cost_map.metadata["points_used"] == 1065
 
