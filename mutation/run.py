@@ -235,8 +235,10 @@ def classify(target: dict, copy: Path, dump: str) -> dict:
         record = {"line": line_no, "operator": mutation["operator_name"], "occurrence": mutation["occurrence"],
                   "source": text, "diff": result.get("diff") or ""}
         outcome = result.get("test_outcome")
-        match = next((e for e in equivalents if e["operator"] == record["operator"] and e["line"].strip() == text),
-                     None)
+        mutant = next((d[1:].strip() for d in record["diff"].splitlines() if d.startswith("+")
+                       and not d.startswith("+++")), "")
+        match = next((e for e in equivalents if e["operator"] == record["operator"] and e["line"].strip() == text
+                      and e.get("mutant", mutant).strip() == mutant), None)
         if outcome == "killed":
             out["killed"] += 1
         elif outcome == "incompetent":

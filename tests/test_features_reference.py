@@ -247,3 +247,17 @@ def test_grid_covering_ignores_points_with_any_non_finite_coordinate():
     assert x0 <= 0.0 and x1 >= 2.0 and x1 < 5.0 and y1 < 5.0
     with pytest.raises(InputError, match="empty"):
         GridSpec.covering(np.array([[1.0, 2.0, nan], [nan, 1.0, 0.0]]))
+
+
+def test_fill_holes_weights_each_direction_by_its_inverse_span():
+    # Column 1 is known only at its ends (0), so its three holes are 4 cells apart vertically but only 2 cells
+    # apart horizontally, between the 1s of columns 0 and 2. Blend: (1/2 · 1 + 1/4 · 0) / (1/2 + 1/4) = 2/3.
+    values = np.ones((5, 3))
+    values[1:4, 1] = nan
+    values[[0, 4], 1] = 0.0
+    filled, mask = fill_holes(values)
+    np.testing.assert_allclose(filled[1:4, 1], 2.0 / 3.0, rtol=1e-15)
+    assert mask[1:4, 1].all() and mask.sum() == 3
+    # a gap of one cell, closable only along its row
+    filled, mask = fill_holes(np.array([[1.0, nan, 3.0]]))
+    assert filled[0, 1] == 2.0 and mask[0, 1]
