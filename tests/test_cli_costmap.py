@@ -2,6 +2,7 @@ import subprocess
 import sys
 
 import numpy as np
+from PIL import Image
 
 from terrain_rl import CostMap
 from terrain_rl.cli import main
@@ -17,12 +18,18 @@ def test_costmap_command_writes_map_figure_and_summary(tmp_path, capsys):
                "--figure", str(tmp_path / "map.png")])
     out = capsys.readouterr()
     assert rc == 0
-    assert "passable" in out.out and "impassable" in out.out and "unknown" in out.out
-    assert "dropped (NaN/inf) 5" in out.out
     assert "dropped 5" in out.err  # the warning
     cost_map = CostMap.load(tmp_path / "map.npz")
     assert cost_map.grid.shape == (40, 40)
-    assert (tmp_path / "map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # the printed summary is the saved map's: its cells counted from the passable layer (1600 in all), and
+    # every point but the 5 NaN binned (the grid covers the cloud)
+    passable = cost_map.passable
+    counts = (int((passable == 1).sum()), int((passable == 0).sum()), int(np.isnan(passable).sum()))
+    assert sum(counts) == 1600 and min(counts[:2]) > 0
+    assert "cells       passable {}, impassable {}, unknown {}".format(*counts) in out.out
+    assert f"points      used {len(points) - 5}, dropped (NaN/inf) 5, outside grid 0" in out.out
+    assert cost_map.metadata["points_used"] == len(points) - 5
+    assert Image.open(tmp_path / "map.png").size == (1320, 1100)  # the paper's four panels, 12 × 10 in at 110 dpi
 
 
 def test_errors_are_one_line_without_traceback(tmp_path):

@@ -7,6 +7,7 @@ import numpy as np
 
 from terrain_rl import CostMap, RangeImage
 from terrain_rl.cli import main
+from terrain_rl.rangeimage import Reason
 
 
 def test_simulate_then_costmap(tmp_path, capsys):
@@ -17,11 +18,19 @@ def test_simulate_then_costmap(tmp_path, capsys):
     image = RangeImage.load(scan)
     assert image.shape == (90, 101) and image.labels is not None
     assert image.meta["terrain"]["preset"] == "lunar" and image.meta["frame"] == "base"
-    assert image.valid.sum() > 4000
+    # every ray is an echo, no echo or out of range, as printed
+    valid = int(image.valid.sum())
+    no_echo = int((image.reasons == Reason.NO_ECHO).sum())
+    out_of_range = int((image.reasons == Reason.OUT_OF_RANGE).sum())
+    assert valid + no_echo + out_of_range == 90 * 101
+    assert f"{valid} echoes, {no_echo} no echo, {out_of_range} out of range" in out
     rc = main(["costmap", str(scan), "-o", str(tmp_path / "map.npz"), "--cells", "50"])
     assert rc == 0
     cost = CostMap.load(tmp_path / "map.npz")
-    assert cost.grid.shape == (50, 50) and np.any(cost.passable == 0) and np.any(cost.passable == 1)
+    # the 50 × 50 grid covers the scan: each echo is one point, binned, none outside, none dropped
+    assert cost.grid.shape == (50, 50)
+    assert cost.metadata["points_used"] == valid and cost.metadata["points_outside"] == 0
+    assert np.any(cost.passable == 0) and np.any(cost.passable == 1)
 
 
 def test_simulate_paper_configuration(tmp_path, capsys):
