@@ -9,15 +9,19 @@ import numpy as np
 from planning_helpers import make_map
 
 from terrain_rl.cli import main
+from terrain_rl.planning import Inflation, plan_path
 from terrain_rl.planning.export import OccupancyGrid, load_costmap_2d, load_nav2_map
 
 
-def write_map(tmp_path):
+def _map():
     passable = np.ones((40, 60))
     passable[0:30, 30] = 0
-    cost = np.where(passable == 1, 0.1, 1.0)
+    return make_map(np.where(passable == 1, 0.1, 1.0), passable)
+
+
+def write_map(tmp_path):
     path = tmp_path / "map.npz"
-    make_map(cost, passable).save(path)
+    _map().save(path)
     return path
 
 
@@ -30,8 +34,14 @@ def test_plan_prints_length_cost_time_and_draws(tmp_path, capsys):
     lines = {line.split()[0]: line for line in out.splitlines() if line}
     length = float(lines["length"].split()[1])
     cost = float(lines["cost"].split()[1])
-    # around the wall's end at (3.05, 3.0): at least 2 · |(2.5, 2.45)| = 7.0 m
-    assert 7.0 < length < 9.0 and cost > length
+    # what the planner returns for the same map and options, to the printed 3 decimals
+    planned = plan_path(_map(), (0.5, 0.5), (5.5, 0.5),
+                        inflation=Inflation(inflation_radius=0.3, inscribed_radius=0.15))
+    assert (length, cost) == (round(planned.length, 3), round(planned.cost, 3))
+    # Between cell centres (0.55, 0.55) and (5.55, 0.55), around the wall (x = 3.05, rows 0 … 29): a centre within
+    # 0.15 m of the top lethal centre (3.05, 2.95) is blocked, so the path crosses x = 3.05 at y ≥ 3.15 and is at
+    # least 2 · |(2.5, 2.6)| long; every cell costs at least 0.1, so cost ≥ (1 + 5 · 0.1) · length.
+    assert 2 * np.hypot(2.5, 2.6) <= length and cost >= 1.5 * length - 1e-3
     assert "ms planning" in lines["time"]
     assert (tmp_path / "plan.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
