@@ -85,7 +85,9 @@ def test_rover_drives_on_the_heightfield():
     for _ in range(int(3.0 / model.opt.timestep)):
         mujoco.mj_step(model, data)
     x1, y1, yaw = scene.rover_pose()
-    assert 1.0 < x1 - x0 < 2.0 and abs(y1 - y0) < 0.2 and abs(yaw) < 0.2
+    # wheel rims at 2.5 rad/s × 0.2 m = 0.5 m/s: at most 1.5 m in 3 s (no wheel outruns its rim), and most of
+    # it (wheel slip and a tilt on uneven ground cost a little), straight ahead
+    assert 0.8 * 1.5 < x1 - x0 <= 1.5 * 1.02 and abs(y1 - y0) < 0.2 and abs(yaw) < 0.2
     base_z = data.qpos[2]
     assert abs(base_z - scene.terrain.height_at(x1 - 0.6, y1)) < 0.1  # on the ground, not sunk, not flying
     wheel_geoms = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{w}_tyre") for w in ACTUATORS[:4]}
