@@ -49,8 +49,11 @@ def test_build_costmap_takes_the_fitted_classifier(rng):
     rough_side = cost_map["class"][:, (cols > 18) & (cols < 28)]
     assert np.mean(smooth_side == TerrainClass.SMOOTH) > 0.9
     assert np.mean(rough_side == TerrainClass.ROUGH) > 0.9
-    # Expected cost: smooth 0, rough 0.35 in the K10 table.
-    assert np.nanmean(cost_map.cost[:, (cols > 18) & (cols < 28)]) == pytest.approx(0.35, abs=0.05)
+    # Expected cost under the posterior, smooth 0 and rough 0.35 in the K10 table: 0.35 · p_rough in every
+    # passable cell (float32 layers)
+    passable = cost_map.passable == 1
+    assert passable.sum() > 0.9 * grid.size
+    np.testing.assert_allclose(cost_map.cost[passable], 0.35 * cost_map["p_rough"][passable], rtol=1e-6, atol=1e-7)
     assert np.nanmax(cost_map.cost[:, (cols > 2) & (cols < 12)]) < 0.1
     assert cost_map.metadata["method"]["method"] == "SaliencyGMMClassifier"
 
