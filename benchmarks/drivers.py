@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from terrain_rl.drivers import lms2xx as L
+from terrain_rl.drivers import lms2xx_protocol as P
 from terrain_rl.drivers.acquisition import modelled_scan_time
 from terrain_rl.drivers.emulate import FlatGround, emulated_scan
 from terrain_rl.rangeimage import ScanPlan
@@ -29,7 +29,7 @@ TARGET_ACQUISITION_S = 2.0
 
 def reference_parse(frame: bytes):
     """Per-byte checksum and per-value decoding in plain Python: the obvious implementation."""
-    if frame[0] != 0x02 or L.crc16_reference(frame[:-2]) != frame[-2] | (frame[-1] << 8):
+    if frame[0] != 0x02 or P.crc16_reference(frame[:-2]) != frame[-2] | (frame[-1] << 8):
         raise ValueError("bad frame")
     word_a = frame[5] | (frame[6] << 8)
     count = word_a & 0x3FF
@@ -64,10 +64,10 @@ def rate(fn, frames, min_time=1.0):
 
 def main() -> int:
     rng = np.random.default_rng(0)
-    frames = [L.encode_b0(rng.integers(0, 8183, 361)) for _ in range(64)]
-    fast = rate(lambda f: L.parse_b0(L.parse_telegram(f)), frames)
+    frames = [P.encode_b0(rng.integers(0, 8183, 361)) for _ in range(64)]
+    fast = rate(lambda f: P.parse_b0(P.parse_telegram(f)), frames)
     ref = rate(reference_parse, frames, min_time=0.5)
-    a, b = L.parse_b0(L.parse_telegram(frames[0])), reference_parse(frames[0])
+    a, b = P.parse_b0(P.parse_telegram(frames[0])), reference_parse(frames[0])
     assert np.allclose(a.ranges, b[0], equal_nan=True)
 
     print("## LMS2xx drivers\n")

@@ -71,9 +71,9 @@ PLANTS = [
     Plant("Nav2 image without the row flip", "terrain_rl/planning/export.py",
           "occ = np.asarray(occupancy, dtype=np.int16)[::-1]", "occ = np.asarray(occupancy, dtype=np.int16)",
           ("tests/test_planning_export.py",)),
-    Plant("CRC polynomial slip (0x8005 → 0x8850)", "terrain_rl/drivers/lms2xx.py",
+    Plant("CRC polynomial slip (0x8005 → 0x8850)", "terrain_rl/drivers/lms2xx_protocol.py",
           "reg ^= 0x8005", "reg ^= 0x8850", ("tests/test_drivers_lms2xx.py",)),
-    Plant("CRC over the frame without STX", "terrain_rl/drivers/lms2xx.py",
+    Plant("CRC over the frame without STX", "terrain_rl/drivers/lms2xx_protocol.py",
           "return head + struct.pack(\"<H\", crc16(head))", "return head + struct.pack(\"<H\", crc16(head[1:]))",
           ("tests/test_drivers_lms2xx.py",)),
 ]

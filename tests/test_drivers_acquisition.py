@@ -8,6 +8,7 @@ import pytest
 
 from terrain_rl.cli import main
 from terrain_rl.drivers import lms2xx as L
+from terrain_rl.drivers import lms2xx_protocol as P
 from terrain_rl.drivers import tilt as T
 from terrain_rl.drivers.acquisition import LineRecorder, load_partial, modelled_scan_time, read_record
 from terrain_rl.drivers.emulate import FlatGround, emulated_scan, quantise
@@ -181,7 +182,7 @@ def test_scan_command_reports_a_missing_port_as_one_line(tmp_path, capsys):
 def test_emulated_b0_uses_the_documented_codes():
     ranges = np.array([1.0, np.nan, np.nan, 9.0])
     reasons = np.array([Reason.OK, Reason.NO_ECHO, Reason.DAZZLE, Reason.OK], dtype=np.uint8)
-    decoded, why = L.decode_values(quantise(ranges, reasons, "mm"), 1)
+    decoded, why = P.decode_values(quantise(ranges, reasons, "mm"), 1)
     assert list(why) == [Reason.OK, Reason.NO_ECHO, Reason.DAZZLE, Reason.OUT_OF_RANGE] and decoded[0] == 1.0
 
 

@@ -12,6 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from terrain_rl.drivers import lms2xx as L
+from terrain_rl.drivers import lms2xx_protocol as P
 from terrain_rl.drivers.emulate import FlatGround, LMS200Emulator, quantise
 from terrain_rl.errors import DeviceError, InputError
 from terrain_rl.rangeimage import Reason
@@ -52,10 +53,10 @@ PATIENT = L.LMSTimeouts(ack=0.5, reply=1.0, mode_switch=3.0, config_write=3.0, p
 @pytest.mark.parametrize("name", sorted(REQUEST_VECTORS))
 def test_request_vectors_byte_for_byte(name):
     payload, expected = REQUEST_VECTORS[name]
-    frame = L.build_telegram(payload)
+    frame = P.build_telegram(payload)
     assert frame == bytes.fromhex(expected)
-    assert L.crc16(frame[:-2]) == L.crc16_reference(frame[:-2]) == struct.unpack("<H", frame[-2:])[0]
-    telegram = L.parse_telegram(frame)
+    assert P.crc16(frame[:-2]) == P.crc16_reference(frame[:-2]) == struct.unpack("<H", frame[-2:])[0]
+    telegram = P.parse_telegram(frame)
     assert (telegram.address, telegram.command, telegram.data, telegram.status) == (0, payload[0], payload[1:], None)
 
 
@@ -63,25 +64,25 @@ def test_request_vectors_byte_for_byte(name):
 def test_response_vectors_byte_for_byte(name):
     code, data, status, expected = RESPONSE_VECTORS[name]
     frame = bytes.fromhex(expected)
-    assert L.build_telegram(bytes([code]) + data + bytes([status]), address=0x80) == frame
-    telegram = L.parse_telegram(frame)
+    assert P.build_telegram(bytes([code]) + data + bytes([status]), address=0x80) == frame
+    telegram = P.parse_telegram(frame)
     assert telegram.is_response and telegram.command == code and telegram.data == data and telegram.status == status
 
 
 def test_b0_vector_decodes_ranges_reasons_and_field_bits():
-    scan = L.parse_b0(L.parse_telegram(B0_VECTOR))
+    scan = P.parse_b0(P.parse_telegram(B0_VECTOR))
     assert scan.units == "mm" and len(scan) == 5 and scan.status == 0x10
     np.testing.assert_array_equal(scan.raw, [1000, 2500, 0x1FFF, 0x1FFE, 0x207B])
     np.testing.assert_allclose(scan.ranges[[0, 1, 4]], [1.0, 2.5, 0.123])
     assert np.isnan(scan.ranges[2]) and np.isnan(scan.ranges[3])
     assert list(scan.reasons) == [Reason.OK, Reason.OK, Reason.NO_ECHO, Reason.DAZZLE, Reason.OK]
     assert list(scan.field_a) == [False, False, False, False, True] and not scan.field_b.any()
-    assert L.encode_b0(scan.raw, unit_code=1) == B0_VECTOR
+    assert P.encode_b0(scan.raw, unit_code=1) == B0_VECTOR
 
 
 def test_all_range_codes_dazzle_bit_and_cm_units():
     raw = [0x1FFF, 0x1FFE, 0x1FFD, 0x1FFB, 0x1FFA, 0x1FF7, 0x1FF9, 0x8000 | 500, 0x4000 | 250, 123]
-    scan = L.parse_b0(L.parse_telegram(L.encode_b0(raw, unit_code=0)))
+    scan = P.parse_b0(P.parse_telegram(P.encode_b0(raw, unit_code=0)))
     assert scan.units == "cm"
     assert list(scan.reasons) == [Reason.NO_ECHO, Reason.DAZZLE, Reason.OVERFLOW, Reason.LOW_SNR,
                                   Reason.READ_ERROR, Reason.OUT_OF_RANGE, Reason.READ_ERROR, Reason.DAZZLE,
@@ -91,23 +92,23 @@ def test_all_range_codes_dazzle_bit_and_cm_units():
 
 
 def test_frame_sizes_match_the_fact_sheet():
-    assert [L.frame_bytes(n) for n in (181, 361, 401)] == [372, 732, 812]
-    assert len(L.encode_b0(np.zeros(401))) == 812
-    assert round(L.transmit_time_s(372, 38400) * 1000) == 97
+    assert [P.frame_bytes(n) for n in (181, 361, 401)] == [372, 732, 812]
+    assert len(P.encode_b0(np.zeros(401))) == 812
+    assert round(P.transmit_time_s(372, 38400) * 1000) == 97
 
 
 def test_bad_frames_raise_the_driver_error():
     frame = bytearray(B0_VECTOR)
     frame[-1] ^= 1
-    with pytest.raises(L.LMSProtocolError, match="CRC"):
-        L.parse_telegram(frame)
-    with pytest.raises(L.LMSProtocolError, match="length"):
-        L.parse_telegram(B0_VECTOR[:-1])
-    with pytest.raises(L.LMSProtocolError, match="STX"):
-        L.parse_telegram(b"\x03" + B0_VECTOR[1:])
+    with pytest.raises(P.LMSProtocolError, match="CRC"):
+        P.parse_telegram(frame)
+    with pytest.raises(P.LMSProtocolError, match="length"):
+        P.parse_telegram(B0_VECTOR[:-1])
+    with pytest.raises(P.LMSProtocolError, match="STX"):
+        P.parse_telegram(b"\x03" + B0_VECTOR[1:])
     with pytest.raises(InputError):
-        L.build_telegram(b"")
-    assert issubclass(L.LMSProtocolError, DeviceError)
+        P.build_telegram(b"")
+    assert issubclass(P.LMSProtocolError, DeviceError)
 
 
 def _mutations():
@@ -120,10 +121,10 @@ def _mutations():
 
 def _parse_all(data: bytes):
     try:
-        telegram = L.parse_telegram(data)
+        telegram = P.parse_telegram(data)
         if telegram.command == 0xB0:
-            L.parse_b0(telegram)
-    except L.LMSProtocolError:
+            P.parse_b0(telegram)
+    except P.LMSProtocolError:
         pass
 
 
@@ -153,9 +154,9 @@ def test_fuzz_mutated_frames_raise_only_the_driver_error(case):
 @settings(max_examples=200, deadline=None)
 @given(st.lists(st.integers(0, 0xFFFF), min_size=1, max_size=401), st.integers(0, 1))
 def test_fuzz_b0_round_trip_and_fast_crc_matches_reference(values, unit):
-    frame = L.encode_b0(values, unit_code=unit)
-    assert L.crc16(frame[:-2]) == L.crc16_reference(frame[:-2])
-    scan = L.parse_b0(L.parse_telegram(frame))
+    frame = P.encode_b0(values, unit_code=unit)
+    assert P.crc16(frame[:-2]) == P.crc16_reference(frame[:-2])
+    scan = P.parse_b0(P.parse_telegram(frame))
     np.testing.assert_array_equal(scan.raw, values)
     assert np.array_equal(np.isfinite(scan.ranges), scan.reasons == Reason.OK)
 
@@ -203,9 +204,9 @@ def test_initialise_detects_baud_switches_rate_variant_and_writes_units_once(emu
         scan = lms.read_scan()
         assert len(scan) == 201 and scan.units == "mm"
         expected, reasons, _ = FlatGround().measure_line(np.deg2rad(-30.0), emulator.beam_angles_rad())
-        np.testing.assert_array_equal(scan.ranges, L.decode_values(quantise(expected, reasons, "mm"), 1)[0])
+        np.testing.assert_array_equal(scan.ranges, P.decode_values(quantise(expected, reasons, "mm"), 1)[0])
         assert np.isfinite(scan.ranges).sum() > 100
-    assert emulator.baud == 9600 and emulator.mode == L.MODE_ON_REQUEST  # close() restored the defaults
+    assert emulator.baud == 9600 and emulator.mode == P.MODE_ON_REQUEST  # close() restored the defaults
 
 
 @pytest.mark.parametrize("start_baud", [19200, 38400])
@@ -221,7 +222,7 @@ def test_stream_yields_scans_and_returns_to_mode_25(emulator):
         stream = lms.stream()
         scans = [next(stream) for _ in range(5)]
         stream.close()
-        assert emulator.mode == L.MODE_ON_REQUEST and emulator.scans_sent >= 5
+        assert emulator.mode == P.MODE_ON_REQUEST and emulator.scans_sent >= 5
         assert all(len(s) == 181 and s.units == "cm" for s in scans)
         assert len(lms.read_scan()) == 181  # on-request mode works again after streaming
 

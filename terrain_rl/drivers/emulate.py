@@ -31,7 +31,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..rangeimage import LMS200_VARIANTS, MIRROR_TURN_S, Mount, RangeImage, Reason, ScanPlan, sensor_rays
-from . import lms2xx as L
+from . import lms2xx_protocol as P
 from . import tilt as T
 
 #: Faults the emulators can inject.
@@ -443,10 +443,10 @@ class LMS200Emulator(PtyDevice):
         except (TypeError, ValueError):
             self._source_takes_units = False
         self.tilt_rad = tilt_rad or (lambda: 0.0)
-        self.mode = L.MODE_ON_REQUEST
+        self.mode = P.MODE_ON_REQUEST
         self.fov, self.resolution = int(variant[0]), float(variant[1])
-        self.config = bytearray(L.CONFIG_LEN)
-        self.config[L.CONFIG_UNITS_OFFSET] = L.UNITS_CODES[units]
+        self.config = bytearray(P.CONFIG_LEN)
+        self.config[P.CONFIG_UNITS_OFFSET] = P.UNITS_CODES[units]
         self.config_writes = 0
         self.scans_sent = 0
         self.requests: Counter[int] = Counter()  # valid requests received, by command code
@@ -457,7 +457,7 @@ class LMS200Emulator(PtyDevice):
 
     @property
     def units(self) -> str:
-        return "mm" if self.config[L.CONFIG_UNITS_OFFSET] == 1 else "cm"
+        return "mm" if self.config[P.CONFIG_UNITS_OFFSET] == 1 else "cm"
 
     def beam_angles_rad(self) -> np.ndarray:
         start = 90.0 - self.fov / 2.0
@@ -469,14 +469,14 @@ class LMS200Emulator(PtyDevice):
 
     # --------------------------------------------------------------------------- frames
     def _poll_interval(self) -> float:
-        if self.mode == L.MODE_STREAM:
+        if self.mode == P.MODE_STREAM:
             return max(0.0, self._next_stream - time.monotonic())
         return 0.05
 
     def on_bytes(self, data: bytes) -> None:
         self._buffer.extend(data)
         while True:
-            start = self._buffer.find(bytes([L.STX]))
+            start = self._buffer.find(bytes([P.STX]))
             if start < 0:
                 self._buffer.clear()
                 break
@@ -484,7 +484,7 @@ class LMS200Emulator(PtyDevice):
             if len(self._buffer) < 4:
                 break
             length = self._buffer[2] | (self._buffer[3] << 8)
-            if length + 6 > L.MAX_FRAME or length < 1:
+            if length + 6 > P.MAX_FRAME or length < 1:
                 del self._buffer[:1]
                 continue
             if len(self._buffer) < length + 6:
@@ -492,17 +492,17 @@ class LMS200Emulator(PtyDevice):
             frame = bytes(self._buffer[: length + 6])
             address = frame[1]
             try:
-                telegram = L.parse_telegram(frame)
-            except L.LMSProtocolError:
+                telegram = P.parse_telegram(frame)
+            except P.LMSProtocolError:
                 del self._buffer[:1]
                 if address in (0x00,):
-                    self.write(bytes([L.NAK]))
+                    self.write(bytes([P.NAK]))
                 continue
             del self._buffer[: length + 6]
             if telegram.address not in (0x00,) or telegram.is_response:
                 continue  # another device's address: silence
             self._request(telegram)
-        if self.mode == L.MODE_STREAM and time.monotonic() >= self._next_stream:
+        if self.mode == P.MODE_STREAM and time.monotonic() >= self._next_stream:
             self._next_stream = time.monotonic() + (MIRROR_TURN_S * self._turns() if self.realtime else 0.002)
             self.write(self._b0())
 
@@ -527,9 +527,9 @@ class LMS200Emulator(PtyDevice):
             self._stop.wait(fault.delay)
 
     def _response(self, payload: bytes, status: int = 0x10) -> bytes:
-        return L.build_telegram(payload + bytes([status]), 0x80)
+        return P.build_telegram(payload + bytes([status]), 0x80)
 
-    def _request(self, telegram: L.Telegram) -> None:
+    def _request(self, telegram: P.Telegram) -> None:
         code = telegram.command
         self.requests[code] += 1
         fault = self.take_fault(code)
@@ -540,7 +540,7 @@ class LMS200Emulator(PtyDevice):
             self.vanish()
             return
         if kind == "nak":
-            self.write(bytes([L.NAK]))
+            self.write(bytes([P.NAK]))
             return
         if kind == "baud":
             self.baud = fault.rate  # a power glitch: the device restarts at another rate and misses this one
@@ -550,13 +550,13 @@ class LMS200Emulator(PtyDevice):
         byte_fault = kind in ("crc", "drop", "garble", "noise", "split")
         if not byte_fault:
             # The real device acknowledges within 60 ms, before it assembles the answer (a scan may take a turn).
-            self.write(bytes([L.ACK]))
+            self.write(bytes([P.ACK]))
         after = None
         response = None
         data = telegram.data
         if code == 0x20:
             response, after = self._mode(data)
-        elif code == 0x30 and data[:1] == b"\x01" and self.mode in (L.MODE_ON_REQUEST, L.MODE_STREAM):
+        elif code == 0x30 and data[:1] == b"\x01" and self.mode in (P.MODE_ON_REQUEST, P.MODE_STREAM):
             if self.realtime:
                 time.sleep(MIRROR_TURN_S * self._turns())
             response = self._b0()
@@ -566,7 +566,7 @@ class LMS200Emulator(PtyDevice):
             response = self._response(b"\xba" + self.TYPE)
         elif code == 0x32:
             response = self._response(b"\xb2")
-        elif code == 0x3B and len(data) == 4 and self.mode == L.MODE_ON_REQUEST:
+        elif code == 0x3B and len(data) == 4 and self.mode == P.MODE_ON_REQUEST:
             angle, res = struct.unpack("<HH", data)
             if (angle, res / 100.0) in LMS200_VARIANTS:
                 self.fov, self.resolution = angle, res / 100.0
@@ -577,36 +577,36 @@ class LMS200Emulator(PtyDevice):
                                                                           int(round(self.resolution * 100))))
         elif code == 0x74:
             response = self._response(b"\xf4" + bytes(self.config))
-        elif code == 0x77 and self.mode == L.MODE_INSTALLATION and len(data) == L.CONFIG_LEN:
+        elif code == 0x77 and self.mode == P.MODE_INSTALLATION and len(data) == P.CONFIG_LEN:
             self.config[:] = data
             self.config_writes += 1
             response = self._response(b"\xf7\x01" + bytes(self.config))
         elif code == 0x10:
             if byte_fault:
-                self.write(bytes([L.ACK]))
+                self.write(bytes([P.ACK]))
             self.write(self._response(b"\x91"))
-            self.baud, self.mode = 9600, L.MODE_ON_REQUEST
+            self.baud, self.mode = 9600, P.MODE_ON_REQUEST
             self.write(self._response(b"\x90"))
             return
         if response is None:
-            response = L.build_telegram(b"\x92\x10", 0x80)  # valid but not allowed
+            response = P.build_telegram(b"\x92\x10", 0x80)  # valid but not allowed
         # A byte-level fault applies to ACK and frame together (so "drop index 0" loses the ACK).
-        self.send_reply((bytes([L.ACK]) if byte_fault else b"") + response, fault)
+        self.send_reply((bytes([P.ACK]) if byte_fault else b"") + response, fault)
         if after is not None:
             after()
 
     def _mode(self, data: bytes):
         mode = data[0] if data else None
-        if mode == L.MODE_INSTALLATION:
-            ok = data[1:] == L.INSTALLATION_PASSWORD
+        if mode == P.MODE_INSTALLATION:
+            ok = data[1:] == P.INSTALLATION_PASSWORD
             if ok:
                 self.mode = mode
             return self._response(b"\xa0" + (b"\x00" if ok else b"\x01")), None
-        if mode in (L.MODE_STREAM, L.MODE_ON_REQUEST) and len(data) == 1:
+        if mode in (P.MODE_STREAM, P.MODE_ON_REQUEST) and len(data) == 1:
             self.mode = mode
             self._next_stream = time.monotonic() + 0.005
             return self._response(b"\xa0\x00"), None
-        bauds = {v: k for k, v in L.BAUD_MODES.items()}
+        bauds = {v: k for k, v in P.BAUD_MODES.items()}
         if mode in bauds and len(data) == 1:
             def switch():
                 self.baud = bauds[mode]
@@ -614,14 +614,14 @@ class LMS200Emulator(PtyDevice):
         return self._response(b"\xa0\x01"), None
 
     def _status_data(self) -> bytes:
-        raw = bytearray(L.STATUS_PAYLOAD_LEN - 1)  # index 0 is the B1 byte; the last is the status byte
+        raw = bytearray(P.STATUS_PAYLOAD_LEN - 1)  # index 0 is the B1 byte; the last is the status byte
         raw[1:8] = b"V02.30 "
-        raw[L.STATUS_MODE] = self.mode
-        raw[L.STATUS_STATUS] = 0
-        struct.pack_into("<H", raw, L.STATUS_ANGLE, self.fov)
-        struct.pack_into("<H", raw, L.STATUS_RESOLUTION, int(round(self.resolution * 100)))
-        struct.pack_into("<H", raw, L.STATUS_BAUD, L.BAUD_WORDS[self.baud])
-        raw[L.STATUS_UNITS] = self.config[L.CONFIG_UNITS_OFFSET]
+        raw[P.STATUS_MODE] = self.mode
+        raw[P.STATUS_STATUS] = 0
+        struct.pack_into("<H", raw, P.STATUS_ANGLE, self.fov)
+        struct.pack_into("<H", raw, P.STATUS_RESOLUTION, int(round(self.resolution * 100)))
+        struct.pack_into("<H", raw, P.STATUS_BAUD, P.BAUD_WORDS[self.baud])
+        raw[P.STATUS_UNITS] = self.config[P.CONFIG_UNITS_OFFSET]
         return bytes(raw[1:])
 
     def _measure(self):
@@ -642,7 +642,7 @@ class LMS200Emulator(PtyDevice):
     def _b0(self) -> bytes:
         ranges, reasons, _ = self._measure()
         self.scans_sent += 1
-        return L.encode_b0(quantise(ranges, reasons, self.units), L.UNITS_CODES[self.units])
+        return P.encode_b0(quantise(ranges, reasons, self.units), P.UNITS_CODES[self.units])
 
 
 # ================================================================================================ one call
