@@ -9,7 +9,8 @@ The public API of the paper's pipeline::
 
 from .costmap import CostMap, CostMethod, ThresholdBaseline, build_costmap
 from .errors import DeviceError, DeviceTimeout, FileFormatError, InputError, TerrainRLError
-from .features.grid import GridSpec, GridStats, bin_points
+from .features.grid import GridStats, bin_points
+from .grid import GridSpec
 from .rangeimage import Mount, RangeImage, Reason
 
 __version__ = "0.1.0"

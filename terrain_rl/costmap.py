@@ -1,6 +1,6 @@
 """The cost map, the paper's threshold decision (the baseline), and ``build_costmap``.
 
-A :class:`CostMap` is a :class:`~terrain_rl.features.GridSpec`, named float32 layers of the grid's shape
+A :class:`CostMap` is a :class:`~terrain_rl.grid.GridSpec`, named float32 layers of the grid's shape
 (NaN = unknown) and metadata. Every producer (the threshold baseline, the saliency classifier) fills the same
 type, so planners, exporters, environments and evaluations take either.
 """
@@ -17,8 +17,9 @@ import numpy as np
 
 from ._npz import read_versioned_npz
 from .errors import FileFormatError, InputError
-from .features.grid import GridSpec, as_points, bin_points
+from .features.grid import bin_points
 from .features.layers import DEFAULT_MIN_POINTS, grid_features
+from .grid import GridSpec, as_points
 
 COSTMAP_FORMAT = "terrain_rl.costmap"
 COSTMAP_VERSION = 1

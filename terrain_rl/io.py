@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import FileFormatError, InputError
-from .features.grid import as_points
+from .grid import as_points
 
 TEXT_SUFFIXES = (".xyz", ".csv", ".txt")
 SUPPORTED_SUFFIXES = (".npy", ".npz", *TEXT_SUFFIXES, ".ply", ".las", ".laz")

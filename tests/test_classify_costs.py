@@ -9,8 +9,8 @@ from terrain_rl.classify import ClassifierCostMethod, CostTable, SaliencyGMMClas
 from terrain_rl.costmap import ThresholdBaseline
 from terrain_rl.errors import InputError
 from terrain_rl.features import bin_points, grid_features
-from terrain_rl.features.grid import GridSpec
 from terrain_rl.features.points import cell_feature_table
+from terrain_rl.grid import GridSpec
 from terrain_rl.rover import RoverProfile
 
 

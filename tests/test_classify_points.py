@@ -9,8 +9,8 @@ from scipy.spatial import cKDTree
 
 from terrain_rl.errors import InputError
 from terrain_rl.features import bin_points, grid_features
-from terrain_rl.features.grid import GridSpec
 from terrain_rl.features.points import CELL_FEATURES, POINT_FEATURES, cell_feature_table, point_features
+from terrain_rl.grid import GridSpec
 
 
 def surface_cloud(rng, n=4000, size=6.0, noise=0.01):

@@ -27,9 +27,10 @@ from sklearn.metrics import confusion_matrix, precision_recall_fscore_support
 
 from ..classes import CLASS_NAMES, TerrainClass
 from ..errors import InputError
-from ..features.grid import GridSpec, bin_points
+from ..features.grid import bin_points
 from ..features.layers import DEFAULT_MIN_POINTS, grid_features
 from ..features.points import FeatureTable, cell_feature_table, point_features
+from ..grid import GridSpec
 from ..rover import K10, RoverProfile
 from .costs import CELL_RESOLUTION, ClassifierCostMethod, CostTable
 from .gmm import SaliencyGMMClassifier

@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from ..errors import InputError
-from ..features.grid import GridSpec
+from ..grid import GridSpec
 
 #: Pad values of the channels (cost, lethal, unknown) beyond the map: off the map is lethal.
 OFF_MAP = (255, 255, 0)

@@ -27,7 +27,7 @@ from ..classes import CLASS_NAMES
 from ..classify.costs import CostTable
 from ..costmap import CostMap
 from ..errors import InputError
-from ..features.grid import GridSpec
+from ..grid import GridSpec
 from ..rover import K10, RoverProfile
 from ..sim.terrain import PRESETS, Terrain, generate_terrain
 

@@ -2,7 +2,7 @@
 
 numpy's ``bincount`` binning takes about 8 ms for 72,000 points on the CI machines, against a budget of about
 1 ms for the whole map (500× the per-cell loop); this is one pass in compiled code (numba, cached on disk after
-the first call). The validated entry points are ``grid.bin_points`` and ``GridSpec.covering``.
+the first call). The validated entry point is ``features.grid.bin_points``.
 """
 
 from __future__ import annotations
@@ -113,23 +113,3 @@ def cell_index_kernel(points, x0, y0, resolution, rows, cols):
             continue
         out[i] = int(fr) * cols + int(fc)
     return out
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def finite_bounds_kernel(points):
-    """(x_min, x_max, y_min, y_max, finite count) over the rows with three finite coordinates."""
-    x_min = np.inf
-    x_max = -np.inf
-    y_min = np.inf
-    y_max = -np.inf
-    n_finite = 0
-    for i in range(points.shape[0]):
-        x = points[i, 0]
-        y = points[i, 1]
-        if math.isfinite(x) and math.isfinite(y) and math.isfinite(points[i, 2]):
-            n_finite += 1
-            x_min = min(x_min, x)
-            x_max = max(x_max, x)
-            y_min = min(y_min, y)
-            y_max = max(y_max, y)
-    return x_min, x_max, y_min, y_max, n_finite

@@ -25,9 +25,10 @@ from scipy.ndimage import maximum_filter, minimum_filter, uniform_filter
 from scipy.spatial import cKDTree
 
 from ..errors import InputError
+from ..grid import GridSpec, as_points
 from ._eigen_kernel import eigh3_kernel
 from .eigen import saliencies
-from .grid import GridSpec, as_points, bin_points
+from .grid import bin_points
 
 #: Fewest neighbours (the point included) whose covariance has a meaningful λ2: a plane needs 3.
 DEFAULT_MIN_NEIGHBORS = 5

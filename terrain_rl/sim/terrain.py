@@ -38,7 +38,7 @@ from scipy import ndimage
 
 from ..classes import HazardKind, TerrainClass
 from ..errors import InputError
-from ..features.grid import GridSpec, as_points
+from ..grid import GridSpec, as_points
 from ..rover import K10, RoverProfile
 from .raycast import HeightfieldGeometry, RayCaster
 

@@ -1,0 +1,175 @@
+"""The grid every cost map lives on: :class:`GridSpec`, and the validation of (N, 3) point arrays.
+
+``GridSpec`` follows nav_msgs/OccupancyGrid: ``origin`` is the (x, y) of the lower-left corner of cell (0, 0),
+rows follow y and columns follow x, and arrays are row-major with x fastest. Cells are square.
+
+A shared type at the bottom of the house: the simulator's terrains, the feature layers, cost maps, planners
+and environments all use it, so it imports nothing of terrain_rl but the errors. The binning of points into a
+grid (``GridStats``, ``bin_points``) is a feature stage and lives in :mod:`terrain_rl.features.grid`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from .errors import InputError
+
+
+# Compiled like the binning kernels (features/_binning.py): one pass over the cloud, no temporaries.
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def finite_bounds_kernel(points):
+    """(x_min, x_max, y_min, y_max, finite count) over the rows with three finite coordinates."""
+    x_min = np.inf
+    x_max = -np.inf
+    y_min = np.inf
+    y_max = -np.inf
+    n_finite = 0
+    for i in range(points.shape[0]):
+        x = points[i, 0]
+        y = points[i, 1]
+        if math.isfinite(x) and math.isfinite(y) and math.isfinite(points[i, 2]):
+            n_finite += 1
+            x_min = min(x_min, x)
+            x_max = max(x_max, x)
+            y_min = min(y_min, y)
+            y_max = max(y_max, y)
+    return x_min, x_max, y_min, y_max, n_finite
+
+
+def as_points(points, name: str = "points") -> np.ndarray:
+    """Validate an (N, 3) array of coordinates and return it as float64 (NaN/inf rows kept)."""
+    try:
+        array = np.asarray(points, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be a numeric (N, 3) array of x, y, z in metres ({exc})") from exc
+    if array.ndim != 2 or array.shape[1] != 3:
+        raise InputError(
+            f"{name} must have shape (N, 3) (x, y, z in metres), got shape {array.shape}; "
+            "stack the coordinates as columns"
+        )
+    return array
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """A regular grid of square cells.
+
+    Args:
+        origin: (x0, y0) in metres, the lower-left corner of cell (0, 0).
+        resolution: cell side in metres, > 0.
+        shape: (rows, cols); rows follow y, columns follow x.
+    """
+
+    origin: tuple[float, float]
+    resolution: float
+    shape: tuple[int, int]
+
+    def __post_init__(self):
+        try:
+            origin = (float(self.origin[0]), float(self.origin[1]))
+            shape = (int(self.shape[0]), int(self.shape[1]))
+            resolution = float(self.resolution)
+        except (TypeError, ValueError, IndexError) as exc:
+            raise InputError(
+                "GridSpec needs origin=(x0, y0), resolution=r and shape=(rows, cols)"
+            ) from exc
+        if len(self.origin) != 2 or len(self.shape) != 2:
+            raise InputError("GridSpec needs origin=(x0, y0) and shape=(rows, cols)")
+        if not (math.isfinite(origin[0]) and math.isfinite(origin[1])):
+            raise InputError(f"grid origin must be finite, got {origin}")
+        if not math.isfinite(resolution) or resolution <= 0:
+            raise InputError(f"grid resolution must be a positive number of metres, got {self.resolution}")
+        if shape[0] != self.shape[0] or shape[1] != self.shape[1] or shape[0] <= 0 or shape[1] <= 0:
+            raise InputError(f"grid shape must be two positive integers (rows, cols), got {self.shape}")
+        object.__setattr__(self, "origin", origin)
+        object.__setattr__(self, "shape", shape)
+        object.__setattr__(self, "resolution", resolution)
+
+    @classmethod
+    def covering(cls, points, cells: int | None = 100, resolution: float | None = None,
+                 margin: float = 0.0) -> GridSpec:
+        """The grid over a cloud's x-y extent.
+
+        With ``cells`` (the paper's 100 × 100 by default) the grid is ``cells × cells`` square cells whose side
+        fits the longer extent, centred on the shorter one. With ``resolution`` instead, the shape follows
+        from the extent. NaN/inf points are ignored.
+        """
+        array = np.ascontiguousarray(as_points(points))
+        x_min, x_max, y_min, y_max, n_finite = finite_bounds_kernel(array)
+        if n_finite == 0:
+            raise InputError("cannot build a grid over an empty cloud (no finite points)")
+        lo = np.array([x_min, y_min]) - margin
+        hi = np.array([x_max, y_max]) + margin
+        extent = hi - lo
+        if resolution is not None:
+            if not np.isfinite(resolution) or resolution <= 0:
+                raise InputError(f"grid resolution must be a positive number of metres, got {resolution}")
+            # +1 cell so a point on the upper edge still falls inside.
+            cols, rows = (np.floor(extent / resolution).astype(int) + 1).tolist()
+            return cls(origin=(lo[0], lo[1]), resolution=resolution, shape=(rows, cols))
+        if cells is None or int(cells) != cells or cells <= 0:
+            raise InputError(f"the number of cells must be a positive integer, got {cells}")
+        side = float(extent.max())
+        if side <= 0:
+            raise InputError(
+                "the cloud has zero x-y extent, so a cells × cells grid is undefined; pass a resolution"
+            )
+        # Widen by a relative hair so the farthest point lands in the last cell, not one past it.
+        res = side / cells * (1.0 + 1e-9)
+        center = (lo + hi) / 2.0
+        x0, y0 = center - res * cells / 2.0
+        return cls(origin=(x0, y0), resolution=res, shape=(int(cells), int(cells)))
+
+    @property
+    def rows(self) -> int:
+        return self.shape[0]
+
+    @property
+    def cols(self) -> int:
+        return self.shape[1]
+
+    @property
+    def size(self) -> int:
+        return self.shape[0] * self.shape[1]
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """(x_min, x_max, y_min, y_max) in metres, as matplotlib's ``extent`` with ``origin="lower"``."""
+        x0, y0 = self.origin
+        return (x0, x0 + self.cols * self.resolution, y0, y0 + self.rows * self.resolution)
+
+    def cell_centers(self) -> tuple[np.ndarray, np.ndarray]:
+        """x of each column's centre and y of each row's centre."""
+        x = self.origin[0] + (np.arange(self.cols) + 0.5) * self.resolution
+        y = self.origin[1] + (np.arange(self.rows) + 0.5) * self.resolution
+        return x, y
+
+    def world_to_cell(self, x, y):
+        """(row, col) integer indices of world coordinates, and a mask of those inside the grid."""
+        col = np.floor((np.asarray(x, dtype=float) - self.origin[0]) / self.resolution)
+        row = np.floor((np.asarray(y, dtype=float) - self.origin[1]) / self.resolution)
+        with np.errstate(invalid="ignore"):
+            inside = (row >= 0) & (row < self.rows) & (col >= 0) & (col < self.cols)
+        row = np.where(inside, row, 0).astype(np.intp)
+        col = np.where(inside, col, 0).astype(np.intp)
+        return row, col, inside
+
+    def cell_to_world(self, row, col):
+        """World (x, y) of cell centres."""
+        x = self.origin[0] + (np.asarray(col, dtype=float) + 0.5) * self.resolution
+        y = self.origin[1] + (np.asarray(row, dtype=float) + 0.5) * self.resolution
+        return x, y
+
+    def contains(self, x, y) -> np.ndarray:
+        return self.world_to_cell(x, y)[2]
+
+    def to_dict(self) -> dict:
+        return {"origin": list(self.origin), "resolution": self.resolution, "shape": list(self.shape)}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> GridSpec:
+        return cls(origin=tuple(data["origin"]), resolution=data["resolution"], shape=tuple(data["shape"]))
