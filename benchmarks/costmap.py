@@ -25,9 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from terrain_rl import GridSpec, ThresholdBaseline, bin_points, build_costmap
-from terrain_rl.drivers.geometry import interlace, to_points
 from terrain_rl.features import grid_features
-from terrain_rl.rangeimage import Mount, RangeImage, Reason, ScanPlan, sensor_rays
+from terrain_rl.rangeimage import Mount, RangeImage, Reason, ScanPlan, interlace, sensor_rays, to_points
 from terrain_rl.results import Target, check_targets
 
 # The per-cell loop lives with the tests, which check the library against it too.

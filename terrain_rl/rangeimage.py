@@ -1,8 +1,12 @@
 """The range image: what a tilting 2-D LIDAR delivers, from hardware, the emulator or the ray caster.
 
 A :class:`RangeImage` holds one row per tilt line and one column per beam. It is the one type every range
-source produces (``drivers.acquisition``, ``sim.lidar``) and every consumer reads (``drivers.geometry``), so
-nothing downstream can tell simulation from hardware.
+source produces (``drivers.acquisition``, ``sim.lidar``) and every consumer reads, so nothing downstream can
+tell simulation from hardware. Its geometry lives here too: :func:`sensor_rays` (the rays of every sample),
+:func:`to_points` (range image → base-frame points, the inverse of those rays), :func:`interlace` (two images
+→ one) and :func:`paper_points` (the paper's per-line formula, the reference ``to_points`` is tested against).
+The mount is configurable (:class:`Mount`: height of the top, pivot below the top and forward of the mounting
+face, scan-centre offset); the paper's 1 m / 4.0 in / 8.3 in are its defaults.
 
 Frames (see DESIGN.md):
 
@@ -12,6 +16,9 @@ Frames (see DESIGN.md):
   ``[[1, 0, 0], [0, cos φ, −sin φ], [0, sin φ, cos φ]]`` in its (lateral, forward, up) frame: positive φ tilts
   the scan plane up, negative φ looks down at the ground (the mount allows −75° … +15°).
 * **Base frame.** ROS REP-103 (x forward, y left, z up), origin on the ground below the front mounting face.
+
+The paper maps each planar scan (ρ, θ, 0) to Cartesian coordinates with a rotation through the tilt angle φ
+about the scanner's lateral axis, not a spherical transform (pitch and beam angle are dependent axes).
 """
 
 from __future__ import annotations
@@ -137,7 +144,7 @@ def sensor_rays(mount: Mount, beam_angles_rad, tilt_angles_rad):
 
     Returns ``origins`` of shape (lines, 3) and ``directions`` of shape (lines, beams, 3). A sample of range ρ
     lies at ``origins[i] + ρ * directions[i, j]``. This is the paper's rotation about the tilt axis, written
-    in REP-103 axes; the simulator casts these rays and the drivers' geometry turns ranges into points with
+    in REP-103 axes; the simulator casts these rays and :func:`to_points` turns ranges into points with
     them, so both agree by construction.
     """
     theta = np.asarray(beam_angles_rad, dtype=float)
@@ -245,6 +252,96 @@ class RangeImage:
                 labels=data["labels"] if "labels" in data else None,
                 meta=json.loads(str(data["meta"])),
             )
+
+
+# ------------------------------------------------------------------------------- range image → points
+def to_points(image: RangeImage, mount: Mount | None = None, *, return_index: bool = False,
+              return_labels: bool = False):
+    """Points (N, 3) of every valid sample, row-major over (line, beam).
+
+    Args:
+        image: the range image; samples whose reason is not OK are skipped.
+        mount: override the image's own mount geometry.
+        return_index: also return the (line, beam) index of each point, shape (N, 2).
+        return_labels: also return the image's per-sample ground-truth labels (simulation), shape (N,).
+    """
+    if not isinstance(image, RangeImage):
+        raise InputError(f"to_points needs a RangeImage, got {type(image).__name__}")
+    mount = image.mount if mount is None else mount
+    origins, directions = sensor_rays(mount, image.beam_angles, image.tilt_angles)
+    valid = image.valid
+    lines, beams = np.nonzero(valid)
+    rho = image.ranges[lines, beams]
+    points = origins[lines] + rho[:, None] * directions[lines, beams]
+    out = [points]
+    if return_index:
+        out.append(np.stack([lines, beams], axis=1))
+    if return_labels:
+        if image.labels is None:
+            raise InputError("this range image has no ground-truth labels (only simulated scans do)")
+        out.append(image.labels[lines, beams])
+    return out[0] if len(out) == 1 else tuple(out)
+
+
+def interlace(first: RangeImage, second: RangeImage) -> RangeImage:
+    """Merge two range images of the same beams into one, lines ordered by tilt angle.
+
+    The paper's main configuration is two interlaced 180-line images: the second offset by half a tilt step.
+    Both must share beam angles and mount; timestamps keep their own scan's clock.
+    """
+    if first.ranges.shape[1] != second.ranges.shape[1] or not np.allclose(
+        first.beam_angles, second.beam_angles
+    ):
+        raise InputError("interlaced range images must have the same beam angles (FOV and resolution)")
+    if first.mount != second.mount:
+        raise InputError("interlaced range images must come from the same mount")
+    tilt = np.concatenate([first.tilt_angles, second.tilt_angles])
+    order = np.argsort(tilt, kind="stable")
+
+    def merged(a, b):
+        return np.concatenate([a, b])[order]
+
+    labels = None
+    if first.labels is not None and second.labels is not None:
+        labels = merged(first.labels, second.labels)
+    return RangeImage(
+        ranges=merged(first.ranges, second.ranges),
+        reasons=merged(first.reasons, second.reasons),
+        beam_angles=first.beam_angles,
+        tilt_angles=tilt[order],
+        timestamps=merged(first.timestamps, second.timestamps),
+        mount=first.mount,
+        labels=labels,
+        meta={"interlaced": [first.meta, second.meta]},
+    )
+
+
+def tilt_rotation(tilt_rad: float) -> np.ndarray:
+    """The paper's rotation by φ about the sensor's lateral axis, in its (lateral, forward, up) frame:
+    ``[[1, 0, 0], [0, cos φ, −sin φ], [0, sin φ, cos φ]]``."""
+    c, s = np.cos(tilt_rad), np.sin(tilt_rad)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def paper_points(image: RangeImage, mount: Mount | None = None) -> np.ndarray:
+    """Points written literally as the paper does it, line by line: the planar sample (ρ cos θ, ρ sin θ, 0)
+    plus the scan offset, rotated by :func:`tilt_rotation`, moved to the pivot and re-axed to REP-103.
+
+    The reference that :func:`to_points` (vectorised through ``sensor_rays``) is tested against."""
+    if not isinstance(image, RangeImage):
+        raise InputError(f"paper_points needs a RangeImage, got {type(image).__name__}")
+    mount = image.mount if mount is None else mount
+    # (lateral, forward, up) → REP-103 (x forward, y left, z up); lateral points to the scanner's right (θ = 0).
+    to_base = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    offset = np.asarray(mount.scan_offset, dtype=float)
+    out = []
+    for line, phi in enumerate(image.tilt_angles):
+        ok = image.valid[line]
+        rho, theta = image.ranges[line, ok], image.beam_angles[ok]
+        planar = np.stack([rho * np.cos(theta), rho * np.sin(theta), np.zeros_like(rho)], axis=1) + offset
+        sensor = planar @ tilt_rotation(phi).T
+        out.append(mount.pivot + sensor @ to_base.T)
+    return np.concatenate(out) if out else np.empty((0, 3))
 
 
 @dataclass(frozen=True)

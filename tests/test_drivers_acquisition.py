@@ -12,9 +12,8 @@ from terrain_rl.drivers import lms2xx_protocol as P
 from terrain_rl.drivers import tilt as T
 from terrain_rl.drivers.acquisition import LineRecorder, load_partial, modelled_scan_time, read_record
 from terrain_rl.drivers.emulate import FlatGround, emulated_scan, quantise
-from terrain_rl.drivers.geometry import paper_points, to_points
 from terrain_rl.errors import FileFormatError, InputError
-from terrain_rl.rangeimage import Mount, RangeImage, Reason, ScanPlan
+from terrain_rl.rangeimage import Mount, RangeImage, Reason, ScanPlan, paper_points, to_points
 from terrain_rl.sim.lidar import LidarErrorModel, SimulatedLidar
 from terrain_rl.sim.terrain import generate_terrain
 

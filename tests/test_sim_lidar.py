@@ -8,9 +8,8 @@ import pytest
 
 from terrain_rl import build_costmap
 from terrain_rl.classes import TerrainClass
-from terrain_rl.drivers.geometry import to_points
 from terrain_rl.errors import InputError
-from terrain_rl.rangeimage import Mount, RangeImage, Reason, ScanPlan, sensor_rays
+from terrain_rl.rangeimage import Mount, RangeImage, Reason, ScanPlan, sensor_rays, to_points
 from terrain_rl.sim.lidar import LidarErrorModel, SimulatedLidar, world_points
 from terrain_rl.sim.terrain import Primitive, flat_terrain, generate_terrain
 

@@ -19,8 +19,7 @@ def load_points(path):
         with np.load(path, allow_pickle=False) as data:
             is_range_image = "format" in data.files and str(data["format"]) == RANGE_IMAGE_FORMAT
         if is_range_image:
-            from ..drivers.geometry import to_points
-            from ..rangeimage import RangeImage
+            from ..rangeimage import RangeImage, to_points
 
             image = RangeImage.load(path)
             return to_points(image), f"range image {path.name} ({image.shape[0]} × {image.shape[1]})"

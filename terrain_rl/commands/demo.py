@@ -43,12 +43,11 @@ def run(args) -> int:
     from ..classify import DEFAULT_MODEL_RESOLUTION, default_model
     from ..costmap import ThresholdBaseline, build_costmap
     from ..drivers.emulate import emulated_scan
-    from ..drivers.geometry import to_points
     from ..planning.export import export_costmap
     from ..planning.inflation import Inflation
     from ..planning.planner import plan_path
     from ..plotting import class_map_figure, paper_panels, path_figure
-    from ..rangeimage import ScanPlan
+    from ..rangeimage import ScanPlan, to_points
     from ._common import parse_xy, print_summary
 
     out = Path(args.out)

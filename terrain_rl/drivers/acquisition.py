@@ -27,8 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import DeviceError, FileFormatError, InputError
-from ..rangeimage import Mount, RangeImage, Reason, ScanPlan
-from .geometry import interlace
+from ..rangeimage import Mount, RangeImage, Reason, ScanPlan, interlace
 from .lms2xx import LMS2xx, LMSTimeouts
 from .lms2xx_protocol import frame_bytes, transmit_time_s
 from .tilt import TiltTimeouts, TiltUnit

@@ -2,7 +2,7 @@
 
 At each stop the rover takes a tilting scan with :class:`~terrain_rl.sim.lidar.SimulatedLidar` (a
 :class:`~terrain_rl.rangeimage.ScanPlan`; the envs default to :data:`ENV_SCAN_PLAN`), the image becomes
-base-frame points with ``drivers.geometry.to_points`` and world-frame points with the scan's pose
+base-frame points with ``rangeimage.to_points`` and world-frame points with the scan's pose
 (``sim.lidar.world_points``), ``build_costmap`` turns them into a cost map on the episode's map grid, and the
 known cells of that map overwrite the episode's sensed map. Cells never seen stay unknown; the newest
 observation of a cell wins (it is usually the closer, denser one).

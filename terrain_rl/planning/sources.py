@@ -5,7 +5,7 @@
 * ``"synthetic"``: the built-in office scene (:func:`terrain_rl.scenes.office_points`), a fresh seed per scan
   (``seed``, ``seed + 1``, …), so every scan is reproducible and differs from the last;
 * ``"emulator"``: the real drivers against the byte-exact LMS200 and tilt-unit emulators
-  (:func:`terrain_rl.drivers.emulate.emulated_scan`), points through :func:`terrain_rl.drivers.geometry.to_points`;
+  (:func:`terrain_rl.drivers.emulate.emulated_scan`), points through :func:`terrain_rl.rangeimage.to_points`;
 * ``"simulator"``: the simulated tilting LMS200 (``terrain_rl.sim.lidar.SimulatedLidar`` on a
   ``terrain_rl.sim.terrain.generate_terrain`` terrain), imported when first used;
 * ``"file:PATH"``: a cost map ``.npz`` (served as it is) or a point-cloud file, re-read on every scan.
@@ -39,7 +39,7 @@ def synthetic_source(seed: int = 0) -> Callable:
 
 def emulator_source(seed: int = 0, plan=None) -> Callable:
     from ..drivers.emulate import emulated_scan
-    from ..drivers.geometry import to_points
+    from ..rangeimage import to_points
 
     def scan():
         return to_points(emulated_scan(plan, seed=seed))
@@ -58,8 +58,7 @@ def simulator_source(seed: int = 0, preset: str = "office", plan=None) -> Callab
             f"terrain_rl.sim.terrain.generate_terrain, which this installation lacks ({exc}); "
             "use --source synthetic or --source emulator"
         ) from exc
-    from ..drivers.geometry import to_points
-    from ..rangeimage import ScanPlan
+    from ..rangeimage import ScanPlan, to_points
 
     lidar = SimulatedLidar(generate_terrain(seed, preset=preset), seed=seed)
     if not hasattr(lidar, "scan"):

@@ -6,7 +6,7 @@ and timestamps, ``Reason`` codes, plus per-sample ground-truth class labels. ``m
 :class:`~terrain_rl.rangeimage.LineSource` the LMS200 device emulator calls for each line it is asked for.
 
 Frames. Rays come from :func:`terrain_rl.rangeimage.sensor_rays` in the REP-103 base frame (origin on the
-ground below the front mounting face), so ``drivers.geometry.to_points`` inverts them exactly and the image's
+ground below the front mounting face), so ``rangeimage.to_points`` inverts them exactly and the image's
 points are in the **base frame**, as with hardware. The base frame's pose in the world — (x, y, z, yaw), the
 base level on the ground — travels in ``image.meta["pose"]``; :func:`world_points` applies it.
 
@@ -31,7 +31,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..drivers.geometry import interlace, to_points
 from ..errors import InputError
 from ..rangeimage import (
     TILT_MAX_DEG,
@@ -40,7 +39,9 @@ from ..rangeimage import (
     RangeImage,
     Reason,
     ScanPlan,
+    interlace,
     sensor_rays,
+    to_points,
     validate_tilt,
 )
 from .terrain import Terrain
@@ -289,7 +290,7 @@ class SimulatedLidar:
         return ranges[0], reasons[0], labels[0]
 
     def scan(self, plan: ScanPlan | None = None) -> RangeImage:
-        """A whole tilting scan; with ``plan.interlaced`` two passes merged by ``drivers.geometry.interlace``."""
+        """A whole tilting scan; with ``plan.interlaced`` two passes merged by ``rangeimage.interlace``."""
         plan = ScanPlan() if plan is None else plan
         if not isinstance(plan, ScanPlan):
             raise InputError(f"scan needs a ScanPlan, got {type(plan).__name__}")
