@@ -108,3 +108,42 @@ def test_slope_keeps_its_digits_on_nearly_level_ground(rng):
                                            ((1e-10, 0.0, 1.0), 1e-10), ((0.0, -3.0, 3.0), np.pi / 4)])
 def test_slope_from_normal_is_the_angle_to_the_vertical(normal, slope):
     assert slope_from_normal(np.array(normal)) == pytest.approx(slope, rel=1e-12, abs=1e-15)
+
+
+@pytest.mark.parametrize("theta", [1e-10, 1e-7, 1e-4])
+@pytest.mark.parametrize("spectrum", [(3.0, 1.0, 0.5), (3.0, 0.5, 1.0), (0.5, 1.0, 3.0), (1.0, 3.0, 0.5)])
+def test_normals_of_nearly_axis_aligned_covariances_keep_full_precision(theta, spectrum):
+    # A tiny rotation about x makes the off-diagonal term of the deflated 2 × 2 tiny next to its diagonal
+    # difference: only the better-conditioned row of that 2 × 2 gives the normal to full precision.
+    c, s = np.cos(theta), np.sin(theta)
+    rotation = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    matrix = rotation @ np.diag(spectrum) @ rotation.T
+    smallest = rotation[:, int(np.argmin(spectrum))]
+    expected = smallest if smallest[2] >= 0 else -smallest
+    _, normal = eigh3(matrix)
+    np.testing.assert_allclose(normal, expected, rtol=0, atol=1e-13)
+
+
+def test_the_tie_guard_keeps_nearly_isotropic_eigenvalues_sorted():
+    # An input (found by search) where round-off leaves the deflated pair straddling the isolated eigenvalue
+    upper = [float.fromhex(h) for h in ("0x1.0000000000000p+0", "0x1.8cb91c3410000p-65", "0x1.cd1fcea1c6615p-53",
+                                        "0x1.ffffffffffffdp-1", "-0x1.38c10e038eae0p-59", "0x1.ffffffffffffep-1")]
+    m00, m01, m02, m11, m12, m22 = upper
+    matrix = np.array([[m00, m01, m02], [m01, m11, m12], [m02, m12, m22]])
+    eig, _ = eigh3(matrix)
+    assert eig[0] >= eig[1] >= eig[2]
+    assert np.all(np.abs(eig - _reference(matrix)) <= TOLERANCE)
+
+
+@pytest.mark.parametrize("entry", [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)])
+def test_one_nan_entry_makes_the_whole_answer_nan(entry):
+    matrix = np.diag([3.0, 2.0, 1.0])
+    matrix[entry] = matrix[entry[::-1]] = np.nan
+    eig, normal = eigh3(matrix)
+    assert np.isnan(eig).all() and np.isnan(normal).all()
+
+
+def test_isotropic_matrices_take_the_level_ground_normal():
+    eig, normal = eigh3(np.stack([np.eye(3) * 2.0, np.eye(3) * 1e-300, np.eye(3) * 7e5]))
+    np.testing.assert_array_equal(normal, np.tile([0.0, 0.0, 1.0], (3, 1)))
+    np.testing.assert_allclose(eig, np.repeat([[2.0], [1e-300], [7e5]], 3, axis=1), rtol=1e-15, atol=0)

@@ -261,3 +261,20 @@ def test_fill_holes_weights_each_direction_by_its_inverse_span():
     # a gap of one cell, closable only along its row
     filled, mask = fill_holes(np.array([[1.0, nan, 3.0]]))
     assert filled[0, 1] == 2.0 and mask[0, 1]
+
+
+@pytest.mark.parametrize("junk", [[nan, 0.5, 1e9], [0.5, nan, 1e9], [0.5, 0.5, nan], [np.inf, 0.5, -1e9]])
+def test_no_junk_first_row_becomes_the_height_reference(rng, junk):
+    n = 2000
+    ground = np.column_stack([rng.uniform(0, 1, n), rng.uniform(0, 1, n), 20.0 + rng.normal(0, 1e-3, n)])
+    grid = GridSpec((0.0, 0.0), 0.5, (2, 2))
+    ours = grid_features(bin_points(np.vstack([[junk], ground]), grid), fill=False)
+    ref = reference_features(ground, grid)
+    np.testing.assert_allclose(ours["lambda2"], ref["lambda2"], rtol=1e-6)
+    np.testing.assert_allclose(ours["measured_elevation"], ref["measured_elevation"], rtol=0, atol=1e-9)
+
+
+def test_grid_covering_of_a_cloud_far_below_and_left_of_the_origin():
+    cloud = np.array([[-30.0, -20.0, 0.0], [-28.0, -19.0, 0.0]])
+    x0, x1, y0, y1 = GridSpec.covering(cloud, resolution=0.5).extent
+    assert x0 <= -30.0 and -28.0 <= x1 < -25.0 and y0 <= -20.0 and -19.0 <= y1 < -16.0
