@@ -278,3 +278,18 @@ def test_grid_covering_of_a_cloud_far_below_and_left_of_the_origin():
     cloud = np.array([[-30.0, -20.0, 0.0], [-28.0, -19.0, 0.0]])
     x0, x1, y0, y1 = GridSpec.covering(cloud, resolution=0.5).extent
     assert x0 <= -30.0 and -28.0 <= x1 < -25.0 and y0 <= -20.0 and -19.0 <= y1 < -16.0
+
+
+def test_a_grid_that_misses_the_cloud_is_refused_with_the_counts_and_the_extent():
+    cloud = np.array([[10.0, 20.0, 0.0], [11.0, 21.0, 0.0], [nan, 1.0, 0.0]])
+    grid = GridSpec((-1.0, -2.0), 0.5, (4, 6))  # x −1 … 2, y −2 … 0
+    with pytest.raises(InputError) as error:
+        bin_points(cloud, grid)
+    assert "none of the 2 finite points lies inside the grid x -1 … 2, y -2 … 0" in str(error.value)
+
+
+def test_grid_stats_unpack_the_covariance_and_keep_the_points_out_of_their_repr(rng):
+    points = rng.normal(size=(500, 3)) * [0.2, 0.1, 0.05] + [0.5, 0.5, 0.0]
+    stats = bin_points(points, GridSpec((0.0, 0.0), 1.0, (1, 1)))
+    np.testing.assert_allclose(stats.covariance_matrix()[0, 0], np.cov(points.T, bias=True), rtol=0, atol=1e-15)
+    assert "points=" not in repr(stats) and "count=" in repr(stats)
