@@ -289,7 +289,7 @@ def test_a_grid_that_misses_the_cloud_is_refused_with_the_counts_and_the_extent(
 
 
 def test_grid_stats_unpack_the_covariance_and_keep_the_points_out_of_their_repr(rng):
-    points = rng.normal(size=(500, 3)) * [0.2, 0.1, 0.05] + [0.5, 0.5, 0.0]
+    points = rng.uniform(0.0, 1.0, (500, 3)) * [1.0, 0.5, 0.1]
     stats = bin_points(points, GridSpec((0.0, 0.0), 1.0, (1, 1)))
     np.testing.assert_allclose(stats.covariance_matrix()[0, 0], np.cov(points.T, bias=True), rtol=0, atol=1e-15)
     assert "points=" not in repr(stats) and "count=" in repr(stats)
