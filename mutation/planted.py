@@ -55,7 +55,7 @@ PLANTS = [
           "        c = min(int(fc + 0.5), cols - 1)\n"
           "        r = min(int(fr + 0.5), rows - 1)\n        k = r * cols + c",
           FEATURES),
-    Plant("continuity threshold ≥ instead of >", "terrain_rl/costmap.py",
+    Plant("continuity threshold ≥ instead of >", "terrain_rl/decision.py",
           "steep = continuity > self.continuity_threshold", "steep = continuity >= self.continuity_threshold",
           FEATURES),
     Plant("predict ignores the class priors", "terrain_rl/classify/gmm.py",

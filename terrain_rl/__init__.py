@@ -7,7 +7,8 @@ The public API of the paper's pipeline::
     cost_map.layers["cost"], cost_map.layers["passable"]
 """
 
-from .costmap import CostMap, CostMethod, ThresholdBaseline, build_costmap
+from .costmap import CostMap
+from .decision import CostMethod, ThresholdBaseline, build_costmap
 from .errors import DeviceError, DeviceTimeout, FileFormatError, InputError, TerrainRLError
 from .features.grid import GridStats, bin_points
 from .grid import GridSpec

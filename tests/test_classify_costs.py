@@ -6,7 +6,7 @@ import pytest
 from terrain_rl import build_costmap
 from terrain_rl.classes import TerrainClass
 from terrain_rl.classify import ClassifierCostMethod, CostTable, SaliencyGMMClassifier, ThresholdClassifier
-from terrain_rl.costmap import ThresholdBaseline
+from terrain_rl.decision import ThresholdBaseline
 from terrain_rl.errors import InputError
 from terrain_rl.features import bin_points, grid_features
 from terrain_rl.features.points import cell_feature_table

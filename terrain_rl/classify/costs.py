@@ -84,7 +84,7 @@ class CostTable:
 
 
 class ClassifierCostMethod:
-    """A fitted per-cell classifier as a :class:`~terrain_rl.costmap.CostMethod` for ``build_costmap``.
+    """A fitted per-cell classifier as a :class:`~terrain_rl.decision.CostMethod` for ``build_costmap``.
 
     Args:
         classifier: fitted on :func:`~terrain_rl.features.points.cell_feature_table` rows, with

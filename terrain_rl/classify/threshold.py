@@ -16,7 +16,7 @@ from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.utils.validation import check_is_fitted
 
 from ..classes import TerrainClass
-from ..costmap import ThresholdBaseline
+from ..decision import ThresholdBaseline
 from ..errors import InputError
 from ..features.points import _LOG_FLOOR, CELL_FEATURES
 
@@ -26,7 +26,7 @@ _COLUMNS = ("cell:continuity", "cell:step_up", "cell:drop", "cell:log_roughness"
 class ThresholdClassifier(ClassifierMixin, BaseEstimator):
     """The paper's rule (10 cm continuity, 0.5 normalised roughness) on :data:`CELL_FEATURES` rows.
 
-    Args: as :class:`~terrain_rl.costmap.ThresholdBaseline`.
+    Args: as :class:`~terrain_rl.decision.ThresholdBaseline`.
     """
 
     def __init__(self, continuity_threshold=0.10, roughness_threshold=0.5, normalization="minmax",

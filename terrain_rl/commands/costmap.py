@@ -29,7 +29,7 @@ def add_parser(subparsers):
 
 
 def run(args) -> int:
-    from ..costmap import ThresholdBaseline, build_costmap
+    from ..decision import ThresholdBaseline, build_costmap
     from ._common import load_points
 
     start = time.perf_counter()

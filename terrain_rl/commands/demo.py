@@ -41,7 +41,7 @@ def _step(name: str, start: float) -> float:
 
 def run(args) -> int:
     from ..classify import DEFAULT_MODEL_RESOLUTION, default_model
-    from ..costmap import ThresholdBaseline, build_costmap
+    from ..decision import ThresholdBaseline, build_costmap
     from ..drivers.emulate import emulated_scan
     from ..planning.export import export_costmap
     from ..planning.inflation import Inflation

@@ -13,7 +13,7 @@ land under the bumper, shallower ones beyond the LMS200's 8.2 m), 100° at 1°.
 
 The decision is ``ThresholdBaseline(normalization="fixed")``: minmax normalisation rescales each scan by its
 own extremes, so the same rock would get a different cost in every scan and the fused map would be
-inconsistent; a fixed scale means the same in every scan. Any other :class:`~terrain_rl.costmap.CostMethod`
+inconsistent; a fixed scale means the same in every scan. Any other :class:`~terrain_rl.decision.CostMethod`
 (e.g. a fitted classifier's ``ClassifierCostMethod``) can be passed instead.
 """
 
@@ -23,7 +23,8 @@ import warnings
 
 import numpy as np
 
-from ..costmap import CostMap, ThresholdBaseline, build_costmap
+from ..costmap import CostMap
+from ..decision import ThresholdBaseline, build_costmap
 from ..rangeimage import ScanPlan
 from ..sim.lidar import SimulatedLidar, world_points
 from .world import FULL, World

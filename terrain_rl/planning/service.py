@@ -59,7 +59,8 @@ from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
 
-from ..costmap import CostMap, build_costmap
+from ..costmap import CostMap
+from ..decision import build_costmap
 from ..errors import InputError
 from .export import MAP_MODES, nav2_image, to_occupancy_grid, write_pgm
 from .inflation import Inflation
@@ -107,7 +108,7 @@ class CostMapService:
         source: a scan source name or callable (see :mod:`terrain_rl.planning.sources`); it returns points
             (N, 3) or a :class:`CostMap`.
         maps_dir: where every map is written; a fresh temporary folder if ``None``.
-        costmap_kwargs: passed to :func:`~terrain_rl.costmap.build_costmap` when the source returns points.
+        costmap_kwargs: passed to :func:`~terrain_rl.decision.build_costmap` when the source returns points.
         inflation: the default inflation for ``/plan`` (Nav2 inflation layer; ``None`` for a point robot).
         seed: for named sources.
     """
