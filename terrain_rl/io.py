@@ -3,7 +3,8 @@
 :func:`read_points` returns a :class:`PointCloud`: the (N, 3) float64 coordinates plus whatever per-point
 fields the file has (``classification`` and ``intensity`` for LAS, any extra PLY vertex properties or
 ``.npz`` arrays). :func:`write_points` writes the same formats back. Coordinates are kept in float64
-throughout, so projected LAS coordinates (10^5–10^6 m) lose nothing.
+throughout, so projected LAS coordinates (10^5–10^6 m) lose nothing. :func:`load_points` is what the commands
+and the service read an input with: a point cloud, or a range image ``.npz`` turned into base-frame points.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 
 from .errors import FileFormatError, InputError
 from .grid import as_points
+from .rangeimage import RANGE_IMAGE_FORMAT, RangeImage, to_points
 
 TEXT_SUFFIXES = (".xyz", ".csv", ".txt")
 SUPPORTED_SUFFIXES = (".npy", ".npz", *TEXT_SUFFIXES, ".ply", ".las", ".laz")
@@ -65,6 +67,22 @@ def read_points(path) -> PointCloud:
         raise FileFormatError(f"{path}: not a readable {suffix} point cloud ({type(exc).__name__}: {exc}); "
                               f"supported formats are {_SUPPORTED}") from exc
     return cloud
+
+
+def load_points(path) -> tuple[np.ndarray, str]:
+    """Points (N, 3) from a point-cloud file, or from a range image ``.npz`` (:meth:`RangeImage.save`),
+    converted with :func:`~terrain_rl.rangeimage.to_points` in the base frame.
+
+    Returns ``(points, description)``, the description naming the file and what it held.
+    """
+    path = Path(path)
+    if _suffix(path) == ".npz" and path.is_file():
+        with np.load(path, allow_pickle=False) as data:
+            is_range_image = "format" in data.files and str(data["format"]) == RANGE_IMAGE_FORMAT
+        if is_range_image:
+            image = RangeImage.load(path)
+            return to_points(image), f"range image {path.name} ({image.shape[0]} × {image.shape[1]})"
+    return read_points(path).points, f"point cloud {path.name}"
 
 
 def _columns_to_cloud(path: Path, array: np.ndarray) -> PointCloud:

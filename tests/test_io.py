@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 
 from terrain_rl import FileFormatError, build_costmap
-from terrain_rl.io import SUPPORTED_SUFFIXES, read_points, write_points
+from terrain_rl.io import SUPPORTED_SUFFIXES, load_points, read_points, write_points
+from terrain_rl.rangeimage import RangeImage, Reason
 
 
 @pytest.mark.parametrize("suffix", [".npy", ".npz", ".xyz", ".csv", ".txt", ".ply", ".las", ".laz"])
@@ -76,3 +77,23 @@ def test_missing_file_and_wrong_shapes(tmp_path):
     np.savez(tmp_path / "bad.npz", values=np.zeros(3))
     with pytest.raises(FileFormatError, match="'points'"):
         read_points(tmp_path / "bad.npz")
+
+
+def test_load_points_reads_a_range_image_in_the_base_frame_and_a_cloud_as_it_is(tmp_path):
+    # a range image .npz becomes its valid samples' points (one echo at 2 m straight ahead, level: x = 2 m
+    # beyond the pivot); any other .npz is a point cloud
+    ranges = np.array([[2.0, np.nan]])
+    reasons = np.array([[Reason.OK, Reason.NO_ECHO]])
+    image = RangeImage(ranges, reasons, beam_angles=np.radians([90.0, 91.0]), tilt_angles=[0.0],
+                       timestamps=[0.0])
+    image.save(tmp_path / "scan.npz")
+    points, description = load_points(tmp_path / "scan.npz")
+    np.testing.assert_allclose(points, [image.mount.pivot + [2.0, 0.0, 0.0]], rtol=0, atol=1e-12)
+    assert description == "range image scan.npz (1 × 2)"
+    cloud = np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])
+    write_points(tmp_path / "cloud.npz", cloud)
+    points, description = load_points(tmp_path / "cloud.npz")
+    np.testing.assert_array_equal(points, cloud)
+    assert description == "point cloud cloud.npz"
+    with pytest.raises(FileFormatError, match="no such file"):
+        load_points(tmp_path / "none.npz")

@@ -2,31 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
-
-def load_points(path):
-    """Points from a point-cloud file, or from a range image .npz (converted in the base frame).
-
-    Returns (points, source description).
-    """
-    from pathlib import Path
-
-    from ..rangeimage import RANGE_IMAGE_FORMAT
-
-    path = Path(path)
-    if path.suffix.lower() == ".npz" and path.is_file():
-        with np.load(path, allow_pickle=False) as data:
-            is_range_image = "format" in data.files and str(data["format"]) == RANGE_IMAGE_FORMAT
-        if is_range_image:
-            from ..rangeimage import RangeImage, to_points
-
-            image = RangeImage.load(path)
-            return to_points(image), f"range image {path.name} ({image.shape[0]} × {image.shape[1]})"
-    from ..io import read_points
-
-    return read_points(path).points, f"point cloud {path.name}"
-
 
 def print_summary(cost_map, seconds: float) -> None:
     s = cost_map.summary()

@@ -30,7 +30,7 @@ def add_parser(subparsers):
 
 def run(args) -> int:
     from ..decision import ThresholdBaseline, build_costmap
-    from ._common import load_points
+    from ..io import load_points
 
     start = time.perf_counter()
     points, source = load_points(args.input)

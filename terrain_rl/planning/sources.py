@@ -90,7 +90,7 @@ def file_source(path) -> Callable:
                 is_costmap = "__format__" in data.files
             if is_costmap:
                 return CostMap.load(path)
-        from ..commands._common import load_points
+        from ..io import load_points
 
         return load_points(path)[0]
 
