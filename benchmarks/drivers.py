@@ -22,9 +22,16 @@ from terrain_rl.drivers.acquisition import modelled_scan_time
 from terrain_rl.drivers.emulate import FlatGround, emulated_scan
 from terrain_rl.rangeimage import ScanPlan
 from terrain_rl.results import Target, check_targets
+from terrain_rl.sim.lidar import SimulatedLidar
+from terrain_rl.sim.terrain import generate_terrain
 
 TARGET_FRAMES_PER_S = 20_000
 TARGET_ACQUISITION_S = 2.0
+
+
+def office_scene() -> SimulatedLidar:
+    """The simulated office the emulated LMS200 looks at (built inside the timing, as the demo builds it)."""
+    return SimulatedLidar(generate_terrain(0, preset="office"), seed=0)
 
 
 def reference_parse(frame: bytes):
@@ -78,19 +85,16 @@ def main() -> int:
           f"| {fast / ref:.1f}× | {targets[0].required} | {'yes' if targets[0].met else 'NO'} |")
 
     plan = ScanPlan.paper_default()
-    for name, scene_factory in (("flat ground", FlatGround), ("office (simulator)", None)):
+    for name, scene_factory in (("flat ground", FlatGround), ("office (simulator)", office_scene)):
         walls = []
         for _ in range(3):
             start = time.perf_counter()
-            image = emulated_scan(plan, scene_factory() if scene_factory else None, seed=0, realtime=False)
+            image = emulated_scan(plan, scene_factory(), seed=0, realtime=False)
             walls.append(time.perf_counter() - start)
         wall = min(walls)
-        if scene_factory is None:
-            from terrain_rl.sim.lidar import SimulatedLidar
-            from terrain_rl.sim.terrain import generate_terrain
-
+        if scene_factory is office_scene:
             start = time.perf_counter()
-            SimulatedLidar(generate_terrain(0, preset="office"), seed=0).scan(plan)
+            office_scene().scan(plan)
             direct = time.perf_counter() - start
             reference = f"{direct:.3f} s (simulator's direct scan)"
             ratio = f"{wall / direct:.0f}×"

@@ -34,7 +34,8 @@ PATIENT = {"lms_timeouts": L.LMSTimeouts(ack=0.5, reply=1.0, probe=0.5),
 @pytest.fixture(scope="module")
 def office_scan(tmp_path_factory):
     folder = tmp_path_factory.mktemp("office")
-    return emulated_scan(ScanPlan.paper_default(), seed=0, preset="office", out_dir=folder, **PATIENT), folder
+    office = SimulatedLidar(generate_terrain(0, preset="office"), seed=0)
+    return emulated_scan(ScanPlan.paper_default(), office, seed=0, out_dir=folder, **PATIENT), folder
 
 
 def test_full_90_line_acquisition_gives_the_simulators_points(office_scan):

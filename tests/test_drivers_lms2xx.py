@@ -15,7 +15,7 @@ from terrain_rl.drivers import lms2xx as L
 from terrain_rl.drivers import lms2xx_protocol as P
 from terrain_rl.drivers.emulate import FlatGround, LMS200Emulator, quantise
 from terrain_rl.errors import DeviceError, InputError
-from terrain_rl.rangeimage import Reason
+from terrain_rl.rangeimage import Mount, Reason, sensor_rays
 
 # The fact sheet's vectors (SICK telegram listing 8007954, cross-checked), copied here: (payload, frame).
 REQUEST_VECTORS = {
@@ -203,7 +203,8 @@ def test_initialise_detects_baud_switches_rate_variant_and_writes_units_once(emu
         assert lms.set_units("mm") is False and emulator.config_writes == 1  # unchanged: no EEPROM write
         scan = lms.read_scan()
         assert len(scan) == 201 and scan.units == "mm"
-        expected, reasons, _ = FlatGround().measure_line(np.deg2rad(-30.0), emulator.beam_angles_rad())
+        origins, directions = sensor_rays(Mount(), emulator.beam_angles_rad(), [np.deg2rad(-30.0)])
+        expected, reasons, _ = FlatGround().measure_rays(np.repeat(origins, 201, axis=0), directions[0], units="mm")
         np.testing.assert_array_equal(scan.ranges, P.decode_values(quantise(expected, reasons, "mm"), 1)[0])
         assert np.isfinite(scan.ranges).sum() > 100
     assert emulator.baud == 9600 and emulator.mode == P.MODE_ON_REQUEST  # close() restored the defaults
@@ -225,6 +226,44 @@ def test_stream_yields_scans_and_returns_to_mode_25(emulator):
         assert emulator.mode == P.MODE_ON_REQUEST and emulator.scans_sent >= 5
         assert all(len(s) == 181 and s.units == "cm" for s in scans)
         assert len(lms.read_scan()) == 181  # on-request mode works again after streaming
+
+
+class RecordingScene:
+    """A scene that writes down the rays it is asked about and answers with the ranges and reasons it was given."""
+
+    def __init__(self, ranges, reasons):
+        self.ranges, self.reasons = ranges, reasons
+        self.asked = []
+
+    def measure_rays(self, origins, directions, *, units):
+        self.asked.append((np.array(origins), np.array(directions), units))
+        return self.ranges.copy(), self.reasons.copy(), np.full(self.ranges.shape, -1, dtype=np.int16)
+
+
+def test_the_emulator_asks_its_scene_for_the_rays_of_the_line_and_sends_the_answer_as_b0_codes():
+    mount = Mount(top_height=1.2, pivot_below_top=0.1, pivot_forward=0.3, scan_offset=(0.01, 0.05, 0.02))
+    tilt = np.deg2rad(-20.0)
+    ranges = np.linspace(0.5, 8.0, 101)
+    reasons = np.zeros(101, dtype=np.uint8)
+    for i, reason in ((3, Reason.NO_ECHO), (4, Reason.DAZZLE), (5, Reason.OUT_OF_RANGE), (6, Reason.LOW_SNR)):
+        ranges[i], reasons[i] = np.nan, reason
+    ranges[7] = 8.5  # an echo beyond the 8.182 m of mm mode
+    scene = RecordingScene(ranges, reasons)
+    with LMS200Emulator(scene, lambda: tilt, mount=mount) as emu, L.LMS2xx(emu.path, timeouts=PATIENT) as lms:
+        lms.initialise(baud=38400, fov_deg=100, resolution_deg=1.0, units="mm")
+        scan, again = lms.read_scan(), lms.read_scan()
+    # One question per pose, about the line's rays from the emulator's mount, in the configured unit.
+    assert len(scene.asked) == 1
+    origins, directions, units = scene.asked[0]
+    want_origins, want_directions = sensor_rays(mount, np.deg2rad(np.arange(40.0, 141.0)), [tilt])
+    np.testing.assert_array_equal(origins, np.repeat(want_origins, 101, axis=0))
+    np.testing.assert_array_equal(directions, want_directions[0])
+    assert units == "mm"
+    # The fact sheet's codes: 1FFF no echo, 1FFE dazzle, 1FF7 above maximum range, 1FFB signal/noise too small.
+    assert [int(v) for v in scan.raw[3:8]] == [0x1FFF, 0x1FFE, 0x1FF7, 0x1FFB, 0x1FF7]
+    ok = np.r_[0:3, 8:101]
+    np.testing.assert_array_equal(scan.raw[ok], np.round(ranges[ok] * 1000))
+    np.testing.assert_array_equal(again.raw, scan.raw)
 
 
 def test_not_allowed_and_refused_variant_raise_clear_errors(emulator):

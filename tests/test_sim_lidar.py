@@ -159,6 +159,32 @@ def test_measure_line_is_a_line_source():
     assert np.max(np.abs(ranges[ok] - exact[0, ok])) < 0.03
 
 
+def test_measure_rays_answers_the_rays_of_a_line_as_measure_line_does():
+    # The LMS200 emulator's scene protocol: base-frame rays in, the same error model, to the bit (same seed).
+    terrain = generate_terrain(4, size_m=10.0)
+    beams = np.radians(np.arange(40.0, 141.0, 1.0))
+    tilt = math.radians(-30)
+    by_line = SimulatedLidar(terrain, seed=3).measure_line(tilt, beams, units="cm")
+    origins, directions = sensor_rays(Mount(), beams, [tilt])
+    # The rays say where the scanner is: the lidar's own mount plays no part.
+    elsewhere = SimulatedLidar(terrain, mount=Mount(top_height=2.0), seed=3)
+    by_ray = elsewhere.measure_rays(np.repeat(origins, beams.size, axis=0), directions[0], units="cm")
+    for a, b in zip(by_line, by_ray, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert (by_ray[1] == Reason.OK).sum() > 50 and by_ray[1].dtype == np.uint8 and by_ray[2].dtype == np.int16
+
+
+def test_measure_rays_refuses_malformed_rays():
+    lidar = SimulatedLidar(flat_terrain(size_m=4.0))
+    origins, directions = np.zeros((2, 3)) + [0.2, 0.0, 0.9], np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+    with pytest.raises(InputError, match=r"\(N, 3\)"):
+        lidar.measure_rays(origins[:, :2], directions[:, :2])
+    with pytest.raises(InputError, match="unit vectors"):
+        lidar.measure_rays(origins, 2 * directions)
+    with pytest.raises(InputError, match="units"):
+        lidar.measure_rays(origins, directions, units="inch")
+
+
 def test_simulated_image_round_trips_through_npz(tmp_path):
     image = SimulatedLidar(generate_terrain(5, size_m=8.0), seed=1).scan(ScanPlan(lines=10))
     image.save(tmp_path / "scan.npz")

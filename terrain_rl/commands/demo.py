@@ -48,6 +48,8 @@ def run(args) -> int:
     from ..planning.planner import plan_path
     from ..plotting import class_map_figure, paper_panels, path_figure
     from ..rangeimage import ScanPlan, to_points
+    from ..sim.lidar import SimulatedLidar
+    from ..sim.terrain import generate_terrain
     from ._common import parse_xy, print_summary
 
     out = Path(args.out)
@@ -57,7 +59,8 @@ def run(args) -> int:
     print(f"terrain-rl demo: {args.preset} scene, seed {args.seed}, {plan.lines} × 2 interlaced lines, "
           f"{plan.fov_deg:g}° at {plan.resolution_deg:g}°")
     t0 = time.perf_counter()
-    image = emulated_scan(plan, seed=args.seed, preset=args.preset, out_dir=out / "scan_record")
+    scene = SimulatedLidar(generate_terrain(args.seed, preset=args.preset), seed=args.seed)
+    image = emulated_scan(plan, scene, seed=args.seed, out_dir=out / "scan_record")
     image.save(out / "scan.npz")
     t = _step(f"emulated scan through the drivers ({image.shape[0]} × {image.shape[1]})", t0)
     points = to_points(image)

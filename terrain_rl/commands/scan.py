@@ -43,10 +43,13 @@ def run(args) -> int:
     start = time.perf_counter()
     if args.emulate:
         from ..drivers.emulate import emulated_scan
+        from ..sim.lidar import SimulatedLidar
+        from ..sim.terrain import generate_terrain
 
         record.parent.mkdir(parents=True, exist_ok=True)
-        image = emulated_scan(plan, seed=args.seed, preset=args.preset, realtime=args.realtime,
-                              record_path=record, progress=progress, lms_baud=args.baud, resume=args.resume)
+        scene = SimulatedLidar(generate_terrain(args.seed, preset=args.preset), seed=args.seed)
+        image = emulated_scan(plan, scene, seed=args.seed, realtime=args.realtime, record_path=record,
+                              progress=progress, lms_baud=args.baud, resume=args.resume)
         source = f"emulators ({args.preset}, seed {args.seed})"
     else:
         if not args.tilt:

@@ -40,9 +40,12 @@ def synthetic_source(seed: int = 0) -> Callable:
 def emulator_source(seed: int = 0, plan=None) -> Callable:
     from ..drivers.emulate import emulated_scan
     from ..rangeimage import to_points
+    from ..sim.lidar import SimulatedLidar
+    from ..sim.terrain import generate_terrain
 
     def scan():
-        return to_points(emulated_scan(plan, seed=seed))
+        scene = SimulatedLidar(generate_terrain(seed, preset="office"), seed=seed)
+        return to_points(emulated_scan(plan, scene, seed=seed))
 
     scan.description = "LMS200 + tilt-unit emulators through the real drivers"
     return scan

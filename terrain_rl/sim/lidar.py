@@ -2,8 +2,10 @@
 
 ``SimulatedLidar(terrain).scan(plan)`` returns a :class:`~terrain_rl.rangeimage.RangeImage` exactly like the
 acquisition sequence of the drivers: one row per tilt line, beams of the LMS200 variant, per-line tilt angles
-and timestamps, ``Reason`` codes, plus per-sample ground-truth class labels. ``measure_line`` is the
-:class:`~terrain_rl.rangeimage.LineSource` the LMS200 device emulator calls for each line it is asked for.
+and timestamps, ``Reason`` codes, plus per-sample ground-truth class labels. ``measure_line`` is a
+:class:`~terrain_rl.rangeimage.LineSource`; ``measure_rays`` answers the range along any ray of the base frame,
+the scene protocol of the LMS200 device emulator (``terrain_rl.drivers.emulate.scene.Scene``), so the caller
+hands the emulator this world without either package importing the other.
 
 Frames. Rays come from :func:`terrain_rl.rangeimage.sensor_rays` in the REP-103 base frame (origin on the
 ground below the front mounting face), so ``rangeimage.to_points`` inverts them exactly and the image's
@@ -218,10 +220,18 @@ class SimulatedLidar:
 
     # --- the error model
     def _measure(self, tilt_rad: np.ndarray, beam_angles_rad: np.ndarray, units: str):
-        origins, directions = self.world_rays(tilt_rad, beam_angles_rad)
+        """(lines, beams) ranges, reasons and labels: each line's base-frame rays through :meth:`_measure_rays`,
+        the path the emulator's rays take too, so both agree to the bit."""
+        origins, directions = sensor_rays(self.mount, beam_angles_rad, np.atleast_1d(tilt_rad))
         lines, beams = directions.shape[:2]
-        dirs = directions.reshape(-1, 3)
-        per_ray = np.repeat(origins, beams, axis=0)
+        ranges, reasons, labels = self._measure_rays(np.repeat(origins, beams, axis=0), directions.reshape(-1, 3),
+                                                     units)
+        return ranges.reshape(lines, beams), reasons.reshape(lines, beams), labels.reshape(lines, beams)
+
+    def _measure_rays(self, origins: np.ndarray, directions: np.ndarray, units: str):
+        """Base-frame rays (N, 3) → (ranges, reasons, labels) of shape (N,), with the error model."""
+        per_ray = base_to_world(origins, self.pose)
+        dirs = directions @ self._rotation.T
         dist, target = self.terrain.cast_rays(per_ray, dirs)
         hit = np.isfinite(dist)
         points = per_ray + np.where(hit, dist, 0.0)[:, None] * dirs
@@ -256,7 +266,7 @@ class SimulatedLidar:
         ranges[ok] = measured[ok]
         reasons[ok] = Reason.OK
         reasons[detected & (measured > limit)] = Reason.OUT_OF_RANGE
-        return ranges.reshape(lines, beams), reasons.reshape(lines, beams), labels.reshape(lines, beams)
+        return ranges, reasons, labels
 
     def _reflectivity(self, targets: np.ndarray, points: np.ndarray) -> np.ndarray:
         out = np.empty(targets.shape)
@@ -278,9 +288,7 @@ class SimulatedLidar:
         The error model applies (in ``units``, default the scanner's). Raises :class:`InputError` for a tilt
         outside the mount's −75° … +15°.
         """
-        units = self.units if units is None else units
-        if units not in QUANTUM:
-            raise InputError(f"units must be 'mm' or 'cm', got {units!r}")
+        units = self._units(units)
         tilt = float(tilt_rad)
         validate_tilt(math.degrees(tilt))
         beams = np.atleast_1d(np.asarray(beam_angles_rad, dtype=float))
@@ -288,6 +296,32 @@ class SimulatedLidar:
             raise InputError("beam_angles_rad must be a non-empty 1-D array of finite angles in radians")
         ranges, reasons, labels = self._measure(np.array([tilt]), beams, units)
         return ranges[0], reasons[0], labels[0]
+
+    def measure_rays(self, origins, directions, units: str | None = None):
+        """The range along each ray: ``(ranges, reasons, labels)``, each of shape (N,).
+
+        ``origins`` (N, 3, metres) and unit ``directions`` (N, 3) are in the base frame, which :attr:`pose` puts
+        in the world; :attr:`mount` plays no part (the rays say where the scanner is). The error model applies in
+        ``units`` (default the scanner's): ranges in metres, NaN and ``NO_ECHO`` where the ray hits nothing,
+        leaves the map or its echo is too weak, ``OUT_OF_RANGE`` beyond the unit's maximum range; labels are
+        the hit's class, −1 where nothing is hit. This is the LMS200 emulator's scene protocol
+        (``terrain_rl.drivers.emulate.scene.Scene``).
+        """
+        units = self._units(units)
+        origins = np.asarray(origins, dtype=float)
+        directions = np.asarray(directions, dtype=float)
+        if origins.ndim != 2 or origins.shape[1:] != (3,) or directions.shape != origins.shape:
+            raise InputError(f"origins and directions must both be (N, 3) arrays, got {origins.shape} and "
+                             f"{directions.shape}")
+        if not (np.all(np.isfinite(origins)) and np.allclose(np.linalg.norm(directions, axis=1), 1.0, atol=1e-9)):
+            raise InputError("ray origins must be finite metres and directions finite unit vectors")
+        return self._measure_rays(origins, directions, units)
+
+    def _units(self, units: str | None) -> str:
+        units = self.units if units is None else units
+        if units not in QUANTUM:
+            raise InputError(f"units must be 'mm' or 'cm', got {units!r}")
+        return units
 
     def scan(self, plan: ScanPlan | None = None) -> RangeImage:
         """A whole tilting scan; with ``plan.interlaced`` two passes merged by ``rangeimage.interlace``."""

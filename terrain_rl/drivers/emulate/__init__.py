@@ -3,7 +3,8 @@
 - :mod:`.pty_device`: the pty plumbing (:class:`PtyDevice`) and fault injection (:class:`Fault`, :data:`FAULT_KINDS`);
 - :mod:`.lms200`: :class:`LMS200Emulator` and :func:`quantise` (ranges → B0 value words);
 - :mod:`.tilt_unit`: :class:`TiltEmulator`;
-- :mod:`.scene`: what the LMS200 emulator measures (:class:`FlatGround`);
+- :mod:`.scene`: the world the LMS200 emulator measures, filled by the caller: the :class:`Scene` protocol
+  (the range along a ray) and :class:`FlatGround`;
 - :mod:`.scan`: :func:`emulated_scan`, both emulators behind the real drivers in one call.
 
 See ``docs/drivers.md`` for the fault matrix.
@@ -11,9 +12,9 @@ See ``docs/drivers.md`` for the fault matrix.
 
 from .lms200 import LMS200Emulator, quantise
 from .pty_device import FAULT_KINDS, Fault, PtyDevice
-from .scan import default_scene, emulated_scan
-from .scene import FlatGround
+from .scan import emulated_scan
+from .scene import FlatGround, Scene
 from .tilt_unit import TiltEmulator
 
-__all__ = ["FAULT_KINDS", "Fault", "FlatGround", "LMS200Emulator", "PtyDevice", "TiltEmulator", "default_scene",
+__all__ = ["FAULT_KINDS", "Fault", "FlatGround", "LMS200Emulator", "PtyDevice", "Scene", "TiltEmulator",
            "emulated_scan", "quantise"]

@@ -1,10 +1,10 @@
 """The LMS200 emulator: baud rates, operating modes, variants, units, status, ACK/NAK and B0 frames, byte for
-byte as :mod:`terrain_rl.drivers.lms2xx_protocol` has them. It answers each scan with ranges from its scene,
-measured at the tilt emulator's current (encoder-quantised) angle."""
+byte as :mod:`terrain_rl.drivers.lms2xx_protocol` has them. It answers each scan with the ranges its
+:class:`~terrain_rl.drivers.emulate.scene.Scene` gives along the rays of the line at the tilt emulator's current
+(encoder-quantised) angle."""
 
 from __future__ import annotations
 
-import inspect
 import select
 import struct
 import time
@@ -12,10 +12,10 @@ from collections import Counter
 
 import numpy as np
 
-from ...rangeimage import LMS200_VARIANTS, MIRROR_TURN_S, Reason
+from ...rangeimage import LMS200_VARIANTS, MIRROR_TURN_S, Mount, Reason, sensor_rays
 from .. import lms2xx_protocol as P
 from .pty_device import Fault, PtyDevice
-from .scene import FlatGround
+from .scene import FlatGround, Scene
 
 REASON_CODES = {Reason.NO_ECHO: 0x1FFF, Reason.DAZZLE: 0x1FFE, Reason.OVERFLOW: 0x1FFD, Reason.LOW_SNR: 0x1FFB,
                 Reason.READ_ERROR: 0x1FFA, Reason.OUT_OF_RANGE: 0x1FF7, Reason.MISSING: 0x1FFF}
@@ -40,8 +40,11 @@ class LMS200Emulator(PtyDevice):
     """An LMS200: baud rates, operating modes, variants, units, status, ACK/NAK and B0 frames.
 
     Args:
-        line_source: the scene (any LineSource); measured at ``tilt_rad()`` on each scan.
+        scene: the world it measures (a :class:`~terrain_rl.drivers.emulate.scene.Scene`; default
+            :class:`~terrain_rl.drivers.emulate.scene.FlatGround`), asked on each scan for the rays of the line.
         tilt_rad: callable giving the current tilt angle (the tilt emulator's ``angle_rad``).
+        mount: where the scanner sits on the emulated rover (default the paper's); with the tilt it gives the
+            rays, by :func:`~terrain_rl.rangeimage.sensor_rays`, in the base frame.
         baud: the rate it listens at (9600 after power-on).
         units: the configured unit ("cm" is the power-on default of the emulator, so the driver has to write it).
         variant: initial (fov, resolution).
@@ -50,15 +53,11 @@ class LMS200Emulator(PtyDevice):
     name = "LMS200"
     TYPE = b"LMS200;30106"
 
-    def __init__(self, line_source=None, tilt_rad=None, *, baud: int = 9600, units: str = "cm",
-                 variant: tuple[int, float] = (180, 1.0), realtime: bool = False, seed: int = 0):
+    def __init__(self, scene: Scene | None = None, tilt_rad=None, *, mount: Mount | None = None, baud: int = 9600,
+                 units: str = "cm", variant: tuple[int, float] = (180, 1.0), realtime: bool = False, seed: int = 0):
         super().__init__(baud=baud, realtime=realtime, seed=seed)
-        self.line_source = line_source or FlatGround()
-        # The simulator can quantise in the configured unit itself; then the emulator's rounding is exact.
-        try:
-            self._source_takes_units = "units" in inspect.signature(self.line_source.measure_line).parameters
-        except (TypeError, ValueError):
-            self._source_takes_units = False
+        self.scene = FlatGround() if scene is None else scene
+        self.mount = Mount() if mount is None else mount
         self.tilt_rad = tilt_rad or (lambda: 0.0)
         self.mode = P.MODE_ON_REQUEST
         self.fov, self.resolution = int(variant[0]), float(variant[1])
@@ -247,10 +246,10 @@ class LMS200Emulator(PtyDevice):
         # A retried request at the same pose repeats the same measurement, so a retry cannot change the image.
         if self._cache is None or self._cache[0] != key:
             beams = self.beam_angles_rad()
-            if self._source_takes_units:
-                ranges, reasons, labels = self.line_source.measure_line(tilt, beams, units=self.units)
-            else:
-                ranges, reasons, labels = self.line_source.measure_line(tilt, beams)
+            origins, directions = sensor_rays(self.mount, beams, [tilt])
+            # The scene may quantise in the configured unit itself; then the emulator's rounding is exact.
+            ranges, reasons, labels = self.scene.measure_rays(np.repeat(origins, beams.size, axis=0), directions[0],
+                                                              units=self.units)
             self._cache = (key, np.asarray(ranges, float), np.asarray(reasons, np.uint8),
                            np.asarray(labels, np.int16))
             self.measurements.append((tilt, self._cache[3]))

@@ -1,4 +1,8 @@
-"""One call: a whole scan through the real drivers and the acquisition sequence against both emulators."""
+"""One call: a whole scan through the real drivers and the acquisition sequence against both emulators.
+
+The caller brings the world as a :class:`~terrain_rl.drivers.emulate.scene.Scene`: the simulator's
+``SimulatedLidar`` for a preset terrain, or :class:`~terrain_rl.drivers.emulate.scene.FlatGround`.
+"""
 
 from __future__ import annotations
 
@@ -8,50 +12,38 @@ from pathlib import Path
 
 import numpy as np
 
-from ...rangeimage import Mount, RangeImage, ScanPlan
+from ...rangeimage import Mount, RangeImage, ScanPlan, sensor_rays
 from .lms200 import LMS200Emulator
 from .pty_device import Fault
-from .scene import FlatGround
+from .scene import Scene
 from .tilt_unit import TiltEmulator
 
 
-def default_scene(preset: str = "office", seed: int = 0, mount: Mount | None = None):
-    """The simulator's preset scene if the simulator is installed, otherwise flat ground."""
-    try:
-        from ...sim.lidar import SimulatedLidar
-        from ...sim.terrain import generate_terrain
-    except ImportError:
-        return FlatGround(mount)
-    terrain = generate_terrain(seed, preset=preset)
-    kwargs = {"seed": seed}
-    if mount is not None:
-        kwargs["mount"] = mount
-    return SimulatedLidar(terrain, **kwargs)
-
-
-def emulated_scan(plan: ScanPlan | None = None, line_source=None, seed: int = 0, *, realtime: bool = False,
-                  out_dir=None, preset: str = "office", progress: bool = False, mount: Mount | None = None,
-                  lms_baud: int = 38400, lms_faults=(), tilt_faults=(), resume: bool = False,
-                  lms_timeouts=None, tilt_timeouts=None, record_path=None) -> RangeImage:
+def emulated_scan(plan: ScanPlan | None, scene: Scene, seed: int = 0, *, realtime: bool = False,
+                  out_dir=None, progress: bool = False, mount: Mount | None = None, lms_baud: int = 38400,
+                  lms_faults=(), tilt_faults=(), resume: bool = False, lms_timeouts=None, tilt_timeouts=None,
+                  record_path=None) -> RangeImage:
     """Run the real drivers and the acquisition sequence against both emulators on ptys.
 
-    Starts an LMS200 emulator (at 9600 Bd, cm, as after power-on) and a tilt emulator, scans ``plan`` (the
-    paper's 90-line default if None) through :class:`~terrain_rl.drivers.acquisition.TiltingScanner`, writing
-    the line record into ``out_dir`` (a temporary folder if None) or ``record_path``, and shuts everything
-    down. The emulator's ground-truth labels are attached to the image when the scene provides them. ``lms_faults`` and
-    ``tilt_faults`` are :class:`Fault` objects or keyword dicts for :meth:`PtyDevice.inject`.
+    Starts an LMS200 emulator (at 9600 Bd, cm, as after power-on) measuring ``scene`` from ``mount`` (the
+    paper's if None) and a tilt emulator, scans ``plan`` (the paper's 90-line default if None) through
+    :class:`~terrain_rl.drivers.acquisition.TiltingScanner`, writing the line record into ``out_dir`` (a
+    temporary folder if None) or ``record_path``, and shuts everything down. The scene's ground-truth labels
+    are attached to the image when it provides them. ``seed`` seeds the emulators (the tilt unit's stopping
+    error, random fault bytes), not the scene. ``lms_faults`` and ``tilt_faults`` are :class:`Fault` objects
+    or keyword dicts for :meth:`PtyDevice.inject`.
     """
     from ..acquisition import TiltingScanner
 
     plan = plan or ScanPlan.paper_default()
     mount = mount or Mount()
-    scene = line_source if line_source is not None else default_scene(preset, seed, mount)
-    _warm_up(scene, plan)
+    _warm_up(scene, plan, mount)
     with tempfile.TemporaryDirectory(prefix="terrain_rl_scan_") as tmp:
         folder = Path(out_dir) if out_dir is not None else Path(tmp)
         folder.mkdir(parents=True, exist_ok=True)
         with TiltEmulator(realtime=realtime, seed=seed) as tilt_emu, \
-                LMS200Emulator(scene, lambda: tilt_emu.angle_rad, realtime=realtime, seed=seed) as lms_emu:
+                LMS200Emulator(scene, lambda: tilt_emu.angle_rad, mount=mount, realtime=realtime,
+                               seed=seed) as lms_emu:
             for device, faults in ((lms_emu, lms_faults), (tilt_emu, tilt_faults)):
                 for fault in faults:
                     fault = fault if isinstance(fault, Fault) else Fault(**fault)
@@ -70,11 +62,13 @@ def emulated_scan(plan: ScanPlan | None = None, line_source=None, seed: int = 0,
     return image
 
 
-def _warm_up(scene, plan: ScanPlan) -> None:
-    """Measure one line on a copy of the scene, so one-off costs (JIT compilation, caches) are paid before the
-    drivers' timeouts run, without advancing the scene's own random stream."""
+def _warm_up(scene: Scene, plan: ScanPlan, mount: Mount) -> None:
+    """Measure the first line on a copy of the scene, so one-off costs (JIT compilation, caches) are paid before
+    the drivers' timeouts run, without advancing the scene's own random stream."""
+    origins, directions = sensor_rays(mount, np.deg2rad(plan.beam_angles_deg()), [np.deg2rad(plan.tilt_start_deg)])
     try:
-        copy.deepcopy(scene).measure_line(np.deg2rad(plan.tilt_start_deg), np.deg2rad(plan.beam_angles_deg()))
+        copy.deepcopy(scene).measure_rays(np.repeat(origins, directions.shape[1], axis=0), directions[0],
+                                          units=plan.units)
     except Exception:  # noqa: BLE001 - a scene that cannot be copied is simply not warmed up
         pass
 
