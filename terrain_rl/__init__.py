@@ -12,7 +12,7 @@ from .decision import CostMethod, ThresholdBaseline, build_costmap
 from .errors import DeviceError, DeviceTimeout, FileFormatError, InputError, TerrainRLError
 from .features.grid import GridStats, bin_points
 from .grid import GridSpec
-from .rangeimage import Mount, RangeImage, Reason
+from .rangeimage import Mount, Pose, RangeImage, Reason
 
 __version__ = "0.1.0"
 
@@ -26,6 +26,7 @@ __all__ = [
     "GridStats",
     "InputError",
     "Mount",
+    "Pose",
     "RangeImage",
     "Reason",
     "TerrainRLError",

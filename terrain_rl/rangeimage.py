@@ -24,7 +24,8 @@ about the scanner's lateral axis, not a spherical transform (pitch and beam angl
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+import math
+from dataclasses import astuple, dataclass, field
 from enum import IntEnum
 from typing import Protocol
 
@@ -46,7 +47,8 @@ MIRROR_TURN_S = 0.01332
 LMS200_VARIANTS = ((180, 1.0), (180, 0.5), (100, 1.0), (100, 0.5), (100, 0.25))
 
 RANGE_IMAGE_FORMAT = "terrain_rl.range_image"
-RANGE_IMAGE_VERSION = 1
+#: 2: the world pose is a typed field (``pose``); version 1 kept it in ``meta["pose"]`` and still loads.
+RANGE_IMAGE_VERSION = 2
 
 
 class Reason(IntEnum):
@@ -164,6 +166,58 @@ def sensor_rays(mount: Mount, beam_angles_rad, tilt_angles_rad):
     return origins, directions
 
 
+@dataclass(frozen=True)
+class Pose:
+    """Where the base frame stands in the world: position in metres, orientation in radians.
+
+    The orientation is ROS's roll-pitch-yaw (REP-103): roll about x, then pitch about y, then yaw about z, all
+    about the world's fixed axes, so a base-frame point p lies in the world at ``R @ p + (x, y, z)`` with
+    ``R = Rz(yaw) · Ry(pitch) · Rx(roll)``. The simulated rover stands level (roll = pitch = 0).
+    """
+
+    x: float = 0.0
+    y: float = 0.0
+    z: float = 0.0
+    roll: float = 0.0
+    pitch: float = 0.0
+    yaw: float = 0.0
+
+    def __post_init__(self):
+        for name in ("x", "y", "z", "roll", "pitch", "yaw"):
+            value = getattr(self, name)
+            try:
+                number = float(value)
+            except (TypeError, ValueError):
+                number = math.nan
+            if isinstance(value, bool) or not math.isfinite(number):
+                raise InputError(f"pose {name} must be a finite number (metres or radians), got {value!r}")
+            object.__setattr__(self, name, number)
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """The 3 × 3 rotation base frame → world, ``Rz(yaw) · Ry(pitch) · Rx(roll)``."""
+        cr, sr = math.cos(self.roll), math.sin(self.roll)
+        cp, sp = math.cos(self.pitch), math.sin(self.pitch)
+        cy, sy = math.cos(self.yaw), math.sin(self.yaw)
+        return np.array([
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ])
+
+    @property
+    def position(self) -> np.ndarray:
+        return np.array([self.x, self.y, self.z])
+
+    def to_world(self, points) -> np.ndarray:
+        """Points (N, 3) of the base frame → the world frame."""
+        return np.asarray(points, dtype=float) @ self.rotation.T + self.position
+
+    def to_list(self) -> list[float]:
+        """[x, y, z, roll, pitch, yaw]."""
+        return list(astuple(self))
+
+
 @dataclass
 class RangeImage:
     """Ranges of a tilting scan: one row per tilt line, one column per beam.
@@ -177,6 +231,8 @@ class RangeImage:
         mount: the :class:`Mount` geometry.
         labels: optional (lines, beams) int ground-truth class per sample (simulation only), −1 = none.
         meta: free-form JSON-serialisable metadata (source, device, units, timing …).
+        pose: the :class:`Pose` of the base frame in the world when the scan was taken, or None where it is
+            not known (a hardware scan without localisation); :func:`world_points` needs it.
     """
 
     ranges: np.ndarray
@@ -187,8 +243,12 @@ class RangeImage:
     mount: Mount = field(default_factory=Mount)
     labels: np.ndarray | None = None
     meta: dict = field(default_factory=dict)
+    pose: Pose | None = None
 
     def __post_init__(self):
+        if self.pose is not None and not isinstance(self.pose, Pose):
+            raise InputError(f"pose must be a Pose (x, y, z, roll, pitch, yaw in the world frame) or None, "
+                             f"got {type(self.pose).__name__}")
         self.ranges = np.asarray(self.ranges, dtype=np.float64)
         self.reasons = np.asarray(self.reasons, dtype=np.uint8)
         self.beam_angles = np.asarray(self.beam_angles, dtype=np.float64)
@@ -234,14 +294,25 @@ class RangeImage:
         }
         if self.labels is not None:
             arrays["labels"] = self.labels
+        if self.pose is not None:
+            arrays["pose"] = np.array(self.pose.to_list())
         np.savez_compressed(path, **arrays)
 
     @classmethod
     def load(cls, path) -> RangeImage:
-        """Read an image written by :meth:`save`; a wrong or corrupt file raises :class:`FileFormatError`."""
+        """Read an image written by :meth:`save`; a wrong or corrupt file raises :class:`FileFormatError`.
+
+        Version 1 files kept a simulated scan's pose in ``meta["pose"]`` as (x, y, z, yaw); it becomes the
+        ``pose`` field and leaves the metadata.
+        """
         with read_versioned_npz(path, format_key="format", version_key="version",
                                 expected_format=RANGE_IMAGE_FORMAT, max_version=RANGE_IMAGE_VERSION,
                                 kind="range image", writer="RangeImage.save") as data:
+            meta = json.loads(str(data["meta"]))
+            if int(data["version"]) >= 2:
+                pose = Pose(*data["pose"].tolist()) if "pose" in data else None
+            else:
+                pose = _pose_from_v1_meta(meta)
             return cls(
                 ranges=data["ranges"],
                 reasons=data["reasons"],
@@ -250,8 +321,21 @@ class RangeImage:
                 timestamps=data["timestamps"],
                 mount=Mount.from_dict(json.loads(str(data["mount"]))),
                 labels=data["labels"] if "labels" in data else None,
-                meta=json.loads(str(data["meta"])),
+                meta=meta,
+                pose=pose,
             )
+
+
+def _pose_from_v1_meta(meta: dict) -> Pose | None:
+    """The pose a version-1 file kept in its metadata (an interlaced image's in its first pass), removed
+    from it: ``meta["pose"]`` = [x, y, z, yaw] with ``meta["pose_fields"]`` naming them."""
+    passes = [meta, *(meta.get("interlaced") or [])]
+    found = None
+    for part in passes:
+        values, names = part.pop("pose", None), part.pop("pose_fields", ["x", "y", "z", "yaw"])
+        if values is not None and found is None:
+            found = Pose(**dict(zip(names, values, strict=True)))
+    return found
 
 
 # ------------------------------------------------------------------------------- range image → points
@@ -295,6 +379,9 @@ def interlace(first: RangeImage, second: RangeImage) -> RangeImage:
         raise InputError("interlaced range images must have the same beam angles (FOV and resolution)")
     if first.mount != second.mount:
         raise InputError("interlaced range images must come from the same mount")
+    if first.pose != second.pose:
+        raise InputError(f"interlaced range images must be taken from the same pose, got {first.pose} and "
+                         f"{second.pose}")
     tilt = np.concatenate([first.tilt_angles, second.tilt_angles])
     order = np.argsort(tilt, kind="stable")
 
@@ -313,7 +400,24 @@ def interlace(first: RangeImage, second: RangeImage) -> RangeImage:
         mount=first.mount,
         labels=labels,
         meta={"interlaced": [first.meta, second.meta]},
+        pose=first.pose,
     )
+
+
+def world_points(image: RangeImage, mount: Mount | None = None, *, return_labels: bool = False):
+    """The valid samples as world-frame points: :func:`to_points` moved by the image's :class:`Pose`.
+
+    Raises :class:`InputError` for an image without a pose (a hardware scan that no localisation placed).
+    """
+    if not isinstance(image, RangeImage):
+        raise InputError(f"world_points needs a RangeImage, got {type(image).__name__}")
+    if image.pose is None:
+        raise InputError("this range image has no pose, so its points are in the base frame only; simulated "
+                         "scans carry one, and a hardware scan needs RangeImage.pose set from localisation")
+    out = to_points(image, mount, return_labels=return_labels)
+    if return_labels:
+        return image.pose.to_world(out[0]), out[1]
+    return image.pose.to_world(out)
 
 
 def tilt_rotation(tilt_rad: float) -> np.ndarray:

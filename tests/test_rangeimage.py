@@ -1,8 +1,21 @@
+import json
+
 import numpy as np
 import pytest
 
 from terrain_rl import FileFormatError, InputError, Mount, RangeImage, Reason
-from terrain_rl.rangeimage import INCH, ScanPlan, beam_angles_deg, sensor_rays, validate_tilt, validate_variant
+from terrain_rl.rangeimage import (
+    INCH,
+    Pose,
+    ScanPlan,
+    beam_angles_deg,
+    interlace,
+    sensor_rays,
+    to_points,
+    validate_tilt,
+    validate_variant,
+    world_points,
+)
 
 # The SICK fact sheet's line times (docs lms2xx-protocol.md, "Scan timing"): one mirror turn, 13.32 ms, at 1°;
 # 2 turns (26.64 ms) at 0.5°; 4 (53.28 ms) at 0.25°. Given to 0.01 ms, so they hold to ± 0.005 ms.
@@ -81,3 +94,85 @@ def test_save_load_roundtrip_and_bad_files(tmp_path):
     (tmp_path / "junk.npz").write_bytes(b"junk")
     with pytest.raises(FileFormatError, match="corrupt"):
         RangeImage.load(tmp_path / "junk.npz")
+
+
+def _elementary(axis: int, angle: float) -> np.ndarray:
+    """The rotation by ``angle`` about coordinate axis ``axis`` (0 = x, 1 = y, 2 = z), right-handed."""
+    c, s = np.cos(angle), np.sin(angle)
+    i, j = (axis + 1) % 3, (axis + 2) % 3  # cyclic, so every rotation is right-handed
+    out = np.eye(3)
+    out[i, i], out[i, j], out[j, i], out[j, j] = c, -s, s, c
+    return out
+
+
+def test_pose_is_ros_roll_pitch_yaw_about_fixed_axes(rng):
+    pose = Pose(1.5, -2.0, 0.25, roll=0.1, pitch=-0.3, yaw=2.0)
+    expected = _elementary(2, 2.0) @ _elementary(1, -0.3) @ _elementary(0, 0.1)  # Rz · Ry · Rx
+    np.testing.assert_allclose(pose.rotation, expected, rtol=0, atol=1e-15)
+    points = rng.uniform(-5, 5, (20, 3))
+    np.testing.assert_allclose(pose.to_world(points), points @ expected.T + [1.5, -2.0, 0.25], rtol=0, atol=1e-13)
+    # forward (x) of a rover yawed by 90° points along the world's +y; pitching down by 90° points x to -z…
+    np.testing.assert_allclose(Pose(yaw=np.pi / 2).rotation @ [1, 0, 0], [0, 1, 0], atol=1e-15)
+    np.testing.assert_allclose(Pose(pitch=np.pi / 2).rotation @ [1, 0, 0], [0, 0, -1], atol=1e-15)
+    # …and a level pose's rotation is the plain yaw rotation, to the bit (simulated scans keep their points)
+    c, s = np.cos(0.7), np.sin(0.7)
+    assert np.array_equal(Pose(yaw=0.7).rotation, [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    assert pose.to_list() == [1.5, -2.0, 0.25, 0.1, -0.3, 2.0]
+
+
+@pytest.mark.parametrize("kwargs", [{"x": np.nan}, {"yaw": np.inf}, {"z": "high"}, {"roll": None}, {"y": True}])
+def test_pose_refuses_what_is_not_a_finite_number(kwargs):
+    with pytest.raises(InputError, match=f"pose {next(iter(kwargs))} must be a finite number"):
+        Pose(**kwargs)
+
+
+def test_pose_field_saves_loads_and_is_checked(tmp_path):
+    image = _image()
+    assert image.pose is None  # a hardware scan does not know where it is
+    image.save(tmp_path / "unplaced.npz")
+    assert RangeImage.load(tmp_path / "unplaced.npz").pose is None
+    image.pose = Pose(3.0, 4.0, 0.5, yaw=-1.0)
+    image.save(tmp_path / "placed.npz")
+    loaded = RangeImage.load(tmp_path / "placed.npz")
+    assert loaded.pose == image.pose and loaded.meta == {"source": "test"}
+    with pytest.raises(InputError, match="pose must be a Pose"):
+        RangeImage(image.ranges, image.reasons, image.beam_angles, image.tilt_angles, image.timestamps,
+                   pose=(3.0, 4.0, 0.5, -1.0))
+
+
+def test_version_1_files_with_the_pose_in_their_metadata_still_load(tmp_path):
+    # what RangeImage.save wrote before the pose was a field: meta["pose"] = [x, y, z, yaw], also in each
+    # interlaced pass's metadata
+    image = _image()
+    old_pose = {"pose": [3.0, 4.0, 0.5, -1.0], "pose_fields": ["x", "y", "z", "yaw"]}
+    meta = {"source": "simulator", **old_pose, "interlaced": [{"pass": 1, **old_pose}, {"pass": 2, **old_pose}]}
+    np.savez_compressed(tmp_path / "v1.npz", format=np.array("terrain_rl.range_image"), version=np.array(1),
+                        ranges=image.ranges, reasons=image.reasons, beam_angles=image.beam_angles,
+                        tilt_angles=image.tilt_angles, timestamps=image.timestamps,
+                        mount=np.array(json.dumps(image.mount.to_dict())), meta=np.array(json.dumps(meta)))
+    loaded = RangeImage.load(tmp_path / "v1.npz")
+    assert loaded.pose == Pose(3.0, 4.0, 0.5, yaw=-1.0)
+    assert loaded.meta == {"source": "simulator", "interlaced": [{"pass": 1}, {"pass": 2}]}
+    np.testing.assert_array_equal(loaded.ranges, image.ranges)
+    # a newer format than this terrain_rl reads is refused by name
+    np.savez_compressed(tmp_path / "v9.npz", format=np.array("terrain_rl.range_image"), version=np.array(9))
+    with pytest.raises(FileFormatError, match="version 9 is newer"):
+        RangeImage.load(tmp_path / "v9.npz")
+
+
+def test_world_points_and_interlace_use_the_pose():
+    image = _image()
+    with pytest.raises(InputError, match="no pose"):
+        world_points(image)
+    image.pose = Pose(10.0, -4.0, 1.0, yaw=np.pi / 2)
+    base, labels = to_points(image, return_labels=True)
+    world, world_labels = world_points(image, return_labels=True)
+    # yawed by 90°: base x → world y, base y → world −x
+    np.testing.assert_allclose(world, np.stack([10.0 - base[:, 1], -4.0 + base[:, 0], 1.0 + base[:, 2]], 1),
+                               rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(world_labels, labels)
+    second = _image()
+    with pytest.raises(InputError, match="same pose"):
+        interlace(image, second)
+    second.pose = image.pose
+    assert interlace(image, second).pose == image.pose
