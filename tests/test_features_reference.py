@@ -293,3 +293,16 @@ def test_grid_stats_unpack_the_covariance_and_keep_the_points_out_of_their_repr(
     stats = bin_points(points, GridSpec((0.0, 0.0), 1.0, (1, 1)))
     np.testing.assert_allclose(stats.covariance_matrix()[0, 0], np.cov(points.T, bias=True), rtol=0, atol=1e-15)
     assert "points=" not in repr(stats) and "count=" in repr(stats)
+
+
+def test_pca_needs_five_points_by_default_and_at_least_three_when_asked(rng):
+    # design notes: PCA needs 5 points per cell by default; a plane needs 3, so fewer is refused
+    four = rng.uniform(0.0, 0.5, (4, 3))
+    five = rng.uniform(0.0, 0.5, (5, 3)) + [0.5, 0.0, 0.0]
+    stats = bin_points(np.vstack([four, five]), GridSpec((0.0, 0.0), 0.5, (1, 2)))
+    default = grid_features(stats)
+    assert np.isnan(default["roughness"][0, 0]) and np.isfinite(default["roughness"][0, 1])
+    assert np.isfinite(grid_features(stats, min_points=3)["roughness"]).all()
+    for bad in (2, 2.5, 0):
+        with pytest.raises(InputError, match="min_points"):
+            grid_features(stats, min_points=bad)
