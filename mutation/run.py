@@ -38,6 +38,9 @@ except ModuleNotFoundError:  # Python 3.10
 
 ROOT = Path(__file__).resolve().parents[1]
 HERE = ROOT / "mutation"
+sys.path.insert(0, str(ROOT))
+from terrain_rl.results import write_generated  # noqa: E402
+
 WORK = Path(os.environ.get("MUTATION_WORKDIR", "/tmp/terrain_rl_mutation"))
 
 #: Operators left out, with the reason. cosmic-ray's core set replaces every binary operator by all eleven
@@ -281,6 +284,13 @@ def write_report(results: list[dict], threshold: float, total_seconds: float) ->
     temporary = path.with_suffix(".md.tmp")
     temporary.write_text("\n".join(lines) + "\n")
     os.replace(temporary, path)
+    # The README quotes the score table (between its markers, so the text around it is never touched).
+    table = [line for line in lines if line.startswith("|")]
+    table = ["|" + "|".join(cell for i, cell in enumerate(row.strip("|").split("|")) if i != 1) + "|"
+             for row in table]
+    write_generated(ROOT / "README.md", "mutation-scores",
+                    f"Last run: `python mutation/run.py` (scores per target; {total_seconds / 60:.0f} min of runs):\n\n"
+                    + "\n".join(table) + "\n")
     return path
 
 
@@ -307,7 +317,10 @@ def main() -> int:
     # Results of earlier runs stay in the report, so `--only NAME` updates its own rows.
     state = HERE / "results.json"
     merged = {r["name"]: r for r in (json.loads(state.read_text()) if state.exists() else [])}
-    merged.update({r["name"]: r for r in results})
+    for r in results:
+        if args.survivors and r["name"] in merged:
+            r["seconds"] += merged[r["name"]]["seconds"]  # a retest adds to the full run it finishes
+        merged[r["name"]] = r
     ordered = [merged[t["name"]] for t in load_targets() if t["name"] in merged]
     temporary = state.with_suffix(".json.tmp")
     temporary.write_text(json.dumps(ordered, indent=1))
