@@ -19,8 +19,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from terrain_rl import ThresholdBaseline, build_costmap  # noqa: E402
-from terrain_rl.rangeimage import ScanPlan  # noqa: E402
-from terrain_rl.sim.lidar import SimulatedLidar, world_points  # noqa: E402
+from terrain_rl.rangeimage import (
+    ScanPlan,  # noqa: E402
+    world_points,  # noqa: E402
+)
+from terrain_rl.sim.lidar import SimulatedLidar  # noqa: E402
 from terrain_rl.sim.terrain import generate_terrain  # noqa: E402
 
 

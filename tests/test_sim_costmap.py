@@ -5,8 +5,8 @@ import pytest
 
 from terrain_rl import build_costmap
 from terrain_rl.classes import HazardKind
-from terrain_rl.rangeimage import ScanPlan
-from terrain_rl.sim.lidar import SimulatedLidar, world_points
+from terrain_rl.rangeimage import ScanPlan, world_points
+from terrain_rl.sim.lidar import SimulatedLidar
 from terrain_rl.sim.terrain import generate_terrain
 
 

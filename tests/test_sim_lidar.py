@@ -9,8 +9,8 @@ import pytest
 from terrain_rl import build_costmap
 from terrain_rl.classes import TerrainClass
 from terrain_rl.errors import InputError
-from terrain_rl.rangeimage import Mount, RangeImage, Reason, ScanPlan, sensor_rays, to_points
-from terrain_rl.sim.lidar import LidarErrorModel, SimulatedLidar, world_points
+from terrain_rl.rangeimage import Mount, Pose, RangeImage, Reason, ScanPlan, sensor_rays, to_points, world_points
+from terrain_rl.sim.lidar import LidarErrorModel, SimulatedLidar
 from terrain_rl.sim.terrain import Primitive, flat_terrain, generate_terrain
 
 EXACT = LidarErrorModel.exact()
@@ -186,12 +186,28 @@ def test_measure_rays_refuses_malformed_rays():
 
 
 def test_simulated_image_round_trips_through_npz(tmp_path):
-    image = SimulatedLidar(generate_terrain(5, size_m=8.0), seed=1).scan(ScanPlan(lines=10))
+    terrain = generate_terrain(5, size_m=8.0)
+    image = SimulatedLidar(terrain, seed=1).scan(ScanPlan(lines=10))
     image.save(tmp_path / "scan.npz")
     back = RangeImage.load(tmp_path / "scan.npz")
     np.testing.assert_array_equal(back.ranges, image.ranges)
     np.testing.assert_array_equal(back.labels, image.labels)
-    assert back.meta["pose"] == image.meta["pose"]
+    # the pose is the terrain's start, standing on the ground; it is a field, no longer metadata
+    x, y, yaw = terrain.start
+    assert back.pose == image.pose == Pose(x, y, terrain.height_at(x, y), yaw=yaw)
+    assert "pose" not in image.meta
+
+
+def test_the_lidar_takes_a_level_pose_and_every_scan_carries_it():
+    terrain = flat_terrain(size_m=4.0, height=0.25)
+    pose = Pose(0.5, -0.5, 0.25, yaw=0.3)
+    lidar = SimulatedLidar(terrain, pose=pose, errors=EXACT)
+    assert lidar.pose == pose == SimulatedLidar(terrain, pose=(0.5, -0.5, 0.3)).pose
+    interlaced = lidar.scan(ScanPlan(lines=6, tilt_start_deg=-60, tilt_end_deg=-30, interlaced=True))
+    assert interlaced.pose == pose
+    np.testing.assert_allclose(world_points(interlaced)[:, 2], 0.25, atol=1e-9)
+    with pytest.raises(InputError, match="level"):
+        SimulatedLidar(terrain, pose=Pose(0.5, -0.5, 0.25, pitch=0.1))
 
 
 @pytest.mark.parametrize("kwargs, match", [

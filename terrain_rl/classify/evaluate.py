@@ -116,8 +116,8 @@ class SyntheticScan:
 def synthetic_scan(seed: int, preset: str, rover: RoverProfile = K10, resolution: float = CELL_RESOLUTION,
                    min_points: int = DEFAULT_MIN_POINTS) -> SyntheticScan:
     """Generate a terrain, scan it with the paper's interlaced LMS200 plan, and reduce it to labelled cells."""
-    from ..rangeimage import ScanPlan
-    from ..sim.lidar import SimulatedLidar, world_points
+    from ..rangeimage import ScanPlan, world_points
+    from ..sim.lidar import SimulatedLidar
     from ..sim.terrain import generate_terrain
 
     terrain = generate_terrain(seed, preset=preset)

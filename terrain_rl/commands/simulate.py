@@ -13,7 +13,7 @@ def add_parser(subparsers):
         "simulate", help="scan a procedural terrain with the simulated LMS200 and write the range image (.npz)",
         description="Generate a terrain (lunar, field or office), stand the rover at its start (map centre, "
                     "facing +x), scan it with the simulated tilting LMS200 and write the RangeImage. Points of "
-                    "the image are in the base frame; the pose in the world is in its metadata. "
+                    "the image are in the base frame; its pose in the world is the image's pose field. "
                     "`terrain-rl costmap OUTPUT` turns it into a cost map.",
     )
     p.add_argument("--preset", default="lunar", help="terrain preset: lunar, field or office (default lunar)")

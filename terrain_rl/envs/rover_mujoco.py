@@ -9,7 +9,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..rangeimage import Reason, sensor_rays
-from ..sim.lidar import SimulatedLidar, base_to_world
+from ..sim.lidar import SimulatedLidar
 from .base import RoverEnvBase
 
 #: Physics time step (s) and control rate (Hz): 50 physics steps per env step.
@@ -161,7 +161,7 @@ class RoverMujocoEnv(RoverEnvBase):
         if ok.any():
             origins, directions = sensor_rays(lidar.mount, self._beams[ok], np.array([tilt]))
             points = origins[0] + ranges[ok][:, None] * directions[0]
-            self._sweep.append(base_to_world(points, lidar.pose))
+            self._sweep.append(lidar.pose.to_world(points))
         self._line += 1
         if self._line % (len(self._tilts) // 2) == 0:
             self.sensed.fuse_points(np.concatenate(self._sweep) if self._sweep else np.zeros((0, 3)))

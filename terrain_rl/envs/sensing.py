@@ -3,7 +3,7 @@
 At each stop the rover takes a tilting scan with :class:`~terrain_rl.sim.lidar.SimulatedLidar` (a
 :class:`~terrain_rl.rangeimage.ScanPlan`; the envs default to :data:`ENV_SCAN_PLAN`), the image becomes
 base-frame points with ``rangeimage.to_points`` and world-frame points with the scan's pose
-(``sim.lidar.world_points``), ``build_costmap`` turns them into a cost map on the episode's map grid, and the
+(``rangeimage.world_points``), ``build_costmap`` turns them into a cost map on the episode's map grid, and the
 known cells of that map overwrite the episode's sensed map. Cells never seen stay unknown; the newest
 observation of a cell wins (it is usually the closer, denser one).
 
@@ -25,8 +25,8 @@ import numpy as np
 
 from ..costmap import CostMap
 from ..decision import ThresholdBaseline, build_costmap
-from ..rangeimage import ScanPlan
-from ..sim.lidar import SimulatedLidar, world_points
+from ..rangeimage import ScanPlan, world_points
+from ..sim.lidar import SimulatedLidar
 from .world import FULL, World
 
 ENV_SCAN_PLAN = ScanPlan(lines=30, tilt_start_deg=-40.0, tilt_end_deg=-5.0, fov_deg=100.0, resolution_deg=1.0)

@@ -9,8 +9,9 @@ hands the emulator this world without either package importing the other.
 
 Frames. Rays come from :func:`terrain_rl.rangeimage.sensor_rays` in the REP-103 base frame (origin on the
 ground below the front mounting face), so ``rangeimage.to_points`` inverts them exactly and the image's
-points are in the **base frame**, as with hardware. The base frame's pose in the world — (x, y, z, yaw), the
-base level on the ground — travels in ``image.meta["pose"]``; :func:`world_points` applies it.
+points are in the **base frame**, as with hardware. The base frame's pose in the world — a
+:class:`~terrain_rl.rangeimage.Pose`, the base level on the ground — travels in ``image.pose``;
+:func:`terrain_rl.rangeimage.world_points` applies it.
 
 Error model (``LidarErrorModel``), from the LMS200 technical description:
 
@@ -38,12 +39,12 @@ from ..rangeimage import (
     TILT_MAX_DEG,
     TILT_MIN_DEG,
     Mount,
+    Pose,
     RangeImage,
     Reason,
     ScanPlan,
     interlace,
     sensor_rays,
-    to_points,
     validate_tilt,
 )
 from .terrain import Terrain
@@ -98,32 +99,6 @@ class LidarErrorModel:
                 "threshold_jitter": self.threshold_jitter}
 
 
-def _yaw_rotation(yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def base_to_world(points, pose) -> np.ndarray:
-    """Points (N, 3) of the base frame → world frame, for a pose (x, y, z, yaw)."""
-    x, y, z, yaw = pose
-    return np.asarray(points, dtype=float) @ _yaw_rotation(yaw).T + np.array([x, y, z])
-
-
-def world_points(image: RangeImage, *, return_labels: bool = False):
-    """The valid samples of a simulated image as world-frame points (uses ``image.meta["pose"]``).
-
-    Interlaced images carry the pose of their first pass (both passes share it).
-    """
-    meta = image.meta
-    pose = meta.get("pose") or (meta.get("interlaced") or [{}])[0].get("pose")
-    if pose is None:
-        raise InputError("this range image has no pose in its metadata (only simulated scans carry one)")
-    out = to_points(image, return_labels=return_labels)
-    if return_labels:
-        return base_to_world(out[0], pose), out[1]
-    return base_to_world(out, pose)
-
-
 def _primitive_normals(terrain: Terrain, targets: np.ndarray, points: np.ndarray) -> np.ndarray:
     normals = np.zeros_like(points)
     for k in np.unique(targets):
@@ -166,7 +141,9 @@ class SimulatedLidar:
         terrain: the world.
         mount: the scanner mount (default the paper's: 1 m top, tilt pivot 4.0 in below, 8.3 in forward).
         pose: (x, y, yaw) or (x, y, z, yaw) of the base frame in the world; z defaults to the ground height at
-            (x, y) (the base frame sits on the ground, level). Default ``terrain.start``.
+            (x, y) (the base frame sits on the ground, level); or a level :class:`~terrain_rl.rangeimage.Pose`.
+            Default ``terrain.start``. Kept as
+            :attr:`pose`, a :class:`~terrain_rl.rangeimage.Pose`, which every scan carries.
         errors: the :class:`LidarErrorModel` (default: the LMS200's).
         units: range unit for ``measure_line`` ("mm" or "cm"); ``scan`` uses the plan's.
         seed: seed or ``numpy.random.Generator`` of the noise and dropouts.
@@ -185,10 +162,15 @@ class SimulatedLidar:
         self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
         self.seed = seed if isinstance(seed, (int, np.integer)) else None
         self.pose = self._resolve_pose(terrain.start if pose is None else pose)
-        self._rotation = _yaw_rotation(self.pose[3])
+        self._rotation = self.pose.rotation
 
-    def _resolve_pose(self, pose) -> tuple[float, float, float, float]:
-        values = tuple(float(v) for v in pose)
+    def _resolve_pose(self, pose) -> Pose:
+        if isinstance(pose, Pose):
+            values = (pose.x, pose.y, pose.z, pose.yaw)
+            if pose.roll or pose.pitch:
+                raise InputError("the simulated rover stands level: its pose needs roll = pitch = 0")
+        else:
+            values = tuple(float(v) for v in pose)
         if len(values) == 3:
             x, y, yaw = values
             z = self.terrain.height_at(x, y)
@@ -200,13 +182,13 @@ class SimulatedLidar:
             raise InputError(f"the pose ({x:g}, {y:g}) is outside the terrain or not finite; the terrain covers "
                              f"x {self.terrain.grid.extent[0]:g} … {self.terrain.grid.extent[1]:g}, "
                              f"y {self.terrain.grid.extent[2]:g} … {self.terrain.grid.extent[3]:g}")
-        return (x, y, z, yaw)
+        return Pose(x, y, z, yaw=yaw)
 
     # --- geometry
     def world_rays(self, tilt_rad, beam_angles_rad):
         """World-frame ray origins (lines, 3) and unit directions (lines, beams, 3)."""
         origins, directions = sensor_rays(self.mount, beam_angles_rad, np.atleast_1d(tilt_rad))
-        origins = base_to_world(origins, self.pose)
+        origins = self.pose.to_world(origins)
         directions = directions @ self._rotation.T
         return origins, directions
 
@@ -230,7 +212,7 @@ class SimulatedLidar:
 
     def _measure_rays(self, origins: np.ndarray, directions: np.ndarray, units: str):
         """Base-frame rays (N, 3) → (ranges, reasons, labels) of shape (N,), with the error model."""
-        per_ray = base_to_world(origins, self.pose)
+        per_ray = self.pose.to_world(origins)
         dirs = directions @ self._rotation.T
         dist, target = self.terrain.cast_rays(per_ray, dirs)
         hit = np.isfinite(dist)
@@ -343,12 +325,12 @@ class SimulatedLidar:
         ranges, reasons, labels = self._measure(tilt, beams, plan.units)
         timestamps = t0 + plan.line_period_s * np.arange(plan.lines)
         return RangeImage(ranges=ranges, reasons=reasons, beam_angles=beams, tilt_angles=tilt,
-                          timestamps=timestamps, mount=self.mount, labels=labels, meta=self._meta(plan))
+                          timestamps=timestamps, mount=self.mount, labels=labels, meta=self._meta(plan),
+                          pose=self.pose)
 
     def _meta(self, plan: ScanPlan) -> dict:
         return {
             "source": "simulator", "device": "LMS200 (simulated)", "frame": "base",
-            "pose": list(self.pose), "pose_fields": ["x", "y", "z", "yaw"],
             "terrain": {"preset": self.terrain.preset, "seed": self.terrain.seed,
                         "grid": self.terrain.grid.to_dict()},
             "plan": plan.to_dict(), "errors": self.errors.to_dict(), "seed": self.seed,
@@ -362,5 +344,4 @@ def cast_rays(terrain: Terrain, origins, directions, cutoff: float = np.inf):
     return terrain.cast_rays(origins, directions, cutoff)
 
 
-__all__ = ["LidarErrorModel", "SimulatedLidar", "base_to_world", "cast_rays", "world_points",
-           "TILT_MIN_DEG", "TILT_MAX_DEG"]
+__all__ = ["LidarErrorModel", "SimulatedLidar", "cast_rays", "TILT_MIN_DEG", "TILT_MAX_DEG"]
