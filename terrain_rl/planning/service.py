@@ -62,10 +62,10 @@ import numpy as np
 from ..costmap import CostMap
 from ..decision import build_costmap
 from ..errors import InputError
+from ..sources import make_source
 from .export import MAP_MODES, nav2_image, to_occupancy_grid, write_pgm
 from .inflation import Inflation
 from .planner import Planner
-from .sources import make_source
 
 DEFAULT_MAX_BODY = 64 * 1024
 DEFAULT_SCAN_TIMEOUT = 300.0
@@ -105,7 +105,7 @@ class CostMapService:
     """Scans, stores and plans; the HTTP layer (:class:`CostMapServer`) only translates requests.
 
     Args:
-        source: a scan source name or callable (see :mod:`terrain_rl.planning.sources`); it returns points
+        source: a scan source name or callable (see :mod:`terrain_rl.sources`); it returns points
             (N, 3) or a :class:`CostMap`.
         maps_dir: where every map is written; a fresh temporary folder if ``None``.
         costmap_kwargs: passed to :func:`~terrain_rl.decision.build_costmap` when the source returns points.

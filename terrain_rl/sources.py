@@ -1,4 +1,7 @@
-"""Scan sources for the cost-map service: a callable returning points (N, 3) or a :class:`CostMap`.
+"""Scan sources by name: a callable returning points (N, 3) or a :class:`CostMap`, for the cost-map service.
+
+The one room of the library that wires range sources together (the emulators get the simulator as their
+scene here), so the service takes a source without importing drivers or sim itself.
 
 ``make_source(spec)`` understands:
 
@@ -17,13 +20,13 @@ import itertools
 import threading
 from collections.abc import Callable
 
-from ..errors import InputError
+from .errors import InputError
 
 SOURCE_NAMES = ("synthetic", "emulator", "simulator", "file:PATH")
 
 
 def synthetic_source(seed: int = 0) -> Callable:
-    from ..scenes import office_points
+    from .scenes import office_points
 
     counter = itertools.count(int(seed))
     lock = threading.Lock()
@@ -38,10 +41,10 @@ def synthetic_source(seed: int = 0) -> Callable:
 
 
 def emulator_source(seed: int = 0, plan=None) -> Callable:
-    from ..drivers.emulate import emulated_scan
-    from ..rangeimage import to_points
-    from ..sim.lidar import SimulatedLidar
-    from ..sim.terrain import generate_terrain
+    from .drivers.emulate import emulated_scan
+    from .rangeimage import to_points
+    from .sim.lidar import SimulatedLidar
+    from .sim.terrain import generate_terrain
 
     def scan():
         scene = SimulatedLidar(generate_terrain(seed, preset="office"), seed=seed)
@@ -53,15 +56,15 @@ def emulator_source(seed: int = 0, plan=None) -> Callable:
 
 def simulator_source(seed: int = 0, preset: str = "office", plan=None) -> Callable:
     try:
-        from ..sim.lidar import SimulatedLidar
-        from ..sim.terrain import generate_terrain
+        from .sim.lidar import SimulatedLidar
+        from .sim.terrain import generate_terrain
     except ImportError as exc:
         raise InputError(
             "the 'simulator' source needs terrain_rl.sim.lidar.SimulatedLidar and "
             f"terrain_rl.sim.terrain.generate_terrain, which this installation lacks ({exc}); "
             "use --source synthetic or --source emulator"
         ) from exc
-    from ..rangeimage import ScanPlan, to_points
+    from .rangeimage import ScanPlan, to_points
 
     lidar = SimulatedLidar(generate_terrain(seed, preset=preset), seed=seed)
     if not hasattr(lidar, "scan"):
@@ -79,7 +82,7 @@ def simulator_source(seed: int = 0, preset: str = "office", plan=None) -> Callab
 def file_source(path) -> Callable:
     from pathlib import Path
 
-    from ..costmap import CostMap
+    from .costmap import CostMap
 
     path = Path(path)
     if not path.is_file():
@@ -93,7 +96,7 @@ def file_source(path) -> Callable:
                 is_costmap = "__format__" in data.files
             if is_costmap:
                 return CostMap.load(path)
-        from ..io import load_points
+        from .io import load_points
 
         return load_points(path)[0]
 
