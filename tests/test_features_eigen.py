@@ -147,3 +147,26 @@ def test_isotropic_matrices_take_the_level_ground_normal():
     eig, normal = eigh3(np.stack([np.eye(3) * 2.0, np.eye(3) * 1e-300, np.eye(3) * 7e5]))
     np.testing.assert_array_equal(normal, np.tile([0.0, 0.0, 1.0], (3, 1)))
     np.testing.assert_allclose(eig, np.repeat([[2.0], [1e-300], [7e5]], 3, axis=1), rtol=1e-15, atol=0)
+
+
+def test_a_nan_matrix_does_not_stop_the_batch():
+    eig, normal = eigh3(np.stack([np.full((3, 3), np.nan), np.diag([3.0, 2.0, 1.0]), np.eye(3)]))
+    assert np.isnan(eig[0]).all()
+    np.testing.assert_allclose(eig[1:], [[3.0, 2.0, 1.0], [1.0, 1.0, 1.0]], rtol=0, atol=1e-15)
+
+
+def test_exact_lines_and_planes_never_get_negative_variances(rng):
+    # Points exactly on a line (λ1 = λ2 = 0) or a tilted plane (λ2 = 0): round-off may put the computed zero a hair
+    # below 0, but a variance is never negative, and neither is any saliency built from them.
+    cells = []
+    for k in range(60):
+        t = rng.uniform(0, 1, 30)
+        direction = rng.normal(size=3)
+        line = np.outer(t, direction / np.linalg.norm(direction)) * 0.4
+        u, v = rng.uniform(0, 0.45, 30), rng.uniform(0, 0.45, 30)
+        a, b = rng.uniform(-1, 1, 2)
+        plane = np.column_stack([u, v, a * u + b * v])
+        cells += [line - line.min(axis=0) + [0.5 * k, 0.0, 0.0], plane + [0.5 * k, 0.5, 0.0]]
+    f = grid_features(bin_points(np.vstack(cells), GridSpec((0.0, 0.0), 0.5, (2, 60))), fill=False)
+    for name in ("lambda0", "lambda1", "lambda2", "scatter", "linear", "surface"):
+        assert np.nanmin(f[name]) >= 0.0, name
