@@ -31,7 +31,7 @@ class Plant:
 
 
 FEATURES = ("tests/test_features_reference.py", "tests/test_features_layers.py", "tests/test_features_eigen.py",
-            "tests/test_costmap.py")
+            "tests/test_decision.py", "tests/test_costmap.py")
 ENVS = ("tests/test_envs_dynamics.py", "tests/test_envs_rover.py")
 BINNING = "terrain_rl/features/_binning.py"
 EIGEN = "terrain_rl/features/_eigen_kernel.py"
