@@ -306,3 +306,15 @@ def test_pca_needs_five_points_by_default_and_at_least_three_when_asked(rng):
     for bad in (2, 2.5, 0):
         with pytest.raises(InputError, match="min_points"):
             grid_features(stats, min_points=bad)
+
+
+@pytest.mark.parametrize("row, expected", [
+    ([nan, 1.0, 2.0, 3.0], [nan, 1.0, 2.0, 3.0]),  # open to the left, even with a known last column
+    ([nan, 1.0, nan, 3.0], [nan, 1.0, 2.0, 3.0]),
+    ([1.0, nan, 3.0, nan], [1.0, 2.0, 3.0, nan]),  # open to the right
+    ([nan, 4.0, nan, nan, 1.0, nan], [nan, 4.0, 3.0, 2.0, 1.0, nan]),
+])
+def test_fill_holes_interpolates_only_between_known_cells_of_a_row(row, expected):
+    filled, mask = fill_holes(np.array([row]))
+    np.testing.assert_array_equal(filled[0], expected)
+    np.testing.assert_array_equal(mask[0], np.isnan(row) & ~np.isnan(expected))
