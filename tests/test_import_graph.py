@@ -25,7 +25,7 @@ TABLE_HEADING = "## Rooms"
 class Import:
     source: str  # the importing module's path under terrain_rl/, e.g. "sim/lidar.py"
     line: int
-    target: str  # dotted module name, e.g. "terrain_rl.drivers.geometry"
+    target: str  # dotted module name, e.g. "terrain_rl.rangeimage"
 
 
 @dataclass(frozen=True)
