@@ -11,6 +11,7 @@ from scipy.special import logsumexp
 from scipy.stats import multivariate_normal
 
 from terrain_rl.classify import SaliencyGMMClassifier
+from terrain_rl.errors import InputError
 
 MEANS = {0: np.array([0.0, 0.0]), 1: np.array([1.2, 0.6])}
 COUNTS = {0: 9000, 1: 1000}  # a 90 / 10 split: the rare class needs clearly more evidence
@@ -128,3 +129,36 @@ def test_block_loglik_matches_scikit_learn_for_every_covariance_type(covariance_
     model = SaliencyGMMClassifier(n_components=3, covariance_type=covariance_type, random_state=0).fit(X, y)
     _, loglik = _oracle_log_posterior(model, X, y, X_test)
     np.testing.assert_allclose(model.score_samples(X_test), loglik.max(axis=1), rtol=0, atol=1e-9)
+
+
+def test_uniform_priors_are_one_over_the_number_of_classes(data):
+    X, y, _, _ = data
+    uniform = SaliencyGMMClassifier(n_components=1, priors="uniform", random_state=0).fit(X, y)
+    np.testing.assert_allclose(uniform.class_log_prior_, np.log([0.5, 0.5]), rtol=0, atol=1e-15)
+    empirical = SaliencyGMMClassifier(n_components=1, random_state=0).fit(X, y)
+    np.testing.assert_allclose(empirical.class_log_prior_, np.log([0.9, 0.1]), rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("priors", [{0: 0.0, 1: 1.0}, {0: -1.0, 1: 2.0}, {0: np.inf, 1: 1.0}, {0: np.nan, 1: 1.0}])
+def test_priors_must_be_positive_finite_numbers(data, priors):
+    X, y, _, _ = data
+    with pytest.raises(InputError, match="priors must be positive"):
+        SaliencyGMMClassifier(n_components=1, priors=priors).fit(X[::20], y[::20])
+
+
+def test_a_sample_exactly_at_the_rejection_threshold_is_kept(model, data):
+    X, y, X_test, _ = data
+    at = float(model.score_samples(X_test[:1])[0])
+    rejecting = SaliencyGMMClassifier(n_components=1, reject_threshold=at, unknown_label=-1, random_state=0).fit(X, y)
+    # "below reject_threshold" is rejected; the threshold itself is not below it
+    assert rejecting.predict(X_test[:1])[0] == model.predict(X_test[:1])[0]
+    assert rejecting.predict(X_test[:1] * 0 + 50.0)[0] == -1
+
+
+@pytest.mark.parametrize("covariance_type", ["full", "diag", "tied", "spherical"])
+def test_all_nan_rows_are_unknown_for_every_covariance_type(data, covariance_type):
+    X, y, _, _ = data
+    model = SaliencyGMMClassifier(n_components=2, covariance_type=covariance_type, random_state=0).fit(X, y)
+    labels = model.predict(np.full((3, 2), np.nan))
+    np.testing.assert_array_equal(labels, [7, 7, 7])
+    assert np.isnan(model.predict_proba(np.full((3, 2), np.nan))).all()
