@@ -38,15 +38,10 @@ TARGET_SUCCESS, TARGET_COST_VS_ORACLE, TARGET_TRAINING_MIN = 0.90, 1.3, 30.0
 
 
 def main(argv=None) -> int:
-    from terrain_rl.train import (
-        evaluate,
-        learning_curve_figure,
-        load_config,
-        markdown_table,
-        summarise,
-        train,
-        trajectory_figure,
-    )
+    from terrain_rl.rl.config import load_config
+    from terrain_rl.rl.evaluate import evaluate, summarise
+    from terrain_rl.rl.report import learning_curve_figure, markdown_table, trajectory_figure
+    from terrain_rl.rl.train import train
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--skip-training", action="store_true", help="evaluate the run's best model only")

@@ -11,16 +11,11 @@ from PIL import Image
 
 from terrain_rl.cli import main
 from terrain_rl.errors import InputError
-from terrain_rl.train import (
-    config_from_dict,
-    evaluate,
-    learning_curve_figure,
-    load_config,
-    load_model,
-    markdown_table,
-    summarise,
-    train,
-)
+from terrain_rl.rl.config import config_from_dict, load_config
+from terrain_rl.rl.evaluate import evaluate, summarise
+from terrain_rl.rl.policy import load_model
+from terrain_rl.rl.report import learning_curve_figure, markdown_table
+from terrain_rl.rl.train import train
 
 TAB_BLUE, TAB_GREEN = (31, 119, 180), (44, 160, 44)  # matplotlib's tab:blue and tab:green
 

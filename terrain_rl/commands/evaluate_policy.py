@@ -38,7 +38,9 @@ def run(args) -> int:
     import json
     from pathlib import Path
 
-    from ..train import AGENTS, env_kwargs_for_model, evaluate, markdown_table, summarise, trajectory_figure
+    from ..rl.config import env_kwargs_for_model
+    from ..rl.evaluate import AGENTS, evaluate, summarise
+    from ..rl.report import markdown_table, trajectory_figure
 
     env_kwargs = env_kwargs_for_model(args.model, args.config)
     agents = AGENTS[:1] + (("policy (stochastic)",) if args.stochastic else ()) + AGENTS[1:]

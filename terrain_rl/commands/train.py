@@ -21,7 +21,8 @@ def add_parser(subparsers) -> None:
 def run(args) -> int:
     from pathlib import Path
 
-    from ..train import load_config, train
+    from ..rl.config import load_config
+    from ..rl.train import train
 
     config = load_config(args.config)
     out = Path(args.out) if args.out else Path("runs") / Path(args.config).stem

@@ -1,0 +1,106 @@
+"""Evaluation of a trained policy against the planner baselines on held-out terrains, and its numbers.
+
+:func:`evaluate` runs every agent on the same episodes (terrain ``seeds[k % len]``, start and goal from
+``reset(seed=k)``); :func:`summarise` turns the per-episode results into each agent's rates and means.
+:mod:`terrain_rl.rl.report` writes them as a table and figures.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+
+import numpy as np
+
+from ..errors import InputError
+from .config import ENV_ID
+
+AGENTS = ("policy", "planner (sensed)", "planner (oracle)")
+#: Also available: "policy (stochastic)", the policy sampling its actions instead of taking the most likely.
+
+
+def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict | None = None,
+             agents=AGENTS, record: int = 6) -> dict:
+    """Run ``episodes`` episodes (terrain ``seeds[k % len]``, start and goal from ``reset(seed=k)``) for each
+    agent on the same episodes. Returns ``{"rows": {agent: metrics}, "trajectories": [...], ...}``."""
+    import gymnasium as gym
+    import torch
+
+    from ..envs import world as world_mod
+    from ..envs.baselines import PlannerAgent
+    from .policy import check_compatible, load_model
+
+    seed_list = world_mod.resolve_seeds(seeds)
+    overlap = sorted(set(seed_list) & set(world_mod.TRAIN_SEEDS))
+    if overlap:
+        warnings.warn(f"evaluating on {len(overlap)} terrain seed(s) that are in the training set (e.g. "
+                      f"{overlap[:3]}); the figures will not measure generalisation", stacklevel=2)
+    if int(episodes) != episodes or episodes < 1:
+        raise InputError(f"episodes must be a whole number ≥ 1, got {episodes!r}")
+    env_kwargs = {**(env_kwargs or {}), "terrain_seeds": list(seed_list)}
+    env = gym.make(ENV_ID, **env_kwargs).unwrapped
+    torch.set_num_threads(1)  # one observation at a time: threads only add overhead
+    model = None
+    if any(a.startswith("policy") for a in agents):
+        model = load_model(model_path)
+        check_compatible(model, env.observation_space, env.action_space, str(model_path))
+    rows, trajectories = {}, []
+    for agent in agents:
+        results = []
+        learned = agent.startswith("policy")
+        planner = None if learned else PlannerAgent(env, "sensed" if "sensed" in agent else "oracle")
+        deterministic = agent != "policy (stochastic)"
+        decide = 0.0
+        for k in range(int(episodes)):
+            obs, info = env.reset(seed=k, options={"terrain_seed": seed_list[k % len(seed_list)]})
+            if planner is not None:
+                planner.reset()
+            done = False
+            while not done:
+                t0 = time.perf_counter()
+                if planner is None:
+                    action, _ = model.predict(obs, deterministic=deterministic)
+                else:
+                    action = planner.act(obs)
+                decide += time.perf_counter() - t0
+                obs, _, terminated, truncated, info = env.step(action)
+                done = terminated or truncated
+            results.append({"status": info["status"], "cost": info["path_cost"], "length": info["path_length"],
+                            "steps": info["steps"], "terrain_seed": info["terrain_seed"]})
+            if k < record:
+                trajectories.append({"agent": agent, "episode": k, "terrain_seed": info["terrain_seed"],
+                                     "path": np.asarray(env.path).tolist(), "goal": list(env.goal),
+                                     "status": info["status"]})
+        rows[agent] = {"results": results, "decide_seconds": decide}
+    return {"rows": rows, "trajectories": trajectories, "episodes": int(episodes), "seeds": list(seed_list),
+            "dt": env.cfg.dt, "env_kwargs": {k: v for k, v in env_kwargs.items() if k != "terrain_seeds"}}
+
+
+def summarise(evaluation: dict) -> dict:
+    """Per agent: success and crash rates, mean path length and cost (successful episodes), the cost ratio to
+    the oracle on the episodes both reached, mean episode time and decision time per step."""
+    rows = evaluation["rows"]
+    oracle = rows.get("planner (oracle)")
+    table = {}
+    for agent, row in rows.items():
+        res = row["results"]
+        n = len(res)
+        ok = [r for r in res if r["status"] == "goal"]
+        crash = [r for r in res if r["status"] in ("crash", "off_map")]
+        steps = sum(r["steps"] for r in res)
+        entry = {
+            "success_rate": len(ok) / n, "crash_rate": len(crash) / n,
+            "timeout_rate": sum(r["status"] == "timeout" for r in res) / n,
+            "mean_length": float(np.mean([r["length"] for r in ok])) if ok else math.nan,
+            "mean_cost": float(np.mean([r["cost"] for r in ok])) if ok else math.nan,
+            "mean_time_s": float(np.mean([r["steps"] for r in ok]) * evaluation["dt"]) if ok else math.nan,
+            "decide_ms_per_step": 1000.0 * row["decide_seconds"] / max(steps, 1),
+        }
+        if oracle is not None:
+            both = [(a["cost"], b["cost"]) for a, b in zip(res, oracle["results"], strict=True)
+                    if a["status"] == "goal" and b["status"] == "goal"]
+            entry["cost_vs_oracle"] = float(np.mean([a for a, _ in both]) / np.mean([b for _, b in both])) \
+                if both else math.nan
+        table[agent] = entry
+    return table

@@ -1,0 +1,93 @@
+"""The evaluation as a Markdown table, and the figures: trajectories on the ground truth, the learning curve."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from .config import ENV_ID
+
+
+def markdown_table(table: dict, episodes: int) -> str:
+    """The rows of :func:`terrain_rl.rl.evaluate.summarise` as a Markdown table."""
+    lines = [f"| agent ({episodes} held-out episodes) | success | crash | timeout | mean path length (m) | "
+             "mean path cost | cost / oracle | mean time (s) | decision (ms/step) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for agent, e in table.items():
+        lines.append(f"| {agent} | {e['success_rate']:.0%} | {e['crash_rate']:.0%} | {e['timeout_rate']:.0%} | "
+                     f"{e['mean_length']:.2f} | {e['mean_cost']:.2f} | {e.get('cost_vs_oracle', math.nan):.2f} | "
+                     f"{e['mean_time_s']:.1f} | {e['decide_ms_per_step']:.2f} |")
+    return "\n".join(lines) + "\n"
+
+
+def trajectory_figure(evaluation: dict, path, env_kwargs: dict | None = None) -> None:
+    """Ground-truth maps of the recorded episodes with each agent's path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..envs.base import RoverConfig
+    from ..envs.world import get_world
+
+    cfg = RoverConfig.from_kwargs(ENV_ID, {**(env_kwargs or evaluation.get("env_kwargs") or {})})
+    episodes = sorted({t["episode"] for t in evaluation["trajectories"]})
+    cols = min(3, len(episodes))
+    rows = int(math.ceil(len(episodes) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 4.2 * rows), squeeze=False)
+    colors = {"policy": "tab:blue", "policy (stochastic)": "tab:purple", "planner (sensed)": "tab:orange",
+              "planner (oracle)": "tab:green"}
+    for ax, ep in zip(axes.ravel(), episodes, strict=False):
+        tr = [t for t in evaluation["trajectories"] if t["episode"] == ep]
+        world = get_world(tr[0]["terrain_seed"], **cfg.world_kwargs())
+        shade = np.where(world.blocked, 0.55, 1.0 - 0.5 * world.cost)
+        shade[world.truth_map.passable == 0] = 0.15
+        ax.imshow(shade, origin="lower", extent=world.fine.extent, cmap="gray", vmin=0, vmax=1)
+        for t in tr:
+            p = np.asarray(t["path"])
+            ax.plot(p[:, 0], p[:, 1], color=colors.get(t["agent"], "k"), lw=1.6,
+                    label=f"{t['agent']}: {t['status']}")
+        ax.plot(*p[0], "o", color="gold", ms=7)
+        ax.plot(*tr[0]["goal"], "*", color="tab:red", ms=12)
+        ax.set_title(f"terrain {tr[0]['terrain_seed']}, episode {ep}", fontsize=9)
+        ax.legend(fontsize=6, loc="lower left")
+        ax.set_xticks([])
+        ax.set_yticks([])
+    for ax in axes.ravel()[len(episodes):]:
+        ax.axis("off")
+    fig.suptitle("held-out terrains: hazards black, crash zone grey; start ● goal ★", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def learning_curve_figure(run_dir, path) -> None:
+    """Validation success rate and mean reward against timesteps from ``run_dir/evaluations.npz``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    file = Path(run_dir) / "evaluations.npz"
+    if not file.is_file():
+        raise InputError(f"{file}: no evaluations (the EvalCallback writes it during training)")
+    with np.load(file) as data:
+        steps = data["timesteps"]
+        reward = data["results"].mean(axis=1)
+        success = data["successes"].mean(axis=1) if "successes" in data.files and data["successes"].size else None
+    fig, ax = plt.subplots(figsize=(6, 3.4))
+    ax.plot(steps, reward, color="tab:blue", label="mean return")
+    ax.set_xlabel("timesteps")
+    ax.set_ylabel("mean return (validation)")
+    if success is not None:
+        ax2 = ax.twinx()
+        ax2.plot(steps, success, color="tab:green", label="success rate")
+        ax2.set_ylabel("success rate (validation)")
+        ax2.set_ylim(0, 1)
+    ax.set_title("PPO on TerrainRL/RoverGrid-v0 (validation terrains)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

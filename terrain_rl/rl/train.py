@@ -1,0 +1,121 @@
+"""PPO training of rover policies on ``TerrainRL/RoverGrid-v0`` (stable-baselines3), read top to bottom.
+
+:func:`train` does, in order: build the training env (the native batched env behind
+:class:`~terrain_rl.envs.sb3.SB3VecEnvAdapter`, ``vec_env: native``, or ``SubprocVecEnv`` of single envs,
+``vec_env: subproc``, each inside ``VecMonitor`` and ``VecCheckNan``) and the validation env; build the PPO
+model (or load the one to resume); add an ``EvalCallback`` on the validation seeds (best model) and a
+``CheckpointCallback``; learn, with TensorBoard logs and SB3's progress bar; save the models and a summary.
+The config is :class:`~terrain_rl.rl.config.TrainConfig`; the network is :mod:`terrain_rl.rl.policy`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+import warnings
+from pathlib import Path
+
+from ..errors import InputError
+from .config import TrainConfig
+
+
+def make_vec_env(config: TrainConfig, n_envs: int, seeds: str, seed: int):
+    """The SB3 vectorised env of a config on a seed set, with VecMonitor and VecCheckNan."""
+    from stable_baselines3.common.vec_env import SubprocVecEnv, VecCheckNan, VecMonitor
+
+    env_kwargs = {**config.env_kwargs(), "terrain_seeds": seeds}
+    if config.own["vec_env"] == "subproc" and n_envs > 1:
+        venv = SubprocVecEnv([_single_env_factory(config.env_id, env_kwargs) for _ in range(n_envs)])
+    else:
+        from ..envs.sb3 import SB3VecEnvAdapter
+
+        venv = SB3VecEnvAdapter(num_envs=n_envs, **env_kwargs)
+    venv.seed(seed)
+    return VecCheckNan(VecMonitor(venv), raise_exception=True)
+
+
+def _single_env_factory(env_id: str, env_kwargs: dict):
+    def make():
+        import gymnasium as gym
+
+        import terrain_rl.envs  # noqa: F401
+
+        return gym.make(env_id, **env_kwargs)
+
+    return make
+
+
+def train(config: TrainConfig, out, timesteps: int | None = None, resume=None, progress_bar: bool = True,
+          verbose: int = 0) -> dict:
+    """Train PPO as ``config`` says; writes ``out/best_model.zip``, ``out/final_model.zip``, checkpoints,
+    ``out/evaluations.npz``, TensorBoard logs under ``out/tb`` and ``out/train.json``. Returns a summary."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+
+    from .policy import load_model
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    own = config.own
+    torch.set_num_threads(own["torch_threads"])
+    timesteps = int(own["n_timesteps"] if timesteps is None else timesteps)
+    if timesteps < 1:
+        raise InputError(f"timesteps must be ≥ 1, got {timesteps}")
+
+    # 1. the envs: training terrains, and validation terrains for the best model
+    n_envs = own["n_envs"]
+    env = make_vec_env(config, n_envs, "train", own["seed"])
+    eval_env = make_vec_env(config, own["eval_envs"], "validation", own["seed"] + 1)
+    (out / "config.yaml").write_text(config.to_yaml())
+
+    # 2. the model: a new PPO, or the checkpoint to resume under this config's settings
+    if resume is not None:
+        model = load_model(resume, env, hyperparameters=config.ppo_kwargs())
+        model.tensorboard_log = str(out / "tb")
+        reset = False
+    else:
+        try:
+            model = PPO(own["policy"], env, policy_kwargs=config.policy_kwargs(), tensorboard_log=str(out / "tb"),
+                        seed=own["seed"], device="cpu", verbose=verbose, **config.ppo_kwargs())
+        except TypeError as exc:
+            raise InputError(f"{config.source}: stable-baselines3 rejected the config ({exc})") from None
+        reset = True
+
+    # 3. the callbacks: evaluation (best model, evaluations.npz) and checkpoints, every so many env steps
+    eval_cb = EvalCallback(eval_env, n_eval_episodes=own["eval_episodes"],
+                           eval_freq=max(own["eval_freq"] // n_envs, 1), best_model_save_path=str(out),
+                           log_path=str(out), deterministic=True, verbose=verbose)
+    ckpt_cb = CheckpointCallback(save_freq=max(own["checkpoint_freq"] // n_envs, 1),
+                                 save_path=str(out / "checkpoints"), name_prefix="ppo")
+    if progress_bar and not _progress_bar_available():
+        warnings.warn("SB3's progress bar needs tqdm and rich; training without it", stacklevel=2)
+        progress_bar = False
+
+    # 4. learn
+    began = time.perf_counter()
+    model.learn(total_timesteps=timesteps, callback=CallbackList([eval_cb, ckpt_cb]), progress_bar=progress_bar,
+                reset_num_timesteps=reset, tb_log_name="ppo")
+    seconds = time.perf_counter() - began
+
+    # 5. save: the final model, a best model even if no evaluation ran, and the summary
+    model.save(out / "final_model.zip")
+    if not (out / "best_model.zip").exists():
+        model.save(out / "best_model.zip")
+    summary = {"timesteps": int(model.num_timesteps), "seconds": seconds,
+               "steps_per_second": timesteps / seconds if seconds > 0 else math.inf,
+               "best_mean_reward": float(eval_cb.best_mean_reward), "resumed_from": str(resume) if resume else None}
+    (out / "train.json").write_text(json.dumps(summary, indent=2))
+    env.close()
+    eval_env.close()
+    return summary
+
+
+def _progress_bar_available() -> bool:
+    try:
+        import rich  # noqa: F401
+        import tqdm  # noqa: F401
+    except ImportError:
+        return False
+    return True
