@@ -23,7 +23,7 @@ from terrain_rl.drivers.emulate import FlatGround, emulated_scan
 from terrain_rl.rangeimage import ScanPlan
 from terrain_rl.results import Target, check_targets
 from terrain_rl.sim.lidar import SimulatedLidar
-from terrain_rl.sim.terrain import generate_terrain
+from terrain_rl.sim.presets import generate_terrain
 
 TARGET_FRAMES_PER_S = 20_000
 TARGET_ACQUISITION_S = 2.0

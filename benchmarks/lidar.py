@@ -31,8 +31,8 @@ import numpy as np
 from terrain_rl.rangeimage import Mount, ScanPlan, sensor_rays
 from terrain_rl.results import Target, check_targets
 from terrain_rl.sim.lidar import SimulatedLidar
+from terrain_rl.sim.presets import generate_terrain
 from terrain_rl.sim.scene import build_scene
-from terrain_rl.sim.terrain import generate_terrain
 
 TARGET_RAYS_PER_S = 500_000
 TARGET_90_MS = 20.0

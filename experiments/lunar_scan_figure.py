@@ -24,7 +24,7 @@ from terrain_rl.rangeimage import (
     world_points,  # noqa: E402
 )
 from terrain_rl.sim.lidar import SimulatedLidar  # noqa: E402
-from terrain_rl.sim.terrain import generate_terrain  # noqa: E402
+from terrain_rl.sim.presets import generate_terrain  # noqa: E402
 
 
 def main(argv=None) -> int:

@@ -10,7 +10,7 @@ scene here), so the service takes a source without importing drivers or sim itse
 * ``"emulator"``: the real drivers against the byte-exact LMS200 and tilt-unit emulators
   (:func:`terrain_rl.drivers.emulate.emulated_scan`), points through :func:`terrain_rl.rangeimage.to_points`;
 * ``"simulator"``: the simulated tilting LMS200 (``terrain_rl.sim.lidar.SimulatedLidar`` on a
-  ``terrain_rl.sim.terrain.generate_terrain`` terrain), imported when first used;
+  ``terrain_rl.sim.presets.generate_terrain`` terrain), imported when first used;
 * ``"file:PATH"``: a cost map ``.npz`` (served as it is) or a point-cloud file, re-read on every scan.
 """
 
@@ -44,7 +44,7 @@ def emulator_source(seed: int = 0, plan=None) -> Callable:
     from .drivers.emulate import emulated_scan
     from .rangeimage import to_points
     from .sim.lidar import SimulatedLidar
-    from .sim.terrain import generate_terrain
+    from .sim.presets import generate_terrain
 
     def scan():
         scene = SimulatedLidar(generate_terrain(seed, preset="office"), seed=seed)
@@ -57,11 +57,11 @@ def emulator_source(seed: int = 0, plan=None) -> Callable:
 def simulator_source(seed: int = 0, preset: str = "office", plan=None) -> Callable:
     try:
         from .sim.lidar import SimulatedLidar
-        from .sim.terrain import generate_terrain
+        from .sim.presets import generate_terrain
     except ImportError as exc:
         raise InputError(
             "the 'simulator' source needs terrain_rl.sim.lidar.SimulatedLidar and "
-            f"terrain_rl.sim.terrain.generate_terrain, which this installation lacks ({exc}); "
+            f"terrain_rl.sim.presets.generate_terrain, which this installation lacks ({exc}); "
             "use --source synthetic or --source emulator"
         ) from exc
     from .rangeimage import ScanPlan, to_points

@@ -31,7 +31,7 @@ def test_demo_runs_the_whole_pipeline(tmp_path, capsys):
         assert inside
         return layer[int(r), int(c)]
 
-    # The office scene (sim.terrain._office): floor ahead of the rover, the person's legs at (2.6, −1.2 ± 0.1) m,
+    # The office scene (sim.presets._office): floor ahead of the rover, the person's legs at (2.6, −1.2 ± 0.1) m,
     # the front wall at x = 4 m right of the doorway.
     for (x, y), expected in (((1.5, 0.0), 1), ((1.0, -1.0), 1), ((2.6, -1.1), 0), ((2.6, -1.3), 0),
                              ((4.0, -1.0), 0)):

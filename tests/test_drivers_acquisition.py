@@ -15,7 +15,7 @@ from terrain_rl.drivers.emulate import FlatGround, emulated_scan, quantise
 from terrain_rl.errors import FileFormatError, InputError
 from terrain_rl.rangeimage import Mount, RangeImage, Reason, ScanPlan, paper_points, to_points
 from terrain_rl.sim.lidar import LidarErrorModel, SimulatedLidar
-from terrain_rl.sim.terrain import generate_terrain
+from terrain_rl.sim.presets import generate_terrain
 
 # Published mirror times, independent of the code's MIRROR_TURN_S, each with the tolerance its rounding allows.
 # SICK fact sheet (docs lms2xx-protocol.md, "Scan timing"): a line takes 13.32 ms at 1°, 26.64 ms at 0.5° and

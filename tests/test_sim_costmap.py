@@ -7,7 +7,7 @@ from terrain_rl import build_costmap
 from terrain_rl.classes import HazardKind
 from terrain_rl.rangeimage import ScanPlan, world_points
 from terrain_rl.sim.lidar import SimulatedLidar
-from terrain_rl.sim.terrain import generate_terrain
+from terrain_rl.sim.presets import generate_terrain
 
 
 def _scan_and_map(preset, seed=3):

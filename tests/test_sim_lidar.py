@@ -11,7 +11,8 @@ from terrain_rl.classes import TerrainClass
 from terrain_rl.errors import InputError
 from terrain_rl.rangeimage import Mount, Pose, RangeImage, Reason, ScanPlan, sensor_rays, to_points, world_points
 from terrain_rl.sim.lidar import LidarErrorModel, SimulatedLidar
-from terrain_rl.sim.terrain import Primitive, flat_terrain, generate_terrain
+from terrain_rl.sim.presets import flat_terrain, generate_terrain
+from terrain_rl.sim.primitives import Primitive
 
 EXACT = LidarErrorModel.exact()
 # The SICK fact sheet (docs lms2xx-protocol.md, "Scan timing"): a 0.5° line interlaces 2 mirror turns, 26.64 ms,

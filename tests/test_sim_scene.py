@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from terrain_rl.rangeimage import Mount, ScanPlan, sensor_rays
+from terrain_rl.sim.presets import generate_terrain
 from terrain_rl.sim.scene import ACTUATORS, RAY_GROUPS, ROVER_GROUP, build_scene
-from terrain_rl.sim.terrain import generate_terrain
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,8 @@ import pytest
 from terrain_rl.classes import HazardKind, TerrainClass
 from terrain_rl.errors import InputError
 from terrain_rl.rover import K10, RoverProfile
-from terrain_rl.sim.terrain import CLEAR_RADIUS, PRESETS, Primitive, flat_terrain, generate_terrain
+from terrain_rl.sim.presets import CLEAR_RADIUS, PRESETS, flat_terrain, generate_terrain
+from terrain_rl.sim.primitives import Primitive
 
 
 @pytest.fixture(scope="module")

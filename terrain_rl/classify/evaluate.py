@@ -118,7 +118,7 @@ def synthetic_scan(seed: int, preset: str, rover: RoverProfile = K10, resolution
     """Generate a terrain, scan it with the paper's interlaced LMS200 plan, and reduce it to labelled cells."""
     from ..rangeimage import ScanPlan, world_points
     from ..sim.lidar import SimulatedLidar
-    from ..sim.terrain import generate_terrain
+    from ..sim.presets import generate_terrain
 
     terrain = generate_terrain(seed, preset=preset)
     image = SimulatedLidar(terrain, seed=seed).scan(ScanPlan.paper_interlaced())

@@ -49,7 +49,7 @@ def run(args) -> int:
     from ..plotting import class_map_figure, paper_panels, path_figure
     from ..rangeimage import ScanPlan, to_points
     from ..sim.lidar import SimulatedLidar
-    from ..sim.terrain import generate_terrain
+    from ..sim.presets import generate_terrain
     from ._common import parse_xy, print_summary
 
     out = Path(args.out)

@@ -44,7 +44,7 @@ def run(args) -> int:
     if args.emulate:
         from ..drivers.emulate import emulated_scan
         from ..sim.lidar import SimulatedLidar
-        from ..sim.terrain import generate_terrain
+        from ..sim.presets import generate_terrain
 
         record.parent.mkdir(parents=True, exist_ok=True)
         scene = SimulatedLidar(generate_terrain(args.seed, preset=args.preset), seed=args.seed)

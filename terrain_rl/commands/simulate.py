@@ -30,7 +30,7 @@ def add_parser(subparsers):
 def run(args) -> int:
     from ..rangeimage import Reason
     from ..sim.lidar import LidarErrorModel, SimulatedLidar
-    from ..sim.terrain import generate_terrain
+    from ..sim.presets import generate_terrain
 
     plan = scan_plan_from_args(args)
     if args.exact:

@@ -29,7 +29,8 @@ from ..costmap import CostMap
 from ..errors import InputError
 from ..grid import GridSpec
 from ..rover import K10, RoverProfile
-from ..sim.terrain import PRESETS, Terrain, generate_terrain
+from ..sim.presets import PRESETS, generate_terrain
+from ..sim.terrain import Terrain
 
 #: Terrain seeds: training, validation (the EvalCallback's model selection during training) and the held-out
 #: test seeds of ``evaluate-policy``. The three never overlap, so the reported figures are not selected on.
