@@ -144,7 +144,7 @@ def test_the_vector_env_steps_as_n_single_envs(sensing):
 
 def test_a_one_rover_vector_env_is_the_single_env_across_resets():
     # Same seed, same actions: every random draw (terrain, start, goal, scanner noise) happens in the same order,
-    # so observations, rewards and episode ends agree through many episodes and autoresets.
+    # so observations, rewards and episode ends agree through 10,000 steps of episodes and autoresets.
     kwargs = dict(terrain_seeds=[0, 1, 2, 3], max_steps=25)
     single = RoverGridEnv(**kwargs)
     vector = RoverGridVectorEnv(num_envs=1, **kwargs)
@@ -155,7 +155,7 @@ def test_a_one_rover_vector_env_is_the_single_env_across_resets():
     rng = np.random.default_rng(4)
     episodes = 0
     statuses = set()
-    for step in range(400):
+    for step in range(10_000):
         action = _random_actions(rng, 1)
         out = single.step(action[0])
         v_out = vector.step(action)
@@ -168,4 +168,4 @@ def test_a_one_rover_vector_env_is_the_single_env_across_resets():
         else:
             assert (single.x, single.y, single.yaw) == pytest.approx(
                 (float(vector.x[0]), float(vector.y[0]), float(vector.yaw[0])), abs=1e-9)
-    assert episodes >= 10 and statuses - {"timeout"}, statuses
+    assert episodes >= 300 and {"crash", "goal", "timeout"} <= statuses, statuses

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import math
+import numpy as np
 
 from .base import RoverEnvBase
-
-#: Samples of the ground truth along each step's arc (crash test and cost).
-SUBSTEPS = 3
+from .dynamics import CRASHED, DS, MEAN_COST, OFF_MAP, REACHED, REWARD, grid_parameters, reward_weights, step_kernel
+from .world import PATH_COST_WEIGHT
 
 
 class RoverGridEnv(RoverEnvBase):
@@ -69,60 +68,41 @@ class RoverGridEnv(RoverEnvBase):
 
     env_name = "TerrainRL/RoverGrid-v0"
 
+    def __init__(self, render_mode: str | None = None, **kwargs):
+        super().__init__(render_mode=render_mode, **kwargs)
+        self._weights = reward_weights(self.cfg, PATH_COST_WEIGHT)
+        # one rover's rows of the shared dynamics' arrays, kept between steps
+        self._state, self._out = np.zeros((1, 4)), np.zeros((1, 6))
+        self._command_row, self._goal_row = np.zeros((1, 2)), np.zeros((1, 2))
+
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         self._new_episode(options)
+        world = self.world
+        self._blocked_rows, self._cost_rows = world.blocked.reshape(1, -1), world.cost.reshape(1, -1)
+        self._grid = grid_parameters(world.fine)
+        self._goal_row[0] = self.goal
         return self._observation(), self._info()
 
     def step(self, action):
         if self.world is None:
             raise RuntimeError("call reset() before step()")
         v, w = self._command(action)
-        dt = self.cfg.dt
-        world = self.world
-        fine = world.fine
-        x0f, y0f = fine.origin
-        inv = 1.0 / fine.resolution
-        rows, cols = fine.shape
-        blocked, cost = world.blocked, world.cost
-        x, y, yaw = self.x, self.y, self.yaw
-        crashed = off_map = False
-        total_cost = 0.0
-        h = dt / SUBSTEPS
-        for k in range(1, SUBSTEPS + 1):
-            t = h * k
-            if abs(w) > 1e-9:
-                th = yaw + w * t
-                nx = x + v / w * (math.sin(th) - math.sin(yaw))
-                ny = y - v / w * (math.cos(th) - math.cos(yaw))
-            else:
-                th = yaw
-                nx = x + v * t * math.cos(yaw)
-                ny = y + v * t * math.sin(yaw)
-            r = math.floor((ny - y0f) * inv)
-            c = math.floor((nx - x0f) * inv)
-            if not (0 <= r < rows and 0 <= c < cols):
-                off_map = True
-                total_cost += 1.0
-                break
-            total_cost += float(cost[r, c])
-            if blocked[r, c]:
-                crashed = True
-                break
-        samples = k
-        ds = abs(v) * h * samples
-        self.x, self.y = nx, ny
-        self.yaw = math.remainder(th, 2.0 * math.pi)
+        state, out = self._state, self._out
+        state[0] = self.x, self.y, self.yaw, self._distance
+        self._command_row[0] = v, w
+        step_kernel(state, self._command_row, self._goal_row, self._blocked_rows, self._cost_rows, self._grid,
+                    self.cfg.dt, self._weights, out)
+        crashed, off_map, reached = bool(out[0, CRASHED]), bool(out[0, OFF_MAP]), bool(out[0, REACHED])
+        ds, mean_cost = float(out[0, DS]), float(out[0, MEAN_COST])
+        self.x, self.y, self.yaw, self._distance = (float(value) for value in state[0])
         self.v, self.omega = v, w
         self.steps += 1
-        mean_cost = total_cost / samples
-        self.path_cost += ds * (1.0 + 5.0 * mean_cost)
+        self.path_cost += ds * (1.0 + PATH_COST_WEIGHT * mean_cost)
         self.path_length += ds
         self.path.append((self.x, self.y))
         self.since_scan_steps += 1
         self.since_scan_m += ds
-        reached = math.hypot(self.goal[0] - self.x, self.goal[1] - self.y) <= self.cfg.goal_radius
-        reward = self._reward(ds, mean_cost, crashed or off_map, reached and not (crashed or off_map))
         terminated = crashed or off_map or reached
         truncated = not terminated and self.steps >= self.cfg.max_steps
         if off_map:
@@ -135,4 +115,4 @@ class RoverGridEnv(RoverEnvBase):
             self.status = "timeout"
         if not terminated:
             self._sense()
-        return self._observation(), reward, terminated, truncated, self._info()
+        return self._observation(), float(out[0, REWARD]), terminated, truncated, self._info()

@@ -1,9 +1,9 @@
 """N rovers of ``RoverGrid-v0`` stepped in one numpy call: a Gymnasium 1.x ``VectorEnv``.
 
 Every per-rover quantity is an array over the batch; each rover's ground truth (blocked mask, cost) and padded
-map channels live in one stacked array, so kinematics, crash tests, rewards and the egocentric crops of all
-rovers are a handful of numpy operations. Only the LIDAR stops (one scan each, about 3 ms) and resets loop over
-the rovers that need them.
+map channels live in one stacked array. The step is the single env's own dynamics (:mod:`.dynamics`, one compiled
+call for all rovers), and the egocentric crops of all rovers are one gather. Only the LIDAR stops (one scan each,
+about 3 ms) and resets loop over the rovers that need them.
 
 Autoreset is ``SAME_STEP``: a rover whose episode ended is reset within the same ``step``; the observation
 returned is its new episode's first, and ``infos["final_obs"]`` / ``infos["final_info"]`` carry the last one
@@ -19,9 +19,9 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..errors import InputError
+from . import dynamics
 from .base import GOAL_SCALE, RoverConfig, arc_table, make_spaces, pinned_start_goal
 from .crop import CropSampler
-from .rover_grid import SUBSTEPS
 from .sensing import SensedMap
 from .world import PATH_COST_WEIGHT, get_world, sample_episode
 
@@ -73,7 +73,9 @@ class RoverGridVectorEnv(VectorEnv):
         self.since_steps = np.zeros(n, dtype=np.int64)
         self.terrain_seed = np.zeros(n, dtype=np.int64)
         self.scans = np.zeros(n, dtype=np.int64)
-        self._rows = np.arange(n)
+        self._weights = dynamics.reward_weights(self.cfg, PATH_COST_WEIGHT)
+        self._grid = dynamics.grid_parameters(self.fine)
+        self._state, self._out = np.zeros((n, 4)), np.zeros((n, 6))
         self.path0: list = []
 
     # --- resets
@@ -170,46 +172,16 @@ class RoverGridVectorEnv(VectorEnv):
     def step(self, actions):
         cfg = self.cfg
         v, w = self._commands(actions)
-        dt = cfg.dt
-        fine = self.fine
-        x0, y0 = fine.origin
-        inv = 1.0 / fine.resolution
-        rows, cols = fine.shape
-        x, y, yaw = self.x, self.y, self.yaw
-        turning = np.abs(w) > 1e-9
-        safe_w = np.where(turning, w, 1.0)
-        radius = v / safe_w
-        sin0, cos0 = np.sin(yaw), np.cos(yaw)
-        n = self.num_envs
-        crashed = np.zeros(n, dtype=bool)
-        off_map = np.zeros(n, dtype=bool)
-        moving = np.ones(n, dtype=bool)  # a rover stops at the sample that crashed or left the map
-        samples = np.zeros(n)
-        total_cost = np.zeros(n)
-        nx, ny, th = x.copy(), y.copy(), yaw.copy()
-        h = dt / SUBSTEPS
-        for k in range(1, SUBSTEPS + 1):
-            t = h * k
-            th_k = np.where(turning, yaw + w * t, yaw)
-            px = np.where(turning, x + radius * (np.sin(th_k) - sin0), x + v * t * cos0)
-            py = np.where(turning, y - radius * (np.cos(th_k) - cos0), y + v * t * sin0)
-            r = np.floor((py - y0) * inv).astype(np.intp)
-            c = np.floor((px - x0) * inv).astype(np.intp)
-            inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
-            flat = np.where(inside, r * cols + c, 0)
-            hit = inside & self.blocked[self._rows, flat]
-            total_cost += np.where(moving, np.where(inside, self.cost[self._rows, flat], 1.0), 0.0)
-            samples += moving
-            nx = np.where(moving, px, nx)
-            ny = np.where(moving, py, ny)
-            th = np.where(moving, th_k, th)
-            off_map |= moving & ~inside
-            crashed |= moving & hit
-            moving &= inside & ~hit
-        ds = np.abs(v) * h * samples
-        mean_cost = total_cost / samples
-        self.x, self.y = nx, ny
-        self.yaw = np.remainder(th + np.pi, 2.0 * np.pi) - np.pi
+        state, out = self._state, self._out
+        state[:, dynamics.X], state[:, dynamics.Y] = self.x, self.y
+        state[:, dynamics.YAW], state[:, dynamics.DISTANCE] = self.yaw, self.dist
+        command = np.column_stack([v, w]).astype(np.float64)
+        dynamics.step_kernel(state, command, np.column_stack([self.gx, self.gy]), self.blocked, self.cost, self._grid,
+                             cfg.dt, self._weights, out)
+        self.x, self.y, self.yaw, self.dist = (state[:, k].copy() for k in range(4))
+        ds, mean_cost, reward = (out[:, k].copy() for k in (dynamics.DS, dynamics.MEAN_COST, dynamics.REWARD))
+        crashed, off_map, reached = (out[:, k] != 0 for k in (dynamics.CRASHED, dynamics.OFF_MAP, dynamics.REACHED))
+        nx, ny = self.x, self.y
         self.v, self.w = v.astype(np.float64), w.astype(np.float64)
         self.steps += 1
         self.path_cost += ds * (1.0 + PATH_COST_WEIGHT * mean_cost)
@@ -218,13 +190,7 @@ class RoverGridVectorEnv(VectorEnv):
         self.since_m += ds
         if self.path0 is not None:
             self.path0.append((float(nx[0]), float(ny[0])))
-        distance = np.hypot(self.gx - nx, self.gy - ny)
-        reward = cfg.progress_reward * (self.dist - distance)
-        reward -= cfg.cost_penalty * PATH_COST_WEIGHT * mean_cost * ds + cfg.time_penalty
-        self.dist = distance
         failed = crashed | off_map
-        reached = (distance <= cfg.goal_radius) & ~failed
-        reward = reward - cfg.crash_penalty * failed + cfg.goal_reward * reached
         terminated = failed | reached
         truncated = ~terminated & (self.steps >= cfg.max_steps)
         status = np.full(self.num_envs, RUNNING)
@@ -248,7 +214,7 @@ class RoverGridVectorEnv(VectorEnv):
             infos["_final_obs"] = done
             infos["final_info"] = {k: v.copy() for k, v in infos.items() if k not in ("final_obs", "_final_obs")}
             infos["_final_info"] = done
-        return self._observations(), reward.astype(np.float64), terminated, truncated, infos
+        return self._observations(), reward, terminated, truncated, infos
 
     def render(self):
         if self.render_mode != "rgb_array" or self.worlds[0] is None:
