@@ -12,6 +12,7 @@ import json
 
 import numpy as np
 
+from ._json import json_default
 from ._npz import read_versioned_npz
 from .errors import FileFormatError, InputError
 from .grid import GridSpec
@@ -96,7 +97,7 @@ class CostMap:
             "__format__": np.array(COSTMAP_FORMAT),
             "__version__": np.array(COSTMAP_VERSION),
             "__grid__": np.array(json.dumps(self.grid.to_dict())),
-            "__metadata__": np.array(json.dumps(self.metadata, default=_json_default)),
+            "__metadata__": np.array(json.dumps(self.metadata, default=json_default)),
         }
         for name, values in self.layers.items():
             arrays[f"layer:{name}"] = values
@@ -116,10 +117,3 @@ class CostMap:
         except InputError as exc:
             raise FileFormatError(f"{path}: inconsistent cost map ({exc})") from exc
 
-
-def _json_default(value):
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    raise TypeError(f"metadata value {value!r} is not JSON-serialisable")

@@ -59,6 +59,7 @@ from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
 
+from .._json import json_default
 from ..costmap import CostMap
 from ..decision import build_costmap
 from ..errors import InputError
@@ -386,7 +387,7 @@ class _Handler(BaseHTTPRequestHandler):
         self.wfile.write(payload)
 
     def _send_json(self, document, status=HTTPStatus.OK, headers: dict | None = None):
-        payload = json.dumps(document, allow_nan=False, default=_json_default).encode("utf-8")
+        payload = json.dumps(document, allow_nan=False, default=json_default).encode("utf-8")
         self._send(payload, "application/json", status, headers)
 
     # -- routes ---------------------------------------------------------------------------------------------------
@@ -506,16 +507,6 @@ class _Handler(BaseHTTPRequestHandler):
         document = result.to_dict()
         document["map_id"] = record.map_id
         self._send_json(document, headers={"X-Map-Id": str(record.map_id)})
-
-
-def _json_default(value):
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, Path):
-        return str(value)
-    raise TypeError(f"{value!r} is not JSON-serialisable")
 
 
 class CostMapServer(ThreadingHTTPServer):
