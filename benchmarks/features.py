@@ -31,7 +31,8 @@ import warnings  # noqa: E402
 import numpy as np  # noqa: E402
 
 from terrain_rl.classify import SaliencyGMMClassifier  # noqa: E402
-from terrain_rl.features.points import CELL_FEATURES, point_features  # noqa: E402
+from terrain_rl.features.cells import CELL_FEATURES  # noqa: E402
+from terrain_rl.features.points import point_features  # noqa: E402
 from terrain_rl.results import Target, check_targets  # noqa: E402
 
 N_POINTS = 100_000

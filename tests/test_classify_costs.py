@@ -9,7 +9,7 @@ from terrain_rl.classify import ClassifierCostMethod, CostTable, SaliencyGMMClas
 from terrain_rl.decision import ThresholdBaseline
 from terrain_rl.errors import InputError
 from terrain_rl.features import bin_points, grid_features
-from terrain_rl.features.points import cell_feature_table
+from terrain_rl.features.cells import cell_feature_table
 from terrain_rl.grid import GridSpec
 from terrain_rl.rover import RoverProfile
 
@@ -116,7 +116,7 @@ def test_cost_table_follows_the_rover():
 
 
 def test_a_classifier_trained_on_point_features_cannot_make_a_cost_map(rng):
-    from terrain_rl.features.points import FeatureTable
+    from terrain_rl.features.table import FeatureTable
 
     X = np.vstack([rng.normal(0, 1, (50, 2)), rng.normal(4, 1, (50, 2))])
     model = SaliencyGMMClassifier(n_components=1).fit(FeatureTable(X, ("a", "b")), np.repeat([0, 1], 50))

@@ -11,7 +11,7 @@ from sklearn.utils.estimator_checks import check_estimator
 from terrain_rl.classes import TerrainClass
 from terrain_rl.classify import SaliencyGMMClassifier
 from terrain_rl.errors import InputError
-from terrain_rl.features.points import FeatureTable
+from terrain_rl.features.table import FeatureTable
 
 
 def blobs(rng, n=200, d=3, shift=4.0, labels=(0, 5)):

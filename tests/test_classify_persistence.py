@@ -7,7 +7,8 @@ import pytest
 
 from terrain_rl.classify import SaliencyGMMClassifier, ThresholdClassifier, load_model, save_model
 from terrain_rl.errors import FileFormatError, InputError
-from terrain_rl.features.points import CELL_FEATURES, FeatureTable
+from terrain_rl.features.cells import CELL_FEATURES
+from terrain_rl.features.table import FeatureTable
 
 
 def fitted(rng, labels=(0, 2, 5), **params):

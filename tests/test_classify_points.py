@@ -9,7 +9,8 @@ from scipy.spatial import cKDTree
 
 from terrain_rl.errors import InputError
 from terrain_rl.features import bin_points, grid_features
-from terrain_rl.features.points import CELL_FEATURES, POINT_FEATURES, cell_feature_table, point_features
+from terrain_rl.features.cells import CELL_FEATURES, cell_feature_table
+from terrain_rl.features.points import POINT_FEATURES, point_features
 from terrain_rl.grid import GridSpec
 
 

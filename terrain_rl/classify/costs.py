@@ -30,8 +30,8 @@ import numpy as np
 
 from ..classes import CLASS_NAMES, TerrainClass
 from ..errors import InputError
+from ..features.cells import CELL_FEATURES, cell_feature_table
 from ..features.layers import DEFAULT_MIN_POINTS
-from ..features.points import CELL_FEATURES, cell_feature_table
 from ..rover import K10, RoverProfile
 
 #: Cell size (m) of the cost maps the classifiers are trained and evaluated on; per-cell features (continuity,
@@ -87,7 +87,7 @@ class ClassifierCostMethod:
     """A fitted per-cell classifier as a :class:`~terrain_rl.decision.CostMethod` for ``build_costmap``.
 
     Args:
-        classifier: fitted on :func:`~terrain_rl.features.points.cell_feature_table` rows, with
+        classifier: fitted on :func:`~terrain_rl.features.cells.cell_feature_table` rows, with
             ``predict_proba``; a :class:`~terrain_rl.classify.SaliencyGMMClassifier` also gives rejections.
         cost_table: default ``CostTable.for_rover(rover)``.
         rover: its ``max_step`` is the continuity limit that stays lethal whatever the classifier says.

@@ -27,9 +27,11 @@ from sklearn.metrics import confusion_matrix, precision_recall_fscore_support
 
 from ..classes import CLASS_NAMES, TerrainClass
 from ..errors import InputError
+from ..features.cells import cell_feature_table
 from ..features.grid import bin_points
 from ..features.layers import DEFAULT_MIN_POINTS, grid_features
-from ..features.points import FeatureTable, cell_feature_table, point_features
+from ..features.points import point_features
+from ..features.table import FeatureTable
 from ..grid import GridSpec
 from ..rover import K10, RoverProfile
 from .costs import CELL_RESOLUTION, ClassifierCostMethod, CostTable
@@ -96,7 +98,7 @@ class SyntheticScan:
         preset, seed: the terrain.
         layers: the ``grid_features`` layers of the scan's grid.
         cells: boolean grid mask of the evaluated cells (enough points for PCA and a labelled majority).
-        table: :data:`~terrain_rl.features.points.CELL_FEATURES` rows of those cells.
+        table: :data:`~terrain_rl.features.cells.CELL_FEATURES` rows of those cells.
         truth: TerrainClass codes of those cells: the majority of their points' labels, except that a
             rock/ditch/slope/linear cell that is not a hazard for the rover counts as rough.
         hazard: 1 where the simulator's hazard truth for the rover is lethal in the cell.

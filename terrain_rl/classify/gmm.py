@@ -58,7 +58,7 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
         max_iter, n_init, random_state: passed to each ``GaussianMixture``.
 
     Fitted attributes: ``classes_``, ``n_features_in_``, ``feature_set_`` (column names when fitted on a
-    :class:`~terrain_rl.features.points.FeatureTable`, else None), ``mixtures_`` (one per class),
+    :class:`~terrain_rl.features.table.FeatureTable`, else None), ``mixtures_`` (one per class),
     ``n_components_`` (chosen per class), ``class_log_prior_``, ``mean_``/``scale_`` (standardisation),
     ``threshold_`` (the rejection threshold in use, or None), ``n_dropped_nan_`` (training rows dropped),
     ``n_iter_`` (the most EM iterations any class took).

@@ -14,7 +14,7 @@ import numpy as np
 from sklearn.mixture import GaussianMixture
 
 from ..errors import FileFormatError, InputError
-from ..features.points import CELL_FEATURES
+from ..features.cells import CELL_FEATURES
 from .gmm import SaliencyGMMClassifier
 from .threshold import ThresholdClassifier
 

@@ -18,7 +18,7 @@ from sklearn.utils.validation import check_is_fitted
 from ..classes import TerrainClass
 from ..decision import ThresholdBaseline
 from ..errors import InputError
-from ..features.points import _LOG_FLOOR, CELL_FEATURES
+from ..features.cells import CELL_FEATURES, LOG_FLOOR
 
 _COLUMNS = ("cell:continuity", "cell:step_up", "cell:drop", "cell:log_roughness")
 
@@ -65,13 +65,13 @@ class ThresholdClassifier(ClassifierMixin, BaseEstimator):
         missing = [c for c in _COLUMNS if c not in names]
         if missing:
             raise InputError(f"ThresholdClassifier needs the cell features {missing}; build the rows with "
-                             "terrain_rl.features.points.cell_feature_table")
+                             "terrain_rl.features.cells.cell_feature_table")
         return [values[:, names.index(c)] for c in _COLUMNS]
 
     def decide_rows(self, X) -> dict:
         """The baseline's decision per row: ``hazard`` (1/0/NaN) and the class codes."""
         continuity, step_up, drop, log_roughness = self._columns(X)
-        roughness = np.power(10.0, log_roughness) - _LOG_FLOOR
+        roughness = np.power(10.0, log_roughness) - LOG_FLOOR
         decision = self._baseline().decide({"continuity": continuity, "roughness": roughness})
         passable = decision["passable"]
         with np.errstate(invalid="ignore"):

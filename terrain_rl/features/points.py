@@ -1,4 +1,4 @@
-"""Per-point saliency features (Vandapel et al. 2004) at one or more neighbourhood scales, and per-cell ones.
+"""Per-point saliency features (Vandapel et al. 2004) at one or more neighbourhood scales.
 
 For every point, the covariance of its neighbourhood (from a ``scipy.spatial.cKDTree``) gives eigenvalues
 λ0 ≥ λ1 ≥ λ2 and the λ2 eigenvector (the normal). From them: scatter λ2, linear λ0 − λ1, surface λ1 − λ2
@@ -10,25 +10,26 @@ other's moments at every scale it falls within. Deviations are taken from the po
 projected coordinates of 10^6 m lose no precision (the difference of two nearby doubles is exact). The
 eigen-solver is the foundation's closed-form ``eigh3`` kernel.
 
-Per-cell features (:func:`cell_feature_table`) are derived from :func:`~terrain_rl.features.layers.grid_features`
-layers, the same code path cost maps use; ``point_features(..., grid=...)`` attaches them to each point.
+``point_features(..., grid=...)`` also attaches each point's per-cell features
+(:func:`~terrain_rl.features.cells.cell_features_of_points`).
 """
 
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass, field
 
 import numba
 import numpy as np
-from scipy.ndimage import maximum_filter, minimum_filter, uniform_filter
+from scipy.ndimage import minimum_filter
 from scipy.spatial import cKDTree
 
 from ..errors import InputError
 from ..grid import GridSpec, as_points
 from ._eigen_kernel import eigh3_kernel
+from .cells import cell_features_of_points
 from .eigen import saliencies
 from .grid import bin_points
+from .table import FeatureTable
 
 #: Fewest neighbours (the point included) whose covariance has a meaningful λ2: a plane needs 3.
 DEFAULT_MIN_NEIGHBORS = 5
@@ -36,85 +37,6 @@ DEFAULT_MIN_NEIGHBORS = 5
 #: Per-scale point feature names, in column order (each gets an ``@<scale>`` suffix).
 POINT_FEATURES = ("linear", "surface", "scatter", "verticality", "z_std", "z_range", "z_above_min",
                   "z_below_max")
-
-#: Per-cell features derived from ``grid_features`` layers, in column order.
-CELL_FEATURES = ("cell:log_roughness", "cell:linear", "cell:surface", "cell:scatter", "cell:slope",
-                 "cell:continuity", "cell:step_up", "cell:drop", "cell:z_range", "cell:gradient",
-                 "cell:relief@3", "cell:relief@7", "cell:relief@11", "cell:rise@5", "cell:fall@5", "cell:empty@5",
-                 "cell:slope@7", "cell:grade@7", "cell:grade@11")
-
-#: Context windows (cells) of the neighbourhood features: local relief, rise/fall, emptiness and slope.
-CONTEXT_WINDOWS = {"relief": (3, 7, 11), "step": 5, "empty": 5, "slope": 7, "grade": (7, 11)}
-
-#: λ floor (m²) inside logs, well below a LIDAR's range noise squared, so a perfect plane is finite.
-_LOG_FLOOR = 1e-8
-
-
-@dataclass
-class FeatureTable:
-    """A feature matrix with its column names: what the classifiers are fitted on and predict from.
-
-    ``numpy.asarray(table)`` gives the (N, F) float64 values, so any scikit-learn estimator takes it; the
-    terrain_rl classifiers also record ``names`` and refuse a table with a different feature set.
-
-    Attributes:
-        values: (N, F) float64; NaN where a feature is undefined (too few neighbours).
-        names: F column names.
-        neighbors: (N, S) neighbour counts per scale (point features only), else None.
-    """
-
-    values: np.ndarray
-    names: tuple[str, ...]
-    neighbors: np.ndarray | None = None
-    info: dict = field(default_factory=dict)
-
-    def __post_init__(self):
-        self.values = np.asarray(self.values, dtype=np.float64)
-        self.names = tuple(str(n) for n in self.names)
-        if self.values.ndim != 2 or self.values.shape[1] != len(self.names):
-            raise InputError(f"a feature table needs (N, {len(self.names)}) values for its {len(self.names)} "
-                             f"names, got shape {self.values.shape}")
-
-    def __array__(self, dtype=None, copy=None):
-        return self.values if dtype is None else self.values.astype(dtype)
-
-    def __len__(self) -> int:
-        return self.values.shape[0]
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return self.values.shape
-
-    @property
-    def feature_names(self) -> tuple[str, ...]:
-        return self.names
-
-    @property
-    def valid(self) -> np.ndarray:
-        """Rows whose features are all finite."""
-        return np.isfinite(self.values).all(axis=1)
-
-    def column(self, name: str) -> np.ndarray:
-        try:
-            return self.values[:, self.names.index(name)]
-        except ValueError:
-            raise KeyError(f"no feature {name!r}; this table has {list(self.names)}") from None
-
-    def select(self, rows) -> FeatureTable:
-        """The table restricted to ``rows`` (mask or indices)."""
-        neighbors = None if self.neighbors is None else self.neighbors[rows]
-        return FeatureTable(self.values[rows], self.names, neighbors, dict(self.info))
-
-    def join(self, other: FeatureTable) -> FeatureTable:
-        """Columns of both tables side by side (same rows)."""
-        if len(other) != len(self):
-            raise InputError(f"cannot join feature tables of {len(self)} and {len(other)} rows")
-        clash = set(self.names) & set(other.names)
-        if clash:
-            raise InputError(f"feature tables share the columns {sorted(clash)}")
-        return FeatureTable(np.hstack([self.values, other.values]), self.names + other.names,
-                            self.neighbors if self.neighbors is not None else other.neighbors,
-                            {**other.info, **self.info})
 
 
 @numba.njit(cache=True, nogil=True)
@@ -270,8 +192,9 @@ def point_features(points, radius: float | None = None, scales=None, *, k=None,
             counted in ``info["too_few_neighbors"]`` and reported with a warning. No identity or zero
             covariance is ever substituted.
         normalize: divide linear, surface and scatter by λ0 (scale-free, in [0, 1]); else they are in m².
-        grid: also attach the per-cell features (:data:`CELL_FEATURES`) of each point's cell in this grid,
-            computed by the same ``grid_features`` path cost maps use; points outside get NaN.
+        grid: also attach the per-cell features (:data:`~terrain_rl.features.cells.CELL_FEATURES`) of each
+            point's cell in this grid, computed by the same ``grid_features`` path cost maps use; points
+            outside get NaN.
         ground_window: also add ``height_above_ground``: z minus the lowest point within a square window of
             this side (metres), from a ``ground_cell`` grid of minimum heights.
         warn: warn about points with too few neighbours.
@@ -347,7 +270,7 @@ def point_features(points, radius: float | None = None, scales=None, *, k=None,
     if ground_window is not None:
         table = table.join(_height_above_ground(array, finite, ground_window, ground_cell))
     if grid is not None:
-        table = table.join(_cell_features_of_points(array, grid))
+        table = table.join(cell_features_of_points(array, grid))
     return table
 
 
@@ -374,89 +297,3 @@ def _height_above_ground(points, finite, window, cell) -> FeatureTable:
     out[inside] = points[inside, 2] - ground[idx[inside]]
     out[~finite] = np.nan
     return FeatureTable(out[:, None], ("height_above_ground",))
-
-
-def cell_feature_table(layers: dict, mask=None) -> FeatureTable:
-    """Per-cell classifier features (:data:`CELL_FEATURES`) from ``grid_features`` layers, one row per cell.
-
-    Rows are the grid's cells in row-major order (or those selected by the boolean grid ``mask``). Cells with
-    too few points for PCA have NaN eigen features; cells without a known neighbour have NaN continuity.
-    """
-    missing = [k for k in ("lambda0", "lambda1", "lambda2", "slope", "continuity", "step_up", "drop", "z_min",
-                           "z_max", "gradient") if k not in layers]
-    if missing:
-        raise InputError(f"cell features need the grid_features layers {missing}; compute them with "
-                         "terrain_rl.features.grid_features(stats)")
-    lam0 = np.asarray(layers["lambda0"], dtype=np.float64)
-    lam1 = np.asarray(layers["lambda1"], dtype=np.float64)
-    lam2 = np.asarray(layers["lambda2"], dtype=np.float64)
-    salient = saliencies(np.stack([lam0, lam1, lam2], axis=-1), normalize=True)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        columns = (
-            np.log10(np.maximum(lam2, 0.0) + _LOG_FLOOR),
-            salient["linear"],
-            salient["surface"],
-            salient["scatter"],
-            layers["slope"],
-            layers["continuity"],
-            layers["step_up"],
-            layers["drop"],
-            np.asarray(layers["z_max"]) - np.asarray(layers["z_min"]),
-            layers["gradient"],
-        )
-        columns = columns + _context_columns(layers)
-    values = np.stack([np.asarray(c, dtype=np.float64) for c in columns], axis=-1)
-    values = values.reshape(-1, len(CELL_FEATURES))
-    if mask is not None:
-        values = values[np.asarray(mask, dtype=bool).ravel()]
-    return FeatureTable(values, CELL_FEATURES)
-
-
-def _window_mean(values, size):
-    """NaN-aware mean over a size × size window (NaN where the window holds no known value)."""
-    known = np.isfinite(values)
-    total = uniform_filter(np.where(known, values, 0.0), size=size, mode="constant")
-    count = uniform_filter(known.astype(np.float64), size=size, mode="constant")
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(count > 1e-9, total / np.maximum(count, 1e-12), np.nan), count
-
-
-def _context_columns(layers) -> tuple:
-    """Neighbourhood context of each cell: what a ditch rim, a rock's shadow or a slope look like around it.
-
-    ``relief@w``: height above the mean of the w × w window; ``rise@5``/``fall@5``: highest rise / deepest
-    fall to any cell of the 5 × 5 window; ``grade@w``: arctan of the mean height gradient over the w × w
-    window (rad, the rover-scale slope); ``empty@5``: share of the window without points (occlusion
-    shadows behind rocks and inside ditches); ``slope@7``: mean surface slope over the 7 × 7 window (rad).
-    """
-    h = np.asarray(layers["measured_elevation"] if "measured_elevation" in layers else layers["elevation"],
-                   dtype=np.float64)
-    known = np.isfinite(h)
-    out = []
-    for size in CONTEXT_WINDOWS["relief"]:
-        mean, _ = _window_mean(h, size)
-        out.append(np.where(known, h - mean, np.nan))
-    size = CONTEXT_WINDOWS["step"]
-    high = maximum_filter(np.where(known, h, -np.inf), size=size, mode="constant", cval=-np.inf)
-    low = minimum_filter(np.where(known, h, np.inf), size=size, mode="constant", cval=np.inf)
-    out.append(np.where(known, high - h, np.nan))
-    out.append(np.where(known, h - low, np.nan))
-    _, count = _window_mean(h, CONTEXT_WINDOWS["empty"])
-    out.append(np.where(known, 1.0 - count, np.nan))
-    slope, _ = _window_mean(np.asarray(layers["slope"], dtype=np.float64), CONTEXT_WINDOWS["slope"])
-    out.append(np.where(known, slope, np.nan))
-    for size in CONTEXT_WINDOWS["grade"]:
-        grade, _ = _window_mean(np.asarray(layers["gradient"], dtype=np.float64), size)
-        out.append(np.where(known, np.arctan(grade), np.nan))
-    return tuple(out)
-
-
-def _cell_features_of_points(points, grid: GridSpec) -> FeatureTable:
-    from .layers import grid_features
-
-    stats = bin_points(points, grid)
-    cells = cell_feature_table(grid_features(stats, fill=False))
-    out = np.full((points.shape[0], len(CELL_FEATURES)), np.nan)
-    inside = stats.cell_index >= 0
-    out[inside] = cells.values[stats.cell_index[inside]]
-    return FeatureTable(out, CELL_FEATURES)
