@@ -45,9 +45,7 @@ def synthetic_map(size: int, seed: int) -> CostMap:
     corner = max(2, size // 50)
     passable[:corner, :corner] = 1.0
     passable[-corner:, -corner:] = 1.0
-    zeros = np.zeros((size, size))
-    layers = {"elevation": zeros, "roughness": zeros, "continuity": zeros, "certainty": zeros,
-              "cost": cost, "passable": passable}
+    layers = {"cost": cost, "passable": passable}
     return CostMap(GridSpec(origin=(0.0, 0.0), resolution=0.1, shape=(size, size)), layers)
 
 

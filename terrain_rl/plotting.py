@@ -32,8 +32,11 @@ def _imshow(ax, cost_map: CostMap, values, title: str, cmap: str, label: str, **
 def paper_panels(cost_map: CostMap, path=None, title: str | None = None):
     """The paper's four panels: discretised terrain, gradient magnitude, continuity hazards, roughness cost.
 
-    Grey is unknown. Returns the matplotlib Figure; writes it to ``path`` when given.
+    Grey is unknown. Needs the feature layers ``elevation``, ``gradient`` and ``continuity`` (a map of
+    :func:`~terrain_rl.decision.build_costmap` has them). Returns the matplotlib Figure; writes it to ``path``
+    when given.
     """
+    cost_map.require("elevation", "gradient", "continuity", purpose="the paper's panels")
     fig = plt.figure(figsize=(12, 10))
     ax3d = fig.add_subplot(2, 2, 1, projection="3d")
     x, y = cost_map.grid.cell_centers()
@@ -101,6 +104,7 @@ def class_map_figure(cost_map: CostMap, path, title: str | None = None):
 
     from .classes import CLASS_NAMES
 
+    cost_map.require("class", purpose="a class map")
     colours = ["#c8e6a0", "#e0c068", "#8b5a2b", "#3050c0", "#d07030", "#2e8b57", "#c02090", "#bbbbbb"]
     classes = cost_map["class"].astype(float)
     fig, ax = plt.subplots(figsize=(7, 6))

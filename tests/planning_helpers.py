@@ -9,9 +9,7 @@ from terrain_rl import CostMap, GridSpec
 
 def make_map(cost, passable, origin=(0.0, 0.0), resolution=0.1) -> CostMap:
     cost = np.asarray(cost, dtype=float)
-    zeros = np.zeros(cost.shape)
-    layers = {"elevation": zeros, "roughness": zeros, "continuity": zeros, "certainty": zeros,
-              "cost": cost, "passable": np.asarray(passable, dtype=float)}
+    layers = {"cost": cost, "passable": np.asarray(passable, dtype=float)}
     return CostMap(GridSpec(origin=origin, resolution=resolution, shape=cost.shape), layers)
 
 

@@ -24,9 +24,7 @@ def test_anything_else_is_a_type_error_naming_it():
 
 def test_cost_map_metadata_goes_through_it(tmp_path):
     grid = GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(1, 2))
-    zeros = np.zeros(grid.shape)
-    layers = {"elevation": zeros, "roughness": zeros, "continuity": zeros, "certainty": zeros}
-    cost_map = CostMap(grid, {**layers, "cost": [[0.0, 1.0]], "passable": [[1.0, 0.0]]},
+    cost_map = CostMap(grid, {"cost": [[0.0, 1.0]], "passable": [[1.0, 0.0]]},
                        {"points": np.int32(7), "source": tmp_path / "scan.npz"})
     cost_map.save(tmp_path / "map.npz")
     loaded = CostMap.load(tmp_path / "map.npz")

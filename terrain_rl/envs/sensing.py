@@ -95,9 +95,7 @@ class SensedMap:
         return int(len(points))
 
     def cost_map(self) -> CostMap:
-        """The fused map as a :class:`CostMap` (NaN unknown), for planners."""
-        zeros = np.zeros(self.grid.shape, dtype=np.float32)
-        return CostMap(self.grid, {"elevation": zeros, "roughness": zeros, "continuity": zeros,
-                                   "certainty": np.isfinite(self.passable).astype(np.float32),
-                                   "cost": self.cost, "passable": self.passable},
+        """The fused map as a :class:`CostMap` of ``cost`` and ``passable`` (NaN unknown), for planners; a
+        fused map keeps no feature layers, so it has no others."""
+        return CostMap(self.grid, {"cost": self.cost, "passable": self.passable},
                        {"method": "sensed", "scans": self.scans})

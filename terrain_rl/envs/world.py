@@ -7,7 +7,8 @@ A :class:`World` is everything an episode on one terrain seed needs that does no
   inflation blocks exactly the same cells (Euclidean distance between cell centres ≤ inscribed radius), so the
   oracle planner's paths are crash-free by construction;
 * ``cost``: ground-truth traversal cost per fine cell, from the class cost table (0 smooth … 1 lethal);
-* ``truth_map``: the ground truth as a :class:`~terrain_rl.costmap.CostMap` on the fine grid (for the oracle);
+* ``truth_map``: the ground truth as a :class:`~terrain_rl.costmap.CostMap` on the fine grid (for the oracle):
+  ``cost``, ``passable`` and the terrain's true ``elevation``;
 * ``oracle_channels``: the ground truth pooled onto the coarser *map grid* the observations are cropped from;
 * ``component``: connected free space, so start and goal can be drawn in the same component in O(1).
 
@@ -148,11 +149,9 @@ def build_world(seed: int, preset: str = "lunar", size_m: float = 16.0, resoluti
     channels = np.zeros((3, rows, cols), dtype=np.uint8)
     channels[0] = np.where(lethal_pooled, FULL, np.round(cost_pooled * FULL)).astype(np.uint8)
     channels[1] = np.where(lethal_pooled, FULL, 0)
-    truth = CostMap(fine, {
-        "elevation": terrain.height, "roughness": np.zeros(fine.shape), "continuity": np.zeros(fine.shape),
-        "certainty": np.full(fine.shape, np.inf), "cost": np.where(lethal, 1.0, cost),
-        "passable": (~lethal).astype(np.float32),
-    }, {"method": "ground truth", "source": f"terrain {preset} seed {seed}"})
+    truth = CostMap(fine, {"elevation": terrain.height, "cost": np.where(lethal, 1.0, cost),
+                           "passable": ~lethal},
+                    {"method": "ground truth", "source": f"terrain {preset} seed {seed}"})
     return World(terrain=terrain, profile=profile, fine=fine, map_grid=map_grid, blocked=blocked,
                  clearance=distance.astype(np.float32), cost=cost,
                  component=component.astype(np.int32), free_cells=free_cells, oracle_channels=channels,
