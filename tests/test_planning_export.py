@@ -1,3 +1,4 @@
+import io
 import math
 
 import numpy as np
@@ -21,10 +22,12 @@ from terrain_rl.planning.export import (
     export_costmap,
     load_costmap_2d,
     load_nav2_map,
+    nav2_map_yaml,
     nav2_pixel_values,
     read_map_yaml,
     save_nav2_map,
     to_occupancy_grid,
+    write_nav2_image,
     write_pgm,
 )
 
@@ -197,6 +200,19 @@ def test_exported_pixels_by_hand(tmp_path):
     doc = yaml.safe_load(trinary.yaml_path.read_text())
     assert doc == {"image": "t.pgm", "mode": "trinary", "resolution": 0.1, "origin": [0.0, 0.0, 0.0], "negate": 0,
                    "occupied_thresh": 0.65, "free_thresh": 0.196}
+
+
+def test_the_writers_give_a_file_object_the_bytes_save_nav2_map_writes(tmp_path):
+    # The service serves its YAML and images through these writers: what it sends must be the exported files.
+    cost_map = random_map(seed=9)
+    for mode, fmt in (("trinary", "pgm"), ("scale", "png"), ("raw", "png")):
+        files = save_nav2_map(cost_map, tmp_path / mode, mode=mode, image_format=fmt)
+        buffer = io.BytesIO()
+        assert write_nav2_image(buffer, cost_map, mode=mode, image_format=fmt) == fmt
+        assert buffer.getvalue() == files.image_path.read_bytes()
+        assert nav2_map_yaml(cost_map, files.image_path.name, mode=mode) == files.yaml_path.read_text()
+    with pytest.raises(InputError, match="PGM"):
+        write_nav2_image(io.BytesIO(), cost_map, mode="scale", image_format="pgm")
 
 
 def test_thresholds_that_cannot_round_trip_are_refused(tmp_path):

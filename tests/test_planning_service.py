@@ -12,7 +12,8 @@ from planning_helpers import make_map
 from terrain_rl import CostMap
 from terrain_rl.errors import DeviceError, InputError
 from terrain_rl.planning.export import expected_occupancy, load_nav2_map, to_occupancy_grid
-from terrain_rl.planning.service import CostMapServer, CostMapService
+from terrain_rl.planning.http import CostMapServer
+from terrain_rl.planning.service import CostMapService
 
 TOKEN = "s3cret-token-for-tests"
 # Only a guard against a test that forgets to release a scan: nothing here waits that long when it passes.

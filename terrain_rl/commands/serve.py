@@ -30,7 +30,8 @@ def add_parser(subparsers):
 
 def run(args) -> int:
     from ..planning import Inflation
-    from ..planning.service import CostMapServer, CostMapService
+    from ..planning.http import CostMapServer
+    from ..planning.service import CostMapService
 
     token = args.token if args.token is not None else os.environ.get("TERRAIN_RL_TOKEN") or None
     service = CostMapService(args.source, maps_dir=args.maps_dir, seed=args.seed,

@@ -326,7 +326,8 @@ def write_pgm(path, grey: np.ndarray) -> None:
         handle.write(payload)
 
 
-def _write_png(path, grey: np.ndarray, alpha: np.ndarray | None) -> None:
+def write_png(path, grey: np.ndarray, alpha: np.ndarray | None) -> None:
+    """8-bit PNG to a path or a binary file object: grey, or RGBA with ``alpha`` (255 opaque)."""
     from PIL import Image
 
     if alpha is None:
@@ -392,25 +393,53 @@ def save_nav2_map(cost_map: CostMap, path, *, mode: str = "trinary", image_forma
     ``image_format`` defaults to PNG in scale mode (its unknown cells need alpha) and PGM otherwise.
     """
     mode = _check_mode(mode)
+    image_format = _image_format(mode, image_format)
+    yaml_path = Path(path)
+    if yaml_path.suffix not in (".yaml", ".yml"):
+        yaml_path = yaml_path.with_name(yaml_path.name + ".yaml")
+    image_path = yaml_path.with_suffix("." + image_format)
+    write_nav2_image(image_path, cost_map, mode=mode, image_format=image_format, negate=negate,
+                     occupied_thresh=occupied_thresh, free_thresh=free_thresh, inflation=inflation)
+    yaml_path.write_text(nav2_map_yaml(cost_map, image_path.name, mode=mode, negate=negate,
+                                       occupied_thresh=occupied_thresh, free_thresh=free_thresh))
+    return Nav2MapFiles(yaml_path, image_path)
+
+
+def _image_format(mode: str, image_format: str | None) -> str:
+    """The image format for a map mode: PNG by default in scale mode (its unknown cells need alpha), else PGM."""
     image_format = (image_format or ("png" if mode == "scale" else "pgm")).lower()
     if image_format not in IMAGE_FORMATS:
         raise InputError(f"image format must be one of {', '.join(IMAGE_FORMATS)}, got {image_format!r}")
     if mode == "scale" and image_format == "pgm":
         raise InputError("scale mode marks unknown cells with alpha, which PGM cannot hold; use png")
+    return image_format
+
+
+def write_nav2_image(file, cost_map: CostMap, *, mode: str = "trinary", image_format: str | None = None,
+                     negate: bool = False, occupied_thresh: float = DEFAULT_OCCUPIED_THRESH,
+                     free_thresh: float = DEFAULT_FREE_THRESH, inflation: Inflation | None = None) -> str:
+    """Write the map_server image of ``cost_map`` to a path or a binary file object; returns its format
+    (``image_format``, by default PNG in scale mode and PGM otherwise)."""
+    mode = _check_mode(mode)
+    image_format = _image_format(mode, image_format)
     occupancy = to_occupancy_grid(cost_map, inflation).array
     grey, alpha = nav2_image(occupancy, mode, negate=negate, occupied_thresh=occupied_thresh,
                              free_thresh=free_thresh)
-    yaml_path = Path(path)
-    if yaml_path.suffix not in (".yaml", ".yml"):
-        yaml_path = yaml_path.with_name(yaml_path.name + ".yaml")
-    image_path = yaml_path.with_suffix("." + image_format)
     if image_format == "pgm":
-        write_pgm(image_path, grey)
+        write_pgm(file, grey)
     else:
-        _write_png(image_path, grey, alpha)
+        write_png(file, grey, alpha)
+    return image_format
+
+
+def nav2_map_yaml(cost_map: CostMap, image: str, *, mode: str = "trinary", negate: bool = False,
+                  occupied_thresh: float = DEFAULT_OCCUPIED_THRESH, free_thresh: float = DEFAULT_FREE_THRESH) -> str:
+    """The map_server YAML of ``cost_map`` whose image is at ``image`` (relative to the YAML's folder)."""
+    mode = _check_mode(mode)
+    _check_thresholds(occupied_thresh, free_thresh)
     grid = cost_map.grid
     document = {
-        "image": image_path.name,
+        "image": image,
         "mode": mode,
         "resolution": float(grid.resolution),
         "origin": [float(grid.origin[0]), float(grid.origin[1]), 0.0],
@@ -418,8 +447,7 @@ def save_nav2_map(cost_map: CostMap, path, *, mode: str = "trinary", image_forma
         "occupied_thresh": float(occupied_thresh),
         "free_thresh": float(free_thresh),
     }
-    yaml_path.write_text(yaml.safe_dump(document, sort_keys=False, default_flow_style=None))
-    return Nav2MapFiles(yaml_path, image_path)
+    return yaml.safe_dump(document, sort_keys=False, default_flow_style=None)
 
 
 def _yaml_number(doc, key, path) -> float:
