@@ -16,9 +16,10 @@ import numpy as np
 
 from ..errors import InputError
 from ..grid import GridSpec
+from .channels import FULL
 
 #: Pad values of the channels (cost, lethal, unknown) beyond the map: off the map is lethal.
-OFF_MAP = (255, 255, 0)
+OFF_MAP = (FULL, FULL, 0)
 
 
 class CropSampler:

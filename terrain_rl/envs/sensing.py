@@ -27,7 +27,8 @@ from ..costmap import CostMap
 from ..decision import ThresholdBaseline, build_costmap
 from ..rangeimage import ScanPlan, world_points
 from ..sim.lidar import SimulatedLidar
-from .world import FULL, World
+from .channels import encode_channels
+from .world import World
 
 ENV_SCAN_PLAN = ScanPlan(lines=30, tilt_start_deg=-40.0, tilt_end_deg=-5.0, fov_deg=100.0, resolution_deg=1.0)
 
@@ -37,7 +38,8 @@ def default_cost_method() -> ThresholdBaseline:
 
 
 class SensedMap:
-    """The episode's map built from scans; channels (cost, lethal, unknown) as uint8 on the map grid.
+    """The episode's map built from scans: fused ``cost`` and ``passable`` on the map grid, and their
+    observation channels (cost, lethal, unknown; :func:`~terrain_rl.envs.channels.encode_channels`).
 
     Args:
         world: the terrain's :class:`World`.
@@ -62,12 +64,10 @@ class SensedMap:
         self.clear()
 
     def clear(self) -> None:
-        self.channels[0] = 0
-        self.channels[1] = 0
-        self.channels[2] = FULL
         self.cost[:] = np.nan
         self.passable[:] = np.nan
         self.scans = 0
+        encode_channels(self.cost_map(), self.channels)
 
     def scan(self, x: float, y: float, yaw: float) -> int:
         """Take a scan at pose (x, y, yaw) and fuse it; returns the number of points it gave."""
@@ -89,9 +89,7 @@ class SensedMap:
         lethal = known & (passable == 0)
         self.passable[known] = passable[known]
         self.cost[known] = np.where(lethal[known], 1.0, cost[known])
-        self.channels[0][known] = np.where(lethal[known], FULL, np.round(cost[known] * FULL)).astype(np.uint8)
-        self.channels[1][known] = np.where(lethal[known], FULL, 0)
-        self.channels[2][known] = 0
+        encode_channels(self.cost_map(), self.channels)
         return int(len(points))
 
     def cost_map(self) -> CostMap:

@@ -9,7 +9,8 @@ A :class:`World` is everything an episode on one terrain seed needs that does no
 * ``cost``: ground-truth traversal cost per fine cell, from the class cost table (0 smooth … 1 lethal);
 * ``truth_map``: the ground truth as a :class:`~terrain_rl.costmap.CostMap` on the fine grid (for the oracle):
   ``cost``, ``passable`` and the terrain's true ``elevation``;
-* ``oracle_channels``: the ground truth pooled onto the coarser *map grid* the observations are cropped from;
+* ``oracle_channels``: the ground truth pooled onto the coarser *map grid* the observations are cropped from,
+  encoded by :func:`~terrain_rl.envs.channels.encode_channels` as the sensed map is;
 * ``component``: connected free space, so start and goal can be drawn in the same component in O(1).
 
 :func:`get_world` keeps an LRU cache per process, so resets on a seen seed cost microseconds.
@@ -32,6 +33,7 @@ from ..grid import GridSpec
 from ..rover import K10, RoverProfile
 from ..sim.presets import PRESETS, generate_terrain
 from ..sim.terrain import Terrain
+from .channels import encode_channels
 
 #: Terrain seeds: training, validation (the EvalCallback's model selection during training) and the held-out
 #: test seeds of ``evaluate-policy``. The three never overlap, so the reported figures are not selected on.
@@ -45,9 +47,6 @@ PATH_COST_WEIGHT = 5.0
 
 #: Extra clearance (m) beyond the inscribed radius of start and goal cells.
 START_ROOM = 0.25
-
-#: uint8 levels of the observation channels.
-FULL = 255
 
 
 def resolve_seeds(seeds) -> tuple[int, ...]:
@@ -146,9 +145,8 @@ def build_world(seed: int, preset: str = "lunar", size_m: float = 16.0, resoluti
     map_grid = GridSpec(origin=fine.origin, resolution=map_resolution, shape=(rows, cols))
     lethal_pooled = lethal[:rows * k, :cols * k].reshape(rows, k, cols, k).any(axis=(1, 3))
     cost_pooled = cost[:rows * k, :cols * k].reshape(rows, k, cols, k).mean(axis=(1, 3))
-    channels = np.zeros((3, rows, cols), dtype=np.uint8)
-    channels[0] = np.where(lethal_pooled, FULL, np.round(cost_pooled * FULL)).astype(np.uint8)
-    channels[1] = np.where(lethal_pooled, FULL, 0)
+    pooled = CostMap(map_grid, {"cost": cost_pooled, "passable": ~lethal_pooled})
+    channels = encode_channels(pooled)
     truth = CostMap(fine, {"elevation": terrain.height, "cost": np.where(lethal, 1.0, cost),
                            "passable": ~lethal},
                     {"method": "ground truth", "source": f"terrain {preset} seed {seed}"})
