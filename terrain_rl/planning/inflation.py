@@ -11,6 +11,12 @@ Nav2 (``nav2_costmap_2d/inflation_layer.hpp`` / ``.cpp``), checked against its s
 * a touched cell becomes ``max(old, cost)``, except that a ``NO_INFORMATION`` (255) cell becomes ``cost`` only
   when ``cost ≥ 253`` (or ``cost > 0`` with ``inflate_unknown``) and otherwise stays unknown.
 
+The same rule works on float cost (:meth:`Inflation.inflate`, what the planner uses): lethal cells and cells
+within the inscribed radius are blocked, and within ``inflation_radius`` a cell's cost (0 … 1) becomes
+``max(cost, exp(−cost_scaling_factor · (d · resolution − inscribed_radius)))``, the decay that Nav2 scales by 252
+and truncates. The uint8 form (:meth:`Inflation.apply`) is that decay written as Nav2 writes it, for the
+costmap_2d export.
+
 Parameter names are Nav2's: ``inflation_radius`` (default 0.55 m), ``cost_scaling_factor`` (default 10.0),
 ``inflate_unknown`` (default false); ``inscribed_radius`` comes from the footprint (here a
 :class:`~terrain_rl.rover.RoverProfile`).
@@ -73,16 +79,28 @@ class Inflation:
         """Nav2's ``cellDistance(inflation_radius)``: ``ceil(radius / resolution)`` cells."""
         return int(max(0.0, math.ceil(self.inflation_radius / resolution)))
 
-    def compute_cost(self, distance_cells, resolution: float) -> np.ndarray:
-        """Nav2's ``computeCost`` for distances in cells (array-valued), as uint8."""
-        d = np.asarray(distance_cells, dtype=np.float64)
-        metres = d * resolution
+    def decay(self, distance_cells, resolution: float) -> np.ndarray:
+        """The inflation cost on the cost map's 0 … 1 scale for distances in cells (array-valued, float64):
+        ``exp(−cost_scaling_factor · (d · resolution − inscribed_radius))``, at most 1 (so 1 within the
+        inscribed radius). The reach (``inflation_radius``) is the caller's: see :meth:`inflate`."""
+        metres = np.asarray(distance_cells, dtype=np.float64) * resolution
         with np.errstate(over="ignore"):
             factor = np.exp(-1.0 * self.cost_scaling_factor * (metres - self.inscribed_radius))
-        decayed = np.trunc((INSCRIBED_INFLATED_OBSTACLE - 1) * np.minimum(factor, 1.0))
-        cost = np.where(metres <= self.inscribed_radius, INSCRIBED_INFLATED_OBSTACLE, decayed)
+        return np.minimum(factor, 1.0)
+
+    def compute_cost(self, distance_cells, resolution: float) -> np.ndarray:
+        """Nav2's ``computeCost`` for distances in cells (array-valued), as uint8: :meth:`decay` × 252 truncated,
+        253 within the inscribed radius, 254 at distance 0."""
+        d = np.asarray(distance_cells, dtype=np.float64)
+        decayed = np.trunc((INSCRIBED_INFLATED_OBSTACLE - 1) * self.decay(d, resolution))
+        cost = np.where(d * resolution <= self.inscribed_radius, INSCRIBED_INFLATED_OBSTACLE, decayed)
         cost = np.where(d == 0, LETHAL_OBSTACLE, cost)
         return cost.astype(np.uint8)
+
+    def _reach(self, lethal: np.ndarray, resolution: float) -> tuple[np.ndarray, np.ndarray]:
+        """(distance in cells to the nearest lethal cell, the cells within ``inflation_radius`` of one)."""
+        distance = ndimage.distance_transform_edt(~lethal)
+        return distance, distance <= self.cell_inflation_radius(resolution)
 
     def inflation_costs(self, lethal: np.ndarray, resolution: float) -> np.ndarray:
         """The inflation layer's own costs (uint8, 0 where no lethal cell is within reach)."""
@@ -90,10 +108,43 @@ class Inflation:
         out = np.zeros(lethal.shape, dtype=np.uint8)
         if not lethal.any():
             return out
-        distance = ndimage.distance_transform_edt(~lethal)
-        reach = distance <= self.cell_inflation_radius(resolution)
+        distance, reach = self._reach(lethal, resolution)
         out[reach] = self.compute_cost(distance[reach], resolution)
         return out
+
+    def inflate(self, cost, lethal, resolution: float, *, unknown=None) -> tuple[np.ndarray, np.ndarray]:
+        """Inflate a float cost grid (0 free … 1 worst) around its ``lethal`` cells: Nav2's rule on float cost.
+
+        Args:
+            cost: 2-D costs; NaN allowed (an unknown cell's cost).
+            lethal: the lethal cells (bool, same shape).
+            resolution: metres per cell.
+            unknown: the unknown cells (bool); default where ``cost`` is NaN.
+
+        Returns ``(cost, blocked)``, a new float64 array and a bool mask. ``blocked`` holds the lethal cells and
+        every cell within the inscribed radius of one (Nav2's 254 and 253). Elsewhere within
+        ``inflation_radius`` of a lethal cell the cost becomes ``max(cost, decay(d))`` (:meth:`decay`; d the
+        Euclidean distance between cell centres to the nearest lethal cell), on an unknown cell only with
+        ``inflate_unknown`` (a NaN cost then becomes the decay). Cells out of reach keep their cost.
+        """
+        cost = np.array(cost, dtype=np.float64)
+        lethal = np.asarray(lethal, dtype=bool)
+        if cost.ndim != 2 or lethal.shape != cost.shape:
+            raise InputError(f"inflation needs a 2-D cost grid and a lethal mask of its shape, got {cost.shape} "
+                             f"and {lethal.shape}")
+        if not math.isfinite(resolution) or resolution <= 0:
+            raise InputError(f"resolution must be a positive number of metres, got {resolution}")
+        unknown = np.isnan(cost) if unknown is None else np.asarray(unknown, dtype=bool)
+        blocked = lethal.copy()
+        if not lethal.any():
+            return cost, blocked
+        distance, reach = self._reach(lethal, resolution)
+        blocked |= reach & (distance * resolution <= self.inscribed_radius)
+        raised = reach & ~blocked
+        if not self.inflate_unknown:
+            raised &= ~unknown
+        cost[raised] = np.fmax(cost[raised], self.decay(distance[raised], resolution))
+        return cost, blocked
 
     def apply(self, values: np.ndarray, resolution: float) -> np.ndarray:
         """Inflate a costmap_2d uint8 array (a new array) with Nav2's update rule."""

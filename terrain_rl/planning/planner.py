@@ -7,8 +7,9 @@ cells have ``c = ∞``:
 
 * lethal cells (``passable == 0``);
 * with :class:`~terrain_rl.planning.inflation.Inflation`, cells within the inscribed radius of a lethal cell
-  (Nav2 cost ≥ 253); outside it the inflation cost ``v`` (1 … 252) raises the cell's cost to
-  ``max(cost, v / 252)``, the same scale as :func:`~terrain_rl.planning.costvalues.costmap_values`;
+  (Nav2 cost ≥ 253); outside it, within the inflation radius, the cell's cost becomes
+  ``max(cost, exp(−cost_scaling_factor · (d − inscribed_radius)))`` (:meth:`Inflation.inflate` on the float
+  cost; the costmap_2d export writes the same decay as Nav2's ``⌊252 · decay⌋``);
 * unknown cells (``passable`` or ``cost`` NaN) when ``unknown="lethal"``. ``unknown="free"`` gives them cost 0
   and a number in [0, 1] that fixed cost, like Nav2's ``allow_unknown`` and traversability_estimation's
   default value for unknown cells.
@@ -52,7 +53,6 @@ from skimage.graph import MCP_Geometric
 from ..costmap import CostMap
 from ..errors import InputError
 from ._astar import astar, pad_costs
-from .costvalues import INSCRIBED_INFLATED_OBSTACLE, LETHAL_OBSTACLE, MAX_NON_OBSTACLE, costmap_values
 from .inflation import Inflation
 
 UNKNOWN_POLICIES = ("lethal", "free")
@@ -164,12 +164,8 @@ def traversal_cost(cost_map: CostMap, *, weight: float = 5.0, unknown="lethal",
     if math.isinf(unknown_cost):
         blocked |= unknown_cells
     if inflation is not None:
-        inflated = inflation.apply(costmap_values(cost_map), cost_map.grid.resolution)
-        blocked |= (inflated == INSCRIBED_INFLATED_OBSTACLE) | (inflated == LETHAL_OBSTACLE)
-        raised = inflated <= MAX_NON_OBSTACLE
-        if not inflation.inflate_unknown:
-            raised &= ~unknown_cells
-        effective[raised] = np.maximum(effective[raised], inflated[raised] / MAX_NON_OBSTACLE)
+        effective, inscribed = inflation.inflate(effective, lethal, cost_map.grid.resolution, unknown=unknown_cells)
+        blocked |= inscribed
     out = 1.0 + weight * effective
     out[blocked] = np.inf
     return out
