@@ -2,7 +2,7 @@
 class → cost tables, persistence without pickle, label mappings and the evaluation."""
 
 from .costs import CELL_RESOLUTION, ClassifierCostMethod, CostTable, class_name
-from .gmm import SaliencyGMMClassifier
+from .gmm import PredictionWithRejection, SaliencyGMMClassifier
 from .labels import ASPRS_DEFAULT, LabelMapping
 from .persistence import load_model, save_model
 from .threshold import ThresholdClassifier
@@ -27,6 +27,7 @@ __all__ = [
     "DEFAULT_MODEL_RESOLUTION",
     "CostTable",
     "LabelMapping",
+    "PredictionWithRejection",
     "SaliencyGMMClassifier",
     "ThresholdClassifier",
     "class_name",

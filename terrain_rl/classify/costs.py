@@ -88,7 +88,8 @@ class ClassifierCostMethod:
 
     Args:
         classifier: fitted on :func:`~terrain_rl.features.cells.cell_feature_table` rows, with
-            ``predict_proba``; a :class:`~terrain_rl.classify.SaliencyGMMClassifier` also gives rejections.
+            ``predict_proba``; one with ``predict_with_rejection`` (a
+            :class:`~terrain_rl.classify.SaliencyGMMClassifier`) also gives rejections and familiarity.
         cost_table: default ``CostTable.for_rover(rover)``.
         rover: its ``max_step`` is the continuity limit that stays lethal whatever the classifier says.
         hazard_probability: posterior mass of lethal classes from which a cell is impassable.
@@ -144,8 +145,8 @@ class ClassifierCostMethod:
         familiarity = np.full(n, np.nan)
         if valid.any():
             rows = table.select(valid)
-            if hasattr(self.classifier, "_predict_with_details"):
-                labels, p, rej, familiarity[valid] = self.classifier._predict_with_details(rows)
+            if hasattr(self.classifier, "predict_with_rejection"):
+                labels, p, rej, familiarity[valid] = self.classifier.predict_with_rejection(rows)
             else:
                 p = self.classifier.predict_proba(rows)
                 labels, rej = classes[np.argmax(p, axis=1)], np.zeros(p.shape[0], dtype=bool)

@@ -14,6 +14,7 @@ label, so a terrain unlike anything in training is not called safe.
 from __future__ import annotations
 
 import warnings
+from typing import NamedTuple
 
 import numpy as np
 from sklearn.base import BaseEstimator, ClassifierMixin
@@ -28,6 +29,15 @@ from ..errors import InputError
 DEFAULT_MAX_COMPONENTS = 4
 
 _LOG_2PI = np.log(2.0 * np.pi)
+
+
+class PredictionWithRejection(NamedTuple):
+    """What :meth:`SaliencyGMMClassifier.predict_with_rejection` returns (see there)."""
+
+    labels: np.ndarray
+    posteriors: np.ndarray
+    rejected: np.ndarray
+    familiarity: np.ndarray
 
 
 def _feature_names_of(X):
@@ -271,15 +281,43 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
 
     def predict(self, X):
         """The maximum-posterior class; ``unknown_label`` for rejected samples and NaN features."""
-        return self._predict_with_details(X)[0]
+        return self.predict_with_rejection(X).labels
 
     def _unknown(self):
         if self.unknown_label is not None:
             return self.unknown_label
         return "unknown" if self.classes_.dtype.kind in "USO" else int(TerrainClass.UNKNOWN)
 
-    def _predict_with_details(self, X):
-        """(labels, posteriors (n, classes), rejected mask, best class log-likelihood); for predict and cost maps."""
+    def predict_with_rejection(self, X):
+        """Labels, posteriors, the rejection and the familiarity of each sample, from one pass over the mixtures.
+
+        What :meth:`predict`, :meth:`predict_proba` and :meth:`score_samples` return, together, plus which
+        samples the rejection threshold turned into ``unknown_label``; the cost method
+        (:class:`~terrain_rl.classify.costs.ClassifierCostMethod`) reads all four for a map's cells.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            Feature rows, e.g. a :class:`~terrain_rl.features.table.FeatureTable` of the feature set the model
+            was fitted on; rows with NaN features are allowed.
+
+        Returns
+        -------
+        labels : ndarray of shape (n_samples,)
+            As :meth:`predict`: the maximum-posterior class, ``unknown_label`` where rejected or where a
+            feature is NaN.
+        posteriors : ndarray of shape (n_samples, n_classes)
+            As :meth:`predict_proba`: P(c | x) by Bayes' rule, columns in ``classes_`` order, rows summing to
+            1; a rejected sample keeps its posteriors; NaN rows where a feature is NaN.
+        rejected : ndarray of bool, shape (n_samples,)
+            True where the familiarity is below ``threshold_``; all False when ``threshold_`` is None, and
+            False where a feature is NaN (those samples are unknown without being rejected).
+        familiarity : ndarray of shape (n_samples,)
+            As :meth:`score_samples`: the best class log-likelihood max_c log p(x | c) in the standardised
+            feature space; NaN where a feature is NaN.
+
+        The four come back as a :class:`PredictionWithRejection` (a named tuple, so it unpacks as one).
+        """
         X = self._validated(X)
         finite, loglik = self._joint(X)
         joint = loglik + self.class_log_prior_
@@ -299,7 +337,7 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
             labels = choices[pick]
         else:
             labels = self.classes_[best]
-        return labels, proba, rejected, familiarity
+        return PredictionWithRejection(labels, proba, rejected, familiarity)
 
     # --------------------------------------------------------------------------------------- cost-map method
     def decide(self, features: dict) -> dict:
