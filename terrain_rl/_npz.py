@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import zipfile
+import zlib
 from contextlib import contextmanager
 
 import numpy as np
@@ -11,7 +12,9 @@ import numpy as np
 from .errors import FileFormatError
 
 #: What numpy, zipfile and json raise on a truncated, corrupt or foreign file.
-_CORRUPT = (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile, json.JSONDecodeError)
+#: (zlib.error: a damaged deflate stream; NotImplementedError: a damaged header naming no known compression.)
+CORRUPT_FILE_ERRORS = (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile, json.JSONDecodeError,
+                       zlib.error, NotImplementedError)
 
 
 @contextmanager
@@ -36,5 +39,5 @@ def read_versioned_npz(path, *, format_key: str, version_key: str, expected_form
         raise
     except FileNotFoundError as exc:
         raise FileFormatError(f"{path}: no such file") from exc
-    except _CORRUPT as exc:
+    except CORRUPT_FILE_ERRORS as exc:
         raise FileFormatError(f"{path}: corrupt or unreadable {kind} ({exc})") from exc

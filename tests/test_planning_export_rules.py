@@ -21,7 +21,6 @@ Every image and YAML here is written by hand into tmp_path; p for 8-bit grey g i
 import dataclasses
 import json
 import math
-import zipfile
 from fractions import Fraction
 
 import numpy as np
@@ -436,14 +435,26 @@ def test_archives_that_cannot_be_read(tmp_path):
     assert_archive_refused(broken, "corrupt or unreadable")
 
 
-@pytest.mark.xfail(strict=True, raises=zipfile.BadZipFile,
-                   reason="bug: _load_export does not catch zipfile.BadZipFile (nor zlib.error), so a "
-                          "truncated .npz escapes as BadZipFile instead of FileFormatError")
 def test_truncated_archive_is_a_file_format_error(tmp_path):
     """The first half of a valid archive is a corrupt file, not a crash."""
     whole = OccupancyGrid(np.zeros(64), 8, 8, 0.1).save(tmp_path / "whole.npz").read_bytes()
     (tmp_path / "half.npz").write_bytes(whole[: len(whole) // 2])
     assert_archive_refused(tmp_path / "half.npz", "corrupt or unreadable")
+
+
+def test_an_archive_with_any_byte_flipped_is_refused_or_loads_the_same(tmp_path):
+    """Every single-byte corruption gives FileFormatError or (the zip CRCs) the very same grid, never a crash."""
+    grid = OccupancyGrid(np.arange(64) % 101, 8, 8, 0.1)
+    whole = bytearray(grid.save(tmp_path / "whole.npz").read_bytes())
+    for offset in range(0, len(whole), max(1, len(whole) // 131)):
+        damaged = bytearray(whole)
+        damaged[offset] ^= 0xFF
+        (tmp_path / "damaged.npz").write_bytes(bytes(damaged))
+        try:
+            loaded = OccupancyGrid.load(tmp_path / "damaged.npz")
+        except FileFormatError:
+            continue
+        np.testing.assert_array_equal(loaded.data, grid.data, err_msg=f"byte {offset} changed the data silently")
 
 
 # --------------------------------------------------------------------------------------------------------------

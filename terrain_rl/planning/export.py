@@ -47,6 +47,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from .._npz import CORRUPT_FILE_ERRORS
 from ..costmap import CostMap
 from ..errors import FileFormatError, InputError
 from .costvalues import costmap_to_occupancy, costmap_values
@@ -137,7 +138,7 @@ def _load_export(path, expected: str):
         raise
     except FileNotFoundError as exc:
         raise FileFormatError(f"{path}: no such file") from exc
-    except (OSError, ValueError, KeyError, EOFError) as exc:
+    except CORRUPT_FILE_ERRORS as exc:
         raise FileFormatError(f"{path}: corrupt or unreadable ({exc})") from exc
 
 
