@@ -226,8 +226,8 @@ def guarded(target: dict, timeout: float, survivors_only: bool) -> dict:
 def classify(target: dict, copy: Path, dump: str) -> dict:
     source_lines = (copy / target["module"]).read_text().splitlines()
     equivalents = [e for e in load_equivalents() if e["module"] == target["module"]]
-    out = {"name": target["name"], "module": target["module"], "killed": 0, "equivalent": 0, "incompetent": 0,
-           "survivors": [], "equivalent_items": []}
+    out = {"name": target["name"], "module": target["module"], "killed": 0, "timeouts": 0, "equivalent": 0,
+           "incompetent": 0, "survivors": [], "equivalent_items": []}
     for line in filter(None, dump.splitlines()):
         item, result = json.loads(line)
         if result is None or result.get("worker_outcome") == "skipped":
@@ -244,6 +244,7 @@ def classify(target: dict, copy: Path, dump: str) -> dict:
                       and e.get("mutant", mutant).strip() == mutant), None)
         if outcome == "killed":
             out["killed"] += 1
+            out["timeouts"] += (result.get("output") or "").strip() == "timeout"
         elif outcome == "incompetent":
             out["incompetent"] += 1
         elif match is not None:
@@ -262,12 +263,15 @@ def write_report(results: list[dict], threshold: float, total_seconds: float) ->
              "the reasons for equivalent mutants: `mutation/run.py`, `mutation/targets.toml`, "
              "`mutation/equivalent.toml`.", "",
              f"Time: {total_seconds / 60:.1f} min of target runs (two run at once) on {os.cpu_count()} cores.", "",
-             "| target | module | mutants run | killed | survived | equivalent | score | target met |",
-             "|---|---|---|---|---|---|---|---|"]
+             "Killed mutants include those whose tests ran past the per-mutant timeout (a hang counts as caught); the",
+             "timeouts column says how many.", "",
+             "| target | module | mutants run | killed | of which timeouts | survived | equivalent | score | target met |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         run = r["killed"] + len(r["survivors"]) + r["equivalent"]
-        lines.append(f"| {r['name']} | `{r['module']}` | {run} | {r['killed']} | {len(r['survivors'])} | "
-                     f"{r['equivalent']} | {r['score']:.1%} | {'yes' if r['score'] >= threshold else 'NO'} |")
+        met = "not run: " + r["error"] if r.get("error") else "yes" if r["score"] >= threshold else "NO"
+        lines.append(f"| {r['name']} | `{r['module']}` | {run} | {r['killed']} | {r.get('timeouts', 0)} | "
+                     f"{len(r['survivors'])} | {r['equivalent']} | {r['score']:.1%} | {met} |")
     for r in results:
         if r["survivors"]:
             lines += ["", f"## Survivors: {r['name']}", ""]
