@@ -263,8 +263,8 @@ def write_report(results: list[dict], threshold: float, total_seconds: float) ->
              "the reasons for equivalent mutants: `mutation/run.py`, `mutation/targets.toml`, "
              "`mutation/equivalent.toml`.", "",
              f"Time: {total_seconds / 60:.1f} min of target runs (two run at once) on {os.cpu_count()} cores.", "",
-             "Killed mutants include those whose tests ran past the per-mutant timeout (a hang counts as caught); the",
-             "timeouts column says how many.", "",
+             "Killed includes mutants whose tests ran past the per-mutant timeout (a hang counts as caught);",
+             "the timeouts column says how many.", "",
              "| target | module | mutants run | killed | of which timeouts | survived | equivalent | score | target met |",
              "|---|---|---|---|---|---|---|---|---|"]
     for r in results:
