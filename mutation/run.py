@@ -265,7 +265,7 @@ def write_report(results: list[dict], threshold: float, total_seconds: float) ->
              f"Time: {total_seconds / 60:.1f} min of target runs (two run at once) on {os.cpu_count()} cores.", "",
              "Killed includes mutants whose tests ran past the per-mutant timeout (a hang counts as caught);",
              "the timeouts column says how many.", "",
-             "| target | module | mutants run | killed | of which timeouts | survived | equivalent | score | target met |",
+             "| target | module | mutants run | killed | timeouts | survived | equivalent | score | target met |",
              "|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         run = r["killed"] + len(r["survivors"]) + r["equivalent"]
