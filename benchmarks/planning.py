@@ -26,7 +26,7 @@ import time
 import numpy as np
 
 from terrain_rl import CostMap, GridSpec
-from terrain_rl.planning import Planner
+from terrain_rl.planning import PATH_COST_WEIGHT, Planner
 from terrain_rl.results import Target, check_targets
 
 
@@ -114,7 +114,7 @@ def main(argv=None) -> int:
         for _ in range(args.repeats):
             for backend in BACKENDS:
                 t0 = time.perf_counter()
-                planner = Planner(cost_map, weight=5.0, unknown="lethal", backend=backend)
+                planner = Planner(cost_map, weight=PATH_COST_WEIGHT, unknown="lethal", backend=backend)
                 t1 = time.perf_counter()
                 result = planner.plan(start_xy, goal_xy)
                 t2 = time.perf_counter()
@@ -144,7 +144,8 @@ def main(argv=None) -> int:
                   f"{p_ref / (p_prep + p_plan):.1f}× | {result.cost:.4f} | {diff:.1e} |")
     print(f"\nbest of {args.repeats} runs per backend, interleaved (A*: best of {args.repeats} at ≤ 400 cells a "
           f"side, else of at most 2); 'worst plan' is the slowest of the runs against the best reference. Seed "
-          f"{args.seed}; weight 5, unknown lethal, no inflation; start and goal at opposite corners.")
+          f"{args.seed}; weight {PATH_COST_WEIGHT:g}, unknown lethal, no inflation; start and goal at opposite "
+          "corners.")
     targets = []
     for backend in BACKENDS:
         best, slowest = speedups.get((TARGET_SIZE, backend), (None, None))

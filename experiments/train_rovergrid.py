@@ -38,6 +38,7 @@ TARGET_SUCCESS, TARGET_COST_VS_ORACLE, TARGET_TRAINING_MIN = 0.90, 1.3, 30.0
 
 
 def main(argv=None) -> int:
+    from terrain_rl.planning import PATH_COST_WEIGHT
     from terrain_rl.rl.config import load_config
     from terrain_rl.rl.evaluate import evaluate, summarise
     from terrain_rl.rl.report import learning_curve_figure, markdown_table, trajectory_figure
@@ -85,7 +86,8 @@ def main(argv=None) -> int:
             f"`{command}` ({config_path.relative_to(ROOT)}); "
             f"{evaluation['episodes']} episodes on the held-out terrain seeds "
             f"{evaluation['seeds'][0]} … {evaluation['seeds'][-1]}, the same start and goal for every agent "
-            "(`reset(seed=k)`). Path cost is ∫ (1 + 5 · cost) ds on the ground truth, means over the successful "
+            f"(`reset(seed=k)`). Path cost is ∫ (1 + {PATH_COST_WEIGHT:g} · cost) ds on the ground truth, means "
+            "over the successful "
             "episodes; the ratio to the oracle is over the episodes both reached. The sensed planner replans on "
             "the fused LIDAR map after every stop (unknown = free); the oracle plans once on the ground truth.",
             "",

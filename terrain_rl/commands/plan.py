@@ -48,7 +48,8 @@ def add_parser(subparsers):
     p.add_argument("map", help="cost map .npz (from `terrain-rl costmap`)")
     p.add_argument("--start", required=True, help="start X,Y in metres")
     p.add_argument("--goal", required=True, help="goal X,Y in metres")
-    p.add_argument("--weight", type=float, default=5.0, help="cost weight w (default 5)")
+    p.add_argument("--weight", type=float, default=None,
+                   help="cost weight w (default the planner's, terrain_rl.planning.PATH_COST_WEIGHT)")
     p.add_argument("--unknown", default="lethal", help="unknown cells: lethal (default), free or a cost in [0, 1]")
     add_inflation_arguments(p)
     p.add_argument("--no-inflation", action="store_true", help="plan for a point robot")
@@ -60,14 +61,15 @@ def run(args) -> int:
     import time
 
     from ..costmap import CostMap
-    from ..planning import Planner
+    from ..planning import PATH_COST_WEIGHT, Planner
 
+    weight = PATH_COST_WEIGHT if args.weight is None else args.weight
     start = parse_xy(args.start, "start")
     goal = parse_xy(args.goal, "goal")
     cost_map = CostMap.load(args.map)
     inflation = inflation_from_args(args, default_on=True)
     began = time.perf_counter()
-    planner = Planner(cost_map, weight=args.weight, unknown=parse_unknown(args.unknown), inflation=inflation)
+    planner = Planner(cost_map, weight=weight, unknown=parse_unknown(args.unknown), inflation=inflation)
     prepared = time.perf_counter() - began
     result = planner.plan(start, goal)
     if args.figure:
@@ -79,6 +81,6 @@ def run(args) -> int:
         print(f"no plan ({result.status.value}): {result.message}")
         return 1
     print(f"length      {result.length:.3f} m ({len(result.path)} cells)")
-    print(f"cost        {result.cost:.3f} (weighted metres, w = {args.weight:g})")
+    print(f"cost        {result.cost:.3f} (weighted metres, w = {weight:g})")
     print(f"time        {result.seconds * 1000:.2f} ms planning, {prepared * 1000:.2f} ms cost field")
     return 0

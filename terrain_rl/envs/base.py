@@ -10,11 +10,12 @@ import numpy as np
 from gymnasium import spaces
 
 from ..errors import InputError
+from ..planning import PATH_COST_WEIGHT
 from ..rangeimage import ScanPlan
 from ..rover import K10, RoverProfile
 from .crop import CropSampler
 from .sensing import SensedMap
-from .world import PATH_COST_WEIGHT, World, get_world, resolve_seeds, sample_episode
+from .world import World, get_world, resolve_seeds, sample_episode
 
 SENSING = ("lidar", "oracle")
 ACTION_TYPES = ("continuous", "arcs")

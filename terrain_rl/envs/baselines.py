@@ -18,7 +18,7 @@ import math
 import numpy as np
 
 from ..errors import InputError
-from ..planning import Inflation, Planner
+from ..planning import PATH_COST_WEIGHT, Inflation, Planner
 
 MAPS = ("sensed", "oracle")
 
@@ -31,11 +31,11 @@ class PlannerAgent:
         map: "sensed" or "oracle".
         lookahead: pure-pursuit lookahead, m.
         margin: extra inscribed radius, m.
-        weight: the planner's cost weight.
+        weight: the planner's cost weight (default the planner's, ``PATH_COST_WEIGHT``).
     """
 
     def __init__(self, env, map: str = "sensed", lookahead: float = 1.0, margin: float = 0.15,
-                 weight: float = 5.0):
+                 weight: float = PATH_COST_WEIGHT):
         if map not in MAPS:
             raise InputError(f"map must be one of {MAPS}, got {map!r}")
         self.env = env

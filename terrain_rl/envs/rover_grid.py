@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..planning import PATH_COST_WEIGHT
 from .base import RoverEnvBase
 from .dynamics import CRASHED, DS, MEAN_COST, OFF_MAP, REACHED, REWARD, grid_parameters, reward_weights, step_kernel
-from .world import PATH_COST_WEIGHT
 
 
 class RoverGridEnv(RoverEnvBase):
@@ -38,16 +38,16 @@ class RoverGridEnv(RoverEnvBase):
     With ``sensing="oracle"`` the crop is of the ground truth (pooled onto the map grid), for ablations.
 
     ## Rewards
-    ``progress_reward`` × the decrease of the distance to the goal, minus ``cost_penalty`` × 5 × the mean
-    ground-truth cost (0 … 1) under the step × its length (the planner's per-metre cost ``1 + 5 cost`` less the
-    length), minus ``time_penalty`` per step; ``+goal_reward`` on reaching the goal, ``−crash_penalty`` on a
-    crash.
+    ``progress_reward`` × the decrease of the distance to the goal, minus ``cost_penalty`` × w × the mean
+    ground-truth cost (0 … 1) under the step × its length (the planner's per-metre cost ``1 + w cost`` less the
+    length, w the planner's default ``PATH_COST_WEIGHT``, 5), minus ``time_penalty`` per step; ``+goal_reward`` on
+    reaching the goal, ``−crash_penalty`` on a crash.
 
     ## Episode end
     Terminated when the rover is within ``goal_radius`` of the goal (``info["status"] == "goal"``) or crashes:
     its centre enters a cell within the inscribed radius of a ground-truth lethal cell (a rock, a ditch, a belly
     or slope hazard: ``"crash"``), or leaves the map (``"off_map"``). Truncated after ``max_steps`` steps
-    (``"timeout"``). ``info`` also carries ``is_success``, ``path_cost`` (∫ (1 + 5 cost) ds on the ground
+    (``"timeout"``). ``info`` also carries ``is_success``, ``path_cost`` (∫ (1 + w cost) ds on the ground
     truth), ``path_length``, ``steps``, ``scans`` and ``terrain_seed``.
 
     ## Arguments

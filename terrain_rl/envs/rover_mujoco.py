@@ -8,6 +8,7 @@ from collections import deque
 import numpy as np
 
 from ..errors import InputError
+from ..planning import PATH_COST_WEIGHT
 from ..rangeimage import Reason, sensor_rays
 from ..sim.lidar import SimulatedLidar
 from .base import RoverEnvBase
@@ -200,7 +201,7 @@ class RoverMujocoEnv(RoverEnvBase):
         off_map = not bool(self.world.fine.contains(self.x, self.y))
         crashed = bool(self.world.is_blocked(self.x, self.y))
         mean_cost = float(self.world.cost_at((self.x + x_prev) / 2, (self.y + y_prev) / 2))
-        self.path_cost += ds * (1.0 + 5.0 * mean_cost)
+        self.path_cost += ds * (1.0 + PATH_COST_WEIGHT * mean_cost)
         self.path_length += ds
         self.path.append((self.x, self.y))
         self._recent.append((v, self.x, self.y))

@@ -19,11 +19,12 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..errors import InputError
+from ..planning import PATH_COST_WEIGHT
 from . import dynamics
 from .base import GOAL_SCALE, RoverConfig, arc_table, make_spaces, pinned_start_goal
 from .crop import CropSampler
 from .sensing import SensedMap
-from .world import PATH_COST_WEIGHT, get_world, sample_episode
+from .world import get_world, sample_episode
 
 STATUS = ("running", "goal", "crash", "off_map", "timeout")
 RUNNING, GOAL, CRASH, OFF_MAP, TIMEOUT = range(5)

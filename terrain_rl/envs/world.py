@@ -30,6 +30,7 @@ from ..classify.costs import CostTable
 from ..costmap import CostMap
 from ..errors import InputError
 from ..grid import GridSpec
+from ..planning import PATH_COST_WEIGHT
 from ..rover import K10, RoverProfile
 from ..sim.presets import PRESETS, generate_terrain
 from ..sim.terrain import Terrain
@@ -41,9 +42,6 @@ TRAIN_SEEDS = tuple(range(0, 256))
 VALIDATION_SEEDS = tuple(range(50_000, 50_050))
 HELDOUT_SEEDS = tuple(range(100_000, 100_100))
 SEED_SETS = {"train": TRAIN_SEEDS, "validation": VALIDATION_SEEDS, "heldout": HELDOUT_SEEDS}
-
-#: Weight ``w`` of the per-metre path cost ``1 + w · cost`` (the planner's default, so both measure alike).
-PATH_COST_WEIGHT = 5.0
 
 #: Extra clearance (m) beyond the inscribed radius of start and goal cells.
 START_ROOM = 0.25

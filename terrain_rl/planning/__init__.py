@@ -25,7 +25,7 @@ from .export import (
     to_occupancy_grid,
 )
 from .inflation import Inflation
-from .planner import Planner, PlanResult, PlanStatus, plan_path, traversal_cost
+from .planner import PATH_COST_WEIGHT, Planner, PlanResult, PlanStatus, plan_path, traversal_cost
 
 __all__ = [
     "FREE_SPACE",
@@ -33,6 +33,7 @@ __all__ = [
     "LETHAL_OBSTACLE",
     "MAX_NON_OBSTACLE",
     "NO_INFORMATION",
+    "PATH_COST_WEIGHT",
     "Inflation",
     "OccupancyGrid",
     "PlanResult",

@@ -49,6 +49,7 @@ from .._json import json_default
 from ..errors import InputError
 from .export import MAP_MODES
 from .inflation import Inflation
+from .planner import PATH_COST_WEIGHT
 from .service import DEFAULT_SCAN_TIMEOUT, CostMapService, MapRecord, ScanFailed
 
 DEFAULT_MAX_BODY = 64 * 1024
@@ -300,7 +301,8 @@ class _Handler(BaseHTTPRequestHandler):
                                 f"{sorted(_INFLATION_KEYS)}, got {spec!r}")
         record = self._map_record(query)
         try:
-            result = self.server.service.plan(record, body["start"], body["goal"], weight=body.get("weight", 5.0),
+            result = self.server.service.plan(record, body["start"], body["goal"],
+                                              weight=body.get("weight", PATH_COST_WEIGHT),
                                               unknown=body.get("unknown", "lethal"), inflation=inflation)
         except InputError as exc:
             raise HTTPError(HTTPStatus.BAD_REQUEST, str(exc)) from None

@@ -55,6 +55,10 @@ from ..errors import InputError
 from ._astar import astar, pad_costs
 from .inflation import Inflation
 
+#: The default weight ``w`` of the per-metre cost ``1 + w · cost``: the one value of it. The envs' path cost and
+#: reward, the planner baselines, the service and the ``plan`` command read it from here, so all measure alike.
+PATH_COST_WEIGHT = 5.0
+
 UNKNOWN_POLICIES = ("lethal", "free")
 BACKENDS = ("astar", "mcp")
 # The A* indexes cells of the padded field with int32.
@@ -140,7 +144,7 @@ def _unknown_cost(unknown) -> float:
     return value
 
 
-def traversal_cost(cost_map: CostMap, *, weight: float = 5.0, unknown="lethal",
+def traversal_cost(cost_map: CostMap, *, weight: float = PATH_COST_WEIGHT, unknown="lethal",
                    inflation: Inflation | None = None) -> np.ndarray:
     """Per-metre cost of every cell, ``1 + weight · cost``, ``inf`` where impassable (float64, grid shape).
 
@@ -186,14 +190,15 @@ class Planner:
 
     Args:
         cost_map: the :class:`CostMap`.
-        weight: ``w`` in the per-metre cost ``1 + w · cost`` (0 plans the shortest path through passable cells).
+        weight: ``w`` in the per-metre cost ``1 + w · cost`` (default :data:`PATH_COST_WEIGHT`, 5; 0 plans the
+            shortest path through passable cells).
         unknown: ``"lethal"`` (default: unknown cells are impassable), ``"free"`` or a fixed cost in [0, 1].
         inflation: an :class:`Inflation` (Nav2 inflation layer) or ``None`` for a point robot.
         backend: ``"astar"`` (default, the compiled A*) or ``"mcp"`` (skimage's MCP_Geometric); both return an
             optimal path of the same cost (see the module docstring).
     """
 
-    def __init__(self, cost_map: CostMap, *, weight: float = 5.0, unknown="lethal",
+    def __init__(self, cost_map: CostMap, *, weight: float = PATH_COST_WEIGHT, unknown="lethal",
                  inflation: Inflation | None = None, backend: str = "astar"):
         if backend not in BACKENDS:
             raise InputError(f"backend must be one of {', '.join(map(repr, BACKENDS))}, got {backend!r}")
@@ -276,7 +281,7 @@ class Planner:
                           time.perf_counter() - began, message)
 
 
-def plan_path(cost_map: CostMap, start_xy, goal_xy, *, weight: float = 5.0, unknown="lethal",
+def plan_path(cost_map: CostMap, start_xy, goal_xy, *, weight: float = PATH_COST_WEIGHT, unknown="lethal",
               inflation: Inflation | None = None, backend: str = "astar") -> PlanResult:
     """Minimum-cost path from ``start_xy`` to ``goal_xy`` (world metres) on ``cost_map``.
 

@@ -34,7 +34,7 @@ from ..decision import build_costmap
 from ..sources import make_source
 from .export import nav2_map_yaml, write_nav2_image
 from .inflation import Inflation
-from .planner import Planner
+from .planner import PATH_COST_WEIGHT, Planner
 
 DEFAULT_SCAN_TIMEOUT = 300.0
 
@@ -182,7 +182,7 @@ class CostMapService:
         return MapRecord(map_id, meta.get("served_at", ""), path, cost_map, meta.get("scan_seconds", math.nan),
                          str(meta.get("source", "")))
 
-    def plan(self, record: MapRecord, start, goal, *, weight: float = 5.0, unknown="lethal",
+    def plan(self, record: MapRecord, start, goal, *, weight: float = PATH_COST_WEIGHT, unknown="lethal",
              inflation: Inflation | None | str = "default"):
         inflation = self.inflation if inflation == "default" else inflation
         key = (record.map_id, float(weight), unknown if isinstance(unknown, str) else float(unknown),
