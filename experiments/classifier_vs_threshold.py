@@ -5,7 +5,7 @@
 Replaces the generated block ``classifier_vs_threshold`` of docs/results/classifier_vs_threshold.md (the tables
 and the command line as it was run; text outside the markers is kept), rewrites the .json beside it with every
 number, docs/figures/confusion_*.png and the trained per-cell classifier shipped with the package
-(terrain_rl/classify/models/saliency_cells.npz). The synthetic seeds are fixed in terrain_rl.classify.evaluate
+(terrain_rl/classify/models/saliency_cells.npz). The synthetic seeds are fixed in terrain_rl.classify.datasets
 (TRAIN_SEEDS, TEST_SEEDS); everything else is seeded, so a rerun gives the same numbers (timings aside). About 2–3
 minutes on 2 cores. Exits 1 if a target is missed: on the synthetic held-out seeds hazard F1 ≥ 0.95, macro-F1 ≥
 0.85 and a higher F1 than ThresholdBaseline on every hazard class; on each LAS pair overall accuracy ≥ 0.90.
@@ -21,7 +21,9 @@ import time
 from pathlib import Path
 
 from terrain_rl.classes import CLASS_NAMES
-from terrain_rl.classify.evaluate import HAZARD_CLASSES, run_evaluation, write_report
+from terrain_rl.classify.datasets import HAZARD_CLASSES
+from terrain_rl.classify.evaluate import run_evaluation
+from terrain_rl.classify.report import write_report
 from terrain_rl.results import Target, check_targets, require_markers, write_atomic, write_generated
 
 ROOT = Path(__file__).resolve().parents[1]

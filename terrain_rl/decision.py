@@ -5,7 +5,8 @@
 :class:`ThresholdBaseline` is the paper's (continuity over 10 cm is lethal, normalised roughness over 0.5 a
 hazard); the saliency classifier's ``ClassifierCostMethod`` (:mod:`terrain_rl.classify`) is the other.
 :func:`build_costmap` runs points → :func:`~terrain_rl.features.grid.bin_points` → feature layers → a cost method
-→ :class:`~terrain_rl.costmap.CostMap`.
+→ :class:`~terrain_rl.costmap.CostMap`; :func:`grid_layers` is its stages before the decision, for callers that
+decide later (the classifier's evaluation).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 
 from .costmap import COSTMAP_VERSION, CostMap
 from .errors import InputError
-from .features.grid import bin_points
+from .features.grid import GridStats, bin_points
 from .features.layers import DEFAULT_MIN_POINTS, grid_features
 from .grid import GridSpec, as_points
 
@@ -152,30 +153,43 @@ def build_costmap(points, grid: GridSpec | None = None, method: CostMethod | Non
             f"method must be a cost method with a decide(features) method, e.g. ThresholdBaseline(); "
             f"got {type(method).__name__}"
         )
-    array = as_points(points)
-    if array.shape[0] == 0:
-        raise InputError("the point cloud is empty: a cost map needs at least one point")
-    if grid is None:
-        grid = GridSpec.covering(array, cells=cells, resolution=resolution)
-    stats = bin_points(array, grid)
+    min_points = getattr(method, "min_points", DEFAULT_MIN_POINTS)
+    stats, features = grid_layers(points, grid, cells=cells, resolution=resolution, min_points=min_points,
+                                  fill_holes=fill_holes)
+    total = stats.points_used + stats.points_dropped_nonfinite + stats.points_outside
     if stats.points_dropped_nonfinite:
         warnings.warn(
-            f"dropped {stats.points_dropped_nonfinite} of {array.shape[0]} points with NaN or infinite "
+            f"dropped {stats.points_dropped_nonfinite} of {total} points with NaN or infinite "
             "coordinates", stacklevel=2,
         )
-    min_points = getattr(method, "min_points", DEFAULT_MIN_POINTS)
-    features = grid_features(stats, min_points=min_points, fill=fill_holes)
     decision = method.decide(features)
     layers = {**features, **decision}
     metadata = {
         "format_version": COSTMAP_VERSION,
         "method": method.describe(),
         "source": source or "points",
-        "points_total": int(array.shape[0]),
+        "points_total": int(total),
         "points_used": stats.points_used,
         "points_dropped_nonfinite": stats.points_dropped_nonfinite,
         "points_outside": stats.points_outside,
         "fill_holes": bool(fill_holes),
         "seconds": time.perf_counter() - start,
     }
-    return CostMap(grid, layers, metadata)
+    return CostMap(stats.grid, layers, metadata)
+
+
+def grid_layers(points, grid: GridSpec | None = None, *, cells: int = 100, resolution: float | None = None,
+                min_points: int = DEFAULT_MIN_POINTS, fill_holes: bool = True) -> tuple[GridStats, dict]:
+    """The pipeline's stages before the decision, as :func:`build_costmap` runs them: points →
+    :func:`~terrain_rl.features.grid.bin_points` → :func:`~terrain_rl.features.layers.grid_features`.
+
+    Returns the grid statistics (each point's cell, the counts) and the feature layers; arguments as for
+    :func:`build_costmap` (``min_points`` is the cost method's).
+    """
+    array = as_points(points)
+    if array.shape[0] == 0:
+        raise InputError("the point cloud is empty: a cost map needs at least one point")
+    if grid is None:
+        grid = GridSpec.covering(array, cells=cells, resolution=resolution)
+    stats = bin_points(array, grid)
+    return stats, grid_features(stats, min_points=min_points, fill=fill_holes)

@@ -11,14 +11,17 @@ from sklearn.naive_bayes import GaussianNB
 
 from terrain_rl.classes import TerrainClass
 from terrain_rl.classify import LabelMapping
+from terrain_rl.classify import datasets as D
 from terrain_rl.classify import evaluate as E
+from terrain_rl.classify import metrics as M
+from terrain_rl.classify import report as R
 from terrain_rl.cli import main
 from terrain_rl.errors import FileFormatError, InputError
 from terrain_rl.io import read_points
 
 
 def test_metrics_by_hand():
-    m = E.class_metrics([0, 0, 0, 1, 1, 2], [0, 0, 1, 1, 7, 2], [0, 1, 2, 7])
+    m = M.class_metrics([0, 0, 0, 1, 1, 2], [0, 0, 1, 1, 7, 2], [0, 1, 2, 7])
     # class 0: 2 of 3 found, none false; class 1: 1 of 2, one false; class 2: perfect; 7: predicted, never true
     assert m["precision"] == [1.0, 0.5, 1.0, 0.0] and m["recall"] == pytest.approx([2 / 3, 0.5, 1.0, 0.0])
     assert m["f1"] == pytest.approx([0.8, 0.5, 1.0, 0.0]) and m["support"] == [3, 2, 1, 0]
@@ -26,7 +29,7 @@ def test_metrics_by_hand():
     assert m["accuracy"] == 4 / 6
     assert m["confusion"] == [[2, 1, 0, 0], [0, 1, 0, 1], [0, 0, 1, 0], [0, 0, 0, 0]]
     # hazard against passable; an unknown (NaN) prediction counts as a hazard
-    h = E.hazard_metrics([1, 1, 0, 0, 1, 0], [1, np.nan, 1, 0, 0, 0])
+    h = M.hazard_metrics([1, 1, 0, 0, 1, 0], [1, np.nan, 1, 0, 0, 0])
     assert (h["tp"], h["fp"], h["fn"], h["cells"], h["hazards"]) == (2, 1, 1, 6, 3)
     assert h["precision"] == h["recall"] == pytest.approx(2 / 3) and h["f1"] == pytest.approx(2 / 3)
 
@@ -65,7 +68,7 @@ def test_label_mapping_files(tmp_path):
 def test_a_mapping_that_names_no_class_present_is_an_error(data_dir):
     mapping = LabelMapping({6: "building"})
     with pytest.raises(InputError, match=r"names the classes \[6\].*has only the classes \[1, 2\]"):
-        E.read_labelled(data_dir / "laspy-simple.las", mapping)
+        D.read_labelled(data_dir / "laspy-simple.las", mapping)
 
 
 def test_las_evaluation_on_real_files(data_dir):
@@ -108,8 +111,8 @@ def test_las_metrics_of_known_predictions(data_dir):
 def test_las_features_are_undefined_exactly_where_neighbours_are_few_and_offset_free(data_dir):
     cloud = read_points(data_dir / "pdal-warsaw-small.las")
     assert np.abs(cloud.points).max() > 1e5  # projected coordinates
-    table = E.las_features(cloud.points)
-    shifted = E.las_features(cloud.points - cloud.points.min(axis=0))
+    table = D.las_features(cloud.points)
+    shifted = D.las_features(cloud.points - cloud.points.min(axis=0))
     # log scatter at 1, 2 and 4 m is NaN exactly for the points with fewer than 5 neighbours (themselves
     # included) within that radius, by a brute-force count; height above ground is always defined
     assert table.names == ("log_scatter@1", "log_scatter@2", "log_scatter@4", "log1p_height_above_ground")
@@ -122,7 +125,7 @@ def test_las_features_are_undefined_exactly_where_neighbours_are_few_and_offset_
 
 
 def test_training_and_test_seeds_are_disjoint():
-    assert not set(E.TRAIN_SEEDS) & set(E.TEST_SEEDS)
+    assert not set(D.TRAIN_SEEDS) & set(D.TEST_SEEDS)
     with pytest.raises(InputError, match="disjoint"):
         E.evaluate_synthetic(train_seeds=(1, 2), test_seeds=(2,), presets=("lunar",))
 
@@ -141,7 +144,7 @@ def test_synthetic_benchmark_compares_both_methods_on_the_same_cells(tmp_path):
     # Terrain types: the threshold rule cannot name most of them, so the fair baseline is scikit-learn's
     # Gaussian naive Bayes on the same cells and features (one diagonal Gaussian per class, the simplest
     # member of the GMM's family). The mixtures with full covariances beat it.
-    train, test = E.synthetic_scans((11, 12), ("lunar",)), E.synthetic_scans((21,), ("lunar",))
+    train, test = D.synthetic_scans((11, 12), ("lunar",)), D.synthetic_scans((21,), ("lunar",))
     X = np.vstack([s.table.values for s in train])
     truth = np.concatenate([s.truth for s in test])
     assert truth.size == result["test_cells"]
@@ -150,7 +153,7 @@ def test_synthetic_benchmark_compares_both_methods_on_the_same_cells(tmp_path):
     naive_f1 = f1_score(truth, naive.predict(np.vstack([s.table.values for s in test])), labels=labels,
                         average=None, zero_division=0).mean()
     assert gmm["macro_f1"] > naive_f1 + 0.03
-    written = E.write_report(result, [], tmp_path / "r.md", tmp_path / "fig")
+    written = R.write_report(result, [], tmp_path / "r.md", tmp_path / "fig")
     # one row per true class (0.9 in each + 1.8 in) at 120 dpi
     for tag in ("gmm", "threshold"):
         assert Image.open(tmp_path / "fig" / f"confusion_synthetic_{tag}.png").size[1] == round(
@@ -166,11 +169,11 @@ def test_confusion_figure_has_a_row_per_true_class_and_a_column_per_named_one(tm
     # smooth and rough are true; rock is neither true nor predicted; unknown is predicted once
     metrics = {"labels": ["0", "1", "5", "7"],
                "confusion": [[5, 1, 0, 0], [0, 3, 0, 1], [0, 0, 0, 0], [0, 0, 0, 0]]}
-    E.plot_confusion(metrics, ["smooth", "rough", "rock"], "t", tmp_path / "a.png")
+    R.plot_confusion(metrics, ["smooth", "rough", "rock"], "t", tmp_path / "a.png")
     # (1.1 in a column + 2.2 in) × (0.9 in a row + 1.8 in) at 120 dpi: 3 columns, 2 rows
     assert Image.open(tmp_path / "a.png").size == (660, 432)
     metrics["confusion"][1] = [0, 4, 0, 0]
-    E.plot_confusion(metrics, ["smooth", "rough", "rock"], "t", tmp_path / "b.png")
+    R.plot_confusion(metrics, ["smooth", "rough", "rock"], "t", tmp_path / "b.png")
     assert Image.open(tmp_path / "b.png").size == (528, 432)
 
 

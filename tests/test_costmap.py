@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from terrain_rl import CostMap, FileFormatError, GridSpec, InputError, ThresholdBaseline, build_costmap
+from terrain_rl.decision import grid_layers
 from terrain_rl.scenes import office_points
 
 
@@ -120,3 +121,18 @@ def test_nan_points_are_dropped_with_a_warning(rng):
         cost_map = build_costmap(points, cells=10)
     assert any("dropped 10" in str(w.message) for w in caught)
     assert cost_map.summary()["points_dropped_nonfinite"] == 10 and cost_map.metadata["points_used"] == 1990
+
+
+def test_grid_layers_are_the_stages_of_build_costmap_before_the_decision(rng):
+    points = rng.uniform(0, 2, (3000, 3)) * [1, 1, 0.05]
+    points[:5, 0] = np.nan
+    points[5:8] += 50.0  # outside the grid
+    grid = GridSpec((0.0, 0.0), 0.2, (10, 10))
+    stats, layers = grid_layers(points, grid)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cost_map = build_costmap(points, grid)
+    assert stats.grid == grid and (stats.points_dropped_nonfinite, stats.points_outside) == (5, 3)
+    assert cost_map.metadata["points_total"] == 3000 and cost_map.metadata["points_used"] == 2992
+    for name, layer in layers.items():
+        np.testing.assert_array_equal(cost_map[name], np.asarray(layer, dtype=np.float32), err_msg=name)

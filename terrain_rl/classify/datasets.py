@@ -1,0 +1,155 @@
+"""The classifier's evaluation data: simulated scans reduced to labelled cells, and labelled real point clouds.
+
+* **Synthetic**: terrains of the simulator's presets (:data:`terrain_rl.sim.presets.PRESETS`) scanned by the
+  simulated LMS200 (the paper's two interlaced 180-line images at 0.5°), binned and reduced to feature layers
+  by the cost map's own stages (:func:`terrain_rl.decision.grid_layers`). Cells of a fixed-resolution grid over
+  each scan carry the majority ground-truth class of their points and the simulator's hazard truth for the
+  rover. Training and held-out seeds are disjoint and fixed here (:data:`TRAIN_SEEDS`, :data:`TEST_SEEDS`).
+* **Real labelled LAS**: per-point classes from ASPRS codes through a label mapping, and the per-point
+  feature set of that benchmark (:func:`las_features`).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..classes import TerrainClass
+from ..decision import grid_layers
+from ..errors import InputError
+from ..features.cells import cell_feature_table
+from ..features.layers import DEFAULT_MIN_POINTS
+from ..features.points import point_features
+from ..features.table import FeatureTable
+from ..grid import GridSpec
+from ..rover import K10, RoverProfile
+from ..sim.presets import PRESETS, generate_terrain
+from .costs import CELL_RESOLUTION
+from .labels import LabelMapping
+
+#: Terrain seeds for training and for the held-out test; disjoint, fixed so results are reproducible.
+TRAIN_SEEDS = tuple(range(1000, 1010))
+TEST_SEEDS = tuple(range(5000, 5006))
+
+#: Quick mode's seeds (CI-sized): still disjoint.
+QUICK_TRAIN_SEEDS = TRAIN_SEEDS[:2]
+QUICK_TEST_SEEDS = TEST_SEEDS[:1]
+
+#: Classes whose cells are hazards for the rover in the default cost table.
+HAZARD_CLASSES = (TerrainClass.ROCK, TerrainClass.DITCH, TerrainClass.SLOPE, TerrainClass.LINEAR)
+
+#: Per-point features of the real-data benchmark: radii in metres (airborne point spacing is ~0.4–1 m) and
+#: the ground window for height above ground (wider than the buildings).
+LAS_SCALES = (1.0, 2.0, 4.0)
+LAS_GROUND_WINDOW = 100.0
+LAS_GROUND_CELL = 2.0
+
+
+# ---------------------------------------------------------------------------------------- synthetic data
+@dataclass
+class SyntheticScan:
+    """One simulated scan reduced to evaluation cells.
+
+    Attributes:
+        preset, seed: the terrain.
+        layers: the ``grid_features`` layers of the scan's grid.
+        cells: boolean grid mask of the evaluated cells (enough points for PCA and a labelled majority).
+        table: :data:`~terrain_rl.features.cells.CELL_FEATURES` rows of those cells.
+        truth: TerrainClass codes of those cells: the majority of their points' labels, except that a
+            rock/ditch/slope/linear cell that is not a hazard for the rover counts as rough.
+        hazard: 1 where the simulator's hazard truth for the rover is lethal in the cell.
+    """
+
+    preset: str
+    seed: int
+    layers: dict
+    cells: np.ndarray
+    table: FeatureTable
+    truth: np.ndarray
+    hazard: np.ndarray
+    points: int = 0
+    info: dict = field(default_factory=dict)
+
+
+def synthetic_scan(seed: int, preset: str, rover: RoverProfile = K10, resolution: float = CELL_RESOLUTION,
+                   min_points: int = DEFAULT_MIN_POINTS) -> SyntheticScan:
+    """Generate a terrain, scan it with the paper's interlaced LMS200 plan, and reduce it to labelled cells."""
+    from ..rangeimage import ScanPlan, world_points
+    from ..sim.lidar import SimulatedLidar
+
+    terrain = generate_terrain(seed, preset=preset)
+    image = SimulatedLidar(terrain, seed=seed).scan(ScanPlan.paper_interlaced())
+    points, labels = world_points(image, return_labels=True)
+    # The cost map's own stages, so the evaluated cells are the cells a cost map of this scan has.
+    stats, layers = grid_layers(points, GridSpec.covering(points, resolution=resolution), min_points=min_points)
+    grid = stats.grid
+    # Majority label of each cell's points (UNKNOWN points do not vote).
+    n_classes = len(TerrainClass)
+    voting = (stats.cell_index >= 0) & (labels >= 0) & (labels != TerrainClass.UNKNOWN)
+    votes = np.zeros((grid.size, n_classes), dtype=np.int64)
+    np.add.at(votes, (stats.cell_index[voting], labels[voting].astype(np.int64)), 1)
+    truth_grid = np.where(votes.sum(axis=1) > 0, votes.argmax(axis=1), -1)
+    # Hazard truth: the simulator's lethal mask, the majority of its cells inside each evaluation cell.
+    _, lethal = terrain.hazards(rover)
+    xc, yc = terrain.grid.cell_centers()
+    xx, yy = np.meshgrid(xc, yc)
+    row, col, inside = grid.world_to_cell(xx.ravel(), yy.ravel())
+    flat = (row * grid.cols + col)[inside]
+    lethal_share = np.bincount(flat, weights=lethal.ravel()[inside].astype(float), minlength=grid.size)
+    area = np.bincount(flat, minlength=grid.size)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        hazard_grid = lethal_share / area >= 0.5
+    # Hazard-consistent truth: a rock, ditch, slope or wire cell the rover can drive over (a pebble, a
+    # 3 cm dip) is, for this rover, rough ground; the simulator's class masks are wider than its hazards.
+    drivable = np.isin(truth_grid, [int(c) for c in HAZARD_CLASSES]) & ~hazard_grid
+    truth_grid = np.where(drivable, int(TerrainClass.ROUGH), truth_grid)
+    table = cell_feature_table(layers)
+    cells = (table.valid & (stats.count.ravel() >= min_points) & (truth_grid >= 0) & (area > 0))
+    return SyntheticScan(preset=preset, seed=int(seed), layers=layers, cells=cells.reshape(grid.shape),
+                         table=table.select(cells), truth=truth_grid[cells].astype(int),
+                         hazard=hazard_grid[cells].astype(int), points=int(points.shape[0]))
+
+
+def synthetic_scans(seeds, presets=PRESETS, rover: RoverProfile = K10) -> list[SyntheticScan]:
+    """:func:`synthetic_scan` of every preset and seed (presets outermost)."""
+    return [synthetic_scan(seed, preset, rover) for preset in presets for seed in seeds]
+
+
+def stack_scans(scans):
+    """The scans' cell rows stacked: (feature table, class truth, hazard truth)."""
+    return (FeatureTable(np.vstack([s.table.values for s in scans]), scans[0].table.names),
+            np.concatenate([s.truth for s in scans]), np.concatenate([s.hazard for s in scans]))
+
+
+# --------------------------------------------------------------------------------------------- real data
+def las_features(points) -> FeatureTable:
+    """The per-point feature set of the real-data benchmark.
+
+    Scale-free saliencies at :data:`LAS_SCALES`, with scatter on a log scale (ground, roofs and vegetation
+    differ by orders of magnitude in λ2/λ0, which a Gaussian fits only in logs) and the log of height above
+    ground.
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        table = point_features(points, scales=LAS_SCALES, ground_window=LAS_GROUND_WINDOW,
+                               ground_cell=LAS_GROUND_CELL)
+    columns, names = [], []
+    for scale in table.info["scales"]:
+        columns.append(np.log10(table.column(f"scatter@{scale}") + 1e-4))
+        names.append(f"log_scatter@{scale}")
+    columns.append(np.log1p(np.maximum(table.column("height_above_ground"), 0.0)))
+    names.append("log1p_height_above_ground")
+    return FeatureTable(np.column_stack(columns), tuple(names), table.neighbors, dict(table.info))
+
+
+def read_labelled(path, mapping: LabelMapping):
+    """(points, class names, mapped mask) of a labelled point cloud."""
+    from ..io import read_points
+
+    cloud = read_points(path)
+    if "classification" not in cloud.fields:
+        raise InputError(f"{path}: has no per-point classification to evaluate against")
+    names, mapped = mapping.apply(cloud.fields["classification"], source=str(path))
+    return cloud.points, names, mapped
