@@ -13,7 +13,13 @@ import terrain_rl.envs  # noqa: F401
 from terrain_rl.envs import GRID_ID, MUJOCO_ID, RoverGridEnv, RoverGridVectorEnv
 from terrain_rl.envs import base as env_base
 from terrain_rl.envs.vector import CRASH, GOAL, RUNNING, TIMEOUT
-from terrain_rl.envs.world import HELDOUT_SEEDS, TRAIN_SEEDS, VALIDATION_SEEDS, get_world, path_cost
+from terrain_rl.envs.world import (
+    POLICY_HELDOUT_SEEDS,
+    POLICY_TRAIN_SEEDS,
+    POLICY_VALIDATION_SEEDS,
+    get_world,
+    path_cost,
+)
 from terrain_rl.errors import InputError
 
 FEW = [0, 1, 2]
@@ -190,9 +196,9 @@ def test_render_draws_map_rover_and_path():
 
 
 def test_seed_sets_do_not_overlap():
-    assert not set(TRAIN_SEEDS) & set(HELDOUT_SEEDS)
-    assert not set(TRAIN_SEEDS) & set(VALIDATION_SEEDS)
-    assert not set(VALIDATION_SEEDS) & set(HELDOUT_SEEDS)
+    assert not set(POLICY_TRAIN_SEEDS) & set(POLICY_HELDOUT_SEEDS)
+    assert not set(POLICY_TRAIN_SEEDS) & set(POLICY_VALIDATION_SEEDS)
+    assert not set(POLICY_VALIDATION_SEEDS) & set(POLICY_HELDOUT_SEEDS)
 
 
 def test_path_cost_of_a_straight_free_line_is_its_length():

@@ -10,8 +10,8 @@
   ``gym.make_vec("TerrainRL/RoverGrid-v0", num_envs=N, vectorization_mode="vector_entry_point")`` builds;
   :class:`SB3VecEnvAdapter` presents it to stable-baselines3.
 
-Terrain seeds are split into :data:`TRAIN_SEEDS`, ``VALIDATION_SEEDS`` (model selection during training) and
-:data:`HELDOUT_SEEDS` (the reported evaluation); the three never overlap.
+Terrain seeds are split into :data:`POLICY_TRAIN_SEEDS`, ``POLICY_VALIDATION_SEEDS`` (model selection during
+training) and :data:`POLICY_HELDOUT_SEEDS` (the reported evaluation); the three never overlap.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from __future__ import annotations
 from gymnasium.envs.registration import register, registry
 
 from .rover_grid import RoverGridEnv
-from .world import HELDOUT_SEEDS, TRAIN_SEEDS, World, get_world, path_cost
+from .world import POLICY_HELDOUT_SEEDS, POLICY_TRAIN_SEEDS, World, get_world, path_cost
 
 GRID_ID = "TerrainRL/RoverGrid-v0"
 MUJOCO_ID = "TerrainRL/RoverMujoco-v0"
@@ -48,5 +48,5 @@ def __getattr__(name):
     raise AttributeError(name)
 
 
-__all__ = ["GRID_ID", "HELDOUT_SEEDS", "MUJOCO_ID", "RoverGridEnv", "RoverGridVectorEnv", "RoverMujocoEnv",
-           "SB3VecEnvAdapter", "TRAIN_SEEDS", "World", "get_world", "path_cost"]
+__all__ = ["GRID_ID", "MUJOCO_ID", "POLICY_HELDOUT_SEEDS", "POLICY_TRAIN_SEEDS", "RoverGridEnv",
+           "RoverGridVectorEnv", "RoverMujocoEnv", "SB3VecEnvAdapter", "World", "get_world", "path_cost"]

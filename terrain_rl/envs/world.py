@@ -36,12 +36,14 @@ from ..sim.presets import PRESETS, generate_terrain
 from ..sim.terrain import Terrain
 from .channels import encode_channels
 
-#: Terrain seeds: training, validation (the EvalCallback's model selection during training) and the held-out
-#: test seeds of ``evaluate-policy``. The three never overlap, so the reported figures are not selected on.
-TRAIN_SEEDS = tuple(range(0, 256))
-VALIDATION_SEEDS = tuple(range(50_000, 50_050))
-HELDOUT_SEEDS = tuple(range(100_000, 100_100))
-SEED_SETS = {"train": TRAIN_SEEDS, "validation": VALIDATION_SEEDS, "heldout": HELDOUT_SEEDS}
+#: The envs' terrain seeds for driving policies: training, validation (the EvalCallback's model selection during
+#: training) and held-out (``evaluate-policy``'s reported figures). The three never overlap, so the reported
+#: figures are not selected on.
+POLICY_TRAIN_SEEDS = tuple(range(0, 256))
+POLICY_VALIDATION_SEEDS = tuple(range(50_000, 50_050))
+POLICY_HELDOUT_SEEDS = tuple(range(100_000, 100_100))
+#: The names a config gives them (``terrain_seeds: heldout``).
+SEED_SETS = {"train": POLICY_TRAIN_SEEDS, "validation": POLICY_VALIDATION_SEEDS, "heldout": POLICY_HELDOUT_SEEDS}
 
 #: Extra clearance (m) beyond the inscribed radius of start and goal cells.
 START_ROOM = 0.25

@@ -32,7 +32,7 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
     from .policy import check_compatible, load_model
 
     seed_list = world_mod.resolve_seeds(seeds)
-    overlap = sorted(set(seed_list) & set(world_mod.TRAIN_SEEDS))
+    overlap = sorted(set(seed_list) & set(world_mod.POLICY_TRAIN_SEEDS))
     if overlap:
         warnings.warn(f"evaluating on {len(overlap)} terrain seed(s) that are in the training set (e.g. "
                       f"{overlap[:3]}); the figures will not measure generalisation", stacklevel=2)
