@@ -6,9 +6,10 @@ Replaces the generated block ``classifier_vs_threshold`` of docs/results/classif
 and the command line as it was run; text outside the markers is kept), rewrites the .json beside it with every
 number, docs/figures/confusion_*.png and the trained per-cell classifier shipped with the package
 (terrain_rl/classify/models/saliency_cells.npz). The synthetic seeds are fixed in terrain_rl.classify.datasets
-(TRAIN_SEEDS, TEST_SEEDS); everything else is seeded, so a rerun gives the same numbers (timings aside). About 2–3
-minutes on 2 cores. Exits 1 if a target is missed: on the synthetic held-out seeds hazard F1 ≥ 0.95, macro-F1 ≥
-0.85 and a higher F1 than ThresholdBaseline on every hazard class; on each LAS pair overall accuracy ≥ 0.90.
+(CLASSIFIER_TRAIN_SEEDS, CLASSIFIER_HELDOUT_SEEDS); everything else is seeded, so a rerun gives the same numbers
+(timings aside). About 2–3 minutes on 2 cores. Exits 1 if a target is missed: on the synthetic held-out seeds
+hazard F1 ≥ 0.95, macro-F1 ≥ 0.85 and a higher F1 than ThresholdBaseline on every hazard class; on each LAS pair
+overall accuracy ≥ 0.90.
 """
 
 from __future__ import annotations

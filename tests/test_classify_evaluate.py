@@ -125,7 +125,7 @@ def test_las_features_are_undefined_exactly_where_neighbours_are_few_and_offset_
 
 
 def test_training_and_test_seeds_are_disjoint():
-    assert not set(D.TRAIN_SEEDS) & set(D.TEST_SEEDS)
+    assert not set(D.CLASSIFIER_TRAIN_SEEDS) & set(D.CLASSIFIER_HELDOUT_SEEDS)
     with pytest.raises(InputError, match="disjoint"):
         E.evaluate_synthetic(train_seeds=(1, 2), test_seeds=(2,), presets=("lunar",))
 

@@ -4,7 +4,8 @@
   simulated LMS200 (the paper's two interlaced 180-line images at 0.5°), binned and reduced to feature layers
   by the cost map's own stages (:func:`terrain_rl.decision.grid_layers`). Cells of a fixed-resolution grid over
   each scan carry the majority ground-truth class of their points and the simulator's hazard truth for the
-  rover. Training and held-out seeds are disjoint and fixed here (:data:`TRAIN_SEEDS`, :data:`TEST_SEEDS`).
+  rover. Training and held-out seeds are disjoint and fixed here (:data:`CLASSIFIER_TRAIN_SEEDS`,
+  :data:`CLASSIFIER_HELDOUT_SEEDS`).
 * **Real labelled LAS**: per-point classes from ASPRS codes through a label mapping, and the per-point
   feature set of that benchmark (:func:`las_features`).
 """
@@ -29,13 +30,14 @@ from ..sim.presets import PRESETS, generate_terrain
 from .costs import CELL_RESOLUTION
 from .labels import LabelMapping
 
-#: Terrain seeds for training and for the held-out test; disjoint, fixed so results are reproducible.
-TRAIN_SEEDS = tuple(range(1000, 1010))
-TEST_SEEDS = tuple(range(5000, 5006))
+#: The classifier's terrain seeds, for training and for the held-out test; disjoint, fixed so results are
+#: reproducible. (The envs' seeds for driving policies are ``envs.world.POLICY_*_SEEDS``.)
+CLASSIFIER_TRAIN_SEEDS = tuple(range(1000, 1010))
+CLASSIFIER_HELDOUT_SEEDS = tuple(range(5000, 5006))
 
 #: Quick mode's seeds (CI-sized): still disjoint.
-QUICK_TRAIN_SEEDS = TRAIN_SEEDS[:2]
-QUICK_TEST_SEEDS = TEST_SEEDS[:1]
+QUICK_CLASSIFIER_TRAIN_SEEDS = CLASSIFIER_TRAIN_SEEDS[:2]
+QUICK_CLASSIFIER_HELDOUT_SEEDS = CLASSIFIER_HELDOUT_SEEDS[:1]
 
 #: Classes whose cells are hazards for the rover in the default cost table.
 HAZARD_CLASSES = (TerrainClass.ROCK, TerrainClass.DITCH, TerrainClass.SLOPE, TerrainClass.LINEAR)

@@ -25,10 +25,10 @@ from ..rover import K10, RoverProfile
 from ..sim.presets import PRESETS
 from .costs import CELL_RESOLUTION, ClassifierCostMethod, CostTable
 from .datasets import (
-    QUICK_TEST_SEEDS,
-    QUICK_TRAIN_SEEDS,
-    TEST_SEEDS,
-    TRAIN_SEEDS,
+    CLASSIFIER_HELDOUT_SEEDS,
+    CLASSIFIER_TRAIN_SEEDS,
+    QUICK_CLASSIFIER_HELDOUT_SEEDS,
+    QUICK_CLASSIFIER_TRAIN_SEEDS,
     las_features,
     read_labelled,
     stack_scans,
@@ -52,8 +52,8 @@ def default_classifier(random_state: int = 0) -> SaliencyGMMClassifier:
                                  random_state=random_state, max_components=8, max_fit_samples=3000, reg_covar=0.1)
 
 
-def evaluate_synthetic(train_seeds=TRAIN_SEEDS, test_seeds=TEST_SEEDS, presets=PRESETS, classifier=None,
-                       rover: RoverProfile = K10) -> dict:
+def evaluate_synthetic(train_seeds=CLASSIFIER_TRAIN_SEEDS, test_seeds=CLASSIFIER_HELDOUT_SEEDS, presets=PRESETS,
+                       classifier=None, rover: RoverProfile = K10) -> dict:
     """Train the saliency classifier on ``train_seeds`` scans, test both methods on ``test_seeds`` scans."""
     overlap = set(train_seeds) & set(test_seeds)
     if overlap:
@@ -168,8 +168,9 @@ def run_evaluation(las_pairs=(), mapping: LabelMapping | None = None, synthetic:
         if quick:
             classifier.set_params(max_components=3, max_fit_samples=1000)
         log("synthetic benchmark: generating and scanning terrains …")
-        synthetic_result = evaluate_synthetic(QUICK_TRAIN_SEEDS if quick else TRAIN_SEEDS,
-                                              QUICK_TEST_SEEDS if quick else TEST_SEEDS, classifier=classifier)
+        synthetic_result = evaluate_synthetic(QUICK_CLASSIFIER_TRAIN_SEEDS if quick else CLASSIFIER_TRAIN_SEEDS,
+                                              QUICK_CLASSIFIER_HELDOUT_SEEDS if quick else CLASSIFIER_HELDOUT_SEEDS,
+                                              classifier=classifier)
         gmm = synthetic_result["methods"]["SaliencyGMMClassifier"]
         base = synthetic_result["methods"]["ThresholdBaseline"]
         log(f"synthetic: GMM macro-F1 {gmm['macro_f1']:.3f}, hazard F1 {gmm['hazard']['f1']:.3f}; "
