@@ -142,9 +142,11 @@ def test_the_vector_env_steps_as_n_single_envs(sensing):
     assert ended["crash"] + ended["off_map"] >= 1  # the crash check was exercised, not just timeouts
 
 
-def test_a_one_rover_vector_env_is_the_single_env_across_resets():
+@pytest.mark.parametrize("steps", [1_000, 10_000], ids=["1k", "10k"])
+def test_a_one_rover_vector_env_is_the_single_env_across_resets(steps):
     # Same seed, same actions: every random draw (terrain, start, goal, scanner noise) happens in the same order,
-    # so observations, rewards and episode ends agree through 10,000 steps of episodes and autoresets.
+    # so observations, rewards and episode ends agree through 10,000 steps of episodes and autoresets (the 1,000-step
+    # run is the one mutation testing uses).
     kwargs = dict(terrain_seeds=[0, 1, 2, 3], max_steps=25)
     single = RoverGridEnv(**kwargs)
     vector = RoverGridVectorEnv(num_envs=1, **kwargs)
@@ -155,7 +157,7 @@ def test_a_one_rover_vector_env_is_the_single_env_across_resets():
     rng = np.random.default_rng(4)
     episodes = 0
     statuses = set()
-    for step in range(10_000):
+    for step in range(steps):
         action = _random_actions(rng, 1)
         out = single.step(action[0])
         v_out = vector.step(action)
@@ -168,4 +170,6 @@ def test_a_one_rover_vector_env_is_the_single_env_across_resets():
         else:
             assert (single.x, single.y, single.yaw) == pytest.approx(
                 (float(vector.x[0]), float(vector.y[0]), float(vector.yaw[0])), abs=1e-9)
-    assert episodes >= 300 and {"crash", "goal", "timeout"} <= statuses, statuses
+    # random driving crashes and times out within 1,000 steps; 10,000 also reach goals
+    required = {"crash", "timeout"} | ({"goal"} if steps >= 10_000 else set())
+    assert episodes >= steps // 33 and required <= statuses, statuses

@@ -29,7 +29,7 @@ def test_every_mutation_target_names_real_code_and_tests(target):
         ranges = run.function_lines(source, target["functions"])
         assert len(ranges) == len(target["functions"])
     for test in target["tests"]:
-        assert (ROOT / test).is_file(), test
+        assert test.startswith("--") or (ROOT / test).is_file(), test
 
 
 def test_equivalent_mutants_each_give_a_reason_and_a_line_that_exists():
