@@ -149,7 +149,8 @@ class GridSpec:
         return x, y
 
     def world_to_cell(self, x, y):
-        """(row, col) integer indices of world coordinates, and a mask of those inside the grid."""
+        """(row, col) integer indices of world coordinates, and a mask of those inside the grid. Points outside
+        (or NaN) get index (0, 0), so ``layer[row, col]`` is always a valid lookup to combine with the mask."""
         col = np.floor((np.asarray(x, dtype=float) - self.origin[0]) / self.resolution)
         row = np.floor((np.asarray(y, dtype=float) - self.origin[1]) / self.resolution)
         with np.errstate(invalid="ignore"):
