@@ -8,7 +8,8 @@ import pytest
 from terrain_rl.envs import RoverGridEnv, RoverGridVectorEnv
 from terrain_rl.envs.vector import STATUS
 from terrain_rl.envs.world import get_world
-from terrain_rl.rover import K10
+from terrain_rl.errors import InputError
+from terrain_rl.rover import K10, RoverProfile
 
 FULL_AHEAD = np.array([1.0, 0.0], np.float32)  # 0.9 m/s for 0.5 s: samples 0.15 m apart
 
@@ -99,11 +100,15 @@ def _assert_same_step(single_out, vector_out, i, where, compare_map=True):
     return done
 
 
-@pytest.mark.parametrize("sensing", ["oracle", "lidar"])
-def test_the_vector_env_steps_as_n_single_envs(sensing):
+SLOW_TURNER = RoverProfile(max_speed=0.7, max_turn_rate=0.6)  # limits that are not 1, so a swapped * and / shows
+
+
+@pytest.mark.parametrize("sensing, action_type", [("oracle", "continuous"), ("lidar", "continuous"),
+                                                  ("oracle", "arcs")])
+def test_the_vector_env_steps_as_n_single_envs(sensing, action_type):
     # Three rovers pinned to three episodes, stepped with the same random actions, until each one's episode ends.
     seeds = [0, 1, 2]
-    kwargs = dict(terrain_seeds=seeds, sensing=sensing, max_steps=60)
+    kwargs = dict(terrain_seeds=seeds, sensing=sensing, max_steps=60, action_type=action_type, profile=SLOW_TURNER)
     singles = [RoverGridEnv(**kwargs) for _ in seeds]
     episodes = []
     for env, terrain_seed in zip(singles, seeds, strict=True):
@@ -122,8 +127,11 @@ def test_the_vector_env_steps_as_n_single_envs(sensing):
     alive = [True] * 3
     ended = {"crash": 0, "goal": 0, "off_map": 0, "timeout": 0}
     for step in range(60):
-        actions = _random_actions(rng, 3)
-        actions[:, 0] = np.abs(actions[:, 0])  # mostly forward, so episodes end in crashes and goals too
+        if action_type == "arcs":
+            actions = rng.integers(0, 9, 3)
+        else:  # a little outside the box (clipped to ±1), and mostly forward so episodes end in crashes too
+            actions = (rng.uniform(-1.3, 1.3, (3, 2)) * [[1.0, 1.0]]).astype(np.float32)
+            actions[:, 0] = np.abs(actions[:, 0])
         v_out = vector.step(actions)
         for i, env in enumerate(singles):
             if not alive[i]:
@@ -136,6 +144,8 @@ def test_the_vector_env_steps_as_n_single_envs(sensing):
             else:
                 assert (env.x, env.y, env.yaw) == pytest.approx(
                     (float(vector.x[i]), float(vector.y[i]), float(vector.yaw[i])), abs=1e-9)
+        if alive[0]:  # rover 0's path is the one the batched env renders
+            np.testing.assert_allclose(vector.path0, singles[0].path, rtol=0, atol=1e-9)
         if not any(alive):
             break
     assert not any(alive)
@@ -173,3 +183,12 @@ def test_a_one_rover_vector_env_is_the_single_env_across_resets(steps):
     # random driving crashes and times out within 1,000 steps; 10,000 also reach goals
     required = {"crash", "timeout"} | ({"goal"} if steps >= 10_000 else set())
     assert episodes >= steps // 33 and required <= statuses, statuses
+
+
+@pytest.mark.parametrize("bad", [-1, 9])
+def test_the_vector_env_refuses_arcs_outside_the_table(bad):
+    env = RoverGridVectorEnv(num_envs=2, terrain_seeds=[0], sensing="oracle", action_type="arcs")
+    env.reset(seed=0)
+    with pytest.raises(InputError, match="0 … 8"):
+        env.step(np.array([0, bad]))
+    env.step(np.array([0, 8]))  # both ends of the table are valid
