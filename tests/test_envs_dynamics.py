@@ -1,11 +1,14 @@
 """Rover dynamics: the footprint crash against a brute-force distance, and the batched env against single envs."""
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 from terrain_rl.envs import RoverGridEnv, RoverGridVectorEnv
+from terrain_rl.envs import base as env_base
+from terrain_rl.envs import vector as vector_module
 from terrain_rl.envs.vector import STATUS
 from terrain_rl.envs.world import get_world
 from terrain_rl.errors import InputError
@@ -192,3 +195,47 @@ def test_the_vector_env_refuses_arcs_outside_the_table(bad):
     with pytest.raises(InputError, match="0 … 8"):
         env.step(np.array([0, bad]))
     env.step(np.array([0, 8]))  # both ends of the table are valid
+
+
+def _uniform_cost_world(cost):
+    """Terrain 0's world with no hazard and the same ground-truth cost everywhere."""
+    world = get_world(0)
+    return dataclasses.replace(world, blocked=np.zeros_like(world.blocked),
+                               cost=np.full_like(world.cost, cost))
+
+
+@pytest.mark.parametrize("batched", [False, True], ids=["single", "vector"])
+def test_a_step_over_costly_ground_pays_its_mean_cost(monkeypatch, batched):
+    # 0.45 m straight over ground of cost 0.25: path cost 0.45 · (1 + 5 · 0.25) = 1.0125; reward = progress 0.45
+    # − 1 · 5 · 0.25 · 0.45 − 0.05 = −0.1625 (worked from the env docstring's reward)
+    world = _uniform_cost_world(0.25)
+    monkeypatch.setattr(env_base, "get_world", lambda seed, **kwargs: world)
+    monkeypatch.setattr(vector_module, "get_world", lambda seed, **kwargs: world)
+    options = {"terrain_seed": 0, "start": (0.0, 0.0, 0.0), "goal": (5.0, 0.0)}
+    env = (RoverGridVectorEnv(num_envs=1, terrain_seeds=[0], sensing="oracle") if batched
+           else RoverGridEnv(terrain_seeds=[0], sensing="oracle"))
+    env.reset(seed=0, options=options)
+    _, reward, _, _, info = env.step(FULL_AHEAD[None] if batched else FULL_AHEAD)
+    assert float(np.ravel(reward)[0]) == pytest.approx(-0.1625, abs=1e-12)
+    assert float(np.ravel(info["path_cost"])[0]) == pytest.approx(1.0125, abs=1e-12)
+    assert float(np.ravel(info["path_length"])[0]) == pytest.approx(0.45, abs=1e-12)
+
+
+@pytest.mark.parametrize("v, w, yaw", [(0.9, 0.5, 0.3), (0.6, -0.8, 2.0), (0.3, 0.25, -2.9)])
+def test_a_turning_step_follows_the_unicycles_circle(monkeypatch, v, w, yaw):
+    # Geometry, not the code's formula: the rover stays on the circle of radius v / ω about its turning centre,
+    # turns by ω · dt, and its chord is 2 R sin(ω · dt / 2).
+    world = _uniform_cost_world(0.0)
+    monkeypatch.setattr(env_base, "get_world", lambda seed, **kwargs: world)
+    profile = RoverProfile(max_speed=1.0, max_turn_rate=1.0)
+    env = RoverGridEnv(terrain_seeds=[0], sensing="oracle", profile=profile)
+    env.reset(seed=0, options={"terrain_seed": 0, "start": (0.5, -0.5, yaw), "goal": (5.0, 5.0)})
+    env.step(np.array([2.0 * v - 1.0, w], np.float32))
+    radius = v / abs(w)
+    side = np.sign(w)
+    centre = (0.5 - side * radius * np.sin(yaw), -0.5 + side * radius * np.cos(yaw))
+    assert np.hypot(env.x - centre[0], env.y - centre[1]) == pytest.approx(radius, abs=1e-6)
+    turned = w * 0.5
+    assert math.remainder(env.yaw - yaw - turned, 2 * math.pi) == pytest.approx(0.0, abs=1e-6)
+    chord = np.hypot(env.x - 0.5, env.y + 0.5)
+    assert chord == pytest.approx(2 * radius * abs(np.sin(turned / 2)), abs=1e-6)
