@@ -9,9 +9,11 @@ import pytest
 from terrain_rl.envs import RoverGridEnv, RoverGridVectorEnv
 from terrain_rl.envs import base as env_base
 from terrain_rl.envs import vector as vector_module
+from terrain_rl.envs.dynamics import grid_parameters, step_kernel
 from terrain_rl.envs.vector import STATUS
 from terrain_rl.envs.world import get_world
 from terrain_rl.errors import InputError
+from terrain_rl.grid import GridSpec
 from terrain_rl.rover import K10, RoverProfile
 
 FULL_AHEAD = np.array([1.0, 0.0], np.float32)  # 0.9 m/s for 0.5 s: samples 0.15 m apart
@@ -239,3 +241,35 @@ def test_a_turning_step_follows_the_unicycles_circle(monkeypatch, v, w, yaw):
     assert math.remainder(env.yaw - yaw - turned, 2 * math.pi) == pytest.approx(0.0, abs=1e-6)
     chord = np.hypot(env.x - 0.5, env.y + 0.5)
     assert chord == pytest.approx(2 * radius * abs(np.sin(turned / 2)), abs=1e-6)
+
+
+def test_the_dynamics_kernel_on_a_hand_worked_grid():
+    # A 4 × 6 grid of 0.5 m cells from (2, -3): x 2 … 5, y -3 … -1 (neither square nor symmetric), and reward weights
+    # that are all different, so no swapped index can hide. Four rovers, 0.9 m/s for 0.5 s, samples 0.15 m apart.
+    grid = GridSpec((2.0, -3.0), 0.5, (4, 6))
+    np.testing.assert_array_equal(grid_parameters(grid), [2.0, -3.0, 0.5, 4.0, 6.0])
+    cost = np.full((4, 6), 0.25, np.float32)
+    cost[1, 4] = 1.0
+    cost[3, 4:] = 0.5
+    blocked = np.zeros((4, 6), bool)
+    blocked[1, 4] = True
+    weights = np.array([1.5, 0.7, 5.0, 0.05, 12.0, 9.0, 0.5])  # progress, cost, path weight, time, crash, goal, radius
+    state = np.array([[2.25, -2.75, 0.0, 2.45],  # A: along row 0, cells (0, 0), (0, 1), (0, 1)
+                      [3.75, -2.25, 0.0, 1.25],  # B: into the blocked cell (1, 4) at its second sample
+                      [2.25, -2.9, -np.pi / 2, 1.9],  # C: out through the bottom edge at its first sample
+                      [4.75, -1.25, np.pi, 0.30]])  # D: along the top row to its goal, cells (3, 5), (3, 4), (3, 4)
+    goal = np.array([[4.70, -2.75], [5.0, -2.25], [2.25, -1.0], [4.45, -1.25]])
+    out = np.zeros((4, 6))
+    step_kernel(state, np.array([[0.9, 0.0]] * 4), goal, np.tile(blocked.ravel(), (4, 1)),
+                np.tile(cost.ravel(), (4, 1)), grid_parameters(grid), 0.5, weights, out)
+    np.testing.assert_allclose(state[:, :2], [[2.70, -2.75], [4.05, -2.25], [2.25, -3.05], [4.30, -1.25]],
+                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(state[:, 3], [2.0, 0.95, 2.05, 0.15], rtol=0, atol=1e-12)
+    ds, mean_cost, reward, crashed, off_map, reached = out.T
+    np.testing.assert_allclose(ds, [0.45, 0.30, 0.15, 0.45], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(mean_cost, [0.25, 0.625, 1.0, 0.5], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(crashed, [0, 1, 0, 0])
+    np.testing.assert_array_equal(off_map, [0, 0, 1, 0])
+    np.testing.assert_array_equal(reached, [0, 0, 0, 1])
+    # progress · 1.5 − 0.7 · 5 · mean cost · ds − 0.05, then −12 on a crash or leaving the map, +9 at the goal
+    np.testing.assert_allclose(reward, [0.23125, -12.25625, -12.8, 8.3875], rtol=0, atol=1e-12)
