@@ -238,8 +238,7 @@ def parse_b0(telegram: Telegram, received_at: float = 0.0) -> Scan:
 def encode_b0(raw_values, unit_code: int = 1, status: int = 0x10, address: int = 0x80) -> bytes:
     """A B0 frame for raw value words (used by the emulator and the tests)."""
     raw = np.asarray(raw_values, dtype="<u2")
-    if raw.size > 0x3FF:
-        raise InputError("a B0 frame carries at most 1023 values")
+    # build_telegram refuses more than a frame's worth (401 values), well inside word A's 10-bit count
     word_a = raw.size | (unit_code << 14)
     payload = b"\xb0" + struct.pack("<H", word_a) + raw.tobytes() + bytes([status])
     return build_telegram(payload, address)

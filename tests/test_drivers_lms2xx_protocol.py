@@ -1,0 +1,62 @@
+"""The LMS2xx byte protocol's edges, from the fact sheet (shared/docs/lms2xx-protocol.md, copied as figures here)."""
+
+import struct
+
+import numpy as np
+import pytest
+
+from terrain_rl.drivers import lms2xx_protocol as P
+from terrain_rl.errors import InputError
+
+
+def test_reply_sizes_are_the_fact_sheets():
+    # "31 — status → B1 (154-byte payload)"; "77 needs installation mode and 34 data bytes"
+    assert P.STATUS_PAYLOAD_LEN == 154 and P.CONFIG_LEN == 34
+
+
+@pytest.mark.parametrize("data", [b"", *[bytes([b]) for b in range(256)], b"\x02\x00"])
+def test_the_fast_crc_is_the_fact_sheets_for_empty_and_one_byte_inputs(data):
+    assert P.crc16(data) == P.crc16_reference(data)
+    assert P.crc16(b"") == 0
+
+
+def test_every_address_byte_frames_and_nothing_else():
+    for address, payload in ((0x00, b"\x31"), (0x7F, b"\x31"), (0x80, b"\xb1\x10"), (0xFF, b"\xb1\x10")):
+        assert P.parse_telegram(P.build_telegram(payload, address)).address == address
+    for bad in (-1, 0x100):
+        with pytest.raises(InputError, match="address"):
+            P.build_telegram(b"\x31", bad)
+
+
+def test_a_response_without_its_status_byte_is_refused():
+    # a response (address bit 0x80) carries command, data, then the status byte: one byte is too few
+    head = bytes([P.STX, 0x80]) + struct.pack("<H", 1) + b"\xb1"
+    with pytest.raises(P.LMSProtocolError, match="no status byte"):
+        P.parse_telegram(head + struct.pack("<H", P.crc16(head)))
+    head = bytes([P.STX, 0x80]) + struct.pack("<H", 2) + b"\xb1\x10"
+    telegram = P.parse_telegram(head + struct.pack("<H", P.crc16(head)))
+    assert telegram.command == 0xB1 and telegram.data == b"" and telegram.status == 0x10
+
+
+def _b0(data: bytes, status: int = 0x10) -> bytes:
+    return P.build_telegram(b"\xb0" + data + bytes([status]), 0x80)
+
+
+def test_a_b0_reply_shorter_than_its_count_is_refused_and_extra_bytes_are_kept():
+    word_a = 3 | (1 << 14)  # three values, mm
+    values = struct.pack("<3H", 1000, 2500, 123)
+    with pytest.raises(P.LMSProtocolError, match="announces 3 values but carries only 2"):
+        P.parse_b0(P.parse_telegram(_b0(struct.pack("<H", word_a) + values[:4])))
+    scan = P.parse_b0(P.parse_telegram(_b0(struct.pack("<H", word_a) + values + b"\x07\x09")))
+    np.testing.assert_allclose(scan.ranges, [1.0, 2.5, 0.123], rtol=0, atol=1e-12)
+    assert scan.extra == b"\x07\x09" and len(scan) == 3
+
+
+def test_encode_b0_writes_millimetres_by_default_and_at_most_a_frames_worth():
+    scan = P.parse_b0(P.parse_telegram(P.encode_b0([1000, 2500])))
+    assert scan.units == "mm"
+    np.testing.assert_allclose(scan.ranges, [1.0, 2.5], rtol=0, atol=1e-12)
+    # the largest frame is 812 bytes (401 values at 0.25°); one value more is refused by name
+    assert len(P.parse_b0(P.parse_telegram(P.encode_b0(np.zeros(401, np.uint16))))) == 401
+    with pytest.raises(InputError, match="812-byte maximum"):
+        P.encode_b0(np.zeros(402, np.uint16))
