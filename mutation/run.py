@@ -243,9 +243,13 @@ def classify(target: dict, copy: Path, dump: str) -> dict:
     equivalents = [e for e in load_equivalents() if e["module"] == target["module"]]
     out = {"name": target["name"], "module": target["module"], "killed": 0, "timeouts": 0, "equivalent": 0,
            "incompetent": 0, "survivors": [], "equivalent_items": []}
+    out["pending"] = 0
     for line in filter(None, dump.splitlines()):
         item, result = json.loads(line)
-        if result is None or result.get("worker_outcome") == "skipped":
+        if result is None:
+            out["pending"] += 1  # not run yet: the session was stopped (or is still running)
+            continue
+        if result.get("worker_outcome") == "skipped":
             continue
         mutation = item["mutations"][0]
         line_no = mutation["start_pos"][0]
@@ -286,6 +290,8 @@ def write_report(results: list[dict], threshold: float, total_seconds: float) ->
     for r in results:
         run = r["killed"] + len(r["survivors"]) + r["equivalent"]
         met = "not run: " + r["error"] if r.get("error") else "yes" if r["score"] >= threshold else "NO"
+        if r.get("pending"):
+            met += f" (partial: {r['pending']} mutants not yet run)"
         minutes = "—" if r["seconds"] != r["seconds"] else f"{r['seconds'] / 60:.0f}"
         lines.append(f"| {r['name']} | `{r['module']}` | {run} | {r['killed']} | {r.get('timeouts', 0)} | "
                      f"{len(r['survivors'])} | {r['equivalent']} | {r['score']:.1%} | {minutes} | {met} |")
