@@ -60,3 +60,38 @@ def test_encode_b0_writes_millimetres_by_default_and_at_most_a_frames_worth():
     assert len(P.parse_b0(P.parse_telegram(P.encode_b0(np.zeros(401, np.uint16))))) == 401
     with pytest.raises(InputError, match="812-byte maximum"):
         P.encode_b0(np.zeros(402, np.uint16))
+
+
+def test_the_protocol_constants_are_the_fact_sheets():
+    # Values as SICK's telegram listing gives them (the fact sheet's "Frame", "Handshake", "Commands", "B0" parts).
+    assert (P.STX, P.ACK, P.NAK, P.MAX_FRAME, P.RESPONSE_ADDRESS_BIT, P.NOT_ALLOWED) == (0x02, 0x06, 0x15, 812, 0x80,
+                                                                                        0x92)
+    assert (P.MODE_INSTALLATION, P.MODE_STREAM, P.MODE_ON_REQUEST) == (0x00, 0x24, 0x25)
+    assert P.INSTALLATION_PASSWORD == bytes.fromhex("5349434B5F4C4D53")
+    assert P.BAUD_MODES == {38400: 0x40, 19200: 0x41, 9600: 0x42, 500000: 0x48}
+    assert P.BAUD_WORDS == {9600: 0x8067, 19200: 0x8033, 38400: 0x8019, 500000: 0x8001}
+    assert (P.STATUS_MODE, P.STATUS_STATUS, P.STATUS_ANGLE, P.STATUS_RESOLUTION, P.STATUS_BAUD,
+            P.STATUS_UNITS) == (8, 9, 107, 109, 116, 122)
+    assert P.CONFIG_UNITS_OFFSET == 6 and P.UNITS_CODES == {"cm": 0x00, "mm": 0x01}
+    assert (P.FIELD_A_BIT, P.FIELD_B_BIT, P.DAZZLE_BIT, P.RANGE_MASK) == (0x2000, 0x4000, 0x8000, 0x1FFF)
+    assert {code: reason.name for code, reason in P.CODE_REASONS.items()} == {
+        0x1FFF: "NO_ECHO", 0x1FFE: "DAZZLE", 0x1FFD: "OVERFLOW", 0x1FFB: "LOW_SNR", 0x1FFA: "READ_ERROR",
+        0x1FF7: "OUT_OF_RANGE"}
+    assert P.UNIT_SCALE == {0: 0.01, 1: 0.001} and P.UNIT_NAMES == {0: "cm", 1: "mm"}
+
+
+def test_the_lowest_code_is_a_code_and_the_value_below_it_a_range():
+    scan = P.parse_b0(P.parse_telegram(P.encode_b0([0x1FF6, 0x1FF7, 0x1FF9])))
+    assert np.isfinite(scan.ranges[0]) and scan.ranges[0] == pytest.approx(0x1FF6 / 1000)
+    assert np.isnan(scan.ranges[1:]).all()
+
+
+def test_a_b0_too_short_names_how_many_values_it_carries():
+    word_a = 5 | (1 << 14)
+    with pytest.raises(P.LMSProtocolError, match="carries only 3"):
+        P.parse_b0(P.parse_telegram(_b0(struct.pack("<H", word_a) + b"\x00\x01" * 3 + b"\x00")))
+
+
+def test_an_oversized_frame_is_refused_with_its_size():
+    with pytest.raises(InputError, match="telegram of 813 bytes"):
+        P.build_telegram(b"\x30" * 807)
