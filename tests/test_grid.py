@@ -49,6 +49,8 @@ def test_round_trip_through_a_dict(grid):
     (dict(origin=(0.0, "x"), resolution=1.0, shape=(2, 2)), "origin"),
     (dict(origin=(0.0, 0.0), resolution="fine", shape=(2, 2)), "resolution"),
     (dict(origin=(nan, 0.0), resolution=1.0, shape=(2, 2)), "finite"),
+    (dict(origin=(0.0, np.inf), resolution=1.0, shape=(2, 2)), "finite"),
+    (dict(origin=(0.0, 0.0, 0.0), resolution=1.0, shape=(2, 2)), "origin"),
     (dict(origin=(0.0, 0.0), resolution=0.0, shape=(2, 2)), "resolution"),
     (dict(origin=(0.0, 0.0), resolution=-0.5, shape=(2, 2)), "resolution"),
     (dict(origin=(0.0, 0.0), resolution=np.inf, shape=(2, 2)), "resolution"),
