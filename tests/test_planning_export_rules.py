@@ -19,6 +19,7 @@ Every image and YAML here is written by hand into tmp_path; p for 8-bit grey g i
 """
 
 import dataclasses
+import io
 import json
 import math
 from fractions import Fraction
@@ -35,12 +36,14 @@ from terrain_rl.planning.export import (
     load_costmap_2d,
     load_nav2_map,
     nav2_image,
+    nav2_map_yaml,
     nav2_pixel_values,
     read_image,
     read_map_yaml,
     save_costmap_2d,
     save_nav2_map,
     to_occupancy_grid,
+    write_nav2_image,
 )
 
 # --------------------------------------------------------------------------------------------------------------
@@ -472,6 +475,10 @@ def test_options_are_keyword_only(tmp_path):
         save_nav2_map(cost_map, tmp_path / "m", "raw")
     with pytest.raises(TypeError):
         export_costmap(cost_map, tmp_path, "nav2", "other")
+    with pytest.raises(TypeError):
+        write_nav2_image(io.BytesIO(), cost_map, "raw")
+    with pytest.raises(TypeError):
+        nav2_map_yaml(cost_map, "map.pgm", "raw")
     # and by keyword they work, the image included
     assert nav2_pixel_values(rgb=np.zeros((1, 1)), alpha=None, mode="raw").tolist() == [[0]]
 
