@@ -67,8 +67,12 @@ class RoverGridVectorEnv(VectorEnv):
         self.worlds = [None] * n
         self.sensed = [None] * n
         f64 = np.zeros(n)
-        self.x, self.y, self.yaw, self.v, self.w = (f64.copy() for _ in range(5))
-        self.gx, self.gy, self.dist = f64.copy(), f64.copy(), f64.copy()
+        # Poses, distances and goals are columns of the arrays the dynamics step reads and updates in place.
+        self._state, self._goal, self._out = np.zeros((n, 4)), np.zeros((n, 2)), np.zeros((n, 6))
+        self.x, self.y, self.yaw, self.dist = (self._state[:, k] for k in
+                                               (dynamics.X, dynamics.Y, dynamics.YAW, dynamics.DISTANCE))
+        self.gx, self.gy = self._goal[:, 0], self._goal[:, 1]
+        self.v, self.w = f64.copy(), f64.copy()
         self.path_cost, self.path_length, self.since_m = f64.copy(), f64.copy(), f64.copy()
         self.steps = np.zeros(n, dtype=np.int64)
         self.since_steps = np.zeros(n, dtype=np.int64)
@@ -76,7 +80,6 @@ class RoverGridVectorEnv(VectorEnv):
         self.scans = np.zeros(n, dtype=np.int64)
         self._weights = dynamics.reward_weights(self.cfg, PATH_COST_WEIGHT)
         self._grid = dynamics.grid_parameters(self.fine)
-        self._state, self._out = np.zeros((n, 4)), np.zeros((n, 6))
         self.path0: list = []
 
     # --- resets
@@ -173,13 +176,10 @@ class RoverGridVectorEnv(VectorEnv):
     def step(self, actions):
         cfg = self.cfg
         v, w = self._commands(actions)
-        state, out = self._state, self._out
-        state[:, dynamics.X], state[:, dynamics.Y] = self.x, self.y
-        state[:, dynamics.YAW], state[:, dynamics.DISTANCE] = self.yaw, self.dist
+        out = self._out
         command = np.column_stack([v, w]).astype(np.float64)
-        dynamics.step_kernel(state, command, np.column_stack([self.gx, self.gy]), self.blocked, self.cost, self._grid,
-                             cfg.dt, self._weights, out)
-        self.x, self.y, self.yaw, self.dist = (state[:, k].copy() for k in range(4))
+        dynamics.step_kernel(self._state, command, self._goal, self.blocked, self.cost, self._grid, cfg.dt,
+                             self._weights, out)
         ds, mean_cost, reward = (out[:, k].copy() for k in (dynamics.DS, dynamics.MEAN_COST, dynamics.REWARD))
         crashed, off_map, reached = (out[:, k] != 0 for k in (dynamics.CRASHED, dynamics.OFF_MAP, dynamics.REACHED))
         nx, ny = self.x, self.y
