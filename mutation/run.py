@@ -348,15 +348,11 @@ def main() -> int:
         with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
             results = list(pool.map(lambda t: guarded(t, args.timeout, args.survivors), targets))
     total = time.perf_counter() - start
-    # Results of earlier runs stay in the report, so `--only NAME` updates its own rows.
-    state = HERE / "results.json"
-    merged = {r["name"]: r for r in (json.loads(state.read_text()) if state.exists() else [])}
-    for r in results:
-        merged[r["name"]] = r
-    ordered = [merged[t["name"]] for t in load_targets() if t["name"] in merged]
-    temporary = state.with_suffix(".json.tmp")
-    temporary.write_text(json.dumps(ordered, indent=1))
-    os.replace(temporary, state)
+    # The report covers every target: this run's results and the others' read back from their last sessions, so
+    # `--only NAME` updates its own rows and no run can overwrite a newer result with an older copy.
+    fresh = {r["name"]: r for r in results}
+    ordered = [fresh.get(t["name"]) or reported(t) for t in load_targets()
+               if t["name"] in fresh or (WORK / t["name"] / "session.sqlite").exists()]
     report = write_report(ordered, args.target, sum(r["seconds"] for r in ordered if r["seconds"] == r["seconds"]))
     print(f"\n{'target':24} {'score':>7}  killed/tested")
     for r in results:
