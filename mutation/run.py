@@ -191,9 +191,7 @@ def run_target(target: dict, timeout: float, log, survivors_only: bool = False) 
 
     baseline = subprocess.run(test_command(target), cwd=copy, env=env, capture_output=True, text=True)
     if baseline.returncode != 0:
-        log(f"{name}: the tests fail before any mutation; nothing mutated:\n{baseline.stdout[-3000:]}")
-        return {"name": name, "module": target["module"], "killed": 0, "equivalent": 0, "incompetent": 0,
-                "survivors": [], "equivalent_items": [], "score": 0.0, "seconds": 0.0, "error": "tests fail"}
+        raise SystemExit(f"the tests fail before any mutation; nothing mutated:\n{baseline.stdout[-3000:]}")
     if survivors_only:
         shutil.move(kept, session)
         with sqlite3.connect(session) as db:
