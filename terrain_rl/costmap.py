@@ -36,6 +36,7 @@ VALUE_SETS = {
     "non-negative": "≥ 0",
     "unit": "0 … 1",
     "binary": "0 or 1",
+    "visibility": "0 (unseen), 1 (swept) or 2 (seen)",
 }
 
 
@@ -78,6 +79,23 @@ LAYERS: dict[str, LayerSpec] = {
     "step_up": LayerSpec("largest rise to a known neighbour", "m", "non-negative"),
     "drop": LayerSpec("largest fall to a known neighbour", "m", "non-negative"),
     "gradient": LayerSpec("|∇h| of the elevation", "m/m", "non-negative"),
+    "step_plane": LayerSpec("largest height step to a known neighbour after removing the local plane", "m",
+                            "non-negative"),
+    "max_rise": LayerSpec("rise of the cell's highest point over the ground its neighbours predict", "m",
+                          "non-negative"),
+    # world-map layers (terrain_rl.mapping.TerrainMap)
+    "elevation_std": LayerSpec("standard deviation of the cell's surface point heights", "m", "non-negative"),
+    "max_height": LayerSpec("highest surface point of the cell (overhangs left out)", "m"),
+    "upper_bound": LayerSpec("lowest height a sensor ray passed over the cell at: the surface lies below it",
+                             "m"),
+    "visibility": LayerSpec("0 no ray came near, 1 rays only passed over, 2 points landed in the cell", "1",
+                            "visibility"),
+    "negative_obstacle": LayerSpec("1 where an unseen shadow lies deeper below the ground than the rover steps",
+                                   "1", "binary"),
+    "overhead": LayerSpec("points above the rover's clearance and below its height over the ground (entangle)",
+                          "points", "non-negative"),
+    "overhang": LayerSpec("points above max_obstacle_height over the ground, kept out of the surface", "points",
+                          "non-negative"),
     # decision layers of the threshold baseline and the classifier's cost method
     "roughness_normalized": LayerSpec("roughness on the baseline's 0 … 1 scale", "1", "unit"),
     "hazard_continuity": LayerSpec("1 where a height step makes the cell lethal", "1", "binary"),
@@ -110,6 +128,8 @@ def _check_layer(name: str, raw: np.ndarray, array: np.ndarray, spec: LayerSpec)
             bad = (array < 0) | (array > 1)
         elif spec.values == "binary":
             bad = (array != 0) & (array != 1) & ~np.isnan(array)
+        elif spec.values == "visibility":
+            bad = (array != 0) & (array != 1) & (array != 2) & ~np.isnan(array)
         else:
             return
     if bad.any():

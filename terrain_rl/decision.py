@@ -40,6 +40,8 @@ class CostMethod(Protocol):
 
 
 NORMALIZATIONS = ("minmax", "rank", "fixed")
+#: How the step test measures a height step: the paper's raw neighbour difference, or with the plane removed.
+STEP_TESTS = ("paper", "plane")
 
 
 @dataclass
@@ -56,6 +58,13 @@ class ThresholdBaseline:
             ``"fixed"``: λ / ``roughness_scale`` clipped to 1, the same meaning in every scan (for deployment).
         roughness_scale: m², the roughness that maps to 1 with ``"fixed"``.
         min_points: the fewest points for PCA; cells with fewer have unknown roughness and passability.
+        step: which height step is held against ``continuity_threshold``. ``"paper"`` (the default here, and
+            what the paper's reproduction figures use) is its continuity, the largest raw height difference to
+            a neighbour, so every slope steeper than threshold / cell size is lethal. ``"plane"`` (the default
+            of the world map, the envs and the command line) takes ``step_plane``, the step with the local
+            plane removed, and ``max_rise``, the rise of a cell's highest point over its ground, so a smooth
+            ramp passes at any cell size while a step on it, or a small rock sharing a cell with ground, is
+            still lethal.
 
     Decision layers: ``roughness_normalized``; ``hazard_continuity`` and ``hazard_roughness`` (1/0);
     ``passable`` (1 passes both, 0 lethal, NaN unknown); ``cost`` (the normalised roughness of passable
@@ -68,6 +77,7 @@ class ThresholdBaseline:
     normalization: str = "minmax"
     roughness_scale: float = 1e-3
     min_points: int = DEFAULT_MIN_POINTS
+    step: str = "paper"
 
     def __post_init__(self):
         if not np.isfinite(self.continuity_threshold) or self.continuity_threshold <= 0:
@@ -80,6 +90,9 @@ class ThresholdBaseline:
             raise InputError(f"normalization must be one of {NORMALIZATIONS}, got {self.normalization!r}")
         if not np.isfinite(self.roughness_scale) or self.roughness_scale <= 0:
             raise InputError(f"roughness_scale must be a positive number of m², got {self.roughness_scale}")
+        if self.step not in STEP_TESTS:
+            raise InputError(f"step must be one of {STEP_TESTS} (the paper's continuity, or the step with the "
+                             f"local plane removed), got {self.step!r}")
 
     def describe(self) -> dict:
         return {
@@ -89,6 +102,7 @@ class ThresholdBaseline:
             "normalization": self.normalization,
             "roughness_scale": self.roughness_scale,
             "min_points": self.min_points,
+            "step": self.step,
         }
 
     def normalize_roughness(self, roughness: np.ndarray, candidates: np.ndarray) -> np.ndarray:
@@ -107,8 +121,20 @@ class ThresholdBaseline:
             out[candidates] = (values - lo) / (hi - lo) if hi > lo else 0.0
         return out
 
+    def step_height(self, features: dict[str, np.ndarray]) -> np.ndarray:
+        """The height step each cell's step test compares with ``continuity_threshold`` (NaN unknown)."""
+        if self.step == "paper":
+            return features["continuity"]
+        missing = [name for name in ("step_plane", "max_rise") if name not in features]
+        if missing:
+            raise InputError(f"step='plane' needs the feature layers {', '.join(missing)}; build the features "
+                             "with grid_features, or use step='paper'")
+        step_plane, rise = features["step_plane"], features["max_rise"]
+        return np.where(np.isnan(step_plane), rise, np.where(np.isnan(rise), step_plane,
+                                                             np.maximum(step_plane, rise)))
+
     def decide(self, features: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        continuity = features["continuity"]
+        continuity = self.step_height(features)
         roughness = features["roughness"]
         with np.errstate(invalid="ignore"):
             steep = continuity > self.continuity_threshold

@@ -20,6 +20,7 @@ class RoverProfile:
         mass: kg.
         max_speed: m/s. max_turn_rate: rad/s.
         wheel_radius: m.
+        height: top of the rover above the ground, m (an overhang lower than this entangles it).
     """
 
     clearance: float = 0.20
@@ -31,6 +32,7 @@ class RoverProfile:
     max_speed: float = 0.9
     max_turn_rate: float = 1.0
     wheel_radius: float = 0.2
+    height: float = 1.05
 
     def __post_init__(self):
         for name, value in asdict(self).items():
@@ -38,7 +40,8 @@ class RoverProfile:
                 raise InputError(f"RoverProfile.{name} must be a finite number, got {value}")
         if self.clearance < 0:
             raise InputError(f"RoverProfile.clearance must be ≥ 0 m, got {self.clearance}")
-        for name in ("max_step", "length", "width", "mass", "max_speed", "max_turn_rate", "wheel_radius"):
+        for name in ("max_step", "length", "width", "mass", "max_speed", "max_turn_rate", "wheel_radius",
+                     "height"):
             if getattr(self, name) <= 0:
                 raise InputError(f"RoverProfile.{name} must be > 0, got {getattr(self, name)}")
         if not 0 < self.max_slope < math.pi / 2:

@@ -133,3 +133,97 @@ def gradient_kernel(h, resolution, out):
             else:
                 gy = np.nan
             out[r, c] = math.hypot(gx, gy)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _cell_gradient(nx, ny, nz, r, c):
+    """(gx, gy) of the plane with the cell's PCA normal, or (NaN, NaN) without a usable normal."""
+    z = nz[r, c]
+    if not (math.isfinite(z) and abs(z) > 1e-6):
+        return np.nan, np.nan
+    return -nx[r, c] / z, -ny[r, c] / z
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def plane_steps_kernel(h, mx, my, zmax, nx, ny, nz, x0, y0, resolution, step_plane, max_rise):
+    """The height step after removing the local plane, and the rise of a cell's highest point over its ground.
+
+    ``step_plane``: the largest |(h_n − h_c) − g · (m_n − m_c)| over the known 8-neighbours n, where m are the
+    cells' mean x-y and g the gradient of a cell's PCA plane; each pair is judged with both cells' planes and
+    counts the smaller residual, so a plane tilted by the step it straddles cannot hide nor invent one. A cell
+    without a plane borrows its neighbour's; a pair with neither is the paper's |h_n − h_c|.
+
+    ``max_rise``: z_max − ground − slack, where ground is the median over the known neighbours of their plane
+    extended to the cell's mean x-y (the cell's own mean where that is lower, or where no neighbour is known),
+    and slack is how high the flattest of those planes climbs from the mean to the cell's farthest corner.
+    """
+    rows, cols = h.shape
+    predictions = np.empty(8)
+    for r in range(rows):
+        for c in range(cols):
+            hc = h[r, c]
+            if not math.isfinite(hc):
+                step_plane[r, c] = np.nan
+                max_rise[r, c] = np.nan
+                continue
+            gcx, gcy = _cell_gradient(nx, ny, nz, r, c)
+            best = -1.0
+            k = 0
+            gmin = math.inf
+            sx = 0.0
+            sy = 0.0
+            if math.isfinite(gcx):
+                gmin = math.hypot(gcx, gcy)
+                sx = gcx
+                sy = gcy
+            for dr in range(-1, 2):
+                rr = r + dr
+                if rr < 0 or rr >= rows:
+                    continue
+                for dc in range(-1, 2):
+                    cc = c + dc
+                    if cc < 0 or cc >= cols or (dr == 0 and dc == 0):
+                        continue
+                    hn = h[rr, cc]
+                    if not math.isfinite(hn):
+                        continue
+                    dx = mx[rr, cc] - mx[r, c]
+                    dy = my[rr, cc] - my[r, c]
+                    gnx, gny = _cell_gradient(nx, ny, nz, rr, cc)
+                    rise = hn - hc
+                    if math.isfinite(gcx) and math.isfinite(gnx):
+                        residual = min(abs(rise - gcx * dx - gcy * dy), abs(rise - gnx * dx - gny * dy))
+                    elif math.isfinite(gcx):
+                        residual = abs(rise - gcx * dx - gcy * dy)
+                    elif math.isfinite(gnx):
+                        residual = abs(rise - gnx * dx - gny * dy)
+                    else:
+                        residual = abs(rise)
+                    if residual > best:
+                        best = residual
+                    if math.isfinite(gnx):
+                        predictions[k] = hn - gnx * dx - gny * dy
+                        magnitude = math.hypot(gnx, gny)
+                        if magnitude < gmin:
+                            gmin = magnitude
+                            sx = gnx
+                            sy = gny
+                    else:
+                        predictions[k] = hn
+                    k += 1
+            step_plane[r, c] = best if best >= 0.0 else np.nan
+            top = zmax[r, c]
+            if not math.isfinite(top):
+                max_rise[r, c] = np.nan
+                continue
+            ground = hc
+            if k > 0:
+                median = np.median(predictions[:k])
+                if median < ground:
+                    ground = median
+            left = x0 + c * resolution
+            bottom = y0 + r * resolution
+            reach_x = max(mx[r, c] - left, left + resolution - mx[r, c])
+            reach_y = max(my[r, c] - bottom, bottom + resolution - my[r, c])
+            slack = abs(sx) * reach_x + abs(sy) * reach_y
+            max_rise[r, c] = max(top - ground - slack, 0.0)

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..errors import InputError
 from ._eigen_kernel import CELL_EIGEN_LAYERS, cell_eigen_kernel
-from ._layer_kernels import fill_holes_kernel, gradient_kernel, height_steps_kernel
+from ._layer_kernels import fill_holes_kernel, gradient_kernel, height_steps_kernel, plane_steps_kernel
 from .grid import GridStats
 
 #: The paper: PCA is unstable in bins with too few points (its edge spikes); below this, roughness is NaN.
@@ -37,6 +37,27 @@ def height_steps(height) -> dict[str, np.ndarray]:
     continuity, step_up, drop = np.empty_like(h), np.empty_like(h), np.empty_like(h)
     height_steps_kernel(h, continuity, step_up, drop)
     return {"continuity": continuity, "step_up": step_up, "drop": drop}
+
+
+def plane_steps(height, mean_x, mean_y, z_max, normals, grid) -> dict[str, np.ndarray]:
+    """The step test with the local slope removed, and the small-obstacle test on each cell's highest point.
+
+    * ``step_plane``: the largest height step to a known 8-neighbour after removing the local plane, each
+      pair judged with both cells' PCA planes (the smaller residual counts; see the kernel). On a smooth ramp
+      it is zero at any cell size, where the paper's continuity is the ramp's rise per cell.
+    * ``max_rise``: how far the cell's highest point rises above the ground its neighbours' planes predict
+      at the cell, less what the flattest plane itself climbs inside the cell: a rock whose points share a
+      cell with ground points, hidden from the mean, shows here.
+
+    ``normals`` is the (normal_x, normal_y, normal_z) triple of grids; NaN cells are unknown.
+    """
+    h = _grid(height, "height")
+    arrays = [_grid(a, name) for a, name in ((mean_x, "mean_x"), (mean_y, "mean_y"), (z_max, "z_max"))]
+    nx, ny, nz = (_grid(n, "normal") for n in normals)
+    step_plane, max_rise = np.empty_like(h), np.empty_like(h)
+    plane_steps_kernel(h, *arrays, nx, ny, nz, float(grid.origin[0]), float(grid.origin[1]),
+                       float(grid.resolution), step_plane, max_rise)
+    return {"step_plane": step_plane, "max_rise": max_rise}
 
 
 def gradient_magnitude(height, resolution: float) -> np.ndarray:
@@ -71,7 +92,9 @@ def grid_features(stats: GridStats, min_points: int = DEFAULT_MIN_POINTS,
     ``filled`` (1 where elevation was interpolated), ``z_min``, ``z_max``, ``certainty`` (point count),
     ``lambda0``/``lambda1``/``lambda2`` (descending covariance eigenvalues), ``roughness`` (λ2, the paper's
     metric), ``scatter``/``linear``/``surface`` (Vandapel's saliencies), ``normal_x/y/z``, ``slope`` (rad),
-    ``continuity``/``step_up``/``drop`` (on measured heights) and ``gradient`` (|∇h| of the elevation).
+    ``continuity``/``step_up``/``drop`` (on measured heights), ``step_plane``/``max_rise`` (the step with
+    the local plane removed, and the rise of the highest point; :func:`plane_steps`) and ``gradient``
+    (|∇h| of the elevation).
     Eigen features need ``min_points`` points in the cell, else NaN.
     """
     if int(min_points) != min_points or min_points < 3:
@@ -89,6 +112,8 @@ def grid_features(stats: GridStats, min_points: int = DEFAULT_MIN_POINTS,
     layers["z_max"] = stats.z_max
     layers["certainty"] = stats.count.astype(np.float64)
     layers.update(height_steps(measured))
+    layers.update(plane_steps(measured, stats.mean[..., 0], stats.mean[..., 1], stats.z_max,
+                              (layers["normal_x"], layers["normal_y"], layers["normal_z"]), stats.grid))
     if fill:
         elevation, filled = fill_holes(measured)
     else:

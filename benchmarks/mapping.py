@@ -1,0 +1,105 @@
+"""World-map benchmark: one 72k-point scan fused into a TerrainMap, and the 10th scan fused against a rebuild.
+
+Scans: the simulated LMS200 (``SimulatedLidar``) on the ``lunar`` preset (20 m at 5 cm), 2 × 180 × 201 (two
+interlaced images of 180 lines over −75° … +15°, 100° at 0.5°: about 72,000 samples), from ten poses along a
+line; the map is 0.1 m over the whole terrain (200 × 200 cells). A scan is fused with
+``TerrainMap.integrate_image``: its echoes into the cells' statistics, then every beam walked through the grid
+(no-echo beams to the LMS200's 8.183 m), so the visibility walk is included. The kernels are single-threaded.
+
+Figures: milliseconds per 72k-point scan (median over repeats, into a map that already holds the earlier
+scans); the 10th scan fused into the map of the first nine, against the same map rebuilt from all ten scans'
+rays and points in one fresh TerrainMap (the same run, the same content, so the ratio is what fusing saves);
+and, for scale, ``bin_points`` over all ten scans' points (a rebuild without visibility).
+
+Run: ``python benchmarks/mapping.py [--repeats 15]``. Prints a Markdown table and the targets; exits 1 if one is
+missed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import time
+
+import numpy as np
+
+from terrain_rl.features.grid import bin_points
+from terrain_rl.grid import GridSpec
+from terrain_rl.mapping import TerrainMap
+from terrain_rl.rangeimage import ScanPlan, world_points
+from terrain_rl.results import Target, check_targets
+from terrain_rl.sim.lidar import SimulatedLidar
+from terrain_rl.sim.presets import generate_terrain
+
+TARGET_SCAN_MS = 10.0
+TARGET_FUSE_VS_REBUILD = 10.0
+PLAN = ScanPlan(lines=180, tilt_start_deg=-75.0, tilt_end_deg=15.0, fov_deg=100.0, resolution_deg=0.5,
+                interlaced=True)
+
+
+def timed(fn, repeats):
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=15)
+    args = parser.parse_args(argv)
+    terrain = generate_terrain(7, size_m=20.0, resolution=0.05, preset="lunar")
+    grid = GridSpec(origin=terrain.grid.origin, resolution=0.1, shape=(200, 200))
+    x0, _, y0, _ = terrain.grid.extent
+    poses = [(x0 + 4.0 + 1.2 * k, y0 + 10.0, 0.0) for k in range(10)]
+    images = [SimulatedLidar(terrain, pose=pose, seed=k).scan(PLAN) for k, pose in enumerate(poses)]
+    samples = int(np.mean([im.ranges.size for im in images]))
+
+    warm = TerrainMap(grid)
+    warm.integrate_image(images[0])  # compiles the kernels
+    nine = TerrainMap(grid)
+    for image in images[:9]:
+        nine.integrate_image(image)
+
+    def fuse_tenth():
+        nine.copy().integrate_image(images[9])
+
+    def copy_only():
+        nine.copy()
+
+    def rebuild():
+        fresh = TerrainMap(grid)
+        for image in images:
+            fresh.integrate_image(image)
+
+    points = np.concatenate([world_points(im) for im in images])
+    copy_s = timed(copy_only, args.repeats)
+    scan_s = timed(fuse_tenth, args.repeats) - copy_s  # the copy keeps each repeat's map the same; not timed
+    rebuild_s = timed(rebuild, max(3, args.repeats // 3))
+    bin_s = timed(lambda: bin_points(points, grid), args.repeats)
+    result = nine.copy().integrate_image(images[9])
+
+    print(f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores; kernels single-threaded")
+    print(f"Scan: 2 × 180 × 201 = {samples} samples, {result.rays} rays walked, {result.cell_visits} cell visits, "
+          f"{result.fused} points fused; map 200 × 200 at 0.1 m\n")
+    print("| what | time (ms) |")
+    print("|---|---|")
+    print(f"| fuse one 72k-sample scan (10th into the map of 9), walk included | {scan_s * 1e3:.2f} |")
+    print(f"| rebuild the map from all 10 scans (fresh TerrainMap, walk included) | {rebuild_s * 1e3:.1f} |")
+    print(f"| bin_points over all 10 scans' points (no visibility) | {bin_s * 1e3:.1f} |")
+    ratio = rebuild_s / scan_s
+    print(f"\nfusing the 10th scan is {ratio:.1f}× cheaper than rebuilding from all 10 "
+          f"({bin_s / scan_s:.1f}× cheaper than binning their points alone)")
+    return check_targets([
+        Target("integrate one 72k-point scan, visibility walk included", scan_s * 1e3, "<=", TARGET_SCAN_MS,
+               " ms"),
+        Target("fusing the 10th scan vs rebuilding from all 10", ratio, ">=", TARGET_FUSE_VS_REBUILD, "×"),
+    ])
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,326 @@
+"""Compiled passes of the world map: fusing a scan's points into per-cell sufficient statistics, walking its
+rays through the grid, and finding the shadows deeper than a step.
+
+The validated entry point is :class:`~terrain_rl.mapping.terrain_map.TerrainMap`. Cells are flat indices
+``row * cols + col``; x-y means are kept relative to each cell's lower-left corner so that projected
+coordinates (10^6 m) cost no precision, z means are absolute.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _cell(x, y, x0, y0, inv, rows, cols):
+    fc = (x - x0) * inv
+    fr = (y - y0) * inv
+    if fc < 0.0 or fr < 0.0 or fc >= cols or fr >= rows:
+        return -1
+    return int(fr) * cols + int(fc)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _ground_bound(k, ox, oy, oz, x0, y0, resolution, rows, cols, z_min, stamp, scan_low, scan_id, tan_slope,
+                  sensor_height):
+    """The highest the ground under cell k can be: the lowest surface seen in it or its 8 neighbours (this
+    scan's points included), raised by the steepest slope the rover climbs over the distance between them,
+    and, when the sensor's height is known, the ground under the sensor raised the same way."""
+    r = k // cols
+    c = k - r * cols
+    reach = resolution * math.sqrt(2.0) * tan_slope
+    bound = math.inf
+    for dr in range(-1, 2):
+        rr = r + dr
+        if rr < 0 or rr >= rows:
+            continue
+        for dc in range(-1, 2):
+            cc = c + dc
+            if cc < 0 or cc >= cols:
+                continue
+            j = rr * cols + cc
+            low = z_min[j]
+            if stamp[j] == scan_id and scan_low[j] < low:
+                low = scan_low[j]
+            if low < math.inf:
+                candidate = low + math.hypot(dr, dc) * resolution * tan_slope + reach
+                if candidate < bound:
+                    bound = candidate
+    if math.isfinite(sensor_height):
+        cx = x0 + (c + 0.5) * resolution
+        cy = y0 + (r + 0.5) * resolution
+        candidate = oz - sensor_height + (math.hypot(cx - ox, cy - oy) + resolution) * tan_slope
+        if candidate < bound:
+            bound = candidate
+    return bound
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def integrate_kernel(points, origins, point_line, x0, y0, resolution, rows, cols, count, mean, m2, z_min, z_max,
+                     overhead, overhang, stamp, scan_low, ground_stamp, ground, scan_id, tan_slope, clearance, height,
+                     max_obstacle_height, sensor_height):
+    """Fuse one scan's points into the running per-cell statistics; point i came from ``origins[point_line[i]]``.
+
+    Pass 1 takes each touched cell's lowest point of this scan; pass 2 bounds each touched cell's ground
+    from those and the map (:func:`_ground_bound`), keeps points more than ``max_obstacle_height`` above it out
+    of the surface (``overhang``), counts those between the rover's clearance and its height (``overhead``,
+    the entangle band) and folds the rest in with Welford's update: count, mean, and the co-moment sums m2
+    (xx, xy, xz, yy, yz, zz), then the z range.
+
+    Returns (points fused into the surface, rows dropped as NaN/inf, points outside the grid, overhangs).
+    """
+    n = points.shape[0]
+    inv = 1.0 / resolution
+    cells = np.empty(n, np.int64)
+    dropped = 0
+    outside = 0
+    for i in range(n):
+        x = points[i, 0]
+        y = points[i, 1]
+        z = points[i, 2]
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+            cells[i] = -2
+            dropped += 1
+            continue
+        k = _cell(x, y, x0, y0, inv, rows, cols)
+        cells[i] = k
+        if k < 0:
+            outside += 1
+            continue
+        if stamp[k] != scan_id:
+            stamp[k] = scan_id
+            scan_low[k] = z
+        elif z < scan_low[k]:
+            scan_low[k] = z
+    fused = 0
+    above = 0
+    for i in range(n):
+        k = cells[i]
+        if k < 0:
+            continue
+        if ground_stamp[k] != scan_id:
+            ground_stamp[k] = scan_id
+            o = point_line[i]
+            ground[k] = _ground_bound(k, origins[o, 0], origins[o, 1], origins[o, 2], x0, y0, resolution, rows,
+                                      cols, z_min, stamp, scan_low, scan_id, tan_slope, sensor_height)
+        z = points[i, 2]
+        rise = z - ground[k]
+        if rise > max_obstacle_height:
+            overhang[k] += 1
+            above += 1
+            continue
+        if clearance < rise <= height:
+            overhead[k] += 1
+        r = k // cols
+        dx = (points[i, 0] - x0) - (k - r * cols) * resolution
+        dy = (points[i, 1] - y0) - r * resolution
+        m = count[k] + 1
+        count[k] = m
+        ex = dx - mean[k, 0]
+        ey = dy - mean[k, 1]
+        ez = z - mean[k, 2]
+        mean[k, 0] += ex / m
+        mean[k, 1] += ey / m
+        mean[k, 2] += ez / m
+        fx = dx - mean[k, 0]
+        fy = dy - mean[k, 1]
+        fz = z - mean[k, 2]
+        m2[k, 0] += ex * fx
+        m2[k, 1] += ex * fy
+        m2[k, 2] += ex * fz
+        m2[k, 3] += ey * fy
+        m2[k, 4] += ey * fz
+        m2[k, 5] += ez * fz
+        if z < z_min[k]:
+            z_min[k] = z
+        if z > z_max[k]:
+            z_max[k] = z
+        fused += 1
+    return fused, dropped, outside, above
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _axis_steps(o, d, index, lower, resolution):
+    """One axis of the grid walk: (cell step, t at the next cell border, t per cell) of o + t·d from cell
+    ``index``."""
+    if d > 0.0:
+        return 1, (lower + (index + 1) * resolution - o) / d, resolution / d
+    if d < 0.0:
+        return -1, (lower + index * resolution - o) / d, -resolution / d
+    return 0, math.inf, math.inf
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def walk_kernel(origins, ray_line, ends, hits, x0, y0, resolution, rows, cols, upper):
+    """Walk each ray ``origins[ray_line[i]]`` → ``ends[i]`` through the grid (Amanatides & Woo) and lower
+    each cell's upper bound to the lowest height the ray has over it. A ray that ended on a surface
+    (``hits``) leaves the cell it ended in alone: that cell is seen, not passed over. Returns the number of
+    cell visits."""
+    visits = 0
+    x1 = x0 + cols * resolution
+    y1 = y0 + rows * resolution
+    inv = 1.0 / resolution
+    for i in range(ends.shape[0]):
+        o = ray_line[i]
+        ox = origins[o, 0]
+        oy = origins[o, 1]
+        oz = origins[o, 2]
+        dx = ends[i, 0] - ox
+        dy = ends[i, 1] - oy
+        dz = ends[i, 2] - oz
+        if not (math.isfinite(dx) and math.isfinite(dy) and math.isfinite(dz)):
+            continue
+        # clip t ∈ [0, 1] to the grid's rectangle (Liang–Barsky)
+        t0 = 0.0
+        t1 = 1.0
+        if dx == 0.0:
+            if ox < x0 or ox >= x1:
+                continue
+        else:
+            a = (x0 - ox) / dx
+            b = (x1 - ox) / dx
+            t0 = max(t0, min(a, b))
+            t1 = min(t1, max(a, b))
+        if dy == 0.0:
+            if oy < y0 or oy >= y1:
+                continue
+        else:
+            a = (y0 - oy) / dy
+            b = (y1 - oy) / dy
+            t0 = max(t0, min(a, b))
+            t1 = min(t1, max(a, b))
+        if t0 >= t1:
+            continue
+        end_cell = -1
+        if hits[i]:
+            end_cell = _cell(ends[i, 0], ends[i, 1], x0, y0, inv, rows, cols)
+        tm = 0.5 * (t0 + min(t1, t0 + 1e-9))
+        col = int(math.floor((ox + tm * dx - x0) * inv))
+        row = int(math.floor((oy + tm * dy - y0) * inv))
+        col = min(max(col, 0), cols - 1)
+        row = min(max(row, 0), rows - 1)
+        step_c, t_next_x, t_delta_x = _axis_steps(ox, dx, col, x0, resolution)
+        step_r, t_next_y, t_delta_y = _axis_steps(oy, dy, row, y0, resolution)
+        t = t0
+        while t < t1:
+            k = row * cols + col
+            t_out = min(t_next_x, t_next_y, t1)
+            if k == end_cell:
+                break
+            low = oz + min(t, t_out) * dz if dz >= 0.0 else oz + t_out * dz
+            if low < upper[k]:
+                upper[k] = low
+            visits += 1
+            t = t_out
+            if t >= t1:
+                break
+            if t_next_x < t_next_y:
+                col += step_c
+                t_next_x += t_delta_x
+            else:
+                row += step_r
+                t_next_y += t_delta_y
+            if col < 0 or col >= cols or row < 0 or row >= rows:
+                break
+    return visits
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def image_rays_kernel(ranges, valid, no_echo, origins, directions, max_range):
+    """A range image's rays in the world frame: the echoes' points with their line, the no-echo beams' far
+    ends (``max_range`` along the beam) with theirs. ``origins`` (lines, 3), ``directions`` (lines, beams, 3)."""
+    lines, beams = ranges.shape
+    n = 0
+    m = 0
+    for i in range(lines):
+        for j in range(beams):
+            if valid[i, j]:
+                n += 1
+            elif no_echo[i, j]:
+                m += 1
+    points = np.empty((n, 3))
+    point_line = np.empty(n, np.int64)
+    far = np.empty((m, 3))
+    far_line = np.empty(m, np.int64)
+    a = 0
+    b = 0
+    for i in range(lines):
+        for j in range(beams):
+            if valid[i, j]:
+                rho = ranges[i, j]
+                for d in range(3):
+                    points[a, d] = origins[i, d] + rho * directions[i, j, d]
+                point_line[a] = i
+                a += 1
+            elif no_echo[i, j]:
+                for d in range(3):
+                    far[b, d] = origins[i, d] + max_range * directions[i, j, d]
+                far_line[b] = i
+                b += 1
+    return points, point_line, far, far_line
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def reaches_kernel(points, point_line, far, far_line, origins, x0, x1, y0, y1):
+    """(finite points, whether any finite point lies in the window or any ray's x-y box overlaps it)."""
+    finite = 0
+    reaches = False
+    for i in range(points.shape[0]):
+        x = points[i, 0]
+        y = points[i, 1]
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(points[i, 2])):
+            continue
+        finite += 1
+        if reaches:
+            continue
+        if x0 <= x < x1 and y0 <= y < y1:
+            reaches = True
+            continue
+        o = point_line[i]
+        if max(x, origins[o, 0]) >= x0 and min(x, origins[o, 0]) < x1 and max(y, origins[o, 1]) >= y0 \
+                and min(y, origins[o, 1]) < y1:
+            reaches = True
+    for i in range(far.shape[0]):
+        if reaches:
+            break
+        o = far_line[i]
+        x = far[i, 0]
+        y = far[i, 1]
+        if max(x, origins[o, 0]) >= x0 and min(x, origins[o, 0]) < x1 and max(y, origins[o, 1]) >= y0 \
+                and min(y, origins[o, 1]) < y1:
+            reaches = True
+    return finite, reaches
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def negative_obstacle_kernel(count, elevation, upper, resolution, tan_slope, max_step, radius, out):
+    """Mark the unseen cells (no points) whose upper bound lies deeper than ``max_step`` below some passable
+    ground within ``radius`` cells, once that ground is lowered by the steepest slope the rover climbs over
+    the distance: driving from there into the shadow would drop further than the rover can, whatever the
+    surface under the rays is (it lies below them)."""
+    rows, cols = count.shape
+    for r in range(rows):
+        for c in range(cols):
+            out[r, c] = 0.0
+            bound = upper[r, c]
+            if count[r, c] > 0 or not math.isfinite(bound):
+                continue
+            ground = -math.inf
+            for dr in range(-radius, radius + 1):
+                rr = r + dr
+                if rr < 0 or rr >= rows:
+                    continue
+                for dc in range(-radius, radius + 1):
+                    cc = c + dc
+                    if cc < 0 or cc >= cols:
+                        continue
+                    h = elevation[rr, cc]
+                    if math.isfinite(h):
+                        lowered = h - math.hypot(dr, dc) * resolution * tan_slope
+                        if lowered > ground:
+                            ground = lowered
+            if ground > -math.inf and bound < ground - max_step:
+                out[r, c] = 1.0

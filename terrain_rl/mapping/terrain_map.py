@@ -1,0 +1,364 @@
+"""The world map: a 2.5-D grid built up scan by scan from per-cell sufficient statistics and the rays' paths.
+
+:class:`TerrainMap` keeps, for every cell of a fixed world grid, the count, mean and co-moments of the surface
+points that fell in it (Welford's update when points arrive, Chan's parallel form when maps merge), their
+lowest and highest z, and the lowest height any sensor ray passed over it at. From these it gives a
+:class:`~terrain_rl.costmap.CostMap` through the same feature layers and cost methods as a single scan's map
+(:func:`~terrain_rl.features.layers.grid_features`), plus what only a map that knows its rays can tell:
+
+* ``visibility``: 0 unseen (no ray came near), 1 swept (rays only passed over), 2 seen (points landed);
+* ``upper_bound``: the surface of a swept cell lies below the lowest ray that passed over it, and a shadow
+  that lies deeper below the ground next to it than any slope the rover climbs explains is a
+  ``negative_obstacle`` (a ditch's far side seen past its near edge);
+* overhangs: points more than ``max_obstacle_height`` above the cell's ground (a ceiling, a canopy) stay out
+  of the surface, and points between the rover's clearance and its height count as ``overhead`` (entangle).
+
+Cost of a scan is O(its points and the cells its rays cross), never O(the points fused so far).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..costmap import CostMap
+from ..decision import CostMethod, ThresholdBaseline
+from ..errors import InputError
+from ..features.grid import GridStats
+from ..features.layers import grid_features
+from ..grid import GridSpec, as_points
+from ..rangeimage import RangeImage, Reason, sensor_rays
+from ..rover import K10, RoverProfile
+from ._kernels import image_rays_kernel, integrate_kernel, negative_obstacle_kernel, reaches_kernel, walk_kernel
+
+#: The LMS200's longest range in millimetre mode (m): where a no-echo beam is walked to.
+LMS200_MAX_RANGE = 8.183
+#: Extra room above the rover's height before a point counts as an overhang (m).
+OVERHANG_MARGIN = 0.25
+#: How far from a shadow (m) the ground that a negative obstacle is measured against may lie.
+SHADOW_REACH = 1.0
+
+
+def map_cost_method(rover: RoverProfile = K10) -> ThresholdBaseline:
+    """The world map's default decision: the paper's thresholds with the plane-removed step test and a fixed
+    roughness scale (a map fused over many scans must mean the same thing in every one of them)."""
+    return ThresholdBaseline(continuity_threshold=rover.max_step, normalization="fixed", roughness_scale=2e-3,
+                             min_points=3, step="plane")
+
+
+@dataclass(frozen=True)
+class Integration:
+    """What one :meth:`TerrainMap.integrate` call did."""
+
+    points: int  #: points given
+    fused: int  #: points added to the surface statistics
+    dropped_nonfinite: int  #: rows with NaN/inf coordinates
+    outside: int  #: finite points outside the map's window
+    overhang: int  #: points kept out of the surface (above max_obstacle_height over the ground)
+    rays: int  #: rays walked (echoes and no-echo beams)
+    cell_visits: int  #: cells the walks crossed
+    seconds: float
+
+
+class TerrainMap:
+    """A world-frame 2.5-D terrain map on a fixed grid, fused scan by scan (see the module docstring).
+
+    Args:
+        grid: the map's :class:`~terrain_rl.grid.GridSpec` (world frame).
+        rover: the :class:`~terrain_rl.rover.RoverProfile` whose clearance, height, step and slope the
+            overhang, entangle and shadow rules use.
+        max_obstacle_height: m above a cell's ground beyond which points are overhangs, not surface; default
+            the rover's height plus :data:`OVERHANG_MARGIN`.
+        sensor_height: the sensor's height above the ground it stands on (m), if known: it bounds the ground
+            of cells near the rover that only an overhang was seen in.
+        max_range: m, how far a no-echo beam is walked (default the LMS200's 8.183 m).
+
+    A cell's ground, for the overhang and entangle tests, is the lowest surface seen in it or its
+    neighbours, raised by the steepest slope the rover climbs over the distance between them; so a point is
+    judged against the ground known when it arrives, and at coarse cells on steep ground (a cell spanning more
+    than ``max_obstacle_height`` of slope) no point is an overhang.
+    """
+
+    def __init__(self, grid: GridSpec, rover: RoverProfile = K10, *, max_obstacle_height: float | None = None,
+                 sensor_height: float | None = None, max_range: float = LMS200_MAX_RANGE):
+        if not isinstance(grid, GridSpec):
+            raise InputError(f"grid must be a GridSpec, got {type(grid).__name__}")
+        if not isinstance(rover, RoverProfile):
+            raise InputError(f"rover must be a RoverProfile, got {type(rover).__name__}")
+        height = rover.height + OVERHANG_MARGIN if max_obstacle_height is None else max_obstacle_height
+        for name, value in (("max_obstacle_height", height), ("max_range", max_range)):
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+                raise InputError(f"{name} must be a positive number of metres, got {value!r}")
+        if sensor_height is not None and (not math.isfinite(sensor_height) or sensor_height < 0):
+            raise InputError(f"sensor_height must be a number of metres ≥ 0, or None, got {sensor_height!r}")
+        self.grid = grid
+        self.rover = rover
+        self.max_obstacle_height = float(height)
+        self.sensor_height = None if sensor_height is None else float(sensor_height)
+        self.max_range = float(max_range)
+        size = grid.size
+        self.count = np.zeros(size, np.int64)
+        self.mean = np.zeros((size, 3))  # x, y from the cell's lower-left corner; z absolute
+        self.m2 = np.zeros((size, 6))  # co-moment sums xx, xy, xz, yy, yz, zz
+        self.z_min = np.full(size, np.inf)
+        self.z_max = np.full(size, -np.inf)
+        self.upper = np.full(size, np.inf)
+        self.overhead = np.zeros(size, np.int64)
+        self.overhang = np.zeros(size, np.int64)
+        self.scans = 0
+        self._reset_scratch()
+
+    def _reset_scratch(self) -> None:
+        size = self.grid.size
+        self._stamp = np.zeros(size, np.int64)
+        self._scan_low = np.zeros(size)
+        self._ground_stamp = np.zeros(size, np.int64)
+        self._ground = np.zeros(size)
+        self._scan_id = 0
+
+    # ------------------------------------------------------------------------------------------ fusion
+    def integrate(self, points, origin, *, misses=None) -> Integration:
+        """Fuse one scan (or one scan line): world-frame ``points`` with the sensor ``origin``.
+
+        Args:
+            points: (N, 3) x, y, z in metres, world frame. NaN/inf rows are dropped and counted.
+            origin: the sensor's (x, y, z) for the whole scan, or (N, 3), one per point (per line).
+            misses: optional (M, 3) far ends of the beams that gave no echo (e.g. origin + max range ×
+                direction); they are walked as rays that passed over every cell and ended on none.
+
+        Nothing is changed unless the whole call is valid: a missing or NaN origin, or a scan none of whose
+        points and rays reaches the map's window, raises :class:`InputError` and leaves the map as it was.
+        """
+        start = time.perf_counter()
+        array = np.ascontiguousarray(as_points(points))
+        origins, point_line = self._origins(origin, len(array), "points")
+        far = np.empty((0, 3)) if misses is None else np.ascontiguousarray(as_points(misses, "misses"))
+        if len(far) and len(origins) != 1:
+            raise InputError("misses share the scan's one origin: pass origin as (x, y, z), or integrate the "
+                             "no-echo beams of each line with that line's origin")
+        far_line = np.zeros(len(far), np.int64)
+        return self._fuse(array, point_line, far, far_line, origins, start)
+
+    def integrate_image(self, image: RangeImage) -> Integration:
+        """Fuse a range image with its world pose: its echoes as points, its no-echo beams walked to
+        ``max_range``, each ray from its own line's origin. Raises :class:`InputError` for an image without a
+        pose."""
+        start = time.perf_counter()
+        if not isinstance(image, RangeImage):
+            raise InputError(f"integrate_image needs a RangeImage, got {type(image).__name__}")
+        if image.pose is None:
+            raise InputError("this range image has no pose, so where its rays lie in the world is unknown; "
+                             "set RangeImage.pose from localisation (simulated scans carry one)")
+        origins, directions = sensor_rays(image.mount, image.beam_angles, image.tilt_angles)
+        pose = image.pose
+        origins = np.ascontiguousarray(pose.to_world(origins))  # one row per line
+        rotation = pose.rotation
+        # the rotation written out per component: a (N, 3) @ (3, 3) product goes through BLAS, ten times slower
+        # for such a thin matrix on a busy machine
+        directions = np.stack([sum(rotation[i, j] * directions[..., j] for j in range(3)) for i in range(3)],
+                              axis=-1)
+        points, point_line, far, far_line = image_rays_kernel(
+            np.ascontiguousarray(image.ranges, dtype=np.float64), np.ascontiguousarray(image.valid),
+            np.ascontiguousarray(image.reasons == Reason.NO_ECHO), origins, directions, self.max_range)
+        return self._fuse(points, point_line, far, far_line, origins, start)
+
+    def _fuse(self, points, point_line, far, far_line, origins, start: float) -> Integration:
+        """Check the whole scan, then fold its points into the statistics and walk its rays."""
+        if not len(points) and not len(far):
+            raise InputError("the scan is empty: integrate needs at least one point or no-echo beam")
+        g = self.grid
+        x0, x1, y0, y1 = g.extent
+        finite, reaches = reaches_kernel(points, point_line, far, far_line, origins, x0, x1, y0, y1)
+        if len(points) and not finite and not len(far):
+            raise InputError(f"all {len(points)} points have NaN or infinite coordinates: there is nothing to "
+                             "integrate")
+        if not reaches:
+            raise InputError(f"the scan lies outside the map's window x {x0:g} … {x1:g}, y {y0:g} … {y1:g}: "
+                             f"none of its {finite} finite points or its rays reaches it; recentre the map on "
+                             "the rover (TerrainMap.recentre) or build it on a grid that covers the scan")
+        p = self.rover
+        self._scan_id += 1
+        fused, dropped, outside, above = integrate_kernel(
+            points, origins, point_line, g.origin[0], g.origin[1], g.resolution, g.rows, g.cols, self.count,
+            self.mean, self.m2, self.z_min, self.z_max, self.overhead, self.overhang, self._stamp,
+            self._scan_low, self._ground_stamp, self._ground, self._scan_id, math.tan(p.max_slope), p.clearance,
+            p.height, self.max_obstacle_height, np.nan if self.sensor_height is None else self.sensor_height)
+        visits = walk_kernel(origins, point_line, points, np.ones(len(points), np.bool_), g.origin[0],
+                             g.origin[1], g.resolution, g.rows, g.cols, self.upper)
+        if len(far):
+            visits += walk_kernel(origins, far_line, far, np.zeros(len(far), np.bool_), g.origin[0], g.origin[1],
+                                  g.resolution, g.rows, g.cols, self.upper)
+        self.scans += 1
+        return Integration(points=len(points), fused=int(fused), dropped_nonfinite=int(dropped),
+                           outside=int(outside), overhang=int(above), rays=int(finite) + len(far),
+                           cell_visits=int(visits), seconds=time.perf_counter() - start)
+
+    def _origins(self, origin, n: int, what: str) -> tuple[np.ndarray, np.ndarray]:
+        """(origins, the origin row of each of the n rays): one row for a single origin, n for one per ray."""
+        if origin is None:
+            raise InputError(f"integrate needs the sensor origin of the {what} (x, y, z in metres, world "
+                             "frame): the map walks each ray from it, and cannot tell what was seen without it")
+        try:
+            array = np.asarray(origin, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InputError(f"origin must be (x, y, z) in metres, or one such row per point; got {origin!r}") \
+                from None
+        if array.shape == (3,):
+            array, line = array[None, :], np.zeros(n, np.int64)
+        elif array.shape == (n, 3):
+            line = np.arange(n, dtype=np.int64)
+        else:
+            raise InputError(f"origin must be (x, y, z), or (N, 3) with one row per point (N = {n}); got shape "
+                             f"{array.shape}")
+        if not np.isfinite(array).all():
+            raise InputError("the sensor origin has NaN or infinite coordinates; pass the pose the scan was "
+                             "taken from")
+        return np.ascontiguousarray(array), line
+
+    # ------------------------------------------------------------------------------------------ merging
+    def merge(self, other: TerrainMap) -> TerrainMap:
+        """Fold another map of the same grid into this one (Chan's parallel update): the result is the map
+        of both maps' points and rays, whatever the order. Returns self."""
+        if not isinstance(other, TerrainMap):
+            raise InputError(f"merge needs a TerrainMap, got {type(other).__name__}")
+        if other.grid != self.grid:
+            raise InputError(f"cannot merge maps on different grids: {self.grid} and {other.grid}; build the "
+                             "maps on one shared GridSpec (same origin, resolution and shape)")
+        na = self.count.astype(np.float64)
+        nb = other.count.astype(np.float64)
+        n = na + nb
+        both = (na > 0) & (nb > 0)
+        only_b = (na == 0) & (nb > 0)
+        delta = other.mean - self.mean
+        with np.errstate(invalid="ignore", divide="ignore"):
+            weight = np.where(both, na * nb / n, 0.0)
+            share = np.where(both, nb / n, 0.0)
+        pairs = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+        for j, (a, b) in enumerate(pairs):
+            self.m2[:, j] = np.where(only_b, other.m2[:, j],
+                                     self.m2[:, j] + other.m2[:, j] + delta[:, a] * delta[:, b] * weight)
+        self.mean = np.where(only_b[:, None], other.mean, self.mean + delta * share[:, None])
+        self.count = self.count + other.count
+        self.z_min = np.minimum(self.z_min, other.z_min)
+        self.z_max = np.maximum(self.z_max, other.z_max)
+        self.upper = np.minimum(self.upper, other.upper)
+        self.overhead = self.overhead + other.overhead
+        self.overhang = self.overhang + other.overhang
+        self.scans += other.scans
+        return self
+
+    def copy(self) -> TerrainMap:
+        out = TerrainMap(self.grid, self.rover, max_obstacle_height=self.max_obstacle_height,
+                         sensor_height=self.sensor_height, max_range=self.max_range)
+        for name in ("count", "mean", "m2", "z_min", "z_max", "upper", "overhead", "overhang"):
+            setattr(out, name, getattr(self, name).copy())
+        out.scans = self.scans
+        return out
+
+    # ------------------------------------------------------------------------------------------ rolling window
+    def recentre(self, x: float, y: float) -> TerrainMap:
+        """Move the window by whole cells so that (x, y) is at its centre, keeping the cells still inside it
+        (their statistics stay exact: x-y are kept relative to each cell's corner). Returns self."""
+        if not (isinstance(x, (int, float, np.floating)) and isinstance(y, (int, float, np.floating))
+                and math.isfinite(x) and math.isfinite(y)):
+            raise InputError(f"recentre needs a finite (x, y) in metres, got ({x!r}, {y!r})")
+        g = self.grid
+        x0, x1, y0, y1 = g.extent
+        shift_c = int(math.floor((x - (x0 + x1) / 2.0) / g.resolution + 0.5))
+        shift_r = int(math.floor((y - (y0 + y1) / 2.0) / g.resolution + 0.5))
+        if shift_c == 0 and shift_r == 0:
+            return self
+        new_grid = GridSpec(origin=(g.origin[0] + shift_c * g.resolution, g.origin[1] + shift_r * g.resolution),
+                            resolution=g.resolution, shape=g.shape)
+        fills = {"count": 0, "mean": 0.0, "m2": 0.0, "z_min": np.inf, "z_max": -np.inf, "upper": np.inf,
+                 "overhead": 0, "overhang": 0}
+        rows, cols = g.shape
+        for name, fill in fills.items():
+            old = getattr(self, name)
+            grid_shaped = old.reshape((rows, cols) + old.shape[1:])
+            new = np.full_like(grid_shaped, fill)
+            src_r = slice(max(shift_r, 0), rows + min(shift_r, 0))
+            dst_r = slice(max(-shift_r, 0), rows + min(-shift_r, 0))
+            src_c = slice(max(shift_c, 0), cols + min(shift_c, 0))
+            dst_c = slice(max(-shift_c, 0), cols + min(-shift_c, 0))
+            if src_r.start < src_r.stop and src_c.start < src_c.stop:
+                new[dst_r, dst_c] = grid_shaped[src_r, src_c]
+            setattr(self, name, new.reshape(old.shape))
+        self.grid = new_grid
+        self._reset_scratch()
+        return self
+
+    # ------------------------------------------------------------------------------------------ output
+    def stats(self) -> GridStats:
+        """The fused surface statistics as :class:`~terrain_rl.features.grid.GridStats`, what ``bin_points``
+        would give for all the surface points fused so far."""
+        g = self.grid
+        rows, cols = g.shape
+        empty = self.count == 0
+        n = np.where(empty, 1, self.count).astype(np.float64)
+        corner_x = g.origin[0] + (np.arange(g.size) % cols) * g.resolution
+        corner_y = g.origin[1] + (np.arange(g.size) // cols) * g.resolution
+        mean = np.stack([corner_x + self.mean[:, 0], corner_y + self.mean[:, 1], self.mean[:, 2]], axis=1)
+        mean[empty] = np.nan
+        covariance = self.m2 / n[:, None]
+        covariance[empty] = np.nan
+        z_min = np.where(empty, np.nan, self.z_min)
+        z_max = np.where(empty, np.nan, self.z_max)
+        used = int(self.count.sum())
+        return GridStats(grid=g, count=self.count.reshape(rows, cols), mean=mean.reshape(rows, cols, 3),
+                         z_min=z_min.reshape(rows, cols), z_max=z_max.reshape(rows, cols),
+                         covariance=covariance.reshape(rows, cols, 6), points_used=used,
+                         points_dropped_nonfinite=0, points_outside=0)
+
+    def visibility(self) -> np.ndarray:
+        """(rows, cols) 0 unseen, 1 swept (rays only passed over), 2 seen (surface points landed)."""
+        seen = self.count > 0
+        swept = np.isfinite(self.upper)
+        return np.where(seen, 2, np.where(swept, 1, 0)).reshape(self.grid.shape).astype(np.int8)
+
+    def cost_map(self, method: CostMethod | None = None) -> CostMap:
+        """The map as a :class:`~terrain_rl.costmap.CostMap`: the feature layers of the fused statistics, the
+        cost method's decision on them (default :func:`map_cost_method`), and the map's own layers. Cells
+        that are not seen are unknown, except a ``negative_obstacle`` shadow (lethal); a cell with
+        ``overhead`` points is lethal whatever the method says."""
+        start = time.perf_counter()
+        method = map_cost_method(self.rover) if method is None else method
+        if not hasattr(method, "decide"):
+            raise InputError(f"method must be a cost method with a decide(features) method, got "
+                             f"{type(method).__name__}")
+        stats = self.stats()
+        features = grid_features(stats, min_points=getattr(method, "min_points", 3), fill=False)
+        shape = self.grid.shape
+        features["elevation_std"] = np.sqrt(np.clip(stats.covariance[..., 5], 0.0, None))
+        features["max_height"] = stats.z_max
+        features["upper_bound"] = np.where(np.isfinite(self.upper), self.upper, np.nan).reshape(shape)
+        visibility = self.visibility()
+        features["visibility"] = visibility.astype(np.float64)
+        features["overhead"] = self.overhead.reshape(shape).astype(np.float64)
+        features["overhang"] = self.overhang.reshape(shape).astype(np.float64)
+        decision = dict(method.decide(features))
+        passable = np.array(decision["passable"], dtype=np.float64)
+        cost = np.array(decision["cost"], dtype=np.float64)
+        seen = visibility == 2
+        passable[~seen] = np.nan
+        cost[~seen] = np.nan
+        entangled = seen & (features["overhead"] > 0)
+        # the shadow's ground is what the rover could drive on: cells the decision left passable
+        ground = np.where(passable == 1, features["elevation"], np.nan)
+        negative = np.zeros(shape)
+        radius = max(1, min(4, int(math.ceil(SHADOW_REACH / self.grid.resolution))))
+        negative_obstacle_kernel(stats.count, np.ascontiguousarray(ground),
+                                 np.ascontiguousarray(features["upper_bound"]), self.grid.resolution,
+                                 math.tan(self.rover.max_slope), self.rover.max_step, radius, negative)
+        lethal = entangled | (negative == 1)
+        passable[lethal] = 0.0
+        cost[lethal] = 1.0
+        decision.update(passable=passable, cost=cost)
+        layers = {**features, **decision, "negative_obstacle": negative}
+        metadata = {"method": method.describe(), "source": "terrain map", "scans": self.scans,
+                    "points_used": stats.points_used, "seconds": time.perf_counter() - start,
+                    "max_obstacle_height": self.max_obstacle_height}
+        return CostMap(self.grid, layers, metadata)

@@ -1,0 +1,291 @@
+"""The world map (terrain_rl.mapping.TerrainMap) on scenes whose true answer is known.
+
+The scenes are height functions cast by a ray marcher written here (an oracle independent of the map's
+walk): flat ground, a ditch, a box, a ramp; and point sets for a ceiling, a bar and a small rock.
+"""
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from terrain_rl.decision import ThresholdBaseline, build_costmap
+from terrain_rl.errors import InputError
+from terrain_rl.features.grid import bin_points
+from terrain_rl.grid import GridSpec
+from terrain_rl.mapping import TerrainMap
+
+ORIGIN = np.array([0.0, 0.0, 1.0])
+
+
+def fan():
+    elevations_deg, azimuths_deg = np.arange(-60.0, -2.0, 1.0), np.arange(-30.0, 30.5, 1.0)
+    el, az = np.meshgrid(np.radians(elevations_deg), np.radians(azimuths_deg), indexing="ij")
+    return np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=-1).reshape(-1, 3)
+
+
+def cast(height, origin, directions, max_range=8.0, step=0.002):
+    """Points where rays from ``origin`` first go below ``height(x, y)``; NaN rows for no hit in range."""
+    t = np.arange(0.0, max_range, step)
+    out = np.full((len(directions), 3), np.nan)
+    for i, d in enumerate(directions):
+        p = origin + t[:, None] * d
+        below = np.nonzero(p[:, 2] <= height(p[:, 0], p[:, 1]))[0]
+        if below.size:
+            out[i] = p[below[0]]
+    return out
+
+
+def scan_map(height, origin=ORIGIN, grid=None, directions=None):
+    grid = GridSpec(origin=(-1.0, -4.0), resolution=0.25, shape=(32, 40)) if grid is None else grid
+    directions = fan() if directions is None else directions
+    hits = cast(height, origin, directions)
+    hit = np.isfinite(hits).all(axis=1)
+    tm = TerrainMap(grid)
+    tm.integrate(hits[hit], origin, misses=origin + 8.0 * directions[~hit])
+    return tm, tm.cost_map()
+
+
+def cells_where(cm, predicate):
+    x, y = cm.grid.cell_centers()
+    xx, yy = np.meshgrid(x, y)
+    return predicate(xx, yy)
+
+
+def test_fused_scans_equal_binning_all_their_points_at_large_offsets():
+    rng = np.random.default_rng(3)
+    offset = np.array([5e5, 4.2e6, 312.0])
+    grid = GridSpec(origin=(offset[0] - 8, offset[1] - 8), resolution=0.4, shape=(40, 40))
+    tm = TerrainMap(grid)
+    scans = []
+    for k in range(6):
+        p = rng.uniform(-7.5, 7.5, (3000, 3))
+        p[:, 2] = 0.05 * p[:, 0] + rng.normal(0, 0.03, len(p)) + 0.01 * k
+        p += offset
+        scans.append(p)
+        tm.integrate(p, offset + [k - 3.0, 0.0, 1.0])
+    reference = bin_points(np.concatenate(scans), grid)
+    fused = tm.stats()
+    np.testing.assert_array_equal(fused.count, reference.count)
+    known = reference.count > 0
+    np.testing.assert_allclose(fused.mean[known], reference.mean[known], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fused.covariance[known], reference.covariance[known], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(fused.z_min[known], reference.z_min[known])
+    np.testing.assert_array_equal(fused.z_max[known], reference.z_max[known])
+
+
+def test_merge_is_associative_and_commutative():
+    rng = np.random.default_rng(4)
+    grid = GridSpec(origin=(-5.0, -5.0), resolution=0.5, shape=(20, 20))
+    maps = []
+    for k in range(3):
+        tm = TerrainMap(grid)
+        p = rng.uniform(-4, 4, (800 + 300 * k, 3))
+        p[:, 2] = rng.normal(0.1 * k, 0.05, len(p))
+        tm.integrate(p, [k - 1.0, 0.0, 1.0])
+        maps.append(tm)
+    results = []
+    for order in itertools.permutations(range(3)):
+        first, second, third = (maps[i].copy() for i in order)
+        left = first.copy().merge(second).merge(third)  # (a + b) + c
+        right = first.merge(second.merge(third))  # a + (b + c)
+        results += [left, right]
+    base = results[0]
+    for other in results[1:]:
+        for name in ("count", "z_min", "z_max", "upper", "overhead", "overhang"):
+            np.testing.assert_array_equal(getattr(other, name), getattr(base, name))
+        np.testing.assert_allclose(other.mean, base.mean, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(other.m2, base.m2, rtol=1e-12, atol=1e-12)
+        b, o = base.cost_map(), other.cost_map()
+        np.testing.assert_array_equal(o.passable, b.passable)
+    every = TerrainMap(grid)
+    for tm in maps:
+        every.merge(tm)
+    joint = bin_points(np.concatenate([m.stats().mean.reshape(-1, 3)[m.count > 0] for m in maps]), grid)
+    assert every.count.sum() == sum(m.count.sum() for m in maps) and joint.points_used > 0
+
+
+def test_walk_lowers_each_crossed_cell_to_the_rays_lowest_height_over_it():
+    grid = GridSpec(origin=(0.0, -1.0), resolution=0.25, shape=(8, 24))
+    tm = TerrainMap(grid)
+    origin = np.array([0.1, 0.05, 1.0])
+    end = np.array([5.3, 0.9, 0.0])
+    tm.integrate(end[None], origin)
+    t = np.linspace(0, 1, 200_001)
+    ray = origin + t[:, None] * (end - origin)
+    row, col, inside = grid.world_to_cell(ray[:, 0], ray[:, 1])
+    expected = np.full(grid.size, np.inf)
+    flat = row * grid.cols + col
+    np.minimum.at(expected, flat[inside], ray[inside, 2])
+    end_cell = flat[-1]
+    expected[end_cell] = np.inf  # the cell it ended in is seen, not passed over
+    crossed = np.isfinite(expected)
+    np.testing.assert_array_equal(np.isfinite(tm.upper), crossed)
+    np.testing.assert_allclose(tm.upper[crossed], expected[crossed], atol=2e-5)
+    assert tm.visibility().reshape(-1)[end_cell] == 2
+
+
+def test_flat_ground_is_passable_where_seen_with_no_shadow_hazard():
+    tm, cm = scan_map(lambda x, y: np.zeros_like(x))
+    visibility = cm["visibility"]
+    assert (visibility == 2).sum() > 200 and (visibility == 1).sum() > 10 and (visibility == 0).sum() > 10
+    assert np.all(cm["negative_obstacle"] == 0)
+    decided = cm["certainty"] >= 3  # fewer points than PCA needs: seen, but unknown
+    assert decided.sum() > 150 and np.all(visibility[decided] == 2)
+    assert np.all(cm.passable[decided] == 1)
+    assert np.all(np.isnan(cm.passable[~decided]))
+
+
+def test_a_ditch_shadow_is_a_negative_obstacle_and_the_ground_before_it_is_not():
+    # 1 m ahead of a 1 m high sensor the rays fall at 45°, more steeply than the 20° slope the rover climbs,
+    # so a shadow they dip into is deeper than any slope it could drive down (from 2 m they fall at 27°, and
+    # a 1 m ditch is then indistinguishable from a slope: its cells stay swept, unknown, not free)
+    def ditch(x, y):
+        return np.where((x >= 1.0) & (x <= 2.0), -0.6, 0.0)
+
+    tm, cm = scan_map(ditch)
+    negative = cm["negative_obstacle"] == 1
+    in_ditch = cells_where(cm, lambda x, y: (x > 1.0) & (x < 2.0))
+    before = cells_where(cm, lambda x, y: x < 0.9)
+    assert negative[in_ditch].sum() >= 5
+    assert not negative[~in_ditch].any()
+    assert np.all(cm.passable[negative] == 0)
+    assert np.all(cm.passable[before & (cm["certainty"] >= 3)] == 1)
+
+
+def test_a_box_shadow_is_not_a_negative_obstacle_but_the_box_is_lethal():
+    def box(x, y):
+        return np.where((x >= 2.0) & (x <= 2.6) & (np.abs(y) <= 0.3), 0.5, 0.0)
+
+    tm, cm = scan_map(box)
+    assert np.all(cm["negative_obstacle"] == 0)
+    on_box = cells_where(cm, lambda x, y: (x > 2.0) & (x < 2.6) & (np.abs(y) < 0.3))
+    assert np.any(cm.passable[on_box] == 0)
+    shadow = cells_where(cm, lambda x, y: (x > 2.75) & (x < 3.5) & (np.abs(y) < 0.2))
+    assert np.all(cm["visibility"][shadow] < 2)  # behind the box: passed over, never seen
+    assert np.all(np.isnan(cm.passable[shadow]))
+
+
+def test_a_floor_under_a_ceiling_is_passable_and_the_ceiling_counts_as_overhang():
+    rng = np.random.default_rng(5)
+    grid = GridSpec(origin=(-3.0, -3.0), resolution=0.1, shape=(60, 60))
+    floor = np.column_stack([rng.uniform(-2.9, 2.9, (40000, 2)), rng.normal(0.0, 0.005, 40000)])
+    ceiling = np.column_stack([rng.uniform(-2.9, 2.9, (20000, 2)), rng.normal(2.1, 0.005, 20000)])
+    tm = TerrainMap(grid)
+    result = tm.integrate(np.concatenate([floor, ceiling]), [0.0, 0.0, 1.0])
+    assert result.overhang == len(ceiling)
+    cm = tm.cost_map()
+    seen = cm["certainty"] >= 3
+    assert seen.sum() > 3000 and np.all(cm["visibility"][seen] == 2)
+    assert np.all(cm.passable[seen] == 1)
+    # the same points through the single-scan pipeline: the ceiling mixes into the floor's mean height
+    paper = build_costmap(np.concatenate([floor, ceiling]), grid=grid,
+                          method=ThresholdBaseline(normalization="fixed", roughness_scale=2e-3))
+    assert np.mean(paper.passable[np.isfinite(paper.passable)] == 0) > 0.5
+
+
+def test_a_bar_half_a_metre_over_the_floor_is_lethal():
+    rng = np.random.default_rng(6)
+    grid = GridSpec(origin=(-3.0, -3.0), resolution=0.1, shape=(60, 60))
+    floor = np.column_stack([rng.uniform(-2.9, 2.9, (40000, 2)), rng.normal(0.0, 0.005, 40000)])
+    bar = np.column_stack([rng.normal(1.5, 0.01, 2000), rng.uniform(-2.0, 2.0, 2000),
+                           rng.normal(0.5, 0.01, 2000)])
+    tm = TerrainMap(grid)
+    tm.integrate(np.concatenate([floor, bar]), [0.0, 0.0, 1.0])
+    cm = tm.cost_map()
+    under_bar = cells_where(cm, lambda x, y: (np.abs(x - 1.5) < 0.04) & (np.abs(y) < 1.9))
+    assert np.all(cm.passable[under_bar] == 0)
+    assert np.all(cm["overhead"][under_bar] > 0)
+    away = cells_where(cm, lambda x, y: np.abs(x - 1.5) > 0.35) & (cm["certainty"] >= 3)
+    assert np.all(cm.passable[away] == 1)
+
+
+@pytest.mark.parametrize("resolution", [0.05, 0.25, 1.0, 3.6, 5.0])
+def test_a_smooth_ramp_has_no_step_at_any_cell_size_and_a_step_on_it_is_found(resolution):
+    rng = np.random.default_rng(7)
+    cells = 12
+    side = cells * resolution
+    grid = GridSpec(origin=(0.0, 0.0), resolution=resolution, shape=(cells, cells))
+    xy = rng.uniform(0.0, side, (40 * cells * cells, 2))
+    slope = math.tan(math.radians(20.0))
+    ramp = np.column_stack([xy, slope * xy[:, 0] + 0.3 * slope * xy[:, 1]])
+    plane = ThresholdBaseline(normalization="fixed", roughness_scale=1.0, step="plane")
+    paper = ThresholdBaseline(normalization="fixed", roughness_scale=1.0, step="paper")
+    smooth = build_costmap(ramp, grid=grid, method=plane, fill_holes=False)
+    assert np.all(smooth.passable == 1), smooth["step_plane"]
+    if resolution >= 0.5:  # the paper's continuity reads the ramp's rise per cell as a step
+        assert np.all(build_costmap(ramp, grid=grid, method=paper, fill_holes=False).passable == 0)
+    step_x = 6 * resolution  # on a cell boundary
+    stepped = ramp.copy()
+    stepped[:, 2] += np.where(stepped[:, 0] >= step_x, 0.15, 0.0)
+    found = build_costmap(stepped, grid=grid, method=plane, fill_holes=False)
+    lethal_cols = np.nonzero((found.passable == 0).all(axis=0))[0]
+    assert set(lethal_cols) & {5, 6}, found["step_plane"]
+    assert np.all(found.passable[:, :4] == 1) and np.all(found.passable[:, 8:] == 1)
+
+
+def test_a_small_rock_sharing_a_cell_with_ground_is_lethal():
+    rng = np.random.default_rng(8)
+    grid = GridSpec(origin=(0.0, 0.0), resolution=0.25, shape=(12, 12))
+    ground = np.column_stack([rng.uniform(0, 3, (20000, 2)), rng.normal(0.0, 0.005, 20000)])
+    rock = np.column_stack([rng.uniform(1.55, 1.6, (8, 2)), rng.uniform(0.15, 0.2, 8)])
+    points = np.concatenate([ground, rock])
+    rock_cell = (6, 6)
+    plane = build_costmap(points, grid=grid, method=ThresholdBaseline(normalization="fixed", step="plane",
+                                                                      roughness_scale=1.0), fill_holes=False)
+    paper = build_costmap(points, grid=grid, method=ThresholdBaseline(normalization="fixed", step="paper",
+                                                                      roughness_scale=1.0), fill_holes=False)
+    assert paper.passable[rock_cell] == 1  # the mean hides it
+    assert plane.passable[rock_cell] == 0
+    assert plane["max_rise"][rock_cell] > 0.1
+    others = np.ones(grid.shape, bool)
+    others[rock_cell] = False
+    assert np.all(plane.passable[others] == 1)
+
+
+def test_recentre_keeps_the_cells_still_inside_the_window():
+    rng = np.random.default_rng(9)
+    grid = GridSpec(origin=(-5.0, -5.0), resolution=0.5, shape=(20, 20))
+    points = rng.uniform(-4.9, 9.9, (20000, 3))
+    points[:, 2] = rng.normal(0, 0.05, len(points))
+    moved = TerrainMap(grid)
+    moved.integrate(points, [0.0, 0.0, 1.0])
+    moved.recentre(3.2, 1.1)
+    assert moved.grid.origin == (-2.0, -4.0)  # shifted by whole cells: 6 columns, 2 rows
+    direct = TerrainMap(moved.grid)
+    direct.integrate(points, [0.0, 0.0, 1.0])
+    overlap = np.zeros(grid.shape, bool)
+    overlap[:18, :14] = True  # cells that were inside the old window too
+    overlap = overlap.reshape(-1)
+    np.testing.assert_array_equal(moved.count[overlap], direct.count[overlap])
+    np.testing.assert_allclose(moved.mean[overlap], direct.mean[overlap], atol=1e-12)
+    np.testing.assert_array_equal(moved.count[~overlap], 0)
+    np.testing.assert_allclose(moved.upper[overlap], direct.upper[overlap], rtol=0, atol=1e-12)
+
+
+def _snapshot(tm):
+    return {name: getattr(tm, name).copy() for name in ("count", "mean", "m2", "z_min", "z_max", "upper")}
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda tm, p: tm.integrate(p, None), "origin"),
+    (lambda tm, p: tm.integrate(p, [np.nan, 0.0, 1.0]), "NaN"),
+    (lambda tm, p: tm.integrate(p + [100.0, 0.0, 0.0], [100.0, 0.0, 1.0]), "outside the map's window"),
+    (lambda tm, p: tm.merge(TerrainMap(GridSpec(origin=(0.0, 0.0), resolution=0.5, shape=(20, 20)))),
+     "different grids"),
+    (lambda tm, p: tm.integrate(np.full((5, 3), np.nan), [0.0, 0.0, 1.0]), "NaN or infinite"),
+    (lambda tm, p: tm.integrate(np.empty((0, 3)), [0.0, 0.0, 1.0]), "empty"),
+])
+def test_bad_input_names_the_problem_and_loses_nothing(call, message):
+    rng = np.random.default_rng(10)
+    grid = GridSpec(origin=(-5.0, -5.0), resolution=0.5, shape=(20, 20))
+    tm = TerrainMap(grid)
+    points = rng.uniform(-4, 4, (500, 3))
+    tm.integrate(points, [0.0, 0.0, 1.0])
+    before = _snapshot(tm)
+    with pytest.raises(InputError, match=message):
+        call(tm, points)
+    for name, value in _snapshot(tm).items():
+        np.testing.assert_array_equal(value, before[name])
+    assert tm.scans == 1
