@@ -11,8 +11,9 @@ scans); the 10th scan fused into the map of the first nine, against the same map
 rays and points in one fresh TerrainMap (the same run, the same content, so the ratio is what fusing saves);
 and, for scale, ``bin_points`` over all ten scans' points (a rebuild without visibility).
 
-Run: ``python benchmarks/mapping.py [--repeats 15]``. Prints a Markdown table and the targets; exits 1 if one is
-missed.
+Run: ``python benchmarks/mapping.py [--repeats 15] [--write]``. Prints a Markdown table and the targets (with
+``--write``, also into the generated block ``mapping-benchmark`` of docs/results/mapping_benchmark.md and the
+README); exits 1 if one is missed.
 """
 
 from __future__ import annotations
@@ -20,8 +21,11 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import shlex
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -29,7 +33,7 @@ from terrain_rl.features.grid import bin_points
 from terrain_rl.grid import GridSpec
 from terrain_rl.mapping import TerrainMap
 from terrain_rl.rangeimage import ScanPlan, world_points
-from terrain_rl.results import Target, check_targets
+from terrain_rl.results import Target, check_targets, require_markers, write_generated
 from terrain_rl.sim.lidar import SimulatedLidar
 from terrain_rl.sim.presets import generate_terrain
 
@@ -51,7 +55,14 @@ def timed(fn, repeats):
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=15)
+    parser.add_argument("--write", action="store_true", help="write the table into the docs' generated blocks")
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
+    root = Path(__file__).resolve().parents[1]
+    outputs = (root / "docs" / "results" / "mapping_benchmark.md", root / "README.md")
+    if args.write:
+        for path in outputs:
+            require_markers(path, "mapping-benchmark")
     terrain = generate_terrain(7, size_m=20.0, resolution=0.05, preset="lunar")
     grid = GridSpec(origin=terrain.grid.origin, resolution=0.1, shape=(200, 200))
     x0, _, y0, _ = terrain.grid.extent
@@ -83,17 +94,23 @@ def main(argv=None) -> int:
     bin_s = timed(lambda: bin_points(points, grid), args.repeats)
     result = nine.copy().integrate_image(images[9])
 
-    print(f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores; kernels single-threaded")
-    print(f"Scan: 2 × 180 × 201 = {samples} samples, {result.rays} rays walked, {result.cell_visits} cell visits, "
-          f"{result.fused} points fused; map 200 × 200 at 0.1 m\n")
-    print("| what | time (ms) |")
-    print("|---|---|")
-    print(f"| fuse one 72k-sample scan (10th into the map of 9), walk included | {scan_s * 1e3:.2f} |")
-    print(f"| rebuild the map from all 10 scans (fresh TerrainMap, walk included) | {rebuild_s * 1e3:.1f} |")
-    print(f"| bin_points over all 10 scans' points (no visibility) | {bin_s * 1e3:.1f} |")
     ratio = rebuild_s / scan_s
-    print(f"\nfusing the 10th scan is {ratio:.1f}× cheaper than rebuilding from all 10 "
-          f"({bin_s / scan_s:.1f}× cheaper than binning their points alone)")
+    lines = [
+        f"`{shlex.join(['python', 'benchmarks/mapping.py', *argv])}` on {platform.processor() or platform.machine()}, "
+        f"{os.cpu_count()} cores (kernels single-threaded). Scan: 2 × 180 × 201 = {samples} samples, "
+        f"{result.rays} rays walked, {result.cell_visits} cell visits, {result.fused} points fused; map 200 × 200 "
+        "at 0.1 m.", "",
+        "| what | time (ms) |", "|---|---|",
+        f"| fuse one 72k-sample scan (the 10th into the map of 9), walk included | {scan_s * 1e3:.2f} |",
+        f"| rebuild the map from all 10 scans (a fresh TerrainMap, walk included) | {rebuild_s * 1e3:.1f} |",
+        f"| bin_points over all 10 scans' points (no visibility) | {bin_s * 1e3:.1f} |", "",
+        f"Fusing the 10th scan is {ratio:.1f}× cheaper than rebuilding from all 10 scans.",
+    ]
+    text = "\n".join(lines)
+    print(text + "\n")
+    if args.write:
+        for path in outputs:
+            write_generated(path, "mapping-benchmark", text + "\n")
     return check_targets([
         Target("integrate one 72k-point scan, visibility walk included", scan_s * 1e3, "<=", TARGET_SCAN_MS,
                " ms"),

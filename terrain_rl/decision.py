@@ -65,6 +65,9 @@ class ThresholdBaseline:
             plane removed, and ``max_rise``, the rise of a cell's highest point over its ground, so a smooth
             ramp passes at any cell size while a step on it, or a small rock sharing a cell with ground, is
             still lethal.
+        slope_threshold: radians, or None (the paper's rule has none); a cell whose ``surface_slope`` is steeper
+            is lethal (``hazard_slope``). The plane-removed step passes any smooth surface, so the world map
+            sets it to the rover's steepest climb: a rock's flank is smooth, but too steep.
 
     Decision layers: ``roughness_normalized``; ``hazard_continuity`` and ``hazard_roughness`` (1/0);
     ``passable`` (1 passes both, 0 lethal, NaN unknown); ``cost`` (the normalised roughness of passable
@@ -78,6 +81,7 @@ class ThresholdBaseline:
     roughness_scale: float = 1e-3
     min_points: int = DEFAULT_MIN_POINTS
     step: str = "paper"
+    slope_threshold: float | None = None
 
     def __post_init__(self):
         if not np.isfinite(self.continuity_threshold) or self.continuity_threshold <= 0:
@@ -90,6 +94,10 @@ class ThresholdBaseline:
             raise InputError(f"normalization must be one of {NORMALIZATIONS}, got {self.normalization!r}")
         if not np.isfinite(self.roughness_scale) or self.roughness_scale <= 0:
             raise InputError(f"roughness_scale must be a positive number of m², got {self.roughness_scale}")
+        if self.slope_threshold is not None and not (
+                isinstance(self.slope_threshold, (int, float)) and 0 < self.slope_threshold < np.pi / 2):
+            raise InputError(f"slope_threshold must be an angle in (0, π/2) radians, or None, got "
+                             f"{self.slope_threshold!r}")
         if self.step not in STEP_TESTS:
             raise InputError(f"step must be one of {STEP_TESTS} (the paper's continuity, or the step with the "
                              f"local plane removed), got {self.step!r}")
@@ -103,6 +111,7 @@ class ThresholdBaseline:
             "roughness_scale": self.roughness_scale,
             "min_points": self.min_points,
             "step": self.step,
+            "slope_threshold": self.slope_threshold,
         }
 
     def normalize_roughness(self, roughness: np.ndarray, candidates: np.ndarray) -> np.ndarray:
@@ -139,6 +148,13 @@ class ThresholdBaseline:
         with np.errstate(invalid="ignore"):
             steep = continuity > self.continuity_threshold
             continuity_ok = continuity <= self.continuity_threshold
+            tilted = np.zeros(continuity.shape, bool)
+            if self.slope_threshold is not None:
+                if "surface_slope" not in features:
+                    raise InputError("slope_threshold needs the feature layer surface_slope; build the features "
+                                     "with grid_features")
+                tilted = features["surface_slope"] > self.slope_threshold
+                continuity_ok &= ~tilted
         candidates = continuity_ok & np.isfinite(roughness)
         normalized = self.normalize_roughness(roughness, candidates)
         with np.errstate(invalid="ignore"):
@@ -146,10 +162,13 @@ class ThresholdBaseline:
         passable = np.full(roughness.shape, np.nan)
         passable[candidates] = 1.0
         passable[candidates & rough] = 0.0
-        passable[steep] = 0.0
+        passable[steep | tilted] = 0.0
         cost = np.where(passable == 1.0, normalized, np.nan)
         cost[passable == 0.0] = 1.0
-        return {
+        extra = {}
+        if self.slope_threshold is not None:
+            extra["hazard_slope"] = np.where(np.isfinite(features["surface_slope"]), tilted, np.nan)
+        return {**extra,
             "roughness_normalized": normalized,
             "hazard_continuity": np.where(np.isfinite(continuity), steep, np.nan),
             "hazard_roughness": np.where(candidates, rough, np.nan),

@@ -128,8 +128,9 @@ def test_no_producer_pads_a_map_with_invented_layers():
     assert sorted(world.truth_map.layers) == ["cost", "elevation", "passable"]
     np.testing.assert_array_equal(world.truth_map["elevation"], world.terrain.height.astype(np.float32))
     sensed = SensedMap(world, rng=np.random.default_rng(0))
-    assert sorted(sensed.cost_map().layers) == ["cost", "passable"]
+    assert sorted(sensed.cost_map().layers) == ["cost", "passable", "visibility"]
     x, y = world.fine.cell_to_world(*world.free_cells[len(world.free_cells) // 2])
     assert sensed.scan(float(x), float(y), 0.0) > 0
     fused = sensed.cost_map()
-    assert sorted(fused.layers) == ["cost", "passable"] and fused.known.any()
+    assert sorted(fused.layers) == ["cost", "passable", "visibility"] and fused.known.any()
+    assert set(np.unique(fused["visibility"])) == {0.0, 1.0, 2.0}  # measured: unseen, swept and seen cells

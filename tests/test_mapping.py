@@ -289,3 +289,52 @@ def test_bad_input_names_the_problem_and_loses_nothing(call, message):
     for name, value in _snapshot(tm).items():
         np.testing.assert_array_equal(value, before[name])
     assert tm.scans == 1
+
+
+def _surface_map(height, resolution=0.25, side=6.0, n=60000, seed=11):
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(0.0, side, (n, 2))
+    points = np.column_stack([xy, height(xy[:, 0], xy[:, 1]) + rng.normal(0, 0.003, n)])
+    cells = int(round(side / resolution))
+    tm = TerrainMap(GridSpec(origin=(0.0, 0.0), resolution=resolution, shape=(cells, cells)))
+    tm.integrate(points, [side / 2, side / 2, 5.0])
+    return tm.cost_map()
+
+
+def test_a_gentle_bowl_deeper_than_a_step_is_lethal_though_no_step_or_slope_shows():
+    def bowl(x, y):  # 0.3 m deep, 1 m radius: its sides climb at most atan(0.6) = 31° at the rim, 0 at the floor
+        r2 = ((x - 3.0) ** 2 + (y - 3.0) ** 2) / 1.0
+        return np.where(r2 < 1.0, -0.3 + 0.3 * r2, 0.0)
+
+    cm = _surface_map(bowl)
+    floor = cells_where(cm, lambda x, y: np.hypot(x - 3.0, y - 3.0) < 0.35)
+    assert np.all(cm["depression"][floor] > 0.2) and np.all(cm.passable[floor] == 0)
+    assert np.all(cm["step_plane"][floor] < 0.1) and np.all(cm["surface_slope"][floor] < math.radians(20))
+    away = cells_where(cm, lambda x, y: np.hypot(x - 3.0, y - 3.0) > 1.6)
+    assert np.all(cm.passable[away] == 1)
+
+
+@pytest.mark.parametrize("degrees, lethal", [(12.0, False), (30.0, True)])
+def test_the_world_map_holds_a_smooth_slope_against_the_rovers_steepest_climb(degrees, lethal):
+    slope = math.tan(math.radians(degrees))
+    cm = _surface_map(lambda x, y: slope * x)
+    interior = cells_where(cm, lambda x, y: (x > 0.5) & (x < 5.5) & (y > 0.5) & (y < 5.5))
+    assert np.all(cm["depression"][interior] < 0.02) and np.all(cm["step_plane"][interior] < 0.05)
+    assert np.all(cm.passable[interior] == (0 if lethal else 1))
+    assert np.all(cm["hazard_slope"][interior] == (1 if lethal else 0))
+
+
+def test_cells_crossed_by_one_scan_line_do_not_invent_steps_from_their_degenerate_planes():
+    # a 12° slope sampled by lines 0.3 m apart across 0.25 m cells: many cells hold a single line, whose points
+    # fix no plane (the normal about the line is noise); their steps must come from the neighbours' planes
+    rng = np.random.default_rng(12)
+    lines = []
+    for y in np.arange(0.1, 6.0, 0.3):
+        x = rng.uniform(0.0, 6.0, 400)
+        lines.append(np.column_stack([x, np.full_like(x, y) + rng.normal(0, 0.002, x.size),
+                                      math.tan(math.radians(12.0)) * x + 0.05 * y + rng.normal(0, 0.003, x.size)]))
+    tm = TerrainMap(GridSpec(origin=(0.0, 0.0), resolution=0.25, shape=(24, 24)))
+    tm.integrate(np.concatenate(lines), [3.0, 3.0, 5.0])
+    cm = tm.cost_map()
+    decided = np.isfinite(cm.passable)
+    assert decided.sum() > 200 and np.all(cm.passable[decided] == 1)

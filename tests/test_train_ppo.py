@@ -128,14 +128,15 @@ def test_evaluation_compares_policy_and_planners_on_the_same_episodes(smoke_run)
 
 
 def test_summary_of_a_hand_made_evaluation():
-    def res(status, cost, length, steps):
-        return {"status": status, "cost": cost, "length": length, "steps": steps, "terrain_seed": 0}
+    def res(status, cost, length, steps, scans=2):
+        return {"status": status, "cost": cost, "length": length, "steps": steps, "scans": scans, "terrain_seed": 0}
 
     evaluation = {"dt": 0.5, "rows": {
-        "policy": {"decide_seconds": 0.3, "results": [
+        # perception counts: 10 hazards met, 9 marked in time; 200 seen free cells, 4 marked lethal
+        "policy": {"decide_seconds": 0.3, "perception": [10, 9, 200, 4], "results": [
             res("goal", 6.0, 5.0, 12), res("crash", 2.0, 2.0, 5), res("goal", 9.0, 7.0, 20),
             res("timeout", 4.0, 3.0, 120), res("off_map", 1.0, 1.0, 3)]},
-        "never": {"decide_seconds": 0.0, "results": [res("crash", 1.0, 1.0, 1)] * 5},
+        "never": {"decide_seconds": 0.0, "results": [res("crash", 1.0, 1.0, 1, scans=0)] * 5},
         "planner (oracle)": {"decide_seconds": 0.01, "results": [
             res("goal", 4.0, 4.0, 10), res("goal", 3.0, 3.0, 8), res("crash", 2.0, 2.0, 4),
             res("goal", 5.0, 5.0, 11), res("goal", 2.0, 2.0, 6)]},
@@ -149,13 +150,16 @@ def test_summary_of_a_hand_made_evaluation():
     assert policy["decide_ms_per_step"] == pytest.approx(300.0 / 160, rel=1e-15)
     # both reached only episode 0 (the oracle crashed in episode 2): 6 / 4
     assert policy["cost_vs_oracle"] == 1.5
+    # 5 × 2 stops over 5 + 2 + 7 + 3 + 1 = 18 m, all episodes counted
+    assert policy["scans_per_m"] == pytest.approx(10 / 18, rel=1e-15)
+    assert (policy["hazard_recall"], policy["false_lethal_rate"]) == (0.9, 0.02)
     assert table["planner (oracle)"]["success_rate"] == 0.8 and table["planner (oracle)"]["crash_rate"] == 0.2
     never = table["never"]
     assert never["crash_rate"] == 1.0 and math.isnan(never["mean_cost"]) and math.isnan(never["cost_vs_oracle"])
     lines = markdown_table(table, 5).splitlines()
     assert lines[0].startswith("| agent (5 held-out episodes) |")
-    assert lines[2] == "| policy | 40% | 40% | 20% | 6.00 | 7.50 | 1.50 | 8.0 | 1.88 |"
-    assert lines[3] == "| never | 0% | 100% | 0% | nan | nan | nan | nan | 0.00 |"
+    assert lines[2] == "| policy | 40% | 40% | 20% | 6.00 | 7.50 | 1.50 | 8.0 | 1.88 | 0.56 | 90.0% | 2.0% |"
+    assert lines[3] == "| never | 0% | 100% | 0% | nan | nan | nan | nan | 0.00 | 0.00 | – | – |"
 
 
 def test_evaluating_on_training_seeds_warns(smoke_run):

@@ -8,7 +8,9 @@ def add_parser(subparsers) -> None:
     p = subparsers.add_parser("evaluate-policy", help="evaluate a trained policy against planner baselines",
                               description="Run a trained PPO policy, the planner replanning on the sensed map and "
                                           "the planner on the ground truth (oracle) on the same held-out "
-                                          "episodes; report success and crash rates, path length and cost, time.")
+                                          "episodes; report success and crash rates, path length and cost, time, "
+                                          "LIDAR stops per metre, and the sensed map's hazard recall at decision "
+                                          "time and false-lethal rate.")
     p.add_argument("model", help="a model .zip saved by terrain-rl train (e.g. runs/NAME/best_model.zip)")
     p.add_argument("--episodes", type=int, default=100, help="episodes (default 100)")
     p.add_argument("--seeds", default="heldout",
@@ -17,6 +19,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--table", default=None, help="write the Markdown table here")
     p.add_argument("--figure", default=None, help="write the trajectory figure (PNG) here")
     p.add_argument("--json", default=None, help="write the per-episode results as JSON here")
+    p.add_argument("--scan-policy", choices=("schedule", "on_demand"), default=None,
+                   help="when the rover stops to scan: on a schedule (the config's scan_every / scan_distance) "
+                        "or on demand, whenever the ground ahead is undecided (default: the config's)")
     p.add_argument("--stochastic", action="store_true",
                    help="also run the policy sampling its actions (a 'policy (stochastic)' row)")
     p.set_defaults(func=run)
@@ -43,6 +48,8 @@ def run(args) -> int:
     from ..rl.report import markdown_table, trajectory_figure
 
     env_kwargs = env_kwargs_for_model(args.model, args.config)
+    if args.scan_policy is not None:
+        env_kwargs = {**env_kwargs, "scan_policy": args.scan_policy}
     agents = AGENTS[:1] + (("policy (stochastic)",) if args.stochastic else ()) + AGENTS[1:]
     evaluation = evaluate(args.model, episodes=args.episodes, seeds=parse_seeds(args.seeds), env_kwargs=env_kwargs,
                           agents=agents)

@@ -14,10 +14,14 @@ from ..planning import PATH_COST_WEIGHT
 from ..rangeimage import ScanPlan
 from ..rover import K10, RoverProfile
 from .crop import CropSampler
-from .sensing import SensedMap
+from .sensing import NEAR_SCAN_PLAN, SensedMap
 from .world import World, get_world, resolve_seeds, sample_episode
 
 SENSING = ("lidar", "oracle")
+SCAN_POLICIES = ("schedule", "on_demand")
+#: With ``scan_policy="on_demand"``, a new stop needs the rover to have moved (m) or turned (rad) since the last:
+#: a scan from the same pose sees nothing new.
+RESCAN_MOVE, RESCAN_TURN = 0.05, 0.15
 ACTION_TYPES = ("continuous", "arcs")
 #: Goal distance normalisation (m): the observation carries min(distance / GOAL_SCALE, 1).
 GOAL_SCALE = 10.0
@@ -37,6 +41,8 @@ class RoverConfig:
     sensing: str = "lidar"
     scan_every: int = 8
     scan_distance: float = 2.0
+    scan_policy: str = "schedule"
+    lookahead: float = 1.5
     scan_plan: ScanPlan | None = None
     cost_method: object = None
     action_type: str = "continuous"
@@ -65,6 +71,8 @@ class RoverConfig:
     def validate(self) -> None:
         if self.sensing not in SENSING:
             raise InputError(f"sensing must be one of {SENSING}, got {self.sensing!r}")
+        if self.scan_policy not in SCAN_POLICIES:
+            raise InputError(f"scan_policy must be one of {SCAN_POLICIES}, got {self.scan_policy!r}")
         if self.action_type not in ACTION_TYPES:
             raise InputError(f"action_type must be one of {ACTION_TYPES}, got {self.action_type!r}")
         if not isinstance(self.profile, RoverProfile):
@@ -78,7 +86,7 @@ class RoverConfig:
         if self.scan_plan is not None and not isinstance(self.scan_plan, ScanPlan):
             raise InputError(f"scan_plan must be a ScanPlan or a mapping of its fields, "
                              f"got {type(self.scan_plan).__name__}")
-        for name in ("dt", "goal_radius", "scan_distance", "size_m", "resolution", "map_resolution"):
+        for name in ("dt", "goal_radius", "scan_distance", "lookahead", "size_m", "resolution", "map_resolution"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
                 raise InputError(f"{name} must be a positive number, got {value!r}")
@@ -147,6 +155,29 @@ def pinned_start_goal(world: World, options: dict) -> tuple[tuple, tuple] | None
     return start, goal
 
 
+def scan_plan_for(cfg: RoverConfig) -> ScanPlan | None:
+    """The scan plan of a stop: the config's, else the near plan for on-demand stops (None: the default)."""
+    if cfg.scan_plan is None and cfg.scan_policy == "on_demand":
+        return NEAR_SCAN_PLAN
+    return cfg.scan_plan
+
+
+def scan_due(cfg: RoverConfig, sensed: SensedMap, pose, scan_pose, since_steps: int, since_m: float) -> bool:
+    """Whether a rover at ``pose`` (x, y, yaw) stops to scan: every ``scan_every`` steps or ``scan_distance`` m
+    (``"schedule"``), or (``"on_demand"``) when undecided cells lie in the corridor its front would sweep over
+    the next ``lookahead`` m (from its bumper, a rover width wide: ground the scanner sees), and it has moved or
+    turned since its last stop at ``scan_pose``."""
+    if cfg.scan_policy == "schedule":
+        return since_steps >= cfg.scan_every or since_m >= cfg.scan_distance
+    x, y, yaw = pose
+    moved = math.hypot(x - scan_pose[0], y - scan_pose[1]) >= RESCAN_MOVE
+    turned = abs(math.remainder(yaw - scan_pose[2], 2 * math.pi)) >= RESCAN_TURN
+    if not (moved or turned):  # also false before the first stop (NaN)
+        return False
+    p = cfg.profile
+    return sensed.unknown_ahead(x, y, yaw, p.length / 2.0, p.length / 2.0 + cfg.lookahead, p.width / 2.0) > 0
+
+
 class RoverEnvBase(gym.Env):
     """Common machinery; subclasses implement the motion (``_drive``) and their own docstring."""
 
@@ -166,6 +197,7 @@ class RoverEnvBase(gym.Env):
         self._flat = None
         self.sensed: SensedMap | None = None
         self.path: list = []
+        self._scan_pose = (math.nan, math.nan, math.nan)
 
     # --- episode set-up
     def _setup_world(self, seed_value: int) -> None:
@@ -180,7 +212,7 @@ class RoverEnvBase(gym.Env):
             interior[:] = world.oracle_channels
             self.sensed = None
         else:
-            self.sensed = SensedMap(world, interior, self.cfg.scan_plan, self.cfg.cost_method, self.np_random)
+            self.sensed = SensedMap(world, interior, scan_plan_for(self.cfg), self.cfg.cost_method, self.np_random)
 
     def _new_episode(self, options: dict | None) -> None:
         options = options or {}
@@ -210,15 +242,22 @@ class RoverEnvBase(gym.Env):
         self._sense(force=True)
 
     def _sense(self, force: bool = False) -> bool:
-        """Scan if a stop is due (every ``scan_every`` steps or ``scan_distance`` metres)."""
+        """Scan if a stop is due: every ``scan_every`` steps or ``scan_distance`` metres (``"schedule"``), or
+        (``"on_demand"``) whenever undecided cells lie in the corridor ``lookahead`` m ahead, once the rover has
+        moved or turned since its last stop."""
         if self.sensed is None:
             return False
-        if not force and self.since_scan_steps < self.cfg.scan_every and self.since_scan_m < self.cfg.scan_distance:
+        if not force and not self._scan_due():
             return False
         self.sensed.scan(self.x, self.y, self.yaw)
+        self._scan_pose = (self.x, self.y, self.yaw)
         self.since_scan_steps = 0
         self.since_scan_m = 0.0
         return True
+
+    def _scan_due(self) -> bool:
+        return scan_due(self.cfg, self.sensed, (self.x, self.y, self.yaw), self._scan_pose, self.since_scan_steps,
+                        self.since_scan_m)
 
     # --- observation, reward, termination
     def _observation(self) -> dict:

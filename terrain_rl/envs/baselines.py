@@ -4,7 +4,11 @@
 footprint) and follows the path with pure pursuit, emitting the env's own actions (arcs or continuous):
 
 * ``map="sensed"``: replans on the episode's fused sensed map after every LIDAR stop, unknown cells free (the
-  optimistic assumption of sense–plan–act; they are rescanned before the rover gets there);
+  optimistic assumption of sense–plan–act: it may plan through ground it has not seen). With the env's
+  ``scan_policy="on_demand"`` it never drives into that ground: before a step that would bring an undecided
+  cell within the rover's inscribed radius (where a hazard would be a crash) it turns on the spot instead,
+  toward the path, so that the next stop sees the ground first, and plans around what a stop beside it could
+  not decide;
 * ``map="oracle"``: plans once on the ground truth at its full resolution.
 
 The inscribed radius is widened by ``margin`` so that pure pursuit, which cuts corners, keeps clear of the
@@ -17,6 +21,7 @@ import math
 
 import numpy as np
 
+from ..costmap import CostMap
 from ..errors import InputError
 from ..planning import PATH_COST_WEIGHT, Inflation, Planner
 
@@ -32,10 +37,14 @@ class PlannerAgent:
         lookahead: pure-pursuit lookahead, m.
         margin: extra inscribed radius, m.
         weight: the planner's cost weight (default the planner's, ``PATH_COST_WEIGHT``).
+        guard: turn on the spot rather than bring undecided ground within the crash radius (``map="sensed"``);
+            default: when the env stops on demand (``scan_policy="on_demand"``), whose stops then decide that
+            ground. On v0's fixed schedule the scanner sees nothing closer than 1.2 m, so a guarded rover would
+            not set off; there it plans and drives optimistically, as before.
     """
 
-    def __init__(self, env, map: str = "sensed", lookahead: float = 1.0, margin: float = 0.15,
-                 weight: float = PATH_COST_WEIGHT):
+    def __init__(self, env, map: str = "sensed", lookahead: float = 0.7, margin: float = 0.15,
+                 weight: float = PATH_COST_WEIGHT, guard: bool | None = None):
         if map not in MAPS:
             raise InputError(f"map must be one of {MAPS}, got {map!r}")
         self.env = env
@@ -43,9 +52,12 @@ class PlannerAgent:
         self.lookahead = float(lookahead)
         self.margin = float(margin)
         self.weight = float(weight)
+        self.guard = guard
         self.path = None
         self._scans = -1
         self._world = None
+        self.held = 0  # steps it turned on the spot instead of entering unseen ground
+        self.avoid: set = set()  # map cells a stop beside them left undecided: planned around, at the top cost
 
     def _inflation(self, margin: float) -> Inflation:
         p = self.env.cfg.profile
@@ -58,6 +70,13 @@ class PlannerAgent:
             cost_map, unknown = env.world.truth_map, "lethal"
         else:
             cost_map, unknown = env.sensed.cost_map(), "free"
+            if self.avoid:
+                rows, cols = (np.array(v) for v in zip(*self.avoid, strict=True))
+                # the dearest passable cells, not lethal ones: inflated as lethal they would wall the rover in,
+                # since they lie just ahead of it
+                passable, cost = cost_map.passable.copy(), cost_map.cost.copy()
+                passable[rows, cols], cost[rows, cols] = 1.0, 1.0
+                cost_map = CostMap(cost_map.grid, {"cost": cost, "passable": passable}, cost_map.metadata)
         # with the margin first; a rover already within it (or a sensed map that boxes it in with a false lethal
         # cell) falls back to the plain inscribed radius, then to no inflation
         for inflation in (self._inflation(self.margin), self._inflation(0.0), None):
@@ -75,6 +94,16 @@ class PlannerAgent:
         target = self._target()
         bearing = math.remainder(math.atan2(target[1] - env.y, target[0] - env.x) - env.yaw, 2 * math.pi)
         p = env.cfg.profile
+        guard = self.guard if self.guard is not None else env.cfg.scan_policy == "on_demand"
+        if self.map == "sensed" and guard and env.sensed is not None and self._enters_unseen(bearing):
+            self.held += 1
+            self._plan()
+            target = self._target()
+            bearing = math.remainder(math.atan2(target[1] - env.y, target[0] - env.x) - env.yaw, 2 * math.pi)
+            turn = 1.0 if bearing >= 0 else -1.0
+            if env.cfg.action_type == "arcs":
+                return len(env.arcs) - 1 if turn > 0 else len(env.arcs) - 2
+            return np.array([-1.0, turn], dtype=np.float32)
         if env.cfg.action_type == "arcs":
             if abs(bearing) > 0.6:
                 return len(env.arcs) - 1 if bearing > 0 else len(env.arcs) - 2
@@ -84,6 +113,31 @@ class PlannerAgent:
         turn = max(-1.0, min(1.0, bearing / (env.cfg.dt * p.max_turn_rate)))
         speed = 1.0 if abs(bearing) < 0.6 else -1.0
         return np.array([speed, turn], dtype=np.float32)
+
+    def _enters_unseen(self, bearing: float) -> bool:
+        """Would driving toward ``bearing`` this step bring an undecided cell ahead of the bumper within the
+        inscribed radius of the rover's centre? Such cells join ``avoid`` (the last stop, here, could not
+        decide them: occluded, or a shadow), and the path is planned again around them."""
+        env = self.env
+        p, sensed = env.cfg.profile, env.sensed
+        turn = max(-1.0, min(1.0, bearing / (env.cfg.dt * p.max_turn_rate))) * p.max_turn_rate * env.cfg.dt
+        reach = p.max_speed * env.cfg.dt
+        heading = env.yaw + turn / 2.0
+        grid = sensed.grid
+        xs, ys = grid.cell_centers()
+        span = reach + p.inscribed_radius + grid.resolution
+        cols = np.nonzero(np.abs(xs - env.x) <= span)[0]
+        rows = np.nonzero(np.abs(ys - env.y) <= span)[0]
+        cx, cy = np.meshgrid(xs[cols], ys[rows])
+        nx, ny = env.x + reach * math.cos(heading), env.y + reach * math.sin(heading)
+        along = (cx - env.x) * math.cos(heading) + (cy - env.y) * math.sin(heading)
+        disc = np.hypot(cx - nx, cy - ny) <= p.inscribed_radius
+        undecided = disc & (along >= p.length / 2.0) & ~np.isfinite(sensed.passable[np.ix_(rows, cols)])
+        if not undecided.any():
+            return False
+        r, c = np.nonzero(undecided)
+        self.avoid.update(zip(rows[r].tolist(), cols[c].tolist(), strict=True))
+        return True
 
     def _target(self):
         env = self.env
@@ -98,3 +152,5 @@ class PlannerAgent:
         self.path = None
         self._world = None
         self._scans = -1
+        self.held = 0
+        self.avoid = set()

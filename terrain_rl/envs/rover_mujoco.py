@@ -125,7 +125,6 @@ class RoverMujocoEnv(RoverEnvBase):
         self._tilts = np.concatenate([plan.tilt_angles_deg(), plan.tilt_angles_deg()[::-1]])
         self._beams = np.radians(plan.beam_angles_deg())
         self._line = 0
-        self._sweep: list = []
         self.scene = self._scene()
         self._place(self.scene)
         self._sync_pose()
@@ -159,14 +158,13 @@ class RoverMujocoEnv(RoverEnvBase):
         lidar = SimulatedLidar(self.world.terrain, pose=pose, seed=self.sensed.rng)
         ranges, reasons, _ = lidar.measure_line(tilt, self._beams)
         ok = reasons == Reason.OK
-        if ok.any():
+        if ok.any():  # each line goes into the world map as it comes; the map decides once per half sweep
             origins, directions = sensor_rays(lidar.mount, self._beams[ok], np.array([tilt]))
             points = origins[0] + ranges[ok][:, None] * directions[0]
-            self._sweep.append(lidar.pose.to_world(points))
+            self.sensed.fuse_points(lidar.pose.to_world(points), lidar.pose.to_world(origins[:1])[0], decide=False)
         self._line += 1
         if self._line % (len(self._tilts) // 2) == 0:
-            self.sensed.fuse_points(np.concatenate(self._sweep) if self._sweep else np.zeros((0, 3)))
-            self._sweep = []
+            self.sensed.fuse_points(np.zeros((0, 3)), None)
         next_tilt = self._tilts[self._line % len(self._tilts)]
         d.ctrl[4] = math.radians(next_tilt)
 

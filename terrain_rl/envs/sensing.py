@@ -1,44 +1,56 @@
 """The sensed map: the paper's sense step, run by the real pipeline on simulated LMS200 scans.
 
 At each stop the rover takes a tilting scan with :class:`~terrain_rl.sim.lidar.SimulatedLidar` (a
-:class:`~terrain_rl.rangeimage.ScanPlan`; the envs default to :data:`ENV_SCAN_PLAN`), the image becomes
-base-frame points with ``rangeimage.to_points`` and world-frame points with the scan's pose
-(``rangeimage.world_points``), ``build_costmap`` turns them into a cost map on the episode's map grid, and the
-known cells of that map overwrite the episode's sensed map. Cells never seen stay unknown; the newest
-observation of a cell wins (it is usually the closer, denser one).
+:class:`~terrain_rl.rangeimage.ScanPlan`; the envs default to :data:`ENV_SCAN_PLAN`), and the image, with its
+world pose, is fused into the episode's :class:`~terrain_rl.mapping.TerrainMap` on the map grid
+(``integrate_image``: its echoes into the cells' statistics, every beam walked through the grid). The cost map
+is the world map's decision over everything fused so far: no scan overwrites another, a cell is decided on
+all its points, and cells no scan has seen stay unknown (``visibility`` tells unseen, swept and seen apart).
 
-:data:`ENV_SCAN_PLAN` is coarser than the paper's 90-line scan so that a scan costs about 3 ms: 30 lines over
-−40° … −5°, the tilts whose rays meet level ground 1.2 … 11 m ahead of the 1 m high scanner (steeper lines
-land under the bumper, shallower ones beyond the LMS200's 8.2 m), 100° at 1°.
+:data:`ENV_SCAN_PLAN` is coarser than the paper's 90-line scan so that a scan costs a few milliseconds: 30 lines
+over −40° … −5°, the tilts whose rays meet level ground 1.2 … 11 m ahead of the 1 m high scanner, 100° at 1°.
+:data:`NEAR_SCAN_PLAN` adds the tilts down to the mount's −75° (level ground from 0.45 m ahead of the rover's
+centre, under its bumper), the plan of ``scan_policy="on_demand"``, whose stops must see the ground the rover
+is about to enter.
 
-The decision is ``ThresholdBaseline(normalization="fixed")``: minmax normalisation rescales each scan by its
-own extremes, so the same rock would get a different cost in every scan and the fused map would be
-inconsistent; a fixed scale means the same in every scan. Any other :class:`~terrain_rl.decision.CostMethod`
-(e.g. a fitted classifier's ``ClassifierCostMethod``) can be passed instead.
+The decision is :func:`~terrain_rl.mapping.map_cost_method`: the paper's thresholds with the step measured
+after removing the local plane and a fixed roughness scale (minmax normalisation rescales each scan by its own
+extremes, so the same rock would get a different cost in every scan). Any other
+:class:`~terrain_rl.decision.CostMethod` (e.g. a fitted classifier's ``ClassifierCostMethod``) can be passed.
 """
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 
 from ..costmap import CostMap
-from ..decision import ThresholdBaseline, build_costmap
-from ..rangeimage import ScanPlan, world_points
+from ..decision import ThresholdBaseline
+from ..mapping import ScanOutsideMapError, TerrainMap, map_cost_method
+from ..rangeimage import Reason, ScanPlan
 from ..sim.lidar import SimulatedLidar
 from .channels import encode_channels
 from .world import World
 
 ENV_SCAN_PLAN = ScanPlan(lines=30, tilt_start_deg=-40.0, tilt_end_deg=-5.0, fov_deg=100.0, resolution_deg=1.0)
+NEAR_SCAN_PLAN = ScanPlan(lines=40, tilt_start_deg=-75.0, tilt_end_deg=-5.0, fov_deg=100.0, resolution_deg=1.0)
 
 
 def default_cost_method() -> ThresholdBaseline:
-    return ThresholdBaseline(normalization="fixed", roughness_scale=2e-3, min_points=3)
+    return map_cost_method()
+
+
+def _window(grid, x: float, y: float, reach: float) -> tuple[slice, slice]:
+    """The rows and columns of the cells within ``reach`` m (per axis) of (x, y)."""
+    x0, y0 = grid.origin
+    c0 = max(int(np.floor((x - reach - x0) / grid.resolution)), 0)
+    c1 = min(int(np.floor((x + reach - x0) / grid.resolution)) + 1, grid.cols)
+    r0 = max(int(np.floor((y - reach - y0) / grid.resolution)), 0)
+    r1 = min(int(np.floor((y + reach - y0) / grid.resolution)) + 1, grid.rows)
+    return slice(r0, max(r1, r0)), slice(c0, max(c1, c0))
 
 
 class SensedMap:
-    """The episode's map built from scans: fused ``cost`` and ``passable`` on the map grid, and their
+    """The episode's world map built from scans, its ``cost`` and ``passable`` after the last stop, and their
     observation channels (cost, lethal, unknown; :func:`~terrain_rl.envs.channels.encode_channels`).
 
     Args:
@@ -58,14 +70,18 @@ class SensedMap:
         self.rng = np.random.default_rng() if rng is None else rng
         shape = self.grid.shape
         self.channels = np.zeros((3,) + shape, dtype=np.uint8) if channels is None else channels
+        self.terrain_map = TerrainMap(self.grid, world.profile)
         self.cost = np.full(shape, np.nan, dtype=np.float32)
         self.passable = np.full(shape, np.nan, dtype=np.float32)
+        self.visibility = np.zeros(shape, dtype=np.int8)
         self.scans = 0
         self.clear()
 
     def clear(self) -> None:
+        self.terrain_map = TerrainMap(self.grid, self.world.profile)
         self.cost[:] = np.nan
         self.passable[:] = np.nan
+        self.visibility[:] = 0
         self.scans = 0
         encode_channels(self.cost_map(), self.channels)
 
@@ -73,27 +89,55 @@ class SensedMap:
         """Take a scan at pose (x, y, yaw) and fuse it; returns the number of points it gave."""
         lidar = SimulatedLidar(self.world.terrain, pose=(x, y, yaw), seed=self.rng)
         image = lidar.scan(self.plan)
-        return self.fuse_points(world_points(image))
-
-    def fuse_points(self, points: np.ndarray) -> int:
-        """Build a cost map of world-frame points on the map grid and fuse its known cells."""
         self.scans += 1
-        if len(points) == 0:
+        if not image.valid.any() and not (image.reasons == Reason.NO_ECHO).any():
             return 0
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            cm = build_costmap(points, grid=self.grid, method=self.method, fill_holes=False, source="env scan")
+        try:
+            result = self.terrain_map.integrate_image(image)
+        except ScanOutsideMapError:  # it looked off the map: nothing seen, nothing to fuse
+            return 0
+        self._decide()
+        return result.points
+
+    def fuse_points(self, points: np.ndarray, origin, *, decide: bool = True) -> int:
+        """Fuse world-frame points seen from ``origin`` (x, y, z), e.g. one scan line, and (with ``decide``)
+        decide the map again; a stop counts once it is decided."""
+        if len(points):
+            self.terrain_map.integrate(points, origin)
+        if decide:
+            self.scans += 1
+            self._decide()
+        return int(len(points))
+
+    def _decide(self) -> None:
+        cm = self.terrain_map.cost_map(self.method)
         passable = cm.passable
         known = np.isfinite(passable)
         cost = np.clip(np.nan_to_num(cm.cost, nan=1.0), 0.0, 1.0)
-        lethal = known & (passable == 0)
-        self.passable[known] = passable[known]
-        self.cost[known] = np.where(lethal[known], 1.0, cost[known])
+        self.passable[:] = passable
+        self.cost[:] = np.where(known, np.where(passable == 0, 1.0, cost), np.nan)
+        self.visibility[:] = cm["visibility"]
         encode_channels(self.cost_map(), self.channels)
-        return int(len(points))
+
+    def unknown_ahead(self, x: float, y: float, yaw: float, start: float, lookahead: float,
+                      half_width: float) -> int:
+        """Undecided cells (passable unknown) whose centres lie in the corridor from ``start`` to ``lookahead``
+        m ahead of the pose and ``half_width`` either side of its centre line: the ground the rover's front
+        would sweep next (with ``start`` at its bumper, all of it inside the scanner's view)."""
+        g = self.grid
+        reach = lookahead + half_width + g.resolution
+        rows, cols = _window(g, x, y, reach)
+        xs, ys = g.cell_centers()
+        cx, cy = np.meshgrid(xs[cols], ys[rows])
+        cos, sin = np.cos(yaw), np.sin(yaw)
+        along = (cx - x) * cos + (cy - y) * sin
+        across = -(cx - x) * sin + (cy - y) * cos
+        corridor = (along >= start) & (along <= lookahead) & (np.abs(across) <= half_width)
+        return int(np.count_nonzero(corridor & ~np.isfinite(self.passable[rows, cols])))
 
     def cost_map(self) -> CostMap:
-        """The fused map as a :class:`CostMap` of ``cost`` and ``passable`` (NaN unknown), for planners; a
-        fused map keeps no feature layers, so it has no others."""
-        return CostMap(self.grid, {"cost": self.cost, "passable": self.passable},
+        """The fused map as a :class:`CostMap` of ``cost``, ``passable`` and ``visibility`` (NaN unknown), for
+        planners."""
+        return CostMap(self.grid, {"cost": self.cost, "passable": self.passable,
+                                   "visibility": self.visibility.astype(np.float32)},
                        {"method": "sensed", "scans": self.scans})

@@ -21,7 +21,7 @@ from gymnasium.vector.utils import batch_space
 from ..errors import InputError
 from ..planning import PATH_COST_WEIGHT
 from . import dynamics
-from .base import GOAL_SCALE, RoverConfig, arc_table, make_spaces, pinned_start_goal
+from .base import GOAL_SCALE, RoverConfig, arc_table, make_spaces, pinned_start_goal, scan_due, scan_plan_for
 from .crop import CropSampler
 from .sensing import SensedMap
 from .world import get_world, sample_episode
@@ -76,6 +76,7 @@ class RoverGridVectorEnv(VectorEnv):
         self.path_cost, self.path_length, self.since_m = f64.copy(), f64.copy(), f64.copy()
         self.steps = np.zeros(n, dtype=np.int64)
         self.since_steps = np.zeros(n, dtype=np.int64)
+        self.scan_pose = np.full((n, 3), np.nan)
         self.terrain_seed = np.zeros(n, dtype=np.int64)
         self.scans = np.zeros(n, dtype=np.int64)
         self._weights = dynamics.reward_weights(self.cfg, PATH_COST_WEIGHT)
@@ -100,7 +101,7 @@ class RoverGridVectorEnv(VectorEnv):
             interior[:] = world.oracle_channels
             self.sensed[i] = None
         else:
-            self.sensed[i] = SensedMap(world, interior, cfg.scan_plan, cfg.cost_method, rng)
+            self.sensed[i] = SensedMap(world, interior, scan_plan_for(cfg), cfg.cost_method, rng)
         pinned = pinned_start_goal(world, options)
         (x, y, yaw), (gx, gy) = sample_episode(world, rng, cfg.goal_distance) if pinned is None else pinned
         self.x[i], self.y[i], self.yaw[i], self.gx[i], self.gy[i] = x, y, yaw, gx, gy
@@ -116,7 +117,9 @@ class RoverGridVectorEnv(VectorEnv):
         self.since_steps[i] = 0
         self.since_m[i] = 0.0
         if self.sensed[i] is not None:
-            self.sensed[i].scan(float(self.x[i]), float(self.y[i]), float(self.yaw[i]))
+            pose = (float(self.x[i]), float(self.y[i]), float(self.yaw[i]))
+            self.sensed[i].scan(*pose)
+            self.scan_pose[i] = pose
             self.scans[i] = self.sensed[i].scans
 
     def reset(self, *, seed=None, options=None):
@@ -201,7 +204,12 @@ class RoverGridVectorEnv(VectorEnv):
         status[off_map] = OFF_MAP
         done = terminated | truncated
         # as the single env: a truncated episode's last observation still gets its due scan
-        due = ~terminated & ((self.since_steps >= cfg.scan_every) | (self.since_m >= cfg.scan_distance))
+        if cfg.scan_policy == "schedule":
+            due = ~terminated & ((self.since_steps >= cfg.scan_every) | (self.since_m >= cfg.scan_distance))
+        else:
+            due = np.array([not terminated[i] and self.sensed[i] is not None and scan_due(
+                cfg, self.sensed[i], (float(self.x[i]), float(self.y[i]), float(self.yaw[i])), self.scan_pose[i],
+                int(self.since_steps[i]), float(self.since_m[i])) for i in range(self.num_envs)], dtype=bool)
         for i in np.nonzero(due)[0]:
             self._scan(i)
         infos = {"status": status, "is_success": reached, "path_cost": self.path_cost.copy(),

@@ -190,15 +190,16 @@ def plane_steps_kernel(h, mx, my, zmax, nx, ny, nz, x0, y0, resolution, step_pla
                     dx = mx[rr, cc] - mx[r, c]
                     dy = my[rr, cc] - my[r, c]
                     gnx, gny = _cell_gradient(nx, ny, nz, rr, cc)
-                    rise = hn - hc
+                    drop = hc - hn
                     if math.isfinite(gcx) and math.isfinite(gnx):
-                        residual = min(abs(rise - gcx * dx - gcy * dy), abs(rise - gnx * dx - gny * dy))
+                        residual = min(drop + gcx * dx + gcy * dy, drop + gnx * dx + gny * dy)
                     elif math.isfinite(gcx):
-                        residual = abs(rise - gcx * dx - gcy * dy)
+                        residual = drop + gcx * dx + gcy * dy
                     elif math.isfinite(gnx):
-                        residual = abs(rise - gnx * dx - gny * dy)
+                        residual = drop + gnx * dx + gny * dy
                     else:
-                        residual = abs(rise)
+                        residual = drop
+                    residual = max(residual, 0.0)
                     if residual > best:
                         best = residual
                     if math.isfinite(gnx):

@@ -14,6 +14,11 @@ from .grid import GridStats
 
 #: The paper: PCA is unstable in bins with too few points (its edge spikes); below this, roughness is NaN.
 DEFAULT_MIN_POINTS = 5
+#: A cell's PCA plane is used for the plane-removed step only where its points spread at least side / this
+#: across their main direction (√λ1): a uniformly covered cell spreads side / √12 ≈ side / 3.5.
+PLANE_SPREAD = 8.0
+#: Points from which a cell's own plane gives its slope alone (fewer: checked against its neighbours' heights).
+PLANE_POINTS = 10
 
 def _grid(values, name: str) -> np.ndarray:
     array = np.ascontiguousarray(values, dtype=np.float64)
@@ -93,8 +98,10 @@ def grid_features(stats: GridStats, min_points: int = DEFAULT_MIN_POINTS,
     ``lambda0``/``lambda1``/``lambda2`` (descending covariance eigenvalues), ``roughness`` (λ2, the paper's
     metric), ``scatter``/``linear``/``surface`` (Vandapel's saliencies), ``normal_x/y/z``, ``slope`` (rad),
     ``continuity``/``step_up``/``drop`` (on measured heights), ``step_plane``/``max_rise`` (the step with
-    the local plane removed, and the rise of the highest point; :func:`plane_steps`) and ``gradient``
-    (|∇h| of the elevation).
+    the local plane removed, and the rise of the highest point; :func:`plane_steps`), ``gradient``
+    (|∇h| of the elevation) and ``surface_slope`` (rad: the cell's PCA slope where at least
+    :data:`PLANE_POINTS` points spread in two directions, else the gentler of it and arctan of the measured
+    heights' gradient).
     Eigen features need ``min_points`` points in the cell, else NaN.
     """
     if int(min_points) != min_points or min_points < 3:
@@ -112,8 +119,11 @@ def grid_features(stats: GridStats, min_points: int = DEFAULT_MIN_POINTS,
     layers["z_max"] = stats.z_max
     layers["certainty"] = stats.count.astype(np.float64)
     layers.update(height_steps(measured))
-    layers.update(plane_steps(measured, stats.mean[..., 0], stats.mean[..., 1], stats.z_max,
-                              (layers["normal_x"], layers["normal_y"], layers["normal_z"]), stats.grid))
+    # a cell's points fix its plane only if they spread in two directions: along one scan line they fix a line,
+    # and the normal about it is noise (λ1 of a uniformly covered cell is side² / 12; one line gives ≈ 0)
+    spread = layers["lambda1"] >= (stats.grid.resolution / PLANE_SPREAD) ** 2
+    normals = tuple(np.where(spread, layers[name], np.nan) for name in ("normal_x", "normal_y", "normal_z"))
+    layers.update(plane_steps(measured, stats.mean[..., 0], stats.mean[..., 1], stats.z_max, normals, stats.grid))
     if fill:
         elevation, filled = fill_holes(measured)
     else:
@@ -121,4 +131,10 @@ def grid_features(stats: GridStats, min_points: int = DEFAULT_MIN_POINTS,
     layers["elevation"] = elevation
     layers["filled"] = filled.astype(np.float64)
     layers["gradient"] = gradient_magnitude(elevation, stats.grid.resolution)
+    # the surface's tilt: the cell's own plane where enough points fix one; with a few noisy points that plane
+    # tilts at random, so there the gentler of it and the gradient between the cells' mean heights
+    between = np.arctan(gradient_magnitude(measured, stats.grid.resolution))
+    own = np.where(spread, layers["slope"], np.nan)
+    gentler = np.where(np.isnan(own), between, np.where(np.isnan(between), own, np.minimum(own, between)))
+    layers["surface_slope"] = np.where(spread & (stats.count >= PLANE_POINTS), own, gentler)
     return layers

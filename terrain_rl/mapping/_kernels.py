@@ -324,3 +324,42 @@ def negative_obstacle_kernel(count, elevation, upper, resolution, tan_slope, max
                             ground = lowered
             if ground > -math.inf and bound < ground - max_step:
                 out[r, c] = 1.0
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _side_max(elevation, r, c, dr, dc, radius):
+    """The highest known cell along the ray from (r, c) in steps (dr, dc), up to ``radius`` steps; NaN if none."""
+    rows, cols = elevation.shape
+    best = np.nan
+    for k in range(1, radius + 1):
+        rr = r + k * dr
+        cc = c + k * dc
+        if rr < 0 or rr >= rows or cc < 0 or cc >= cols:
+            break
+        v = elevation[rr, cc]
+        if math.isfinite(v) and not (v <= best):
+            best = v
+    return best
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def depression_kernel(elevation, radius, out):
+    """How far each known cell lies below the lower of the two highest points either side of it, along the
+    line (of four: the axes and the diagonals) where that is deepest: the depth of a bowl or trench up to twice
+    ``radius`` cells wide. Along a plane one side always runs downhill, so a slope has none; a line with no
+    known cell on one side (the edge of what was seen) says nothing."""
+    rows, cols = elevation.shape
+    for r in range(rows):
+        for c in range(cols):
+            h = elevation[r, c]
+            if not math.isfinite(h):
+                out[r, c] = np.nan
+                continue
+            depth = 0.0
+            for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+                steps = radius if dr == 0 or dc == 0 else max(1, int(radius / math.sqrt(2.0) + 0.5))
+                a = _side_max(elevation, r, c, dr, dc, steps)
+                b = _side_max(elevation, r, c, -dr, -dc, steps)
+                if math.isfinite(a) and math.isfinite(b):
+                    depth = max(depth, min(a, b) - h)
+            out[r, c] = depth

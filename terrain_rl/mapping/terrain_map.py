@@ -32,7 +32,14 @@ from ..features.layers import grid_features
 from ..grid import GridSpec, as_points
 from ..rangeimage import RangeImage, Reason, sensor_rays
 from ..rover import K10, RoverProfile
-from ._kernels import image_rays_kernel, integrate_kernel, negative_obstacle_kernel, reaches_kernel, walk_kernel
+from ._kernels import (
+    depression_kernel,
+    image_rays_kernel,
+    integrate_kernel,
+    negative_obstacle_kernel,
+    reaches_kernel,
+    walk_kernel,
+)
 
 #: The LMS200's longest range in millimetre mode (m): where a no-echo beam is walked to.
 LMS200_MAX_RANGE = 8.183
@@ -40,13 +47,21 @@ LMS200_MAX_RANGE = 8.183
 OVERHANG_MARGIN = 0.25
 #: How far from a shadow (m) the ground that a negative obstacle is measured against may lie.
 SHADOW_REACH = 1.0
+#: How far either side (m) a seen cell's ``depression`` looks for the ground it lies below: bowls and trenches up
+#: to twice as wide are found, however gentle their sides.
+DEPRESSION_REACH = 1.0
 
 
 def map_cost_method(rover: RoverProfile = K10) -> ThresholdBaseline:
     """The world map's default decision: the paper's thresholds with the plane-removed step test and a fixed
-    roughness scale (a map fused over many scans must mean the same thing in every one of them)."""
+    roughness scale (a map fused over many scans must mean the same thing in every one of them), and the
+    rover's steepest climb as the slope limit."""
     return ThresholdBaseline(continuity_threshold=rover.max_step, normalization="fixed", roughness_scale=2e-3,
-                             min_points=3, step="plane")
+                             min_points=3, step="plane", slope_threshold=rover.max_slope)
+
+
+class ScanOutsideMapError(InputError):
+    """A scan none of whose points or rays reaches the map's window (a rover that looks off the map)."""
 
 
 @dataclass(frozen=True)
@@ -176,7 +191,7 @@ class TerrainMap:
             raise InputError(f"all {len(points)} points have NaN or infinite coordinates: there is nothing to "
                              "integrate")
         if not reaches:
-            raise InputError(f"the scan lies outside the map's window x {x0:g} … {x1:g}, y {y0:g} … {y1:g}: "
+            raise ScanOutsideMapError(f"the scan lies outside the map's window x {x0:g} … {x1:g}, y {y0:g} … {y1:g}: "
                              f"none of its {finite} finite points or its rays reaches it; recentre the map on "
                              "the rover (TerrainMap.recentre) or build it on a grid that covers the scan")
         p = self.rover
@@ -353,11 +368,15 @@ class TerrainMap:
         negative_obstacle_kernel(stats.count, np.ascontiguousarray(ground),
                                  np.ascontiguousarray(features["upper_bound"]), self.grid.resolution,
                                  math.tan(self.rover.max_slope), self.rover.max_step, radius, negative)
-        lethal = entangled | (negative == 1)
+        depression = np.empty(shape)
+        depression_kernel(np.ascontiguousarray(features["elevation"]), max(1, int(round(
+            DEPRESSION_REACH / self.grid.resolution))), depression)
+        deep = seen & (depression > self.rover.max_step)
+        lethal = entangled | (negative == 1) | deep
         passable[lethal] = 0.0
         cost[lethal] = 1.0
         decision.update(passable=passable, cost=cost)
-        layers = {**features, **decision, "negative_obstacle": negative}
+        layers = {**features, **decision, "negative_obstacle": negative, "depression": depression}
         metadata = {"method": method.describe(), "source": "terrain map", "scans": self.scans,
                     "points_used": stats.points_used, "seconds": time.perf_counter() - start,
                     "max_obstacle_height": self.max_obstacle_height}

@@ -29,6 +29,7 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
 
     from ..envs import world as world_mod
     from ..envs.baselines import PlannerAgent
+    from ..envs.perception import PerceptionCounts, PerceptionTracker
     from .policy import check_compatible, load_model
 
     seed_list = world_mod.resolve_seeds(seeds)
@@ -52,12 +53,16 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
         planner = None if learned else PlannerAgent(env, "sensed" if "sensed" in agent else "oracle")
         deterministic = agent != "policy (stochastic)"
         decide = 0.0
+        perception = PerceptionCounts()
         for k in range(int(episodes)):
             obs, info = env.reset(seed=k, options={"terrain_seed": seed_list[k % len(seed_list)]})
             if planner is not None:
                 planner.reset()
+            tracker = None if env.sensed is None else PerceptionTracker(env.world, env.sensed)
             done = False
             while not done:
+                if tracker is not None:
+                    tracker.update(env.x, env.y)
                 t0 = time.perf_counter()
                 if planner is None:
                     action, _ = model.predict(obs, deterministic=deterministic)
@@ -66,20 +71,28 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
                 decide += time.perf_counter() - t0
                 obs, _, terminated, truncated, info = env.step(action)
                 done = terminated or truncated
+            if tracker is not None:
+                tracker.update(env.x, env.y)
+                perception = perception.add(tracker.counts())
             results.append({"status": info["status"], "cost": info["path_cost"], "length": info["path_length"],
-                            "steps": info["steps"], "terrain_seed": info["terrain_seed"]})
+                            "steps": info["steps"], "scans": info["scans"], "terrain_seed": info["terrain_seed"]})
             if k < record:
                 trajectories.append({"agent": agent, "episode": k, "terrain_seed": info["terrain_seed"],
                                      "path": np.asarray(env.path).tolist(), "goal": list(env.goal),
                                      "status": info["status"]})
-        rows[agent] = {"results": results, "decide_seconds": decide}
+        rows[agent] = {"results": results, "decide_seconds": decide,
+                       "perception": list(perception.as_tuple()) if perception.as_tuple() != (0, 0, 0, 0) else None}
     return {"rows": rows, "trajectories": trajectories, "episodes": int(episodes), "seeds": list(seed_list),
             "dt": env.cfg.dt, "env_kwargs": {k: v for k, v in env_kwargs.items() if k != "terrain_seeds"}}
 
 
 def summarise(evaluation: dict) -> dict:
     """Per agent: success and crash rates, mean path length and cost (successful episodes), the cost ratio to
-    the oracle on the episodes both reached, mean episode time and decision time per step."""
+    the oracle on the episodes both reached, mean episode time and decision time per step, LIDAR stops per
+    metre driven, and where the env sensed, the map's hazard recall at decision time and false-lethal rate
+    (:mod:`terrain_rl.envs.perception`)."""
+    from ..envs.perception import PerceptionCounts
+
     rows = evaluation["rows"]
     oracle = rows.get("planner (oracle)")
     table = {}
@@ -96,7 +109,12 @@ def summarise(evaluation: dict) -> dict:
             "mean_cost": float(np.mean([r["cost"] for r in ok])) if ok else math.nan,
             "mean_time_s": float(np.mean([r["steps"] for r in ok]) * evaluation["dt"]) if ok else math.nan,
             "decide_ms_per_step": 1000.0 * row["decide_seconds"] / max(steps, 1),
+            "scans_per_m": (sum(r.get("scans", 0) for r in res) / total_length) if (
+                total_length := sum(r["length"] for r in res)) > 0 else math.nan,
         }
+        counts = PerceptionCounts(*row["perception"]) if row.get("perception") else None
+        entry["hazard_recall"] = counts.hazard_recall if counts else math.nan
+        entry["false_lethal_rate"] = counts.false_lethal_rate if counts else math.nan
         if oracle is not None:
             both = [(a["cost"], b["cost"]) for a, b in zip(res, oracle["results"], strict=True)
                     if a["status"] == "goal" and b["status"] == "goal"]

@@ -14,12 +14,18 @@ from .config import ENV_ID
 def markdown_table(table: dict, episodes: int) -> str:
     """The rows of :func:`terrain_rl.rl.evaluate.summarise` as a Markdown table."""
     lines = [f"| agent ({episodes} held-out episodes) | success | crash | timeout | mean path length (m) | "
-             "mean path cost | cost / oracle | mean time (s) | decision (ms/step) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "mean path cost | cost / oracle | mean time (s) | decision (ms/step) | scans / m | "
+             "hazard recall at decision time | false-lethal |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+
+    def rate(value, digits="0%"):
+        return "–" if value is None or math.isnan(value) else f"{value:.{digits}}"
+
     for agent, e in table.items():
         lines.append(f"| {agent} | {e['success_rate']:.0%} | {e['crash_rate']:.0%} | {e['timeout_rate']:.0%} | "
                      f"{e['mean_length']:.2f} | {e['mean_cost']:.2f} | {e.get('cost_vs_oracle', math.nan):.2f} | "
-                     f"{e['mean_time_s']:.1f} | {e['decide_ms_per_step']:.2f} |")
+                     f"{e['mean_time_s']:.1f} | {e['decide_ms_per_step']:.2f} | {rate(e.get('scans_per_m'), '2f')} | "
+                     f"{rate(e.get('hazard_recall'), '1%')} | {rate(e.get('false_lethal_rate'), '1%')} |")
     return "\n".join(lines) + "\n"
 
 
@@ -86,7 +92,7 @@ def learning_curve_figure(run_dir, path) -> None:
         ax2 = ax.twinx()
         ax2.plot(steps, success, color="tab:green", label="success rate")
         ax2.set_ylabel("success rate (validation)")
-        ax2.set_ylim(0, 1)
+        ax2.set_ylim(-0.04, 1.04)  # a rate of 0 or 1 stays visible, not under the frame
     ax.set_title("PPO on TerrainRL/RoverGrid-v0 (validation terrains)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -1,0 +1,168 @@
+"""The envs' sensed world map, the on-demand stops, the planner that never enters undecided ground, and the
+perception metric."""
+
+import math
+
+import numpy as np
+import pytest
+
+from terrain_rl.envs import RoverGridEnv, RoverGridVectorEnv
+from terrain_rl.envs.baselines import PlannerAgent
+from terrain_rl.envs.perception import PerceptionTracker, truth_lethal_on_map_grid
+from terrain_rl.envs.sensing import ENV_SCAN_PLAN, NEAR_SCAN_PLAN, SensedMap
+from terrain_rl.envs.world import POLICY_HELDOUT_SEEDS, build_world
+from terrain_rl.errors import InputError
+from terrain_rl.mapping import TerrainMap
+from terrain_rl.sim.lidar import SimulatedLidar
+
+
+def corridor_undecided(passable, grid, x, y, yaw, start, end, half_width):
+    """Undecided cells whose centres lie in the rectangle [start, end] ahead × ±half_width (test's own geometry)."""
+    xs, ys = grid.cell_centers()
+    cx, cy = np.meshgrid(xs, ys)
+    along = (cx - x) * math.cos(yaw) + (cy - y) * math.sin(yaw)
+    across = (cy - y) * math.cos(yaw) - (cx - x) * math.sin(yaw)
+    inside = (along >= start) & (along <= end) & (np.abs(across) <= half_width)
+    return int(np.count_nonzero(inside & np.isnan(passable)))
+
+
+def test_the_sensed_map_fuses_every_scan_instead_of_letting_the_newest_win():
+    world = build_world(4, size_m=10.0)
+    x, y = world.fine.cell_to_world(*world.free_cells[len(world.free_cells) // 2])
+    poses = [(float(x), float(y), 0.0), (float(x) + 0.6, float(y), 0.2)]
+    sensed = SensedMap(world, rng=np.random.default_rng(7))
+    for pose in poses:
+        sensed.scan(*pose)
+    rng = np.random.default_rng(7)  # the same scans, fused by hand into a TerrainMap
+    images = [SimulatedLidar(world.terrain, pose=pose, seed=rng).scan(ENV_SCAN_PLAN) for pose in poses]
+    fused = TerrainMap(world.map_grid, world.profile)
+    singles = []
+    for image in images:
+        fused.integrate_image(image)
+        alone = TerrainMap(world.map_grid, world.profile)
+        alone.integrate_image(image)
+        singles.append(alone.count)
+    np.testing.assert_array_equal(sensed.terrain_map.count, fused.count)
+    np.testing.assert_array_equal(sensed.terrain_map.count, singles[0] + singles[1])
+    assert np.any((singles[0] > 0) & (singles[1] > 0))  # cells both saw hold both scans' points
+    np.testing.assert_array_equal(np.nan_to_num(sensed.passable, nan=-1),
+                                  np.nan_to_num(fused.cost_map(sensed.method).passable, nan=-1))
+    assert sensed.scans == 2
+
+
+@pytest.mark.parametrize("batched", [False, True], ids=["single", "vector"])
+def test_on_demand_stops_when_the_ground_ahead_is_undecided_and_only_then(batched):
+    kwargs = dict(terrain_seeds=[0, 1, 2], scan_policy="on_demand", max_steps=60)
+    env = RoverGridVectorEnv(num_envs=1, **kwargs) if batched else RoverGridEnv(**kwargs)
+    env.reset(seed=3)
+    rng = np.random.default_rng(4)
+    p = env.cfg.profile if not batched else env.cfg.profile
+    last_stop = None
+    scans_before = 1
+    stood = turned = rescans = 0
+    for step in range(150):
+        if step % 10 < 3:
+            action = np.array([-1.0, 0.0], np.float32)  # stand still
+        else:
+            action = np.array([rng.uniform(0.0, 1.0), rng.uniform(-1.0, 1.0)], np.float32)
+        _, _, terminated, truncated, info = env.step(action[None] if batched else action)
+        done = bool(np.ravel(terminated)[0] or np.ravel(truncated)[0])
+        if done:
+            env.reset(seed=step)
+            scans_before, last_stop = 1, None
+            continue
+        scans = int(np.ravel(info["scans"])[0])
+        if batched:
+            x, y, yaw, sensed = float(env.x[0]), float(env.y[0]), float(env.yaw[0]), env.sensed[0]
+        else:
+            x, y, yaw, sensed = env.x, env.y, env.yaw, env.sensed
+        last_stop = last_stop or (x, y, yaw)
+        moved = math.hypot(x - last_stop[0], y - last_stop[1]) >= 0.05 or \
+            abs(math.remainder(yaw - last_stop[2], 2 * math.pi)) >= 0.15
+        if scans > scans_before:
+            rescans += 1
+            assert moved, f"step {step}: a stop without moving or turning since the last"
+            last_stop = (x, y, yaw)
+        else:
+            undecided = corridor_undecided(sensed.passable, sensed.grid, x, y, yaw, p.length / 2,
+                                           p.length / 2 + env.cfg.lookahead, p.width / 2)
+            assert not (moved and undecided), f"step {step}: {undecided} undecided cells ahead and no stop"
+            stood += not moved
+            turned += moved
+        scans_before = scans
+    assert rescans >= 5 and stood >= 5 and turned >= 5  # every branch was exercised
+
+
+def test_the_sensed_planner_never_drives_into_undecided_ground():
+    # one stop only (at the start): past the ground that stop decided, the planner must hold, not drive on
+    seeds = list(POLICY_HELDOUT_SEEDS)
+    env = RoverGridEnv(terrain_seeds=seeds, scan_every=1000, scan_distance=1000.0, max_steps=40,
+                       scan_plan=NEAR_SCAN_PLAN)
+    agent = PlannerAgent(env, "sensed", guard=True)
+    p = env.cfg.profile
+    moved, held = [], []
+    for episode in range(4):
+        env.reset(seed=episode, options={"terrain_seed": seeds[episode]})
+        # facing the goal, so that the one stop sees the way it may set off on
+        start, goal = (env.x, env.y), env.goal
+        heading = math.atan2(goal[1] - start[1], goal[0] - start[0])
+        obs, _ = env.reset(seed=episode, options={"terrain_seed": seeds[episode], "start": (*start, heading),
+                                                  "goal": goal})
+        agent.reset()
+        xs, ys = env.sensed.grid.cell_centers()
+        cx, cy = np.meshgrid(xs, ys)
+        moved.append(0.0)
+        while True:
+            before = env.sensed.passable.copy()
+            x0, y0, yaw0 = env.x, env.y, env.yaw
+            obs, _, terminated, truncated, info = env.step(agent.act(obs))
+            moved[-1] += math.hypot(env.x - x0, env.y - y0)
+            along = (cx - x0) * math.cos(yaw0) + (cy - y0) * math.sin(yaw0)
+            # cells ahead of the bumper that came within the crash radius of the centre (2 cm inside both lines)
+            entered = (np.hypot(cx - env.x, cy - env.y) <= p.inscribed_radius - 0.02) & \
+                (along >= p.length / 2 + 0.02)
+            assert not np.any(entered & np.isnan(before)), f"episode {episode}, step {info['steps']}: drove " \
+                "into undecided cells"
+            if terminated or truncated:
+                break
+        assert info["scans"] == 1
+        held.append(agent.held)
+    # it drove over the ground it had seen (a guard that always holds would not), and held where it had not
+    assert sum(moved) > 1.0 and min(held) > 0, (moved, held)
+
+
+def test_hazard_recall_counts_a_hazard_only_if_it_was_marked_before_the_rover_came_close():
+    world = build_world(5, size_m=10.0)
+    sensed = SensedMap(world, rng=np.random.default_rng(0))
+    truth = truth_lethal_on_map_grid(world)
+    rows, cols = np.nonzero(truth)
+    target = (rows[0], cols[0])
+    hx, hy = (float(v) for v in world.map_grid.cell_to_world(*target))
+    radius = world.profile.inscribed_radius
+    tracker = PerceptionTracker(world, sensed)
+    # far (3 m) and unmarked; then marked at 1.2 m from the footprint: in time
+    tracker.update(hx + 3.0 + radius, hy)
+    sensed.passable[target] = 0.0
+    tracker.update(hx + 1.2 + radius, hy)
+    tracker.update(hx + 0.2 + radius, hy)
+    late = PerceptionTracker(world, SensedMap(world, rng=np.random.default_rng(0)))
+    late.update(hx + 0.8 + radius, hy)  # already within 1 m when first marked: too late
+    late.sensed.passable[target] = 0.0
+    late.update(hx + 0.5 + radius, hy)
+    late.update(hx + 1.3 + radius, hy)  # backing off afterwards does not make it in time
+    on_time, too_late = tracker.counts(), late.counts()
+    assert on_time.hazards_met >= 1 and too_late.hazards_met >= 1
+    index = list(zip(rows.tolist(), cols.tolist(), strict=True)).index(target)
+    assert tracker.marked[index] and tracker.met[index]
+    assert late.met[index] and not late.marked[index]
+    assert on_time.hazards_marked_in_time == 1 and too_late.hazards_marked_in_time == 0
+    # false-lethal: seen cells free in the truth that the map marks lethal
+    free = np.argwhere(~truth)[:4]
+    sensed.passable[free[:, 0], free[:, 1]] = [0.0, 0.0, 1.0, 1.0]
+    counts = tracker.counts()
+    assert (counts.seen_free, counts.seen_free_marked_lethal) == (4, 2) and counts.false_lethal_rate == 0.5
+
+
+def test_a_bad_scan_policy_is_refused_with_the_choices():
+    with pytest.raises(InputError, match="scan_policy must be one of"):
+        RoverGridEnv(scan_policy="always")
