@@ -29,16 +29,20 @@ def _imshow(ax, cost_map: CostMap, values, title: str, cmap: str, label: str, **
     return image
 
 
-def paper_panels(cost_map: CostMap, path=None, title: str | None = None):
+def paper_panels(cost_map: CostMap, path=None, title: str | None = None, *, visibility: bool = False):
     """The paper's four panels: discretised terrain, gradient magnitude, continuity hazards, roughness cost.
 
     Grey is unknown. Needs the feature layers ``elevation``, ``gradient`` and ``continuity`` (a map of
-    :func:`~terrain_rl.decision.build_costmap` has them). Returns the matplotlib Figure; writes it to ``path``
-    when given.
+    :func:`~terrain_rl.decision.build_costmap` has them). With ``visibility`` (a world map's, which has the
+    layer) two more: what the rays saw (unseen, swept, seen) and the decision (passable, lethal, unknown).
+    Returns the matplotlib Figure; writes it to ``path`` when given.
     """
     cost_map.require("elevation", "gradient", "continuity", purpose="the paper's panels")
-    fig = plt.figure(figsize=(12, 10))
-    ax3d = fig.add_subplot(2, 2, 1, projection="3d")
+    if visibility:
+        cost_map.require("visibility", purpose="the visibility panel")
+    cols = 3 if visibility else 2
+    fig = plt.figure(figsize=(6 * cols, 10))
+    ax3d = fig.add_subplot(2, cols, 1, projection="3d")
     x, y = cost_map.grid.cell_centers()
     xx, yy = np.meshgrid(x, y)
     z = cost_map["elevation"].astype(float)
@@ -48,15 +52,20 @@ def paper_panels(cost_map: CostMap, path=None, title: str | None = None):
     ax3d.set_xlabel("x (m)")
     ax3d.set_ylabel("y (m)")
     ax3d.set_zlabel("z (m)")
-    _imshow(fig.add_subplot(2, 2, 2), cost_map, cost_map["gradient"], "Gradient magnitude (Fig 15)", "gray",
+    _imshow(fig.add_subplot(2, cols, 2), cost_map, cost_map["gradient"], "Gradient magnitude (Fig 15)", "gray",
             "|∇h| (m/m)", vmin=0, vmax=max(float(np.nanpercentile(cost_map["gradient"], 99)), 1e-6)
             if np.isfinite(cost_map["gradient"]).any() else 1.0)
     threshold = cost_map.metadata.get("method", {}).get("continuity_threshold", 0.10)
     hazard = np.where(np.isfinite(cost_map["continuity"]), cost_map["continuity"] > threshold, np.nan)
-    _imshow(fig.add_subplot(2, 2, 3), cost_map, hazard,
+    _imshow(fig.add_subplot(2, cols, cols + 1), cost_map, hazard,
             f"Continuity hazards > {threshold * 100:g} cm (Fig 16)", "Reds", "impassable", vmin=0, vmax=1)
-    _imshow(fig.add_subplot(2, 2, 4), cost_map, cost_map["cost"], "Roughness cost (Fig 17)", "viridis",
+    _imshow(fig.add_subplot(2, cols, cols + 2), cost_map, cost_map["cost"], "Roughness cost (Fig 17)", "viridis",
             "cost (0 free … 1 lethal)", vmin=0, vmax=1)
+    if visibility:
+        _imshow(fig.add_subplot(2, cols, 3), cost_map, cost_map["visibility"],
+                "Visibility: 0 unseen, 1 swept, 2 seen", "cividis", "visibility", vmin=0, vmax=2)
+        _imshow(fig.add_subplot(2, cols, 6), cost_map, cost_map.passable, "Passable (1) or lethal (0)", "RdYlGn",
+                "passable", vmin=0, vmax=1)
     if title:
         fig.suptitle(title)
     fig.tight_layout()

@@ -130,3 +130,21 @@ def test_an_empty_cloud_is_refused_and_a_single_point_is_not():
         build_costmap(np.zeros((0, 3)))
     single = build_costmap(np.array([[1.0, 2.0, 0.5]]), resolution=1.0)
     assert single["certainty"][0, 0] == 1 and np.isnan(single["passable"][0, 0])
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"step": "flat"}, "step must be one of"),
+    ({"slope_threshold": 2.0}, "slope_threshold must be an angle"),
+    ({"slope_threshold": -0.1}, "slope_threshold must be an angle"),
+])
+def test_the_step_and_slope_options_are_checked(kwargs, message):
+    with pytest.raises(InputError, match=message):
+        ThresholdBaseline(**kwargs)
+
+
+def test_the_plane_step_names_the_layers_it_lacks():
+    features = {"continuity": np.zeros((2, 2)), "roughness": np.zeros((2, 2))}
+    with pytest.raises(InputError, match="step_plane, max_rise"):
+        ThresholdBaseline(step="plane").decide(features)
+    with pytest.raises(InputError, match="surface_slope"):
+        ThresholdBaseline(slope_threshold=0.3).decide(features)

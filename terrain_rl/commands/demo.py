@@ -15,6 +15,8 @@ from pathlib import Path
 
 #: m²; normalised roughness 0.5 (the paper's hazard threshold) is then λmin = 4e-4 m², a 2 cm rms surface.
 ROUGHNESS_SCALE = 8e-4
+#: The demo's world map reaches this far (m) to either side of the rover and ahead of it.
+WORLD_HALF_M = 8.0
 
 
 def add_parser(subparsers):
@@ -40,14 +42,19 @@ def _step(name: str, start: float) -> float:
 
 
 def run(args) -> int:
+    import numpy as np
+
     from ..classify import DEFAULT_MODEL_RESOLUTION, default_model
     from ..decision import ThresholdBaseline, build_costmap
     from ..drivers.emulate import emulated_scan
+    from ..grid import GridSpec
+    from ..mapping import TerrainMap
+    from ..mapping.stream import LineFuser
     from ..planning.export import export_costmap
     from ..planning.inflation import Inflation
     from ..planning.planner import plan_path
     from ..plotting import class_map_figure, paper_panels, path_figure
-    from ..rangeimage import ScanPlan, to_points
+    from ..rangeimage import Mount, Pose, ScanPlan, to_points
     from ..sim.lidar import SimulatedLidar
     from ..sim.presets import generate_terrain
     from ._common import parse_xy, print_summary
@@ -60,9 +67,19 @@ def run(args) -> int:
           f"{plan.fov_deg:g}° at {plan.resolution_deg:g}°")
     t0 = time.perf_counter()
     scene = SimulatedLidar(generate_terrain(args.seed, preset=args.preset), seed=args.seed)
-    image = emulated_scan(plan, scene, seed=args.seed, out_dir=out / "scan_record")
+    # each line goes into the world map as the drivers deliver it (the rover stands at the world's origin)
+    world = TerrainMap(GridSpec(origin=(-2.0, -WORLD_HALF_M), resolution=args.resolution,
+                                shape=(int(round(2 * WORLD_HALF_M / args.resolution)),
+                                       int(round((WORLD_HALF_M + 2.0) / args.resolution)))))
+    fuser = LineFuser(world, Mount(), np.radians(plan.beam_angles_deg()), Pose())
+    image = emulated_scan(plan, scene, seed=args.seed, out_dir=out / "scan_record", on_line=fuser)
     image.save(out / "scan.npz")
     t = _step(f"emulated scan through the drivers ({image.shape[0]} × {image.shape[1]})", t0)
+    world_map = world.cost_map()
+    world_map.save(out / "world.npz")
+    paper_panels(world_map, out / "world.png", title=f"World map, fused line by line: emulated {args.preset} scan",
+                 visibility=True)
+    t = _step("lines → the world map as they came (+ six panels)", t)
     points = to_points(image)
     # The paper's min-max normalisation rates the sensor-noise floor of a flat office floor as "rough" whenever
     # nothing rougher is in view; a fixed scale keeps the 0.5 threshold meaning the same in every scan.
@@ -72,7 +89,7 @@ def run(args) -> int:
     cost_map.save(out / "costmap.npz")
     paper_panels(cost_map, out / "costmap_panels.png", title=f"Paper's cost map: emulated {args.preset} scan")
     t = _step("points → the paper's cost map (+ four panels)", t)
-    outputs = ["scan.npz", "costmap.npz", "costmap_panels.png"]
+    outputs = ["scan.npz", "world.npz", "world.png", "costmap.npz", "costmap_panels.png"]
     classes_map = build_costmap(points, cells=None, resolution=DEFAULT_MODEL_RESOLUTION, method=default_model(),
                                 source=f"emulated {args.preset} scan, seed {args.seed}, saliency classifier")
     classes_map.save(out / "classes.npz")
@@ -94,6 +111,10 @@ def run(args) -> int:
         print(f"plan        {result.length:.2f} m, cost {result.cost:.2f}, {result.seconds * 1000:.1f} ms")
     else:
         print(f"plan        failed: {result.message}")
+    visibility = world_map["visibility"]
+    print(f"world map   {fuser.lines} lines fused as they arrived: ready {fuser.last_seconds * 1000:.2f} ms after "
+          f"the last line; {int((visibility == 2).sum())} cells seen, {int((visibility == 1).sum())} swept, "
+          f"{int((visibility == 0).sum())} unseen")
     print(f"wrote       {', '.join(str(out / name) for name in outputs)}")
     return 0
 

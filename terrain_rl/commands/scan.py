@@ -30,6 +30,11 @@ def add_parser(subparsers):
     p.add_argument("--resume", action="store_true", help="continue the line record OUTPUT.lines")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("-o", "--output", required=True, help="range image to write (.npz)")
+    p.add_argument("--map", metavar="WORLD.npz",
+                   help="also fuse each line into a world map as it arrives and write its cost map here")
+    p.add_argument("--pose", default="0,0,0,0", metavar="X,Y,Z,YAW",
+                   help="where the rover stands in the world for --map (m, m, m, degrees; default 0,0,0,0)")
+    p.add_argument("--map-resolution", type=float, default=0.1, help="cell size of --map in metres (default 0.1)")
     p.set_defaults(func=run)
 
 
@@ -40,6 +45,7 @@ def run(args) -> int:
     output = Path(args.output)
     record = output.with_name(output.name + ".lines")
     progress = not args.no_progress and sys.stderr.isatty()
+    fuser = _line_fuser(args, plan) if args.map else None
     start = time.perf_counter()
     if args.emulate:
         from ..drivers.emulate import emulated_scan
@@ -49,7 +55,7 @@ def run(args) -> int:
         record.parent.mkdir(parents=True, exist_ok=True)
         scene = SimulatedLidar(generate_terrain(args.seed, preset=args.preset), seed=args.seed)
         image = emulated_scan(plan, scene, seed=args.seed, realtime=args.realtime, record_path=record,
-                              progress=progress, lms_baud=args.baud, resume=args.resume)
+                              progress=progress, lms_baud=args.baud, resume=args.resume, on_line=fuser)
         source = f"emulators ({args.preset}, seed {args.seed})"
     else:
         if not args.tilt:
@@ -58,9 +64,11 @@ def run(args) -> int:
 
         with TiltingScanner.open(args.lms, args.tilt, lms_baud=args.baud, tilt_baud=args.tilt_baud,
                                  record_path=record, progress=progress) as scanner:
-            image = scanner.scan(plan, resume=args.resume)
+            image = scanner.scan(plan, resume=args.resume, on_line=fuser)
         source = f"LMS200 {args.lms}, tilt unit {args.tilt}"
     output.parent.mkdir(parents=True, exist_ok=True)
+    if fuser is not None:
+        image.pose = fuser.pose
     image.save(output)
     timing = image.meta.get("timing", {})
     modelled = timing.get("modelled", {})
@@ -69,5 +77,40 @@ def run(args) -> int:
     print(f"time        {time.perf_counter() - start:.2f} s wall, {timing.get('measured_s', 0.0):.2f} s scan; "
           f"modelled on hardware {modelled.get('total_s', 0.0):.2f} s at {modelled.get('baud', 0)} Bd "
           f"(mirror bound {modelled.get('mirror_s', 0.0):.2f} s)")
+    if fuser is not None:
+        world = fuser.terrain_map.cost_map()
+        Path(args.map).parent.mkdir(parents=True, exist_ok=True)
+        world.save(args.map)
+        visibility = world["visibility"]
+        print(f"world map   {args.map}: {fuser.lines} lines fused as they arrived, ready "
+              f"{fuser.last_seconds * 1000:.2f} ms after the last line; {int((visibility == 2).sum())} cells seen, "
+              f"{int((visibility == 1).sum())} swept")
     return 0
+
+
+#: The scan command's world map reaches this far (m) from the rover in x and in y.
+MAP_REACH_M = 8.0
+
+
+def _line_fuser(args, plan):
+    """A LineFuser into a world map around --pose (in the world frame, the rover's heading ignored for the window)."""
+    import math
+
+    import numpy as np
+
+    from ..errors import InputError
+    from ..grid import GridSpec
+    from ..mapping import TerrainMap
+    from ..mapping.stream import LineFuser
+    from ..rangeimage import Mount
+    from .map import parse_pose
+
+    pose = parse_pose(args.pose)
+    resolution = args.map_resolution
+    if not math.isfinite(resolution) or resolution <= 0:
+        raise InputError(f"--map-resolution must be a positive number of metres, got {resolution}")
+    cells = int(math.ceil(2 * MAP_REACH_M / resolution))
+    grid = GridSpec(origin=(pose.x - MAP_REACH_M, pose.y - MAP_REACH_M), resolution=resolution,
+                    shape=(cells, cells))
+    return LineFuser(TerrainMap(grid), Mount(), np.radians(plan.beam_angles_deg()), pose)
 

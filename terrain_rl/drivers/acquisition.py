@@ -22,6 +22,8 @@ import struct
 import sys
 import time
 import zlib
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -157,6 +159,19 @@ def load_partial(path) -> RangeImage:
     return image
 
 
+@dataclass(frozen=True)
+class ScanLine:
+    """One line of a tilting scan as it arrives: its pass and index, the tilt the unit reported (radians), the
+    time since the scan began (s), and the LMS200's ranges (metres, NaN where not OK) with their reasons."""
+
+    pass_index: int
+    line: int
+    tilt_rad: float
+    timestamp: float
+    ranges: np.ndarray
+    reasons: np.ndarray
+
+
 class TiltingScanner:
     """The LMS200 on the tilt unit as a :class:`~terrain_rl.rangeimage.RangeSource`.
 
@@ -205,8 +220,14 @@ class TiltingScanner:
                 "mount": self.mount.to_dict(), "source": "lms200+tilt", "started": time.time(),
                 "lms_port": self.lidar.port_url, "tilt_port": self.tilt.port_url}
 
-    def scan(self, plan: ScanPlan | None = None, *, resume: bool = False) -> RangeImage:
-        """Acquire ``plan`` (the paper's default if None) and return the range image."""
+    def scan(self, plan: ScanPlan | None = None, *, resume: bool = False,
+             on_line: Callable[[ScanLine], None] | None = None) -> RangeImage:
+        """Acquire ``plan`` (the paper's default if None) and return the range image.
+
+        ``on_line``, if given, is called with each :class:`ScanLine` as soon as it is in the record (lines a
+        resumed scan finds there already are not replayed), e.g. to fuse it into a world map while the tilt unit
+        moves on. An exception it raises stops the scan; the lines recorded so far stay in the record.
+        """
         plan = plan or ScanPlan.paper_default()
         if not isinstance(plan, ScanPlan):
             raise InputError(f"scan needs a ScanPlan, got {type(plan).__name__}")
@@ -250,8 +271,11 @@ class TiltingScanner:
                             raise DeviceError(f"{self.lidar.name} on {self.lidar.port_url}: {step}: got {len(scan)} "
                                               f"values in {scan.units}, expected {beams} in {plan.units}")
                         stamp = offset + scan.received_at - started
-                        recorder.append(p, i, float(np.deg2rad(reading.angle_deg)), stamp, scan.ranges, scan.reasons)
+                        tilt_rad = float(np.deg2rad(reading.angle_deg))
+                        recorder.append(p, i, tilt_rad, stamp, scan.ranges, scan.reasons)
                         captured += 1
+                        if on_line is not None:
+                            on_line(ScanLine(p, i, tilt_rad, stamp, scan.ranges, scan.reasons))
                         bar.update(1)
             except DeviceError as exc:
                 message = (f"{exc} [during {step}]; {captured} of {total} lines are saved in {self.record_path} "

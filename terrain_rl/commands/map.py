@@ -1,0 +1,143 @@
+"""``terrain-rl map INPUT [INPUT ...] -o world.npz``: several scans fused into one world map."""
+
+from __future__ import annotations
+
+import math
+import time
+
+
+def add_parser(subparsers):
+    p = subparsers.add_parser(
+        "map", help="fuse several range images or point clouds into one world map (TerrainMap)",
+        description="Fuse range images (.npz from `terrain-rl simulate` or `terrain-rl scan`, placed by their own "
+                    "pose) and point clouds (any format `terrain-rl costmap` reads, in the base frame, each placed "
+                    "by a --pose) into one world-frame TerrainMap: every scan's points into per-cell statistics, "
+                    "its rays walked through the grid (unseen, swept, seen). Writes the world map's cost map.",
+    )
+    p.add_argument("inputs", nargs="+", metavar="INPUT", help="range images and point clouds")
+    p.add_argument("-o", "--output", required=True, help="cost map to write (.npz)")
+    p.add_argument("--pose", action="append", default=[], metavar="X,Y,Z,YAW",
+                   help="where a scan was taken (m, m, m, degrees), once per INPUT in order; needed for point "
+                        "clouds, and overrides a range image's own pose")
+    p.add_argument("--resolution", type=float, default=0.1, help="cell size in metres (default 0.1)")
+    p.add_argument("--bounds", metavar="XMIN,YMIN,XMAX,YMAX",
+                   help="the map's window in world metres (default: around all the scans' points)")
+    p.add_argument("--step", choices=("plane", "paper"), default="plane",
+                   help="the step test (default plane: the local plane removed, the rover's slope limit)")
+    p.add_argument("--figure", help="write the paper's four panels plus visibility and decision to this PNG")
+    p.set_defaults(func=run)
+
+
+def parse_pose(text: str):
+    from ..errors import InputError
+    from ..rangeimage import Pose
+
+    try:
+        x, y, z, yaw = (float(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(f"--pose must be X,Y,Z,YAW (metres and degrees), got {text!r}") from None
+    if not all(map(math.isfinite, (x, y, z, yaw))):
+        raise InputError(f"--pose must be finite, got {text!r}")
+    return Pose(x=x, y=y, z=z, yaw=math.radians(yaw))
+
+
+def parse_bounds(text: str):
+    from ..errors import InputError
+
+    try:
+        x0, y0, x1, y1 = (float(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(f"--bounds must be XMIN,YMIN,XMAX,YMAX in metres, got {text!r}") from None
+    if not (all(map(math.isfinite, (x0, y0, x1, y1))) and x1 > x0 and y1 > y0):
+        raise InputError(f"--bounds must be finite with XMAX > XMIN and YMAX > YMIN, got {text!r}")
+    return x0, y0, x1, y1
+
+
+def load_scans(inputs, poses):
+    """[(kind, data, pose)] with kind "image" (a RangeImage placed by its pose) or "points" (base-frame points
+    and the pose that places them)."""
+    import dataclasses
+    from pathlib import Path
+
+    from ..errors import InputError
+    from ..io import load_points
+    from ..rangeimage import RangeImage
+
+    if poses and len(poses) != len(inputs):
+        raise InputError(f"give --pose once per INPUT or not at all: {len(inputs)} inputs, {len(poses)} poses")
+    scans = []
+    for k, name in enumerate(inputs):
+        pose = parse_pose(poses[k]) if poses else None
+        path = Path(name)
+        image = None
+        if path.suffix == ".npz":
+            try:
+                image = RangeImage.load(path)
+            except InputError:
+                image = None  # not a range image: a point cloud in .npz
+        if image is not None:
+            if pose is not None:
+                image = dataclasses.replace(image, pose=pose)
+            if image.pose is None:
+                raise InputError(f"{name} is a range image without a pose; give its --pose X,Y,Z,YAW")
+            scans.append(("image", image, image.pose))
+            continue
+        points, _ = load_points(name)
+        if pose is None:
+            raise InputError(f"{name} is a point cloud in its scanner's frame; give its --pose X,Y,Z,YAW to place "
+                             "it in the world (once per INPUT, in order)")
+        scans.append(("points", points, pose))
+    return scans
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from ..errors import InputError
+    from ..grid import GridSpec
+    from ..mapping import TerrainMap, map_cost_method
+    from ..rangeimage import Mount, world_points
+
+    start = time.perf_counter()
+    if not math.isfinite(args.resolution) or args.resolution <= 0:
+        raise InputError(f"--resolution must be a positive number of metres, got {args.resolution}")
+    scans = load_scans(args.inputs, args.pose)
+    world = []
+    for kind, data, pose in scans:
+        world.append(world_points(data) if kind == "image" else pose.to_world(np.asarray(data, dtype=float)))
+    if args.bounds:
+        x0, y0, x1, y1 = parse_bounds(args.bounds)
+        cols, rows = int(math.ceil((x1 - x0) / args.resolution)), int(math.ceil((y1 - y0) / args.resolution))
+        grid = GridSpec(origin=(x0, y0), resolution=args.resolution, shape=(rows, cols))
+    else:
+        grid = GridSpec.covering(np.concatenate(world), cells=None, resolution=args.resolution)
+    terrain_map = TerrainMap(grid)
+    for (kind, data, pose), points in zip(scans, world, strict=True):
+        if kind == "image":
+            terrain_map.integrate_image(data)
+        else:  # a cloud's rays start at the mount's tilt pivot, placed by the pose
+            terrain_map.integrate(points, pose.to_world(Mount().pivot[None, :])[0])
+    method = map_cost_method()
+    if args.step == "paper":
+        import dataclasses
+
+        method = dataclasses.replace(method, step="paper", slope_threshold=None)
+    cost_map = terrain_map.cost_map(method)
+    cost_map.metadata["source"] = ", ".join(args.inputs)
+    cost_map.save(args.output)
+    visibility = cost_map["visibility"]
+    passable = cost_map.passable
+    print(f"wrote {args.output}: {len(scans)} scans fused on {grid.rows} × {grid.cols} cells of "
+          f"{grid.resolution:g} m ({terrain_map.count.sum()} surface points, "
+          f"{int(terrain_map.overhang.sum())} overhangs kept out)")
+    print(f"visibility  {int((visibility == 2).sum())} seen, {int((visibility == 1).sum())} swept, "
+          f"{int((visibility == 0).sum())} unseen cells")
+    print(f"decision    {int((passable == 1).sum())} passable, {int((passable == 0).sum())} lethal, "
+          f"{int(np.isnan(passable).sum())} unknown")
+    if args.figure:
+        from ..plotting import paper_panels
+
+        paper_panels(cost_map, args.figure, title=f"World map of {len(scans)} scans", visibility=True)
+        print(f"wrote {args.figure}")
+    print(f"time        {time.perf_counter() - start:.2f} s")
+    return 0
