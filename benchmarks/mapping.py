@@ -32,6 +32,7 @@ import numpy as np
 from terrain_rl.features.grid import bin_points
 from terrain_rl.grid import GridSpec
 from terrain_rl.mapping import TerrainMap
+from terrain_rl.mapping.stream import LineFuser
 from terrain_rl.rangeimage import ScanPlan, world_points
 from terrain_rl.results import Target, check_targets, require_markers, write_generated
 from terrain_rl.sim.lidar import SimulatedLidar
@@ -39,6 +40,7 @@ from terrain_rl.sim.presets import generate_terrain
 
 TARGET_SCAN_MS = 10.0
 TARGET_FUSE_VS_REBUILD = 10.0
+TARGET_LINE_MS = 2.0
 PLAN = ScanPlan(lines=180, tilt_start_deg=-75.0, tilt_end_deg=15.0, fov_deg=100.0, resolution_deg=0.5,
                 interlaced=True)
 
@@ -88,6 +90,27 @@ def main(argv=None) -> int:
             fresh.integrate_image(image)
 
     points = np.concatenate([world_points(im) for im in images])
+    coarse = GridSpec(origin=grid.origin, resolution=0.25, shape=(80, 80))
+    coarse_nine = TerrainMap(coarse)
+    for image in images[:9]:
+        coarse_nine.integrate_image(image)
+    coarse_s = timed(lambda: coarse_nine.copy().integrate_image(images[9]), args.repeats) - timed(
+        coarse_nine.copy, args.repeats)
+
+    # streaming: each line of the 10th scan fused as it would arrive from the drivers
+    class Line:
+        def __init__(self, image, i):
+            self.tilt_rad, self.ranges, self.reasons = image.tilt_angles[i], image.ranges[i], image.reasons[i]
+
+    last = images[9]
+    line_times = []
+    for _ in range(max(3, args.repeats // 3)):
+        fuser = LineFuser(nine.copy(), last.mount, last.beam_angles, last.pose)
+        for i in range(last.ranges.shape[0]):
+            fuser(Line(last, i))
+            line_times.append(fuser.last_seconds)
+    line_s = statistics.median(line_times)
+    line_max_s = float(np.percentile(line_times, 99))
     copy_s = timed(copy_only, args.repeats)
     scan_s = timed(fuse_tenth, args.repeats) - copy_s  # the copy keeps each repeat's map the same; not timed
     rebuild_s = timed(rebuild, max(3, args.repeats // 3))
@@ -103,7 +126,10 @@ def main(argv=None) -> int:
         "| what | time (ms) |", "|---|---|",
         f"| fuse one 72k-sample scan (the 10th into the map of 9), walk included | {scan_s * 1e3:.2f} |",
         f"| rebuild the map from all 10 scans (a fresh TerrainMap, walk included) | {rebuild_s * 1e3:.1f} |",
-        f"| bin_points over all 10 scans' points (no visibility) | {bin_s * 1e3:.1f} |", "",
+        f"| bin_points over all 10 scans' points (no visibility) | {bin_s * 1e3:.1f} |",
+        f"| fuse one 72k-sample scan into a 0.25 m map (80 × 80, the envs' cell size) | {coarse_s * 1e3:.2f} |",
+        f"| fuse one line of 201 beams as the drivers deliver it (median; p99) | {line_s * 1e3:.3f}; "
+        f"{line_max_s * 1e3:.3f} |", "",
         f"Fusing the 10th scan is {ratio:.1f}× cheaper than rebuilding from all 10 scans.",
     ]
     text = "\n".join(lines)
@@ -115,6 +141,8 @@ def main(argv=None) -> int:
         Target("integrate one 72k-point scan, visibility walk included", scan_s * 1e3, "<=", TARGET_SCAN_MS,
                " ms"),
         Target("fusing the 10th scan vs rebuilding from all 10", ratio, ">=", TARGET_FUSE_VS_REBUILD, "×"),
+        Target("map ready after the last line (p99 of one line's fusing)", line_max_s * 1e3, "<=", TARGET_LINE_MS,
+               " ms"),
     ])
 
 

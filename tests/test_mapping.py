@@ -338,3 +338,19 @@ def test_cells_crossed_by_one_scan_line_do_not_invent_steps_from_their_degenerat
     cm = tm.cost_map()
     decided = np.isfinite(cm.passable)
     assert decided.sum() > 200 and np.all(cm.passable[decided] == 1)
+
+
+def test_the_classifiers_cost_method_decides_a_world_map_too():
+    from terrain_rl.classify import default_model
+
+    def box(x, y):
+        return np.where((x >= 2.0) & (x <= 2.6) & (np.abs(y) <= 0.3), 0.5, 0.0)
+
+    tm, _ = scan_map(box)
+    method = default_model()
+    cm = tm.cost_map(method)
+    assert cm.metadata["method"]["method"] == method.describe()["method"]
+    assert any(name.startswith("p_") for name in cm.layers)  # the classifier's posteriors are layers of the map
+    seen = cm["visibility"] == 2
+    decided = np.isfinite(cm.passable)
+    assert decided.sum() > 50 and np.all(seen[decided] | (cm["negative_obstacle"][decided] == 1))
