@@ -7,9 +7,11 @@ line; the map is 0.1 m over the whole terrain (200 × 200 cells). A scan is fuse
 (no-echo beams to the LMS200's 8.183 m), so the visibility walk is included. The kernels are single-threaded.
 
 Figures: milliseconds per 72k-point scan (median over repeats, into a map that already holds the earlier
-scans); the 10th scan fused into the map of the first nine, against the same map rebuilt from all ten scans'
-rays and points in one fresh TerrainMap (the same run, the same content, so the ratio is what fusing saves);
-and, for scale, ``bin_points`` over all ten scans' points (a rebuild without visibility).
+scans), on the 0.1 m map and on a 0.25 m one (the envs' cell size); the 10th scan fused into the map of the
+first nine, against the same map rebuilt from all ten scans' rays and points in one fresh TerrainMap (the same
+run, the same content, so the ratio is what fusing saves); for scale, ``bin_points`` over all ten scans' points
+(a rebuild without visibility); and one line of 201 beams fused as ``LineFuser`` gets it from the drivers (its
+p99 is how long after the last line the map is ready).
 
 Run: ``python benchmarks/mapping.py [--repeats 15] [--write]``. Prints a Markdown table and the targets (with
 ``--write``, also into the generated block ``mapping-benchmark`` of docs/results/mapping_benchmark.md and the

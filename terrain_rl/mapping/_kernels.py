@@ -154,6 +154,17 @@ def _axis_steps(o, d, index, lower, resolution):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _cell_at(x, y, dx, dy, x0, y0, inv, rows, cols, toward):
+    """(col, row) of a point on a ray's clipped segment, nudged a hair along the ray (``toward`` = 1, at its
+    entry) or back (−1, at its exit) so that a point on a cell border counts in the cell the segment is in."""
+    fx = (x - x0) * inv
+    fy = (y - y0) * inv
+    col = int(math.floor(fx + toward * 1e-9 * (1.0 if dx > 0 else -1.0 if dx < 0 else 0.0)))
+    row = int(math.floor(fy + toward * 1e-9 * (1.0 if dy > 0 else -1.0 if dy < 0 else 0.0)))
+    return min(max(col, 0), cols - 1), min(max(row, 0), rows - 1)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def walk_kernel(origins, ray_line, ends, hits, x0, y0, resolution, rows, cols, upper):
     """Walk each ray ``origins[ray_line[i]]`` → ``ends[i]`` through the grid (Amanatides & Woo) and lower
     each cell's upper bound to the lowest height the ray has over it. A ray that ended on a surface
@@ -194,44 +205,47 @@ def walk_kernel(origins, ray_line, ends, hits, x0, y0, resolution, rows, cols, u
             t1 = min(t1, max(a, b))
         if t0 >= t1:
             continue
-        end_cell = -1
-        if hits[i]:
-            end_cell = _cell(ends[i, 0], ends[i, 1], x0, y0, inv, rows, cols)
-        tm = 0.5 * (t0 + min(t1, t0 + 1e-9))
-        col = int(math.floor((ox + tm * dx - x0) * inv))
-        row = int(math.floor((oy + tm * dy - y0) * inv))
-        col = min(max(col, 0), cols - 1)
-        row = min(max(row, 0), rows - 1)
+        col, row = _cell_at(ox + t0 * dx, oy + t0 * dy, dx, dy, x0, y0, inv, rows, cols, 1)
+        last_col, last_row = _cell_at(ox + t1 * dx, oy + t1 * dy, dx, dy, x0, y0, inv, rows, cols, -1)
+        # a 4-connected walk crosses exactly this many cells, so the loop needs no bounds tests
+        n = abs(last_col - col) + abs(last_row - row) + 1
+        # a ray that ended on a surface inside the grid leaves its last cell, the one it ended in, alone
+        walked = n - 1 if hits[i] and t1 >= 1.0 else n
         step_c, t_next_x, t_delta_x = _axis_steps(ox, dx, col, x0, resolution)
         step_r, t_next_y, t_delta_y = _axis_steps(oy, dy, row, y0, resolution)
+        k = row * cols + col
         t = t0
-        while t < t1:
-            k = row * cols + col
-            t_out = min(t_next_x, t_next_y, t1)
-            if k == end_cell:
-                break
-            low = oz + min(t, t_out) * dz if dz >= 0.0 else oz + t_out * dz
+        rising = dz >= 0.0
+        for step in range(walked):
+            if step == n - 1:
+                t_out = t1
+            elif t_next_x < t_next_y:
+                t_out = t_next_x
+            else:
+                t_out = t_next_y
+            low = oz + (t if rising else t_out) * dz
             if low < upper[k]:
                 upper[k] = low
             visits += 1
             t = t_out
-            if t >= t1:
-                break
-            if t_next_x < t_next_y:
+            # step along x when its border comes first, but never past the last column (nor, so, past the last
+            # row): round-off at a corner cannot walk the ray out of its box, or out of the grid
+            if (t_next_x < t_next_y and col != last_col) or row == last_row:
                 col += step_c
+                k += step_c
                 t_next_x += t_delta_x
             else:
                 row += step_r
+                k += step_r * cols
                 t_next_y += t_delta_y
-            if col < 0 or col >= cols or row < 0 or row >= rows:
-                break
     return visits
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def image_rays_kernel(ranges, valid, no_echo, origins, directions, max_range):
+def image_rays_kernel(ranges, valid, no_echo, origins, directions, rotation, translation, max_range):
     """A range image's rays in the world frame: the echoes' points with their line, the no-echo beams' far
-    ends (``max_range`` along the beam) with theirs. ``origins`` (lines, 3), ``directions`` (lines, beams, 3)."""
+    ends (``max_range`` along the beam) with theirs, and the lines' origins. ``origins`` (lines, 3) and
+    ``directions`` (lines, beams, 3) are in the base frame; the pose maps p to rotation @ p + translation."""
     lines, beams = ranges.shape
     n = 0
     m = 0
@@ -241,6 +255,11 @@ def image_rays_kernel(ranges, valid, no_echo, origins, directions, max_range):
                 n += 1
             elif no_echo[i, j]:
                 m += 1
+    world_origins = np.empty((lines, 3))
+    for i in range(lines):
+        for d in range(3):
+            world_origins[i, d] = translation[d] + rotation[d, 0] * origins[i, 0] + rotation[d, 1] * origins[i, 1] \
+                + rotation[d, 2] * origins[i, 2]
     points = np.empty((n, 3))
     point_line = np.empty(n, np.int64)
     far = np.empty((m, 3))
@@ -248,19 +267,30 @@ def image_rays_kernel(ranges, valid, no_echo, origins, directions, max_range):
     a = 0
     b = 0
     for i in range(lines):
+        r00 = rotation[0, 0]
         for j in range(beams):
+            if not (valid[i, j] or no_echo[i, j]):
+                continue
+            ux = directions[i, j, 0]
+            uy = directions[i, j, 1]
+            uz = directions[i, j, 2]
+            wx = r00 * ux + rotation[0, 1] * uy + rotation[0, 2] * uz
+            wy = rotation[1, 0] * ux + rotation[1, 1] * uy + rotation[1, 2] * uz
+            wz = rotation[2, 0] * ux + rotation[2, 1] * uy + rotation[2, 2] * uz
             if valid[i, j]:
                 rho = ranges[i, j]
-                for d in range(3):
-                    points[a, d] = origins[i, d] + rho * directions[i, j, d]
+                points[a, 0] = world_origins[i, 0] + rho * wx
+                points[a, 1] = world_origins[i, 1] + rho * wy
+                points[a, 2] = world_origins[i, 2] + rho * wz
                 point_line[a] = i
                 a += 1
-            elif no_echo[i, j]:
-                for d in range(3):
-                    far[b, d] = origins[i, d] + max_range * directions[i, j, d]
+            else:
+                far[b, 0] = world_origins[i, 0] + max_range * wx
+                far[b, 1] = world_origins[i, 1] + max_range * wy
+                far[b, 2] = world_origins[i, 2] + max_range * wz
                 far_line[b] = i
                 b += 1
-    return points, point_line, far, far_line
+    return points, point_line, far, far_line, world_origins
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")

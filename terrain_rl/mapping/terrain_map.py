@@ -60,6 +60,23 @@ def map_cost_method(rover: RoverProfile = K10) -> ThresholdBaseline:
                              min_points=3, step="plane", slope_threshold=rover.max_slope)
 
 
+_RAYS_CACHE: dict = {}
+
+
+def _scan_rays(image: RangeImage) -> tuple[np.ndarray, np.ndarray]:
+    """``sensor_rays`` of an image's mount, beams and tilts, kept for the next image of the same plan (a rover
+    scans with one plan over and over; the rays cost as much to build as the rest of a small scan's fusing)."""
+    key = (image.mount, image.beam_angles.tobytes(), image.tilt_angles.tobytes())
+    rays = _RAYS_CACHE.get(key)
+    if rays is None:
+        origins, directions = sensor_rays(image.mount, image.beam_angles, image.tilt_angles)
+        rays = (np.ascontiguousarray(origins, dtype=np.float64), np.ascontiguousarray(directions, dtype=np.float64))
+        if len(_RAYS_CACHE) >= 8:
+            _RAYS_CACHE.pop(next(iter(_RAYS_CACHE)))
+        _RAYS_CACHE[key] = rays
+    return rays
+
+
 class ScanOutsideMapError(InputError):
     """A scan none of whose points or rays reaches the map's window (a rover that looks off the map)."""
 
@@ -167,17 +184,12 @@ class TerrainMap:
         if image.pose is None:
             raise InputError("this range image has no pose, so where its rays lie in the world is unknown; "
                              "set RangeImage.pose from localisation (simulated scans carry one)")
-        origins, directions = sensor_rays(image.mount, image.beam_angles, image.tilt_angles)
+        origins, directions = _scan_rays(image)
         pose = image.pose
-        origins = np.ascontiguousarray(pose.to_world(origins))  # one row per line
-        rotation = pose.rotation
-        # the rotation written out per component: a (N, 3) @ (3, 3) product goes through BLAS, ten times slower
-        # for such a thin matrix on a busy machine
-        directions = np.stack([sum(rotation[i, j] * directions[..., j] for j in range(3)) for i in range(3)],
-                              axis=-1)
-        points, point_line, far, far_line = image_rays_kernel(
+        points, point_line, far, far_line, origins = image_rays_kernel(
             np.ascontiguousarray(image.ranges, dtype=np.float64), np.ascontiguousarray(image.valid),
-            np.ascontiguousarray(image.reasons == Reason.NO_ECHO), origins, directions, self.max_range)
+            np.ascontiguousarray(image.reasons == Reason.NO_ECHO), origins, directions,
+            np.ascontiguousarray(pose.rotation), np.asarray(pose.position, dtype=np.float64), self.max_range)
         return self._fuse(points, point_line, far, far_line, origins, start)
 
     def _fuse(self, points, point_line, far, far_line, origins, start: float) -> Integration:
