@@ -95,6 +95,8 @@ LAYERS: dict[str, LayerSpec] = {
                             "visibility"),
     "negative_obstacle": LayerSpec("1 where an unseen shadow lies deeper below the ground than the rover steps",
                                    "1", "binary"),
+    "hidden_obstacle": LayerSpec("1 where an unseen cell lies right behind a seen lethal one (its hidden far side)",
+                                 "1", "binary"),
     "depression": LayerSpec("depth below the lower of the highest ground either side (a bowl or trench)", "m",
                             "non-negative"),
     "overhead": LayerSpec("points above the rover's clearance and below its height over the ground (entangle)",

@@ -159,10 +159,43 @@ def test_hazard_recall_counts_a_hazard_only_if_it_was_marked_before_the_rover_ca
     # false-lethal: seen cells free in the truth that the map marks lethal
     free = np.argwhere(~truth)[:4]
     sensed.passable[free[:, 0], free[:, 1]] = [0.0, 0.0, 1.0, 1.0]
+    sensed.visibility[free[:, 0], free[:, 1]] = 2
     counts = tracker.counts()
     assert (counts.seen_free, counts.seen_free_marked_lethal) == (4, 2) and counts.false_lethal_rate == 0.5
+    sensed.visibility[free[0, 0], free[0, 1]] = 1  # a lethal guess about a swept cell is not a misreading
+    counts = tracker.counts()
+    assert (counts.seen_free, counts.seen_free_marked_lethal) == (3, 1)
 
 
 def test_a_bad_scan_policy_is_refused_with_the_choices():
     with pytest.raises(InputError, match="scan_policy must be one of"):
         RoverGridEnv(scan_policy="always")
+
+
+def test_a_false_lethal_cell_beside_the_start_does_not_send_the_planner_through_lethal_ground():
+    seeds = list(POLICY_HELDOUT_SEEDS)
+    env = RoverGridEnv(terrain_seeds=seeds, scan_policy="on_demand")
+    obs, _ = env.reset(seed=3, options={"terrain_seed": seeds[3]})
+    agent = PlannerAgent(env, "sensed")
+    grid = env.sensed.grid
+    x, y, yaw = env.x, env.y, env.yaw
+    cos, sin = math.cos(yaw), math.sin(yaw)
+    xs, ys = grid.cell_centers()
+    cx, cy = np.meshgrid(xs, ys)
+    along, across = (cx - x) * cos + (cy - y) * sin, (cy - y) * cos - (cx - x) * sin
+    # a wall 1.5 m ahead with a 2.4 m gap to the left, and a lethal cell 0.5 m beside the rover: inside the
+    # inflated radius, so no inflated plan leaves the start
+    wall = (np.abs(along - 1.5) < 0.13) & (np.abs(across) < 4.0) & ~((across > 0.3) & (across < 2.7))
+    beside = (np.abs(along) < 0.13) & (np.abs(across + 0.5) < 0.13)
+    env.sensed.passable[wall | beside] = 0.0
+    env.sensed.cost[wall | beside] = 1.0
+    env.sensed.passable[np.isnan(env.sensed.passable)] = 1.0  # the rest decided free, so only these cells matter
+    env.sensed.cost[np.isnan(env.sensed.cost)] = 0.0
+    env.goal = (x + 3.0 * cos, y + 3.0 * sin)
+    agent.reset()
+    agent.act(obs)
+    path = np.asarray(agent.path)
+    assert len(path) > 2
+    # the path passes the wall through its gap with the inflated clearance (the no-inflation fallback grazes it)
+    clearance = np.hypot(path[:, None, 0] - cx[wall][None], path[:, None, 1] - cy[wall][None]).min()
+    assert clearance >= env.cfg.profile.inscribed_radius + agent.margin - grid.resolution / 2

@@ -164,7 +164,14 @@ def test_a_box_shadow_is_not_a_negative_obstacle_but_the_box_is_lethal():
     assert np.any(cm.passable[on_box] == 0)
     shadow = cells_where(cm, lambda x, y: (x > 2.75) & (x < 3.5) & (np.abs(y) < 0.2))
     assert np.all(cm["visibility"][shadow] < 2)  # behind the box: passed over, never seen
-    assert np.all(np.isnan(cm.passable[shadow]))
+    # the shadow's first cells, right behind the lethal face, count as the hidden rest of the box; beyond them
+    # it is unknown, not free and not a hole
+    hidden = cm["hidden_obstacle"] == 1
+    behind = cells_where(cm, lambda x, y: (x > 2.75) & (x < 3.0) & (np.abs(y) < 0.2))
+    assert np.all(hidden[behind] & (cm.passable[behind] == 0))
+    far = shadow & ~hidden
+    assert far.sum() >= 3 and np.all(np.isnan(cm.passable[far]))
+    assert not np.any(hidden & (cm["visibility"] == 2))
 
 
 def test_a_floor_under_a_ceiling_is_passable_and_the_ceiling_counts_as_overhang():
@@ -353,4 +360,5 @@ def test_the_classifiers_cost_method_decides_a_world_map_too():
     assert any(name.startswith("p_") for name in cm.layers)  # the classifier's posteriors are layers of the map
     seen = cm["visibility"] == 2
     decided = np.isfinite(cm.passable)
-    assert decided.sum() > 50 and np.all(seen[decided] | (cm["negative_obstacle"][decided] == 1))
+    assert decided.sum() > 50
+    assert np.all(seen[decided] | (cm["negative_obstacle"][decided] == 1) | (cm["hidden_obstacle"][decided] == 1))

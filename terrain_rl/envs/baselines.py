@@ -78,12 +78,30 @@ class PlannerAgent:
                 passable[rows, cols], cost[rows, cols] = 1.0, 1.0
                 cost_map = CostMap(cost_map.grid, {"cost": cost, "passable": passable}, cost_map.metadata)
         # with the margin first; a rover already within it (or a sensed map that boxes it in with a false lethal
-        # cell) falls back to the plain inscribed radius, then to no inflation
-        for inflation in (self._inflation(self.margin), self._inflation(0.0), None):
-            result = Planner(cost_map, weight=self.weight, unknown=unknown, inflation=inflation).plan(start, goal)
+        # cell) falls back to the plain inscribed radius, then (sensed) to a map where the lethal cells that wall
+        # in its start are only the dearest ground, then to no inflation
+        attempts = [(cost_map, self._inflation(self.margin)), (cost_map, self._inflation(0.0))]
+        if self.map == "sensed":
+            attempts.append((self._start_freed(cost_map), self._inflation(0.0)))
+        attempts.append((cost_map, None))
+        for planning_map, inflation in attempts:
+            result = Planner(planning_map, weight=self.weight, unknown=unknown, inflation=inflation).plan(start,
+                                                                                                           goal)
             if result.success:
                 break
         self.path = result.path if result.success and len(result.path) else np.array([goal])
+
+    def _start_freed(self, cost_map: CostMap) -> CostMap:
+        """``cost_map`` with the lethal cells within the inflated radius of the rover's centre made the dearest
+        passable ground: the rover stands beside them already, and a plan must be able to lead it away."""
+        env = self.env
+        p = env.cfg.profile
+        xs, ys = cost_map.grid.cell_centers()
+        cx, cy = np.meshgrid(xs, ys)
+        near = (np.hypot(cx - env.x, cy - env.y) <= p.circumscribed_radius + self.margin) & (cost_map.passable == 0)
+        passable, cost = cost_map.passable.copy(), cost_map.cost.copy()
+        passable[near], cost[near] = 1.0, 1.0
+        return CostMap(cost_map.grid, {"cost": cost, "passable": passable}, cost_map.metadata)
 
     def act(self, observation=None):
         env = self.env

@@ -4,8 +4,8 @@
   the rover's footprint during an episode, the fraction the sensed map marked lethal while the rover was still
   at least ``decide`` (1.0 m) away from them; a hazard first marked when the rover is already upon it came too
   late to plan around.
-* **False-lethal rate**: of the seen cells (passability decided) that are free in the ground truth, the share the
-  map marked lethal, at the episode's end.
+* **False-lethal rate**: of the seen cells (points landed in them, passability decided) that are free in the
+  ground truth, the share the map marked lethal, at the episode's end.
 
 Cells are the map grid's; a map cell is lethal in the ground truth when any terrain cell under it is (the
 truth pooled as the envs pool it), and the footprint is the disc of the inscribed radius, whose entering a
@@ -79,7 +79,9 @@ class PerceptionTracker:
 
     def counts(self) -> PerceptionCounts:
         passable = self.sensed.passable
-        seen_free = np.isfinite(passable) & ~self.truth
+        # seen: points landed in the cell (an unseen cell the map calls lethal, a shadow or an obstacle's hidden
+        # side, is a guess about ground it has not seen, not a misreading of ground it has)
+        seen_free = (self.sensed.visibility == 2) & np.isfinite(passable) & ~self.truth
         return PerceptionCounts(hazards_met=int(self.met.sum()),
                                 hazards_marked_in_time=int((self.met & self.marked).sum()),
                                 seen_free=int(seen_free.sum()),

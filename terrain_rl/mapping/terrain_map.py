@@ -23,6 +23,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
 from ..costmap import CostMap
 from ..decision import CostMethod, ThresholdBaseline
@@ -47,6 +48,8 @@ LMS200_MAX_RANGE = 8.183
 OVERHANG_MARGIN = 0.25
 #: How far from a shadow (m) the ground that a negative obstacle is measured against may lie.
 SHADOW_REACH = 1.0
+#: How many cells behind a seen lethal cell an unseen cell counts as the hidden rest of that obstacle.
+HIDDEN_BACK_CELLS = 1
 #: How far either side (m) a seen cell's ``depression`` looks for the ground it lies below: bowls and trenches up
 #: to twice as wide are found, however gentle their sides.
 DEPRESSION_REACH = 1.0
@@ -387,8 +390,16 @@ class TerrainMap:
         lethal = entangled | (negative == 1) | deep
         passable[lethal] = 0.0
         cost[lethal] = 1.0
+        # the unseen cells right behind a seen obstacle are most likely the rest of it (a rock's far side): lethal,
+        # not unknown, so that a plan does not thread the gap between an obstacle and its own shadow
+        hidden = ~seen & ndimage.binary_dilation(seen & (passable == 0), structure=np.ones((3, 3), bool),
+                                                 iterations=HIDDEN_BACK_CELLS) if HIDDEN_BACK_CELLS else \
+            np.zeros(shape, bool)
+        passable[hidden] = 0.0
+        cost[hidden] = 1.0
         decision.update(passable=passable, cost=cost)
-        layers = {**features, **decision, "negative_obstacle": negative, "depression": depression}
+        layers = {**features, **decision, "negative_obstacle": negative, "depression": depression,
+                  "hidden_obstacle": hidden.astype(np.float64)}
         metadata = {"method": method.describe(), "source": "terrain map", "scans": self.scans,
                     "points_used": stats.points_used, "seconds": time.perf_counter() - start,
                     "max_obstacle_height": self.max_obstacle_height}
