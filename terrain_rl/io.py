@@ -1,4 +1,5 @@
-"""Point clouds in and out: ``.npy``, ``.npz``, ``.xyz``/``.csv``/``.txt``, ``.ply`` and ``.las``/``.laz``.
+"""Point clouds in and out: ``.npy``, ``.npz``, ``.xyz``/``.csv``/``.txt``, ``.ply``, ``.las``/``.laz`` and the CMU
+Oakland dataset's ``.xyz_label_conf`` (its label ids as ``classification``).
 
 :func:`read_points` returns a :class:`PointCloud`: the (N, 3) float64 coordinates plus whatever per-point
 fields the file has (``classification`` and ``intensity`` for LAS, any extra PLY vertex properties or
@@ -20,7 +21,9 @@ from .grid import as_points
 from .rangeimage import RANGE_IMAGE_FORMAT, RangeImage, to_points
 
 TEXT_SUFFIXES = (".xyz", ".csv", ".txt")
-SUPPORTED_SUFFIXES = (".npy", ".npz", *TEXT_SUFFIXES, ".ply", ".las", ".laz")
+#: The CMU Oakland 3-D point cloud files: ``x y z label_id confidence`` per line, ``#`` header lines.
+OAKLAND_SUFFIX = ".xyz_label_conf"
+SUPPORTED_SUFFIXES = (".npy", ".npz", *TEXT_SUFFIXES, OAKLAND_SUFFIX, ".ply", ".las", ".laz")
 _SUPPORTED = ", ".join(SUPPORTED_SUFFIXES)
 
 
@@ -58,7 +61,8 @@ def read_points(path) -> PointCloud:
                               f"supported formats are {_SUPPORTED}")
     if not path.is_file():
         raise FileFormatError(f"{path}: no such file")
-    reader = {".npy": _read_npy, ".npz": _read_npz, ".ply": _read_ply, ".las": _read_las, ".laz": _read_las}
+    reader = {".npy": _read_npy, ".npz": _read_npz, ".ply": _read_ply, ".las": _read_las, ".laz": _read_las,
+              OAKLAND_SUFFIX: _read_oakland}
     try:
         cloud = reader.get(suffix, _read_text)(path)
     except (FileFormatError, InputError):
@@ -122,6 +126,27 @@ def _read_npz(path: Path) -> PointCloud:
         fields = {name: data[name] for name in files
                   if name not in ("points", "x", "y", "z") and data[name].shape[:1] == (len(points),)}
     return PointCloud(points, fields)
+
+
+def _read_oakland(path: Path) -> PointCloud:
+    """An Oakland ``.xyz_label_conf`` file: its label ids become ``classification``, and ``confidence`` is kept
+    (2 marks ground truth)."""
+    text = path.read_text(encoding="utf-8", errors="strict")
+    if not any(line.strip() and not line.lstrip().startswith("#") for line in text.splitlines()):
+        raise FileFormatError(f"{path}: the file holds no points")
+    try:
+        array = np.loadtxt(_io.StringIO(text), comments="#", ndmin=2, dtype=np.float64)
+    except ValueError as exc:
+        raise FileFormatError(f"{path}: an Oakland .xyz_label_conf file has rows 'x y z label_id confidence' "
+                              f"({exc})") from exc
+    if array.shape[1] != 5:
+        raise FileFormatError(f"{path}: an Oakland .xyz_label_conf file has 5 columns (x y z label_id "
+                              f"confidence), this one has {array.shape[1]}")
+    labels = array[:, 3]
+    if not np.all(np.isfinite(labels)) or np.any(labels != np.round(labels)):
+        raise FileFormatError(f"{path}: the label ids (4th column) must be integers")
+    return PointCloud(array[:, :3], {"classification": labels.astype(np.int64),
+                                     "confidence": array[:, 4]})
 
 
 def _read_text(path: Path) -> PointCloud:
@@ -221,6 +246,15 @@ def write_points(path, points, fields: dict | None = None) -> None:
         columns = np.column_stack([cloud.points, *[np.asarray(v, dtype=np.float64) for v in cloud.fields.values()]])
         delimiter = "," if suffix == ".csv" else " "
         np.savetxt(path, columns, delimiter=delimiter, header=delimiter.join(names), comments="", fmt="%.17g")
+    elif suffix == OAKLAND_SUFFIX:
+        if "classification" not in cloud.fields:
+            raise InputError("an Oakland .xyz_label_conf file needs a 'classification' field (the label ids)")
+        confidence = np.asarray(cloud.fields.get("confidence", np.full(len(cloud), 2.0)), dtype=np.float64)
+        with open(path, "w", encoding="utf-8") as out:
+            out.write("#File format: x y z label_id confidence\n#  Ground truth => confidence = 2\n")
+            for (x, y, z), label, conf in zip(cloud.points, np.asarray(cloud.fields["classification"]), confidence,
+                                              strict=True):
+                out.write(f"{x:.17g} {y:.17g} {z:.17g} {int(label)} {conf:g}\n")
     elif suffix == ".ply":
         from plyfile import PlyData, PlyElement
 
