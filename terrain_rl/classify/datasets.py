@@ -126,16 +126,16 @@ def stack_scans(scans):
 
 
 # --------------------------------------------------------------------------------------------- real data
-def las_features(points) -> FeatureTable:
+def las_features(points, scales=LAS_SCALES) -> FeatureTable:
     """The per-point feature set of the real-data benchmark.
 
-    Scale-free saliencies at :data:`LAS_SCALES`, with scatter on a log scale (ground, roofs and vegetation
-    differ by orders of magnitude in λ2/λ0, which a Gaussian fits only in logs) and the log of height above
-    ground.
+    Scale-free saliencies at ``scales`` (metres; default :data:`LAS_SCALES`), with scatter on a log scale
+    (ground, roofs and vegetation differ by orders of magnitude in λ2/λ0, which a Gaussian fits only in logs) and
+    the log of height above ground.
     """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        table = point_features(points, scales=LAS_SCALES, ground_window=LAS_GROUND_WINDOW,
+        table = point_features(points, scales=tuple(scales), ground_window=LAS_GROUND_WINDOW,
                                ground_cell=LAS_GROUND_CELL)
     columns, names = [], []
     for scale in table.info["scales"]:

@@ -21,12 +21,15 @@ import numpy as np
 
 from ..classes import CLASS_NAMES, TerrainClass
 from ..errors import InputError
+from ..features.table import FeatureTable
+from ..io import read_points
 from ..rover import K10, RoverProfile
 from ..sim.presets import PRESETS
 from .costs import CELL_RESOLUTION, ClassifierCostMethod, CostTable
 from .datasets import (
     CLASSIFIER_HELDOUT_SEEDS,
     CLASSIFIER_TRAIN_SEEDS,
+    LAS_SCALES,
     QUICK_CLASSIFIER_HELDOUT_SEEDS,
     QUICK_CLASSIFIER_TRAIN_SEEDS,
     las_features,
@@ -154,6 +157,69 @@ def evaluate_las(train_path, test_path, mapping: LabelMapping | None = None, cla
         "test_points_per_second_features": int(m_test.size / t_feat) if t_feat > 0 else None,
         "test_points_without_features": int(np.count_nonzero(~f_test.valid[m_test])),
     }
+
+
+def evaluate_files(train_paths, test_paths, mapping: LabelMapping, *, classifier=None, scales=LAS_SCALES,
+                   log=None) -> dict:
+    """Train on labelled files, test on others, per point: the split is by file, never by point (neighbouring
+    points are not independent). Each file's features come from its own points (no neighbourhood spans two
+    files). ``mapping`` groups the files' class codes; a class of it without a training point is refused."""
+    train_paths, test_paths = [Path(p) for p in train_paths], [Path(p) for p in test_paths]
+    if not train_paths or not test_paths:
+        raise InputError("give at least one training file and one test file")
+    overlap = sorted({p.resolve() for p in train_paths} & {p.resolve() for p in test_paths})
+    if overlap:
+        raise InputError(f"{overlap[0].name} is both a training and a test file; split by file, or the figures "
+                         "measure memory, not generalisation")
+
+    def features_of(paths, role):
+        tables, names, masks, codes = [], [], [], []
+        for path in paths:
+            t0 = time.perf_counter()
+            cloud = read_points(path)
+            if "classification" not in cloud.fields:
+                raise InputError(f"{path}: has no per-point classification to {role} on")
+            named, mapped = mapping.apply(cloud.fields["classification"], source=str(path))
+            table = las_features(cloud.points, scales)
+            tables.append(table)
+            names.append(named)
+            masks.append(mapped)
+            codes.append(cloud.fields["classification"])
+            if log:
+                log(f"  {role} {path.name}: {int(mapped.sum())} labelled points, features in "
+                    f"{time.perf_counter() - t0:.1f} s")
+        values = np.concatenate([t.values for t in tables])
+        return FeatureTable(values, tables[0].names, None, dict(tables[0].info)), np.concatenate(names), \
+            np.concatenate(masks), np.concatenate(codes)
+
+    f_train, n_train, m_train, c_train = features_of(train_paths, "train")
+    mapping.check_training(c_train, source=", ".join(p.name for p in train_paths))
+    f_test, n_test, m_test, _ = features_of(test_paths, "test")
+    classifier = default_file_classifier() if classifier is None else classifier
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        classifier.fit(f_train.select(m_train), n_train[m_train].astype(str))
+    t_fit = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    pred = np.asarray(classifier.predict(f_test.select(m_test))).astype(str)
+    t_pred = time.perf_counter() - t0
+    truth = n_test[m_test].astype(str)
+    labels = list(mapping.names)
+    metrics = class_metrics(truth, pred, labels + ["unknown"])
+    return {"benchmark": "files", "train": [p.name for p in train_paths], "test": [p.name for p in test_paths],
+            "mapping": mapping.to_dict(), "class_names": labels, "scales": [float(s) for s in scales],
+            "classifier": type(classifier).__name__, "train_points": int(m_train.sum()),
+            "test_points": int(m_test.sum()), "classes": metrics, "accuracy": metrics["accuracy"],
+            "macro_f1": metrics["macro_f1"], "seconds": {"fit": t_fit, "predict": t_pred}}
+
+
+def default_file_classifier(random_state: int = 0) -> SaliencyGMMClassifier:
+    """The classifier ``evaluate_files`` fits by default: as the LAS benchmark's, diagonal covariances (the
+    per-point features are many and correlated less than the cells'), components chosen by BIC, each class's
+    mixture fitted on at most 20,000 of its points."""
+    return SaliencyGMMClassifier(n_components="bic", covariance_type="diag", random_state=random_state,
+                                 max_fit_samples=20_000)
 
 
 def run_evaluation(las_pairs=(), mapping: LabelMapping | None = None, synthetic: bool = True, quick: bool = False,

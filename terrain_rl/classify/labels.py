@@ -66,7 +66,8 @@ class LabelMapping:
         try:
             text = path.read_text()
         except OSError as exc:
-            raise FileFormatError(f"{path}: cannot read the label mapping ({exc})") from exc
+            hint = "" if path.suffix else f"; or name a shipped mapping: {', '.join(shipped_mappings())}"
+            raise FileFormatError(f"{path}: cannot read the label mapping ({exc}){hint}") from exc
         try:
             if path.suffix.lower() in (".yaml", ".yml"):
                 import yaml
