@@ -123,6 +123,18 @@ def evaluate_synthetic(train_seeds=CLASSIFIER_TRAIN_SEEDS, test_seeds=CLASSIFIER
     return results
 
 
+def _fit_predict(classifier, train: FeatureTable, names, test: FeatureTable):
+    """(predicted names, fit seconds, predict seconds) of ``classifier`` fitted on ``train`` → ``names``."""
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():  # EM's convergence chatter on tiny classes says nothing a user can act on
+        warnings.simplefilter("ignore")
+        classifier.fit(train, np.asarray(names).astype(str))
+    t_fit = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    pred = np.asarray(classifier.predict(test)).astype(str)
+    return pred, t_fit, time.perf_counter() - t0
+
+
 def evaluate_las(train_path, test_path, mapping: LabelMapping | None = None, classifier=None) -> dict:
     """Train on one labelled LAS/LAZ file, test on another (per point)."""
     mapping = LabelMapping.default() if mapping is None else mapping
@@ -137,17 +149,11 @@ def evaluate_las(train_path, test_path, mapping: LabelMapping | None = None, cla
     f_test = las_features(p_test)
     t_feat = time.perf_counter() - t0
     classifier = SaliencyGMMClassifier(covariance_type="diag", random_state=0) if classifier is None else classifier
-    t0 = time.perf_counter()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        classifier.fit(f_train.select(m_train), n_train[m_train].astype(str))
-    t_fit = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    pred = classifier.predict(f_test.select(m_test))
-    t_pred = time.perf_counter() - t0
+    pred, t_fit, t_pred = _fit_predict(classifier, f_train.select(m_train), n_train[m_train],
+                                       f_test.select(m_test))
     truth = n_test[m_test].astype(str)
     labels = list(mapping.names)
-    metrics = class_metrics(truth, pred.astype(str), labels + ["unknown"])
+    metrics = class_metrics(truth, pred, labels + ["unknown"])
     return {
         "benchmark": "las", "train": Path(train_path).name, "test": Path(test_path).name,
         "mapping": mapping.to_dict(), "train_points": int(m_train.sum()), "test_points": int(m_test.sum()),
@@ -196,14 +202,8 @@ def evaluate_files(train_paths, test_paths, mapping: LabelMapping, *, classifier
     mapping.check_training(c_train, source=", ".join(p.name for p in train_paths))
     f_test, n_test, m_test, _ = features_of(test_paths, "test")
     classifier = default_file_classifier() if classifier is None else classifier
-    t0 = time.perf_counter()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        classifier.fit(f_train.select(m_train), n_train[m_train].astype(str))
-    t_fit = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    pred = np.asarray(classifier.predict(f_test.select(m_test))).astype(str)
-    t_pred = time.perf_counter() - t0
+    pred, t_fit, t_pred = _fit_predict(classifier, f_train.select(m_train), n_train[m_train],
+                                       f_test.select(m_test))
     truth = n_test[m_test].astype(str)
     labels = list(mapping.names)
     metrics = class_metrics(truth, pred, labels + ["unknown"])
