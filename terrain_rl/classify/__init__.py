@@ -1,6 +1,7 @@
 """Terrain classification: the EM/Bayesian saliency classifier, the paper's threshold rule as an estimator,
 class → cost tables, persistence without pickle, label mappings and the evaluation."""
 
+from .boosted import BoostedTerrainClassifier
 from .costs import CELL_RESOLUTION, ClassifierCostMethod, CostTable, class_name
 from .gmm import PredictionWithRejection, SaliencyGMMClassifier
 from .labels import ASPRS_DEFAULT, LabelMapping
@@ -22,6 +23,7 @@ def default_model(rover=None) -> ClassifierCostMethod:
 
 __all__ = [
     "ASPRS_DEFAULT",
+    "BoostedTerrainClassifier",
     "ClassifierCostMethod",
     "DEFAULT_MODEL",
     "DEFAULT_MODEL_RESOLUTION",

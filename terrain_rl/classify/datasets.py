@@ -146,6 +146,28 @@ def las_features(points, scales=LAS_SCALES) -> FeatureTable:
     return FeatureTable(np.column_stack(columns), tuple(names), table.neighbors, dict(table.info))
 
 
+def saliency_features(points, scales=LAS_SCALES) -> FeatureTable:
+    """Every per-point feature at ``scales`` (linear, surface and scatter saliencies, verticality and the
+    neighbourhood's height spread), scatter and the height spread on log scales, and the log of height above
+    ground: the richer set of the Oakland experiments, where wires (linear) and poles (vertical) matter."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        table = point_features(points, scales=tuple(scales), ground_window=LAS_GROUND_WINDOW,
+                               ground_cell=LAS_GROUND_CELL)
+    columns, names = [], []
+    for scale in table.info["scales"]:
+        for name in ("linear", "surface", "verticality", "z_range", "z_above_min"):
+            columns.append(table.column(f"{name}@{scale}"))
+            names.append(f"{name}@{scale}")
+        columns.append(np.log10(table.column(f"scatter@{scale}") + 1e-4))
+        names.append(f"log_scatter@{scale}")
+        columns.append(np.log10(table.column(f"z_std@{scale}") + 1e-3))
+        names.append(f"log_z_std@{scale}")
+    columns.append(np.log1p(np.maximum(table.column("height_above_ground"), 0.0)))
+    names.append("log1p_height_above_ground")
+    return FeatureTable(np.column_stack(columns), tuple(names), table.neighbors, dict(table.info))
+
+
 def read_labelled(path, mapping: LabelMapping):
     """(points, class names, mapped mask) of a labelled point cloud."""
     from ..io import read_points

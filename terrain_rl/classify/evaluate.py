@@ -34,6 +34,7 @@ from .datasets import (
     QUICK_CLASSIFIER_TRAIN_SEEDS,
     las_features,
     read_labelled,
+    saliency_features,
     stack_scans,
     synthetic_scans,
 )
@@ -166,10 +167,16 @@ def evaluate_las(train_path, test_path, mapping: LabelMapping | None = None, cla
 
 
 def evaluate_files(train_paths, test_paths, mapping: LabelMapping, *, classifier=None, scales=LAS_SCALES,
-                   log=None) -> dict:
+                   features: str = "las", log=None) -> dict:
     """Train on labelled files, test on others, per point: the split is by file, never by point (neighbouring
     points are not independent). Each file's features come from its own points (no neighbourhood spans two
-    files). ``mapping`` groups the files' class codes; a class of it without a training point is refused."""
+    files): ``features`` is ``"las"`` (:func:`~terrain_rl.classify.datasets.las_features`) or ``"saliency"``
+    (:func:`~terrain_rl.classify.datasets.saliency_features`). ``mapping`` groups the files' class codes; a class
+    of it without a training point is refused."""
+    feature_sets = {"las": las_features, "saliency": saliency_features}
+    if features not in feature_sets:
+        raise InputError(f"unknown feature set {features!r}; choose las or saliency")
+    make_features = feature_sets[features]
     train_paths, test_paths = [Path(p) for p in train_paths], [Path(p) for p in test_paths]
     if not train_paths or not test_paths:
         raise InputError("give at least one training file and one test file")
@@ -186,7 +193,7 @@ def evaluate_files(train_paths, test_paths, mapping: LabelMapping, *, classifier
             if "classification" not in cloud.fields:
                 raise InputError(f"{path}: has no per-point classification to {role} on")
             named, mapped = mapping.apply(cloud.fields["classification"], source=str(path))
-            table = las_features(cloud.points, scales)
+            table = make_features(cloud.points, scales)
             tables.append(table)
             names.append(named)
             masks.append(mapped)
@@ -209,9 +216,22 @@ def evaluate_files(train_paths, test_paths, mapping: LabelMapping, *, classifier
     metrics = class_metrics(truth, pred, labels + ["unknown"])
     return {"benchmark": "files", "train": [p.name for p in train_paths], "test": [p.name for p in test_paths],
             "mapping": mapping.to_dict(), "class_names": labels, "scales": [float(s) for s in scales],
+            "features": features,
             "classifier": type(classifier).__name__, "train_points": int(m_train.sum()),
             "test_points": int(m_test.sum()), "classes": metrics, "accuracy": metrics["accuracy"],
             "macro_f1": metrics["macro_f1"], "seconds": {"fit": t_fit, "predict": t_pred}}
+
+
+def file_classifier(model: str = "gmm", random_state: int = 0):
+    """The learner ``evaluate_files`` fits: ``"gmm"`` (:func:`default_file_classifier`) or ``"boosted"``
+    (:class:`~terrain_rl.classify.boosted.BoostedTerrainClassifier`, classes balanced, 200 trees per class)."""
+    if model == "gmm":
+        return default_file_classifier(random_state)
+    if model == "boosted":
+        from .boosted import BoostedTerrainClassifier
+
+        return BoostedTerrainClassifier(max_iter=200, class_weight="balanced", random_state=random_state)
+    raise InputError(f"unknown model {model!r}; choose gmm or boosted")
 
 
 def default_file_classifier(random_state: int = 0) -> SaliencyGMMClassifier:

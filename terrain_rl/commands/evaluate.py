@@ -23,10 +23,14 @@ def add_parser(subparsers):
     p.add_argument("--labels", default="asprs",
                    help="label mapping for --train/--test: a shipped one (asprs, oakland-3class, "
                         "oakland-5class) or a .json/.yaml file (default asprs)")
-    p.add_argument("--model", choices=("gmm",), default="gmm",
-                   help="learner for --train/--test (gmm: the EM/Bayes saliency classifier)")
+    p.add_argument("--model", choices=("gmm", "boosted"), default="gmm",
+                   help="learner for --train/--test: gmm, the EM/Bayes saliency classifier (default), or boosted, "
+                        "gradient-boosted trees with calibrated probabilities")
     p.add_argument("--scales", default="1,2,4", help="neighbourhood radii in metres for --train/--test "
                    "(default 1,2,4)")
+    p.add_argument("--features", choices=("las", "saliency"), default="las",
+                   help="per-point features for --train/--test: las (log scatter per radius, height above ground; "
+                        "default) or saliency (linear, surface, scatter, verticality, height spread per radius)")
     p.add_argument("--json", help="with --train/--test: write every number here")
     p.add_argument("--figure", help="with --train/--test: write the confusion matrix here (PNG)")
     p.add_argument("--no-synthetic", action="store_true", help="skip the synthetic benchmark")
@@ -58,7 +62,7 @@ def _evaluate_files(args) -> int:
     from pathlib import Path
 
     from .._json import json_default
-    from ..classify.evaluate import evaluate_files
+    from ..classify.evaluate import evaluate_files, file_classifier
     from ..classify.labels import LabelMapping
     from ..errors import InputError
 
@@ -74,7 +78,8 @@ def _evaluate_files(args) -> int:
         if path and not Path(path).parent.is_dir():
             raise InputError(f"{path}: its folder does not exist")
     mapping = LabelMapping.load(args.labels)
-    result = evaluate_files(args.train, args.test, mapping, scales=scales, log=print)
+    result = evaluate_files(args.train, args.test, mapping, classifier=file_classifier(args.model), scales=scales,
+                            features=args.features, log=print)
     metrics = result["classes"]
     print(f"\n{result['classifier']} on {result['test_points']} test points ({', '.join(result['test'])}), "
           f"trained on {result['train_points']} ({', '.join(result['train'])}):\n")

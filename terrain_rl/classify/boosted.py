@@ -1,0 +1,299 @@
+"""Gradient-boosted trees for terrain classes: scikit-learn's HistGradientBoostingClassifier, with temperature-
+calibrated probabilities, a reject option, and trees exported to plain arrays (no pickle).
+
+:class:`BoostedTerrainClassifier` fits a ``HistGradientBoostingClassifier`` on the training points, then copies
+its trees (each node's feature, threshold, missing-value side, children and leaf value) into arrays; prediction
+walks those arrays in compiled code, fitted or loaded alike, so a saved model predicts exactly what the fitted
+one did. Probabilities are the softmax of the raw scores over a temperature fitted on a held-out part of the
+training points (one number, by minimum log-loss; Guo et al. 2017), so a 0.9 means about 90 %.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numba
+import numpy as np
+from sklearn.base import BaseEstimator, ClassifierMixin
+from sklearn.utils.multiclass import check_classification_targets
+from sklearn.utils.validation import check_is_fitted, validate_data
+
+from ..classes import TerrainClass
+from ..errors import FileFormatError, InputError
+
+BOOSTED_FORMAT = "terrain_rl.boosted_classifier"
+BOOSTED_VERSION = 1
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def forest_raw_kernel(X, tree_class, tree_start, feature, threshold, missing_left, left, right, is_leaf, value,
+                      baseline, out):
+    """Raw scores: ``baseline`` plus, for every tree, the leaf value X's row reaches, added to the tree's class.
+    A NaN goes to the side the tree learned for missing values; otherwise x ≤ threshold goes left."""
+    n = X.shape[0]
+    for i in range(n):
+        for k in range(baseline.shape[0]):
+            out[i, k] = baseline[k]
+        for t in range(tree_start.shape[0] - 1):
+            node = tree_start[t]
+            while not is_leaf[node]:
+                x = X[i, feature[node]]
+                if math.isnan(x):
+                    go_left = missing_left[node]
+                else:
+                    go_left = x <= threshold[node]
+                node = tree_start[t] + (left[node] if go_left else right[node])
+            out[i, tree_class[t]] += value[node]
+
+
+class BoostedTerrainClassifier(ClassifierMixin, BaseEstimator):
+    """Histogram gradient-boosted trees with calibrated probabilities and a reject option.
+
+    Args:
+        max_iter, learning_rate, max_leaf_nodes, min_samples_leaf, l2_regularization: passed to
+            ``HistGradientBoostingClassifier``.
+        class_weight: ``None``, ``"balanced"`` (rare classes, e.g. wires, weigh as much as common ones) or a dict
+            label → weight.
+        calibration_fraction: share of the training points (per class, seeded) held out to fit the temperature;
+            0 for none (temperature 1).
+        reject_threshold: a calibrated probability below which ``predict`` returns ``unknown_label``; None
+            never rejects.
+        unknown_label: the label of rejected rows; None means ``TerrainClass.UNKNOWN`` (7) for integer labels
+            and ``"unknown"`` for string labels.
+        random_state: seeds the held-out split and the trees.
+
+    Fitted attributes: ``classes_``, ``n_features_in_``, ``feature_set_`` (column names of a FeatureTable, or
+    None), ``temperature_``, ``n_iter_``, and the exported trees ``forest_`` (a dict of arrays).
+    """
+
+    def __init__(self, max_iter=200, learning_rate=0.1, max_leaf_nodes=31, min_samples_leaf=20,
+                 l2_regularization=0.0, class_weight=None, calibration_fraction=0.1, reject_threshold=None,
+                 unknown_label=None, random_state=None):
+        self.max_iter = max_iter
+        self.learning_rate = learning_rate
+        self.max_leaf_nodes = max_leaf_nodes
+        self.min_samples_leaf = min_samples_leaf
+        self.l2_regularization = l2_regularization
+        self.class_weight = class_weight
+        self.calibration_fraction = calibration_fraction
+        self.reject_threshold = reject_threshold
+        self.unknown_label = unknown_label
+        self.random_state = random_state
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.input_tags.allow_nan = True
+        return tags
+
+    def _check_params(self):
+        if not 0.0 <= float(self.calibration_fraction) < 0.5:
+            raise InputError(f"calibration_fraction must be in [0, 0.5), got {self.calibration_fraction!r}")
+        if self.reject_threshold is not None and not 0.0 <= float(self.reject_threshold) <= 1.0:
+            raise InputError(f"reject_threshold is a probability in [0, 1] or None, got {self.reject_threshold!r}")
+        if self.class_weight is not None and self.class_weight != "balanced" and not isinstance(self.class_weight,
+                                                                                                  dict):
+            raise InputError(f"class_weight must be None, 'balanced' or a dict label → weight, got "
+                             f"{self.class_weight!r}")
+
+    def fit(self, X, y):
+        """Fit the trees on all but a held-out part of each class, then the temperature on that part."""
+        from sklearn.ensemble import HistGradientBoostingClassifier
+
+        self._check_params()
+        names = getattr(X, "feature_names", None)
+        X, y = validate_data(self, X, y, ensure_all_finite="allow-nan")
+        check_classification_targets(y)
+        self.feature_set_ = None if names is None else tuple(str(n) for n in names)
+        classes, y_index = np.unique(y, return_inverse=True)
+        if classes.size < 2:
+            raise InputError(f"fitting needs at least two classes, got one class ({classes[0]!r}) in {y.size} "
+                             "samples: a classifier of one class has nothing to decide")
+        self.classes_ = classes
+        rng = np.random.default_rng(self.random_state if isinstance(self.random_state, (int, np.integer))
+                                    else None)
+        held = np.zeros(y.size, bool)
+        if self.calibration_fraction > 0:
+            for k in range(classes.size):
+                members = np.nonzero(y_index == k)[0]
+                take = int(round(members.size * self.calibration_fraction))
+                if members.size - take >= 2 and take >= 1:
+                    held[rng.choice(members, take, replace=False)] = True
+        model = HistGradientBoostingClassifier(
+            max_iter=self.max_iter, learning_rate=self.learning_rate, max_leaf_nodes=self.max_leaf_nodes,
+            min_samples_leaf=self.min_samples_leaf, l2_regularization=self.l2_regularization,
+            class_weight=self.class_weight, early_stopping=False, random_state=self.random_state)
+        fit_rows = ~held if held.any() and np.unique(y_index[~held]).size == classes.size else np.ones(y.size, bool)
+        model.fit(X[fit_rows], y_index[fit_rows])
+        if model.classes_.size != classes.size:
+            raise InputError("a class lost all its points to the calibration split; lower calibration_fraction")
+        self.forest_ = export_forest(model)
+        self.n_iter_ = int(model.n_iter_)
+        self.temperature_ = 1.0
+        if held.any() and fit_rows.sum() < y.size:
+            self.temperature_ = fit_temperature(self._raw(X[held]), y_index[held])
+        return self
+
+    def _validated(self, X):
+        check_is_fitted(self, "forest_")
+        names = getattr(X, "feature_names", None)
+        if self.feature_set_ is not None and names is not None and tuple(str(n) for n in names) != self.feature_set_:
+            raise InputError(f"the features {list(names)} are not the ones this model was fitted on "
+                             f"({list(self.feature_set_)}); build them with the same feature set")
+        return validate_data(self, X, reset=False, ensure_all_finite="allow-nan")
+
+    def _raw(self, X):
+        f = self.forest_
+        X = np.ascontiguousarray(X, dtype=np.float64)
+        out = np.empty((X.shape[0], f["baseline"].size))
+        forest_raw_kernel(X, f["tree_class"], f["tree_start"], f["feature"], f["threshold"], f["missing_left"],
+                          f["left"], f["right"], f["is_leaf"], f["value"], f["baseline"], out)
+        return out
+
+    def decision_function(self, X):
+        raw = self._raw(self._validated(X))
+        return raw[:, 0] if raw.shape[1] == 1 else raw
+
+    def predict_proba(self, X):
+        """Calibrated class probabilities, (N, n_classes)."""
+        return _probabilities(self._raw(self._validated(X)) / self.temperature_)
+
+    def predict(self, X):
+        proba = self.predict_proba(X)
+        labels = self.classes_[np.argmax(proba, axis=1)]
+        if self.reject_threshold is None:
+            return labels
+        rejected = proba.max(axis=1) < self.reject_threshold
+        if not rejected.any():
+            return labels
+        unknown = self._unknown()
+        out = labels.astype(object) if not isinstance(unknown, type(labels.flat[0])) else labels.copy()
+        out[rejected] = unknown
+        return out
+
+    def _unknown(self):
+        if self.unknown_label is not None:
+            return self.unknown_label
+        return "unknown" if self.classes_.dtype.kind in "UO" else int(TerrainClass.UNKNOWN)
+
+    # -------------------------------------------------------------------------------------- persistence
+    def save(self, path) -> None:
+        """Write the model as ``.npz`` of plain arrays and a JSON header: no pickle, nothing that runs code."""
+        check_is_fitted(self, "forest_")
+        header = {"params": self.get_params(), "classes": self.classes_.tolist(),
+                  "classes_kind": self.classes_.dtype.kind, "temperature": self.temperature_,
+                  "n_features_in": int(self.n_features_in_), "n_iter": self.n_iter_,
+                  "feature_set": None if self.feature_set_ is None else list(self.feature_set_)}
+        arrays = {f"forest_{name}": value for name, value in self.forest_.items()}
+        with open(path, "wb") as out:  # a file object, so that numpy writes exactly the named file
+            np.savez(out, __format__=np.array(BOOSTED_FORMAT), __version__=np.array(BOOSTED_VERSION),
+                     __header__=np.array(json.dumps(header)), **arrays)
+
+    @classmethod
+    def load(cls, path) -> BoostedTerrainClassifier:
+        """Read a model written by :meth:`save`; refuse any other file with a :class:`FileFormatError`."""
+        from .._npz import CORRUPT_FILE_ERRORS
+
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                files = set(data.files)
+                if "__format__" not in files or str(data["__format__"]) != BOOSTED_FORMAT:
+                    raise FileFormatError(f"{path}: not a terrain_rl boosted classifier (expected format "
+                                          f"{BOOSTED_FORMAT})")
+                version = int(data["__version__"])
+                if version != BOOSTED_VERSION:
+                    raise FileFormatError(f"{path}: boosted classifier format version {version}; this terrain_rl "
+                                          f"reads version {BOOSTED_VERSION}")
+                header = json.loads(str(data["__header__"]))
+                forest = {name[len("forest_"):]: data[name] for name in files if name.startswith("forest_")}
+        except FileFormatError:
+            raise
+        except CORRUPT_FILE_ERRORS as exc:
+            raise FileFormatError(f"{path}: not a readable boosted classifier ({type(exc).__name__}: {exc})") \
+                from exc
+        missing = sorted(set(FOREST_ARRAYS) - set(forest))
+        if missing:
+            raise FileFormatError(f"{path}: the model lacks the tree arrays {', '.join(missing)}")
+        model = cls(**header["params"])
+        kind = header["classes_kind"]
+        model.classes_ = np.asarray(header["classes"], dtype=np.int64 if kind in "iu" else
+                                    (np.float64 if kind == "f" else None))
+        if model.classes_.dtype.kind == "O":
+            model.classes_ = model.classes_.astype(str)
+        model.temperature_ = float(header["temperature"])
+        model.n_features_in_ = int(header["n_features_in"])
+        model.n_iter_ = int(header["n_iter"])
+        model.feature_set_ = None if header["feature_set"] is None else tuple(header["feature_set"])
+        model.forest_ = {name: np.ascontiguousarray(forest[name], dtype=dtype) for name, dtype in FOREST_ARRAYS.items()}
+        _check_forest(model.forest_, model.n_features_in_, path)
+        return model
+
+
+#: The arrays of an exported forest and their dtypes.
+FOREST_ARRAYS = {"tree_class": np.int64, "tree_start": np.int64, "feature": np.int64, "threshold": np.float64,
+                 "missing_left": np.bool_, "left": np.int64, "right": np.int64, "is_leaf": np.bool_,
+                 "value": np.float64, "baseline": np.float64}
+
+
+def export_forest(model) -> dict:
+    """A fitted ``HistGradientBoostingClassifier``'s trees as flat arrays (node indices relative to each tree's
+    first node). Categorical splits are not used by terrain_rl's features, and refused."""
+    nodes, tree_class, starts = [], [], [0]
+    for per_iteration in model._predictors:
+        for k, predictor in enumerate(per_iteration):
+            if np.any(predictor.nodes["is_categorical"]):
+                raise InputError("categorical splits cannot be exported; the features must be numeric")
+            nodes.append(predictor.nodes)
+            tree_class.append(k)
+            starts.append(starts[-1] + len(predictor.nodes))
+    all_nodes = np.concatenate(nodes)
+    return {"tree_class": np.asarray(tree_class, np.int64), "tree_start": np.asarray(starts, np.int64),
+            "feature": all_nodes["feature_idx"].astype(np.int64),
+            "threshold": all_nodes["num_threshold"].astype(np.float64),
+            "missing_left": all_nodes["missing_go_to_left"].astype(bool),
+            "left": all_nodes["left"].astype(np.int64),
+            "right": all_nodes["right"].astype(np.int64), "is_leaf": all_nodes["is_leaf"].astype(bool),
+            "value": all_nodes["value"].astype(np.float64),
+            "baseline": np.asarray(model._baseline_prediction, np.float64).reshape(-1)}
+
+
+def _check_forest(forest: dict, n_features: int, path) -> None:
+    """Refuse a forest whose indices would walk outside its arrays (a corrupt or hostile file)."""
+    starts, n_nodes = forest["tree_start"], forest["feature"].size
+    sizes = np.diff(starts)
+    ok = starts.size >= 2 and starts[0] == 0 and starts[-1] == n_nodes and np.all(sizes > 0)
+    ok = ok and all(forest[name].size == n_nodes for name in ("threshold", "missing_left", "left", "right",
+                                                              "is_leaf", "value"))
+    ok = ok and forest["tree_class"].size == sizes.size and np.all(forest["tree_class"] >= 0) \
+        and np.all(forest["tree_class"] < forest["baseline"].size)
+    if ok:
+        tree_of = np.repeat(np.arange(sizes.size), sizes)
+        inner = ~forest["is_leaf"]
+        size_of = sizes[tree_of]
+        ok = bool(np.all((forest["feature"][inner] >= 0) & (forest["feature"][inner] < n_features))
+                  and np.all((forest["left"][inner] > 0) & (forest["left"][inner] < size_of[inner]))
+                  and np.all((forest["right"][inner] > 0) & (forest["right"][inner] < size_of[inner])))
+    if not ok:
+        raise FileFormatError(f"{path}: the model's trees are inconsistent (indices out of range); the file is "
+                              "corrupt or not written by terrain_rl")
+
+
+def _probabilities(raw: np.ndarray) -> np.ndarray:
+    if raw.shape[1] == 1:  # binary: one score, the log-odds of the second class
+        p1 = 1.0 / (1.0 + np.exp(-raw[:, 0]))
+        return np.column_stack([1.0 - p1, p1])
+    shifted = raw - raw.max(axis=1, keepdims=True)
+    e = np.exp(shifted)
+    return e / e.sum(axis=1, keepdims=True)
+
+
+def fit_temperature(raw: np.ndarray, y_index: np.ndarray) -> float:
+    """The temperature T > 0 minimising the log-loss of softmax(raw / T) on held-out rows."""
+    from scipy.optimize import minimize_scalar
+
+    def loss(log_t):
+        p = _probabilities(raw / math.exp(log_t))
+        return -float(np.mean(np.log(np.clip(p[np.arange(y_index.size), y_index], 1e-12, None))))
+
+    result = minimize_scalar(loss, bounds=(-3.0, 3.0), method="bounded")
+    return float(math.exp(result.x))
