@@ -126,6 +126,15 @@ def stack_scans(scans):
 
 
 # --------------------------------------------------------------------------------------------- real data
+def _point_table(points, scales) -> FeatureTable:
+    """``point_features`` at ``scales`` with height above ground, its too-few-neighbours warning silenced (the
+    points it leaves without features are predicted unknown, and the evaluations count them)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return point_features(points, scales=tuple(scales), ground_window=LAS_GROUND_WINDOW,
+                              ground_cell=LAS_GROUND_CELL)
+
+
 def las_features(points, scales=LAS_SCALES) -> FeatureTable:
     """The per-point feature set of the real-data benchmark.
 
@@ -133,10 +142,7 @@ def las_features(points, scales=LAS_SCALES) -> FeatureTable:
     (ground, roofs and vegetation differ by orders of magnitude in λ2/λ0, which a Gaussian fits only in logs) and
     the log of height above ground.
     """
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        table = point_features(points, scales=tuple(scales), ground_window=LAS_GROUND_WINDOW,
-                               ground_cell=LAS_GROUND_CELL)
+    table = _point_table(points, scales)
     columns, names = [], []
     for scale in table.info["scales"]:
         columns.append(np.log10(table.column(f"scatter@{scale}") + 1e-4))
@@ -150,10 +156,7 @@ def saliency_features(points, scales=LAS_SCALES) -> FeatureTable:
     """Every per-point feature at ``scales`` (linear, surface and scatter saliencies, verticality and the
     neighbourhood's height spread), scatter and the height spread on log scales, and the log of height above
     ground: the richer set of the Oakland experiments, where wires (linear) and poles (vertical) matter."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        table = point_features(points, scales=tuple(scales), ground_window=LAS_GROUND_WINDOW,
-                               ground_cell=LAS_GROUND_CELL)
+    table = _point_table(points, scales)
     columns, names = [], []
     for scale in table.info["scales"]:
         for name in ("linear", "surface", "verticality", "z_range", "z_above_min"):
