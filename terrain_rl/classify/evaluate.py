@@ -124,7 +124,7 @@ def evaluate_synthetic(train_seeds=CLASSIFIER_TRAIN_SEEDS, test_seeds=CLASSIFIER
     return results
 
 
-def _fit_predict(classifier, train: FeatureTable, names, test: FeatureTable):
+def fit_predict(classifier, train: FeatureTable, names, test: FeatureTable):
     """(predicted names, fit seconds, predict seconds) of ``classifier`` fitted on ``train`` → ``names``."""
     t0 = time.perf_counter()
     with warnings.catch_warnings():  # EM's convergence chatter on tiny classes says nothing a user can act on
@@ -150,7 +150,7 @@ def evaluate_las(train_path, test_path, mapping: LabelMapping | None = None, cla
     f_test = las_features(p_test)
     t_feat = time.perf_counter() - t0
     classifier = SaliencyGMMClassifier(covariance_type="diag", random_state=0) if classifier is None else classifier
-    pred, t_fit, t_pred = _fit_predict(classifier, f_train.select(m_train), n_train[m_train],
+    pred, t_fit, t_pred = fit_predict(classifier, f_train.select(m_train), n_train[m_train],
                                        f_test.select(m_test))
     truth = n_test[m_test].astype(str)
     labels = list(mapping.names)
@@ -209,7 +209,7 @@ def evaluate_files(train_paths, test_paths, mapping: LabelMapping, *, classifier
     mapping.check_training(c_train, source=", ".join(p.name for p in train_paths))
     f_test, n_test, m_test, _ = features_of(test_paths, "test")
     classifier = default_file_classifier() if classifier is None else classifier
-    pred, t_fit, t_pred = _fit_predict(classifier, f_train.select(m_train), n_train[m_train],
+    pred, t_fit, t_pred = fit_predict(classifier, f_train.select(m_train), n_train[m_train],
                                        f_test.select(m_test))
     truth = n_test[m_test].astype(str)
     labels = list(mapping.names)

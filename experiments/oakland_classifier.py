@@ -1,0 +1,119 @@
+"""The saliency classifier on real labelled ground-level LIDAR: CMU Oakland part 2, leave one file out.
+
+    python experiments/oakland_classifier.py [--data ../shared/data/oakland]
+
+Each of the ten part-2 files is the test file once, the other nine the training set (split by file, never by
+point). Features come from each file's own points: ``las_features`` (log scatter at each scale and the log of
+height above ground, the airborne-LAS set) and ``saliency_features`` (linear, surface, scatter, verticality and
+the neighbourhood's height spread at each scale), each at the radii (1, 2, 4) m and (0.5, 1, 2) m. The learners:
+``default_file_classifier()`` (SaliencyGMMClassifier, diagonal covariances, BIC) on every feature set, and
+BoostedTerrainClassifier (classes balanced, 100 trees per class, fitted on a seeded subsample of at most 150,000
+of the nine training files' points) on ``saliency_features``. Per-class F1 and macro-F1 are
+over all ten test files' points together; points with too few neighbours for a feature are predicted unknown
+and count as errors. Both groupings: Vandapel's three classes and Munoz et al.'s five. Replaces the generated
+block ``oakland`` of docs/results/oakland.md; exits 1 if the issue's targets are missed (3-class macro-F1 ≥
+0.88 and linear F1 ≥ 0.70, 5-class macro-F1 ≥ 0.75, for the best configuration). About 15 minutes on 2 cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from terrain_rl.classify.boosted import BoostedTerrainClassifier
+from terrain_rl.classify.datasets import las_features, saliency_features
+from terrain_rl.classify.evaluate import default_file_classifier, fit_predict
+from terrain_rl.classify.labels import LabelMapping
+from terrain_rl.classify.metrics import class_metrics
+from terrain_rl.features.table import FeatureTable
+from terrain_rl.io import read_points
+from terrain_rl.results import Target, check_targets, require_markers, write_generated
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "docs" / "results" / "oakland.md"
+BLOCK = "oakland"
+FEATURE_SETS = {"las_features": las_features, "saliency_features": saliency_features}
+SCALES = ((1.0, 2.0, 4.0), (0.5, 1.0, 2.0))
+GROUPINGS = ("oakland-3class", "oakland-5class")
+#: Largest training set the boosted trees are fitted on per fold (a seeded subsample), which bounds their time.
+BOOSTED_MAX_TRAIN = 150_000
+
+
+def learners(set_name):
+    yield "SaliencyGMM", default_file_classifier, None
+    if set_name == "saliency_features":
+        yield "Boosted", lambda: BoostedTerrainClassifier(max_iter=100, class_weight="balanced", random_state=0), \
+            BOOSTED_MAX_TRAIN
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "oakland"))
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = parser.parse_args(argv)
+    require_markers(RESULTS, BLOCK)
+    files = sorted(Path(args.data).glob("*.xyz_label_conf"))
+    if len(files) < 2:
+        raise SystemExit(f"{args.data}: need at least two .xyz_label_conf files, found {len(files)}")
+    clouds = [read_points(f) for f in files]
+    rows, best = [], {}
+    for set_name, make in FEATURE_SETS.items():
+        for scales in SCALES:
+            began = time.perf_counter()
+            tables = [make(c.points, scales) for c in clouds]
+            seconds = time.perf_counter() - began
+            for grouping in GROUPINGS:
+                mapping = LabelMapping.named(grouping)
+                names = [mapping.apply(c.fields["classification"]) for c in clouds]
+                for learner, make_learner, cap in learners(set_name):
+                    truth_all, pred_all = [], []
+                    for test in range(len(files)):
+                        train = [i for i in range(len(files)) if i != test]
+                        x_train = np.concatenate([tables[i].values[names[i][1]] for i in train])
+                        y_train = np.concatenate([names[i][0][names[i][1]] for i in train])
+                        if cap is not None and len(y_train) > cap:
+                            keep = np.random.default_rng(test).choice(len(y_train), cap, replace=False)
+                            x_train, y_train = x_train[keep], y_train[keep]
+                        table = tables[test]
+                        pred, _, _ = fit_predict(make_learner(), FeatureTable(x_train, table.names), y_train,
+                                                  FeatureTable(table.values[names[test][1]], table.names))
+                        truth_all.append(names[test][0][names[test][1]].astype(str))
+                        pred_all.append(pred)
+                    metrics = class_metrics(np.concatenate(truth_all), np.concatenate(pred_all),
+                                            list(mapping.names) + ["unknown"])
+                    f1 = dict(zip(metrics["labels"], metrics["f1"], strict=True))
+                    row = {"learner": learner, "features": set_name, "scales": scales, "grouping": grouping,
+                           "macro_f1": metrics["macro_f1"], "accuracy": metrics["accuracy"], "f1": f1,
+                           "feature_seconds": seconds}
+                    rows.append(row)
+                    if grouping not in best or row["macro_f1"] > best[grouping]["macro_f1"]:
+                        best[grouping] = row
+                    print(f"{learner} {set_name} {scales} {grouping}: macro-F1 {row['macro_f1']:.3f}, accuracy "
+                          f"{row['accuracy']:.3f}, F1 "
+                          f"{', '.join(f'{k} {v:.2f}' for k, v in f1.items() if k != 'unknown')}", flush=True)
+    lines = [f"`{shlex.join(['python', 'experiments/oakland_classifier.py', *argv])}`: leave one file out over "
+             f"the {len(files)} part-2 files; F1 over all test points together (points without features count as "
+             "errors).", "",
+             "| learner | features | radii (m) | grouping | macro-F1 | accuracy | per-class F1 |",
+             "|---|---|---|---|---|---|---|"]
+    for row in rows:
+        per_class = ", ".join(f"{k} {v:.2f}" for k, v in row["f1"].items() if k != "unknown")
+        lines.append(f"| {row['learner']} | {row['features']} | {', '.join(f'{s:g}' for s in row['scales'])} | "
+                     f"{row['grouping']} | {row['macro_f1']:.3f} | {row['accuracy']:.3f} | {per_class} |")
+    write_generated(RESULTS, BLOCK, "\n".join(lines) + "\n")
+    print("\n".join(lines))
+    three, five = best["oakland-3class"], best["oakland-5class"]
+    return check_targets([
+        Target("Oakland 3-class macro-F1 (best configuration)", three["macro_f1"], ">=", 0.88),
+        Target("Oakland 3-class linear-class F1 (same)", three["f1"]["linear"], ">=", 0.70),
+        Target("Oakland 5-class macro-F1 (best configuration)", five["macro_f1"], ">=", 0.75),
+    ])
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
