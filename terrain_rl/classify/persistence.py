@@ -68,9 +68,26 @@ def _model_record(model) -> tuple[dict, dict]:
     return header, arrays
 
 
+#: The folder of the models that ship with the package.
+MODELS_DIR = Path(__file__).parent / "models"
+
+
+def shipped_models() -> tuple[str, ...]:
+    """The names :func:`load_model` takes for the models that ship with the package."""
+    return tuple(sorted(p.stem for p in MODELS_DIR.glob("*.npz")))
+
+
 def save_model(model, path) -> None:
-    """Write a fitted classifier to ``path``: ``.npz`` (arrays + JSON header) or ``.json`` (all text)."""
+    """Write a fitted classifier to ``path``: ``.npz`` (arrays + JSON header) or ``.json`` (all text; the
+    saliency GMM and the threshold rule). A boosted model writes its own ``.npz`` (its trees as arrays)."""
+    from .boosted import BoostedTerrainClassifier
+
     path = Path(path)
+    if isinstance(model, BoostedTerrainClassifier):
+        if path.suffix.lower() != ".npz":
+            raise InputError(f"{path}: a boosted model is saved as .npz, got {path.suffix or 'no extension'}")
+        model.save(path)
+        return
     header, arrays = _model_record(model)
     header = {"format": MODEL_FORMAT, "version": MODEL_VERSION, **header}
     if path.suffix.lower() == ".json":
@@ -110,8 +127,25 @@ def _read(path: Path) -> tuple[dict, dict]:
 
 
 def load_model(path):
-    """Read a classifier written by :func:`save_model`; wrong or corrupt files raise ``FileFormatError``."""
+    """Read a classifier written by :func:`save_model`, or a shipped one by name (:func:`shipped_models`:
+    ``oakland-3class``, ``oakland-5class``, ``saliency_cells``); wrong or corrupt files raise
+    ``FileFormatError``."""
+    from .boosted import BOOSTED_FORMAT, BoostedTerrainClassifier
+
+    if isinstance(path, str) and path in shipped_models():
+        path = MODELS_DIR / f"{path}.npz"
     path = Path(path)
+    if not path.is_file():
+        hint = "" if path.suffix else f"; the shipped models are {', '.join(shipped_models())}"
+        raise FileFormatError(f"{path}: no such file{hint}")
+    if path.suffix.lower() == ".npz":
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                boosted = "__format__" in data.files and str(data["__format__"]) == BOOSTED_FORMAT
+        except (OSError, ValueError, EOFError) as exc:
+            raise FileFormatError(f"{path}: corrupt or unreadable model ({type(exc).__name__}: {exc})") from exc
+        if boosted:
+            return BoostedTerrainClassifier.load(path)
     header, arrays = _read(path)
     try:
         if header["estimator"] == "ThresholdClassifier":
