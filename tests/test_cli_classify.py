@@ -53,3 +53,21 @@ def test_classify_refuses_a_cell_model_and_a_bad_output_name(tmp_path):
     result = subprocess.run([sys.executable, "-m", "terrain_rl.cli", "classify", str(AJ), "-o",
                              str(tmp_path / "l.npz"), "--model", "no-such-model"], capture_output=True, text=True)
     assert result.returncode == 2 and "saliency_cells" in result.stderr
+
+
+def test_the_shipped_oakland_models_load_by_name_and_label_a_cloud(tmp_path):
+    from terrain_rl.classify import load_model
+
+    for name, classes, radii in (("oakland-3class", ["linear", "scatter", "surface"], {"1", "2", "4"}),
+                                 ("oakland-5class", ["facade", "ground", "pole_trunk", "vegetation", "wire"],
+                                  {"0.5", "1", "2"})):
+        model = load_model(name)
+        assert isinstance(model, BoostedTerrainClassifier) and list(model.classes_) == classes
+        assert {n.split("@")[1] for n in model.feature_set_ if "@" in n} == radii
+    rc = main(["classify", str(AJ), "-o", str(tmp_path / "l.npz"), "--model", "oakland-3class", "--no-progress"])
+    assert rc == 0
+    with np.load(tmp_path / "l.npz", allow_pickle=False) as out:
+        labels = out["label"]
+    truth, mapped = LabelMapping.named("oakland-3class").apply(read_points(AJ).fields["classification"])
+    # this crop is part of the training files, so this checks the model is the trained one, not how good it is
+    assert np.mean(labels[mapped] == truth[mapped].astype(str)) > 0.9

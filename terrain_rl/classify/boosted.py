@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -185,9 +187,18 @@ class BoostedTerrainClassifier(ClassifierMixin, BaseEstimator):
                   "n_features_in": int(self.n_features_in_), "n_iter": self.n_iter_,
                   "feature_set": None if self.feature_set_ is None else list(self.feature_set_)}
         arrays = {f"forest_{name}": value for name, value in self.forest_.items()}
-        with open(path, "wb") as out:  # a file object, so that numpy writes exactly the named file
-            np.savez(out, __format__=np.array(BOOSTED_FORMAT), __version__=np.array(BOOSTED_VERSION),
-                     __header__=np.array(json.dumps(header)), **arrays)
+        path = Path(path)
+        temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        try:  # a file object, so that numpy writes exactly the named file; renamed once complete
+            with open(temporary, "wb") as out:
+                np.savez_compressed(out, __format__=np.array(BOOSTED_FORMAT),
+                                    __version__=np.array(BOOSTED_VERSION), __header__=np.array(json.dumps(header)),
+                                    **arrays)
+                out.flush()
+                os.fsync(out.fileno())
+            os.replace(temporary, path)
+        finally:
+            temporary.unlink(missing_ok=True)
 
     @classmethod
     def load(cls, path) -> BoostedTerrainClassifier:

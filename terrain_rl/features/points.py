@@ -35,6 +35,12 @@ from .table import FeatureTable
 DEFAULT_MIN_NEIGHBORS = 5
 
 #: Per-scale point feature names, in column order (each gets an ``@<scale>`` suffix).
+#: The radii (m) ``point_features`` uses when none is given: the best set for Vandapel's three geometric classes,
+#: measured leave-one-file-out on the CMU Oakland part-2 files (experiments/oakland_classifier.py, boosted trees:
+#: macro-F1 0.738 against 0.685 at (0.5, 1, 2); the five-class grouping does a little better at (0.5, 1, 2), 0.754
+#: against 0.726, and its shipped model uses those).
+DEFAULT_SCALES = (1.0, 2.0, 4.0)
+
 POINT_FEATURES = ("linear", "surface", "scatter", "verticality", "z_std", "z_range", "z_above_min",
                   "z_below_max")
 
@@ -168,7 +174,7 @@ def _scales(radius, scales, k):
         ks = tuple(sorted(int(v) for v in ks))
         return np.full(len(ks), np.inf), np.array(ks, dtype=np.int64), tuple(f"k{v}" for v in ks)
     if scales is None:
-        scales = (0.5 if radius is None else radius,)
+        scales = DEFAULT_SCALES if radius is None else (radius,)
     elif radius is not None:
         raise InputError("give either radius (one scale) or scales (several radii), not both")
     radii = (scales,) if np.ndim(scales) == 0 else tuple(scales)
@@ -185,7 +191,7 @@ def point_features(points, radius: float | None = None, scales=None, *, k=None,
 
     Args:
         points: (N, 3) x, y, z in metres; rows with NaN/inf get NaN features.
-        radius: one neighbourhood radius in metres (default 0.5 when neither radius, scales nor k is given).
+        radius: one neighbourhood radius in metres. With neither radius, scales nor k: :data:`DEFAULT_SCALES`.
         scales: several radii in metres (multi-scale features), instead of ``radius``.
         k: nearest-neighbour neighbourhoods instead of radii: an int or several ints (the point included).
         min_neighbors: fewer neighbours (the point included) than this give NaN features; such points are
