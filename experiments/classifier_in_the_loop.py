@@ -1,0 +1,74 @@
+"""Does the learned classifier make the rover safer than the paper's thresholds? The sensed planner, in the loop.
+
+    python experiments/classifier_in_the_loop.py [--episodes 100]
+
+The planner replanning on the env's fused TerrainMap (``scan_policy="on_demand"``), on the 100 held-out
+RoverGrid-v0 terrains of the ``lunar`` preset (its default) and 100 of the ``field`` preset, once with the map's
+default decision (``mapping.map_cost_method()``: the paper's thresholds with the plane-removed step and the slope
+limit) and once with the shipped saliency classifier's cost method (``classify.default_model()``, the synthetic
+cell model) deciding the same fused cells. The world map's own rules (shadows, hidden far sides, depressions,
+overhead points) apply to both. Replaces the generated block ``classifier-in-the-loop`` of
+docs/results/classifier_in_the_loop.md and the README; exits 1 if the classifier's crash rate is not at most half
+the thresholds' with a success rate no lower, on each preset. About 2 minutes on 2 cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+from terrain_rl.results import Target, check_targets, require_markers, write_generated
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "docs" / "results" / "classifier_in_the_loop.md"
+README = ROOT / "README.md"
+BLOCK = "classifier-in-the-loop"
+PRESETS = ("lunar", "field")
+
+
+def main(argv=None) -> int:
+    from terrain_rl.classify import default_model
+    from terrain_rl.rl.evaluate import evaluate, summarise
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=100, help="held-out episodes per preset (default 100)")
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = parser.parse_args(argv)
+    for path in (RESULTS, README):
+        require_markers(path, BLOCK)
+    lines = [f"`{shlex.join(['python', 'experiments/classifier_in_the_loop.py', *argv])}`: the sensed planner "
+             f"(scan on demand) on {args.episodes} held-out terrains per preset, the same start and goal for both "
+             "decisions; path cost over the episodes both reached, against the oracle's.", "",
+             "| preset | decision | success | crash | timeout | cost / oracle | hazard recall at decision time | "
+             "false-lethal |", "|---|---|---|---|---|---|---|---|"]
+    rows, targets = {}, []
+    for preset in PRESETS:
+        for decision, method in (("thresholds (map_cost_method)", None), ("saliency classifier", default_model())):
+            kwargs = {"scan_policy": "on_demand", "preset": preset}
+            if method is not None:
+                kwargs["cost_method"] = method
+            evaluation = evaluate(None, episodes=args.episodes, seeds="heldout", env_kwargs=kwargs,
+                                  agents=("planner (sensed)", "planner (oracle)"))
+            row = summarise(evaluation)["planner (sensed)"]
+            rows[preset, decision] = row
+            lines.append(f"| {preset} | {decision} | {row['success_rate']:.0%} | {row['crash_rate']:.0%} | "
+                         f"{row['timeout_rate']:.0%} | {row['cost_vs_oracle']:.2f} | {row['hazard_recall']:.1%} | "
+                         f"{row['false_lethal_rate']:.1%} |")
+            print(lines[-1], flush=True)
+        baseline, learned = rows[preset, "thresholds (map_cost_method)"], rows[preset, "saliency classifier"]
+        targets += [
+            Target(f"{preset}: classifier crash rate ≤ half the thresholds' ({baseline['crash_rate']:.0%})",
+                   learned["crash_rate"] * 100, "<=", baseline["crash_rate"] * 50, " %"),
+            Target(f"{preset}: classifier success ≥ the thresholds'", learned["success_rate"] * 100, ">=",
+                   baseline["success_rate"] * 100, " %"),
+        ]
+    body = "\n".join(lines) + "\n"
+    for path in (RESULTS, README):
+        write_generated(path, BLOCK, body)
+    return check_targets(targets)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
