@@ -25,8 +25,9 @@ from ..rover import K10, RoverProfile
 from .primitives import Primitive
 from .raycast import HeightfieldGeometry, RayCaster
 
-#: Height (m) of the rover's highest part (the scanner's top); lower linear structures entangle it.
-ROVER_HEIGHT = 1.05
+#: Height (m) of the rover's highest part (the scanner's top); lower linear structures entangle it. The K10's
+#: ``RoverProfile.height``, which the world map's overhang and entangle rules use too.
+ROVER_HEIGHT = K10.height
 
 
 @dataclass(eq=False)
