@@ -362,3 +362,79 @@ def test_the_classifiers_cost_method_decides_a_world_map_too():
     decided = np.isfinite(cm.passable)
     assert decided.sum() > 50
     assert np.all(seen[decided] | (cm["negative_obstacle"][decided] == 1) | (cm["hidden_obstacle"][decided] == 1))
+
+
+def test_integration_counts_what_it_fused_dropped_left_outside_and_kept_out():
+    grid = GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(4, 4))
+    points = np.array([
+        [0.5, 0.5, 0.0], [0.2, 0.3, 0.01],  # cell (0, 0), the grid's first
+        [3.5, 3.5, 0.0],  # the last cell
+        [np.nan, 1.0, 0.0], [1.0, np.inf, 0.0],  # dropped
+        [-0.5, 1.0, 0.0], [4.5, 1.0, 0.0], [1.0, 9.0, 0.0],  # outside
+        [0.6, 0.4, 3.0],  # far above cell (0, 0)'s ground: an overhang
+        [3.4, 3.6, 0.9],  # in the last cell's entangle band (the clearance … the rover's height over its ground
+        # bound, which a 1 m cell raises by 1.41 m × tan 20° = 0.51 m)
+    ])
+    tm = TerrainMap(grid)
+    result = tm.integrate(points, [2.0, 2.0, 1.0])
+    assert (result.points, result.fused, result.dropped_nonfinite, result.outside, result.overhang) == (10, 4, 2, 3, 1)
+    assert tm.count[0] == 2 and tm.count[15] == 2 and tm.count.sum() == 4
+    assert tm.overhang[0] == 1 and tm.overhead[15] == 1 and tm.overhead.sum() == 1
+    assert tm.z_max[0] == 0.01 and tm.z_max[15] == 0.9
+    cm = tm.cost_map()
+    np.testing.assert_allclose(cm["elevation_std"][0, 0], np.std([0.0, 0.01]), rtol=1e-6)
+    assert cm.passable[3, 3] == 0  # entangled
+
+
+def test_the_ground_under_a_sensor_of_known_height_keeps_a_ceiling_seen_alone_out_of_the_surface():
+    # a cell with only ceiling points beside the rover: its own lowest point is the ceiling, so only the
+    # sensor's known height above the ground tells the map the ground is 2.1 m lower
+    grid = GridSpec(origin=(-2.0, -2.0), resolution=0.5, shape=(8, 8))
+    ceiling = np.array([[0.6, 0.1, 2.1], [0.7, 0.2, 2.1], [0.65, 0.3, 2.1]])
+    unknown = TerrainMap(grid)
+    unknown.integrate(ceiling, [0.0, 0.0, 1.0])
+    known = TerrainMap(grid, sensor_height=1.0)
+    result = known.integrate(ceiling, [0.0, 0.0, 1.0])
+    assert unknown.count.sum() == 3 and unknown.overhang.sum() == 0
+    assert known.count.sum() == 0 and result.overhang == 3
+
+
+def test_rays_from_outside_the_window_are_clipped_to_it_and_rays_that_miss_it_change_nothing():
+    grid = GridSpec(origin=(0.0, 0.0), resolution=0.25, shape=(8, 8))
+    tm = TerrainMap(grid)
+    origin = np.array([-3.0, 0.9, 2.0])
+    end = np.array([1.3, 1.1, 0.0])  # enters the window from its left side
+    tm.integrate(end[None], origin, misses=np.array([[-3.0, 5.0, 0.0], [-3.0, 0.9, -5.0]]))  # two that never enter
+    t = np.linspace(0, 1, 400_001)
+    ray = origin + t[:, None] * (end - origin)
+    row, col, inside = grid.world_to_cell(ray[:, 0], ray[:, 1])
+    expected = np.full(grid.size, np.inf)
+    flat = row * grid.cols + col
+    np.minimum.at(expected, flat[inside], ray[inside, 2])
+    expected[flat[-1]] = np.inf
+    crossed = np.isfinite(expected)
+    np.testing.assert_array_equal(np.isfinite(tm.upper), crossed)
+    np.testing.assert_allclose(tm.upper[crossed], expected[crossed], atol=2e-5)
+    # a ray straight down from above a cell sweeps nothing but ends there
+    down = TerrainMap(grid)
+    down.integrate(np.array([[1.1, 1.1, 0.0]]), [1.1, 1.1, 1.0])
+    assert np.isinf(down.upper).all() and down.count.sum() == 1
+
+
+@pytest.mark.parametrize("to", [(-3.3, 2.4), (6.2, -4.9), (0.2, 9.6)])
+def test_recentre_in_any_direction_matches_a_map_built_on_the_new_window(to):
+    rng = np.random.default_rng(13)
+    grid = GridSpec(origin=(-5.0, -5.0), resolution=0.5, shape=(20, 20))
+    points = rng.uniform(-14.9, 14.9, (40000, 3))
+    points[:, 2] = rng.normal(0, 0.05, len(points))
+    moved = TerrainMap(grid)
+    moved.integrate(points, [0.0, 0.0, 1.0])
+    moved.recentre(*to)
+    x0, x1, y0, y1 = moved.grid.extent
+    assert abs((x0 + x1) / 2 - to[0]) <= 0.25 and abs((y0 + y1) / 2 - to[1]) <= 0.25  # centred to the cell
+    direct = TerrainMap(moved.grid)
+    direct.integrate(points[(np.abs(points[:, 0]) < 5) & (np.abs(points[:, 1]) < 5)], [0.0, 0.0, 1.0])
+    kept = direct.count > 0  # the cells that were inside both windows
+    np.testing.assert_array_equal(moved.count[kept], direct.count[kept])
+    np.testing.assert_allclose(moved.mean[kept], direct.mean[kept], atol=1e-12)
+    assert moved.count[~kept].sum() == 0
