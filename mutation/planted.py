@@ -36,6 +36,8 @@ ENVS = ("tests/test_envs_dynamics.py", "tests/test_envs_rover.py")
 BINNING = "terrain_rl/features/_binning.py"
 EIGEN = "terrain_rl/features/_eigen_kernel.py"
 LAYERS = "terrain_rl/features/_layer_kernels.py"
+MAPPING = ("tests/test_mapping.py",)
+MAP_KERNELS = "terrain_rl/mapping/_kernels.py"
 
 PLANTS = [
     Plant("continuity = rise + drop", LAYERS,
@@ -77,6 +79,19 @@ PLANTS = [
           ("tests/test_planning_export.py",)),
     Plant("CRC polynomial slip (0x8005 → 0x8850)", "terrain_rl/drivers/lms2xx_protocol.py",
           "reg ^= 0x8005", "reg ^= 0x8850", ("tests/test_drivers_lms2xx.py",)),
+    Plant("the ray walk sweeps the cell it ended in", MAP_KERNELS,
+          "walked = n - 1 if hits[i] and t1 >= 1.0 else n", "walked = n", MAPPING),
+    Plant("overhangs fused into the surface", MAP_KERNELS,
+          "if rise > max_obstacle_height:", "if rise > max_obstacle_height + 100.0:", MAPPING),
+    Plant("the plane step without the plane", LAYERS,
+          "residual = min(drop + gcx * dx + gcy * dy, drop + gnx * dx + gny * dy)",
+          "residual = drop", MAPPING),
+    Plant("merge without the means' cross term", "terrain_rl/mapping/terrain_map.py",
+          "self.m2[:, j] + other.m2[:, j] + delta[:, a] * delta[:, b] * weight",
+          "self.m2[:, j] + other.m2[:, j]", MAPPING),
+    Plant("the sensed planner drives into undecided ground", "terrain_rl/envs/baselines.py",
+          "if self.map == \"sensed\" and guard and env.sensed is not None and self._enters_unseen(bearing):",
+          "if False:", ("tests/test_envs_scan_policy.py",)),
     Plant("CRC over the frame without STX", "terrain_rl/drivers/lms2xx_protocol.py",
           "return head + struct.pack(\"<H\", crc16(head))", "return head + struct.pack(\"<H\", crc16(head[1:]))",
           ("tests/test_drivers_lms2xx.py",)),

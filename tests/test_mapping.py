@@ -78,13 +78,14 @@ def test_fused_scans_equal_binning_all_their_points_at_large_offsets():
 def test_merge_is_associative_and_commutative():
     rng = np.random.default_rng(4)
     grid = GridSpec(origin=(-5.0, -5.0), resolution=0.5, shape=(20, 20))
-    maps = []
+    maps, scans = [], []
     for k in range(3):
         tm = TerrainMap(grid)
         p = rng.uniform(-4, 4, (800 + 300 * k, 3))
         p[:, 2] = rng.normal(0.1 * k, 0.05, len(p))
         tm.integrate(p, [k - 1.0, 0.0, 1.0])
         maps.append(tm)
+        scans.append(p)
     results = []
     for order in itertools.permutations(range(3)):
         first, second, third = (maps[i].copy() for i in order)
@@ -99,11 +100,13 @@ def test_merge_is_associative_and_commutative():
         np.testing.assert_allclose(other.m2, base.m2, rtol=1e-12, atol=1e-12)
         b, o = base.cost_map(), other.cost_map()
         np.testing.assert_array_equal(o.passable, b.passable)
-    every = TerrainMap(grid)
-    for tm in maps:
-        every.merge(tm)
-    joint = bin_points(np.concatenate([m.stats().mean.reshape(-1, 3)[m.count > 0] for m in maps]), grid)
-    assert every.count.sum() == sum(m.count.sum() for m in maps) and joint.points_used > 0
+    # and the merge is the map of all three scans' points at once: the statistics of binning them together
+    together = bin_points(np.concatenate(scans), grid)
+    merged = base.stats()
+    known = together.count > 0
+    np.testing.assert_array_equal(merged.count, together.count)
+    np.testing.assert_allclose(merged.mean[known], together.mean[known], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(merged.covariance[known], together.covariance[known], rtol=0, atol=1e-9)
 
 
 def test_walk_lowers_each_crossed_cell_to_the_rays_lowest_height_over_it():
