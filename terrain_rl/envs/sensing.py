@@ -70,7 +70,7 @@ class SensedMap:
         self.rng = np.random.default_rng() if rng is None else rng
         shape = self.grid.shape
         self.channels = np.zeros((3,) + shape, dtype=np.uint8) if channels is None else channels
-        self.terrain_map = TerrainMap(self.grid, world.profile)
+        self.terrain_map: TerrainMap  # made by clear()
         self.cost = np.full(shape, np.nan, dtype=np.float32)
         self.passable = np.full(shape, np.nan, dtype=np.float32)
         self.visibility = np.zeros(shape, dtype=np.int8)

@@ -143,6 +143,17 @@ def integrate_kernel(points, origins, point_line, x0, y0, resolution, rows, cols
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _clip_axis(o, d, lower, upper, t0, t1):
+    """(t0, t1) narrowed to where o + t·d lies in [lower, upper) on one axis; an empty interval (t0 ≥ t1) when a
+    ray parallel to the axis lies outside."""
+    if d == 0.0:
+        return (t0, t1) if lower <= o < upper else (1.0, 0.0)
+    a = (lower - o) / d
+    b = (upper - o) / d
+    return max(t0, min(a, b)), min(t1, max(a, b))
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _axis_steps(o, d, index, lower, resolution):
     """One axis of the grid walk: (cell step, t at the next cell border, t per cell) of o + t·d from cell
     ``index``."""
@@ -184,25 +195,9 @@ def walk_kernel(origins, ray_line, ends, hits, x0, y0, resolution, rows, cols, u
         dz = ends[i, 2] - oz
         if not (math.isfinite(dx) and math.isfinite(dy) and math.isfinite(dz)):
             continue
-        # clip t ∈ [0, 1] to the grid's rectangle (Liang–Barsky)
-        t0 = 0.0
-        t1 = 1.0
-        if dx == 0.0:
-            if ox < x0 or ox >= x1:
-                continue
-        else:
-            a = (x0 - ox) / dx
-            b = (x1 - ox) / dx
-            t0 = max(t0, min(a, b))
-            t1 = min(t1, max(a, b))
-        if dy == 0.0:
-            if oy < y0 or oy >= y1:
-                continue
-        else:
-            a = (y0 - oy) / dy
-            b = (y1 - oy) / dy
-            t0 = max(t0, min(a, b))
-            t1 = min(t1, max(a, b))
+        # clip t ∈ [0, 1] to the grid's rectangle (Liang–Barsky), one axis at a time
+        t0, t1 = _clip_axis(ox, dx, x0, x1, 0.0, 1.0)
+        t0, t1 = _clip_axis(oy, dy, y0, y1, t0, t1)
         if t0 >= t1:
             continue
         col, row = _cell_at(ox + t0 * dx, oy + t0 * dy, dx, dy, x0, y0, inv, rows, cols, 1)
