@@ -37,6 +37,19 @@ def cast(height, origin, directions, max_range=8.0, step=0.002):
     return out
 
 
+def swept_by_hand(grid, origin, end, samples):
+    """The lowest height of a ray origin → end over each cell it crosses, by dense sampling (inf elsewhere and in
+    the cell it ended in, which is seen, not passed over), and that end cell's flat index."""
+    t = np.linspace(0, 1, samples)
+    ray = origin + t[:, None] * (end - origin)
+    row, col, inside = grid.world_to_cell(ray[:, 0], ray[:, 1])
+    expected = np.full(grid.size, np.inf)
+    flat = row * grid.cols + col
+    np.minimum.at(expected, flat[inside], ray[inside, 2])
+    expected[flat[-1]] = np.inf
+    return expected, flat[-1]
+
+
 def scan_map(height, origin=ORIGIN, grid=None, directions=None):
     grid = GridSpec(origin=(-1.0, -4.0), resolution=0.25, shape=(32, 40)) if grid is None else grid
     directions = fan() if directions is None else directions
@@ -115,14 +128,7 @@ def test_walk_lowers_each_crossed_cell_to_the_rays_lowest_height_over_it():
     origin = np.array([0.1, 0.05, 1.0])
     end = np.array([5.3, 0.9, 0.0])
     tm.integrate(end[None], origin)
-    t = np.linspace(0, 1, 200_001)
-    ray = origin + t[:, None] * (end - origin)
-    row, col, inside = grid.world_to_cell(ray[:, 0], ray[:, 1])
-    expected = np.full(grid.size, np.inf)
-    flat = row * grid.cols + col
-    np.minimum.at(expected, flat[inside], ray[inside, 2])
-    end_cell = flat[-1]
-    expected[end_cell] = np.inf  # the cell it ended in is seen, not passed over
+    expected, end_cell = swept_by_hand(grid, origin, end, 200_001)
     crossed = np.isfinite(expected)
     np.testing.assert_array_equal(np.isfinite(tm.upper), crossed)
     np.testing.assert_allclose(tm.upper[crossed], expected[crossed], atol=2e-5)
@@ -408,13 +414,7 @@ def test_rays_from_outside_the_window_are_clipped_to_it_and_rays_that_miss_it_ch
     origin = np.array([-3.0, 0.9, 2.0])
     end = np.array([1.3, 1.1, 0.0])  # enters the window from its left side
     tm.integrate(end[None], origin, misses=np.array([[-3.0, 5.0, 0.0], [-3.0, 0.9, -5.0]]))  # two that never enter
-    t = np.linspace(0, 1, 400_001)
-    ray = origin + t[:, None] * (end - origin)
-    row, col, inside = grid.world_to_cell(ray[:, 0], ray[:, 1])
-    expected = np.full(grid.size, np.inf)
-    flat = row * grid.cols + col
-    np.minimum.at(expected, flat[inside], ray[inside, 2])
-    expected[flat[-1]] = np.inf
+    expected, _ = swept_by_hand(grid, origin, end, 400_001)
     crossed = np.isfinite(expected)
     np.testing.assert_array_equal(np.isfinite(tm.upper), crossed)
     np.testing.assert_allclose(tm.upper[crossed], expected[crossed], atol=2e-5)
