@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._atomic import save_npz_atomic
 from ._json import json_default
 from ._npz import read_versioned_npz
 from .errors import FileFormatError, InputError
@@ -246,7 +247,7 @@ class CostMap:
         }
         for name, values in self.layers.items():
             arrays[f"layer:{name}"] = values
-        np.savez_compressed(path, **arrays)
+        save_npz_atomic(path, arrays)
 
     @classmethod
     def load(cls, path) -> CostMap:

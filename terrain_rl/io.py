@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ._atomic import atomic_path
+from ._npz import CORRUPT_FILE_ERRORS
 from .errors import FileFormatError, InputError
 from .grid import as_points
 from .rangeimage import RANGE_IMAGE_FORMAT, RangeImage, to_points
@@ -25,6 +27,7 @@ TEXT_SUFFIXES = (".xyz", ".csv", ".txt")
 OAKLAND_SUFFIX = ".xyz_label_conf"
 SUPPORTED_SUFFIXES = (".npy", ".npz", *TEXT_SUFFIXES, OAKLAND_SUFFIX, ".ply", ".las", ".laz")
 _SUPPORTED = ", ".join(SUPPORTED_SUFFIXES)
+_WRITABLE = SUPPORTED_SUFFIXES
 
 
 @dataclass
@@ -81,8 +84,12 @@ def load_points(path) -> tuple[np.ndarray, str]:
     """
     path = Path(path)
     if _suffix(path) == ".npz" and path.is_file():
-        with np.load(path, allow_pickle=False) as data:
-            is_range_image = "format" in data.files and str(data["format"]) == RANGE_IMAGE_FORMAT
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                is_range_image = "format" in data.files and str(data["format"]) == RANGE_IMAGE_FORMAT
+        except CORRUPT_FILE_ERRORS as exc:
+            raise FileFormatError(f"{path}: an empty, truncated or corrupt .npz ({type(exc).__name__}: {exc}); "
+                                  "write it again, or give the original point cloud or range image") from exc
         if is_range_image:
             image = RangeImage.load(path)
             return to_points(image), f"range image {path.name} ({image.shape[0]} × {image.shape[1]})"
@@ -233,14 +240,24 @@ def _ply_type(values: np.ndarray) -> str:
 
 
 def write_points(path, points, fields: dict | None = None) -> None:
-    """Write points (and optional per-point fields) in the format the extension names."""
+    """Write points (and optional per-point fields) in the format the extension names, atomically: the file
+    appears complete or not at all."""
     path = Path(path)
     cloud = PointCloud(points, dict(fields or {}))
     suffix = _suffix(path)
+    if suffix not in _WRITABLE:
+        raise FileFormatError(f"{path}: cannot write {suffix or '(no extension)'}; supported formats are {_SUPPORTED}")
+    with atomic_path(path) as temporary:
+        _write_points(temporary, suffix, cloud)
+
+
+def _write_points(path: Path, suffix: str, cloud: PointCloud) -> None:
     if suffix == ".npy":
-        np.save(path, cloud.points)
+        with open(path, "wb") as handle:  # a file object: np.save would append .npy to a bare name
+            np.save(handle, cloud.points)
     elif suffix == ".npz":
-        np.savez_compressed(path, points=cloud.points, **cloud.fields)
+        with open(path, "wb") as handle:
+            np.savez_compressed(handle, points=cloud.points, **cloud.fields)
     elif suffix in TEXT_SUFFIXES:
         names = ["x", "y", "z", *cloud.fields]
         columns = np.column_stack([cloud.points, *[np.asarray(v, dtype=np.float64) for v in cloud.fields.values()]])
@@ -282,5 +299,3 @@ def write_points(path, points, fields: dict | None = None) -> None:
         if "intensity" in cloud.fields:
             las.intensity = np.asarray(cloud.fields["intensity"], dtype=np.uint16)
         las.write(str(path))
-    else:
-        raise FileFormatError(f"{path}: cannot write {suffix or '(no extension)'}; supported formats are {_SUPPORTED}")

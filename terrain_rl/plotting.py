@@ -5,9 +5,9 @@ matplotlib runs with the non-interactive Agg backend, so figures render on machi
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import matplotlib
+
+from ._atomic import save_figure
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -70,8 +70,7 @@ def paper_panels(cost_map: CostMap, path=None, title: str | None = None, *, visi
         fig.suptitle(title)
     fig.tight_layout()
     if path is not None:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=110)
+        save_figure(fig, path, dpi=110)
         plt.close(fig)
     return fig
 
@@ -101,8 +100,7 @@ def path_figure(cost_map: CostMap, result, path, *, start=None, goal=None, title
     ax.set_title(f"{title + ': ' if title else ''}{status} (red lethal, grey unknown)", fontsize=10)
     fig.colorbar(shown, ax=ax, label="cost", shrink=0.8)
     ax.legend(loc="upper right", fontsize=8)
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120, bbox_inches="tight")
+    save_figure(fig, path, dpi=120, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -126,6 +124,5 @@ def class_map_figure(cost_map: CostMap, path, title: str | None = None):
     ax.set_xlabel("x (m, forward)")
     ax.set_ylabel("y (m, left)")
     ax.set_title(title or "terrain classes", fontsize=10)
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120, bbox_inches="tight")
+    save_figure(fig, path, dpi=120, bbox_inches="tight")
     plt.close(fig)

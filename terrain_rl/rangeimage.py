@@ -31,6 +31,7 @@ from typing import Protocol
 
 import numpy as np
 
+from ._atomic import save_npz_atomic
 from ._npz import read_versioned_npz
 from .errors import InputError
 
@@ -296,7 +297,7 @@ class RangeImage:
             arrays["labels"] = self.labels
         if self.pose is not None:
             arrays["pose"] = np.array(self.pose.to_list())
-        np.savez_compressed(path, **arrays)
+        save_npz_atomic(path, arrays)
 
     @classmethod
     def load(cls, path) -> RangeImage:

@@ -123,11 +123,11 @@ def test_to_occupancy_grid_keeps_the_grid_origin():
     assert grid.data.tolist() == [0, 100, -1]  # costmap 0 / 254 / 255 → 0 / 100 / −1 (publisher table)
 
 
-def test_save_adds_npz_and_the_archive_keeps_yaw(tmp_path):
-    """numpy.savez appends ``.npz`` to a bare name; save returns the file actually written."""
+def test_save_writes_exactly_the_named_file_and_the_archive_keeps_yaw(tmp_path):
+    """A bare name is written as named (numpy.savez would have appended ``.npz`` and left the name unwritten)."""
     grid = OccupancyGrid(np.array([0, 100, -1, 50], np.int8), 2, 2, 0.2, (1.0, 2.0, math.pi / 3), "odom")
     path = grid.save(tmp_path / "grid")
-    assert path == tmp_path / "grid.npz" and path.is_file()
+    assert path == tmp_path / "grid" and path.is_file() and not (tmp_path / "grid.npz").exists()
     assert grid.save(tmp_path / "named.npz") == tmp_path / "named.npz"
     back = OccupancyGrid.load(path)
     assert back.data.tolist() == [0, 100, -1, 50] and back.frame_id == "odom"
@@ -156,8 +156,9 @@ def test_archive_versions(tmp_path):
 
 def test_costmap_2d_archive_states_nav2s_cost_values(tmp_path):
     """cost_values.hpp: FREE_SPACE 0, MAX_NON_OBSTACLE 252, INSCRIBED 253, LETHAL 254, NO_INFORMATION 255."""
-    path = save_costmap_2d(one_row_map(), tmp_path / "cm")
+    path = save_costmap_2d(one_row_map(), tmp_path / "cm.npz")
     assert path == tmp_path / "cm.npz" and path.is_file()
+    assert save_costmap_2d(one_row_map(), tmp_path / "bare") == tmp_path / "bare"  # exactly the named file
     values, meta = load_costmap_2d(path)
     assert meta["values"] == {"free": 0, "max_non_obstacle": 252, "inscribed": 253, "lethal": 254, "unknown": 255}
     assert values.tolist() == [[0, 254, 255]]

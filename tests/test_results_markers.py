@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from terrain_rl import results
+from terrain_rl import _atomic as atomic
 from terrain_rl.results import MissingMarkersError, markers, require_markers, write_generated
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -107,7 +107,7 @@ def test_write_goes_through_a_temp_file_in_the_same_folder(page, monkeypatch):
         calls.append((Path(src), Path(dst)))
         real_replace(src, dst)
 
-    monkeypatch.setattr(results.os, "replace", recording_replace)
+    monkeypatch.setattr(atomic.os, "replace", recording_replace)
     write_generated(page, "demo", "new")
     assert len(calls) == 1
     src, dst = calls[0]
@@ -144,10 +144,10 @@ def _fail(*args, **kwargs):
 def test_interrupted_write_leaves_the_old_file(page, monkeypatch, fault):
     old = page.read_text()
     if fault == "torn write":
-        real_fdopen = os.fdopen
-        monkeypatch.setattr(results.os, "fdopen", lambda *a, **k: HalfWrite(real_fdopen(*a, **k)))
+        real_open = open
+        monkeypatch.setattr(atomic, "open", lambda *a, **k: HalfWrite(real_open(*a, **k)), raising=False)
     else:
-        monkeypatch.setattr(results.os, "fsync" if fault == "fsync fails" else "replace", _fail)
+        monkeypatch.setattr(atomic.os, "fsync" if fault == "fsync fails" else "replace", _fail)
     with pytest.raises(OSError):
         write_generated(page, "demo", "| new | table |\n" * 1000)
     assert page.read_text() == old

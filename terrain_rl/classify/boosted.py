@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-from pathlib import Path
 
 import numba
 import numpy as np
@@ -21,6 +19,7 @@ from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from .._atomic import save_npz_atomic
 from ..classes import TerrainClass
 from ..errors import FileFormatError, InputError
 
@@ -187,18 +186,8 @@ class BoostedTerrainClassifier(ClassifierMixin, BaseEstimator):
                   "n_features_in": int(self.n_features_in_), "n_iter": self.n_iter_,
                   "feature_set": None if self.feature_set_ is None else list(self.feature_set_)}
         arrays = {f"forest_{name}": value for name, value in self.forest_.items()}
-        path = Path(path)
-        temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        try:  # a file object, so that numpy writes exactly the named file; renamed once complete
-            with open(temporary, "wb") as out:
-                np.savez_compressed(out, __format__=np.array(BOOSTED_FORMAT),
-                                    __version__=np.array(BOOSTED_VERSION), __header__=np.array(json.dumps(header)),
-                                    **arrays)
-                out.flush()
-                os.fsync(out.fileno())
-            os.replace(temporary, path)
-        finally:
-            temporary.unlink(missing_ok=True)
+        save_npz_atomic(path, {"__format__": np.array(BOOSTED_FORMAT), "__version__": np.array(BOOSTED_VERSION),
+                               "__header__": np.array(json.dumps(header)), **arrays})
 
     @classmethod
     def load(cls, path) -> BoostedTerrainClassifier:

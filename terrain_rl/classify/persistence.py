@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 from sklearn.mixture import GaussianMixture
 
+from .._atomic import save_npz_atomic, write_text_atomic
 from ..errors import FileFormatError, InputError
 from ..features.cells import CELL_FEATURES
 from .gmm import SaliencyGMMClassifier
@@ -93,9 +94,9 @@ def save_model(model, path) -> None:
     if path.suffix.lower() == ".json":
         header["arrays"] = {k: {"shape": list(v.shape), "data": np.asarray(v).ravel().tolist()}
                             for k, v in arrays.items()}
-        path.write_text(json.dumps(header, indent=1))
+        write_text_atomic(path, json.dumps(header, indent=1))
     elif path.suffix.lower() == ".npz":
-        np.savez_compressed(path, __header__=np.array(json.dumps(header)), **arrays)
+        save_npz_atomic(path, {"__header__": np.array(json.dumps(header)), **arrays})
     else:
         raise InputError(f"{path}: a model is saved as .npz or .json, got {path.suffix or 'no extension'}")
 

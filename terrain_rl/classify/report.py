@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .._atomic import save_figure
+
 
 def plot_confusion(metrics: dict, names, title: str, path) -> None:
     """Row-normalised confusion matrix (truth rows, prediction columns) as a figure."""
@@ -39,7 +41,7 @@ def plot_confusion(metrics: dict, names, title: str, path) -> None:
     ax.set_title(title, fontsize=10)
     fig.colorbar(image, ax=ax, fraction=0.046, pad=0.04, label="share of true class")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 

@@ -47,6 +47,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from .._atomic import atomic_file, save_npz_atomic, write_bytes_atomic, write_text_atomic
 from .._npz import CORRUPT_FILE_ERRORS
 from ..costmap import CostMap
 from ..errors import FileFormatError, InputError
@@ -113,9 +114,9 @@ class OccupancyGrid:
         """Write ``data`` and ``info`` (plus ``frame_id``) as a pickle-free ``.npz``."""
         path = Path(path)
         meta = {"info": self.info(), "yaw": self.origin[2], "frame_id": self.frame_id}
-        np.savez_compressed(path, __format__=np.array(OCCUPANCY_FORMAT), __version__=np.array(EXPORT_VERSION),
-                            info=np.array(json.dumps(meta)), data=self.data)
-        return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
+        return save_npz_atomic(path, {"__format__": np.array(OCCUPANCY_FORMAT),
+                                      "__version__": np.array(EXPORT_VERSION), "info": np.array(json.dumps(meta)),
+                                      "data": self.data})
 
     @classmethod
     def load(cls, path) -> OccupancyGrid:
@@ -169,9 +170,8 @@ def save_costmap_2d(cost_map: CostMap, path, inflation: Inflation | None = None)
             "inflation": inflation.to_dict() if inflation is not None else None,
             "values": {"free": 0, "max_non_obstacle": 252, "inscribed": 253, "lethal": 254, "unknown": 255}}
     path = Path(path)
-    np.savez_compressed(path, __format__=np.array(COSTMAP2D_FORMAT), __version__=np.array(EXPORT_VERSION),
-                        info=np.array(json.dumps(meta)), data=values)
-    return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
+    return save_npz_atomic(path, {"__format__": np.array(COSTMAP2D_FORMAT), "__version__": np.array(EXPORT_VERSION),
+                                  "info": np.array(json.dumps(meta)), "data": values})
 
 
 def load_costmap_2d(path) -> tuple[np.ndarray, dict]:
@@ -323,8 +323,7 @@ def write_pgm(path, grey: np.ndarray) -> None:
     if hasattr(path, "write"):
         path.write(payload)
         return
-    with open(path, "wb") as handle:
-        handle.write(payload)
+    write_bytes_atomic(path, payload)
 
 
 def write_png(path, grey: np.ndarray, alpha: np.ndarray | None) -> None:
@@ -332,11 +331,15 @@ def write_png(path, grey: np.ndarray, alpha: np.ndarray | None) -> None:
     from PIL import Image
 
     if alpha is None:
-        Image.fromarray(grey, mode="L").save(path, format="PNG")
+        image = Image.fromarray(grey, mode="L")
     else:
         # RGBA, as map_saver does: GraphicsMagick may drop the alpha of a grey+alpha PNG.
-        rgba = np.stack([grey, grey, grey, alpha], axis=-1)
-        Image.fromarray(rgba, mode="RGBA").save(path, format="PNG")
+        image = Image.fromarray(np.stack([grey, grey, grey, alpha], axis=-1), mode="RGBA")
+    if hasattr(path, "write"):
+        image.save(path, format="PNG")
+        return
+    with atomic_file(path) as handle:
+        image.save(handle, format="PNG")
 
 
 def read_image(path) -> tuple[np.ndarray, np.ndarray | None]:
@@ -401,7 +404,7 @@ def save_nav2_map(cost_map: CostMap, path, *, mode: str = "trinary", image_forma
     image_path = yaml_path.with_suffix("." + image_format)
     write_nav2_image(image_path, cost_map, mode=mode, image_format=image_format, negate=negate,
                      occupied_thresh=occupied_thresh, free_thresh=free_thresh, inflation=inflation)
-    yaml_path.write_text(nav2_map_yaml(cost_map, image_path.name, mode=mode, negate=negate,
+    write_text_atomic(yaml_path, nav2_map_yaml(cost_map, image_path.name, mode=mode, negate=negate,
                                        occupied_thresh=occupied_thresh, free_thresh=free_thresh))
     return Nav2MapFiles(yaml_path, image_path)
 
@@ -516,14 +519,37 @@ def load_nav2_map(path) -> OccupancyGrid:
 EXPORT_FORMATS = ("nav2", "occupancy", "costmap")
 
 
+def check_export_name(name) -> str:
+    """A file-name stem that stays inside the export folder: no separators, no ``..``, no leading dot."""
+    if not isinstance(name, str) or not name.strip():
+        raise InputError(f"the export name must be a non-empty file-name stem, got {name!r}")
+    if "/" in name or "\\" in name or "\0" in name or name.startswith(".") or ".." in name:
+        raise InputError(f"the export name {name!r} must be a plain file-name stem (no '/', '\\', '..' or leading "
+                         "'.'): it names files inside the output folder; choose the folder with -o")
+    return name
+
+
 def export_costmap(cost_map: CostMap, directory, fmt: str, *, name: str = "map", mode: str = "trinary",
                    image_format: str | None = None, inflation: Inflation | None = None,
                    occupied_thresh: float = DEFAULT_OCCUPIED_THRESH,
                    free_thresh: float = DEFAULT_FREE_THRESH) -> list[Path]:
-    """Write one export format into ``directory`` (created if missing); returns the files written."""
+    """Write one export format into ``directory`` (created if missing); returns the files written.
+
+    Every option is checked before anything is created, so a refused export leaves no folder or file behind.
+    ``name`` is a file-name stem: path separators, ``..`` and a leading dot are refused (it must not reach
+    outside ``directory``).
+    """
     if fmt not in EXPORT_FORMATS:
         raise InputError(f"export format must be one of {', '.join(EXPORT_FORMATS)}, got {fmt!r}")
+    check_export_name(name)
+    if fmt == "nav2":
+        _image_format(_check_mode(mode), image_format)
+        _check_thresholds(occupied_thresh, free_thresh)
+    if inflation is not None and not isinstance(inflation, Inflation):
+        raise InputError(f"inflation must be an Inflation or None, got {type(inflation).__name__}")
     directory = Path(directory)
+    if directory.exists() and not directory.is_dir():
+        raise InputError(f"{directory} is a file; export writes into a folder (give a folder path with -o)")
     directory.mkdir(parents=True, exist_ok=True)
     if fmt == "nav2":
         files = save_nav2_map(cost_map, directory / f"{name}.yaml", mode=mode, image_format=image_format,
@@ -533,7 +559,7 @@ def export_costmap(cost_map: CostMap, directory, fmt: str, *, name: str = "map",
         grid = to_occupancy_grid(cost_map, inflation)
         npz = grid.save(directory / f"{name}_occupancy.npz")
         side = directory / f"{name}_occupancy.json"
-        side.write_text(json.dumps({"info": grid.info(), "frame_id": grid.frame_id,
+        write_text_atomic(side, json.dumps({"info": grid.info(), "frame_id": grid.frame_id,
                                     "layout": "int8, row-major from cell (0, 0), x fastest; -1 unknown, 0..100",
                                     "data_file": npz.name}, indent=2))
         return [npz, side]

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._atomic import save_figure
 from ..errors import InputError
 from .config import ENV_ID
 
@@ -66,7 +67,7 @@ def trajectory_figure(evaluation: dict, path, env_kwargs: dict | None = None) ->
         ax.axis("off")
     fig.suptitle("held-out terrains: hazards black, crash zone grey; start ● goal ★", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -95,5 +96,5 @@ def learning_curve_figure(run_dir, path) -> None:
         ax2.set_ylim(-0.04, 1.04)  # a rate of 0 or 1 stays visible, not under the frame
     ax.set_title("PPO on TerrainRL/RoverGrid-v0 (validation terrains)", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
