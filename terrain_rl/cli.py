@@ -46,8 +46,9 @@ def main(argv=None) -> int:
     except (TerrainRLError, ValueError, OSError) as exc:
         print(f"terrain-rl {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"terrain-rl {args.command}: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        detail = f": {exc}" if str(exc) else ""
+        print(f"terrain-rl {args.command}: interrupted{detail}", file=sys.stderr)
         return 130
 
 

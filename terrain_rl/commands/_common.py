@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 
-def print_summary(cost_map, seconds: float) -> None:
+def print_summary(cost_map, seconds: float, *, warm_up: float | None = None) -> None:
+    """The summary lines of a built cost map. ``warm_up``: the seconds the compiled kernels took to get ready
+    (compiled on first use, loaded from cache after), reported apart so the cost-map time is the warm one."""
     s = cost_map.summary()
     meta = cost_map.metadata
     rows, cols = cost_map.grid.shape
@@ -12,14 +14,55 @@ def print_summary(cost_map, seconds: float) -> None:
     dropped = meta.get("points_dropped_nonfinite", 0)
     print(f"points      used {meta.get('points_used', 0)}, dropped (NaN/inf) {dropped}, "
           f"outside grid {meta.get('points_outside', 0)}")
-    print(f"time        {seconds * 1000:.1f} ms total, {meta.get('seconds', 0.0) * 1000:.2f} ms cost map")
-    per_cell = meta.get("points_used", 0) / max(rows * cols, 1)
+    warm = "" if warm_up is None else f" (warm), {warm_up * 1000:.0f} ms compiling and loading the kernels first"
+    print(f"time        {seconds * 1000:.1f} ms total, {meta.get('seconds', 0.0) * 1000:.2f} ms cost map{warm}")
+    used = meta.get("points_used", 0)
+    per_cell = used / max(rows * cols, 1)
     if per_cell < 5:
         # The paper: PCA wants about 20 points per bin; a 1° scan suits a 20 × 20 grid.
-        suggestion = max(int((meta.get("points_used", 0) / 20) ** 0.5), 1)
+        suggestion = int((used / 20) ** 0.5)
+        if 1 <= suggestion < max(rows, cols):
+            advice = f"try --cells {suggestion}"
+        else:
+            advice = "the cloud is too sparse for this grid at any cell count; scan denser or merge scans"
         print(f"hint        {per_cell:.1f} points per cell on average, too few for PCA in most cells (the paper "
-              f"wants about 20); try --cells {suggestion}")
+              f"wants about 20); {advice}")
 
+
+def check_output(path, suffixes: tuple[str, ...] | None = None, *, what: str = "output"):
+    """Refuse a bad output path before any work starts: a folder, a path under a file, an unwritable folder,
+    or (with ``suffixes``) a name whose extension is not one of them. Returns the path."""
+    from .._atomic import check_writable
+    from ..errors import InputError
+
+    path = check_writable(path, what=what)
+    if suffixes and path.suffix.lower() not in suffixes:
+        wanted = " or ".join(suffixes)
+        raise InputError(f"{what} {path}: the file is written as {wanted}; name it …/{path.stem or 'out'}{suffixes[0]}")
+    return path
+
+
+#: What ``--figure`` may be called: the formats matplotlib's Agg, PDF, PS and SVG backends write.
+FIGURE_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg", ".tif", ".tiff", ".webp", ".eps", ".ps")
+
+
+def check_figure(path):
+    """``check_output`` for a figure: a writable path whose extension matplotlib can write."""
+    return check_output(path, FIGURE_SUFFIXES, what="figure")
+
+
+def save_map_and_figure(cost_map, output, figure=None, draw=None) -> None:
+    """Write the cost map to ``output`` and, with ``figure``, ``draw(path)``'s figure, so that a failure in
+    either leaves neither: the figure is drawn into a staged file first and renamed only after the map is in
+    place."""
+    if figure is None:
+        cost_map.save(output)
+        return
+    from .._atomic import atomic_path
+
+    with atomic_path(figure) as staged:
+        draw(staged)
+        cost_map.save(output)
 
 
 def parse_xy(text: str, name: str) -> tuple[float, float]:

@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from ._common import add_scan_plan_arguments, scan_plan_from_args
+from ._common import add_scan_plan_arguments, check_output, scan_plan_from_args
 
 
 def add_parser(subparsers):
@@ -27,7 +27,11 @@ def add_parser(subparsers):
     p.add_argument("--preset", default="office", help="emulated scene preset (default office)")
     p.add_argument("--seed", type=int, default=0, help="emulated scene seed (default 0)")
     p.add_argument("--realtime", action="store_true", help="emulators keep real device timing")
-    p.add_argument("--resume", action="store_true", help="continue the line record OUTPUT.lines")
+    record = p.add_mutually_exclusive_group()
+    record.add_argument("--resume", action="store_true",
+                        help="continue the line record OUTPUT.lines (a torn last record is cut off first)")
+    record.add_argument("--overwrite", action="store_true",
+                        help="replace an existing line record OUTPUT.lines (refused without this or --resume)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("-o", "--output", required=True, help="range image to write (.npz)")
     p.add_argument("--map", metavar="WORLD.npz",
@@ -39,11 +43,15 @@ def add_parser(subparsers):
 
 
 def run(args) -> int:
+    from ..drivers.acquisition import check_record_target
     from ..errors import InputError
 
     plan = scan_plan_from_args(args)
-    output = Path(args.output)
+    output = check_output(args.output, (".npz",), what="range image")
+    if args.map:
+        check_output(args.map, (".npz",), what="world map")
     record = output.with_name(output.name + ".lines")
+    check_record_target(record, resume=args.resume, overwrite=args.overwrite)
     progress = not args.no_progress and sys.stderr.isatty()
     fuser = _line_fuser(args, plan) if args.map else None
     start = time.perf_counter()
@@ -55,7 +63,8 @@ def run(args) -> int:
         record.parent.mkdir(parents=True, exist_ok=True)
         scene = SimulatedLidar(generate_terrain(args.seed, preset=args.preset), seed=args.seed)
         image = emulated_scan(plan, scene, seed=args.seed, realtime=args.realtime, record_path=record,
-                              progress=progress, lms_baud=args.baud, resume=args.resume, on_line=fuser)
+                              progress=progress, lms_baud=args.baud, resume=args.resume,
+                              overwrite=args.overwrite, on_line=fuser)
         source = f"emulators ({args.preset}, seed {args.seed})"
     else:
         if not args.tilt:
@@ -64,7 +73,7 @@ def run(args) -> int:
 
         with TiltingScanner.open(args.lms, args.tilt, lms_baud=args.baud, tilt_baud=args.tilt_baud,
                                  record_path=record, progress=progress) as scanner:
-            image = scanner.scan(plan, resume=args.resume, on_line=fuser)
+            image = scanner.scan(plan, resume=args.resume, overwrite=args.overwrite, on_line=fuser)
         source = f"LMS200 {args.lms}, tilt unit {args.tilt}"
     output.parent.mkdir(parents=True, exist_ok=True)
     if fuser is not None:
@@ -74,6 +83,9 @@ def run(args) -> int:
     modelled = timing.get("modelled", {})
     print(f"wrote {output}: {image.shape[0]} lines × {image.shape[1]} beams from {source}")
     print(f"valid       {int(image.valid.sum())} of {image.ranges.size} samples")
+    if image.meta.get("record_bytes_dropped"):
+        print(f"record      {record}: resumed after dropping {image.meta['record_bytes_dropped']} bytes of a torn "
+              "last line (it was scanned again)")
     print(f"time        {time.perf_counter() - start:.2f} s wall, {timing.get('measured_s', 0.0):.2f} s scan; "
           f"modelled on hardware {modelled.get('total_s', 0.0):.2f} s at {modelled.get('baud', 0)} Bd "
           f"(mirror bound {modelled.get('mirror_s', 0.0):.2f} s)")

@@ -11,7 +11,9 @@ captured line; :func:`load_partial` reads such a file (missing lines are ``Reaso
 Record file: the 8-byte magic ``TRLLINE1``, a little-endian uint32 header length and a JSON header (plan,
 beam angles, mount, start time); then one record per line: ``LN``, uint8 pass, uint16 line, float64 tilt (rad),
 float64 time (s since the scan started), uint16 N, N float64 ranges (m, NaN), N uint8 reasons, and a uint32
-CRC-32 of everything in the record before it. A torn last record (power loss mid-write) is ignored.
+CRC-32 of everything in the record before it. A torn last record (power loss mid-write) is ignored when
+reading; a resume first truncates the file to its last intact record (a warning says how many bytes went), so
+that the lines it appends can be read back.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import os
 import struct
 import sys
 import time
+import warnings
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -95,8 +98,79 @@ class LineRecorder:
         self.close()
 
 
+class ScanInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a scan; its message says how many lines the record keeps and how to resume."""
+
+
+@dataclass(frozen=True)
+class RecordContents:
+    """What a line record holds: its header, its intact line records, and how many of the file's bytes they
+    cover (the rest is a torn or corrupt tail)."""
+
+    header: dict
+    records: list[tuple]
+    intact_bytes: int
+    file_bytes: int
+
+    @property
+    def torn_bytes(self) -> int:
+        return self.file_bytes - self.intact_bytes
+
+
 def read_record(path) -> tuple[dict, list[tuple]]:
     """The header and the intact line records ``(pass, line, tilt, time, ranges, reasons)`` of a record file."""
+    contents = inspect_record(path)
+    return contents.header, contents.records
+
+
+def check_record_target(path, *, resume: bool, overwrite: bool) -> None:
+    """Refuse to start a new record over an existing one unless ``overwrite``: its lines would be lost."""
+    path = Path(path)
+    if resume or overwrite or not path.exists():
+        return
+    try:
+        held = f"{len(read_record(path)[1])} captured lines"
+    except FileFormatError:
+        held = "an unreadable record"
+    raise InputError(f"{path} already holds a line record ({held}); continue it with --resume (resume=True), "
+                     "or replace it with --overwrite (overwrite=True)")
+
+
+def truncate_torn_tail(path) -> int:
+    """Cut a record file back to its last intact line record; returns the bytes dropped (0 if none)."""
+    contents = inspect_record(path)
+    if contents.torn_bytes:
+        with open(path, "r+b") as handle:
+            handle.truncate(contents.intact_bytes)
+            handle.flush()
+            os.fsync(handle.fileno())
+    return contents.torn_bytes
+
+
+def prepare_resume(path, plan: ScanPlan) -> tuple[dict, list[tuple], int]:
+    """Make a record ready to be appended to: check it records ``plan``, cut off a torn tail (with a warning).
+
+    Returns its header, its intact line records and the bytes dropped. A record whose header cannot be read
+    cannot be resumed (:class:`FileFormatError`).
+    """
+    path = Path(path)
+    try:
+        contents = inspect_record(path)
+    except FileFormatError as exc:
+        raise FileFormatError(f"{exc}; it cannot be resumed: start a new record with --overwrite "
+                              "(overwrite=True)") from exc
+    if contents.header.get("plan") != plan.to_dict():
+        raise InputError(f"{path} records a different scan plan ({contents.header.get('plan')}); resume with the "
+                         "same plan or start a new record with --overwrite")
+    dropped = truncate_torn_tail(path)
+    if dropped:
+        warnings.warn(f"{path}: dropped {dropped} bytes after the last intact line (a torn write); "
+                      f"{len(contents.records)} lines kept, the rest are scanned again", stacklevel=3)
+    return contents.header, contents.records, dropped
+
+
+def inspect_record(path) -> RecordContents:
+    """Read a record file: its header, its intact line records, and where they end."""
     path = Path(path)
     try:
         data = path.read_bytes()
@@ -124,7 +198,7 @@ def read_record(path) -> tuple[dict, list[tuple]]:
         reasons = np.frombuffer(data, dtype=np.uint8, count=n, offset=start + 8 * n).copy()
         records.append((pass_index, line, tilt, stamp, ranges, reasons))
         offset = end + 4
-    return header, records
+    return RecordContents(header, records, min(offset, len(data)), len(data))
 
 
 def load_partial(path) -> RangeImage:
@@ -220,9 +294,13 @@ class TiltingScanner:
                 "mount": self.mount.to_dict(), "source": "lms200+tilt", "started": time.time(),
                 "lms_port": self.lidar.port_url, "tilt_port": self.tilt.port_url}
 
-    def scan(self, plan: ScanPlan | None = None, *, resume: bool = False,
+    def scan(self, plan: ScanPlan | None = None, *, resume: bool = False, overwrite: bool = False,
              on_line: Callable[[ScanLine], None] | None = None) -> RangeImage:
         """Acquire ``plan`` (the paper's default if None) and return the range image.
+
+        A record file that already exists is continued with ``resume`` (after cutting off a torn tail, with a
+        warning naming the bytes dropped) or replaced with ``overwrite``; without either it is refused
+        (:class:`InputError`), so no captured line is lost to a forgotten flag.
 
         ``on_line``, if given, is called with each :class:`ScanLine` as soon as it is in the record (lines a
         resumed scan finds there already are not replayed), e.g. to fuse it into a world map while the tilt unit
@@ -232,13 +310,12 @@ class TiltingScanner:
         if not isinstance(plan, ScanPlan):
             raise InputError(f"scan needs a ScanPlan, got {type(plan).__name__}")
         beams = plan.beam_angles_deg().size
+        check_record_target(self.record_path, resume=resume, overwrite=overwrite)
         done: set[tuple[int, int]] = set()
         offset = 0.0
+        dropped = 0
         if resume and self.record_path.exists():
-            header, records = read_record(self.record_path)
-            if header["plan"] != plan.to_dict():
-                raise InputError(f"{self.record_path} records a different scan plan ({header['plan']}); "
-                                 "resume with the same plan or start a new record")
+            header, records, dropped = prepare_resume(self.record_path, plan)
             done = {(r[0], r[1]) for r in records}
             offset = max((r[3] for r in records), default=0.0)
             header_for = header
@@ -281,12 +358,16 @@ class TiltingScanner:
                 message = (f"{exc} [during {step}]; {captured} of {total} lines are saved in {self.record_path} "
                            "(resume with the same plan and resume=True / --resume, or load_partial())")
                 raise type(exc)(message) from exc
+            except KeyboardInterrupt as exc:
+                raise ScanInterrupted(f"{captured} of {total} lines are saved in {self.record_path}; resume with "
+                                      "the same command and --resume (resume=True)") from exc
         measured = time.monotonic() - started
         image = load_partial(self.record_path)
         image.meta.update({
             "lms_type": self.lidar.type_string, "lms_baud": self.lidar.baud, "units": plan.units,
             "lms_stats": dict(self.lidar.stats), "tilt_stats": dict(self.tilt.stats),
             "timing": {"measured_s": measured, "modelled": modelled_scan_time(plan, self.lidar.baud)},
+            "record_bytes_dropped": dropped,
         })
         return image
 

@@ -22,7 +22,7 @@ from .tilt_unit import TiltEmulator
 def emulated_scan(plan: ScanPlan | None, scene: Scene, seed: int = 0, *, realtime: bool = False,
                   out_dir=None, progress: bool = False, mount: Mount | None = None, lms_baud: int = 38400,
                   lms_faults=(), tilt_faults=(), resume: bool = False, lms_timeouts=None, tilt_timeouts=None,
-                  record_path=None, on_line=None) -> RangeImage:
+                  record_path=None, on_line=None, overwrite: bool = False) -> RangeImage:
     """Run the real drivers and the acquisition sequence against both emulators on ptys.
 
     Starts an LMS200 emulator (at 9600 Bd, cm, as after power-on) measuring ``scene`` from ``mount`` (the
@@ -32,7 +32,8 @@ def emulated_scan(plan: ScanPlan | None, scene: Scene, seed: int = 0, *, realtim
     are attached to the image when it provides them. ``seed`` seeds the emulators (the tilt unit's stopping
     error, random fault bytes), not the scene. ``lms_faults`` and ``tilt_faults`` are :class:`Fault` objects
     or keyword dicts for :meth:`PtyDevice.inject`. ``on_line`` is passed to
-    :meth:`~terrain_rl.drivers.acquisition.TiltingScanner.scan`: it gets each line as it arrives.
+    :meth:`~terrain_rl.drivers.acquisition.TiltingScanner.scan`: it gets each line as it arrives; ``resume``
+    and ``overwrite`` too (an existing record is refused without one of them).
     """
     from ..acquisition import TiltingScanner
 
@@ -54,7 +55,7 @@ def emulated_scan(plan: ScanPlan | None, scene: Scene, seed: int = 0, *, realtim
                                           lms_timeouts=lms_timeouts,
                                           tilt_timeouts=tilt_timeouts)
             with scanner:
-                image = scanner.scan(plan, resume=resume, on_line=on_line)
+                image = scanner.scan(plan, resume=resume, overwrite=overwrite, on_line=on_line)
             labels = _labels_for(image, lms_emu.measurements)
         if labels is not None:
             image.labels = labels
