@@ -22,7 +22,7 @@ from .costmap import COSTMAP_VERSION, CostMap
 from .errors import InputError
 from .features.grid import GridStats, bin_points
 from .features.layers import DEFAULT_MIN_POINTS, grid_features
-from .grid import GridSpec, as_points
+from .grid import MAX_CELLS, GridSpec, as_points, check_grid_size
 
 
 @runtime_checkable
@@ -179,7 +179,7 @@ class ThresholdBaseline:
 
 def build_costmap(points, grid: GridSpec | None = None, method: CostMethod | None = None, *,
                   cells: int = 100, resolution: float | None = None, fill_holes: bool = True,
-                  source: str | None = None) -> CostMap:
+                  source: str | None = None, max_cells: int | None = MAX_CELLS) -> CostMap:
     """Points → grid statistics → feature layers → decision → :class:`CostMap`.
 
     Args:
@@ -190,6 +190,8 @@ def build_costmap(points, grid: GridSpec | None = None, method: CostMethod | Non
         fill_holes: fill the elevation layer bilinearly (the paper); filled cells keep certainty 0 and unknown
             passability.
         source: free text recorded in the metadata (a file name, "emulator", …).
+        max_cells: refuse a grid of more cells (:data:`~terrain_rl.grid.MAX_CELLS` by default) before
+            allocating it; ``None`` for no limit.
     """
     start = time.perf_counter()
     method = ThresholdBaseline() if method is None else method
@@ -200,7 +202,7 @@ def build_costmap(points, grid: GridSpec | None = None, method: CostMethod | Non
         )
     min_points = getattr(method, "min_points", DEFAULT_MIN_POINTS)
     stats, features = grid_layers(points, grid, cells=cells, resolution=resolution, min_points=min_points,
-                                  fill_holes=fill_holes)
+                                  fill_holes=fill_holes, max_cells=max_cells)
     total = stats.points_used + stats.points_dropped_nonfinite + stats.points_outside
     if stats.points_dropped_nonfinite:
         warnings.warn(
@@ -224,7 +226,8 @@ def build_costmap(points, grid: GridSpec | None = None, method: CostMethod | Non
 
 
 def grid_layers(points, grid: GridSpec | None = None, *, cells: int = 100, resolution: float | None = None,
-                min_points: int = DEFAULT_MIN_POINTS, fill_holes: bool = True) -> tuple[GridStats, dict]:
+                min_points: int = DEFAULT_MIN_POINTS, fill_holes: bool = True,
+                max_cells: int | None = MAX_CELLS) -> tuple[GridStats, dict]:
     """The pipeline's stages before the decision, as :func:`build_costmap` runs them: points →
     :func:`~terrain_rl.features.grid.bin_points` → :func:`~terrain_rl.features.layers.grid_features`.
 
@@ -235,6 +238,7 @@ def grid_layers(points, grid: GridSpec | None = None, *, cells: int = 100, resol
     if array.shape[0] == 0:
         raise InputError("the point cloud is empty: a cost map needs at least one point")
     if grid is None:
-        grid = GridSpec.covering(array, cells=cells, resolution=resolution)
+        grid = GridSpec.covering(array, cells=cells, resolution=resolution, max_cells=max_cells)
+    check_grid_size(grid.shape, max_cells=max_cells)
     stats = bin_points(array, grid)
     return stats, grid_features(stats, min_points=min_points, fill=fill_holes)

@@ -18,6 +18,30 @@ import numpy as np
 
 from .errors import InputError
 
+#: The most cells a cost map or world map is built on unless the caller raises it (``--max-cells``): 10 M
+#: cells, about 4 GiB at the peak of a cost-map build and 8 GiB for a world map's (measured: 420 and 800 bytes
+#: a cell).
+MAX_CELLS = 10_000_000
+#: How far beyond a trimmed extent's quantiles the grid still reaches, as a share of their span.
+TRIM_SLACK = 0.1
+#: Peak bytes a cell of each build takes (tracemalloc over a 1000 × 1000 build), for the refusal's estimate.
+COSTMAP_BYTES_PER_CELL = 420
+WORLD_MAP_BYTES_PER_CELL = 800
+
+
+def check_grid_size(shape, *, max_cells: int | None = MAX_CELLS, bytes_per_cell: int = COSTMAP_BYTES_PER_CELL,
+                    what: str = "cost map") -> None:
+    """Refuse, before anything is allocated, a grid of more than ``max_cells`` cells (``None``: no limit)."""
+    if max_cells is None:
+        return
+    rows, cols = int(shape[0]), int(shape[1])
+    cells = rows * cols
+    if cells > max_cells:
+        gib = cells * bytes_per_cell / 2**30
+        raise InputError(f"a {rows} × {cols} {what} is {cells / 1e6:.3g} M cells (about {gib:.3g} GiB to build), "
+                         f"above the limit of {max_cells / 1e6:.3g} M; use larger cells (--resolution, fewer "
+                         "--cells), a smaller area (--bounds), or raise the limit (--max-cells N)")
+
 
 # Compiled like the binning kernels (features/_binning.py): one pass over the cloud, no temporaries.
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -91,17 +115,31 @@ class GridSpec:
 
     @classmethod
     def covering(cls, points, cells: int | None = 100, resolution: float | None = None,
-                 margin: float = 0.0) -> GridSpec:
+                 margin: float = 0.0, *, trim: float = 0.0, max_cells: int | None = None) -> GridSpec:
         """The grid over a cloud's x-y extent.
 
         With ``cells`` (the paper's 100 × 100 by default) the grid is ``cells × cells`` square cells whose side
         fits the longer extent, centred on the shorter one. With ``resolution`` instead, the shape follows
-        from the extent. NaN/inf points are ignored.
+        from the extent. NaN/inf points are ignored. ``trim`` (e.g. 0.001) takes the extent from the
+        ``trim`` … ``1 − trim`` quantiles of x and of y, widened by :data:`TRIM_SLACK` of their span (never
+        past the extremes), so that a few outliers do not stretch the grid while the cloud's own edge stays in
+        (the points left outside are counted as outside by the binning). With
+        ``max_cells``, a resolution that would give more cells is refused before anything is allocated.
         """
         array = np.ascontiguousarray(as_points(points))
         x_min, x_max, y_min, y_max, n_finite = finite_bounds_kernel(array)
         if n_finite == 0:
             raise InputError("cannot build a grid over an empty cloud (no finite points)")
+        if not 0.0 <= trim < 0.5:
+            raise InputError(f"trim must be a fraction in [0, 0.5), got {trim!r}")
+        if trim > 0:
+            # The quantiles find the bulk; widened by a tenth of its span (never past the extremes) they keep
+            # the genuine edge of the cloud and leave out only points far from it.
+            finite = array[np.isfinite(array).all(axis=1)]
+            low, high = np.quantile(finite[:, :2], [trim, 1.0 - trim], axis=0)
+            slack = TRIM_SLACK * (high - low)
+            x_min, y_min = np.maximum([x_min, y_min], low - slack)
+            x_max, y_max = np.minimum([x_max, y_max], high + slack)
         lo = np.array([x_min, y_min]) - margin
         hi = np.array([x_max, y_max]) + margin
         extent = hi - lo
@@ -109,10 +147,12 @@ class GridSpec:
             if not np.isfinite(resolution) or resolution <= 0:
                 raise InputError(f"grid resolution must be a positive number of metres, got {resolution}")
             # +1 cell so a point on the upper edge still falls inside.
-            cols, rows = (np.floor(extent / resolution).astype(int) + 1).tolist()
-            return cls(origin=(lo[0], lo[1]), resolution=resolution, shape=(rows, cols))
+            cols, rows = (np.floor(extent / resolution) + 1).tolist()
+            check_grid_size((rows, cols), max_cells=max_cells)
+            return cls(origin=(lo[0], lo[1]), resolution=resolution, shape=(int(rows), int(cols)))
         if cells is None or int(cells) != cells or cells <= 0:
             raise InputError(f"the number of cells must be a positive integer, got {cells}")
+        check_grid_size((cells, cells), max_cells=max_cells)
         side = float(extent.max())
         if side <= 0:
             raise InputError(

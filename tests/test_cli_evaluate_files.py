@@ -62,7 +62,9 @@ def test_a_mapping_class_without_training_points_is_refused_before_any_fit(tmp_p
     (["--scales", "0.5,-1"], "positive radii"),
     (["--scales", "half"], "radii in metres"),
     (["--labels", "oakland-9class"], "oakland-3class"),
-    (["--json", "/no/such/folder/e.json"], "folder does not exist"),
+    (["--json", f"{AI}/e.json"], "is a file, not a folder"),
+    (["--json", "e.txt"], "written as .json"),
+    (["--figure", "cm.xyz"], "written as .png"),
 ])
 def test_bad_evaluation_arguments_get_one_line(extra, message):
     result = subprocess.run([sys.executable, "-m", "terrain_rl.cli", "evaluate", "--train", AI, "--test", AJ,

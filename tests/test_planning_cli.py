@@ -48,8 +48,10 @@ def test_plan_prints_length_cost_time_and_draws(tmp_path, capsys):
 
 def test_plan_failure_and_bad_arguments(tmp_path, capsys):
     path = write_map(tmp_path)
-    assert main(["plan", str(path), "--start", "0.5,0.5", "--goal", "50,0.5"]) == 1
-    assert "goal_off_map" in capsys.readouterr().out
+    assert main(["plan", str(path), "--start", "0.5,0.5", "--goal", "50,0.5"]) == 2
+    captured = capsys.readouterr()
+    err = captured.err.strip().splitlines()
+    assert len(err) == 1 and "error: no plan (goal_off_map)" in err[0] and "no plan" not in captured.out
     assert main(["plan", str(path), "--start", "0.5;0.5", "--goal", "5,0.5"]) == 2
     assert "--start must be X,Y" in capsys.readouterr().err
 

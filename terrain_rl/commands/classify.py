@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import time
 
+from ._common import check_output
+
 #: Points predicted per step of the progress bar.
 CHUNK = 100_000
 
@@ -42,24 +44,19 @@ def feature_maker(model):
 
 
 def run(args) -> int:
-    import os
     import sys
-    from pathlib import Path
 
     import numpy as np
     from tqdm import tqdm
 
+    from .._atomic import save_npz_atomic
     from ..classify.persistence import load_model
     from ..errors import InputError
     from ..features.table import FeatureTable
     from ..io import read_points
 
     start = time.perf_counter()
-    output = Path(args.output)
-    if output.suffix.lower() != ".npz":
-        raise InputError(f"{output}: labels are written as .npz; name the output file …/NAME.npz")
-    if not output.parent.is_dir():
-        raise InputError(f"{output}: its folder does not exist")
+    output = check_output(args.output, (".npz",), what="labels")
     model = load_model(args.model)
     make, scales = feature_maker(model)
     cloud = read_points(args.input)
@@ -82,13 +79,8 @@ def run(args) -> int:
     if not hasattr(model, "forest_"):  # the trees route an undefined feature; the mixtures have no posterior for it
         labels[~np.isfinite(features.values).all(axis=1)] = "unknown"
     labels = labels.astype(str)
-    temporary = output.with_name(f".{output.name}.{os.getpid()}.tmp")
-    with open(temporary, "wb") as out:  # then renamed: a reader never sees half a file
-        np.savez(out, points=cloud.points, label=labels, probability=proba,
-                 classes=np.asarray(model.classes_).astype(str))
-        out.flush()
-        os.fsync(out.fileno())
-    os.replace(temporary, output)
+    save_npz_atomic(output, {"points": cloud.points, "label": labels, "probability": proba,
+                             "classes": np.asarray(model.classes_).astype(str)}, compressed=False)
     counts = {str(c): int(k) for c, k in zip(*np.unique(labels, return_counts=True), strict=True)}
     print(f"wrote {output}: {n} points labelled by {args.model} in {time.perf_counter() - start:.1f} s")
     print("classes     " + ", ".join(f"{name} {count}" for name, count in counts.items()))

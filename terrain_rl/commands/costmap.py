@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import time
 
-from ._common import print_summary
+from ._common import check_figure, check_output, print_summary, save_map_and_figure
+
+#: The default extent leaves out this share of the points at each end of x and of y (0.1 % … 99.9 %).
+EXTENT_TRIM = 0.001
 
 
 def add_parser(subparsers):
@@ -12,13 +15,26 @@ def add_parser(subparsers):
         "costmap", help="build the paper's cost map from a point cloud or range image",
         description="Build the paper's cost map (ThresholdBaseline: 10 cm step, 0.5 normalised roughness) "
         "from a point cloud (.npy/.npz/.xyz/.csv/.txt/.ply/.las/.laz) or a range image (.npz from "
-        "`terrain-rl simulate` or `terrain-rl scan`).",
+        "`terrain-rl simulate` or `terrain-rl scan`). The grid covers the 0.1–99.9 %% quantiles of the points' "
+        "x and y widened by a tenth of their span (a few outliers do not stretch it; --full-extent for all of "
+        "them) unless --bounds is given.",
     )
     p.add_argument("input", help="point cloud or range image file")
     p.add_argument("-o", "--output", default="map.npz", help="cost map to write (.npz; default map.npz)")
     size = p.add_mutually_exclusive_group()
     size.add_argument("--cells", type=int, default=100, help="cells per side of the grid (default 100, the paper's)")
     size.add_argument("--resolution", type=float, help="cell size in metres instead of --cells")
+    p.add_argument("--bounds", metavar="XMIN,YMIN,XMAX,YMAX", help="the grid's window in metres")
+    p.add_argument("--full-extent", action="store_true",
+                   help="size the grid to every point, outliers included (default: the 0.1–99.9 %% quantiles)")
+    p.add_argument("--max-range", type=float, metavar="R",
+                   help="drop points farther than R metres from the sensor origin (the cloud's frame origin; "
+                        "the scanner's base for a range image)")
+    p.add_argument("--classes", metavar="C1,C2,...",
+                   help="keep only points of these classification codes (e.g. 2,3 for LAS ground and low "
+                        "vegetation)")
+    p.add_argument("--max-cells", type=int, default=None,
+                   help="refuse grids of more cells than this (default 10 M, about 4 GiB to build)")
     p.add_argument("--continuity", type=float, default=0.10, help="continuity threshold in metres (default 0.10)")
     p.add_argument("--roughness", type=float, default=0.5, help="normalised roughness threshold (default 0.5)")
     p.add_argument("--normalization", choices=("minmax", "rank", "fixed"), default="minmax",
@@ -32,25 +48,111 @@ def add_parser(subparsers):
     p.set_defaults(func=run)
 
 
+def parse_classes(text: str) -> list[int]:
+    from ..errors import InputError
+
+    try:
+        classes = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        classes = []
+    if not classes or not all(0 <= c <= 255 for c in classes):
+        raise InputError(f"--classes must be classification codes 0 … 255 separated by commas (e.g. 2,3), "
+                         f"got {text!r}")
+    return classes
+
+
+def select_points(args, points):
+    """The points --classes and --max-range keep, and a line saying what they dropped (None if nothing)."""
+    import numpy as np
+
+    from ..errors import InputError
+    from ..io import read_points
+
+    keep = np.ones(len(points), dtype=bool)
+    notes = []
+    if args.classes:
+        classes = parse_classes(args.classes)
+        try:
+            fields = read_points(args.input).fields
+        except InputError:
+            fields = {}
+        if "classification" not in fields or len(fields["classification"]) != len(points):
+            raise InputError(f"{args.input} has no per-point classes; --classes needs a LAS/LAZ file or a cloud "
+                             "with a 'classification' field")
+        kept = np.isin(fields["classification"], classes)
+        notes.append(f"{int((~kept).sum())} not of classes {','.join(map(str, classes))}")
+        keep &= kept
+    if args.max_range is not None:
+        if not np.isfinite(args.max_range) or args.max_range <= 0:
+            raise InputError(f"--max-range must be a positive number of metres, got {args.max_range}")
+        with np.errstate(invalid="ignore"):
+            near = ~(np.linalg.norm(points, axis=1) > args.max_range)  # NaN rows stay for the binning to count
+        notes.append(f"{int((~near & keep).sum())} beyond {args.max_range:g} m")
+        keep &= near
+    if not keep.any():
+        raise InputError(f"no point of {args.input} is left after the filters ({'; '.join(notes)})")
+    return points[keep], ("; ".join(notes) if notes else None)
+
+
+def grid_for(args, points):
+    """The grid the options describe: --bounds, or the cloud's trimmed (or --full-extent) x-y extent."""
+    import math
+
+    from ..grid import MAX_CELLS, GridSpec
+    from .map import parse_bounds
+
+    max_cells = args.max_cells or MAX_CELLS
+    if args.bounds:
+        x0, y0, x1, y1 = parse_bounds(args.bounds)
+        if args.resolution is not None:
+            resolution = args.resolution
+        else:
+            resolution = max(x1 - x0, y1 - y0) / args.cells
+        cols, rows = math.ceil((x1 - x0) / resolution), math.ceil((y1 - y0) / resolution)
+        from ..grid import check_grid_size
+
+        check_grid_size((rows, cols), max_cells=max_cells)
+        return GridSpec(origin=(x0, y0), resolution=resolution, shape=(rows, cols))
+    trim = 0.0 if args.full_extent else EXTENT_TRIM
+    return GridSpec.covering(points, cells=args.cells if args.resolution is None else None,
+                             resolution=args.resolution, trim=trim, max_cells=max_cells)
+
+
 def run(args) -> int:
+    import numpy as np
+
     from ..decision import ThresholdBaseline, build_costmap
     from ..io import load_points
-
-    start = time.perf_counter()
-    points, source = load_points(args.input)
+    from ..plotting import paper_panels
     from ..rover import K10
 
+    start = time.perf_counter()
+    check_output(args.output, (".npz",), what="cost map")
+    if args.figure:
+        check_figure(args.figure)
+    points, source = load_points(args.input)
+    points, filtered = select_points(args, points)
     method = ThresholdBaseline(continuity_threshold=args.continuity, roughness_threshold=args.roughness,
                                normalization=args.normalization, min_points=args.min_points, step=args.step,
                                slope_threshold=K10.max_slope if args.step == "plane" else None)
-    cost_map = build_costmap(points, method=method, cells=args.cells if args.resolution is None else None,
-                             resolution=args.resolution, source=source)
-    cost_map.save(args.output)
+    grid = grid_for(args, points)
+    # The compiled kernels' one-off cost (compiling on first use, loading from numba's cache after), paid on a
+    # tiny cloud so that the cost-map time below is the warm one.
+    warm_started = time.perf_counter()
+    rng = np.random.default_rng(0)
+    build_costmap(rng.uniform(0.0, 1.0, (64, 3)), method=method, cells=4)
+    warm_up = time.perf_counter() - warm_started
+    cost_map = build_costmap(points, grid=grid, method=method, source=source, max_cells=None)
+    save_map_and_figure(cost_map, args.output, args.figure,
+                        lambda path: paper_panels(cost_map, path, title=str(args.input)))
     print(f"wrote {args.output}")
     if args.figure:
-        from ..plotting import paper_panels
-
-        paper_panels(cost_map, args.figure, title=str(args.input))
         print(f"wrote {args.figure}")
-    print_summary(cost_map, time.perf_counter() - start)
+    if filtered:
+        print(f"filtered    {filtered}")
+    outside = cost_map.metadata.get("points_outside", 0)
+    if not args.bounds and not args.full_extent and outside:
+        print(f"extent      around the 0.1–99.9 % quantiles of x and y: {outside} outlying points "
+              f"({outside / len(points):.2%}) lie outside the grid; --full-extent keeps them")
+    print_summary(cost_map, time.perf_counter() - start, warm_up=warm_up)
     return 0

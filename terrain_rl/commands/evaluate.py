@@ -3,6 +3,8 @@ classifier on any labelled files (``--train FILES --test FILES --labels MAPPING`
 
 from __future__ import annotations
 
+from ._common import check_figure, check_output
+
 
 def add_parser(subparsers):
     p = subparsers.add_parser(
@@ -59,8 +61,8 @@ def run(args) -> int:
 def _evaluate_files(args) -> int:
     import json
     import math
-    from pathlib import Path
 
+    from .._atomic import write_text_atomic
     from .._json import json_default
     from ..classify.evaluate import evaluate_files, file_classifier
     from ..classify.labels import LabelMapping
@@ -74,9 +76,10 @@ def _evaluate_files(args) -> int:
         raise InputError(f"--scales must be radii in metres separated by commas, got {args.scales!r}") from None
     if not scales or not all(math.isfinite(v) and v > 0 for v in scales):
         raise InputError(f"--scales must be positive radii in metres, got {args.scales!r}")
-    for path in (args.json, args.figure):  # refuse a bad output before the work, not after it
-        if path and not Path(path).parent.is_dir():
-            raise InputError(f"{path}: its folder does not exist")
+    if args.json:  # refuse a bad output before the work, not after it
+        check_output(args.json, (".json",), what="JSON")
+    if args.figure:
+        check_figure(args.figure)
     mapping = LabelMapping.load(args.labels)
     result = evaluate_files(args.train, args.test, mapping, classifier=file_classifier(args.model), scales=scales,
                             features=args.features, log=print)
@@ -93,7 +96,7 @@ def _evaluate_files(args) -> int:
     print(f"\nmacro-F1 {result['macro_f1']:.3f}, accuracy {result['accuracy']:.3f}; {rejected} test points "
           "rejected as unknown (counted as errors)")
     if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=1, default=json_default))
+        write_text_atomic(args.json, json.dumps(result, indent=1, default=json_default))
         print(f"wrote {args.json}")
     if args.figure:
         from ..classify.report import plot_confusion

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 import time
 
+from ._common import check_figure, check_output, save_map_and_figure
+
 
 def add_parser(subparsers):
     p = subparsers.add_parser(
@@ -22,6 +24,8 @@ def add_parser(subparsers):
     p.add_argument("--resolution", type=float, default=0.1, help="cell size in metres (default 0.1)")
     p.add_argument("--bounds", metavar="XMIN,YMIN,XMAX,YMAX",
                    help="the map's window in world metres (default: around all the scans' points)")
+    p.add_argument("--max-cells", type=int, default=None,
+                   help="refuse maps of more cells than this (default 10 M, about 8 GiB to build)")
     p.add_argument("--step", choices=("plane", "paper"), default="plane",
                    help="the step test (default plane: the local plane removed, the rover's slope limit)")
     p.add_argument("--figure", help="write the paper's four panels plus visibility and decision to this PNG")
@@ -94,11 +98,14 @@ def run(args) -> int:
     import numpy as np
 
     from ..errors import InputError
-    from ..grid import GridSpec
+    from ..grid import MAX_CELLS, GridSpec
     from ..mapping import TerrainMap, map_cost_method
     from ..rangeimage import Mount, world_points
 
     start = time.perf_counter()
+    check_output(args.output, (".npz",), what="world map")
+    if args.figure:
+        check_figure(args.figure)
     if not math.isfinite(args.resolution) or args.resolution <= 0:
         raise InputError(f"--resolution must be a positive number of metres, got {args.resolution}")
     scans = load_scans(args.inputs, args.pose)
@@ -110,8 +117,9 @@ def run(args) -> int:
         cols, rows = int(math.ceil((x1 - x0) / args.resolution)), int(math.ceil((y1 - y0) / args.resolution))
         grid = GridSpec(origin=(x0, y0), resolution=args.resolution, shape=(rows, cols))
     else:
-        grid = GridSpec.covering(np.concatenate(world), cells=None, resolution=args.resolution)
-    terrain_map = TerrainMap(grid)
+        grid = GridSpec.covering(np.concatenate(world), cells=None, resolution=args.resolution,
+                                 max_cells=args.max_cells or MAX_CELLS)
+    terrain_map = TerrainMap(grid, max_cells=args.max_cells or MAX_CELLS)
     for (kind, data, pose), points in zip(scans, world, strict=True):
         if kind == "image":
             terrain_map.integrate_image(data)
@@ -124,7 +132,11 @@ def run(args) -> int:
         method = dataclasses.replace(method, step="paper", slope_threshold=None)
     cost_map = terrain_map.cost_map(method)
     cost_map.metadata["source"] = ", ".join(args.inputs)
-    cost_map.save(args.output)
+    from ..plotting import paper_panels
+
+    save_map_and_figure(cost_map, args.output, args.figure,
+                        lambda path: paper_panels(cost_map, path, title=f"World map of {len(scans)} scans",
+                                                  visibility=True))
     visibility = cost_map["visibility"]
     passable = cost_map.passable
     print(f"wrote {args.output}: {len(scans)} scans fused on {grid.rows} × {grid.cols} cells of "
@@ -135,9 +147,6 @@ def run(args) -> int:
     print(f"decision    {int((passable == 1).sum())} passable, {int((passable == 0).sum())} lethal, "
           f"{int(np.isnan(passable).sum())} unknown")
     if args.figure:
-        from ..plotting import paper_panels
-
-        paper_panels(cost_map, args.figure, title=f"World map of {len(scans)} scans", visibility=True)
         print(f"wrote {args.figure}")
     print(f"time        {time.perf_counter() - start:.2f} s")
     return 0

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import sys
+
 from ..errors import InputError
-from ._common import parse_xy
+from ._common import check_figure, parse_xy
 
 
 def parse_unknown(text: str):
@@ -66,20 +68,22 @@ def run(args) -> int:
     weight = PATH_COST_WEIGHT if args.weight is None else args.weight
     start = parse_xy(args.start, "start")
     goal = parse_xy(args.goal, "goal")
+    if args.figure:
+        check_figure(args.figure)
     cost_map = CostMap.load(args.map)
     inflation = inflation_from_args(args, default_on=True)
     began = time.perf_counter()
     planner = Planner(cost_map, weight=weight, unknown=parse_unknown(args.unknown), inflation=inflation)
     prepared = time.perf_counter() - began
     result = planner.plan(start, goal)
+    if not result.success:  # an error like any other: one line on stderr, exit 2, nothing written
+        print(f"terrain-rl plan: error: no plan ({result.status.value}): {result.message}", file=sys.stderr)
+        return 2
     if args.figure:
         from ..plotting import path_figure
 
         path_figure(cost_map, result, args.figure, start=start, goal=goal)
         print(f"wrote {args.figure}")
-    if not result.success:
-        print(f"no plan ({result.status.value}): {result.message}")
-        return 1
     print(f"length      {result.length:.3f} m ({len(result.path)} cells)")
     print(f"cost        {result.cost:.3f} (weighted metres, w = {weight:g})")
     print(f"time        {result.seconds * 1000:.2f} ms planning, {prepared * 1000:.2f} ms cost field")

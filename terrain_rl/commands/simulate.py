@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
-from ._common import add_scan_plan_arguments, scan_plan_from_args
+from ._common import add_scan_plan_arguments, check_output, scan_plan_from_args
 
 
 def add_parser(subparsers):
@@ -33,6 +32,7 @@ def run(args) -> int:
     from ..sim.presets import generate_terrain
 
     plan = scan_plan_from_args(args)
+    output = check_output(args.output, (".npz",), what="range image")
     if args.exact:
         errors = LidarErrorModel.exact()
     elif args.noise is not None:
@@ -45,8 +45,6 @@ def run(args) -> int:
     generated = time.perf_counter()
     image = SimulatedLidar(terrain, errors=errors, seed=args.seed).scan(plan)
     scanned = time.perf_counter()
-    output = Path(args.output)
-    output.parent.mkdir(parents=True, exist_ok=True)
     image.save(output)
     valid = int(image.valid.sum())
     no_echo = int((image.reasons == Reason.NO_ECHO).sum())

@@ -30,7 +30,7 @@ from ..decision import CostMethod, ThresholdBaseline
 from ..errors import InputError
 from ..features.grid import GridStats
 from ..features.layers import grid_features
-from ..grid import GridSpec, as_points
+from ..grid import MAX_CELLS, WORLD_MAP_BYTES_PER_CELL, GridSpec, as_points, check_grid_size
 from ..rangeimage import RangeImage, Reason, sensor_rays
 from ..rover import K10, RoverProfile
 from ._kernels import (
@@ -118,9 +118,11 @@ class TerrainMap:
     """
 
     def __init__(self, grid: GridSpec, rover: RoverProfile = K10, *, max_obstacle_height: float | None = None,
-                 sensor_height: float | None = None, max_range: float = LMS200_MAX_RANGE):
+                 sensor_height: float | None = None, max_range: float = LMS200_MAX_RANGE,
+                 max_cells: int | None = MAX_CELLS):
         if not isinstance(grid, GridSpec):
             raise InputError(f"grid must be a GridSpec, got {type(grid).__name__}")
+        check_grid_size(grid.shape, max_cells=max_cells, bytes_per_cell=WORLD_MAP_BYTES_PER_CELL, what="world map")
         if not isinstance(rover, RoverProfile):
             raise InputError(f"rover must be a RoverProfile, got {type(rover).__name__}")
         height = rover.height + OVERHANG_MARGIN if max_obstacle_height is None else max_obstacle_height
@@ -282,7 +284,7 @@ class TerrainMap:
 
     def copy(self) -> TerrainMap:
         out = TerrainMap(self.grid, self.rover, max_obstacle_height=self.max_obstacle_height,
-                         sensor_height=self.sensor_height, max_range=self.max_range)
+                         sensor_height=self.sensor_height, max_range=self.max_range, max_cells=None)
         for name in ("count", "mean", "m2", "z_min", "z_max", "upper", "overhead", "overhang"):
             setattr(out, name, getattr(self, name).copy())
         out.scans = self.scans
