@@ -1,15 +1,15 @@
 """Train the shipped PPO config on RoverGrid-v0, evaluate it on 100 held-out terrains, regenerate the results.
 
     python experiments/train_rovergrid.py                 # train (≈ 30 min on 2 cores), evaluate, write results
-    python experiments/train_rovergrid.py --skip-training # evaluate runs/ppo_rovergrid/best_model.zip again
-    python experiments/train_rovergrid.py --model experiments/policies/ppo_rovergrid.zip --skip-training
+    python experiments/train_rovergrid.py --skip-training # evaluate runs/ppo_rovergrid/best_policy.npz again
+    python experiments/train_rovergrid.py --model experiments/policies/ppo_rovergrid.npz --skip-training
 
-Writes docs/figures/rovergrid_learning_curve.png, docs/figures/rovergrid_trajectories.png, copies the best model
-to experiments/policies/ppo_rovergrid.zip (with its config), and replaces the generated block ``rovergrid`` (the
-text between ``<!-- BEGIN GENERATED: rovergrid -->`` and ``<!-- END GENERATED: rovergrid -->``) in
-docs/results/rovergrid.md and in the README; the text around the markers is hand-written and kept. The block
-quotes this script's command line as it was run. Exits 1 if a target is missed (success ≥ 90 %, path cost
-≤ 1.3 × the oracle's, training ≤ 30 min).
+Writes docs/figures/rovergrid_learning_curve.png, docs/figures/rovergrid_trajectories.png, copies the best
+policy to experiments/policies/ppo_rovergrid.npz (weights only, with its config), and replaces the generated
+block ``rovergrid`` (the text between ``<!-- BEGIN GENERATED: rovergrid -->`` and
+``<!-- END GENERATED: rovergrid -->``) in docs/results/rovergrid.md and in the README; the text around the
+markers is hand-written and kept. The block quotes this script's command line as it was run. Exits 1 if a
+target is missed (success ≥ 90 %, path cost ≤ 1.3 × the oracle's, training ≤ 30 min).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from terrain_rl.results import Target, check_targets, require_markers, write_gen
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "experiments" / "configs" / "ppo_rovergrid.yaml"
 RUN = ROOT / "runs" / "ppo_rovergrid"
-POLICY = ROOT / "experiments" / "policies" / "ppo_rovergrid.zip"
+POLICY = ROOT / "experiments" / "policies" / "ppo_rovergrid.npz"
 RESULTS = ROOT / "docs" / "results" / "rovergrid.md"
 README = ROOT / "README.md"
 CURVE = ROOT / "docs" / "figures" / "rovergrid_learning_curve.png"
@@ -62,7 +62,7 @@ def main(argv=None) -> int:
         summary = train(config, run, timesteps=args.timesteps, progress_bar=True)
     else:
         summary = json.loads((run / "train.json").read_text()) if (run / "train.json").is_file() else {}
-    model = Path(args.model) if args.model else run / "best_model.zip"
+    model = Path(args.model) if args.model else run / "best_policy.npz"
     began = time.perf_counter()
     evaluation = evaluate(model, episodes=args.episodes, seeds="heldout", env_kwargs=config.env_kwargs())
     seconds = time.perf_counter() - began

@@ -13,7 +13,7 @@ from terrain_rl.cli import main
 from terrain_rl.errors import InputError
 from terrain_rl.rl.config import config_from_dict, load_config
 from terrain_rl.rl.evaluate import evaluate, summarise
-from terrain_rl.rl.policy import load_model
+from terrain_rl.rl.policy import load_model, load_policy
 from terrain_rl.rl.report import learning_curve_figure, markdown_table
 from terrain_rl.rl.train import train
 
@@ -49,7 +49,7 @@ def test_smoke_training_saves_loads_and_predicts(smoke_run):
     assert summary["timesteps"] == 3072
     assert json.loads((out / "train.json").read_text())["timesteps"] == 3072
     assert load_config(out / "config.yaml").to_dict() == load_config(cfg_path).to_dict()
-    for name in ("best_model.zip", "final_model.zip"):
+    for name in ("best_model.zip", "final_model.zip", "best_policy.npz", "final_policy.npz"):
         assert (out / name).is_file(), name
     # a checkpoint and an evaluation of 4 episodes every 1024 steps (256 vector steps of 4 envs)
     assert sorted(p.name for p in (out / "checkpoints").glob("*.zip")) == [
@@ -63,11 +63,12 @@ def test_smoke_training_saves_loads_and_predicts(smoke_run):
     import gymnasium as gym
 
     env = gym.make("TerrainRL/RoverGrid-v0", action_type="arcs", terrain_seeds="heldout")
-    model = load_model(out / "final_model.zip")
+    model = load_model(out / "final_model.zip", trust_pickle=True)
     obs, _ = env.reset(seed=0)
     action, _ = model.predict(obs, deterministic=True)
     assert env.action_space.contains(int(action))
-    again, _ = load_model(out / "final_model.zip").predict(obs, deterministic=True)
+    again, _ = load_policy(out / "final_policy.npz", env.observation_space, env.action_space).predict(
+        obs, deterministic=True)
     assert int(again) == int(action)
     learning_curve_figure(out, out / "curve.png")
     assert Image.open(out / "curve.png").size == (660, 374)  # 6 × 3.4 in at 110 dpi
@@ -83,7 +84,10 @@ def test_training_resumes_from_a_checkpoint(smoke_run, tmp_path):
     ckpt = sorted((out / "checkpoints").glob("ppo_*_steps.zip"))[-1]
     before = int(ckpt.stem.split("_")[1])
     assert before == 3072
-    summary = train(load_config(cfg_path), tmp_path, timesteps=512, resume=ckpt, progress_bar=False)
+    with pytest.raises(InputError, match="unpickled.*--trust-pickle"):
+        train(load_config(cfg_path), tmp_path, timesteps=512, resume=ckpt, progress_bar=False)
+    summary = train(load_config(cfg_path), tmp_path, timesteps=512, resume=ckpt, progress_bar=False,
+                    trust_pickle=True)
     assert summary["timesteps"] == before + 512  # one more rollout, counted on from the checkpoint
     assert summary["resumed_from"] == str(ckpt)
 
@@ -93,15 +97,16 @@ def test_a_checkpoint_from_another_observation_space_is_refused(smoke_run, tmp_p
     other = {"TerrainRL/RoverGrid-v0": {**SMOKE["TerrainRL/RoverGrid-v0"],
                                         "env_kwargs": {"action_type": "arcs", "crop_size": 16, "crop_back": 4}}}
     with pytest.raises(InputError, match="different observation space"):
-        train(config_from_dict(other), tmp_path, timesteps=256, resume=out / "final_model.zip", progress_bar=False)
+        train(config_from_dict(other), tmp_path, timesteps=256, resume=out / "final_model.zip", progress_bar=False,
+              trust_pickle=True)
     with pytest.raises(InputError, match="different observation space"):
-        evaluate(out / "final_model.zip", episodes=1, env_kwargs={"action_type": "arcs", "crop_size": 16,
-                                                                  "crop_back": 4})
+        evaluate(out / "final_policy.npz", episodes=1, env_kwargs={"action_type": "arcs", "crop_size": 16,
+                                                                   "crop_back": 4})
 
 
 def test_evaluation_compares_policy_and_planners_on_the_same_episodes(smoke_run):
     out, _, _ = smoke_run
-    ev = evaluate(out / "best_model.zip", episodes=3, env_kwargs={"action_type": "arcs"})
+    ev = evaluate(out / "best_policy.npz", episodes=3, env_kwargs={"action_type": "arcs"})
     table = summarise(ev)
     assert set(table) == {"policy", "planner (sensed)", "planner (oracle)"}
     seeds = [[r["terrain_seed"] for r in row["results"]] for row in ev["rows"].values()]
@@ -165,11 +170,11 @@ def test_summary_of_a_hand_made_evaluation():
 def test_evaluating_on_training_seeds_warns(smoke_run):
     out, _, _ = smoke_run
     with pytest.warns(UserWarning, match="training set"):
-        evaluate(out / "final_model.zip", episodes=1, seeds=[0, 100_000], env_kwargs={"action_type": "arcs"},
+        evaluate(out / "final_policy.npz", episodes=1, seeds=[0, 100_000], env_kwargs={"action_type": "arcs"},
                  agents=("policy",))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        evaluate(out / "final_model.zip", episodes=1, seeds="heldout", env_kwargs={"action_type": "arcs"},
+        evaluate(out / "final_policy.npz", episodes=1, seeds="heldout", env_kwargs={"action_type": "arcs"},
                  agents=("policy",))
 
 
@@ -223,7 +228,7 @@ def test_cli_reports_config_errors_in_one_line(tmp_path, capsys):
 def test_cli_evaluate_policy_writes_table_and_figure(smoke_run, tmp_path, capsys):
     out, _, _ = smoke_run
     table, figure = tmp_path / "t.md", tmp_path / "f.png"
-    assert main(["evaluate-policy", str(out / "final_model.zip"), "--episodes", "2", "--table", str(table),
+    assert main(["evaluate-policy", str(out / "final_policy.npz"), "--episodes", "2", "--table", str(table),
                  "--figure", str(figure)]) == 0
     lines = table.read_text().splitlines()
     assert lines[0].startswith("| agent (2 held-out episodes) | success | crash |") and len(lines) == 5
@@ -242,7 +247,7 @@ def test_smoke_model_actions_are_valid_over_an_episode(smoke_run):
     from terrain_rl.envs import RoverGridEnv
 
     env = RoverGridEnv(action_type="arcs", terrain_seeds="heldout")
-    model = load_model(out / "final_model.zip")
+    model = load_policy(out / "final_policy.npz", env.observation_space, env.action_space)
     obs, info = env.reset(seed=1)
     arcs = env.arcs
     for _ in range(20):
@@ -275,3 +280,111 @@ def test_zoo_linear_schedules_and_scan_plan_mappings_are_read():
         config_from_dict({"TerrainRL/RoverGrid-v0": {"learning_rate": "cos_1e-3"}})
     with pytest.raises(InputError, match="ScanPlan fields"):
         RoverGridEnv(scan_plan={"lines": 12, "tilt_deg": 3})
+
+
+# ----------------------------------------------------------------------------- no code from policy files
+def _crafted_zip(real_zip, path, marker):
+    """The smoke model's .zip with a cloudpickle payload in its data JSON that writes ``marker`` when unpickled
+    (the attack SB3's loader is open to)."""
+    import base64
+    import pickle
+    import zipfile
+
+    class Payload:
+        def __reduce__(self):
+            return (exec, (f"open({str(marker)!r}, 'w').write('ran')",))
+
+    with zipfile.ZipFile(real_zip) as source, zipfile.ZipFile(path, "w") as crafted:
+        for item in source.infolist():
+            data = source.read(item.filename)
+            if item.filename == "data":
+                doc = json.loads(data)
+                doc["policy_class"] = {":type:": "<class 'type'>",
+                                       ":serialized:": base64.b64encode(pickle.dumps(Payload())).decode()}
+                data = json.dumps(doc).encode()
+            crafted.writestr(item, data)
+    return path
+
+
+def test_a_crafted_model_zip_is_refused_and_its_code_never_runs(smoke_run, tmp_path, capsys):
+    out, _, _ = smoke_run
+    marker = tmp_path / "pwned"
+    crafted = _crafted_zip(out / "final_model.zip", tmp_path / "model.zip", marker)
+    assert main(["evaluate-policy", str(crafted), "--episodes", "1", "--config", str(out / "config.yaml")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unpickled" in err[0] and "--trust-pickle" in err[0]
+    with pytest.raises(InputError, match="trust_pickle=True"):
+        evaluate(crafted, episodes=1, env_kwargs={"action_type": "arcs"})
+    assert not marker.exists()
+    # The guard is what stopped it: with trust, SB3 unpickles the payload (a file the user vouched for).
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            load_model(crafted, trust_pickle=True)
+        except Exception:  # noqa: BLE001 - the payload is not a policy class; only whether it ran matters
+            pass
+    assert marker.exists()
+
+
+def test_a_policy_file_with_pickled_objects_or_wrong_tensors_is_refused(smoke_run, tmp_path):
+    from terrain_rl.errors import FileFormatError
+
+    out, _, _ = smoke_run
+    with np.load(out / "final_policy.npz") as data:
+        arrays = {name: data[name] for name in data.files}
+    marker = tmp_path / "pwned"
+
+    class Payload:
+        def __reduce__(self):
+            return (exec, (f"open({str(marker)!r}, 'w').write('ran')",))
+
+    hostile = dict(arrays)
+    hostile["param:extra"] = np.array([Payload()], dtype=object)
+    np.savez(tmp_path / "hostile.npz", **hostile)
+    with pytest.raises(FileFormatError, match="hostile.npz"):
+        load_policy(tmp_path / "hostile.npz")
+    assert not marker.exists()
+
+    name = next(n for n in arrays if n.startswith("param:") and arrays[n].ndim == 2)
+    for label, change in (("missing", lambda a: a.pop(name)),
+                          ("shape", lambda a: a.__setitem__(name, a[name][:, :1])),
+                          ("format", lambda a: a.__setitem__("__format__", np.array("something.else")))):
+        broken = dict(arrays)
+        change(broken)
+        np.savez(tmp_path / f"{label}.npz", **broken)
+        with pytest.raises(FileFormatError, match=f"{label}.npz"):
+            load_policy(tmp_path / f"{label}.npz")
+
+
+def test_the_weights_file_acts_exactly_as_the_model_it_came_from(smoke_run):
+    import gymnasium as gym
+
+    out, _, _ = smoke_run
+    env = gym.make("TerrainRL/RoverGrid-v0", action_type="arcs", terrain_seeds="heldout", goal_distance=[3.0, 4.0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = load_model(out / "final_model.zip", trust_pickle=True)
+    policy = load_policy(out / "final_policy.npz")  # the env rebuilt from the config in its header
+    obs, _ = env.reset(seed=3)
+    for _ in range(30):
+        expected, _ = model.predict(obs, deterministic=True)
+        got, _ = policy.predict(obs, deterministic=True)
+        assert int(got) == int(expected)
+        obs, _, term, trunc, _ = env.step(expected)
+        if term or trunc:
+            obs, _ = env.reset()
+
+
+def test_the_shipped_policy_is_weights_only_and_loads_without_pickle():
+    from pathlib import Path
+
+    from terrain_rl.rl.config import env_kwargs_for_model
+    from terrain_rl.rl.policy import read_policy_header
+
+    shipped = Path(__file__).resolve().parents[1] / "experiments" / "policies"
+    assert not list(shipped.glob("*.zip"))
+    header = read_policy_header(shipped / "ppo_rovergrid.npz")
+    assert header["observation_space"]["type"] == "Dict"
+    assert env_kwargs_for_model(shipped / "ppo_rovergrid.npz")["scan_plan"]["lines"] == 36
+    policy = load_policy(shipped / "ppo_rovergrid.npz")
+    assert sum(p.numel() for p in policy.parameters()) == 148618

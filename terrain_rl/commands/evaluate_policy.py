@@ -1,4 +1,4 @@
-"""``terrain-rl evaluate-policy MODEL.zip [--episodes 100]``: the policy and the planner baselines on held-out
+"""``terrain-rl evaluate-policy POLICY.npz [--episodes 100]``: the policy and the planner baselines on held-out
 terrains, as a Markdown table and a trajectory figure."""
 
 from __future__ import annotations
@@ -11,7 +11,11 @@ def add_parser(subparsers) -> None:
                                           "episodes; report success and crash rates, path length and cost, time, "
                                           "LIDAR stops per metre, and the sensed map's hazard recall at decision "
                                           "time and false-lethal rate.")
-    p.add_argument("model", help="a model .zip saved by terrain-rl train (e.g. runs/NAME/best_model.zip)")
+    p.add_argument("model", help="a policy weights .npz written by terrain-rl train (e.g. runs/NAME/best_policy.npz), "
+                                 "or an SB3 model .zip with --trust-pickle")
+    p.add_argument("--trust-pickle", action="store_true",
+                   help="allow an SB3 .zip, which is unpickled on loading and can run code hidden in it: only for "
+                        "files you trust")
     p.add_argument("--episodes", type=int, default=100, help="episodes (default 100)")
     p.add_argument("--seeds", default="heldout",
                    help="terrain seed set: heldout (default), validation, train, or comma-separated integers")
@@ -41,25 +45,33 @@ def parse_seeds(text: str):
 
 def run(args) -> int:
     import json
-    from pathlib import Path
 
+    from .._atomic import write_text_atomic
     from ..rl.config import env_kwargs_for_model
     from ..rl.evaluate import AGENTS, evaluate, summarise
     from ..rl.report import markdown_table, trajectory_figure
+    from ._common import check_figure, check_output
 
+    # Every output is checked before the evaluation, which takes minutes.
+    if args.table:
+        check_output(args.table, (".md", ".txt"), what="table")
+    if args.figure:
+        check_figure(args.figure)
+    if args.json:
+        check_output(args.json, (".json",), what="JSON")
     env_kwargs = env_kwargs_for_model(args.model, args.config)
     if args.scan_policy is not None:
         env_kwargs = {**env_kwargs, "scan_policy": args.scan_policy}
     agents = AGENTS[:1] + (("policy (stochastic)",) if args.stochastic else ()) + AGENTS[1:]
     evaluation = evaluate(args.model, episodes=args.episodes, seeds=parse_seeds(args.seeds), env_kwargs=env_kwargs,
-                          agents=agents)
+                          agents=agents, trust_pickle=args.trust_pickle)
     table = markdown_table(summarise(evaluation), evaluation["episodes"])
     print(table, end="")
     if args.table:
-        Path(args.table).write_text(table)
+        write_text_atomic(args.table, table)
     if args.figure:
         trajectory_figure(evaluation, args.figure)
         print(f"trajectories: {args.figure}")
     if args.json:
-        Path(args.json).write_text(json.dumps({k: v for k, v in evaluation.items()}, indent=1, default=str))
+        write_text_atomic(args.json, json.dumps({k: v for k, v in evaluation.items()}, indent=1, default=str))
     return 0

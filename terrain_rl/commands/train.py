@@ -12,7 +12,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("--config", required=True, help="YAML config, e.g. experiments/configs/ppo_rovergrid.yaml")
     p.add_argument("--timesteps", type=int, default=None, help="override the config's n_timesteps")
     p.add_argument("--out", default=None, help="output folder (default runs/<config name>)")
-    p.add_argument("--resume", default=None, help="continue from a checkpoint .zip (same observation space)")
+    p.add_argument("--resume", default=None, help="continue from a checkpoint .zip (same observation space; "
+                   "needs --trust-pickle: SB3 unpickles it)")
+    p.add_argument("--trust-pickle", action="store_true",
+                   help="allow --resume to unpickle an SB3 .zip (which can run code hidden in it): only your own")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (0, 1, 2)")
     p.set_defaults(func=run)
@@ -27,7 +30,8 @@ def run(args) -> int:
     config = load_config(args.config)
     out = Path(args.out) if args.out else Path("runs") / Path(args.config).stem
     summary = train(config, out, timesteps=args.timesteps, resume=args.resume, progress_bar=not args.no_progress,
-                    verbose=args.verbose)
+                    verbose=args.verbose, trust_pickle=args.trust_pickle)
     print(f"trained {summary['timesteps']} steps in {summary['seconds']:.0f} s "
-          f"({summary['steps_per_second']:.0f} steps/s); best model {out / 'best_model.zip'}")
+          f"({summary['steps_per_second']:.0f} steps/s); best policy {out / 'best_policy.npz'} (weights only, "
+          f"what evaluate-policy loads), resumable model {out / 'best_model.zip'}")
     return 0

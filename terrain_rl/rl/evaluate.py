@@ -21,16 +21,19 @@ AGENTS = ("policy", "planner (sensed)", "planner (oracle)")
 
 
 def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict | None = None,
-             agents=AGENTS, record: int = 6) -> dict:
+             agents=AGENTS, record: int = 6, *, trust_pickle: bool = False) -> dict:
     """Run ``episodes`` episodes (terrain ``seeds[k % len]``, start and goal from ``reset(seed=k)``) for each
-    agent on the same episodes. Returns ``{"rows": {agent: metrics}, "trajectories": [...], ...}``."""
+    agent on the same episodes. Returns ``{"rows": {agent: metrics}, "trajectories": [...], ...}``.
+
+    ``model_path`` is a policy weights ``.npz`` (what ``terrain-rl train`` writes as ``best_policy.npz``), or
+    an SB3 ``.zip`` with ``trust_pickle=True`` (it is unpickled: see :mod:`terrain_rl.rl.policy`)."""
     import gymnasium as gym
     import torch
 
     from ..envs import world as world_mod
     from ..envs.baselines import PlannerAgent
     from ..envs.perception import PerceptionCounts, PerceptionTracker
-    from .policy import check_compatible, load_model
+    from .policy import load_agent
 
     seed_list = world_mod.resolve_seeds(seeds)
     overlap = sorted(set(seed_list) & set(world_mod.POLICY_TRAIN_SEEDS))
@@ -44,8 +47,7 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
     torch.set_num_threads(1)  # one observation at a time: threads only add overhead
     model = None
     if any(a.startswith("policy") for a in agents):
-        model = load_model(model_path)
-        check_compatible(model, env.observation_space, env.action_space, str(model_path))
+        model = load_agent(model_path, env.observation_space, env.action_space, trust_pickle=trust_pickle)
     rows, trajectories = {}, []
     for agent in agents:
         results = []

@@ -1,11 +1,22 @@
-"""The rover policy: its features extractor, and loading a saved one.
+"""The rover policy: its features extractor, and saving and loading it.
 
 This is the one module of :mod:`terrain_rl.rl` that imports torch when it is imported; config, train, evaluate
 and report import it on first use, so reading a config or a report needs no torch.
+
+**Two file formats.** A *policy weights file* (``.npz``, :func:`save_policy` / :func:`load_policy`) holds the
+policy network's tensors as plain arrays and a JSON header with the training config's YAML and the spaces; it
+is read with ``allow_pickle=False`` and the network is rebuilt from the config, so loading it cannot run code.
+It is what ``terrain-rl train`` writes beside its checkpoints (``best_policy.npz``, ``final_policy.npz``), what
+``evaluate-policy`` and :func:`load_agent` load by default, and the format the shipped policy comes in.
+Stable-baselines3's own ``.zip`` (needed to resume training with the optimiser's state) is unpickled when
+loaded, so a crafted file can run code: :func:`load_model` refuses it unless ``trust_pickle=True``
+(``--trust-pickle``), and then warns.
 """
 
 from __future__ import annotations
 
+import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -59,14 +70,136 @@ def check_compatible(model, observation_space, action_space, what: str) -> None:
                          f"{action_space}. Use the same action_type")
 
 
-def load_model(path, env=None, hyperparameters: dict | None = None):
-    """Load a PPO model; with ``env`` check its spaces and attach it; ``hyperparameters`` (PPO arguments)
-    replace the saved ones (a resumed run trains under its config's settings)."""
+POLICY_FORMAT = "terrain_rl.policy-weights"
+POLICY_VERSION = 1
+_PARAM = "param:"
+
+
+def describe_space(space) -> dict:
+    """A JSON description of a gymnasium space, enough to tell whether a policy fits an env."""
+    from gymnasium import spaces
+
+    if isinstance(space, spaces.Dict):
+        return {"type": "Dict", "spaces": {k: describe_space(s) for k, s in space.spaces.items()}}
+    if isinstance(space, spaces.Box):
+        return {"type": "Box", "shape": list(space.shape), "dtype": str(space.dtype),
+                "low": np.asarray(space.low, dtype=float).ravel().tolist()[:8],
+                "high": np.asarray(space.high, dtype=float).ravel().tolist()[:8]}
+    if isinstance(space, spaces.Discrete):
+        return {"type": "Discrete", "n": int(space.n), "start": int(space.start)}
+    return {"type": type(space).__name__, "repr": repr(space)}
+
+
+def save_policy(model, path, config) -> Path:
+    """Write ``model``'s policy network as a weights-only ``.npz`` (see the module docstring); atomic."""
+    import stable_baselines3
+
+    from .._atomic import save_npz_atomic
+
+    state = {name: tensor.detach().cpu().numpy() for name, tensor in model.policy.state_dict().items()}
+    header = {"policy": config.own["policy"], "config": config.to_yaml(),
+              "observation_space": describe_space(model.observation_space),
+              "action_space": describe_space(model.action_space), "parameters": sorted(state),
+              "num_timesteps": int(model.num_timesteps), "stable_baselines3": stable_baselines3.__version__,
+              "torch": torch.__version__}
+    arrays = {"__format__": np.array(POLICY_FORMAT), "__version__": np.array(POLICY_VERSION),
+              "__header__": np.array(json.dumps(header))}
+    arrays.update({_PARAM + name: value for name, value in state.items()})
+    return save_npz_atomic(path, arrays)
+
+
+def read_policy_header(path) -> dict:
+    """The JSON header of a policy weights file (its config YAML, spaces, parameter names)."""
+    return _read_policy(path)[0]
+
+
+def _read_policy(path):
+    from .._npz import read_versioned_npz
+
+    with read_versioned_npz(path, format_key="__format__", version_key="__version__", expected_format=POLICY_FORMAT,
+                            max_version=POLICY_VERSION, kind="policy weights file",
+                            writer="terrain-rl train (best_policy.npz) or rl.policy.save_policy") as data:
+        header = json.loads(str(data["__header__"]))
+        params = {name[len(_PARAM):]: np.asarray(data[name]) for name in data.files if name.startswith(_PARAM)}
+    if not isinstance(header, dict) or not isinstance(header.get("config"), str):
+        raise FileFormatError(f"{path}: the policy weights file has no training config in its header")
+    return header, params
+
+
+def load_policy(path, observation_space=None, action_space=None):
+    """Rebuild the policy network of a weights file (see the module docstring) and load its tensors.
+
+    With the env's spaces, refuses a policy trained on other spaces. The network is built from the training
+    config in the file's header; a missing, extra or differently shaped tensor is a :class:`FileFormatError`.
+    Returns an SB3 policy: ``predict(obs, deterministic=True)`` works as on a PPO model.
+    """
+    import yaml
+    from stable_baselines3.common.policies import MultiInputActorCriticPolicy
+
+    from .config import config_from_dict
+
+    path = Path(path)
+    header, params = _read_policy(path)
+    try:
+        config = config_from_dict(yaml.safe_load(header["config"]), source=f"{path} (its training config)")
+    except yaml.YAMLError as exc:
+        raise FileFormatError(f"{path}: the training config in the header is not valid YAML ({exc})") from None
+    for name, space in (("observation", observation_space), ("action", action_space)):
+        if space is not None and describe_space(space) != header.get(f"{name}_space"):
+            raise InputError(f"{path} was trained on a different {name} space ({header.get(f'{name}_space')}); "
+                             f"this env has {describe_space(space)}. Use the env_kwargs it was trained with "
+                             "(its config beside it, or --config)")
+    if observation_space is None or action_space is None:
+        from ..envs.rover_grid import RoverGridEnv
+
+        env = RoverGridEnv(**config.env_kwargs())
+        observation_space, action_space = env.observation_space, env.action_space
+    policy = MultiInputActorCriticPolicy(observation_space, action_space, lr_schedule=lambda _: 0.0,
+                                         **config.policy_kwargs())
+    expected = policy.state_dict()
+    missing, extra = sorted(set(expected) - set(params)), sorted(set(params) - set(expected))
+    if missing or extra:
+        raise FileFormatError(f"{path}: the weights do not fit the network its config builds (missing "
+                              f"{', '.join(missing[:3]) or 'none'}; unexpected {', '.join(extra[:3]) or 'none'})")
+    for name, tensor in expected.items():
+        if tuple(params[name].shape) != tuple(tensor.shape) or params[name].dtype.kind != "f":
+            raise FileFormatError(f"{path}: tensor {name} has shape {params[name].shape} ({params[name].dtype}), "
+                                  f"the network needs {tuple(tensor.shape)} floats")
+    policy.load_state_dict({name: torch.as_tensor(value) for name, value in params.items()}, strict=True)
+    policy.set_training_mode(False)
+    return policy
+
+
+def load_agent(path, observation_space=None, action_space=None, *, trust_pickle: bool = False):
+    """What acts in an env, from a file: a policy weights ``.npz`` (safe), or an SB3 ``.zip`` only with
+    ``trust_pickle`` (see :func:`load_model`). Either has ``predict(obs, deterministic=...)``."""
+    path = Path(path)
+    if path.suffix.lower() == ".zip":
+        model = load_model(path, trust_pickle=trust_pickle)
+        if observation_space is not None:
+            check_compatible(model, observation_space, action_space, str(path))
+        return model
+    return load_policy(path, observation_space, action_space)
+
+
+def load_model(path, env=None, hyperparameters: dict | None = None, *, trust_pickle: bool = False):
+    """Load a PPO model ``.zip``; with ``env`` check its spaces and attach it; ``hyperparameters`` (PPO
+    arguments) replace the saved ones (a resumed run trains under its config's settings).
+
+    SB3 unpickles parts of the file, which can run code hidden in it: refused unless ``trust_pickle``, and then
+    with a warning. For evaluation, load the weights-only file instead (:func:`load_policy`).
+    """
     from stable_baselines3 import PPO
 
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such model file (a .zip saved by stable-baselines3)")
+    if not trust_pickle:
+        raise InputError(f"{path}: a stable-baselines3 .zip is unpickled when loaded, which can run code hidden in "
+                         "the file; load the weights-only policy terrain-rl train writes beside it "
+                         "(best_policy.npz), or for a file you made yourself pass --trust-pickle "
+                         "(trust_pickle=True)")
+    warnings.warn(f"loading {path} with pickle (trust_pickle): only do this for files you trust", stacklevel=2)
     try:
         model = PPO.load(path, device="cpu", custom_objects=dict(hyperparameters or {}) or None)
     except (ValueError, KeyError, OSError, EOFError) as exc:

@@ -47,14 +47,18 @@ def _single_env_factory(env_id: str, env_kwargs: dict):
 
 
 def train(config: TrainConfig, out, timesteps: int | None = None, resume=None, progress_bar: bool = True,
-          verbose: int = 0) -> dict:
-    """Train PPO as ``config`` says; writes ``out/best_model.zip``, ``out/final_model.zip``, checkpoints,
-    ``out/evaluations.npz``, TensorBoard logs under ``out/tb`` and ``out/train.json``. Returns a summary."""
+          verbose: int = 0, *, trust_pickle: bool = False) -> dict:
+    """Train PPO as ``config`` says. Returns a summary.
+
+    Writes ``out/best_policy.npz`` and ``out/final_policy.npz`` (weights only, safe to load: what evaluation
+    takes), ``out/best_model.zip`` and ``out/final_model.zip`` (SB3's, with the optimiser, to resume from),
+    checkpoints, ``out/evaluations.npz``, TensorBoard logs under ``out/tb``, ``out/config.yaml`` and
+    ``out/train.json``. Resuming from an SB3 ``.zip`` unpickles it, so it needs ``trust_pickle=True``."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
 
-    from .policy import load_model
+    from .policy import load_model, save_policy
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -72,7 +76,7 @@ def train(config: TrainConfig, out, timesteps: int | None = None, resume=None, p
 
     # 2. the model: a new PPO, or the checkpoint to resume under this config's settings
     if resume is not None:
-        model = load_model(resume, env, hyperparameters=config.ppo_kwargs())
+        model = load_model(resume, env, hyperparameters=config.ppo_kwargs(), trust_pickle=trust_pickle)
         model.tensorboard_log = str(out / "tb")
         reset = False
     else:
@@ -86,7 +90,8 @@ def train(config: TrainConfig, out, timesteps: int | None = None, resume=None, p
     # 3. the callbacks: evaluation (best model, evaluations.npz) and checkpoints, every so many env steps
     eval_cb = EvalCallback(eval_env, n_eval_episodes=own["eval_episodes"],
                            eval_freq=max(own["eval_freq"] // n_envs, 1), best_model_save_path=str(out),
-                           log_path=str(out), deterministic=True, verbose=verbose)
+                           log_path=str(out), deterministic=True, verbose=verbose,
+                           callback_on_new_best=_save_policy_on_best(out / "best_policy.npz", config))
     ckpt_cb = CheckpointCallback(save_freq=max(own["checkpoint_freq"] // n_envs, 1),
                                  save_path=str(out / "checkpoints"), name_prefix="ppo")
     if progress_bar and not _progress_bar_available():
@@ -101,8 +106,10 @@ def train(config: TrainConfig, out, timesteps: int | None = None, resume=None, p
 
     # 5. save: the final model, a best model even if no evaluation ran, and the summary
     model.save(out / "final_model.zip")
+    save_policy(model, out / "final_policy.npz", config)
     if not (out / "best_model.zip").exists():
         model.save(out / "best_model.zip")
+        save_policy(model, out / "best_policy.npz", config)
     summary = {"timesteps": int(model.num_timesteps), "seconds": seconds,
                "steps_per_second": timesteps / seconds if seconds > 0 else math.inf,
                "best_mean_reward": float(eval_cb.best_mean_reward), "resumed_from": str(resume) if resume else None}
@@ -110,6 +117,20 @@ def train(config: TrainConfig, out, timesteps: int | None = None, resume=None, p
     env.close()
     eval_env.close()
     return summary
+
+
+def _save_policy_on_best(path, config):
+    """An SB3 callback for EvalCallback's ``callback_on_new_best``: the weights-only policy beside best_model.zip."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from .policy import save_policy
+
+    class SavePolicyOnBest(BaseCallback):
+        def _on_step(self) -> bool:
+            save_policy(self.model, path, config)
+            return True
+
+    return SavePolicyOnBest()
 
 
 def _progress_bar_available() -> bool:
