@@ -23,9 +23,16 @@ scan runs waits for that scan and gets its result. No request is dropped: each g
 error (502), or a timeout (504) while the scan goes on.
 
 **Limits.** Request bodies over ``max_body`` bytes (default 64 KiB) get 413 unread, chunked bodies 411,
-malformed JSON or fields 400 with a message, unknown paths 404, wrong methods 405. Binding an address other
-than loopback requires a token, sent as ``Authorization: Bearer <token>`` (401 without it); HTTP carries it in
-clear, so put the service behind TLS (a reverse proxy or an SSH tunnel) off the robot's own network.
+malformed JSON or wrongly typed fields 400 with a message, unknown paths 404, wrong methods 405 (HEAD
+included), unknown methods and malformed request lines a JSON 400/501 (never an HTML page). At most
+``max_connections`` connections are served at once (each on its own thread); one more is answered 503 at once
+and closed. A client that stalls (a request line, headers or a body that stops coming) is dropped after
+``client_timeout`` seconds, so a few hundred stalled clients hold neither threads nor memory. A client hanging
+up is logged in one line (only when verbose), never with a traceback. Answers never show the server's folders:
+map files are named without their folder, and error texts lose the folders of any path in them. Binding an
+address other than loopback requires a token, sent as ``Authorization: Bearer <token>`` (401 without it);
+HTTP carries it in clear, so put the service behind TLS (a reverse proxy or an SSH tunnel) off the robot's own
+network. IPv4 and IPv6 addresses bind alike (``::1`` is loopback).
 
 **Why the standard library.** ``http.server.ThreadingHTTPServer`` is enough here: a handful of clients on one
 robot, requests that are small JSON or a map of a few hundred kB, and the expensive part (the scan) serialised
@@ -40,6 +47,8 @@ import ipaddress
 import json
 import math
 import re
+import socket
+import sys
 import threading
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -53,6 +62,20 @@ from .planner import PATH_COST_WEIGHT
 from .service import DEFAULT_SCAN_TIMEOUT, CostMapService, MapRecord, ScanFailed
 
 DEFAULT_MAX_BODY = 64 * 1024
+DEFAULT_MAX_CONNECTIONS = 32
+DEFAULT_CLIENT_TIMEOUT = 10.0
+#: The folders of a path inside an error text ("/srv/maps/x.npz" → "x.npz"); a path needs two separators, so
+#: that "POST /scan" or "3/4" stay as they are.
+_FOLDERS = re.compile(r"(?:[A-Za-z]:)?[^\s/\\:'\"]*(?:[/\\][^\s/\\:'\"]+)+[/\\](?=[^\s/\\:'\"]+)")
+
+
+def redact_paths(text: str) -> str:
+    """``text`` with the folders of any path in it removed, so an answer does not show the server's layout."""
+    return _FOLDERS.sub("", str(text))
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 class HTTPError(Exception):
@@ -93,9 +116,37 @@ class _Handler(BaseHTTPRequestHandler):
     protocol_version = "HTTP/1.1"
     server_version = "terrain-rl-costmap/1"
 
+    def setup(self):
+        self.timeout = self.server.client_timeout  # the socket timeout: a stalled client is dropped
+        super().setup()
+
     def log_message(self, format, *args):  # noqa: A002 - the base class's signature
         if self.server.verbose:
             super().log_message(format, *args)
+
+    def send_error(self, code, message=None, explain=None):
+        """The base class's errors (malformed request line, unknown method, headers too long) as JSON."""
+        try:
+            status = HTTPStatus(code)
+        except ValueError:
+            status = HTTPStatus.BAD_REQUEST
+        headers = {}
+        if status == HTTPStatus.NOT_IMPLEMENTED:  # a method no endpoint takes: the client's error, like any 405
+            status, message = HTTPStatus.METHOD_NOT_ALLOWED, (f"unsupported method {self.command!r}; the "
+                                                              "endpoints take GET and POST")
+            headers["Allow"] = "GET, POST"
+        elif status >= 500:  # e.g. 505: an HTTP version this server does not speak is a bad request too
+            status = HTTPStatus.BAD_REQUEST
+        self.close_connection = True
+        if getattr(self, "request_version", "HTTP/0.9") == "HTTP/0.9":
+            self.request_version = "HTTP/1.0"  # answer a malformed request line with a status line and headers
+        if not hasattr(self, "command"):
+            self.command = None
+        text = message or explain or status.phrase
+        self._send_json({"error": redact_paths(text), "status": int(status)}, status, headers)
+
+    def do_HEAD(self):
+        self._dispatch("HEAD")
 
     def do_GET(self):
         self._dispatch("GET")
@@ -124,10 +175,15 @@ class _Handler(BaseHTTPRequestHandler):
             handler = getattr(self, "_route_" + route.strip("/").replace(".", "_"))
             handler(query, body)
         except HTTPError as exc:
-            self._send_json({"error": exc.message, "status": int(exc.status)}, exc.status, exc.headers)
+            self._send_json({"error": redact_paths(exc.message), "status": int(exc.status)}, exc.status,
+                            exc.headers)
+        except (ConnectionError, TimeoutError):
+            raise  # the client went away: nothing to answer (the server logs one line)
         except Exception as exc:  # noqa: BLE001 - the server must answer, not die
-            self._send_json({"error": f"internal error: {type(exc).__name__}: {exc}", "status": 500},
-                            HTTPStatus.INTERNAL_SERVER_ERROR)
+            print(f"terrain-rl serve: internal error on {self.command} {redact_paths(self.path)}: "
+                  f"{type(exc).__name__}: {exc}", file=sys.stderr)
+            self._send_json({"error": f"internal error ({type(exc).__name__}); the server log has the details",
+                             "status": 500}, HTTPStatus.INTERNAL_SERVER_ERROR)
 
     # -- request parts ------------------------------------------------------------------------------------------
 
@@ -177,7 +233,7 @@ class _Handler(BaseHTTPRequestHandler):
         map_id = None
         if "map_id" in query:
             raw = query["map_id"][-1]
-            if not raw.isdigit():
+            if not re.fullmatch(r"[0-9]{1,12}", raw):  # not str.isdigit: it takes "²", which int() refuses
                 raise HTTPError(HTTPStatus.BAD_REQUEST, f"map_id must be a positive integer, got {raw!r}")
             map_id = int(raw)
         record = self.server.service.get_map(map_id)
@@ -204,7 +260,8 @@ class _Handler(BaseHTTPRequestHandler):
         if self.close_connection:
             self.send_header("Connection", "close")
         self.end_headers()
-        self.wfile.write(payload)
+        if self.command != "HEAD":  # a HEAD answer has the headers of the answer, not its body
+            self.wfile.write(payload)
 
     def _send_json(self, document, status=HTTPStatus.OK, headers: dict | None = None):
         payload = json.dumps(document, allow_nan=False, default=json_default).encode("utf-8")
@@ -280,9 +337,15 @@ class _Handler(BaseHTTPRequestHandler):
                     isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)):
                 raise HTTPError(HTTPStatus.BAD_REQUEST, f"'{key}' must be [x, y], two finite numbers in metres, "
                                 f"got {value!r}")
+        if "weight" in body and not (_is_number(body["weight"]) and body["weight"] >= 0):
+            raise HTTPError(HTTPStatus.BAD_REQUEST, f"weight must be a finite number ≥ 0, got {body['weight']!r}")
+        if "unknown" in body and body["unknown"] not in ("lethal", "free") and not (
+                _is_number(body["unknown"]) and 0 <= body["unknown"] <= 1):
+            raise HTTPError(HTTPStatus.BAD_REQUEST, f"unknown must be 'lethal', 'free' or a cost in [0, 1], got "
+                            f"{body['unknown']!r}")
         if "map_id" in body:
-            if isinstance(body["map_id"], bool) or not isinstance(body["map_id"], int):
-                raise HTTPError(HTTPStatus.BAD_REQUEST, f"map_id must be an integer, got {body['map_id']!r}")
+            if isinstance(body["map_id"], bool) or not isinstance(body["map_id"], int) or body["map_id"] < 0:
+                raise HTTPError(HTTPStatus.BAD_REQUEST, f"map_id must be an integer ≥ 0, got {body['map_id']!r}")
             query = {"map_id": [str(body["map_id"])]}
         else:
             query = {}
@@ -294,7 +357,7 @@ class _Handler(BaseHTTPRequestHandler):
             elif isinstance(spec, dict) and set(spec) <= _INFLATION_KEYS:
                 try:
                     inflation = Inflation(**spec)
-                except (InputError, TypeError) as exc:
+                except (InputError, TypeError, ValueError) as exc:
                     raise HTTPError(HTTPStatus.BAD_REQUEST, f"bad inflation: {exc}") from None
             else:
                 raise HTTPError(HTTPStatus.BAD_REQUEST, f"inflation must be null or an object with keys from "
@@ -322,6 +385,8 @@ class CostMapServer(ThreadingHTTPServer):
         max_body: largest request body in bytes.
         scan_timeout: longest a request waits for a scan, seconds.
         verbose: log each request to stderr.
+        max_connections: connections served at once; more are answered 503 and closed.
+        client_timeout: a client silent this long (s) mid-request is dropped.
     """
 
     daemon_threads = True
@@ -331,7 +396,14 @@ class CostMapServer(ThreadingHTTPServer):
 
     def __init__(self, service: CostMapService, host: str = "127.0.0.1", port: int = 0, *,
                  token: str | None = None, max_body: int = DEFAULT_MAX_BODY,
-                 scan_timeout: float = DEFAULT_SCAN_TIMEOUT, verbose: bool = False):
+                 scan_timeout: float = DEFAULT_SCAN_TIMEOUT, verbose: bool = False,
+                 max_connections: int = DEFAULT_MAX_CONNECTIONS, client_timeout: float = DEFAULT_CLIENT_TIMEOUT):
+        if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+            raise InputError(f"the port must be a whole number in 0 … 65535 (0 picks a free one), got {port!r}")
+        if isinstance(max_connections, bool) or not isinstance(max_connections, int) or max_connections < 1:
+            raise InputError(f"max_connections must be a whole number ≥ 1, got {max_connections!r}")
+        if not (_is_number(client_timeout) and client_timeout > 0):
+            raise InputError(f"client_timeout must be a positive number of seconds, got {client_timeout!r}")
         if token is not None and (not isinstance(token, str) or len(token) < 8):
             raise InputError("the token must be a string of at least 8 characters")
         if not _is_loopback(host) and token is None:
@@ -346,12 +418,61 @@ class CostMapServer(ThreadingHTTPServer):
         self.max_body = int(max_body)
         self.scan_timeout = float(scan_timeout)
         self.verbose = verbose
-        super().__init__((host, port), _Handler)
+        self.client_timeout = float(client_timeout)
+        self.max_connections = max_connections
+        self._slots = threading.BoundedSemaphore(max_connections)
+        self.refused = 0
+        if ":" in host:
+            self.address_family = socket.AF_INET6
+        try:
+            super().__init__((host, port), _Handler)
+        except socket.gaierror as exc:
+            raise InputError(f"cannot bind {host!r}: not an address or host name of this machine ({exc})") from None
 
     @property
     def url(self) -> str:
         host, port = self.server_address[:2]
-        return f"http://{host}:{port}"
+        return f"http://[{host}]:{port}" if ":" in host else f"http://{host}:{port}"
+
+    def process_request(self, request, client_address):
+        """One thread per connection, up to ``max_connections``; one more gets 503 and is closed."""
+        if not self._slots.acquire(blocking=False):
+            self.refused += 1
+            self._refuse(request)
+            return
+        try:
+            super().process_request(request, client_address)
+        except BaseException:
+            self._slots.release()
+            raise
+
+    def process_request_thread(self, request, client_address):
+        try:
+            super().process_request_thread(request, client_address)
+        finally:
+            self._slots.release()
+
+    def _refuse(self, request) -> None:
+        payload = json.dumps({"error": f"the server is serving {self.max_connections} connections; retry "
+                                       "shortly", "status": 503}).encode()
+        head = (f"HTTP/1.1 503 Service Unavailable\r\nContent-Type: application/json\r\nContent-Length: "
+                f"{len(payload)}\r\nRetry-After: 1\r\nConnection: close\r\n\r\n").encode()
+        try:
+            request.settimeout(1.0)
+            request.sendall(head + payload)
+        except OSError:
+            pass
+        self.shutdown_request(request)
+
+    def handle_error(self, request, client_address):
+        """One log line, never a traceback: a client hanging up is routine (and only logged when verbose)."""
+        exc = sys.exc_info()[1]
+        if isinstance(exc, (ConnectionError, TimeoutError)):
+            if self.verbose:
+                print(f"terrain-rl serve: client {client_address[0]} hung up ({type(exc).__name__})",
+                      file=sys.stderr)
+            return
+        print(f"terrain-rl serve: error serving {client_address[0]}: {type(exc).__name__}: {exc}", file=sys.stderr)
 
     def serve_in_thread(self) -> threading.Thread:
         thread = threading.Thread(target=self.serve_forever, name="terrain_rl_costmap_server", daemon=True)

@@ -11,18 +11,21 @@ it was.
 
 **Persistence.** Every map is written to ``maps_dir`` as ``costmap-<UTC timestamp>-<id>.npz`` (atomically:
 a temporary file, then a rename) before any client sees it, so a crash loses no served map. Earlier maps are
-re-read from there by their id. Their Nav2 YAML and images come from :mod:`terrain_rl.planning.export`'s
-writers, the same as ``terrain-rl export`` writes.
+re-read from there by their id. A service started on a folder that already holds maps serves them again (the
+newest is the latest map) and numbers its own maps on from the highest id there, so an id names one map across
+restarts. With ``keep``, only the newest ``keep`` maps stay on disk. Their Nav2 YAML and images come from
+:mod:`terrain_rl.planning.export`'s writers, the same as ``terrain-rl export`` writes.
 """
 
 from __future__ import annotations
 
 import io
 import math
-import os
+import re
 import tempfile
 import threading
 import time
+import warnings
 from concurrent.futures import Future, ThreadPoolExecutor
 from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass, field
@@ -31,12 +34,15 @@ from pathlib import Path
 
 from ..costmap import CostMap
 from ..decision import build_costmap
+from ..errors import FileFormatError, InputError
 from ..sources import make_source
 from .export import nav2_map_yaml, write_nav2_image
 from .inflation import Inflation
-from .planner import PATH_COST_WEIGHT, Planner
+from .planner import PATH_COST_WEIGHT, Planner, _check_weight, _unknown_cost
 
 DEFAULT_SCAN_TIMEOUT = 300.0
+#: A served map's file name: ``costmap-<UTC timestamp>-<six-digit id>.npz``.
+MAP_FILE = re.compile(r"costmap-(\d{8}T\d{6}\.\d{6}Z)-(\d{6,})\.npz")
 
 
 class ScanFailed(Exception):
@@ -59,7 +65,7 @@ class MapRecord:
         return {
             "map_id": self.map_id,
             "timestamp": self.timestamp,
-            "file": str(self.path),
+            "file": self.path.name,  # the name only: a client has no business with the server's folders
             "source": self.source,
             "scan_seconds": self.scan_seconds,
             "grid": grid.to_dict(),
@@ -80,10 +86,13 @@ class CostMapService:
         costmap_kwargs: passed to :func:`~terrain_rl.decision.build_costmap` when the source returns points.
         inflation: the default inflation for ``/plan`` (Nav2 inflation layer; ``None`` for a point robot).
         seed: for named sources.
+        keep: keep only the newest ``keep`` maps on disk (``None``: all).
     """
 
     def __init__(self, source="synthetic", *, maps_dir=None, costmap_kwargs: dict | None = None,
-                 inflation: Inflation | None = None, seed: int = 0):
+                 inflation: Inflation | None = None, seed: int = 0, keep: int | None = None):
+        if keep is not None and (isinstance(keep, bool) or not isinstance(keep, int) or keep < 1):
+            raise InputError(f"keep must be a whole number of maps ≥ 1 (or None for all), got {keep!r}")
         self.source = make_source(source, seed=seed)
         self.source_name = getattr(self.source, "description", source if isinstance(source, str) else
                                    getattr(self.source, "__name__", type(self.source).__name__))
@@ -97,6 +106,8 @@ class CostMapService:
         self._records: dict[int, Path] = {}
         self._latest: MapRecord | None = None
         self._next_id = 1
+        self.keep = keep
+        self._restore()
         self._planner_key = None
         self._planner: Planner | None = None
         self.scans_started = 0
@@ -145,21 +156,35 @@ class CostMapService:
         stamp = now.strftime("%Y%m%dT%H%M%S.%fZ")
         cost_map.metadata.update({"map_id": map_id, "served_at": now.isoformat(), "scan_seconds": seconds})
         path = self.maps_dir / f"costmap-{stamp}-{map_id:06d}.npz"
-        handle, tmp = tempfile.mkstemp(prefix=".partial-", suffix=".npz", dir=self.maps_dir)
-        try:
-            with os.fdopen(handle, "wb") as out:
-                cost_map.save(out)
-                out.flush()
-                os.fsync(out.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        cost_map.save(path)  # atomic: a temporary file in maps_dir, fsync'd, renamed
         record = MapRecord(map_id, now.isoformat(), path, cost_map, seconds, str(self.source_name))
         with self._lock:
             self._records[map_id] = path
             self._latest = record
+            expired = sorted(self._records)[:-self.keep] if self.keep is not None else []
+            paths = [self._records.pop(old) for old in expired]
+        for old in paths:
+            old.unlink(missing_ok=True)
         return record
+
+    def _restore(self) -> None:
+        """Register the maps a previous run left in ``maps_dir``; the newest becomes the latest map."""
+        found = {}
+        for path in self.maps_dir.iterdir():
+            match = MAP_FILE.fullmatch(path.name)
+            if match:
+                found[int(match.group(2))] = path
+        if not found:
+            return
+        self._records = dict(sorted(found.items()))
+        self._next_id = max(found) + 1
+        for map_id in sorted(found, reverse=True):
+            try:
+                self._latest = self._load_record(map_id, found[map_id])
+                break
+            except FileFormatError as exc:
+                warnings.warn(f"skipping an unreadable served map: {exc}", stacklevel=3)
+                del self._records[map_id]
 
     # -- maps ---------------------------------------------------------------------------------------------------
 
@@ -177,6 +202,13 @@ class CostMapService:
             return latest
         if path is None:
             return None
+        try:
+            return self._load_record(map_id, path)
+        except FileFormatError:
+            return None  # deleted or damaged since it was served (e.g. by --keep): as if it never was
+
+    @staticmethod
+    def _load_record(map_id: int, path: Path) -> MapRecord:
         cost_map = CostMap.load(path)
         meta = cost_map.metadata
         return MapRecord(map_id, meta.get("served_at", ""), path, cost_map, meta.get("scan_seconds", math.nan),
@@ -184,8 +216,10 @@ class CostMapService:
 
     def plan(self, record: MapRecord, start, goal, *, weight: float = PATH_COST_WEIGHT, unknown="lethal",
              inflation: Inflation | None | str = "default"):
-        inflation = self.inflation if inflation == "default" else inflation
-        key = (record.map_id, float(weight), unknown if isinstance(unknown, str) else float(unknown),
+        inflation = self.inflation if isinstance(inflation, str) and inflation == "default" else inflation
+        weight = _check_weight(weight)
+        _unknown_cost(unknown)  # an InputError naming the value, before it goes into the cache key
+        key = (record.map_id, weight, unknown if isinstance(unknown, str) else float(unknown),
                None if inflation is None else tuple(sorted(inflation.to_dict().items())))
         with self._lock:
             planner = self._planner if self._planner_key == key else None
