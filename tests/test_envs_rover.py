@@ -348,3 +348,24 @@ def test_a_pinned_start_off_the_terrain_is_refused():
     env = RoverGridEnv(terrain_seeds=FEW)
     with pytest.raises(InputError, match="must lie on the terrain"):
         env.reset(seed=0, options={"terrain_seed": 0, "start": (50.0, 0.0, 0.0), "goal": (0.0, 0.0)})
+
+
+def test_mujoco_rover_driving_off_the_terrain_ends_the_episode_off_map_and_never_raises():
+    """Full speed straight ahead on a 6 m terrain: some episodes leave it (the scanner, half a rover ahead,
+    leaves first). Each must end with a status, never an error from the simulator."""
+    import gymnasium as gym
+
+    env = gym.make("TerrainRL/RoverMujoco-v0", size_m=6.0, goal_distance=(1.0, 2.0), goal_radius=0.1)
+    statuses = []
+    for seed in range(8):
+        env.reset(seed=seed)
+        terminated = truncated = False
+        while not (terminated or truncated):
+            _, _, terminated, truncated, info = env.step(np.array([1.0, 0.0], dtype=np.float32))
+        statuses.append(info["status"])
+        if info["status"] == "off_map":
+            rover = env.unwrapped
+            on_ground = rover.world.fine.contains(rover.x, rover.y) and np.isfinite(
+                rover.world.terrain.height_at(rover.x, rover.y))
+            assert terminated and not on_ground
+    assert "off_map" in statuses

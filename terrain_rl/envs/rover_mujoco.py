@@ -155,9 +155,13 @@ class RoverMujocoEnv(RoverEnvBase):
         tilt = min(max(tilt, math.radians(-75.0)), math.radians(15.0))
         half = self.cfg.profile.length / 2.0
         pose = (self.x + half * math.cos(self.yaw), self.y + half * math.sin(self.yaw), self.yaw)
-        lidar = SimulatedLidar(self.world.terrain, pose=pose, seed=self.sensed.rng)
-        ranges, reasons, _ = lidar.measure_line(tilt, self._beams)
-        ok = reasons == Reason.OK
+        # The scanner rides half a rover length ahead: at the terrain's edge it is past the ground the simulator
+        # can place it on while the rover itself is still on the map. That line sees nothing.
+        ok = np.zeros(0, dtype=bool)
+        if math.isfinite(float(self.world.terrain.height_at(pose[0], pose[1]))):
+            lidar = SimulatedLidar(self.world.terrain, pose=pose, seed=self.sensed.rng)
+            ranges, reasons, _ = lidar.measure_line(tilt, self._beams)
+            ok = reasons == Reason.OK
         if ok.any():  # each line goes into the world map as it comes; the map decides once per half sweep
             origins, directions = sensor_rays(lidar.mount, self._beams[ok], np.array([tilt]))
             points = origins[0] + ranges[ok][:, None] * directions[0]
@@ -196,9 +200,12 @@ class RoverMujocoEnv(RoverEnvBase):
         self.v = min(max(self.v, -p.max_speed), p.max_speed)
         self.omega = min(max(self.omega, -p.max_turn_rate), p.max_turn_rate)
         self.steps += 1
-        off_map = not bool(self.world.fine.contains(self.x, self.y))
-        crashed = bool(self.world.is_blocked(self.x, self.y))
-        mean_cost = float(self.world.cost_at((self.x + x_prev) / 2, (self.y + y_prev) / 2))
+        # Off the map where the world grid ends or the terrain's heightfield does (its edge lies half a cell
+        # inside the grid's): beyond it there is no ground to stand on, scan or score.
+        off_map = not (bool(self.world.fine.contains(self.x, self.y))
+                       and math.isfinite(float(self.world.terrain.height_at(self.x, self.y))))
+        crashed = not off_map and bool(self.world.is_blocked(self.x, self.y))
+        mean_cost = 1.0 if off_map else float(self.world.cost_at((self.x + x_prev) / 2, (self.y + y_prev) / 2))
         self.path_cost += ds * (1.0 + PATH_COST_WEIGHT * mean_cost)
         self.path_length += ds
         self.path.append((self.x, self.y))
