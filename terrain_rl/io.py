@@ -18,6 +18,7 @@ import numpy as np
 
 from ._atomic import atomic_path
 from ._npz import CORRUPT_FILE_ERRORS
+from .crs import Units, las_units, units_option
 from .errors import FileFormatError, InputError
 from .grid import as_points
 from .rangeimage import RANGE_IMAGE_FORMAT, RangeImage, to_points
@@ -32,10 +33,12 @@ _WRITABLE = SUPPORTED_SUFFIXES
 
 @dataclass
 class PointCloud:
-    """Points (N, 3) in metres and optional per-point fields of length N."""
+    """Points (N, 3) in metres and optional per-point fields of length N; ``units`` says what the file's
+    coordinates were in and how they became metres (see :mod:`terrain_rl.crs`)."""
 
     points: np.ndarray
     fields: dict[str, np.ndarray] = field(default_factory=dict)
+    units: Units = field(default_factory=Units)
 
     def __post_init__(self):
         self.points = as_points(self.points)
@@ -51,12 +54,17 @@ def _suffix(path: Path) -> str:
     return path.suffix.lower()
 
 
-def read_points(path) -> PointCloud:
-    """Read a point cloud, choosing the reader by file extension.
+def read_points(path, units: str | None = None) -> PointCloud:
+    """Read a point cloud, choosing the reader by file extension, with its coordinates in metres.
+
+    A LAS/LAZ file's coordinates are converted from the linear units its CRS states (feet, US survey feet, …);
+    other formats, and LAS files that state no CRS, are taken as metres. ``units`` (``"m"``, ``"ft"``,
+    ``"us-ft"``) overrides what the file says. ``cloud.units.describe()`` says which applied.
 
     Raises :class:`FileFormatError` naming the file and the supported formats when the extension is unknown,
     the file is missing, or its content does not parse as the format its name claims.
     """
+    override = units_option(units)
     path = Path(path)
     suffix = _suffix(path)
     if suffix not in SUPPORTED_SUFFIXES:
@@ -73,14 +81,22 @@ def read_points(path) -> PointCloud:
     except Exception as exc:  # every third-party parser has its own error types; name the file instead
         raise FileFormatError(f"{path}: not a readable {suffix} point cloud ({type(exc).__name__}: {exc}); "
                               f"supported formats are {_SUPPORTED}") from exc
+    if suffix not in (".las", ".laz"):
+        cloud.units = Units(source=f"assumed: {suffix} files carry no CRS")
+    if override is not None and override != cloud.units:  # the reader converted by the file's own units
+        stated = cloud.units
+        cloud.points = cloud.points * (np.array([override.horizontal_m] * 2 + [override.vertical_m])
+                                       / np.array([stated.horizontal_m] * 2 + [stated.vertical_m]))
+        cloud.units = override
     return cloud
 
 
-def load_points(path) -> tuple[np.ndarray, str]:
-    """Points (N, 3) from a point-cloud file, or from a range image ``.npz`` (:meth:`RangeImage.save`),
-    converted with :func:`~terrain_rl.rangeimage.to_points` in the base frame.
+def load_points(path, units: str | None = None) -> tuple[np.ndarray, str]:
+    """Points (N, 3) in metres from a point-cloud file (see :func:`read_points` for ``units``), or from a range
+    image ``.npz`` (:meth:`RangeImage.save`), converted with :func:`~terrain_rl.rangeimage.to_points` in the
+    base frame.
 
-    Returns ``(points, description)``, the description naming the file and what it held.
+    Returns ``(points, description)``, the description naming the file, what it held and its units.
     """
     path = Path(path)
     if _suffix(path) == ".npz" and path.is_file():
@@ -91,9 +107,13 @@ def load_points(path) -> tuple[np.ndarray, str]:
             raise FileFormatError(f"{path}: an empty, truncated or corrupt .npz ({type(exc).__name__}: {exc}); "
                                   "write it again, or give the original point cloud or range image") from exc
         if is_range_image:
+            if units not in (None, "m"):
+                raise InputError(f"{path} is a range image, whose ranges are metres; --units applies to point "
+                                 "clouds")
             image = RangeImage.load(path)
             return to_points(image), f"range image {path.name} ({image.shape[0]} × {image.shape[1]})"
-    return read_points(path).points, f"point cloud {path.name}"
+    cloud = read_points(path, units=units)
+    return cloud.points, f"point cloud {path.name} ({cloud.units.describe()})"
 
 
 def _columns_to_cloud(path: Path, array: np.ndarray) -> PointCloud:
@@ -215,7 +235,8 @@ def _read_las(path: Path) -> PointCloud:
     import laspy
 
     las = laspy.read(str(path))
-    # Scaled coordinates straight from the integer records keep full float64 precision.
+    units = las_units(las.header, path)
+    # Scaled coordinates straight from the integer records keep full float64 precision; then into metres.
     points = np.stack([np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)], axis=1).astype(np.float64)
     fields = {}
     dims = set(las.point_format.dimension_names)
@@ -223,7 +244,8 @@ def _read_las(path: Path) -> PointCloud:
         fields["classification"] = np.asarray(las.classification, dtype=np.int64)
     if "intensity" in dims:
         fields["intensity"] = np.asarray(las.intensity, dtype=np.float64)
-    return PointCloud(points, fields)
+    scale = np.array([units.horizontal_m, units.horizontal_m, units.vertical_m])
+    return PointCloud(points * scale if not units.is_metres else points, fields, units)
 
 
 def _ply_type(values: np.ndarray) -> str:

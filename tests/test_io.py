@@ -94,6 +94,6 @@ def test_load_points_reads_a_range_image_in_the_base_frame_and_a_cloud_as_it_is(
     write_points(tmp_path / "cloud.npz", cloud)
     points, description = load_points(tmp_path / "cloud.npz")
     np.testing.assert_array_equal(points, cloud)
-    assert description == "point cloud cloud.npz"
+    assert description == "point cloud cloud.npz (metres, assumed: .npz files carry no CRS)"
     with pytest.raises(FileFormatError, match="no such file"):
         load_points(tmp_path / "none.npz")

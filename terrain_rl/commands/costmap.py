@@ -33,6 +33,8 @@ def add_parser(subparsers):
     p.add_argument("--classes", metavar="C1,C2,...",
                    help="keep only points of these classification codes (e.g. 2,3 for LAS ground and low "
                         "vegetation)")
+    p.add_argument("--units", choices=("m", "ft", "us-ft"), default=None,
+                   help="the cloud's linear units, overriding its CRS (default: a LAS/LAZ file's CRS, else metres)")
     p.add_argument("--max-cells", type=int, default=None,
                    help="refuse grids of more cells than this (default 10 M, about 4 GiB to build)")
     p.add_argument("--continuity", type=float, default=0.10, help="continuity threshold in metres (default 0.10)")
@@ -73,7 +75,7 @@ def select_points(args, points):
     if args.classes:
         classes = parse_classes(args.classes)
         try:
-            fields = read_points(args.input).fields
+            fields = read_points(args.input, units=args.units).fields
         except InputError:
             fields = {}
         if "classification" not in fields or len(fields["classification"]) != len(points):
@@ -130,7 +132,7 @@ def run(args) -> int:
     check_output(args.output, (".npz",), what="cost map")
     if args.figure:
         check_figure(args.figure)
-    points, source = load_points(args.input)
+    points, source = load_points(args.input, units=args.units)
     points, filtered = select_points(args, points)
     method = ThresholdBaseline(continuity_threshold=args.continuity, roughness_threshold=args.roughness,
                                normalization=args.normalization, min_points=args.min_points, step=args.step,
@@ -148,6 +150,7 @@ def run(args) -> int:
     print(f"wrote {args.output}")
     if args.figure:
         print(f"wrote {args.figure}")
+    print(f"input       {source}")
     if filtered:
         print(f"filtered    {filtered}")
     outside = cost_map.metadata.get("points_outside", 0)

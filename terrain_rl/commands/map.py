@@ -24,6 +24,8 @@ def add_parser(subparsers):
     p.add_argument("--resolution", type=float, default=0.1, help="cell size in metres (default 0.1)")
     p.add_argument("--bounds", metavar="XMIN,YMIN,XMAX,YMAX",
                    help="the map's window in world metres (default: around all the scans' points)")
+    p.add_argument("--units", choices=("m", "ft", "us-ft"), default=None,
+                   help="the cloud's linear units, overriding its CRS (default: a LAS/LAZ file's CRS, else metres)")
     p.add_argument("--max-cells", type=int, default=None,
                    help="refuse maps of more cells than this (default 10 M, about 8 GiB to build)")
     p.add_argument("--step", choices=("plane", "paper"), default="plane",
@@ -57,7 +59,7 @@ def parse_bounds(text: str):
     return x0, y0, x1, y1
 
 
-def load_scans(inputs, poses):
+def load_scans(inputs, poses, units=None):
     """[(kind, data, pose)] with kind "image" (a RangeImage placed by its pose) or "points" (base-frame points
     and the pose that places them)."""
     import dataclasses
@@ -86,7 +88,7 @@ def load_scans(inputs, poses):
                 raise InputError(f"{name} is a range image without a pose; give its --pose X,Y,Z,YAW")
             scans.append(("image", image, image.pose))
             continue
-        points, _ = load_points(name)
+        points, _ = load_points(name, units=units)
         if pose is None:
             raise InputError(f"{name} is a point cloud in its scanner's frame; give its --pose X,Y,Z,YAW to place "
                              "it in the world (once per INPUT, in order)")
@@ -108,7 +110,7 @@ def run(args) -> int:
         check_figure(args.figure)
     if not math.isfinite(args.resolution) or args.resolution <= 0:
         raise InputError(f"--resolution must be a positive number of metres, got {args.resolution}")
-    scans = load_scans(args.inputs, args.pose)
+    scans = load_scans(args.inputs, args.pose, units=args.units)
     world = []
     for kind, data, pose in scans:
         world.append(world_points(data) if kind == "image" else pose.to_world(np.asarray(data, dtype=float)))
