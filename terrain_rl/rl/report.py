@@ -36,6 +36,7 @@ def trajectory_figure(evaluation: dict, path, env_kwargs: dict | None = None) ->
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
     from ..envs.base import RoverConfig
     from ..envs.world import get_world
@@ -61,8 +62,11 @@ def trajectory_figure(evaluation: dict, path, env_kwargs: dict | None = None) ->
         ax.plot(*tr[0]["goal"], "*", color="tab:red", ms=12)
         ax.set_title(f"terrain {tr[0]['terrain_seed']}, episode {ep}", fontsize=9)
         ax.legend(fontsize=6, loc="lower left")
-        ax.set_xticks([])
-        ax.set_yticks([])
+        ax.set_xlabel("x (m)", fontsize=7)
+        ax.set_ylabel("y (m)", fontsize=7)
+        ax.tick_params(labelsize=6)
+        ax.add_artist(AnchoredSizeBar(ax.transData, 1.0, "1 m", "lower right", pad=0.3, color="black",
+                                      frameon=True, size_vertical=0.08, fontproperties={"size": 6}))
     for ax in axes.ravel()[len(episodes):]:
         ax.axis("off")
     fig.suptitle("held-out terrains: hazards black, crash zone grey; start ● goal ★", fontsize=10)
