@@ -78,3 +78,7 @@ def test_demo_runs_the_whole_pipeline(tmp_path, capsys):
     for name in ("classes.png", "plan.png"):
         width, height = Image.open(out / name).size  # bbox "tight" crops the 7 × 6 or 6 × 6 in figure
         assert 300 < width <= 840 and 300 < height <= 720, name
+
+    # A second run into the same folder replaces the demo's own scratch record rather than refusing it.
+    assert main(["demo", "--out", str(out), "--lines", "40"]) == 0
+    assert RangeImage.load(out / "scan.npz").shape == (80, 361)

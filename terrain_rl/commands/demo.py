@@ -44,6 +44,7 @@ def _step(name: str, start: float) -> float:
 def run(args) -> int:
     import numpy as np
 
+    from .._atomic import write_text_atomic
     from ..classify import DEFAULT_MODEL_RESOLUTION, default_model
     from ..decision import ThresholdBaseline, build_costmap
     from ..drivers.emulate import emulated_scan
@@ -72,7 +73,8 @@ def run(args) -> int:
                                 shape=(int(round(2 * WORLD_HALF_M / args.resolution)),
                                        int(round((WORLD_HALF_M + 2.0) / args.resolution)))))
     fuser = LineFuser(world, Mount(), np.radians(plan.beam_angles_deg()), Pose())
-    image = emulated_scan(plan, scene, seed=args.seed, out_dir=out / "scan_record", on_line=fuser)
+    # The demo's line record is its own scratch file: a rerun into the same folder replaces it.
+    image = emulated_scan(plan, scene, seed=args.seed, out_dir=out / "scan_record", on_line=fuser, overwrite=True)
     image.save(out / "scan.npz")
     t = _step(f"emulated scan through the drivers ({image.shape[0]} × {image.shape[1]})", t0)
     world_map = world.cost_map()
@@ -102,7 +104,7 @@ def run(args) -> int:
     result = plan_path(cost_map, start, goal, unknown=1.0, inflation=inflation)
     path_figure(cost_map, result, out / "plan.png", start=start, goal=goal, title="Plan on the paper's cost map")
     export_costmap(cost_map, out / "nav2", "nav2")
-    (out / "plan.json").write_text(json.dumps(result.to_dict(), indent=1))
+    write_text_atomic(out / "plan.json", json.dumps(result.to_dict(), indent=1))
     outputs += ["plan.png", "plan.json", "nav2/"]
     t = _step("plan (Nav2 inflation, K10) + Nav2 map export", t)
     print()
