@@ -30,6 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
             continue
         module = importlib.import_module(f"{commands.__name__}.{info.name}")
         module.add_parser(sub)
+    parser.subcommands = sub.choices
     return parser
 
 
@@ -39,7 +40,9 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
 
 def main(argv=None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, unknown = parser.parse_known_args(argv)
+    if unknown:  # name the sub-command's own usage, not the top level's
+        parser.subcommands[args.command].error(f"unrecognized arguments: {' '.join(unknown)}")
     warnings.showwarning = _show_warning
     try:
         return int(args.func(args) or 0)

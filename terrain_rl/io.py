@@ -54,7 +54,11 @@ def _suffix(path: Path) -> str:
     return path.suffix.lower()
 
 
-def read_points(path, units: str | None = None) -> PointCloud:
+#: The names ``--format`` takes: a reader chosen by name instead of by the file's extension.
+FORMATS = tuple(s.lstrip(".") for s in SUPPORTED_SUFFIXES)
+
+
+def read_points(path, units: str | None = None, format: str | None = None) -> PointCloud:  # noqa: A002
     """Read a point cloud, choosing the reader by file extension, with its coordinates in metres.
 
     A LAS/LAZ file's coordinates are converted from the linear units its CRS states (feet, US survey feet, …);
@@ -62,14 +66,18 @@ def read_points(path, units: str | None = None) -> PointCloud:
     ``"us-ft"``) overrides what the file says. ``cloud.units.describe()`` says which applied.
 
     Raises :class:`FileFormatError` naming the file and the supported formats when the extension is unknown,
-    the file is missing, or its content does not parse as the format its name claims.
+    the file is missing, or its content does not parse as the format its name claims. ``format`` (one of
+    :data:`FORMATS`, e.g. ``"xyz"``) reads the file as that format whatever its extension.
     """
     override = units_option(units)
     path = Path(path)
-    suffix = _suffix(path)
+    if format is not None and format.lower().lstrip(".") not in FORMATS:
+        raise InputError(f"--format must be one of {', '.join(FORMATS)}, got {format!r}")
+    suffix = "." + format.lower().lstrip(".") if format is not None else _suffix(path)
     if suffix not in SUPPORTED_SUFFIXES:
         raise FileFormatError(f"{path}: unknown point-cloud format {suffix or '(no extension)'}; "
-                              f"supported formats are {_SUPPORTED}")
+                              f"supported formats are {_SUPPORTED} (--format xyz|csv|… reads a file under "
+                              "another name)")
     if not path.is_file():
         raise FileFormatError(f"{path}: no such file")
     reader = {".npy": _read_npy, ".npz": _read_npz, ".ply": _read_ply, ".las": _read_las, ".laz": _read_las,
@@ -91,7 +99,7 @@ def read_points(path, units: str | None = None) -> PointCloud:
     return cloud
 
 
-def load_points(path, units: str | None = None) -> tuple[np.ndarray, str]:
+def load_points(path, units: str | None = None, format: str | None = None) -> tuple[np.ndarray, str]:  # noqa: A002
     """Points (N, 3) in metres from a point-cloud file (see :func:`read_points` for ``units``), or from a range
     image ``.npz`` (:meth:`RangeImage.save`), converted with :func:`~terrain_rl.rangeimage.to_points` in the
     base frame.
@@ -99,7 +107,7 @@ def load_points(path, units: str | None = None) -> tuple[np.ndarray, str]:
     Returns ``(points, description)``, the description naming the file, what it held and its units.
     """
     path = Path(path)
-    if _suffix(path) == ".npz" and path.is_file():
+    if format is None and _suffix(path) == ".npz" and path.is_file():
         try:
             with np.load(path, allow_pickle=False) as data:
                 is_range_image = "format" in data.files and str(data["format"]) == RANGE_IMAGE_FORMAT
@@ -112,7 +120,7 @@ def load_points(path, units: str | None = None) -> tuple[np.ndarray, str]:
                                  "clouds")
             image = RangeImage.load(path)
             return to_points(image), f"range image {path.name} ({image.shape[0]} × {image.shape[1]})"
-    cloud = read_points(path, units=units)
+    cloud = read_points(path, units=units, format=format)
     return cloud.points, f"point cloud {path.name} ({cloud.units.describe()})"
 
 

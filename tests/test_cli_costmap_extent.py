@@ -105,3 +105,20 @@ def test_no_hint_to_use_the_cell_count_already_in_use(tmp_path, capsys):
     lines = _summary(capsys.readouterr().out)
     assert "try --cells 1" in lines["hint"]
     assert "(warm)" in lines["time"] and "compiling and loading the kernels first" in lines["time"]
+
+
+def test_format_reads_a_file_under_another_name(tmp_path, capsys):
+    (tmp_path / "scan.dat").write_text("\n".join(f"{x:.3f} {y:.3f} 0.0" for x, y in GROUND[:500, :2]))
+    assert main(["costmap", str(tmp_path / "scan.dat"), "-o", str(tmp_path / "m.npz")]) == 2
+    assert "--format xyz" in capsys.readouterr().err
+    assert main(["costmap", str(tmp_path / "scan.dat"), "-o", str(tmp_path / "m.npz"), "--format", "xyz",
+                 "--cells", "10"]) == 0
+    assert CostMap.load(tmp_path / "m.npz").metadata["points_used"] == 500
+
+
+def test_an_unknown_option_shows_the_subcommands_usage(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["costmap", "x.npz", "--bogus"])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2
+    assert err.startswith("usage: terrain-rl costmap") and "unrecognized arguments: --bogus" in err

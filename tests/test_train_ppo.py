@@ -388,3 +388,10 @@ def test_the_shipped_policy_is_weights_only_and_loads_without_pickle():
     assert env_kwargs_for_model(shipped / "ppo_rovergrid.npz")["scan_plan"]["lines"] == 36
     policy = load_policy(shipped / "ppo_rovergrid.npz")
     assert sum(p.numel() for p in policy.parameters()) == 148618
+
+
+def test_evaluation_progress_bar_counts_every_agents_episodes(smoke_run, capsys):
+    out, _, _ = smoke_run
+    evaluate(out / "final_policy.npz", episodes=2, env_kwargs={"action_type": "arcs"}, progress=True)
+    err = capsys.readouterr().err
+    assert "evaluate" in err and "6/6" in err  # three agents × two episodes

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 
+from ..io import FORMATS
 from ._common import check_output
 
 #: Points predicted per step of the progress bar.
@@ -24,6 +25,8 @@ def add_parser(subparsers):
     p.add_argument("--model", required=True, help="a shipped model name or a model .npz")
     p.add_argument("--units", choices=("m", "ft", "us-ft"), default=None,
                    help="the cloud's linear units, overriding its CRS (default: a LAS/LAZ file's CRS, else metres)")
+    p.add_argument("--format", choices=FORMATS, default=None,
+                   help="read the input as this format whatever its extension (default: by extension)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -61,7 +64,7 @@ def run(args) -> int:
     output = check_output(args.output, (".npz",), what="labels")
     model = load_model(args.model)
     make, scales = feature_maker(model)
-    cloud = read_points(args.input, units=args.units)
+    cloud = read_points(args.input, units=args.units, format=args.format)
     features = make(cloud.points, scales)
     if features.names != tuple(model.feature_set_):
         raise InputError(f"the features built for this model ({', '.join(features.names)}) are not the ones it was "

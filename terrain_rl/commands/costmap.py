@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import time
 
+from ..io import FORMATS
 from ._common import check_figure, check_output, print_summary, save_map_and_figure
 
+#: Inputs larger than this (bytes) get a progress bar on a terminal.
+PROGRESS_BYTES = 2_000_000
 #: The default extent leaves out this share of the points at each end of x and of y (0.1 % … 99.9 %).
 EXTENT_TRIM = 0.001
 
@@ -35,6 +38,8 @@ def add_parser(subparsers):
                         "vegetation)")
     p.add_argument("--units", choices=("m", "ft", "us-ft"), default=None,
                    help="the cloud's linear units, overriding its CRS (default: a LAS/LAZ file's CRS, else metres)")
+    p.add_argument("--format", choices=FORMATS, default=None,
+                   help="read the input as this format whatever its extension (default: by extension)")
     p.add_argument("--max-cells", type=int, default=None,
                    help="refuse grids of more cells than this (default 10 M, about 4 GiB to build)")
     p.add_argument("--continuity", type=float, default=0.10, help="continuity threshold in metres (default 0.10)")
@@ -47,6 +52,7 @@ def add_parser(subparsers):
                         "default: a smooth slope passes at any cell size), or the paper's raw neighbour "
                         "difference (paper: any slope steeper than the threshold over one cell is lethal)")
     p.add_argument("--figure", help="write the paper's four panels to this PNG")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (shown for inputs over 2 MB)")
     p.set_defaults(func=run)
 
 
@@ -75,7 +81,7 @@ def select_points(args, points):
     if args.classes:
         classes = parse_classes(args.classes)
         try:
-            fields = read_points(args.input, units=args.units).fields
+            fields = read_points(args.input, units=args.units, format=args.format).fields
         except InputError:
             fields = {}
         if "classification" not in fields or len(fields["classification"]) != len(points):
@@ -121,7 +127,11 @@ def grid_for(args, points):
 
 
 def run(args) -> int:
+    import sys
+    from pathlib import Path
+
     import numpy as np
+    from tqdm import tqdm
 
     from ..decision import ThresholdBaseline, build_costmap
     from ..io import load_points
@@ -132,7 +142,11 @@ def run(args) -> int:
     check_output(args.output, (".npz",), what="cost map")
     if args.figure:
         check_figure(args.figure)
-    points, source = load_points(args.input, units=args.units)
+    large = Path(args.input).is_file() and Path(args.input).stat().st_size > PROGRESS_BYTES
+    bar = tqdm(total=3, desc="costmap", unit="stage", file=sys.stderr, leave=False,
+               disable=args.no_progress or not large or not sys.stderr.isatty())
+    bar.set_postfix_str("reading")
+    points, source = load_points(args.input, units=args.units, format=args.format)
     points, filtered = select_points(args, points)
     method = ThresholdBaseline(continuity_threshold=args.continuity, roughness_threshold=args.roughness,
                                normalization=args.normalization, min_points=args.min_points, step=args.step,
@@ -144,9 +158,15 @@ def run(args) -> int:
     rng = np.random.default_rng(0)
     build_costmap(rng.uniform(0.0, 1.0, (64, 3)), method=method, cells=4)
     warm_up = time.perf_counter() - warm_started
+    bar.update(1)
+    bar.set_postfix_str("building")
     cost_map = build_costmap(points, grid=grid, method=method, source=source, max_cells=None)
+    bar.update(1)
+    bar.set_postfix_str("writing")
     save_map_and_figure(cost_map, args.output, args.figure,
                         lambda path: paper_panels(cost_map, path, title=str(args.input)))
+    bar.update(1)
+    bar.close()
     print(f"wrote {args.output}")
     if args.figure:
         print(f"wrote {args.figure}")

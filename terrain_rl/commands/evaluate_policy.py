@@ -26,6 +26,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--scan-policy", choices=("schedule", "on_demand"), default=None,
                    help="when the rover stops to scan: on a schedule (the config's scan_every / scan_distance) "
                         "or on demand, whenever the ground ahead is undecided (default: the config's)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--stochastic", action="store_true",
                    help="also run the policy sampling its actions (a 'policy (stochastic)' row)")
     p.set_defaults(func=run)
@@ -45,6 +46,7 @@ def parse_seeds(text: str):
 
 def run(args) -> int:
     import json
+    import sys
 
     from .._atomic import write_text_atomic
     from ..rl.config import env_kwargs_for_model
@@ -64,7 +66,8 @@ def run(args) -> int:
         env_kwargs = {**env_kwargs, "scan_policy": args.scan_policy}
     agents = AGENTS[:1] + (("policy (stochastic)",) if args.stochastic else ()) + AGENTS[1:]
     evaluation = evaluate(args.model, episodes=args.episodes, seeds=parse_seeds(args.seeds), env_kwargs=env_kwargs,
-                          agents=agents, trust_pickle=args.trust_pickle)
+                          agents=agents, trust_pickle=args.trust_pickle,
+                          progress=not args.no_progress and sys.stderr.isatty())
     table = markdown_table(summarise(evaluation), evaluation["episodes"])
     print(table, end="")
     if args.table:

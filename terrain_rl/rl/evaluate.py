@@ -21,14 +21,18 @@ AGENTS = ("policy", "planner (sensed)", "planner (oracle)")
 
 
 def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict | None = None,
-             agents=AGENTS, record: int = 6, *, trust_pickle: bool = False) -> dict:
+             agents=AGENTS, record: int = 6, *, trust_pickle: bool = False, progress: bool = False) -> dict:
     """Run ``episodes`` episodes (terrain ``seeds[k % len]``, start and goal from ``reset(seed=k)``) for each
     agent on the same episodes. Returns ``{"rows": {agent: metrics}, "trajectories": [...], ...}``.
 
     ``model_path`` is a policy weights ``.npz`` (what ``terrain-rl train`` writes as ``best_policy.npz``), or
-    an SB3 ``.zip`` with ``trust_pickle=True`` (it is unpickled: see :mod:`terrain_rl.rl.policy`)."""
+    an SB3 ``.zip`` with ``trust_pickle=True`` (it is unpickled: see :mod:`terrain_rl.rl.policy`). ``progress``
+    shows a bar of the episodes on stderr."""
+    import sys
+
     import gymnasium as gym
     import torch
+    from tqdm import tqdm
 
     from ..envs import world as world_mod
     from ..envs.baselines import PlannerAgent
@@ -49,6 +53,8 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
     if any(a.startswith("policy") for a in agents):
         model = load_agent(model_path, env.observation_space, env.action_space, trust_pickle=trust_pickle)
     rows, trajectories = {}, []
+    bar = tqdm(total=len(agents) * int(episodes), unit="episode", desc="evaluate", file=sys.stderr,
+               disable=not progress, leave=False)
     for agent in agents:
         results = []
         learned = agent.startswith("policy")
@@ -57,6 +63,7 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
         decide = 0.0
         perception = PerceptionCounts()
         for k in range(int(episodes)):
+            bar.update(1)
             obs, info = env.reset(seed=k, options={"terrain_seed": seed_list[k % len(seed_list)]})
             if planner is not None:
                 planner.reset()
@@ -84,6 +91,7 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
                                      "status": info["status"]})
         rows[agent] = {"results": results, "decide_seconds": decide,
                        "perception": list(perception.as_tuple()) if perception.as_tuple() != (0, 0, 0, 0) else None}
+    bar.close()
     return {"rows": rows, "trajectories": trajectories, "episodes": int(episodes), "seeds": list(seed_list),
             "dt": env.cfg.dt, "env_kwargs": {k: v for k, v in env_kwargs.items() if k != "terrain_seeds"}}
 
