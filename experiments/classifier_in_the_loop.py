@@ -40,7 +40,9 @@ def main(argv=None) -> int:
         require_markers(path, BLOCK)
     lines = [f"`{shlex.join(['python', 'experiments/classifier_in_the_loop.py', *argv])}`: the sensed planner "
              f"(scan on demand) on {args.episodes} held-out terrains per preset, the same start and goal for both "
-             "decisions; path cost over the episodes both reached, against the oracle's.", "",
+             "decisions; path cost over each decision's successful episodes against the oracle's, the episode's "
+             "lowest-cost crash-free path on the ground truth (terrain_rl/envs/oracle.py: ≥ 1 by construction).",
+             "",
              "| preset | decision | success | crash | timeout | cost / oracle | hazard recall at decision time | "
              "false-lethal |", "|---|---|---|---|---|---|---|---|"]
     rows, targets = {}, []

@@ -32,6 +32,7 @@ POLICIES = ("schedule", "on_demand")
 
 
 def main(argv=None) -> int:
+    from terrain_rl.envs.oracle import ORACLE_RULE
     from terrain_rl.rl.evaluate import evaluate, summarise
     from terrain_rl.rl.report import markdown_table
 
@@ -53,9 +54,9 @@ def main(argv=None) -> int:
     sensed = tables["on_demand"]["planner (sensed)"]
     body = (f"`{command}`: the planners on the {args.episodes} held-out RoverGrid-v0 episodes (terrain seeds "
             "100000 …), the same start and goal for both. The sensed planner plans on the env's fused TerrainMap "
-            "(unknown free beyond its sensor) and never drives into undecided ground; the oracle plans on the "
-            "ground truth. Hazard recall at decision time: of the ground-truth lethal map cells that came within "
-            "1.5 m of the footprint, the share the map marked lethal while the rover was still ≥ 1.0 m away. "
+            f"(unknown free beyond its sensor) and never drives into undecided ground; {ORACLE_RULE}. Hazard "
+            "recall at decision time: of the ground-truth lethal map cells that came within 1.5 m of the "
+            "footprint, the share the map marked lethal while the rover was still ≥ 1.0 m away. "
             "False-lethal: of the seen cells free in the ground truth, the share marked lethal.\n\n"
             + "\n".join(sections))
     for path in (RESULTS, README):

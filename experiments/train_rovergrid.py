@@ -38,6 +38,7 @@ TARGET_SUCCESS, TARGET_COST_VS_ORACLE, TARGET_TRAINING_MIN = 0.90, 1.3, 30.0
 
 
 def main(argv=None) -> int:
+    from terrain_rl.envs.oracle import ORACLE_RULE
     from terrain_rl.planning import PATH_COST_WEIGHT
     from terrain_rl.rl.config import load_config
     from terrain_rl.rl.evaluate import evaluate, summarise
@@ -77,8 +78,8 @@ def main(argv=None) -> int:
                   f"({summary.get('steps_per_second', 0):.0f} steps/s) on this 2-core machine."
                   if summary else "Training: see runs/ppo_rovergrid/train.json.")
     verdict = (f"Targets: success ≥ {TARGET_SUCCESS * 100:g} % → {policy['success_rate']:.0%}; path cost ≤ "
-               f"{TARGET_COST_VS_ORACLE:g} × oracle → {policy['cost_vs_oracle']:.2f} × (on the episodes both "
-               f"reached); oracle success {oracle['success_rate']:.0%}.")
+               f"{TARGET_COST_VS_ORACLE:g} × oracle → {policy['cost_vs_oracle']:.2f} × (on the episodes it "
+               f"reached); ground-truth planner success {oracle['success_rate']:.0%}.")
 
     def body(folder: Path) -> str:
         """The generated block, with figure links relative to ``folder`` (where the file lives)."""
@@ -88,8 +89,8 @@ def main(argv=None) -> int:
             f"{evaluation['seeds'][0]} … {evaluation['seeds'][-1]}, the same start and goal for every agent "
             f"(`reset(seed=k)`). Path cost is ∫ (1 + {PATH_COST_WEIGHT:g} · cost) ds on the ground truth, means "
             "over the successful "
-            "episodes; the ratio to the oracle is over the episodes both reached. The sensed planner replans on "
-            "the fused LIDAR map after every stop (unknown = free); the oracle plans once on the ground truth.",
+            f"episodes, and cost / oracle over each agent's successful episodes: {ORACLE_RULE}. The sensed planner "
+            "replans on the fused LIDAR map after every stop (unknown = free).",
             "",
             text.rstrip(),
             "",
@@ -110,7 +111,7 @@ def main(argv=None) -> int:
     return check_targets([
         Target(f"policy success, {evaluation['episodes']} held-out episodes", policy["success_rate"], ">=",
                TARGET_SUCCESS),
-        Target("policy path cost / oracle's (episodes both reached)", policy["cost_vs_oracle"], "<=",
+        Target("policy path cost / oracle's (episodes it reached)", policy["cost_vs_oracle"], "<=",
                TARGET_COST_VS_ORACLE, "×"),
         Target("training time", minutes, "<=", TARGET_TRAINING_MIN, " min", note=f"no train.json in {run}"),
     ])

@@ -115,6 +115,14 @@ def test_evaluation_compares_policy_and_planners_on_the_same_episodes(smoke_run)
     # target, 100 % on the 100 held-out episodes) and never crashes.
     oracle = table["planner (oracle)"]
     assert oracle["success_rate"] == 1.0 and oracle["crash_rate"] == 0.0
+    # The yardstick is each episode's lowest-cost crash-free path: no agent's successful path is cheaper, so every
+    # cost / oracle is ≥ 1 (the ground-truth planner's too: its inflation detours).
+    for agent, row in ev["rows"].items():
+        for r, best in zip(row["results"], ev["oracle"], strict=True):
+            if r["status"] == "goal":
+                assert r["cost"] >= best["cost"] - 1e-12, agent
+        assert table[agent]["cost_vs_oracle"] >= 1.0 or math.isnan(table[agent]["cost_vs_oracle"])
+    assert all(best["by"] is not None for best in ev["oracle"])
     # Every recorded episode obeys the geometry: the rover ends within the 0.5 m goal radius, so it drove at least
     # the start-goal distance less 0.5 m; arcs are no shorter than their chords; cost per metre is 1 + 5 cost ≥ 1.
     results = {agent: row["results"] for agent, row in ev["rows"].items()}

@@ -65,6 +65,7 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
         for k in range(int(episodes)):
             bar.update(1)
             obs, info = env.reset(seed=k, options={"terrain_seed": seed_list[k % len(seed_list)]})
+            start, goal = (float(env.x), float(env.y)), (float(env.goal[0]), float(env.goal[1]))
             if planner is not None:
                 planner.reset()
             tracker = None if env.sensed is None else PerceptionTracker(env.world, env.sensed)
@@ -84,7 +85,8 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
                 tracker.update(env.x, env.y)
                 perception = perception.add(tracker.counts())
             results.append({"status": info["status"], "cost": info["path_cost"], "length": info["path_length"],
-                            "steps": info["steps"], "scans": info["scans"], "terrain_seed": info["terrain_seed"]})
+                            "steps": info["steps"], "scans": info["scans"], "terrain_seed": info["terrain_seed"],
+                            "start": start, "goal": goal})
             if k < record:
                 trajectories.append({"agent": agent, "episode": k, "terrain_seed": info["terrain_seed"],
                                      "path": np.asarray(env.path).tolist(), "goal": list(env.goal),
@@ -93,7 +95,25 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
                        "perception": list(perception.as_tuple()) if perception.as_tuple() != (0, 0, 0, 0) else None}
     bar.close()
     return {"rows": rows, "trajectories": trajectories, "episodes": int(episodes), "seeds": list(seed_list),
+            "oracle": episode_oracles(env.cfg, rows, int(episodes)),
             "dt": env.cfg.dt, "env_kwargs": {k: v for k, v in env_kwargs.items() if k != "terrain_seeds"}}
+
+
+def episode_oracles(cfg, rows: dict, episodes: int) -> list[dict]:
+    """Each episode's oracle: the lowest-cost crash-free path (:mod:`terrain_rl.envs.oracle`)."""
+    from ..envs.oracle import episode_oracle, optimal_path
+    from ..envs.world import get_world
+
+    first = next(iter(rows.values()))["results"]
+    oracles = []
+    for k in range(episodes):
+        episode = first[k]
+        world = get_world(episode["terrain_seed"], **cfg.world_kwargs())
+        planned = optimal_path(world, episode["start"], episode["goal"], cfg.goal_radius)
+        driven = {agent: (row["results"][k]["cost"], row["results"][k]["length"]) for agent, row in rows.items()
+                  if row["results"][k]["status"] == "goal"}
+        oracles.append(episode_oracle(planned, driven))
+    return oracles
 
 
 def summarise(evaluation: dict) -> dict:
@@ -125,9 +145,14 @@ def summarise(evaluation: dict) -> dict:
         counts = PerceptionCounts(*row["perception"]) if row.get("perception") else None
         entry["hazard_recall"] = counts.hazard_recall if counts else math.nan
         entry["false_lethal_rate"] = counts.false_lethal_rate if counts else math.nan
-        if oracle is not None:
-            both = [(a["cost"], b["cost"]) for a, b in zip(res, oracle["results"], strict=True)
-                    if a["status"] == "goal" and b["status"] == "goal"]
+        # The reference of each episode: its lowest-cost crash-free path (≥ 1 by construction); an evaluation
+        # from before the oracle paths falls back on the ground-truth planner's row.
+        reference = evaluation.get("oracle")
+        if reference is None and oracle is not None:
+            reference = [b if b["status"] == "goal" else {"cost": math.nan} for b in oracle["results"]]
+        if reference is not None:
+            both = [(a["cost"], b["cost"]) for a, b in zip(res, reference, strict=True)
+                    if a["status"] == "goal" and math.isfinite(b["cost"])]
             entry["cost_vs_oracle"] = float(np.mean([a for a, _ in both]) / np.mean([b for _, b in both])) \
                 if both else math.nan
         table[agent] = entry
