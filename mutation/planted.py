@@ -1,4 +1,4 @@
-"""The planted bugs of issue 10: each is planted in a copy of the tree and the suite's tests must fail.
+"""The planted bugs of issues 10, 12 and 14: each is planted in a copy of the tree and the suite's tests must fail.
 
 These are the hand-made bugs that once survived the suite (five of thirteen did), kept as a standing check
 beside the mutation run: a bug a reviewer would plausibly write, in the code that decides what is lethal.
@@ -38,6 +38,8 @@ EIGEN = "terrain_rl/features/_eigen_kernel.py"
 LAYERS = "terrain_rl/features/_layer_kernels.py"
 MAPPING = ("tests/test_mapping.py",)
 MAP_KERNELS = "terrain_rl/mapping/_kernels.py"
+RECORD = ("tests/test_drivers_record.py",)
+SERVICE = ("tests/test_planning_service_hardening.py",)
 
 PLANTS = [
     Plant("continuity = rise + drop", LAYERS,
@@ -95,6 +97,24 @@ PLANTS = [
     Plant("CRC over the frame without STX", "terrain_rl/drivers/lms2xx_protocol.py",
           "return head + struct.pack(\"<H\", crc16(head))", "return head + struct.pack(\"<H\", crc16(head[1:]))",
           ("tests/test_drivers_lms2xx.py",)),
+    # issue 14's defects, planted back
+    Plant("a resume appends after the torn bytes", "terrain_rl/drivers/acquisition.py",
+          "            handle.truncate(contents.intact_bytes)\n", "            pass\n", RECORD),
+    Plant("a new scan overwrites an existing record", "terrain_rl/drivers/acquisition.py",
+          "if resume or overwrite or not path.exists():", "if True:", RECORD),
+    Plant("saves write the file in place", "terrain_rl/_atomic.py",
+          "    with atomic_file(path, \"wb\") as handle:\n        save(handle, **arrays)",
+          "    save(str(path), **arrays)", ("tests/test_atomic_writes.py",)),
+    Plant("an SB3 .zip is unpickled without --trust-pickle", "terrain_rl/rl/policy.py",
+          "    if not trust_pickle:\n        raise InputError(", "    if False:\n        raise InputError(",
+          ("tests/test_train_ppo.py",)),
+    Plant("a restarted service numbers its maps from 1 again", "terrain_rl/planning/service.py",
+          "        self._restore()\n", "", SERVICE),
+    Plant("serve starts a thread for every connection", "terrain_rl/planning/http.py",
+          "if not self._slots.acquire(blocking=False):", "if not self._slots.acquire(blocking=True):", SERVICE),
+    Plant("LAS feet read as metres", "terrain_rl/io.py",
+          "return PointCloud(points * scale if not units.is_metres else points, fields, units)",
+          "return PointCloud(points, fields, units)", ("tests/test_io_units.py",)),
 ]
 
 
