@@ -211,17 +211,13 @@ def walk_kernel(origins, ray_line, ends, hits, x0, y0, resolution, rows, cols, u
         k = row * cols + col
         t = t0
         rising = dz >= 0.0
-        for step in range(walked):
-            if step == n - 1:
-                t_out = t1
-            elif t_next_x < t_next_y:
-                t_out = t_next_x
-            else:
-                t_out = t_next_y
+        visits += walked
+        for _ in range(walked):
+            # the ray leaves this cell at its next border, or at t1 in the last cell (its borders lie beyond)
+            t_out = min(t_next_x, t_next_y, t1)
             low = oz + (t if rising else t_out) * dz
             if low < upper[k]:
                 upper[k] = low
-            visits += 1
             t = t_out
             # step along x when its border comes first, but never past the last column (nor, so, past the last
             # row): round-off at a corner cannot walk the ray out of its box, or out of the grid
