@@ -54,7 +54,7 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
         model = load_agent(model_path, env.observation_space, env.action_space, trust_pickle=trust_pickle)
     rows, trajectories = {}, []
     bar = tqdm(total=len(agents) * int(episodes), unit="episode", desc="evaluate", file=sys.stderr,
-               disable=not progress, leave=False)
+               disable=not progress)
     for agent in agents:
         results = []
         learned = agent.startswith("policy")
@@ -63,7 +63,6 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
         decide = 0.0
         perception = PerceptionCounts()
         for k in range(int(episodes)):
-            bar.update(1)
             obs, info = env.reset(seed=k, options={"terrain_seed": seed_list[k % len(seed_list)]})
             start, goal = (float(env.x), float(env.y)), (float(env.goal[0]), float(env.goal[1]))
             if planner is not None:
@@ -87,6 +86,7 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
             results.append({"status": info["status"], "cost": info["path_cost"], "length": info["path_length"],
                             "steps": info["steps"], "scans": info["scans"], "terrain_seed": info["terrain_seed"],
                             "start": start, "goal": goal})
+            bar.update(1)
             if k < record:
                 trajectories.append({"agent": agent, "episode": k, "terrain_seed": info["terrain_seed"],
                                      "path": np.asarray(env.path).tolist(), "goal": list(env.goal),
