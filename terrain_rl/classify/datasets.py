@@ -171,6 +171,56 @@ def saliency_features(points, scales=LAS_SCALES) -> FeatureTable:
     return FeatureTable(np.column_stack(columns), tuple(names), table.neighbors, dict(table.info))
 
 
+#: Side (m) of the x-y columns whose vertical extent is a contextual feature: a pole or a facade fills a tall
+#: column, a wire or a canopy sits high in one over the ground, a road fills a flat one.
+COLUMN_CELL = 1.0
+#: The contextual features :func:`context_features` adds (besides ``dimension@<radius>``, one per radius but the
+#: smallest); the classify command knows a model needs them from these names.
+CONTEXT_COLUMNS = ("log1p_column_extent", "column_position")
+
+
+def context_features(points, scales=LAS_SCALES) -> FeatureTable:
+    """:func:`saliency_features` and the context of each point:
+
+    * ``dimension@<r>``: how the neighbour count grows from the previous radius to ``r``, log(n_r / n_prev) /
+      log(r / r_prev): about 1 along a wire, 2 on a surface, 3 in a crown. A density measure without the range to
+      the sensor in it (that sets the absolute density, not its growth), so near and far points compare.
+    * ``log1p_column_extent``: the vertical extent (m, log1p) of the :data:`COLUMN_CELL` x-y column the point
+      is in, over all the cloud's points: poles, trunks and facades fill tall columns.
+    * ``column_position``: the point's height in that column, 0 at its lowest point and 1 at its highest: wires
+      and canopies sit near the top, ground at the bottom.
+    """
+    table = saliency_features(points, scales)
+    array = np.asarray(points, dtype=np.float64)
+    n = len(array)
+    radii = [float(s) for s in table.info["scales"]]
+    counts = table.neighbors.astype(np.float64)
+    columns, names = [table.values], list(table.names)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for i in range(1, len(radii)):
+            growth = np.log(counts[:, i] / counts[:, i - 1]) / np.log(radii[i] / radii[i - 1])
+            columns.append(np.where((counts[:, i - 1] > 0) & np.isfinite(growth), growth, np.nan)[:, None])
+            names.append(f"dimension@{table.info['scales'][i]}")
+    extent = np.full(n, np.nan)
+    position = np.full(n, np.nan)
+    finite = np.isfinite(array).all(axis=1)
+    if finite.any():
+        xyz = array[finite]
+        keys = np.floor(xyz[:, :2] / COLUMN_CELL).astype(np.int64)
+        _, column = np.unique(keys, axis=0, return_inverse=True)
+        column = column.ravel()
+        low = np.full(column.max() + 1, np.inf)
+        high = np.full(column.max() + 1, -np.inf)
+        np.minimum.at(low, column, xyz[:, 2])
+        np.maximum.at(high, column, xyz[:, 2])
+        span = high[column] - low[column]
+        extent[finite] = np.log1p(span)
+        position[finite] = np.where(span > 1e-3, (xyz[:, 2] - low[column]) / np.maximum(span, 1e-3), 0.0)
+    columns += [extent[:, None], position[:, None]]
+    names += list(CONTEXT_COLUMNS)
+    return FeatureTable(np.hstack(columns), tuple(names), table.neighbors, dict(table.info))
+
+
 def read_labelled(path, mapping: LabelMapping):
     """(points, class names, mapped mask) of a labelled point cloud."""
     from ..io import read_points

@@ -32,6 +32,7 @@ from .datasets import (
     LAS_SCALES,
     QUICK_CLASSIFIER_HELDOUT_SEEDS,
     QUICK_CLASSIFIER_TRAIN_SEEDS,
+    context_features,
     las_features,
     read_labelled,
     saliency_features,
@@ -173,9 +174,9 @@ def evaluate_files(train_paths, test_paths, mapping: LabelMapping, *, classifier
     files): ``features`` is ``"las"`` (:func:`~terrain_rl.classify.datasets.las_features`) or ``"saliency"``
     (:func:`~terrain_rl.classify.datasets.saliency_features`). ``mapping`` groups the files' class codes; a class
     of it without a training point is refused."""
-    feature_sets = {"las": las_features, "saliency": saliency_features}
+    feature_sets = {"las": las_features, "saliency": saliency_features, "context": context_features}
     if features not in feature_sets:
-        raise InputError(f"unknown feature set {features!r}; choose las or saliency")
+        raise InputError(f"unknown feature set {features!r}; choose las, saliency or context")
     make_features = feature_sets[features]
     train_paths, test_paths = [Path(p) for p in train_paths], [Path(p) for p in test_paths]
     if not train_paths or not test_paths:

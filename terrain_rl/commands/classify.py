@@ -33,18 +33,21 @@ def add_parser(subparsers):
 
 def feature_maker(model):
     """(the feature function, its radii) that built the columns ``model`` was fitted on, from their names."""
-    from ..classify.datasets import las_features, saliency_features
+    from ..classify.datasets import CONTEXT_COLUMNS, context_features, las_features, saliency_features
     from ..errors import InputError
 
     names = getattr(model, "feature_set_", None)
     if not names:
         raise InputError("this model records no feature names, so the features it needs are unknown; refit it on "
                          "a FeatureTable")
-    if not all("@" in n or n == "log1p_height_above_ground" for n in names):
+    if not all("@" in n or n == "log1p_height_above_ground" or n in CONTEXT_COLUMNS for n in names):
         raise InputError(f"this is not a point model (its features are {', '.join(names[:4])} …); a cell model "
                          "labels cost-map cells: terrain-rl costmap, or build_costmap(method=...)")
     scales = tuple(sorted({float(n.split("@")[1]) for n in names if "@" in n}))
-    make = saliency_features if any(n.startswith("linear@") for n in names) else las_features
+    if CONTEXT_COLUMNS[0] in names:
+        make = context_features
+    else:
+        make = saliency_features if any(n.startswith("linear@") for n in names) else las_features
     return make, scales
 
 

@@ -30,9 +30,10 @@ def add_parser(subparsers):
                         "gradient-boosted trees with calibrated probabilities")
     p.add_argument("--scales", default="1,2,4", help="neighbourhood radii in metres for --train/--test "
                    "(default 1,2,4)")
-    p.add_argument("--features", choices=("las", "saliency"), default="las",
+    p.add_argument("--features", choices=("las", "saliency", "context"), default="las",
                    help="per-point features for --train/--test: las (log scatter per radius, height above ground; "
-                        "default) or saliency (linear, surface, scatter, verticality, height spread per radius)")
+                        "default), saliency (linear, surface, scatter, verticality, height spread per radius) or "
+                        "context (saliency plus the local dimension between radii and the point's x-y column)")
     p.add_argument("--json", help="with --train/--test: write every number here")
     p.add_argument("--figure", help="with --train/--test: write the confusion matrix here (PNG)")
     p.add_argument("--no-synthetic", action="store_true", help="skip the synthetic benchmark")
