@@ -24,7 +24,8 @@ error (502), or a timeout (504) while the scan goes on.
 
 **Limits.** Request bodies over ``max_body`` bytes (default 64 KiB) get 413 unread, chunked bodies 411,
 malformed JSON or wrongly typed fields 400 with a message, unknown paths 404, wrong methods 405 (HEAD
-included), unknown methods and malformed request lines a JSON 400/501 (never an HTML page). At most
+included, and methods no endpoint takes), malformed request lines and unknown HTTP versions 400, all as JSON
+(never an HTML page, never a 5xx but 502/504 from the scan and 503 when busy). At most
 ``max_connections`` connections are served at once (each on its own thread); one more is answered 503 at once
 and closed. A client that stalls (a request line, headers or a body that stops coming) is dropped after
 ``client_timeout`` seconds, so a few hundred stalled clients hold neither threads nor memory. A client hanging
