@@ -5,14 +5,17 @@
 Each of the ten part-2 files is the test file once, the other nine the training set (split by file, never by
 point). Features come from each file's own points: ``las_features`` (log scatter at each scale and the log of
 height above ground, the airborne-LAS set) and ``saliency_features`` (linear, surface, scatter, verticality and
-the neighbourhood's height spread at each scale), each at the radii (1, 2, 4) m and (0.5, 1, 2) m. The learners:
+the neighbourhood's height spread at each scale) and ``context_features`` (those, the local dimension between
+radii and the point's 1 m x-y column: its extent and the point's place in it), each at the radii (1, 2, 4) m and
+(0.5, 1, 2) m. The learners:
 ``default_file_classifier()`` (SaliencyGMMClassifier, diagonal covariances, BIC) on every feature set, and
 BoostedTerrainClassifier (classes balanced, 100 trees per class, fitted on a seeded subsample of at most 150,000
-of the nine training files' points) on ``saliency_features``. Per-class F1 and macro-F1 are
-over all ten test files' points together; points with too few neighbours for a feature are predicted unknown
+of the nine training files' points) on ``saliency_features`` and ``context_features``. Per-class F1 and macro-F1
+are over all ten test files' points together; points with too few neighbours for a feature are predicted unknown
 and count as errors. Both groupings: Vandapel's three classes and Munoz et al.'s five. Replaces the generated
 block ``oakland`` of docs/results/oakland.md; exits 1 if the issue's targets are missed (3-class macro-F1 ≥
-0.88 and linear F1 ≥ 0.70, 5-class macro-F1 ≥ 0.75, for the best configuration). About 15 minutes on 2 cores.
+0.88 and linear F1 ≥ 0.70, 5-class macro-F1 ≥ 0.75, for the best configuration). About 25 minutes on an idle
+2-core machine (estimated: the twelve configurations before the context rows took 15).
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from terrain_rl.classify.boosted import BoostedTerrainClassifier
-from terrain_rl.classify.datasets import las_features, saliency_features
+from terrain_rl.classify.datasets import context_features, las_features, saliency_features
 from terrain_rl.classify.evaluate import default_file_classifier, fit_predict
 from terrain_rl.classify.labels import LabelMapping
 from terrain_rl.classify.metrics import class_metrics
@@ -37,7 +40,8 @@ from terrain_rl.results import Target, check_targets, require_markers, write_gen
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results" / "oakland.md"
 BLOCK = "oakland"
-FEATURE_SETS = {"las_features": las_features, "saliency_features": saliency_features}
+FEATURE_SETS = {"las_features": las_features, "saliency_features": saliency_features,
+                "context_features": context_features}
 SCALES = ((1.0, 2.0, 4.0), (0.5, 1.0, 2.0))
 GROUPINGS = ("oakland-3class", "oakland-5class")
 #: Largest training set the boosted trees are fitted on per fold (a seeded subsample), which bounds their time.
@@ -46,7 +50,7 @@ BOOSTED_MAX_TRAIN = 150_000
 
 def learners(set_name):
     yield "SaliencyGMM", default_file_classifier, None
-    if set_name == "saliency_features":
+    if set_name in ("saliency_features", "context_features"):
         yield "Boosted", lambda: BoostedTerrainClassifier(max_iter=100, class_weight="balanced", random_state=0), \
             BOOSTED_MAX_TRAIN
 
