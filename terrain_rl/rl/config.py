@@ -222,14 +222,11 @@ def config_from_dict(data, source: str = "config") -> TrainConfig:
 def env_kwargs_for_model(model_path, config_path=None) -> dict:
     """The env_kwargs a model was trained with: from ``config_path``; else, for a policy weights ``.npz``, the
     config in its header; else ``MODEL.yaml`` or the run's ``config.yaml`` beside the model."""
-    import yaml
-
     model_path = Path(model_path)
     if not config_path and model_path.suffix.lower() == ".npz" and model_path.is_file():
-        from .policy import read_policy_header
+        from .policy import read_policy_config
 
-        header = read_policy_header(model_path)
-        return config_from_dict(yaml.safe_load(header["config"]), source=f"{model_path} (its config)").env_kwargs()
+        return read_policy_config(model_path).env_kwargs()
     candidates = [Path(config_path)] if config_path else [model_path.with_suffix(".yaml"),
                                                           model_path.parent / "config.yaml"]
     for path in candidates:

@@ -113,6 +113,22 @@ def read_policy_header(path) -> dict:
     return _read_policy(path)[0]
 
 
+def read_policy_config(path):
+    """The training config (:class:`~terrain_rl.rl.config.TrainConfig`) in a policy weights file's header."""
+    return _header_config(read_policy_header(path), Path(path))
+
+
+def _header_config(header: dict, path: Path):
+    import yaml
+
+    from .config import config_from_dict
+
+    try:
+        return config_from_dict(yaml.safe_load(header["config"]), source=f"{path} (its training config)")
+    except yaml.YAMLError as exc:
+        raise FileFormatError(f"{path}: the training config in the header is not valid YAML ({exc})") from None
+
+
 def _read_policy(path):
     from .._npz import read_versioned_npz
 
@@ -133,17 +149,11 @@ def load_policy(path, observation_space=None, action_space=None):
     config in the file's header; a missing, extra or differently shaped tensor is a :class:`FileFormatError`.
     Returns an SB3 policy: ``predict(obs, deterministic=True)`` works as on a PPO model.
     """
-    import yaml
     from stable_baselines3.common.policies import MultiInputActorCriticPolicy
-
-    from .config import config_from_dict
 
     path = Path(path)
     header, params = _read_policy(path)
-    try:
-        config = config_from_dict(yaml.safe_load(header["config"]), source=f"{path} (its training config)")
-    except yaml.YAMLError as exc:
-        raise FileFormatError(f"{path}: the training config in the header is not valid YAML ({exc})") from None
+    config = _header_config(header, path)
     for name, space in (("observation", observation_space), ("action", action_space)):
         if space is not None and describe_space(space) != header.get(f"{name}_space"):
             raise InputError(f"{path} was trained on a different {name} space ({header.get(f'{name}_space')}); "
