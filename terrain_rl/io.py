@@ -28,7 +28,6 @@ TEXT_SUFFIXES = (".xyz", ".csv", ".txt")
 OAKLAND_SUFFIX = ".xyz_label_conf"
 SUPPORTED_SUFFIXES = (".npy", ".npz", *TEXT_SUFFIXES, OAKLAND_SUFFIX, ".ply", ".las", ".laz")
 _SUPPORTED = ", ".join(SUPPORTED_SUFFIXES)
-_WRITABLE = SUPPORTED_SUFFIXES
 
 
 @dataclass
@@ -106,6 +105,12 @@ def load_points(path, units: str | None = None, format: str | None = None) -> tu
 
     Returns ``(points, description)``, the description naming the file, what it held and its units.
     """
+    cloud, description = load_cloud(path, units=units, format=format)
+    return cloud.points, description
+
+
+def load_cloud(path, units: str | None = None, format: str | None = None) -> tuple[PointCloud, str]:  # noqa: A002
+    """:func:`load_points` with the cloud's per-point fields kept (a range image's cloud has none)."""
     path = Path(path)
     if format is None and _suffix(path) == ".npz" and path.is_file():
         try:
@@ -119,9 +124,9 @@ def load_points(path, units: str | None = None, format: str | None = None) -> tu
                 raise InputError(f"{path} is a range image, whose ranges are metres; --units applies to point "
                                  "clouds")
             image = RangeImage.load(path)
-            return to_points(image), f"range image {path.name} ({image.shape[0]} × {image.shape[1]})"
+            return PointCloud(to_points(image)), f"range image {path.name} ({image.shape[0]} × {image.shape[1]})"
     cloud = read_points(path, units=units, format=format)
-    return cloud.points, f"point cloud {path.name} ({cloud.units.describe()})"
+    return cloud, f"point cloud {path.name} ({cloud.units.describe()})"
 
 
 def _columns_to_cloud(path: Path, array: np.ndarray) -> PointCloud:
@@ -275,7 +280,7 @@ def write_points(path, points, fields: dict | None = None) -> None:
     path = Path(path)
     cloud = PointCloud(points, dict(fields or {}))
     suffix = _suffix(path)
-    if suffix not in _WRITABLE:
+    if suffix not in SUPPORTED_SUFFIXES:
         raise FileFormatError(f"{path}: cannot write {suffix or '(no extension)'}; supported formats are {_SUPPORTED}")
     with atomic_path(path) as temporary:
         _write_points(temporary, suffix, cloud)

@@ -69,22 +69,19 @@ def parse_classes(text: str) -> list[int]:
     return classes
 
 
-def select_points(args, points):
-    """The points --classes and --max-range keep, and a line saying what they dropped (None if nothing)."""
+def select_points(args, cloud):
+    """The points of ``cloud`` that --classes and --max-range keep, and a line saying what they dropped (None if
+    nothing)."""
     import numpy as np
 
     from ..errors import InputError
-    from ..io import read_points
 
+    points, fields = cloud.points, cloud.fields
     keep = np.ones(len(points), dtype=bool)
     notes = []
     if args.classes:
         classes = parse_classes(args.classes)
-        try:
-            fields = read_points(args.input, units=args.units, format=args.format).fields
-        except InputError:
-            fields = {}
-        if "classification" not in fields or len(fields["classification"]) != len(points):
+        if "classification" not in fields:
             raise InputError(f"{args.input} has no per-point classes; --classes needs a LAS/LAZ file or a cloud "
                              "with a 'classification' field")
         kept = np.isin(fields["classification"], classes)
@@ -134,7 +131,7 @@ def run(args) -> int:
     from tqdm import tqdm
 
     from ..decision import ThresholdBaseline, build_costmap
-    from ..io import load_points
+    from ..io import load_cloud
     from ..plotting import paper_panels
     from ..rover import K10
 
@@ -146,8 +143,8 @@ def run(args) -> int:
     bar = tqdm(total=3, desc="costmap", unit="stage", file=sys.stderr, leave=False,
                disable=args.no_progress or not large or not sys.stderr.isatty())
     bar.set_postfix_str("reading")
-    points, source = load_points(args.input, units=args.units, format=args.format)
-    points, filtered = select_points(args, points)
+    cloud, source = load_cloud(args.input, units=args.units, format=args.format)
+    points, filtered = select_points(args, cloud)
     method = ThresholdBaseline(continuity_threshold=args.continuity, roughness_threshold=args.roughness,
                                normalization=args.normalization, min_points=args.min_points, step=args.step,
                                slope_threshold=K10.max_slope if args.step == "plane" else None)
