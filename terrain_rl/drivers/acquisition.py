@@ -136,9 +136,10 @@ def check_record_target(path, *, resume: bool, overwrite: bool) -> None:
                      "or replace it with --overwrite (overwrite=True)")
 
 
-def truncate_torn_tail(path) -> int:
-    """Cut a record file back to its last intact line record; returns the bytes dropped (0 if none)."""
-    contents = inspect_record(path)
+def truncate_torn_tail(path, contents: RecordContents | None = None) -> int:
+    """Cut a record file back to its last intact line record; returns the bytes dropped (0 if none).
+    ``contents``: the file as :func:`inspect_record` has just read it (read here if None)."""
+    contents = inspect_record(path) if contents is None else contents
     if contents.torn_bytes:
         with open(path, "r+b") as handle:
             handle.truncate(contents.intact_bytes)
@@ -162,7 +163,7 @@ def prepare_resume(path, plan: ScanPlan) -> tuple[dict, list[tuple], int]:
     if contents.header.get("plan") != plan.to_dict():
         raise InputError(f"{path} records a different scan plan ({contents.header.get('plan')}); resume with the "
                          "same plan or start a new record with --overwrite")
-    dropped = truncate_torn_tail(path)
+    dropped = truncate_torn_tail(path, contents)
     if dropped:
         warnings.warn(f"{path}: dropped {dropped} bytes after the last intact line (a torn write); "
                       f"{len(contents.records)} lines kept, the rest are scanned again", stacklevel=3)
