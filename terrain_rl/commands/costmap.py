@@ -101,23 +101,14 @@ def select_points(args, cloud):
 
 def grid_for(args, points):
     """The grid the options describe: --bounds, or the cloud's trimmed (or --full-extent) x-y extent."""
-    import math
-
-    from ..grid import MAX_CELLS, GridSpec
-    from .map import parse_bounds
+    from ..grid import MAX_CELLS, GridSpec, check_grid_size
+    from .map import bounds_grid
 
     max_cells = args.max_cells or MAX_CELLS
     if args.bounds:
-        x0, y0, x1, y1 = parse_bounds(args.bounds)
-        if args.resolution is not None:
-            resolution = args.resolution
-        else:
-            resolution = max(x1 - x0, y1 - y0) / args.cells
-        cols, rows = math.ceil((x1 - x0) / resolution), math.ceil((y1 - y0) / resolution)
-        from ..grid import check_grid_size
-
-        check_grid_size((rows, cols), max_cells=max_cells)
-        return GridSpec(origin=(x0, y0), resolution=resolution, shape=(rows, cols))
+        grid = bounds_grid(args.bounds, args.resolution, args.cells)
+        check_grid_size(grid.shape, max_cells=max_cells)  # a GridSpec allocates nothing: the maps come after
+        return grid
     trim = 0.0 if args.full_extent else EXTENT_TRIM
     return GridSpec.covering(points, cells=args.cells if args.resolution is None else None,
                              resolution=args.resolution, trim=trim, max_cells=max_cells)

@@ -59,6 +59,18 @@ def parse_bounds(text: str):
     return x0, y0, x1, y1
 
 
+def bounds_grid(text: str, resolution: float | None = None, cells: int | None = None):
+    """The grid over ``--bounds XMIN,YMIN,XMAX,YMAX``: cells of ``resolution`` metres, or ``cells`` of them along
+    the longer side; the last column and row reach past XMAX and YMAX where the size does not divide."""
+    from ..grid import GridSpec
+
+    x0, y0, x1, y1 = parse_bounds(text)
+    if resolution is None:
+        resolution = max(x1 - x0, y1 - y0) / cells
+    cols, rows = int(math.ceil((x1 - x0) / resolution)), int(math.ceil((y1 - y0) / resolution))
+    return GridSpec(origin=(x0, y0), resolution=resolution, shape=(rows, cols))
+
+
 def load_scans(inputs, poses, units=None):
     """[(kind, data, pose)] with kind "image" (a RangeImage placed by its pose) or "points" (base-frame points
     and the pose that places them)."""
@@ -115,9 +127,7 @@ def run(args) -> int:
     for kind, data, pose in scans:
         world.append(world_points(data) if kind == "image" else pose.to_world(np.asarray(data, dtype=float)))
     if args.bounds:
-        x0, y0, x1, y1 = parse_bounds(args.bounds)
-        cols, rows = int(math.ceil((x1 - x0) / args.resolution)), int(math.ceil((y1 - y0) / args.resolution))
-        grid = GridSpec(origin=(x0, y0), resolution=args.resolution, shape=(rows, cols))
+        grid = bounds_grid(args.bounds, args.resolution)
     else:
         grid = GridSpec.covering(np.concatenate(world), cells=None, resolution=args.resolution,
                                  max_cells=args.max_cells or MAX_CELLS)
