@@ -29,6 +29,18 @@ def print_summary(cost_map, seconds: float, *, warm_up: float | None = None) -> 
               f"wants about 20); {advice}")
 
 
+def add_cloud_arguments(p, *, formats: bool = True) -> None:
+    """``--units`` (and with ``formats``, ``--format``) for the commands that read point clouds."""
+    from ..crs import UNIT_CHOICES
+    from ..io import FORMATS
+
+    p.add_argument("--units", choices=tuple(UNIT_CHOICES), default=None,
+                   help="the cloud's linear units, overriding its CRS (default: a LAS/LAZ file's CRS, else metres)")
+    if formats:
+        p.add_argument("--format", choices=FORMATS, default=None,
+                       help="read the input as this format whatever its extension (default: by extension)")
+
+
 def check_output(path, suffixes: tuple[str, ...] | None = None, *, what: str = "output"):
     """Refuse a bad output path before any work starts: a folder, a path under a file, an unwritable folder,
     or (with ``suffixes``) a name whose extension is not one of them. Returns the path."""

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import time
 
-from ..io import FORMATS
-from ._common import check_output
+from ._common import add_cloud_arguments, check_output
 
 #: Points predicted per step of the progress bar.
 CHUNK = 100_000
@@ -23,10 +22,7 @@ def add_parser(subparsers):
     p.add_argument("input", help="point cloud file")
     p.add_argument("-o", "--output", required=True, help="labels to write (.npz)")
     p.add_argument("--model", required=True, help="a shipped model name or a model .npz")
-    p.add_argument("--units", choices=("m", "ft", "us-ft"), default=None,
-                   help="the cloud's linear units, overriding its CRS (default: a LAS/LAZ file's CRS, else metres)")
-    p.add_argument("--format", choices=FORMATS, default=None,
-                   help="read the input as this format whatever its extension (default: by extension)")
+    add_cloud_arguments(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import time
 
-from ..io import FORMATS
-from ._common import check_figure, check_output, print_summary, save_map_and_figure
+from ._common import add_cloud_arguments, check_figure, check_output, print_summary, save_map_and_figure
 
 #: Inputs larger than this (bytes) get a progress bar on a terminal.
 PROGRESS_BYTES = 2_000_000
@@ -36,10 +35,7 @@ def add_parser(subparsers):
     p.add_argument("--classes", metavar="C1,C2,...",
                    help="keep only points of these classification codes (e.g. 2,3 for LAS ground and low "
                         "vegetation)")
-    p.add_argument("--units", choices=("m", "ft", "us-ft"), default=None,
-                   help="the cloud's linear units, overriding its CRS (default: a LAS/LAZ file's CRS, else metres)")
-    p.add_argument("--format", choices=FORMATS, default=None,
-                   help="read the input as this format whatever its extension (default: by extension)")
+    add_cloud_arguments(p)
     p.add_argument("--max-cells", type=int, default=None,
                    help="refuse grids of more cells than this (default 10 M, about 4 GiB to build)")
     p.add_argument("--continuity", type=float, default=0.10, help="continuity threshold in metres (default 0.10)")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import time
 
-from ._common import check_figure, check_output, save_map_and_figure
+from ._common import add_cloud_arguments, check_figure, check_output, save_map_and_figure
 
 
 def add_parser(subparsers):
@@ -24,8 +24,7 @@ def add_parser(subparsers):
     p.add_argument("--resolution", type=float, default=0.1, help="cell size in metres (default 0.1)")
     p.add_argument("--bounds", metavar="XMIN,YMIN,XMAX,YMAX",
                    help="the map's window in world metres (default: around all the scans' points)")
-    p.add_argument("--units", choices=("m", "ft", "us-ft"), default=None,
-                   help="the cloud's linear units, overriding its CRS (default: a LAS/LAZ file's CRS, else metres)")
+    add_cloud_arguments(p, formats=False)
     p.add_argument("--max-cells", type=int, default=None,
                    help="refuse maps of more cells than this (default 10 M, about 8 GiB to build)")
     p.add_argument("--step", choices=("plane", "paper"), default="plane",
