@@ -113,10 +113,8 @@ def paper_panels(cost_map: CostMap, path=None, title: str | None = None, *, visi
     ax3d.plot_surface(xx, yy, np.ma.masked_invalid(z), cmap="terrain", linewidth=0, antialiased=False,
                       rcount=min(100, z.shape[0]), ccount=min(100, z.shape[1]))
     ax3d.set_title("Discretised terrain (Fig 14)", fontsize=10)
-    ax3d.set_xlabel(f"x − {frame.dx:,} (m)" if frame.relative else "x (m)")
-    ax3d.set_ylabel(f"y − {frame.dy:,} (m)" if frame.relative else "y (m)")
+    frame.labels(ax3d, rover_frame=False)
     ax3d.set_zlabel("z (m)")
-    ax3d.ticklabel_format(useOffset=False, style="plain")
     gradient = cost_map["gradient"]
     top = max(float(np.nanpercentile(gradient, 99)), 1e-6) if np.isfinite(gradient).any() else 1.0
     _imshow(fig.add_subplot(2, cols, 2), cost_map, gradient, "Gradient magnitude (Fig 15)", "gray", "|∇h| (m/m)",
