@@ -197,6 +197,33 @@ class TerrainMap:
             np.ascontiguousarray(pose.rotation), np.asarray(pose.position, dtype=np.float64), self.max_range)
         return self._fuse(points, point_line, far, far_line, origins, start)
 
+    def integrate_survey(self, points) -> Integration:
+        """Fuse world-frame points that have no sensor origin to walk rays from (an airborne or static survey,
+        a tile of one): every return is surface, so there is no overhang or entangle test (those judge a point
+        against the ground its scan saw first, which depends on the order of tiles) and no ray walk (cells with
+        points are seen, the rest unseen). The statistics are then exactly those of ``bin_points`` over all the
+        points fused, in any order and split into any tiles."""
+        start = time.perf_counter()
+        array = np.ascontiguousarray(as_points(points))
+        if not len(array):
+            raise InputError("the survey tile is empty: integrate_survey needs at least one point")
+        g = self.grid
+        origins = np.zeros((1, 3))
+        point_line = np.zeros(len(array), np.int64)
+        self._scan_id += 1
+        fused, dropped, outside, above = integrate_kernel(
+            array, origins, point_line, g.origin[0], g.origin[1], g.resolution, g.rows, g.cols, self.count,
+            self.mean, self.m2, self.z_min, self.z_max, self.overhead, self.overhang, self._stamp,
+            self._scan_low, self._ground_stamp, self._ground, self._scan_id, math.tan(self.rover.max_slope),
+            math.inf, math.inf, math.inf, math.nan)
+        if dropped == len(array):
+            raise InputError(f"all {len(array)} points have NaN or infinite coordinates: there is nothing to "
+                             "integrate")
+        self.scans += 1
+        return Integration(points=len(array), fused=int(fused), dropped_nonfinite=int(dropped),
+                           outside=int(outside), overhang=int(above), rays=0, cell_visits=0,
+                           seconds=time.perf_counter() - start)
+
     def _fuse(self, points, point_line, far, far_line, origins, start: float) -> Integration:
         """Check the whole scan, then fold its points into the statistics and walk its rays."""
         if not len(points) and not len(far):
@@ -290,7 +317,7 @@ class TerrainMap:
         out.scans = self.scans
         return out
 
-    # ------------------------------------------------------------------------------------------ rolling window
+    # ------------------------------------------------------------------------------------------ windows
     def recentre(self, x: float, y: float) -> TerrainMap:
         """Move the window by whole cells so that (x, y) is at its centre, keeping the cells still inside it
         (their statistics stay exact: x-y are kept relative to each cell's corner). Returns self."""
@@ -305,23 +332,48 @@ class TerrainMap:
             return self
         new_grid = GridSpec(origin=(g.origin[0] + shift_c * g.resolution, g.origin[1] + shift_r * g.resolution),
                             resolution=g.resolution, shape=g.shape)
+        self._move_to(new_grid, shift_r, shift_c)
+        return self
+
+    def window(self, grid: GridSpec) -> TerrainMap:
+        """A copy of this map on another window of the same lattice (same resolution, origins a whole number
+        of cells apart): the cells the two windows share keep their statistics exactly, the rest start empty.
+        Tile maps are built on their own small windows and joined with :func:`merge_windows`."""
+        shift_r, shift_c = lattice_offset(self.grid, grid)
+        out = self.copy()
+        out._move_to(grid, shift_r, shift_c)
+        return out
+
+    def _move_to(self, new_grid: GridSpec, shift_r: int, shift_c: int) -> None:
+        """Re-lay the statistics on ``new_grid``, whose cell (0, 0) is this grid's cell (shift_r, shift_c)."""
         fills = {"count": 0, "mean": 0.0, "m2": 0.0, "z_min": np.inf, "z_max": -np.inf, "upper": np.inf,
                  "overhead": 0, "overhang": 0}
-        rows, cols = g.shape
+        rows, cols = self.grid.shape
+        new_rows, new_cols = new_grid.shape
+        src_r = slice(min(max(shift_r, 0), rows), max(min(rows, new_rows + shift_r), 0))
+        src_c = slice(min(max(shift_c, 0), cols), max(min(cols, new_cols + shift_c), 0))
+        dst_r = slice(src_r.start - shift_r, src_r.stop - shift_r)
+        dst_c = slice(src_c.start - shift_c, src_c.stop - shift_c)
         for name, fill in fills.items():
             old = getattr(self, name)
             grid_shaped = old.reshape((rows, cols) + old.shape[1:])
-            new = np.full_like(grid_shaped, fill)
-            src_r = slice(max(shift_r, 0), rows + min(shift_r, 0))
-            dst_r = slice(max(-shift_r, 0), rows + min(-shift_r, 0))
-            src_c = slice(max(shift_c, 0), cols + min(shift_c, 0))
-            dst_c = slice(max(-shift_c, 0), cols + min(-shift_c, 0))
+            new = np.full((new_rows, new_cols) + old.shape[1:], fill, dtype=old.dtype)
             if src_r.start < src_r.stop and src_c.start < src_c.stop:
                 new[dst_r, dst_c] = grid_shaped[src_r, src_c]
-            setattr(self, name, new.reshape(old.shape))
+            setattr(self, name, new.reshape((new_grid.size,) + old.shape[1:]))
         self.grid = new_grid
         self._reset_scratch()
-        return self
+
+    # A map travels between processes (Dask workers) without its per-scan scratch arrays, half its memory.
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        for name in ("_stamp", "_scan_low", "_ground_stamp", "_ground", "_scan_id"):
+            state.pop(name, None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._reset_scratch()
 
     # ------------------------------------------------------------------------------------------ output
     def stats(self) -> GridStats:
@@ -406,3 +458,39 @@ class TerrainMap:
                     "points_used": stats.points_used, "seconds": time.perf_counter() - start,
                     "max_obstacle_height": self.max_obstacle_height}
         return CostMap(self.grid, layers, metadata)
+
+
+def lattice_offset(grid: GridSpec, other: GridSpec) -> tuple[int, int]:
+    """(rows, cols) from ``grid``'s cell (0, 0) to ``other``'s, for two windows of one lattice; raises
+    :class:`InputError` when their resolutions differ or their origins are not a whole number of cells apart."""
+    if not isinstance(other, GridSpec):
+        raise InputError(f"a window is a GridSpec, got {type(other).__name__}")
+    res = grid.resolution
+    if other.resolution != res:
+        raise InputError(f"the windows have different resolutions ({res:g} m and {other.resolution:g} m): maps "
+                         "join only on one lattice; build every tile's map with the same resolution")
+    offsets = [(o - g) / res for o, g in zip(other.origin, grid.origin, strict=True)]
+    whole = [round(v) for v in offsets]
+    if any(abs(v - w) > 1e-6 for v, w in zip(offsets, whole, strict=True)):
+        raise InputError(f"the windows' origins {grid.origin} and {other.origin} are not a whole number of "
+                         f"{res:g} m cells apart: build every tile's window on the shared grid's cells")
+    return int(whole[1]), int(whole[0])
+
+
+def merge_windows(a: TerrainMap, b: TerrainMap) -> TerrainMap:
+    """A new map on the smallest window of the lattice that holds both maps' windows, holding both maps'
+    statistics (:meth:`TerrainMap.merge`); the inputs are left as they were. Associative and commutative up to
+    floating-point rounding, so tile maps reduce in any order or tree."""
+    for m in (a, b):
+        if not isinstance(m, TerrainMap):
+            raise InputError(f"merge_windows needs two TerrainMaps, got {type(m).__name__}")
+    dr, dc = lattice_offset(a.grid, b.grid)
+    ar, ac = a.grid.shape
+    br, bc = b.grid.shape
+    r0, c0 = min(0, dr), min(0, dc)
+    r1, c1 = max(ar, dr + br), max(ac, dc + bc)
+    res = a.grid.resolution
+    union = GridSpec(origin=(a.grid.origin[0] + c0 * res, a.grid.origin[1] + r0 * res), resolution=res,
+                     shape=(r1 - r0, c1 - c0))
+    out = a.window(union) if union != a.grid else a.copy()
+    return out.merge(b.window(union) if union != b.grid else b)
