@@ -10,6 +10,7 @@ and the service read an input with: a point cloud, or a range image ``.npz`` tur
 
 from __future__ import annotations
 
+import dataclasses
 import io as _io
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -94,7 +95,9 @@ def read_points(path, units: str | None = None, format: str | None = None) -> Po
         stated = cloud.units
         cloud.points = cloud.points * (np.array([override.horizontal_m] * 2 + [override.vertical_m])
                                        / np.array([stated.horizontal_m] * 2 + [stated.vertical_m]))
-        cloud.units = override
+        # the CRS stays only if --units agrees with its unit: otherwise the file's CRS is what is in doubt
+        agrees = override.horizontal_m == stated.horizontal_m
+        cloud.units = dataclasses.replace(override, epsg=stated.epsg, wkt=stated.wkt) if agrees else override
     return cloud
 
 
@@ -112,21 +115,28 @@ def load_points(path, units: str | None = None, format: str | None = None) -> tu
 def load_cloud(path, units: str | None = None, format: str | None = None) -> tuple[PointCloud, str]:  # noqa: A002
     """:func:`load_points` with the cloud's per-point fields kept (a range image's cloud has none)."""
     path = Path(path)
-    if format is None and _suffix(path) == ".npz" and path.is_file():
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                is_range_image = "format" in data.files and str(data["format"]) == RANGE_IMAGE_FORMAT
-        except CORRUPT_FILE_ERRORS as exc:
-            raise FileFormatError(f"{path}: an empty, truncated or corrupt .npz ({type(exc).__name__}: {exc}); "
-                                  "write it again, or give the original point cloud or range image") from exc
-        if is_range_image:
-            if units not in (None, "m"):
-                raise InputError(f"{path} is a range image, whose ranges are metres; --units applies to point "
-                                 "clouds")
-            image = RangeImage.load(path)
-            return PointCloud(to_points(image)), f"range image {path.name} ({image.shape[0]} × {image.shape[1]})"
+    if format is None and is_range_image(path):
+        if units not in (None, "m"):
+            raise InputError(f"{path} is a range image, whose ranges are metres; --units applies to point "
+                             "clouds")
+        image = RangeImage.load(path)
+        return PointCloud(to_points(image)), f"range image {path.name} ({image.shape[0]} × {image.shape[1]})"
     cloud = read_points(path, units=units, format=format)
     return cloud, f"point cloud {path.name} ({cloud.units.describe()})"
+
+
+def is_range_image(path) -> bool:
+    """Whether ``path`` is a range image ``.npz`` (:meth:`RangeImage.save`) rather than a point cloud; raises
+    :class:`FileFormatError` for an ``.npz`` that cannot be opened."""
+    path = Path(path)
+    if _suffix(path) != ".npz" or not path.is_file():
+        return False
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return "format" in data.files and str(data["format"]) == RANGE_IMAGE_FORMAT
+    except CORRUPT_FILE_ERRORS as exc:
+        raise FileFormatError(f"{path}: an empty, truncated or corrupt .npz ({type(exc).__name__}: {exc}); "
+                              "write it again, or give the original point cloud or range image") from exc
 
 
 def _columns_to_cloud(path: Path, array: np.ndarray) -> PointCloud:

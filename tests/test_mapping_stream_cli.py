@@ -114,11 +114,22 @@ def test_map_command_refuses_bad_arguments_in_one_line(tmp_path, extra, message)
     assert not (tmp_path / "w.npz").exists()
 
 
-def test_map_command_needs_a_pose_for_a_point_cloud(tmp_path):
+def test_map_command_needs_a_pose_for_a_point_cloud_among_range_images(tmp_path):
+    _, paths = _two_images(tmp_path)
+    write_points(tmp_path / "cloud.npy", np.random.default_rng(0).uniform(0, 5, (500, 3)))
+    result = subprocess.run([sys.executable, "-m", "terrain_rl.cli", "map", str(paths[0]), str(tmp_path / "cloud.npy"),
+                             "-o", str(tmp_path / "w.npz")], capture_output=True, text=True)
+    assert result.returncode == 2 and "--pose" in result.stderr and "cloud.npy" in result.stderr
+
+
+def test_map_command_takes_point_clouds_without_poses_as_survey_tiles(tmp_path):
+    """Clouds with no --pose and no range image are tiles already in the world frame: binned, no rays."""
     write_points(tmp_path / "cloud.npy", np.random.default_rng(0).uniform(0, 5, (500, 3)))
     result = subprocess.run([sys.executable, "-m", "terrain_rl.cli", "map", str(tmp_path / "cloud.npy"), "-o",
-                             str(tmp_path / "w.npz")], capture_output=True, text=True)
-    assert result.returncode == 2 and "--pose" in result.stderr and "cloud.npy" in result.stderr
+                             str(tmp_path / "w.npz"), "--resolution", "0.5"], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    assert "1 tiles mapped on" in result.stdout and "500 fused" in result.stdout
+    assert CostMap.load(tmp_path / "w.npz")["certainty"].sum() == 500
 
 
 def test_scan_command_fuses_the_lines_into_a_world_map_as_they_arrive(tmp_path, capsys):

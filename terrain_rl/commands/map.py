@@ -1,4 +1,5 @@
-"""``terrain-rl map INPUT [INPUT ...] -o world.npz``: several scans fused into one world map."""
+"""``terrain-rl map INPUT [INPUT ...] -o world.npz``: several scans fused into one world map, or a survey's tiles
+mapped in parallel (``--workers N`` / ``--scheduler ADDRESS``, on Dask: :mod:`terrain_rl.scale`)."""
 
 from __future__ import annotations
 
@@ -14,7 +15,10 @@ def add_parser(subparsers):
         description="Fuse range images (.npz from `terrain-rl simulate` or `terrain-rl scan`, placed by their own "
                     "pose) and point clouds (any format `terrain-rl costmap` reads, in the base frame, each placed "
                     "by a --pose) into one world-frame TerrainMap: every scan's points into per-cell statistics, "
-                    "its rays walked through the grid (unseen, swept, seen). Writes the world map's cost map.",
+                    "its rays walked through the grid (unseen, swept, seen). Point clouds given no --pose are "
+                    "tiles of a survey already in one world frame (e.g. LAS/LAZ tiles): each tile is read and "
+                    "binned on its own, on Dask workers with --workers or --scheduler, and the tile maps are "
+                    "merged exactly. Writes the world map's cost map.",
     )
     p.add_argument("inputs", nargs="+", metavar="INPUT", help="range images and point clouds")
     p.add_argument("-o", "--output", required=True, help="cost map to write (.npz)")
@@ -30,6 +34,17 @@ def add_parser(subparsers):
     p.add_argument("--step", choices=("plane", "paper"), default="plane",
                    help="the step test (default plane: the local plane removed, the rover's slope limit)")
     p.add_argument("--figure", help="write the paper's four panels plus visibility and decision to this PNG")
+    tiles = p.add_argument_group("survey tiles (point clouds without --pose)")
+    engine = tiles.add_mutually_exclusive_group()
+    engine.add_argument("--workers", type=int, metavar="N",
+                        help="map the tiles on a local Dask cluster of N worker processes (pip install "
+                             "'terrain-rl[scale]')")
+    engine.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="map the tiles on an existing Dask cluster")
+    tiles.add_argument("--allow-missing", action="store_true",
+                       help="map the tiles that can be read and list the others (default: a tile that cannot be "
+                            "read is an error)")
+    tiles.add_argument("--classes", metavar="C1,C2,...", help="keep only these LAS classification codes")
+    tiles.add_argument("--no-progress", action="store_true", help="no progress bar of the tile tasks")
     p.set_defaults(func=run)
 
 
@@ -107,12 +122,31 @@ def load_scans(inputs, poses, units=None):
     return scans
 
 
+def is_survey(args) -> bool:
+    """Tiles of a survey: point clouds with no --pose (or any inputs mapped on workers)."""
+    from ..io import is_range_image
+
+    if args.workers is not None or args.scheduler is not None:
+        return True
+    return not args.pose and not any(is_range_image(name) for name in args.inputs)
+
+
+def step_method(step: str):
+    """The world map's cost method with ``--step`` (paper: the literal continuity, no slope limit)."""
+    import dataclasses
+
+    from ..mapping import map_cost_method
+
+    method = map_cost_method()
+    return dataclasses.replace(method, step="paper", slope_threshold=None) if step == "paper" else method
+
+
 def run(args) -> int:
     import numpy as np
 
     from ..errors import InputError
     from ..grid import MAX_CELLS, GridSpec
-    from ..mapping import TerrainMap, map_cost_method
+    from ..mapping import TerrainMap
     from ..rangeimage import Mount, world_points
 
     start = time.perf_counter()
@@ -121,6 +155,11 @@ def run(args) -> int:
         check_figure(args.figure)
     if not math.isfinite(args.resolution) or args.resolution <= 0:
         raise InputError(f"--resolution must be a positive number of metres, got {args.resolution}")
+    if args.classes and not is_survey(args):
+        raise InputError("--classes selects the LAS classes of survey tiles; it applies to point clouds given "
+                         "without --pose")
+    if is_survey(args):
+        return run_tiles(args, start)
     scans = load_scans(args.inputs, args.pose, units=args.units)
     world = []
     for kind, data, pose in scans:
@@ -136,12 +175,7 @@ def run(args) -> int:
             terrain_map.integrate_image(data)
         else:  # a cloud's rays start at the mount's tilt pivot, placed by the pose
             terrain_map.integrate(points, pose.to_world(Mount().pivot[None, :])[0])
-    method = map_cost_method()
-    if args.step == "paper":
-        import dataclasses
-
-        method = dataclasses.replace(method, step="paper", slope_threshold=None)
-    cost_map = terrain_map.cost_map(method)
+    cost_map = terrain_map.cost_map(step_method(args.step))
     cost_map.metadata["source"] = ", ".join(args.inputs)
     from ..plotting import paper_panels
 
@@ -155,9 +189,65 @@ def run(args) -> int:
           f"{int(terrain_map.overhang.sum())} overhangs kept out)")
     print(f"visibility  {int((visibility == 2).sum())} seen, {int((visibility == 1).sum())} swept, "
           f"{int((visibility == 0).sum())} unseen cells")
+    return print_decision(passable, args.figure, start)
+
+
+def run_tiles(args, start: float) -> int:
+    """The survey path: every input a tile in the world frame, mapped by :func:`terrain_rl.scale.map_tiles`."""
+    import sys
+
+    from ..errors import InputError
+    from ..grid import MAX_CELLS
+    from ..io import is_range_image
+    from ..scale import map_tiles
+    from .costmap import parse_classes
+
+    if args.pose:
+        raise InputError("--pose places scans; survey tiles (--workers, --scheduler) are already in the world "
+                         "frame: drop the --pose options, or map the scans without --workers")
+    images = [name for name in args.inputs if is_range_image(name)]
+    if images:
+        raise InputError(f"{images[0]} is a range image, not a survey tile; fuse range images without --workers")
+    grid = bounds_grid(args.bounds, args.resolution) if args.bounds else None
+
+    def dashboard(link):
+        print(f"dask        dashboard {link}", flush=True)
+
+    result = map_tiles(args.inputs, grid, resolution=args.resolution, workers=args.workers,
+                       scheduler=args.scheduler, units=args.units,
+                       classes=parse_classes(args.classes) if args.classes else None,
+                       allow_missing=args.allow_missing, progress=not args.no_progress and sys.stdout.isatty(),
+                       max_cells=args.max_cells or MAX_CELLS, on_dashboard=dashboard)
+    cost_map = result.map.cost_map(step_method(args.step))
+    cost_map.metadata["source"] = f"{result.tiles} survey tiles"
+    if result.crs:
+        cost_map.metadata["crs"] = result.crs
+    from ..plotting import paper_panels
+
+    save_map_and_figure(cost_map, args.output, args.figure,
+                        lambda path: paper_panels(cost_map, path, title=f"Survey map of {result.tiles} tiles",
+                                                  visibility=True))
+    grid = result.map.grid
+    passable = cost_map.passable
+    print(f"wrote {args.output}: {result.tiles} tiles mapped on {grid.rows} × {grid.cols} cells of "
+          f"{grid.resolution:g} m ({result.engine})")
+    print(f"points      {result.points} read, {result.fused} fused, {result.outside} outside the grid, "
+          f"{result.dropped_nonfinite} NaN/inf dropped" + (f", {result.filtered} left out by --classes"
+                                                            if args.classes else ""))
+    if result.failed:
+        print(f"missing     {len(result.failed)} tile(s) left out (--allow-missing):")
+        for path, reason in result.failed:
+            print(f"            {reason if reason.startswith(path) else path + ': ' + reason}")
+    return print_decision(passable, args.figure, start)
+
+
+def print_decision(passable, figure, start: float) -> int:
+    """The summary's last lines, shared by scans and tiles: the decision's counts, the figure, the time."""
+    import numpy as np
+
     print(f"decision    {int((passable == 1).sum())} passable, {int((passable == 0).sum())} lethal, "
           f"{int(np.isnan(passable).sum())} unknown")
-    if args.figure:
-        print(f"wrote {args.figure}")
+    if figure:
+        print(f"wrote {figure}")
     print(f"time        {time.perf_counter() - start:.2f} s")
     return 0
