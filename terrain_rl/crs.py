@@ -18,6 +18,7 @@ into metres by a factor and are refused.
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import warnings
 from dataclasses import dataclass
@@ -51,10 +52,19 @@ class Units:
     vertical: str = "metre"
     vertical_m: float = 1.0
     source: str = "assumed: the file states no CRS"
+    epsg: int | None = None  #: the projected CRS's EPSG code, when the GeoTIFF keys give one
+    wkt: str = ""  #: the CRS's WKT, when the file carries one
 
     @property
     def is_metres(self) -> bool:
         return self.horizontal_m == 1.0 and self.vertical_m == 1.0
+
+    def crs_metadata(self) -> dict | None:
+        """The CRS as cost-map metadata (``epsg``, ``wkt``, and ``horizontal_m``: metres per CRS unit, to lay a
+        raster in the CRS's own units), or None when the file named none."""
+        if self.epsg is None and not self.wkt:
+            return None
+        return {"epsg": self.epsg, "wkt": self.wkt, "horizontal_m": self.horizontal_m}
 
     def describe(self) -> str:
         """e.g. ``"US survey foot → m (x, y and z), from the GeoTIFF keys"`` or ``"metres, assumed: …"``."""
@@ -78,7 +88,15 @@ def units_option(name: str | None) -> Units | None:
 
 
 def las_units(header, path="") -> Units:
-    """The linear units a LAS/LAZ header's CRS states (GeoTIFF keys, else WKT), or metres, assumed."""
+    """The linear units a LAS/LAZ header's CRS states (GeoTIFF keys, else WKT), or metres, assumed; with the
+    CRS itself (its EPSG code and WKT) for exports that georeference the map."""
+    keys = _geo_keys(header)
+    code = keys.get(_PROJECTED_CS)
+    return dataclasses.replace(_linear_units(header, path), epsg=None if code in (None, 0, 32767) else code,
+                               wkt=_wkt(header) if _names_a_crs(_wkt(header)) else "")
+
+
+def _linear_units(header, path) -> Units:
     keys = _geo_keys(header)
     wkt = _wkt(header)
     if keys.get(_MODEL_TYPE) == 2 and _PROJ_LINEAR_UNITS not in keys:

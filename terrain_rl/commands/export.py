@@ -1,4 +1,5 @@
-"""``terrain-rl export map.npz --format nav2|occupancy|costmap -o DIR``: cost map → files planners load."""
+"""``terrain-rl export map.npz --format nav2|occupancy|costmap|geotiff -o DIR``: cost map → files planners and GIS
+load."""
 
 from __future__ import annotations
 
@@ -10,11 +11,13 @@ def add_parser(subparsers):
         "export", help="export a cost map for Nav2 (map_server YAML + image, OccupancyGrid, costmap_2d)",
         description="Export a cost map .npz as a Nav2 map_server YAML + PGM/PNG (nav2), a nav_msgs/OccupancyGrid "
         "int8 array + metadata (occupancy) or a Nav2 costmap_2d uint8 array (costmap). No inflation unless an "
-        "inflation option is given (Nav2 inflates on its own).",
+        "inflation option is given (Nav2 inflates on its own). --format geotiff writes every layer as a band of a "
+        "GeoTIFF (rasterio; -o may name the .tif) in the CRS of the map's LAS/LAZ input.",
     )
     p.add_argument("map", help="cost map .npz")
-    p.add_argument("--format", required=True, choices=("nav2", "occupancy", "costmap"), help="what to write")
-    p.add_argument("-o", "--output", required=True, help="output folder")
+    p.add_argument("--format", required=True, choices=("nav2", "occupancy", "costmap", "geotiff"),
+                   help="what to write")
+    p.add_argument("-o", "--output", required=True, help="output folder (for geotiff, also a .tif file)")
     p.add_argument("--name", default="map", help="file name stem (default map)")
     p.add_argument("--mode", default="trinary", choices=("trinary", "scale", "raw"),
                    help="map_server mode for --format nav2 (default trinary)")
@@ -22,19 +25,33 @@ def add_parser(subparsers):
                    "in scale mode)")
     p.add_argument("--occupied-thresh", type=float, default=0.65, help="map_server occupied_thresh (default 0.65)")
     p.add_argument("--free-thresh", type=float, default=0.196, help="map_server free_thresh (default 0.196)")
+    p.add_argument("--cog", action="store_true", help="--format geotiff: a Cloud-Optimized GeoTIFF")
+    p.add_argument("--layers", metavar="L1,L2,...", help="--format geotiff: these layers only (default all)")
     add_inflation_arguments(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     from ..costmap import CostMap
+    from ..errors import InputError
     from ..planning.export import export_costmap
 
+    if (args.cog or args.layers) and args.format != "geotiff":
+        raise InputError("--cog and --layers apply to --format geotiff")
     cost_map = CostMap.load(args.map)
     inflation = inflation_from_args(args, default_on=False)
     files = export_costmap(cost_map, args.output, args.format, name=args.name, mode=args.mode,
                            image_format=args.image_format, inflation=inflation,
-                           occupied_thresh=args.occupied_thresh, free_thresh=args.free_thresh)
+                           occupied_thresh=args.occupied_thresh, free_thresh=args.free_thresh, cog=args.cog,
+                           layers=[v.strip() for v in args.layers.split(",") if v.strip()] if args.layers else None)
     for path in files:
         print(f"wrote {path}")
+    if args.format == "geotiff":
+        crs = cost_map.metadata.get("crs")
+        crs = cost_map.metadata.get("crs")
+        if not crs:
+            print("crs         none: the map's input named no CRS (give a georeferenced LAS/LAZ input)")
+        else:
+            print(f"crs         {'the WKT of the input' if crs.get('wkt') else 'EPSG:' + str(crs.get('epsg'))}, "
+                  f"in its own units ({crs.get('horizontal_m', 1.0):g} m each)")
     return 0

@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .._atomic import atomic_file, save_npz_atomic, write_bytes_atomic, write_text_atomic
+from .._atomic import atomic_file, atomic_path, save_npz_atomic, write_bytes_atomic, write_text_atomic
 from .._npz import CORRUPT_FILE_ERRORS
 from ..costmap import CostMap
 from ..errors import FileFormatError, InputError
@@ -516,7 +516,7 @@ def load_nav2_map(path) -> OccupancyGrid:
 # --------------------------------------------------------------------------------------------------------------
 # One call per export format (the command line)
 
-EXPORT_FORMATS = ("nav2", "occupancy", "costmap")
+EXPORT_FORMATS = ("nav2", "occupancy", "costmap", "geotiff")
 
 
 def check_export_name(name) -> str:
@@ -532,8 +532,10 @@ def check_export_name(name) -> str:
 def export_costmap(cost_map: CostMap, directory, fmt: str, *, name: str = "map", mode: str = "trinary",
                    image_format: str | None = None, inflation: Inflation | None = None,
                    occupied_thresh: float = DEFAULT_OCCUPIED_THRESH,
-                   free_thresh: float = DEFAULT_FREE_THRESH) -> list[Path]:
-    """Write one export format into ``directory`` (created if missing); returns the files written.
+                   free_thresh: float = DEFAULT_FREE_THRESH, cog: bool = False, layers=None) -> list[Path]:
+    """Write one export format into ``directory`` (created if missing); returns the files written. For
+    ``"geotiff"`` (:func:`save_geotiff`, with ``cog`` and ``layers``) ``directory`` may also name the ``.tif``
+    file itself.
 
     Every option is checked before anything is created, so a refused export leaves no folder or file behind.
     ``name`` is a file-name stem: path separators, ``..`` and a leading dot are refused (it must not reach
@@ -548,6 +550,11 @@ def export_costmap(cost_map: CostMap, directory, fmt: str, *, name: str = "map",
     if inflation is not None and not isinstance(inflation, Inflation):
         raise InputError(f"inflation must be an Inflation or None, got {type(inflation).__name__}")
     directory = Path(directory)
+    if fmt == "geotiff":
+        if inflation is not None:
+            raise InputError("a GeoTIFF carries the map's own layers; inflation applies to the planner formats")
+        target = directory if directory.suffix.lower() in GEOTIFF_SUFFIXES else directory / f"{name}.tif"
+        return [save_geotiff(cost_map, target, layers=layers, cog=cog)]
     if directory.exists() and not directory.is_dir():
         raise InputError(f"{directory} is a file; export writes into a folder (give a folder path with -o)")
     directory.mkdir(parents=True, exist_ok=True)
@@ -565,3 +572,67 @@ def export_costmap(cost_map: CostMap, directory, fmt: str, *, name: str = "map",
         return [npz, side]
     npz = save_costmap_2d(cost_map, directory / f"{name}_costmap.npz", inflation)
     return [npz]
+
+
+# ------------------------------------------------------------------------------------------------- GeoTIFF
+GEOTIFF_SUFFIXES = (".tif", ".tiff")
+
+
+def save_geotiff(cost_map: CostMap, path, *, layers=None, cog: bool = False) -> Path:
+    """Write the cost map as a GeoTIFF through rasterio (the ``geo`` extra): one float32 band per layer, named
+    by the layer (band descriptions), nodata NaN, north up (the grid's rows flipped), georeferenced in the CRS
+    the map's input stated (``metadata["crs"]``: its WKT, else its EPSG code), in that CRS's own units; a map
+    whose input named no CRS gets none. With ``cog``, a Cloud-Optimized GeoTIFF (GDAL's COG driver: tiled,
+    with overviews). Written atomically."""
+    try:
+        import rasterio
+        from rasterio import Affine
+        from rasterio.crs import CRS
+    except ImportError as exc:
+        raise InputError("GeoTIFF export needs rasterio: pip install 'terrain-rl[geo]'") from exc
+    path = Path(path)
+    if path.suffix.lower() not in GEOTIFF_SUFFIXES:
+        raise InputError(f"{path}: a GeoTIFF is written as .tif or .tiff; name it …/{path.stem or 'map'}.tif")
+    names = list(cost_map.layers) if layers is None else list(layers)
+    missing = [n for n in names if n not in cost_map.layers]
+    if not names or missing:
+        raise InputError(f"unknown layer(s) {missing or '(none given)'}; the map has {', '.join(cost_map.layers)}")
+    crs_meta = cost_map.metadata.get("crs") or None
+    crs, unit_m = None, 1.0
+    if crs_meta:
+        unit_m = float(crs_meta.get("horizontal_m") or 1.0)
+        try:
+            crs = CRS.from_wkt(crs_meta["wkt"]) if crs_meta.get("wkt") else CRS.from_epsg(int(crs_meta["epsg"]))
+        except Exception as exc:  # rasterio's CRSError, from the map's own metadata
+            raise InputError(f"the map's CRS metadata cannot be read by rasterio ({exc}); re-make the map from "
+                             "its LAS input") from exc
+    g = cost_map.grid
+    x0, _, _, y1 = g.extent
+    step = g.resolution / unit_m
+    transform = Affine(step, 0.0, x0 / unit_m, 0.0, -step, y1 / unit_m)
+    bands = np.stack([np.asarray(cost_map[n], dtype=np.float32)[::-1] for n in names])
+    profile = {"driver": "GTiff", "width": g.cols, "height": g.rows, "count": len(names), "dtype": "float32",
+               "nodata": float("nan"), "transform": transform, "crs": crs}
+    with atomic_path(path) as temporary:
+        target = temporary.with_name(temporary.stem + ".plain.tif") if cog else temporary
+        try:
+            with rasterio.open(target, "w", **profile) as dst:
+                dst.write(bands)
+                for k, name in enumerate(names, start=1):
+                    dst.set_band_description(k, name)
+                    dst.update_tags(k, layer=name, units=LAYER_UNITS.get(name, ""))
+                dst.update_tags(source="terrain_rl", grid_origin=f"{g.origin[0]!r},{g.origin[1]!r}",
+                                resolution_m=repr(g.resolution))
+            if cog:
+                from rasterio.shutil import copy as raster_copy
+
+                raster_copy(target, temporary, driver="COG", overview_resampling="nearest")
+        finally:
+            if cog:
+                target.unlink(missing_ok=True)
+    return path
+
+
+#: The units of the layers a GeoTIFF band is tagged with (the rest are unitless or classes).
+LAYER_UNITS = {"elevation": "m", "elevation_std": "m", "max_height": "m", "upper_bound": "m", "continuity": "m",
+               "step_plane": "m", "max_rise": "m", "roughness": "m^2", "surface_slope": "rad", "certainty": "points"}
