@@ -1,4 +1,4 @@
-"""The planted bugs of issues 10, 12 and 14: each is planted in a copy of the tree and the suite's tests must fail.
+"""The planted bugs of issues 10, 12, 14 and 15: each is planted in a copy of the tree and the suite's tests must fail.
 
 These are the hand-made bugs that once survived the suite (five of thirteen did), kept as a standing check
 beside the mutation run: a bug a reviewer would plausibly write, in the code that decides what is lethal.
@@ -38,6 +38,8 @@ EIGEN = "terrain_rl/features/_eigen_kernel.py"
 LAYERS = "terrain_rl/features/_layer_kernels.py"
 MAPPING = ("tests/test_mapping.py",)
 MAP_KERNELS = "terrain_rl/mapping/_kernels.py"
+TILES = ("tests/test_scale_tiles.py",)
+GEOTIFF = ("tests/test_export_geotiff.py",)
 RECORD = ("tests/test_drivers_record.py",)
 SERVICE = ("tests/test_planning_service_hardening.py",)
 
@@ -115,6 +117,19 @@ PLANTS = [
     Plant("LAS feet read as metres", "terrain_rl/io.py",
           "return PointCloud(points * scale if not units.is_metres else points, fields, units)",
           "return PointCloud(points, fields, units)", ("tests/test_io_units.py",)),
+    # issue 15's survey tiles and GeoTIFF
+    Plant("a tile map's neighbour is dropped in the merge", "terrain_rl/mapping/terrain_map.py",
+          "    return out.merge(b.window(union) if union != b.grid else b)", "    return out", TILES),
+    Plant("survey points judged by the rover's overhang rule", "terrain_rl/mapping/terrain_map.py",
+          "            math.inf, math.inf, math.inf, math.nan)",
+          "            self.rover.clearance, self.rover.height, self.max_obstacle_height, math.nan)", TILES),
+    Plant("an unreadable tile is left out silently", "terrain_rl/scale/tiles.py",
+          "        if failed and not allow_missing:", "        if False:", TILES),
+    Plant("a GeoTIFF laid in metres under a feet CRS", "terrain_rl/planning/export.py",
+          '        unit_m = float(crs_meta.get("horizontal_m") or 1.0)', "        unit_m = 1.0", GEOTIFF),
+    Plant("a GeoTIFF south up", "terrain_rl/planning/export.py",
+          "np.asarray(cost_map[n], dtype=np.float32)[::-1] for n in names",
+          "np.asarray(cost_map[n], dtype=np.float32) for n in names", GEOTIFF),
 ]
 
 
