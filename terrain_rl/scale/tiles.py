@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -93,7 +93,6 @@ class TileMapping:
     crs: dict | None = None  #: the tiles' CRS (cost-map metadata, :meth:`terrain_rl.crs.Units.crs_metadata`)
     dashboard: str | None = None
     seconds: float = 0.0
-    per_tile: list = field(default_factory=list)
 
 
 def _read(path, units, classes):
