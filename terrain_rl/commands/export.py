@@ -12,10 +12,13 @@ def add_parser(subparsers):
         description="Export a cost map .npz as a Nav2 map_server YAML + PGM/PNG (nav2), a nav_msgs/OccupancyGrid "
         "int8 array + metadata (occupancy) or a Nav2 costmap_2d uint8 array (costmap). No inflation unless an "
         "inflation option is given (Nav2 inflates on its own). --format geotiff writes every layer as a band of a "
-        "GeoTIFF (rasterio; -o may name the .tif) in the CRS of the map's LAS/LAZ input.",
+        "GeoTIFF (rasterio; -o may name the .tif) in the CRS of the map's LAS/LAZ input. --format mcap (-o map.mcap) "
+        "and rosbag2 (-o a new bag folder) write nav_msgs/OccupancyGrid on /map, grid_map_msgs/GridMap with "
+        "every layer on /grid_map and, with --start and --goal, the planned nav_msgs/Path on /plan: Foxglove opens "
+        "the MCAP file, and `ros2 bag play` replays either to RViz and Nav2.",
     )
     p.add_argument("map", help="cost map .npz")
-    p.add_argument("--format", required=True, choices=("nav2", "occupancy", "costmap", "geotiff"),
+    p.add_argument("--format", required=True, choices=("nav2", "occupancy", "costmap", "geotiff", "mcap", "rosbag2"),
                    help="what to write")
     p.add_argument("-o", "--output", required=True, help="output folder (for geotiff, also a .tif file)")
     p.add_argument("--name", default="map", help="file name stem (default map)")
@@ -26,7 +29,11 @@ def add_parser(subparsers):
     p.add_argument("--occupied-thresh", type=float, default=0.65, help="map_server occupied_thresh (default 0.65)")
     p.add_argument("--free-thresh", type=float, default=0.196, help="map_server free_thresh (default 0.196)")
     p.add_argument("--cog", action="store_true", help="--format geotiff: a Cloud-Optimized GeoTIFF")
-    p.add_argument("--layers", metavar="L1,L2,...", help="--format geotiff: these layers only (default all)")
+    p.add_argument("--layers", metavar="L1,L2,...",
+                   help="--format geotiff, mcap, rosbag2: these layers only (default all)")
+    p.add_argument("--start", help="--format mcap, rosbag2: plan from X,Y (m) and add the path on /plan")
+    p.add_argument("--goal", help="--format mcap, rosbag2: the plan's goal X,Y (m)")
+    p.add_argument("--frame-id", default="map", help="--format mcap, rosbag2: the messages' frame (default map)")
     add_inflation_arguments(p)
     p.set_defaults(func=run)
 
@@ -36,14 +43,23 @@ def run(args) -> int:
     from ..errors import InputError
     from ..planning.export import export_costmap
 
-    if (args.cog or args.layers) and args.format != "geotiff":
-        raise InputError("--cog and --layers apply to --format geotiff")
+    ros = args.format in ("mcap", "rosbag2")
+    if args.cog and args.format != "geotiff":
+        raise InputError("--cog applies to --format geotiff")
+    if args.layers and args.format not in ("geotiff", "mcap", "rosbag2"):
+        raise InputError("--layers applies to --format geotiff, mcap and rosbag2")
+    if (args.start or args.goal) and not ros:
+        raise InputError("--start and --goal add a path to --format mcap and rosbag2")
+    if bool(args.start) != bool(args.goal):
+        raise InputError("give both --start and --goal to add a planned path")
     cost_map = CostMap.load(args.map)
+    path_xy = planned_path(cost_map, args) if args.start else None
     inflation = inflation_from_args(args, default_on=False)
     files = export_costmap(cost_map, args.output, args.format, name=args.name, mode=args.mode,
                            image_format=args.image_format, inflation=inflation,
                            occupied_thresh=args.occupied_thresh, free_thresh=args.free_thresh, cog=args.cog,
-                           layers=[v.strip() for v in args.layers.split(",") if v.strip()] if args.layers else None)
+                           layers=[v.strip() for v in args.layers.split(",") if v.strip()] if args.layers else None,
+                           path_xy=path_xy, frame_id=args.frame_id)
     for path in files:
         print(f"wrote {path}")
     if args.format == "geotiff":
@@ -55,3 +71,16 @@ def run(args) -> int:
             print(f"crs         {'the WKT of the input' if crs.get('wkt') else 'EPSG:' + str(crs.get('epsg'))}, "
                   f"in its own units ({crs.get('horizontal_m', 1.0):g} m each)")
     return 0
+
+
+def planned_path(cost_map, args):
+    """The (N, 2) path of ``terrain-rl plan`` from --start to --goal (its default inflation, unknown lethal)."""
+    from ..errors import InputError
+    from ..planning import Planner
+    from .plan import parse_xy
+
+    start, goal = parse_xy(args.start, "start"), parse_xy(args.goal, "goal")
+    result = Planner(cost_map, inflation=inflation_from_args(args, default_on=True)).plan(start, goal)
+    if not result.success:
+        raise InputError(f"no plan from {args.start} to {args.goal} ({result.status.value}): {result.message}")
+    return result.path

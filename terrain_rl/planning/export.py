@@ -516,7 +516,7 @@ def load_nav2_map(path) -> OccupancyGrid:
 # --------------------------------------------------------------------------------------------------------------
 # One call per export format (the command line)
 
-EXPORT_FORMATS = ("nav2", "occupancy", "costmap", "geotiff")
+EXPORT_FORMATS = ("nav2", "occupancy", "costmap", "geotiff", "mcap", "rosbag2")
 
 
 def check_export_name(name) -> str:
@@ -532,10 +532,12 @@ def check_export_name(name) -> str:
 def export_costmap(cost_map: CostMap, directory, fmt: str, *, name: str = "map", mode: str = "trinary",
                    image_format: str | None = None, inflation: Inflation | None = None,
                    occupied_thresh: float = DEFAULT_OCCUPIED_THRESH,
-                   free_thresh: float = DEFAULT_FREE_THRESH, cog: bool = False, layers=None) -> list[Path]:
+                   free_thresh: float = DEFAULT_FREE_THRESH, cog: bool = False, layers=None, path_xy=None,
+                   frame_id: str = "map") -> list[Path]:
     """Write one export format into ``directory`` (created if missing); returns the files written. For
     ``"geotiff"`` (:func:`save_geotiff`, with ``cog`` and ``layers``) ``directory`` may also name the ``.tif``
-    file itself.
+    file itself; for ``"mcap"`` the ``.mcap`` file, and for ``"rosbag2"`` it is the new bag folder
+    (:func:`~terrain_rl.planning.ros_export.save_ros_bag`, with ``layers``, ``path_xy`` and ``frame_id``).
 
     Every option is checked before anything is created, so a refused export leaves no folder or file behind.
     ``name`` is a file-name stem: path separators, ``..`` and a leading dot are refused (it must not reach
@@ -550,6 +552,12 @@ def export_costmap(cost_map: CostMap, directory, fmt: str, *, name: str = "map",
     if inflation is not None and not isinstance(inflation, Inflation):
         raise InputError(f"inflation must be an Inflation or None, got {type(inflation).__name__}")
     directory = Path(directory)
+    if fmt in ("mcap", "rosbag2"):
+        from .ros_export import save_ros_bag
+
+        target = directory / f"{name}.mcap" if fmt == "mcap" and directory.suffix.lower() != ".mcap" else directory
+        return [save_ros_bag(cost_map, target, fmt, path_xy=path_xy, frame_id=frame_id, layers=layers,
+                             inflation=inflation)]
     if fmt == "geotiff":
         if inflation is not None:
             raise InputError("a GeoTIFF carries the map's own layers; inflation applies to the planner formats")
