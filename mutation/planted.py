@@ -117,7 +117,7 @@ PLANTS = [
     Plant("LAS feet read as metres", "terrain_rl/io.py",
           "return PointCloud(points * scale if not units.is_metres else points, fields, units)",
           "return PointCloud(points, fields, units)", ("tests/test_io_units.py",)),
-    # issue 15's survey tiles and GeoTIFF
+    # issue 15's survey tiles, GeoTIFF and ROS exports
     Plant("a tile map's neighbour is dropped in the merge", "terrain_rl/mapping/terrain_map.py",
           "    return out.merge(b.window(union) if union != b.grid else b)", "    return out", TILES),
     Plant("survey points judged by the rover's overhang rule", "terrain_rl/mapping/terrain_map.py",
@@ -130,6 +130,9 @@ PLANTS = [
     Plant("a GeoTIFF south up", "terrain_rl/planning/export.py",
           "np.asarray(cost_map[n], dtype=np.float32)[::-1] for n in names",
           "np.asarray(cost_map[n], dtype=np.float32) for n in names", GEOTIFF),
+    Plant("a GridMap layer flipped on one axis only", "terrain_rl/planning/ros_export.py",
+          "np.asarray(values, dtype=np.float32)[::-1, ::-1]", "np.asarray(values, dtype=np.float32)[::-1]",
+          ("tests/test_export_ros.py",)),
 ]
 
 
