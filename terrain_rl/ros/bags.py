@@ -1,0 +1,385 @@
+"""ROS 2 and ROS 1 recordings in, without ROS installed, through ``rosbags`` (the ``ros`` extra).
+
+Formats: rosbag2 folders with sqlite3 or mcap storage, a plain ``.mcap`` file, and ROS 1 ``.bag`` files (rosbags'
+``AnyReader``). What is read:
+
+* **Tilting LIDAR scans**: ``sensor_msgs/LaserScan`` on ``scan_topic``, each message one tilt line, with the tilt
+  angle from ``tilt_topic``, interpolated in time to each scan's header stamp:
+
+  - ``sensor_msgs/JointState``: the position of joint ``tilt_joint`` (or its only joint), in **radians**;
+  - ``std_msgs/Float32``, ``Float64`` or ``Int32``: a number in **degrees** after ``tilt_scale`` (e.g. servo
+    counts to degrees), stamped by the recording's receive time (these messages have no header);
+
+  then ``tilt = value · tilt_scale + tilt_offset_deg`` (radians for a joint, degrees for a number), positive
+  up. A hobby servo that reports degrees with 90 = level is ``tilt_offset_deg=-90``. A scan outside the tilt
+  topic's time span is dropped and counted. Lines are cut into sweeps where the tilt turns round, one
+  :class:`~terrain_rl.rangeimage.RangeImage` per sweep (beam angles π/2 + the scan's angles: 0 ahead is π/2
+  in the LMS200's frame, counter-clockwise positive; +inf ranges are no echo, NaN and values outside
+  ``[range_min, range_max]`` are missing and out of range).
+* **Point clouds**: ``sensor_msgs/PointCloud2``, x/y/z of any offsets and numeric types, plus ``intensity``
+  where present, in the cloud's frame.
+* :func:`bag_info`: every topic's type, message count and time span.
+
+Errors name the file and the topic: a missing topic lists the topics there are, a topic of the wrong type says
+its type and the types that would do, an empty or torn recording says so.
+"""
+
+from __future__ import annotations
+
+import math
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import FileFormatError, InputError
+from ..rangeimage import Mount, RangeImage, Reason
+
+SCAN_TYPE = "sensor_msgs/msg/LaserScan"
+CLOUD_TYPE = "sensor_msgs/msg/PointCloud2"
+JOINT_TYPE = "sensor_msgs/msg/JointState"
+NUMBER_TYPES = ("std_msgs/msg/Float32", "std_msgs/msg/Float64", "std_msgs/msg/Int32")
+TILT_TYPES = (JOINT_TYPE, *NUMBER_TYPES)
+#: PointField datatypes (sensor_msgs/PointField) as numpy types.
+POINT_FIELD_TYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
+
+
+def _anyreader():
+    try:
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+    except ImportError as exc:
+        raise InputError("reading ROS bags needs rosbags: pip install 'terrain-rl[ros]'") from exc
+    return AnyReader, get_typestore(Stores.ROS2_HUMBLE)
+
+
+@contextmanager
+def open_bag(path):
+    """rosbags' ``AnyReader`` on a rosbag2 folder, a ``.mcap`` or ``.db3`` file (its folder is the bag), or a
+    ROS 1 ``.bag``; a missing, empty or torn recording is a :class:`FileFormatError` naming it."""
+    any_reader, store = _anyreader()
+    path = Path(path)
+    if not path.exists():
+        raise FileFormatError(f"{path}: no such bag (a rosbag2 folder, a .mcap or .db3 file, or a ROS 1 .bag)")
+    if path.is_file() and path.suffix.lower() == ".db3":
+        path = path.parent  # a sqlite3 bag is its folder, with metadata.yaml
+    try:
+        reader = any_reader([path], default_typestore=store)
+        reader.open()
+    except Exception as exc:  # rosbags raises its own error per format; name the file instead
+        raise FileFormatError(f"{path}: not a readable ROS bag ({type(exc).__name__}: {exc}); a torn or "
+                              "unfinished recording can be repaired with `ros2 bag reindex` or re-recorded") from exc
+    try:
+        yield reader
+    finally:
+        reader.close()
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    topic: str
+    msgtype: str
+    count: int
+    start_ns: int | None
+    end_ns: int | None
+
+
+@dataclass(frozen=True)
+class BagInfo:
+    path: str
+    topics: tuple[TopicInfo, ...]
+    start_ns: int | None
+    end_ns: int | None
+
+    @property
+    def messages(self) -> int:
+        return sum(t.count for t in self.topics)
+
+
+def bag_info(path) -> BagInfo:
+    """Every topic of a recording: type, message count and the time span of its messages (read from the
+    messages' receive times)."""
+    with open_bag(path) as reader:
+        spans: dict[str, list] = {}
+        for connection, stamp, _ in _messages(reader, reader.connections, path):
+            span = spans.setdefault(connection.topic, [stamp, stamp, 0])
+            span[0], span[1], span[2] = min(span[0], stamp), max(span[1], stamp), span[2] + 1
+        topics = []
+        for topic in sorted({c.topic for c in reader.connections}):
+            types = sorted({c.msgtype for c in reader.connections if c.topic == topic})
+            first, last, count = spans.get(topic, (None, None, 0))
+            topics.append(TopicInfo(topic, ", ".join(types), count, first, last))
+        starts = [t.start_ns for t in topics if t.start_ns is not None]
+        ends = [t.end_ns for t in topics if t.end_ns is not None]
+        return BagInfo(str(path), tuple(topics), min(starts) if starts else None, max(ends) if ends else None)
+
+
+def _messages(reader, connections, path):
+    try:
+        yield from reader.messages(connections=connections)
+    except Exception as exc:
+        raise FileFormatError(f"{path}: the recording breaks off or is corrupt while reading it "
+                              f"({type(exc).__name__}: {exc}); re-record it, or `ros2 bag reindex` a rosbag2 "
+                              "folder") from exc
+
+
+def _connections(reader, path, topic: str, types, role: str):
+    found = [c for c in reader.connections if c.topic == topic]
+    if not found:
+        there = ", ".join(sorted({f"{c.topic} ({c.msgtype})" for c in reader.connections})) or "none"
+        raise InputError(f"{path}: no topic {topic!r} for the {role}; the bag has: {there}")
+    wrong = sorted({c.msgtype for c in found if c.msgtype not in types})
+    if wrong:
+        raise InputError(f"{path}: topic {topic} is {', '.join(wrong)}, not a {role} ({' or '.join(types)})")
+    return found
+
+
+def _stamp_ns(message, received: int) -> int:
+    header = getattr(message, "header", None)
+    if header is None:
+        return int(received)
+    ns = int(header.stamp.sec) * 10**9 + int(header.stamp.nanosec)
+    return ns if ns > 0 else int(received)  # an unstamped header (0) falls back to the receive time
+
+
+def read_tilt(reader, path, topic: str, joint: str | None = None, scale: float = 1.0,
+              offset_deg: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """(times in ns, tilt angles in radians) of the tilt topic, sorted by time."""
+    connections = _connections(reader, path, topic, TILT_TYPES, "tilt angle")
+    times, angles = [], []
+    for connection, received, raw in _messages(reader, connections, path):
+        message = reader.deserialize(raw, connection.msgtype)
+        if connection.msgtype == JOINT_TYPE:
+            names = list(message.name)
+            if joint is None:
+                if len(names) != 1:
+                    raise InputError(f"{path}: {topic} carries joints {names}; name the tilt joint with "
+                                     "--tilt-joint NAME")
+                index = 0
+            elif joint in names:
+                index = names.index(joint)
+            else:
+                continue  # a JointState of other joints (publishers split them)
+            angle = float(message.position[index]) * scale + math.radians(offset_deg)
+        else:
+            angle = math.radians(float(message.data) * scale + offset_deg)
+        times.append(_stamp_ns(message, received))
+        angles.append(angle)
+    if not times:
+        what = f"joint {joint!r}" if joint else "messages"
+        raise InputError(f"{path}: the tilt topic {topic} has no {what}; the scans cannot be given a tilt")
+    order = np.argsort(np.asarray(times), kind="stable")
+    return np.asarray(times, dtype=np.int64)[order], np.asarray(angles, dtype=np.float64)[order]
+
+
+@dataclass
+class ScanRead:
+    """What :func:`read_tilting_scans` found: one RangeImage per sweep and the counts behind it."""
+
+    images: list = field(default_factory=list)
+    scans: int = 0
+    dropped_outside_tilt: int = 0
+    seconds: float = 0.0
+
+
+def _lines(ranges: np.ndarray, range_min: np.ndarray, range_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(ranges NaN where not OK, reasons) of stacked LaserScan lines (float32 ranges, each line's limits)."""
+    ranges = ranges.astype(np.float64)
+    reasons = np.full(ranges.shape, Reason.OK, dtype=np.uint8)
+    reasons[np.isnan(ranges)] = Reason.MISSING
+    reasons[np.isposinf(ranges)] = Reason.NO_ECHO
+    with np.errstate(invalid="ignore"):
+        outside = np.isfinite(ranges) & ((ranges < range_min[:, None]) | (ranges > range_max[:, None]))
+    reasons[outside] = Reason.OUT_OF_RANGE
+    ranges[reasons != Reason.OK] = np.nan
+    return ranges, reasons
+
+
+def sweeps(tilts: np.ndarray) -> list[slice]:
+    """The runs of lines between turns of the tilt: a sweep starts at the line from which the tilt moves the
+    new way (lines that do not move it stay with the sweep before)."""
+    direction = np.sign(np.diff(np.asarray(tilts, dtype=float)))
+    starts, current = [0], 0.0
+    for k, d in enumerate(direction):
+        if d == 0:
+            continue
+        if current and d != current:
+            starts.append(k)
+        current = d
+    starts.append(len(tilts))
+    return [slice(a, b) for a, b in zip(starts[:-1], starts[1:], strict=True) if b > a]
+
+
+def read_tilting_scans(path, scan_topic: str, tilt_topic: str, *, tilt_joint: str | None = None,
+                       tilt_scale: float = 1.0, tilt_offset_deg: float = 0.0, mount: Mount | None = None,
+                       split: bool = True) -> ScanRead:
+    """The bag's tilting scans as RangeImages, one per sweep (``split``) or one for all lines."""
+    import time
+
+    for name, value in (("tilt_scale", tilt_scale), ("tilt_offset_deg", tilt_offset_deg)):
+        if not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise InputError(f"{name} must be a finite number, got {value!r}")
+    began = time.perf_counter()
+    with open_bag(path) as reader:
+        connections = _connections(reader, path, scan_topic, (SCAN_TYPE,), "LaserScan scan line")
+        tilt_times, tilt_angles = read_tilt(reader, path, tilt_topic, tilt_joint, tilt_scale, tilt_offset_deg)
+        stamps, lines, limits, geometry = [], [], [], None
+        count = 0
+        for connection, received, raw in _messages(reader, connections, path):
+            message = reader.deserialize(raw, connection.msgtype)
+            count += 1
+            these = (len(message.ranges), float(message.angle_min), float(message.angle_increment))
+            if geometry is None:
+                geometry = these
+            elif these != geometry:
+                raise InputError(f"{path}: scan {count} on {scan_topic} has {these[0]} beams from "
+                                 f"{math.degrees(these[1]):.3f}° by {math.degrees(these[2]):.4f}°, the first had "
+                                 f"{geometry[0]} from {math.degrees(geometry[1]):.3f}° by "
+                                 f"{math.degrees(geometry[2]):.4f}°: a tilting image needs one beam layout")
+            stamps.append(_stamp_ns(message, received))
+            lines.append(message.ranges)
+            limits.append((message.range_min, message.range_max))
+    if not count:
+        raise InputError(f"{path}: the scan topic {scan_topic} has no messages")
+    stamps = np.asarray(stamps, dtype=np.int64)
+    order = np.argsort(stamps, kind="stable")
+    stamps = stamps[order]
+    inside = (stamps >= tilt_times[0]) & (stamps <= tilt_times[-1])
+    read = ScanRead(scans=count, dropped_outside_tilt=int((~inside).sum()))
+    if not inside.any():
+        raise InputError(f"{path}: none of the {count} scans on {scan_topic} lies within the tilt topic "
+                         f"{tilt_topic}'s time span; check that both were recorded together")
+    keep = order[inside]
+    stamps = stamps[inside]
+    limits = np.asarray(limits, dtype=np.float64)[keep]
+    ranges, why = _lines(np.stack([np.asarray(lines[k], dtype=np.float32) for k in keep]), limits[:, 0],
+                         limits[:, 1])
+    # interpolated in time relative to the first tilt message, in float64 seconds (ns would lose nothing either)
+    tilt = np.interp((stamps - tilt_times[0]) / 1e9, (tilt_times - tilt_times[0]) / 1e9, tilt_angles)
+    beams, angle_min, increment = geometry
+    beam_angles = math.pi / 2.0 + (np.float32(angle_min) + np.arange(beams, dtype=np.float32)
+                                    * np.float32(increment)).astype(np.float64)
+    for run in (sweeps(tilt) if split else [slice(0, len(tilt))]):
+        t0 = int(stamps[run][0])
+        read.images.append(RangeImage(ranges=ranges[run], reasons=why[run], beam_angles=beam_angles,
+                                      tilt_angles=tilt[run], timestamps=(stamps[run] - t0) / 1e9,
+                                      mount=mount or Mount(),
+                                      meta={"source": f"ros bag {Path(path).name}", "scan_topic": scan_topic,
+                                            "tilt_topic": tilt_topic, "start_ns": t0}))
+    read.seconds = time.perf_counter() - began
+    return read
+
+
+def cloud_points(message) -> tuple[np.ndarray, np.ndarray | None]:
+    """(N, 3) float64 x, y, z (finite or not, as sent) and the intensity (or None) of a PointCloud2."""
+    fields = {f.name: f for f in message.fields}
+    missing = [n for n in ("x", "y", "z") if n not in fields]
+    if missing:
+        raise InputError(f"a PointCloud2 needs x, y and z fields; this one has {sorted(fields)}")
+    order = ">" if message.is_bigendian else "<"
+    names, formats, offsets = [], [], []
+    for name in ("x", "y", "z", "intensity"):
+        if name not in fields:
+            continue
+        f = fields[name]
+        if f.datatype not in POINT_FIELD_TYPES:
+            raise InputError(f"PointCloud2 field {name} has datatype {f.datatype}, not one of sensor_msgs/PointField's "
+                             "1 … 8")
+        names.append(name)
+        formats.append(order + POINT_FIELD_TYPES[f.datatype])
+        offsets.append(int(f.offset))
+    dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": int(message.point_step)})
+    height, width = int(message.height), int(message.width)
+    data = np.asarray(message.data, dtype=np.uint8)
+    need = height * int(message.row_step)
+    if data.size < need or int(message.row_step) < width * int(message.point_step):
+        raise InputError(f"a PointCloud2 of {height} × {width} points of {message.point_step} bytes (rows of "
+                         f"{message.row_step}) has only {data.size} bytes of data")
+    rows = data[:need].reshape(height, int(message.row_step))[:, :width * int(message.point_step)]
+    records = np.ascontiguousarray(rows).view(dtype).reshape(-1)
+    points = np.stack([records[n].astype(np.float64) for n in ("x", "y", "z")], axis=1)
+    intensity = records["intensity"].astype(np.float64) if "intensity" in names else None
+    return points, intensity
+
+
+def read_point_clouds(path, topic: str) -> list[tuple[int, np.ndarray, np.ndarray | None]]:
+    """[(stamp ns, points, intensity or None)] of every PointCloud2 on ``topic``."""
+    out = []
+    with open_bag(path) as reader:
+        connections = _connections(reader, path, topic, (CLOUD_TYPE,), "point cloud")
+        for connection, received, raw in _messages(reader, connections, path):
+            message = reader.deserialize(raw, connection.msgtype)
+            points, intensity = cloud_points(message)
+            out.append((_stamp_ns(message, received), points, intensity))
+    if not out:
+        raise InputError(f"{path}: the point-cloud topic {topic} has no messages")
+    return out
+
+
+# ------------------------------------------------------------------------------------------------ writing
+BAG_STORAGES = ("sqlite3", "mcap", "ros1")
+LMS200_RANGE_MAX = 8.183
+
+
+def write_scan_bag(images, path, *, storage: str = "sqlite3", scan_topic: str = "/scan",
+                   tilt_topic: str = "/tilt/joint_states", joint: str = "tilt", frame_id: str = "laser",
+                   start_ns: int = 1_700_000_000_000_000_000) -> Path:
+    """Record RangeImages as a bag the way a rover's drivers would publish them: each tilt line a
+    ``sensor_msgs/LaserScan`` (no echo as +inf, out of range beyond ``range_max`` — the image's longest
+    range —, other invalid samples NaN), and its tilt a ``JointState``
+    of ``joint`` on the same stamp. ``storage``: rosbag2 ``sqlite3`` or ``mcap`` (a new folder), or ``ros1`` (a
+    ``.bag`` file). Lines follow each other by the images' own timestamps, images one after another."""
+    if storage not in BAG_STORAGES:
+        raise InputError(f"storage must be one of {', '.join(BAG_STORAGES)}, got {storage!r}")
+    from rosbags.typesys import Stores, get_typestore
+
+    path = Path(path)
+    if path.exists():
+        raise InputError(f"{path} exists; a bag is written as a new folder or file")
+    ros1 = storage == "ros1"
+    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    t = store.types
+    serialize = store.serialize_ros1 if ros1 else store.serialize_cdr
+
+    def header(ns, seq):
+        stamp = t["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
+        if ros1:
+            return t["std_msgs/msg/Header"](seq=seq, stamp=stamp, frame_id=frame_id)
+        return t["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id)
+
+    if ros1:
+        from rosbags.rosbag1 import Writer
+
+        writer = Writer(path)
+    else:
+        from rosbags.rosbag2 import StoragePlugin, Writer
+
+        writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP if storage == "mcap" else
+                        StoragePlugin.SQLITE3)
+    clock = int(start_ns)
+    with writer:
+        scans = writer.add_connection(scan_topic, SCAN_TYPE, typestore=store)
+        tilts = writer.add_connection(tilt_topic, JOINT_TYPE, typestore=store)
+        seq = 0
+        for image in images:
+            angles = np.asarray(image.beam_angles) - math.pi / 2.0
+            increment = float(angles[1] - angles[0]) if len(angles) > 1 else 0.0
+            base = clock
+            range_max = float(np.nanmax(image.ranges)) if image.valid.any() else LMS200_RANGE_MAX
+            for k in range(image.shape[0]):
+                ns = base + int(round(float(image.timestamps[k]) * 1e9))
+                ranges = image.ranges[k].astype(np.float32)
+                ranges[image.reasons[k] == Reason.NO_ECHO] = np.inf
+                ranges[image.reasons[k] == Reason.OUT_OF_RANGE] = 2.0 * range_max + 1.0
+                scan = t[SCAN_TYPE](header=header(ns, seq), angle_min=float(angles[0]), angle_max=float(angles[-1]),
+                                    angle_increment=increment, time_increment=0.0, scan_time=0.0, range_min=0.0,
+                                    range_max=range_max, ranges=ranges, intensities=np.zeros(0, np.float32))
+                joint_state = t[JOINT_TYPE](header=header(ns, seq), name=[joint],
+                                            position=np.array([image.tilt_angles[k]], dtype=np.float64),
+                                            velocity=np.zeros(0), effort=np.zeros(0))
+                writer.write(scans, ns, serialize(scan, SCAN_TYPE))
+                writer.write(tilts, ns, serialize(joint_state, JOINT_TYPE))
+                seq += 1
+                clock = ns + 1
+    return path
