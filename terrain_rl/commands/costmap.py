@@ -21,7 +21,7 @@ def add_parser(subparsers):
         "x and y widened by a tenth of their span (a few outliers do not stretch it; --full-extent for all of "
         "them) unless --bounds is given.",
     )
-    p.add_argument("input", help="point cloud or range image file")
+    p.add_argument("input", help="point cloud or range image file, or a ROS bag with --scan-topic/--cloud-topic")
     p.add_argument("-o", "--output", default="map.npz", help="cost map to write (.npz; default map.npz)")
     size = p.add_mutually_exclusive_group()
     size.add_argument("--cells", type=int, default=100, help="cells per side of the grid (default 100, the paper's)")
@@ -49,6 +49,9 @@ def add_parser(subparsers):
                         "difference (paper: any slope steeper than the threshold over one cell is lethal)")
     p.add_argument("--figure", help="write the paper's four panels to this PNG")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (shown for inputs over 2 MB)")
+    from ._bags import add_bag_arguments
+
+    add_bag_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -130,7 +133,15 @@ def run(args) -> int:
     bar = tqdm(total=3, desc="costmap", unit="stage", file=sys.stderr, leave=False,
                disable=args.no_progress or not large or not sys.stderr.isatty())
     bar.set_postfix_str("reading")
-    cloud, source = load_cloud(args.input, units=args.units, format=args.format)
+    from ._bags import bag_points, is_bag_request
+
+    if is_bag_request(args):
+        from ..io import PointCloud
+
+        bag_cloud, source = bag_points(args.input, args)
+        cloud = PointCloud(bag_cloud)
+    else:
+        cloud, source = load_cloud(args.input, units=args.units, format=args.format)
     points, filtered = select_points(args, cloud)
     method = ThresholdBaseline(continuity_threshold=args.continuity, roughness_threshold=args.roughness,
                                normalization=args.normalization, min_points=args.min_points, step=args.step,

@@ -34,6 +34,9 @@ def add_parser(subparsers):
     p.add_argument("--step", choices=("plane", "paper"), default="plane",
                    help="the step test (default plane: the local plane removed, the rover's slope limit)")
     p.add_argument("--figure", help="write the paper's four panels plus visibility and decision to this PNG")
+    from ._bags import add_bag_arguments
+
+    add_bag_arguments(p)
     tiles = p.add_argument_group("survey tiles (point clouds without --pose)")
     engine = tiles.add_mutually_exclusive_group()
     engine.add_argument("--workers", type=int, metavar="N",
@@ -85,9 +88,10 @@ def bounds_grid(text: str, resolution: float | None = None, cells: int | None = 
     return GridSpec(origin=(x0, y0), resolution=resolution, shape=(rows, cols))
 
 
-def load_scans(inputs, poses, units=None):
+def load_scans(inputs, poses, units=None, bag_args=None):
     """[(kind, data, pose)] with kind "image" (a RangeImage placed by its pose) or "points" (base-frame points
-    and the pose that places them)."""
+    and the pose that places them); with ``bag_args`` (--scan-topic or --cloud-topic), every input is a ROS bag
+    whose sweeps (or clouds) all stand at that input's --pose."""
     import dataclasses
     from pathlib import Path
 
@@ -100,6 +104,9 @@ def load_scans(inputs, poses, units=None):
     scans = []
     for k, name in enumerate(inputs):
         pose = parse_pose(poses[k]) if poses else None
+        if bag_args is not None:
+            scans.extend(bag_scans(name, bag_args, pose))
+            continue
         path = Path(name)
         image = None
         if path.suffix == ".npz":
@@ -125,7 +132,10 @@ def load_scans(inputs, poses, units=None):
 def is_survey(args) -> bool:
     """Tiles of a survey: point clouds with no --pose (or any inputs mapped on workers)."""
     from ..io import is_range_image
+    from ._bags import is_bag_request
 
+    if is_bag_request(args):
+        return False
     if args.workers is not None or args.scheduler is not None:
         return True
     return not args.pose and not any(is_range_image(name) for name in args.inputs)
@@ -139,6 +149,24 @@ def step_method(step: str):
 
     method = map_cost_method()
     return dataclasses.replace(method, step="paper", slope_threshold=None) if step == "paper" else method
+
+
+def bag_scans(name, args, pose):
+    """A bag's sweeps as placed range images (or its clouds as placed points), all at ``pose``: the rover stood
+    still while it scanned (the paper's stop-scan-go); a bag carries no pose of its own here."""
+    import dataclasses
+
+    from ..errors import InputError
+    from ..ros import read_point_clouds
+    from ._bags import bag_images
+
+    if pose is None:
+        raise InputError(f"{name} is a ROS bag, whose scans are in the sensor's base frame; give its --pose "
+                         "X,Y,Z,YAW (once per INPUT, in order)")
+    if args.cloud_topic:
+        return [("points", points, pose) for _, points, _ in read_point_clouds(name, args.cloud_topic)]
+    images, _ = bag_images(name, args)
+    return [("image", dataclasses.replace(image, pose=pose), pose) for image in images]
 
 
 def run(args) -> int:
@@ -160,7 +188,9 @@ def run(args) -> int:
                          "without --pose")
     if is_survey(args):
         return run_tiles(args, start)
-    scans = load_scans(args.inputs, args.pose, units=args.units)
+    from ._bags import is_bag_request
+
+    scans = load_scans(args.inputs, args.pose, units=args.units, bag_args=args if is_bag_request(args) else None)
     world = []
     for kind, data, pose in scans:
         world.append(world_points(data) if kind == "image" else pose.to_world(np.asarray(data, dtype=float)))
