@@ -133,6 +133,12 @@ PLANTS = [
     Plant("a GridMap layer flipped on one axis only", "terrain_rl/planning/ros_export.py",
           "np.asarray(values, dtype=np.float32)[::-1, ::-1]", "np.asarray(values, dtype=np.float32)[::-1]",
           ("tests/test_export_ros.py",)),
+    Plant("a servo's tilt offset ignored", "terrain_rl/ros/bags.py",
+          "angle = math.radians(float(message.data) * scale + offset_deg)",
+          "angle = math.radians(float(message.data) * scale)", ("tests/test_ros_bags.py",)),
+    Plant("scans stamped by receive time, not their header", "terrain_rl/ros/bags.py",
+          "            stamps.append(_stamp_ns(message, received))", "            stamps.append(int(received))",
+          ("tests/test_ros_bags.py",)),
 ]
 
 
