@@ -47,13 +47,15 @@ def _single_env_factory(env_id: str, env_kwargs: dict):
 
 
 def train(config: TrainConfig, out, timesteps: int | None = None, resume=None, progress_bar: bool = True,
-          verbose: int = 0, *, trust_pickle: bool = False) -> dict:
+          verbose: int = 0, *, trust_pickle: bool = False, on_evaluation=None) -> dict:
     """Train PPO as ``config`` says. Returns a summary.
 
     Writes ``out/best_policy.npz`` and ``out/final_policy.npz`` (weights only, safe to load: what evaluation
     takes), ``out/best_model.zip`` and ``out/final_model.zip`` (SB3's, with the optimiser, to resume from),
     checkpoints, ``out/evaluations.npz``, TensorBoard logs under ``out/tb``, ``out/config.yaml`` and
-    ``out/train.json``. Resuming from an SB3 ``.zip`` unpickles it, so it needs ``trust_pickle=True``."""
+    ``out/train.json``. Resuming from an SB3 ``.zip`` unpickles it, so it needs ``trust_pickle=True``.
+    ``on_evaluation`` is called after every validation with ``{"timesteps", "success", "mean_reward"}`` (a
+    sweep reports it to its scheduler)."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
@@ -91,7 +93,8 @@ def train(config: TrainConfig, out, timesteps: int | None = None, resume=None, p
     eval_cb = EvalCallback(eval_env, n_eval_episodes=own["eval_episodes"],
                            eval_freq=max(own["eval_freq"] // n_envs, 1), best_model_save_path=str(out),
                            log_path=str(out), deterministic=True, verbose=verbose,
-                           callback_on_new_best=_save_policy_on_best(out / "best_policy.npz", config))
+                           callback_on_new_best=_save_policy_on_best(out / "best_policy.npz", config),
+                           callback_after_eval=None if on_evaluation is None else _report_evaluation(on_evaluation))
     ckpt_cb = CheckpointCallback(save_freq=max(own["checkpoint_freq"] // n_envs, 1),
                                  save_path=str(out / "checkpoints"), name_prefix="ppo")
     if progress_bar and not _progress_bar_available():
@@ -131,6 +134,23 @@ def _save_policy_on_best(path, config):
             return True
 
     return SavePolicyOnBest()
+
+
+def _report_evaluation(report):
+    """An SB3 callback for EvalCallback's ``callback_after_eval``: the validation's success rate and reward."""
+    import numpy as np
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class ReportEvaluation(BaseCallback):
+        def _on_step(self) -> bool:
+            evaluation = self.parent
+            successes = evaluation.evaluations_successes[-1] if evaluation.evaluations_successes else []
+            report({"timesteps": int(self.num_timesteps),
+                    "success": float(np.mean(successes)) if len(successes) else math.nan,
+                    "mean_reward": float(evaluation.last_mean_reward)})
+            return True
+
+    return ReportEvaluation()
 
 
 def _progress_bar_available() -> bool:
