@@ -26,6 +26,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--scan-policy", choices=("schedule", "on_demand"), default=None,
                    help="when the rover stops to scan: on a schedule (the config's scan_every / scan_distance) "
                         "or on demand, whenever the ground ahead is undecided (default: the config's)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="split the episodes over N processes (the same table as one process, but the decision "
+                        "times)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--stochastic", action="store_true",
                    help="also run the policy sampling its actions (a 'policy (stochastic)' row)")
@@ -66,8 +69,8 @@ def run(args) -> int:
         env_kwargs = {**env_kwargs, "scan_policy": args.scan_policy}
     agents = AGENTS[:1] + (("policy (stochastic)",) if args.stochastic else ()) + AGENTS[1:]
     evaluation = evaluate(args.model, episodes=args.episodes, seeds=parse_seeds(args.seeds), env_kwargs=env_kwargs,
-                          agents=agents, trust_pickle=args.trust_pickle,
-                          progress=not args.no_progress and sys.stderr.isatty())
+                          agents=agents, trust_pickle=args.trust_pickle, workers=args.workers,
+                          progress=not args.no_progress and sys.stderr.isatty() and not args.workers)
     table = markdown_table(summarise(evaluation), evaluation["episodes"])
     print(table, end="")
     if args.table:

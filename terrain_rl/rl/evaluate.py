@@ -21,23 +21,19 @@ AGENTS = ("policy", "planner (sensed)", "planner (oracle)")
 
 
 def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict | None = None,
-             agents=AGENTS, record: int = 6, *, trust_pickle: bool = False, progress: bool = False) -> dict:
+             agents=AGENTS, record: int = 6, *, trust_pickle: bool = False, progress: bool = False,
+             workers: int | None = None) -> dict:
     """Run ``episodes`` episodes (terrain ``seeds[k % len]``, start and goal from ``reset(seed=k)``) for each
     agent on the same episodes. Returns ``{"rows": {agent: metrics}, "trajectories": [...], ...}``.
 
     ``model_path`` is a policy weights ``.npz`` (what ``terrain-rl train`` writes as ``best_policy.npz``), or
     an SB3 ``.zip`` with ``trust_pickle=True`` (it is unpickled: see :mod:`terrain_rl.rl.policy`). ``progress``
-    shows a bar of the episodes on stderr."""
-    import sys
-
+    shows a bar of the episodes on stderr. ``workers`` > 1 splits the episodes into that many contiguous
+    blocks, each run in its own process: every episode is seeded by its own index, so the results are those of
+    one process (only the decision times differ)."""
     import gymnasium as gym
-    import torch
-    from tqdm import tqdm
 
     from ..envs import world as world_mod
-    from ..envs.baselines import PlannerAgent
-    from ..envs.perception import PerceptionCounts, PerceptionTracker
-    from .policy import load_agent
 
     seed_list = world_mod.resolve_seeds(seeds)
     overlap = sorted(set(seed_list) & set(world_mod.POLICY_TRAIN_SEEDS))
@@ -46,14 +42,72 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
                       f"{overlap[:3]}); the figures will not measure generalisation", stacklevel=2)
     if int(episodes) != episodes or episodes < 1:
         raise InputError(f"episodes must be a whole number ≥ 1, got {episodes!r}")
+    if workers is not None and (int(workers) != workers or workers < 1):
+        raise InputError(f"workers must be a whole number ≥ 1, got {workers!r}")
     env_kwargs = {**(env_kwargs or {}), "terrain_seeds": list(seed_list)}
+    episodes = int(episodes)
+    if not workers or workers == 1:
+        rows, trajectories = run_episodes(model_path, range(episodes), env_kwargs, agents, record,
+                                          trust_pickle=trust_pickle, progress=progress)
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        blocks = [b.tolist() for b in np.array_split(np.arange(episodes), int(workers)) if len(b)]
+        # spawn: torch and numba are not fork-safe once loaded
+        with ProcessPoolExecutor(len(blocks), mp_context=multiprocessing.get_context("spawn")) as pool:
+            parts = list(pool.map(_run_block, [(model_path, block, env_kwargs, tuple(agents), record, trust_pickle)
+                                               for block in blocks]))
+        rows, trajectories = merge_parts(parts, agents)
+    cfg = gym.make(ENV_ID, **env_kwargs).unwrapped.cfg
+    return {"rows": rows, "trajectories": trajectories, "episodes": episodes, "seeds": list(seed_list),
+            "oracle": episode_oracles(cfg, rows, episodes),
+            "dt": cfg.dt, "env_kwargs": {k: v for k, v in env_kwargs.items() if k != "terrain_seeds"},
+            "workers": int(workers or 1)}
+
+
+def _run_block(job):
+    model_path, block, env_kwargs, agents, record, trust_pickle = job
+    return run_episodes(model_path, block, env_kwargs, agents, record, trust_pickle=trust_pickle)
+
+
+def merge_parts(parts, agents) -> tuple[dict, list]:
+    """The rows and trajectories of episode blocks run apart, as one run over all of them gives."""
+    rows = {}
+    for agent in agents:
+        blocks = [part[0][agent] for part in parts]
+        perception = [b["perception"] for b in blocks if b["perception"] is not None]
+        rows[agent] = {"results": [r for b in blocks for r in b["results"]],
+                       "decide_seconds": sum(b["decide_seconds"] for b in blocks),
+                       "perception": [sum(v) for v in zip(*perception, strict=True)] if perception else None}
+    order = {agent: i for i, agent in enumerate(agents)}
+    trajectories = sorted((t for part in parts for t in part[1]), key=lambda t: (order[t["agent"]], t["episode"]))
+    return rows, trajectories
+
+
+def run_episodes(model_path, indices, env_kwargs: dict, agents, record: int = 6, *, trust_pickle: bool = False,
+                 progress: bool = False) -> tuple[dict, list]:
+    """Every agent on the episodes ``indices`` (episode k: terrain ``seeds[k % len]``, ``reset(seed=k)``):
+    ``(rows, trajectories)`` as :func:`evaluate` returns them, for those episodes."""
+    import sys
+
+    import gymnasium as gym
+    import torch
+    from tqdm import tqdm
+
+    from ..envs.baselines import PlannerAgent
+    from ..envs.perception import PerceptionCounts, PerceptionTracker
+    from .policy import load_agent
+
+    seed_list = env_kwargs["terrain_seeds"]
+    indices = list(indices)
     env = gym.make(ENV_ID, **env_kwargs).unwrapped
     torch.set_num_threads(1)  # one observation at a time: threads only add overhead
     model = None
     if any(a.startswith("policy") for a in agents):
         model = load_agent(model_path, env.observation_space, env.action_space, trust_pickle=trust_pickle)
     rows, trajectories = {}, []
-    bar = tqdm(total=len(agents) * int(episodes), unit="episode", desc="evaluate", file=sys.stderr,
+    bar = tqdm(total=len(agents) * len(indices), unit="episode", desc="evaluate", file=sys.stderr,
                disable=not progress)
     for agent in agents:
         results = []
@@ -62,7 +116,7 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
         deterministic = agent != "policy (stochastic)"
         decide = 0.0
         perception = PerceptionCounts()
-        for k in range(int(episodes)):
+        for k in indices:
             obs, info = env.reset(seed=k, options={"terrain_seed": seed_list[k % len(seed_list)]})
             start, goal = (float(env.x), float(env.y)), (float(env.goal[0]), float(env.goal[1]))
             if planner is not None:
@@ -94,9 +148,7 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
         rows[agent] = {"results": results, "decide_seconds": decide,
                        "perception": list(perception.as_tuple()) if perception.as_tuple() != (0, 0, 0, 0) else None}
     bar.close()
-    return {"rows": rows, "trajectories": trajectories, "episodes": int(episodes), "seeds": list(seed_list),
-            "oracle": episode_oracles(env.cfg, rows, int(episodes)),
-            "dt": env.cfg.dt, "env_kwargs": {k: v for k, v in env_kwargs.items() if k != "terrain_seeds"}}
+    return rows, trajectories
 
 
 def episode_oracles(cfg, rows: dict, episodes: int) -> list[dict]:

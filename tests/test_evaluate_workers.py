@@ -1,0 +1,36 @@
+"""`evaluate-policy --workers N`: the held-out episodes split over processes give the table of one process.
+
+Every episode is seeded by its own index, so a block of episodes run in another process must give exactly the
+results, perception counts and oracle paths that the same episodes give in one run; only the decision times
+(wall clock) may differ. The agents are the two planners (no trained policy needed), on the sensed map.
+"""
+
+import pytest
+
+from terrain_rl.errors import InputError
+from terrain_rl.rl.evaluate import evaluate, summarise
+
+AGENTS = ("planner (sensed)", "planner (oracle)")
+
+
+def test_episodes_split_over_processes_give_the_one_process_table():
+    kwargs = dict(episodes=5, seeds="heldout", env_kwargs={"scan_policy": "on_demand"}, agents=AGENTS, record=3)
+    one = evaluate(None, **kwargs)
+    split = evaluate(None, workers=2, **kwargs)
+    assert split["workers"] == 2
+    for agent in AGENTS:
+        assert split["rows"][agent]["results"] == one["rows"][agent]["results"]
+        assert split["rows"][agent]["perception"] == one["rows"][agent]["perception"]
+    assert split["oracle"] == one["oracle"]
+    assert [(t["agent"], t["episode"]) for t in split["trajectories"]] == \
+        [(t["agent"], t["episode"]) for t in one["trajectories"]]
+    a, b = summarise(one), summarise(split)
+    for agent in AGENTS:
+        for key, value in a[agent].items():
+            if key != "decide_ms_per_step":
+                assert b[agent][key] == pytest.approx(value, nan_ok=True), (agent, key)
+
+
+def test_workers_must_be_a_whole_number():
+    with pytest.raises(InputError, match="workers"):
+        evaluate(None, episodes=2, agents=AGENTS, workers=0)
