@@ -139,6 +139,12 @@ PLANTS = [
     Plant("scans stamped by receive time, not their header", "terrain_rl/ros/bags.py",
           "            stamps.append(_stamp_ns(message, received))", "            stamps.append(int(received))",
           ("tests/test_ros_bags.py",)),
+    Plant("a sweep trial trains on the base config", "terrain_rl/scale/sweep.py",
+          "    for dotted, value in params.items():\n        _set(keys, dotted, value)\n",
+          "    for dotted, value in params.items():\n        pass\n", ("tests/test_scale_sweep.py",)),
+    Plant("evaluate --workers keeps one block's perception counts", "terrain_rl/rl/evaluate.py",
+          '"perception": [sum(v) for v in zip(*perception, strict=True)] if perception else None}',
+          '"perception": perception[0] if perception else None}', ("tests/test_evaluate_workers.py",)),
 ]
 
 
