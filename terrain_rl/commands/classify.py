@@ -6,9 +6,6 @@ import time
 
 from ._common import add_cloud_arguments, check_output
 
-#: Points predicted per step of the progress bar.
-CHUNK = 100_000
-
 
 def add_parser(subparsers):
     p = subparsers.add_parser(
@@ -19,73 +16,72 @@ def add_parser(subparsers):
                     "cloud's points. Writes an .npz of points, label (class name), probability (one column per "
                     "class) and classes.",
     )
-    p.add_argument("input", help="point cloud file")
-    p.add_argument("-o", "--output", required=True, help="labels to write (.npz)")
+    p.add_argument("inputs", nargs="+", metavar="INPUT",
+                   help="point cloud file; several tiles write one labels file each into the -o folder")
+    p.add_argument("-o", "--output", required=True, help="labels to write (.npz), or a folder for several tiles")
     p.add_argument("--model", required=True, help="a shipped model name or a model .npz")
     add_cloud_arguments(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    engine = p.add_mutually_exclusive_group()
+    engine.add_argument("--workers", type=int, metavar="N", help="classify the tiles on a local Dask cluster")
+    engine.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="classify the tiles on an existing Dask "
+                        "cluster")
+    p.add_argument("--allow-missing", action="store_true",
+                   help="label the tiles that can be read and list the others")
     p.set_defaults(func=run)
 
 
 def feature_maker(model):
-    """(the feature function, its radii) that built the columns ``model`` was fitted on, from their names."""
-    from ..classify.datasets import CONTEXT_COLUMNS, context_features, las_features, saliency_features
-    from ..errors import InputError
+    """:func:`terrain_rl.classify.labelling.feature_maker` (kept here for callers of the command module)."""
+    from ..classify.labelling import feature_maker as make
 
-    names = getattr(model, "feature_set_", None)
-    if not names:
-        raise InputError("this model records no feature names, so the features it needs are unknown; refit it on "
-                         "a FeatureTable")
-    if not all("@" in n or n == "log1p_height_above_ground" or n in CONTEXT_COLUMNS for n in names):
-        raise InputError(f"this is not a point model (its features are {', '.join(names[:4])} …); a cell model "
-                         "labels cost-map cells: terrain-rl costmap, or build_costmap(method=...)")
-    scales = tuple(sorted({float(n.split("@")[1]) for n in names if "@" in n}))
-    if CONTEXT_COLUMNS[0] in names:
-        make = context_features
-    else:
-        make = saliency_features if any(n.startswith("linear@") for n in names) else las_features
-    return make, scales
+    return make(model)
 
 
 def run(args) -> int:
     import sys
 
-    import numpy as np
     from tqdm import tqdm
 
-    from .._atomic import save_npz_atomic
+    from ..classify.labelling import class_counts, label_points, save_labels
     from ..classify.persistence import load_model
-    from ..errors import InputError
-    from ..features.table import FeatureTable
     from ..io import read_points
 
     start = time.perf_counter()
+    if len(args.inputs) > 1 or args.workers is not None or args.scheduler is not None:
+        return run_tiles(args, start)
     output = check_output(args.output, (".npz",), what="labels")
     model = load_model(args.model)
-    make, scales = feature_maker(model)
-    cloud = read_points(args.input, units=args.units, format=args.format)
-    features = make(cloud.points, scales)
-    if features.names != tuple(model.feature_set_):
-        raise InputError(f"the features built for this model ({', '.join(features.names)}) are not the ones it was "
-                         f"fitted on ({', '.join(model.feature_set_)})")
+    cloud = read_points(args.inputs[0], units=args.units, format=args.format)
     n = len(cloud)
-    proba = np.empty((n, len(model.classes_)), np.float32)
     show = not args.no_progress and sys.stderr.isatty()
     with tqdm(total=n, unit="pt", unit_scale=True, disable=not show, desc="classify", file=sys.stderr) as bar:
-        for lo in range(0, n, CHUNK):
-            hi = min(n, lo + CHUNK)
-            proba[lo:hi] = model.predict_proba(FeatureTable(features.values[lo:hi], features.names))
-            bar.update(hi - lo)
-    labels = np.asarray(model.classes_).astype(str).astype(object)[np.argmax(proba, axis=1)]
-    threshold = getattr(model, "reject_threshold", None)
-    if threshold is not None:
-        labels[proba.max(axis=1) < threshold] = "unknown"
-    if not hasattr(model, "forest_"):  # the trees route an undefined feature; the mixtures have no posterior for it
-        labels[~np.isfinite(features.values).all(axis=1)] = "unknown"
-    labels = labels.astype(str)
-    save_npz_atomic(output, {"points": cloud.points, "label": labels, "probability": proba,
-                             "classes": np.asarray(model.classes_).astype(str)}, compressed=False)
-    counts = {str(c): int(k) for c, k in zip(*np.unique(labels, return_counts=True), strict=True)}
+        labels, proba = label_points(model, cloud.points, on_chunk=bar.update)
+    save_labels(output, model, cloud.points, labels, proba)
+    counts = class_counts(labels)
     print(f"wrote {output}: {n} points labelled by {args.model} in {time.perf_counter() - start:.1f} s")
     print("classes     " + ", ".join(f"{name} {count}" for name, count in counts.items()))
+    return 0
+
+
+def run_tiles(args, start: float) -> int:
+    """Several tiles: one labels file each in the -o folder, one task per tile (on Dask with --workers or
+    --scheduler: :func:`terrain_rl.scale.classify_tiles`)."""
+    from ..scale import classify_tiles
+
+    if args.format is not None:
+        from ..errors import InputError
+
+        raise InputError("--format applies to one input; tiles are read by their extensions")
+    result = classify_tiles(args.inputs, args.model, args.output, workers=args.workers, scheduler=args.scheduler,
+                            units=args.units, allow_missing=args.allow_missing,
+                            on_dashboard=lambda link: print(f"dask        dashboard {link}", flush=True))
+    print(f"wrote {len(result.written)} labels files into {args.output}: {result.points} points of "
+          f"{len(result.written)} tiles labelled by {args.model} ({result.engine}) in "
+          f"{time.perf_counter() - start:.1f} s")
+    print("classes     " + ", ".join(f"{name} {count}" for name, count in sorted(result.counts.items())))
+    if result.failed:
+        print(f"missing     {len(result.failed)} tile(s) left out (--allow-missing):")
+        for path, reason in result.failed:
+            print(f"            {reason if reason.startswith(path) else path + ': ' + reason}")
     return 0
