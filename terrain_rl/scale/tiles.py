@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -255,6 +256,26 @@ def _client(client, workers, scheduler):
     return Client(cluster), cluster, f"dask LocalCluster, {int(workers)} worker process(es)"
 
 
+@contextmanager
+def engine(client=None, workers: int | None = None, scheduler: str | None = None, on_dashboard=None):
+    """``(client or None, what runs the tasks, the dashboard's address)`` for the tile tasks: a given client,
+    an existing cluster by address, a LocalCluster of ``workers`` made (and closed) here, or None (this
+    process) when none is asked for."""
+    if client is None and workers is None and scheduler is None:
+        yield None, "one process", None
+        return
+    client, cluster, what = _client(client, workers, scheduler)
+    dashboard = getattr(client, "dashboard_link", None)
+    if on_dashboard is not None and dashboard:
+        on_dashboard(dashboard)
+    try:
+        yield client, what, dashboard
+    finally:
+        if cluster is not None:
+            client.close()
+            cluster.close()
+
+
 def map_tiles(paths, grid: GridSpec | None = None, *, resolution: float | None = None, client=None,
               workers: int | None = None, scheduler: str | None = None, units: str | None = None, classes=None,
               allow_missing: bool = False, progress: bool = False, max_cells: int | None = MAX_CELLS,
@@ -286,16 +307,8 @@ def map_tiles(paths, grid: GridSpec | None = None, *, resolution: float | None =
     if grid is None and resolution is None:
         raise InputError("give the grid, or the resolution to size one from the tiles' bounds")
     classes = None if classes is None else tuple(int(c) for c in classes)
-    distributed = client is not None or workers is not None or scheduler is not None
-    cluster = None
-    engine = "one process"
-    dashboard = None
-    try:
-        if distributed:
-            client, cluster, engine = _client(client, workers, scheduler)
-            dashboard = getattr(client, "dashboard_link", None)
-            if on_dashboard is not None and dashboard:
-                on_dashboard(dashboard)
+    with engine(client, workers, scheduler, on_dashboard) as (client, what, dashboard):
+        distributed = client is not None
         early_failures = ()
         if grid is None:
             if distributed:
@@ -332,9 +345,5 @@ def map_tiles(paths, grid: GridSpec | None = None, *, resolution: float | None =
         crs = json.loads(next(iter(result.crs))) if result.crs else None
         survey_map = result.map.window(grid) if result.map.grid != grid else result.map
         return TileMapping(survey_map, result.tiles, result.points, result.fused, result.outside,
-                           result.dropped_nonfinite, result.filtered, failed, engine, crs, dashboard,
+                           result.dropped_nonfinite, result.filtered, failed, what, crs, dashboard,
                            time.perf_counter() - start)
-    finally:
-        if cluster is not None:
-            client.close()
-            cluster.close()
