@@ -259,3 +259,77 @@ def test_a_path_that_is_not_a_bag_is_named(tmp_path):
     (tmp_path / "notes.bag").write_text("not a bag")
     with pytest.raises(FileFormatError, match="notes.bag"):
         bag_info(tmp_path / "notes.bag")
+
+
+# ------------------------------------------------------------------------------ poses from /tf
+def test_a_sweep_is_placed_by_the_bags_transforms(tmp_path):
+    """The simulated scan's own pose goes into /tf; the sweep read back carries it, and `map BAG --tf-frames`
+    fuses it where a map of the (float32) image at its true pose puts it."""
+    from terrain_rl.costmap import CostMap
+    from terrain_rl.mapping import TerrainMap
+
+    terrain = generate_terrain(3, size_m=16.0, preset="lunar")
+    posed = SimulatedLidar(terrain, pose=(2.0, -1.0, math.radians(30.0)), seed=1).scan(PLAN)
+    for storage, name in (("sqlite3", "bag"), ("ros1", "scan.bag")):
+        path = write_scan_bag([posed], tmp_path / storage / name, storage=storage)
+        got = read_tilting_scans(path, SCAN, TILT, tf_frames=("odom", "base_link")).images[0].pose
+        np.testing.assert_allclose(got.to_list(), posed.pose.to_list(), rtol=0, atol=1e-12)
+    done = subprocess.run([sys.executable, "-m", "terrain_rl.cli", "map", str(tmp_path / "sqlite3" / "bag"),
+                           "--scan-topic", SCAN, "--tilt-topic", TILT, "--tf-frames", "odom,base_link",
+                           "--bounds=-6,-8,10,8", "--resolution", "0.25", "-o", str(tmp_path / "w.npz")],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    world = CostMap.load(tmp_path / "w.npz")
+    reference = TerrainMap(world.grid)
+    reference.integrate_image(RangeImage(as_float32(posed), posed.reasons, posed.beam_angles.astype(np.float32)
+                                         .astype(np.float64), posed.tilt_angles, posed.timestamps, pose=posed.pose))
+    np.testing.assert_array_equal(world["certainty"], reference.count.reshape(world.grid.shape))
+
+
+def _tf(t, parent, child, ns, xyz, yaw):
+    header = t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9),
+                                      frame_id=parent)
+    q = t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))
+    v = t["geometry_msgs/msg/Vector3"](x=xyz[0], y=xyz[1], z=xyz[2])
+    return t["tf2_msgs/msg/TFMessage"](transforms=[t["geometry_msgs/msg/TransformStamped"](
+        header=header, child_frame_id=child, transform=t["geometry_msgs/msg/Transform"](translation=v, rotation=q))])
+
+
+def test_a_chain_of_transforms_is_composed_and_interpolated(tmp_path, image):
+    """map → odom static (10, 5) turned 90°; odom → base_link moving 1 m/s along x while turning 0 → 90° over
+    1 s, published every 0.25 s. The sweep's pose at its middle line is the composition, known in closed form."""
+    import dataclasses
+
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    t = store.types
+    path = write_scan_bag([dataclasses.replace(image, pose=None)], tmp_path / "scans", start_ns=10**9)
+    # the transforms alone, in a bag of their own
+    with Writer(tmp_path / "tf", version=9) as writer:
+        static = writer.add_connection("/tf_static", "tf2_msgs/msg/TFMessage", typestore=store)
+        moving = writer.add_connection("/tf", "tf2_msgs/msg/TFMessage", typestore=store)
+        writer.write(static, 1, store.serialize_cdr(_tf(t, "map", "odom", 1, (10.0, 5.0, 0.0), math.pi / 2),
+                                                    "tf2_msgs/msg/TFMessage"))
+        for k in range(5):
+            ns = 10**9 + k * 250_000_000
+            writer.write(moving, ns, store.serialize_cdr(_tf(t, "odom", "base_link", ns, (0.25 * k, 0.0, 0.0),
+                                                             k * math.pi / 8), "tf2_msgs/msg/TFMessage"))
+    from terrain_rl.ros.bags import open_bag, pose_from, read_transforms
+
+    with open_bag(tmp_path / "tf") as reader:
+        buffer = read_transforms(reader, tmp_path / "tf")
+    for s in (0.1, 0.5, 0.8):
+        pose = pose_from(*buffer.lookup("map", "base_link", 10**9 + int(s * 1e9)))
+        # odom frame: (s, 0) turned by s·90°; map frame: odom turned 90° → (−0, s) + (10, 5)
+        assert pose.x == pytest.approx(10.0, abs=1e-9) and pose.y == pytest.approx(5.0 + s, abs=1e-9)
+        assert pose.yaw == pytest.approx(math.pi / 2 + s * math.pi / 2, abs=1e-9)
+    back = pose_from(*buffer.lookup("base_link", "map", 10**9 + 500_000_000))  # walked backwards
+    assert back.yaw == pytest.approx(-(math.pi / 2 + math.pi / 4), abs=1e-9)
+    with pytest.raises(InputError, match="no chain of transforms from map to laser"):
+        buffer.lookup("map", "laser", 10**9)
+    with pytest.raises(InputError, match="known from"):
+        buffer.lookup("map", "base_link", 3 * 10**9)
+    read = read_tilting_scans(path, SCAN, TILT)
+    assert read.images[0].pose is None and path.is_dir()

@@ -15,6 +15,9 @@ def add_bag_arguments(p) -> None:
     group.add_argument("--tilt-offset-deg", type=float, default=0.0,
                        help="added to the tilt after the scale, degrees (a servo with 90 = level: -90)")
     group.add_argument("--cloud-topic", metavar="TOPIC", help="sensor_msgs/PointCloud2 instead of scans")
+    group.add_argument("--tf-frames", metavar="WORLD,BASE",
+                       help="map: place every sweep by the bag's /tf and /tf_static (BASE in WORLD at the sweep's "
+                            "middle line) instead of a --pose")
 
 
 def is_bag_request(args) -> bool:
@@ -31,16 +34,32 @@ def is_bag_request(args) -> bool:
 
 
 def bag_images(path, args):
-    """The bag's sweeps as RangeImages (base frame, no pose), and a line describing them."""
+    """The bag's sweeps as RangeImages (posed by the bag's transforms with --tf-frames, else without a pose),
+    and a line describing them."""
     from ..ros import read_tilting_scans
 
+    frames = tf_frames(args)
     read = read_tilting_scans(path, args.scan_topic, args.tilt_topic, tilt_joint=args.tilt_joint,
-                              tilt_scale=args.tilt_scale, tilt_offset_deg=args.tilt_offset_deg)
+                              tilt_scale=args.tilt_scale, tilt_offset_deg=args.tilt_offset_deg, tf_frames=frames)
     lines = sum(image.shape[0] for image in read.images)
     dropped = (f", {read.dropped_outside_tilt} outside the tilt topic's time span dropped"
                if read.dropped_outside_tilt else "")
+    moving = f", {read.moving_sweeps} sweep(s) scanned on the move" if read.moving_sweeps else ""
     return read.images, (f"ros bag {path}: {read.scans} scans on {args.scan_topic} → {len(read.images)} sweep(s), "
-                         f"{lines} lines{dropped}")
+                         f"{lines} lines{dropped}{moving}")
+
+
+def tf_frames(args):
+    """(world, base) of --tf-frames, or None."""
+    from ..errors import InputError
+
+    text = getattr(args, "tf_frames", None)
+    if not text:
+        return None
+    frames = [f.strip() for f in text.split(",")]
+    if len(frames) != 2 or not all(frames):
+        raise InputError(f"--tf-frames must be WORLD,BASE (e.g. odom,base_link), got {text!r}")
+    return frames[0], frames[1]
 
 
 def bag_points(path, args):

@@ -160,12 +160,17 @@ def bag_scans(name, args, pose):
     from ..ros import read_point_clouds
     from ._bags import bag_images
 
-    if pose is None:
+    if args.tf_frames and pose is not None:
+        raise InputError("place a bag's sweeps by --tf-frames or by --pose, not both")
+    if pose is None and not (args.tf_frames and not args.cloud_topic):
         raise InputError(f"{name} is a ROS bag, whose scans are in the sensor's base frame; give its --pose "
-                         "X,Y,Z,YAW (once per INPUT, in order)")
+                         "X,Y,Z,YAW (once per INPUT, in order), or --tf-frames WORLD,BASE to place its sweeps by "
+                         "the bag's transforms")
     if args.cloud_topic:
         return [("points", points, pose) for _, points, _ in read_point_clouds(name, args.cloud_topic)]
     images, _ = bag_images(name, args)
+    if pose is None:
+        return [("image", image, image.pose) for image in images]
     return [("image", dataclasses.replace(image, pose=pose), pose) for image in images]
 
 

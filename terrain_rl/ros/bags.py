@@ -16,6 +16,11 @@ Formats: rosbag2 folders with sqlite3 or mcap storage, a plain ``.mcap`` file, a
   :class:`~terrain_rl.rangeimage.RangeImage` per sweep (beam angles π/2 + the scan's angles: 0 ahead is π/2
   in the LMS200's frame, counter-clockwise positive; +inf ranges are no echo, NaN and values outside
   ``[range_min, range_max]`` are missing and out of range).
+* **Poses** (optional): ``tf2_msgs/TFMessage`` on ``/tf`` and ``/tf_static``; with ``tf_frames=(world,
+  base)`` each sweep gets the pose of ``base`` in ``world`` at its middle line's stamp (the chain of transforms
+  between them composed, each interpolated in time: linear in translation, slerp in rotation). The rover is
+  taken to stand still while it scans (the paper's stop-scan-go); a sweep whose pose moves more than
+  :data:`MOVING_M` or :data:`MOVING_RAD` over its lines is counted in ``moving_sweeps``.
 * **Point clouds**: ``sensor_msgs/PointCloud2``, x/y/z of any offsets and numeric types, plus ``intensity``
   where present, in the cloud's frame.
 * :func:`bag_info`: every topic's type, message count and time span.
@@ -34,13 +39,15 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FileFormatError, InputError
-from ..rangeimage import Mount, RangeImage, Reason
+from ..rangeimage import Mount, Pose, RangeImage, Reason
 
 SCAN_TYPE = "sensor_msgs/msg/LaserScan"
 CLOUD_TYPE = "sensor_msgs/msg/PointCloud2"
 JOINT_TYPE = "sensor_msgs/msg/JointState"
 NUMBER_TYPES = ("std_msgs/msg/Float32", "std_msgs/msg/Float64", "std_msgs/msg/Int32")
 TILT_TYPES = (JOINT_TYPE, *NUMBER_TYPES)
+TF_TYPE = "tf2_msgs/msg/TFMessage"
+TF_TOPICS = ("/tf", "/tf_static")
 #: PointField datatypes (sensor_msgs/PointField) as numpy types.
 POINT_FIELD_TYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
 
@@ -180,6 +187,7 @@ class ScanRead:
     images: list = field(default_factory=list)
     scans: int = 0
     dropped_outside_tilt: int = 0
+    moving_sweeps: int = 0
     seconds: float = 0.0
 
 
@@ -213,8 +221,9 @@ def sweeps(tilts: np.ndarray) -> list[slice]:
 
 def read_tilting_scans(path, scan_topic: str, tilt_topic: str, *, tilt_joint: str | None = None,
                        tilt_scale: float = 1.0, tilt_offset_deg: float = 0.0, mount: Mount | None = None,
-                       split: bool = True) -> ScanRead:
-    """The bag's tilting scans as RangeImages, one per sweep (``split``) or one for all lines."""
+                       split: bool = True, tf_frames: tuple[str, str] | None = None) -> ScanRead:
+    """The bag's tilting scans as RangeImages, one per sweep (``split``) or one for all lines; with
+    ``tf_frames=(world, base)`` each with its pose from the bag's transforms."""
     import time
 
     for name, value in (("tilt_scale", tilt_scale), ("tilt_offset_deg", tilt_offset_deg)):
@@ -224,6 +233,7 @@ def read_tilting_scans(path, scan_topic: str, tilt_topic: str, *, tilt_joint: st
     with open_bag(path) as reader:
         connections = _connections(reader, path, scan_topic, (SCAN_TYPE,), "LaserScan scan line")
         tilt_times, tilt_angles = read_tilt(reader, path, tilt_topic, tilt_joint, tilt_scale, tilt_offset_deg)
+        transforms = read_transforms(reader, path) if tf_frames is not None else None
         stamps, lines, limits, geometry = [], [], [], None
         count = 0
         for connection, received, raw in _messages(reader, connections, path):
@@ -262,13 +272,132 @@ def read_tilting_scans(path, scan_topic: str, tilt_topic: str, *, tilt_joint: st
                                     * np.float32(increment)).astype(np.float64)
     for run in (sweeps(tilt) if split else [slice(0, len(tilt))]):
         t0 = int(stamps[run][0])
-        read.images.append(RangeImage(ranges=ranges[run], reasons=why[run], beam_angles=beam_angles,
+        pose = None
+        if transforms is not None:
+            lines_ns = stamps[run]
+            pose = pose_from(*transforms.lookup(*tf_frames, int(lines_ns[len(lines_ns) // 2])))
+            first = pose_from(*transforms.lookup(*tf_frames, int(lines_ns[0])))
+            last = pose_from(*transforms.lookup(*tf_frames, int(lines_ns[-1])))
+            turned = abs(math.remainder(last.yaw - first.yaw, 2 * math.pi))
+            if np.linalg.norm(last.position - first.position) > MOVING_M or turned > MOVING_RAD:
+                read.moving_sweeps += 1
+        read.images.append(RangeImage(ranges=ranges[run], reasons=why[run], beam_angles=beam_angles, pose=pose,
                                       tilt_angles=tilt[run], timestamps=(stamps[run] - t0) / 1e9,
                                       mount=mount or Mount(),
                                       meta={"source": f"ros bag {Path(path).name}", "scan_topic": scan_topic,
                                             "tilt_topic": tilt_topic, "start_ns": t0}))
     read.seconds = time.perf_counter() - began
     return read
+
+
+# ------------------------------------------------------------------------------------------------ TF
+#: How far (m, rad) a sweep's pose may move over its lines before it counts as scanned on the move.
+MOVING_M, MOVING_RAD = 0.05, math.radians(2.0)
+
+
+def _quaternion_matrix(q) -> np.ndarray:
+    x, y, z, w = q / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def _slerp(q0, q1, u: float) -> np.ndarray:
+    q0, q1 = q0 / np.linalg.norm(q0), q1 / np.linalg.norm(q1)
+    dot = float(np.dot(q0, q1))
+    if dot < 0.0:
+        q1, dot = -q1, -dot
+    if dot > 0.9995:
+        q = q0 + u * (q1 - q0)
+        return q / np.linalg.norm(q)
+    theta = math.acos(dot)
+    return (math.sin((1 - u) * theta) * q0 + math.sin(u * theta) * q1) / math.sin(theta)
+
+
+class TransformBuffer:
+    """The recording's transforms, by (parent, child) edge: times (ns), translations, quaternions (x, y, z, w);
+    static ones hold at every time."""
+
+    def __init__(self):
+        self.edges: dict = {}
+        self.static: set = set()
+
+    def add(self, parent: str, child: str, stamp_ns: int, translation, quaternion, static: bool) -> None:
+        entry = self.edges.setdefault((parent.lstrip("/"), child.lstrip("/")), ([], [], []))
+        entry[0].append(int(stamp_ns))
+        entry[1].append(np.asarray(translation, float))
+        entry[2].append(np.asarray(quaternion, float))
+        if static:
+            self.static.add((parent.lstrip("/"), child.lstrip("/")))
+
+    def _edge(self, parent, child, t_ns):
+        times, translations, quaternions = self.edges[(parent, child)]
+        if (parent, child) in self.static or len(times) == 1:
+            return translations[-1], _quaternion_matrix(quaternions[-1])
+        order = np.argsort(times, kind="stable")
+        times = np.asarray(times)[order]
+        if t_ns < times[0] or t_ns > times[-1]:
+            raise InputError(f"the transform {parent} → {child} is known from {times[0] / 1e9:.3f} s to "
+                             f"{times[-1] / 1e9:.3f} s, not at {t_ns / 1e9:.3f} s")
+        k = int(np.searchsorted(times, t_ns, side="right")) - 1
+        k = min(max(k, 0), len(times) - 2)
+        span = times[k + 1] - times[k]
+        u = 0.0 if span == 0 else (t_ns - times[k]) / span
+        a, b = order[k], order[k + 1]
+        translation = (1 - u) * translations[a] + u * translations[b]
+        return translation, _quaternion_matrix(_slerp(quaternions[a], quaternions[b], u))
+
+    def chain(self, world: str, base: str) -> list:
+        """The edges from ``world`` down to ``base`` (each (parent, child), maybe walked backwards)."""
+        world, base = world.lstrip("/"), base.lstrip("/")
+        links: dict = {}
+        for parent, child in self.edges:
+            links.setdefault(parent, []).append((child, (parent, child), False))
+            links.setdefault(child, []).append((parent, (parent, child), True))
+        queue, seen = [(world, [])], {world}
+        while queue:
+            frame, path = queue.pop(0)
+            if frame == base:
+                return path
+            for nxt, edge, backwards in links.get(frame, []):
+                if nxt not in seen:
+                    seen.add(nxt)
+                    queue.append((nxt, path + [(edge, backwards)]))
+        frames = sorted({f for e in self.edges for f in e})
+        raise InputError(f"no chain of transforms from {world} to {base} in /tf and /tf_static; the frames there "
+                         f"are {', '.join(frames) or 'none'}")
+
+    def lookup(self, world: str, base: str, t_ns: int) -> tuple[np.ndarray, np.ndarray]:
+        """(R, t): a point p of ``base`` lies at R p + t in ``world`` at time ``t_ns``."""
+        rotation, translation = np.eye(3), np.zeros(3)
+        for (parent, child), backwards in self.chain(world, base):
+            t, r = self._edge(parent, child, t_ns)
+            if backwards:
+                r, t = r.T, -r.T @ t
+            translation = rotation @ t + translation
+            rotation = rotation @ r
+        return rotation, translation
+
+
+def pose_from(rotation: np.ndarray, translation: np.ndarray) -> Pose:
+    """The :class:`Pose` (roll, pitch, yaw of ``Rz · Ry · Rx``) of a rotation and translation."""
+    pitch = math.asin(max(-1.0, min(1.0, -float(rotation[2, 0]))))
+    roll = math.atan2(float(rotation[2, 1]), float(rotation[2, 2]))
+    yaw = math.atan2(float(rotation[1, 0]), float(rotation[0, 0]))
+    return Pose(float(translation[0]), float(translation[1]), float(translation[2]), roll, pitch, yaw)
+
+
+def read_transforms(reader, path) -> TransformBuffer:
+    """Every transform on /tf and /tf_static of an open bag."""
+    buffer = TransformBuffer()
+    connections = [c for c in reader.connections if c.topic in TF_TOPICS and c.msgtype == TF_TYPE]
+    for connection, received, raw in _messages(reader, connections, path):
+        message = reader.deserialize(raw, connection.msgtype)
+        for transform in message.transforms:
+            t, q = transform.transform.translation, transform.transform.rotation
+            buffer.add(transform.header.frame_id, transform.child_frame_id, _stamp_ns(transform, received),
+                       (t.x, t.y, t.z), (q.x, q.y, q.z, q.w), connection.topic == "/tf_static")
+    return buffer
 
 
 def cloud_points(message) -> tuple[np.ndarray, np.ndarray | None]:
@@ -324,12 +453,14 @@ LMS200_RANGE_MAX = 8.183
 
 def write_scan_bag(images, path, *, storage: str = "sqlite3", scan_topic: str = "/scan",
                    tilt_topic: str = "/tilt/joint_states", joint: str = "tilt", frame_id: str = "laser",
-                   start_ns: int = 1_700_000_000_000_000_000) -> Path:
+                   start_ns: int = 1_700_000_000_000_000_000, tf_frames: tuple[str, str] = ("odom", "base_link"),
+                   ) -> Path:
     """Record RangeImages as a bag the way a rover's drivers would publish them: each tilt line a
     ``sensor_msgs/LaserScan`` (no echo as +inf, out of range beyond ``range_max`` — the image's longest
     range —, other invalid samples NaN), and its tilt a ``JointState``
     of ``joint`` on the same stamp. ``storage``: rosbag2 ``sqlite3`` or ``mcap`` (a new folder), or ``ros1`` (a
-    ``.bag`` file). Lines follow each other by the images' own timestamps, images one after another."""
+    ``.bag`` file). Lines follow each other by the images' own timestamps, images one after another. An image
+    with a pose also gets it on ``/tf`` at every line, as ``tf_frames`` (world, base)."""
     if storage not in BAG_STORAGES:
         raise InputError(f"storage must be one of {', '.join(BAG_STORAGES)}, got {storage!r}")
     from rosbags.typesys import Stores, get_typestore
@@ -337,8 +468,13 @@ def write_scan_bag(images, path, *, storage: str = "sqlite3", scan_topic: str = 
     path = Path(path)
     if path.exists():
         raise InputError(f"{path} exists; a bag is written as a new folder or file")
+    path.parent.mkdir(parents=True, exist_ok=True)
     ros1 = storage == "ros1"
     store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    if TF_TYPE not in store.fielddefs:  # rosbags' ROS 1 store leaves tf2_msgs out
+        from rosbags.typesys import get_types_from_msg
+
+        store.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", TF_TYPE))
     t = store.types
     serialize = store.serialize_ros1 if ros1 else store.serialize_cdr
 
@@ -361,6 +497,8 @@ def write_scan_bag(images, path, *, storage: str = "sqlite3", scan_topic: str = 
     with writer:
         scans = writer.add_connection(scan_topic, SCAN_TYPE, typestore=store)
         tilts = writer.add_connection(tilt_topic, JOINT_TYPE, typestore=store)
+        tf = writer.add_connection("/tf", TF_TYPE, typestore=store) if any(i.pose is not None for i in images) \
+            else None
         seq = 0
         for image in images:
             angles = np.asarray(image.beam_angles) - math.pi / 2.0
@@ -380,6 +518,24 @@ def write_scan_bag(images, path, *, storage: str = "sqlite3", scan_topic: str = 
                                             velocity=np.zeros(0), effort=np.zeros(0))
                 writer.write(scans, ns, serialize(scan, SCAN_TYPE))
                 writer.write(tilts, ns, serialize(joint_state, JOINT_TYPE))
+                if tf is not None and image.pose is not None:
+                    writer.write(tf, ns, serialize(_tf_message(t, header(ns, seq), tf_frames, image.pose), TF_TYPE))
                 seq += 1
                 clock = ns + 1
     return path
+
+
+def _tf_message(types, header, frames, pose: Pose):
+    """A TFMessage of one transform ``frames[0]`` → ``frames[1]`` at ``pose`` (header restamped to the parent)."""
+    cr, sr = math.cos(pose.roll / 2), math.sin(pose.roll / 2)
+    cp, sp = math.cos(pose.pitch / 2), math.sin(pose.pitch / 2)
+    cy, sy = math.cos(pose.yaw / 2), math.sin(pose.yaw / 2)
+    quaternion = types["geometry_msgs/msg/Quaternion"](x=sr * cp * cy - cr * sp * sy, y=cr * sp * cy + sr * cp * sy,
+                                                       z=cr * cp * sy - sr * sp * cy, w=cr * cp * cy + sr * sp * sy)
+    fields = {name: getattr(header, name) for name in ("seq", "stamp") if hasattr(header, name)}
+    parent = types["std_msgs/msg/Header"](**fields, frame_id=frames[0])
+    transform = types["geometry_msgs/msg/TransformStamped"](
+        header=parent, child_frame_id=frames[1],
+        transform=types["geometry_msgs/msg/Transform"](
+            translation=types["geometry_msgs/msg/Vector3"](x=pose.x, y=pose.y, z=pose.z), rotation=quaternion))
+    return types[TF_TYPE](transforms=[transform])
