@@ -145,6 +145,8 @@ PLANTS = [
     Plant("evaluate --workers keeps one block's perception counts", "terrain_rl/rl/evaluate.py",
           '"perception": [sum(v) for v in zip(*perception, strict=True)] if perception else None}',
           '"perception": perception[0] if perception else None}', ("tests/test_evaluate_workers.py",)),
+    Plant("a transform walked backwards is not inverted", "terrain_rl/ros/bags.py",
+          "            if backwards:\n                r, t = r.T, -r.T @ t\n", "", ("tests/test_ros_bags.py",)),
 ]
 
 
