@@ -204,3 +204,31 @@ def test_the_ros_extra_is_named_when_missing(monkeypatch):
     with pytest.raises(InputError, match=r"terrain-rl\[ros\]"):
         typestore()
 
+
+
+def test_the_rosbag2_database_decodes_without_rosbags(tmp_path):
+    """A second, independent reader: Python's sqlite3 for the bag's tables and mcap_ros2's CDR decoder with the
+    message definitions the bag embeds (rosbag2 format 9's message_definitions table)."""
+    import sqlite3
+
+    from mcap.records import Schema
+    from mcap_ros2.decoder import DecoderFactory
+
+    cost_map = distinct_map()
+    bag = save_ros_bag(cost_map, tmp_path / "bag", "rosbag2")
+    database = next(bag.glob("*.db3"))
+    with sqlite3.connect(database) as db:
+        topics = {tid: (name, msgtype) for tid, name, msgtype in db.execute("select id, name, type from topics")}
+        definitions = {name: (encoding, text) for name, encoding, text in
+                       db.execute("select topic_type, encoding, encoded_message_definition from message_definitions")}
+        rows = db.execute("select topic_id, data from messages").fetchall()
+    factory = DecoderFactory()
+    decoded = {}
+    for topic_id, data in rows:
+        name, msgtype = topics[topic_id]
+        encoding, text = definitions[msgtype]
+        decoder = factory.decoder_for("cdr", Schema(id=topic_id, name=msgtype, encoding=encoding,
+                                                    data=text.encode()))
+        decoded[name] = decoder(bytes(data))
+    check_occupancy(decoded["/map"], cost_map)
+    check_grid_map(decoded["/grid_map"], cost_map)
