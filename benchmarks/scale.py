@@ -5,8 +5,9 @@ Clusters are ``terrain_rl.scale.tiles.local_cluster`` (what ``--workers N`` star
 Tiles: 8 LAS files of 500,000 points each (a rolling synthetic surface with rocks, 25 m × 25 m per tile, at
 UTM-like offsets of 10^6 m, written once into a temporary folder), mapped at 0.25 m by
 ``terrain_rl.scale.map_tiles``: one task per tile (read the LAS, bin it into a TerrainMap on its window), a
-tree of merges. Each engine maps the same tiles ``--repeats`` times on one cluster (the cluster's start is left
-out: a team starts it once for a survey); the figure is the median wall time of a whole run.
+tree of merges. Each engine maps the same tiles ``--repeats`` times on a warm cluster, the 1-worker and the
+2-worker runs interleaved so that the machine's drift falls on both (the clusters' start is left out: a team
+starts one once for a survey); the figure is the median wall time of a whole run.
 
 Reported: seconds per run in one process (no Dask), on a LocalCluster of 1 worker process and of 2; the ratio 1
 worker / 2 workers (target ≥ 1.7×); tiles/s per worker; the merge's share; each worker's peak resident memory
@@ -97,17 +98,23 @@ def main(argv=None) -> int:
             single = map_tiles(paths, resolution=RESOLUTION)
             one_times.append(time.perf_counter() - began)
         runs, memory, maps, idle, warm_peak = {}, {}, {}, {}, {}
-        for workers in (1, 2):
-            with local_cluster(workers) as cluster, Client(cluster) as client:
+        # both clusters up at once and their runs interleaved, so that the machine's drift (a shared VM's
+        # neighbours) falls on both alike; an idle cluster costs its heartbeats only
+        with local_cluster(1) as one_cluster, Client(one_cluster) as one_client, \
+                local_cluster(2) as two_cluster, Client(two_cluster) as two_client:
+            clients = {1: one_client, 2: two_client}
+            times = {1: [], 2: []}
+            for workers, client in clients.items():
                 map_tiles(paths[:workers], resolution=RESOLUTION, client=client)  # imports and kernels warm
                 idle[workers] = max(client.run(rss_mb).values())
                 warm_peak[workers] = max(client.run(peak_rss_mb).values())
-                times = []
-                for _ in range(args.repeats):
+            for _ in range(args.repeats):
+                for workers, client in clients.items():
                     began = time.perf_counter()
                     maps[workers] = map_tiles(paths, resolution=RESOLUTION, client=client)
-                    times.append(time.perf_counter() - began)
-                runs[workers] = statistics.median(times)
+                    times[workers].append(time.perf_counter() - began)
+            for workers, client in clients.items():
+                runs[workers] = statistics.median(times[workers])
                 memory[workers] = max(client.run(peak_rss_mb).values())
         # the merges alone, in one process, on the tile maps of one run
         from terrain_rl.scale.tiles import _tree, combine, map_tile
@@ -125,7 +132,8 @@ def main(argv=None) -> int:
     command = shlex.join(["python", "benchmarks/scale.py", *argv])
     text = (f"`{command}` on {platform.machine()}, {os.cpu_count()} cores: {TILES} LAS tiles of {POINTS:,} points "
             f"({SIDE:g} m × {SIDE:g} m each, 10^6 m offsets) mapped at {RESOLUTION:g} m onto {grid.rows} × "
-            f"{grid.cols} cells; median of {args.repeats} runs on a warm cluster (its start left out).\n\n"
+            f"{grid.cols} cells; median of {args.repeats} runs on warm clusters (their start left out), the 1- and "
+            "2-worker runs interleaved.\n\n"
             "| engine | s per run | tiles/s per worker | worker memory, warm and idle (MB) | worker peak before the "
             "runs (MB) | worker peak after them (MB) |\n|---|---|---|---|---|---|\n"
             f"| one process (no Dask) | {one:.2f} | {TILES / one:.1f} | – | – | – |\n"

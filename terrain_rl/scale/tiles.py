@@ -311,7 +311,10 @@ def map_tiles(paths, grid: GridSpec | None = None, *, resolution: float | None =
         distributed = client is not None
         early_failures = ()
         if grid is None:
-            if distributed:
+            # LAS headers are read here when the files are (microseconds each, and no round trip to the
+            # workers before the tiles can start); a remote cluster's workers read what this machine cannot
+            local = all(Path(p).suffix.lower() in (".las", ".laz") and Path(p).is_file() for p in paths)
+            if distributed and not local:
                 bounds = client.gather(client.map(tile_bounds, paths, units=units, pure=False))
             else:
                 bounds = [tile_bounds(p, units) for p in paths]
