@@ -11,7 +11,7 @@ $(BIN)/terrain-rl: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --upgrade pip
 	$(BIN)/python -m pip install "$(TORCH_PIN)"
-	$(BIN)/python -m pip install -e ".[rl,dev,scale,geo,ros]"
+	$(BIN)/python -m pip install -e ".[rl,dev,scale,geo,ros,deploy]"
 	touch $@
 
 install: $(BIN)/terrain-rl

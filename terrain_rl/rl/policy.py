@@ -25,6 +25,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
 from ..errors import FileFormatError, InputError
+from .spaces import describe_space
 
 
 class SmallCNN(BaseFeaturesExtractor):
@@ -73,21 +74,6 @@ def check_compatible(model, observation_space, action_space, what: str) -> None:
 POLICY_FORMAT = "terrain_rl.policy-weights"
 POLICY_VERSION = 1
 _PARAM = "param:"
-
-
-def describe_space(space) -> dict:
-    """A JSON description of a gymnasium space, enough to tell whether a policy fits an env."""
-    from gymnasium import spaces
-
-    if isinstance(space, spaces.Dict):
-        return {"type": "Dict", "spaces": {k: describe_space(s) for k, s in space.spaces.items()}}
-    if isinstance(space, spaces.Box):
-        return {"type": "Box", "shape": list(space.shape), "dtype": str(space.dtype),
-                "low": np.asarray(space.low, dtype=float).ravel().tolist()[:8],
-                "high": np.asarray(space.high, dtype=float).ravel().tolist()[:8]}
-    if isinstance(space, spaces.Discrete):
-        return {"type": "Discrete", "n": int(space.n), "start": int(space.start)}
-    return {"type": type(space).__name__, "repr": repr(space)}
 
 
 def save_policy(model, path, config) -> Path:
@@ -181,9 +167,14 @@ def load_policy(path, observation_space=None, action_space=None):
 
 
 def load_agent(path, observation_space=None, action_space=None, *, trust_pickle: bool = False):
-    """What acts in an env, from a file: a policy weights ``.npz`` (safe), or an SB3 ``.zip`` only with
-    ``trust_pickle`` (see :func:`load_model`). Either has ``predict(obs, deterministic=...)``."""
+    """What acts in an env, from a file: a policy weights ``.npz`` (safe), an exported ``.onnx``
+    (:class:`~terrain_rl.rl.onnx_policy.OnnxPolicy`, safe), or an SB3 ``.zip`` only with ``trust_pickle`` (see
+    :func:`load_model`). Each has ``predict(obs, deterministic=...)``."""
     path = Path(path)
+    if path.suffix.lower() == ".onnx":
+        from .onnx_policy import OnnxPolicy
+
+        return OnnxPolicy(path, observation_space, action_space)
     if path.suffix.lower() == ".zip":
         model = load_model(path, trust_pickle=trust_pickle)
         if observation_space is not None:
