@@ -23,7 +23,6 @@ import os
 import platform
 import shlex
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -53,17 +52,12 @@ def main(argv=None) -> int:
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
-    from terrain_rl.results import Target, check_targets, require_markers, write_generated
+    from terrain_rl.results import Target, check_targets, parse_results_args, write_generated
     from terrain_rl.ros import read_tilting_scans, write_scan_bag
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3, help="reads per bag and reader (default 3)")
-    parser.add_argument("--write", action="store_true", help="write the table into the docs' generated blocks")
-    argv = sys.argv[1:] if argv is None else list(argv)
-    args = parser.parse_args(argv)
-    if args.write:
-        for path in (RESULTS, README):
-            require_markers(path, BLOCK)
+    args, argv = parse_results_args(parser, argv, (RESULTS, README), BLOCK)
     images = sweeps_of_scans()
     messages = SWEEPS * LINES
     store = get_typestore(Stores.ROS2_HUMBLE)

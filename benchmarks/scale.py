@@ -26,7 +26,6 @@ import os
 import platform
 import shlex
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -77,18 +76,13 @@ def rss_mb() -> float:
 def main(argv=None) -> int:
     from dask.distributed import Client
 
-    from terrain_rl.results import Target, check_targets, require_markers, write_generated
+    from terrain_rl.results import Target, check_targets, parse_results_args, write_generated
     from terrain_rl.scale import map_tiles
     from terrain_rl.scale.tiles import local_cluster
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3, help="runs per engine (default 3)")
-    parser.add_argument("--write", action="store_true", help="write the table into the docs' generated blocks")
-    argv = sys.argv[1:] if argv is None else list(argv)
-    args = parser.parse_args(argv)
-    if args.write:
-        for path in (RESULTS, README):
-            require_markers(path, BLOCK)
+    args, argv = parse_results_args(parser, argv, (RESULTS, README), BLOCK)
     with tempfile.TemporaryDirectory() as tmp:
         paths = write_tiles(Path(tmp))
         tile_mb = POINTS * 3 * 8 / 1e6

@@ -142,3 +142,17 @@ def write_generated(path, name: str, body: str) -> Path:
 def write_atomic(path, text: str) -> Path:
     """Write ``text`` to ``path`` through a temporary file in the same folder and ``os.replace``."""
     return write_text_atomic(path, text)
+
+
+def parse_results_args(parser, argv, paths, block: str):
+    """A results script's command line: ``parser``'s options plus ``--write`` (fill the generated block
+    ``block`` of ``paths``), whose markers are checked before the long run. Returns ``(args, argv as a list)``."""
+    import sys
+
+    parser.add_argument("--write", action="store_true", help="write the table into the docs' generated blocks")
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = parser.parse_args(argv)
+    if args.write:
+        for path in paths:
+            require_markers(path, block)
+    return args, argv
