@@ -147,6 +147,9 @@ PLANTS = [
           '"perception": perception[0] if perception else None}', ("tests/test_evaluate_workers.py",)),
     Plant("a transform walked backwards is not inverted", "terrain_rl/ros/bags.py",
           "            if backwards:\n                r, t = r.T, -r.T @ t\n", "", ("tests/test_ros_bags.py",)),
+    Plant("the ONNX policy's outputs swapped", "terrain_rl/rl/onnx_policy.py",
+          "        actions, scores = self.session.run(None, feeds)",
+          "        scores, actions = self.session.run(None, feeds)", ("tests/test_rl_onnx.py",)),
 ]
 
 
