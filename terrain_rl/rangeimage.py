@@ -173,7 +173,8 @@ class Pose:
 
     The orientation is ROS's roll-pitch-yaw (REP-103): roll about x, then pitch about y, then yaw about z, all
     about the world's fixed axes, so a base-frame point p lies in the world at ``R @ p + (x, y, z)`` with
-    ``R = Rz(yaw) · Ry(pitch) · Rx(roll)``. The simulated rover stands level (roll = pitch = 0).
+    ``R = Rz(yaw) · Ry(pitch) · Rx(roll)``. RoverGrid's rover stands level (roll = pitch = 0); the MuJoCo rover's
+    chassis tilts with the ground.
     """
 
     x: float = 0.0
@@ -209,6 +210,17 @@ class Pose:
     @property
     def position(self) -> np.ndarray:
         return np.array([self.x, self.y, self.z])
+
+    @classmethod
+    def from_matrix(cls, rotation, translation) -> Pose:
+        """The pose of a rotation matrix (base frame → world, ``Rz · Ry · Rx``) and a translation: a MuJoCo
+        body's ``xmat`` and ``xpos``, or a composed ROS transform."""
+        r = np.asarray(rotation, dtype=float).reshape(3, 3)
+        pitch = math.asin(max(-1.0, min(1.0, -float(r[2, 0]))))
+        roll = math.atan2(float(r[2, 1]), float(r[2, 2]))
+        yaw = math.atan2(float(r[1, 0]), float(r[0, 0]))
+        t = np.asarray(translation, dtype=float).reshape(3)
+        return cls(float(t[0]), float(t[1]), float(t[2]), roll, pitch, yaw)
 
     def to_world(self, points) -> np.ndarray:
         """Points (N, 3) of the base frame → the world frame."""

@@ -369,3 +369,38 @@ def test_mujoco_rover_driving_off_the_terrain_ends_the_episode_off_map_and_never
                 rover.world.terrain.height_at(rover.x, rover.y))
             assert terminated and not on_ground
     assert "off_map" in statuses
+
+
+def test_mujoco_scanner_casts_from_the_chassis_true_pose():
+    """The chassis tipped 9° nose-up and rolled 7° (set in MuJoCo's state, then one line measured): the line's
+    rays must start at MuJoCo's scanner site and lie in the plane of MuJoCo's scanner body (its x-y plane, tilted
+    with the chassis and the tilt joint), and the points they give on the terrain under them. A scanner cast
+    from a level frame at the same place starts 10+ cm away and scans a plane 9° off."""
+    import math
+
+    import mujoco
+
+    env = gym.make("TerrainRL/RoverMujoco-v0").unwrapped
+    env.reset(seed=0)  # 6 m and more of terrain ahead of the rover
+    scene, d, m = env.scene, env.scene.data, env.scene.model
+    q = scene.ids["root_q"]
+    roll, pitch, yaw = math.radians(7.0), math.radians(-9.0), env.yaw
+    cr, sr, cp, sp, cy, sy = (f(a / 2) for a in (roll, pitch, yaw) for f in (math.cos, math.sin))
+    d.qpos[q + 2] += 0.4  # lifted so that the tipped chassis does not sit in the ground
+    d.qpos[q + 3:q + 7] = (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+                           cr * cp * sy - sr * sp * cy)
+    d.qpos[scene.ids["tilt_q"]] = math.radians(-35.0)
+    mujoco.mj_forward(m, d)
+    fused = []
+    env.sensed.fuse_points = lambda points, origin, decide=True: fused.append((np.asarray(points), origin))
+    env._measure_line()
+    points, origin = fused[0]
+    assert len(points) > 20
+    site = d.site_xpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "lidar")]
+    np.testing.assert_allclose(origin, site, rtol=0, atol=1e-6)
+    normal = d.xmat[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "lidar")].reshape(3, 3)[:, 2]
+    directions = (points - origin) / np.linalg.norm(points - origin, axis=1, keepdims=True)
+    # the LMS200's range noise moves a point along its own ray, never out of the scan plane
+    assert np.abs(directions @ normal).max() < 1e-6
+    ground = env.world.terrain.height_at(points[:, 0], points[:, 1])
+    assert np.median(np.abs(points[:, 2] - ground)) < 0.03  # rocks stand above the heightfield: the median

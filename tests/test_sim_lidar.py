@@ -199,7 +199,7 @@ def test_simulated_image_round_trips_through_npz(tmp_path):
     assert "pose" not in image.meta
 
 
-def test_the_lidar_takes_a_level_pose_and_every_scan_carries_it():
+def test_the_lidar_takes_a_pose_and_every_scan_carries_it():
     terrain = flat_terrain(size_m=4.0, height=0.25)
     pose = Pose(0.5, -0.5, 0.25, yaw=0.3)
     lidar = SimulatedLidar(terrain, pose=pose, errors=EXACT)
@@ -207,8 +207,18 @@ def test_the_lidar_takes_a_level_pose_and_every_scan_carries_it():
     interlaced = lidar.scan(ScanPlan(lines=6, tilt_start_deg=-60, tilt_end_deg=-30, interlaced=True))
     assert interlaced.pose == pose
     np.testing.assert_allclose(world_points(interlaced)[:, 2], 0.25, atol=1e-9)
-    with pytest.raises(InputError, match="level"):
-        SimulatedLidar(terrain, pose=Pose(0.5, -0.5, 0.25, pitch=0.1))
+    # a chassis pitched nose-down and rolled (standing on a rock): its rays still meet the flat ground, at other
+    # places than a level scanner's, and the points in the world are on the ground all the same
+    tipped = Pose(0.5, -0.5, 0.35, roll=0.08, pitch=0.12, yaw=0.3)
+    scan = SimulatedLidar(terrain, pose=tipped, errors=EXACT).scan(ScanPlan(lines=6, tilt_start_deg=-60,
+                                                                           tilt_end_deg=-30))
+    assert scan.pose == tipped
+    points = world_points(scan)
+    np.testing.assert_allclose(points[:, 2], 0.25, atol=1e-9)
+    level = SimulatedLidar(terrain, pose=Pose(0.5, -0.5, 0.35, yaw=0.3), errors=EXACT).scan(
+        ScanPlan(lines=6, tilt_start_deg=-60, tilt_end_deg=-30))
+    both = scan.valid & level.valid
+    assert both.sum() > 100 and np.abs(scan.ranges[both] - level.ranges[both]).max() > 0.1
 
 
 @pytest.mark.parametrize("kwargs, match", [

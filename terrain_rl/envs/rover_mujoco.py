@@ -9,7 +9,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..planning import PATH_COST_WEIGHT
-from ..rangeimage import Reason, sensor_rays
+from ..rangeimage import Pose, Reason, sensor_rays
 from ..sim.lidar import SimulatedLidar
 from .base import RoverEnvBase
 
@@ -36,8 +36,9 @@ class RoverMujocoEnv(RoverEnvBase):
     scanner nods through the lines of the scan plan, **one simulated LMS200 line per step** at the tilt joint's
     actual angle and the rover's pose of that step; when a sweep completes its points (world frame, each line
     with its own pose) are fused into the sensed map with ``build_costmap``. The episode starts with a full scan
-    at rest. The simulated scanner casts from a level base frame at the rover's (x, y, yaw): chassis pitch and
-    roll are not applied to the rays.
+    at rest. The simulated scanner casts from the chassis body's own frame as MuJoCo has it at that step (origin
+    on the ground below the mounting face), pitch and roll included: a rover tilted by a rock or a slope sees the
+    ground where a tilted scanner would.
 
     ## Action space
     As ``RoverGrid-v0`` (continuous (speed, turn) or ``action_type="arcs"``); the (v, ω) command becomes wheel
@@ -61,6 +62,10 @@ class RoverMujocoEnv(RoverEnvBase):
 
     ## Seeding
     ``reset(seed=s)``: the same seed gives the same terrain, start, goal, scanner noise and physics.
+
+    ## Version history
+    * v0: the first release. Until 2026-12-18 its scanner cast from a level frame at the rover's (x, y, yaw);
+      it now casts from the chassis' true pose (no policy has been trained or evaluated on v0, so its id stays).
     """
 
     env_name = "TerrainRL/RoverMujoco-v0"
@@ -153,12 +158,14 @@ class RoverMujocoEnv(RoverEnvBase):
         d = self.scene.data
         tilt = float(d.qpos[self.scene.ids["tilt_q"]])
         tilt = min(max(tilt, math.radians(-75.0)), math.radians(15.0))
-        half = self.cfg.profile.length / 2.0
-        pose = (self.x + half * math.cos(self.yaw), self.y + half * math.sin(self.yaw), self.yaw)
-        # The scanner rides half a rover length ahead: at the terrain's edge it is past the ground the simulator
-        # can place it on while the rover itself is still on the map. That line sees nothing.
+        # The scanner's base frame is the chassis body's own (origin on the ground below the mounting face), as
+        # MuJoCo has it now: pitched and rolled by the ground under the wheels, not a level frame at its (x, y).
+        body = self.scene.ids["body"]
+        pose = Pose.from_matrix(d.xmat[body], d.xpos[body])
+        # It rides half a rover length ahead: at the terrain's edge it is past the ground the simulator can place
+        # it on while the rover itself is still on the map. That line sees nothing.
         ok = np.zeros(0, dtype=bool)
-        if math.isfinite(float(self.world.terrain.height_at(pose[0], pose[1]))):
+        if math.isfinite(float(self.world.terrain.height_at(pose.x, pose.y))):
             lidar = SimulatedLidar(self.world.terrain, pose=pose, seed=self.sensed.rng)
             ranges, reasons, _ = lidar.measure_line(tilt, self._beams)
             ok = reasons == Reason.OK

@@ -380,11 +380,8 @@ class TransformBuffer:
 
 
 def pose_from(rotation: np.ndarray, translation: np.ndarray) -> Pose:
-    """The :class:`Pose` (roll, pitch, yaw of ``Rz · Ry · Rx``) of a rotation and translation."""
-    pitch = math.asin(max(-1.0, min(1.0, -float(rotation[2, 0]))))
-    roll = math.atan2(float(rotation[2, 1]), float(rotation[2, 2]))
-    yaw = math.atan2(float(rotation[1, 0]), float(rotation[0, 0]))
-    return Pose(float(translation[0]), float(translation[1]), float(translation[2]), roll, pitch, yaw)
+    """The :class:`Pose` of a looked-up rotation and translation (:meth:`Pose.from_matrix`)."""
+    return Pose.from_matrix(rotation, translation)
 
 
 def read_transforms(reader, path) -> TransformBuffer:

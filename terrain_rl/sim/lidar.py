@@ -141,7 +141,8 @@ class SimulatedLidar:
         terrain: the world.
         mount: the scanner mount (default the paper's: 1 m top, tilt pivot 4.0 in below, 8.3 in forward).
         pose: (x, y, yaw) or (x, y, z, yaw) of the base frame in the world; z defaults to the ground height at
-            (x, y) (the base frame sits on the ground, level); or a level :class:`~terrain_rl.rangeimage.Pose`.
+            (x, y) (the base frame sits on the ground, level); or a :class:`~terrain_rl.rangeimage.Pose`, roll
+            and pitch included (a chassis tilted by the ground under its wheels: the MuJoCo env's).
             Default ``terrain.start``. Kept as
             :attr:`pose`, a :class:`~terrain_rl.rangeimage.Pose`, which every scan carries.
         errors: the :class:`LidarErrorModel` (default: the LMS200's).
@@ -165,12 +166,9 @@ class SimulatedLidar:
         self._rotation = self.pose.rotation
 
     def _resolve_pose(self, pose) -> Pose:
-        if isinstance(pose, Pose):
-            values = (pose.x, pose.y, pose.z, pose.yaw)
-            if pose.roll or pose.pitch:
-                raise InputError("the simulated rover stands level: its pose needs roll = pitch = 0")
-        else:
-            values = tuple(float(v) for v in pose)
+        if isinstance(pose, Pose):  # a full pose, roll and pitch included: a chassis tilted by the ground
+            return pose
+        values = tuple(float(v) for v in pose)
         if len(values) == 3:
             x, y, yaw = values
             z = self.terrain.height_at(x, y)
