@@ -150,6 +150,10 @@ PLANTS = [
     Plant("the ONNX policy's outputs swapped", "terrain_rl/rl/onnx_policy.py",
           "        actions, scores = self.session.run(None, feeds)",
           "        scores, actions = self.session.run(None, feeds)", ("tests/test_rl_onnx.py",)),
+    Plant("the MuJoCo scanner cast from a level frame", "terrain_rl/envs/rover_mujoco.py",
+          "        pose = Pose.from_matrix(d.xmat[body], d.xpos[body])",
+          "        pose = Pose(float(d.xpos[body][0]), float(d.xpos[body][1]), float(d.xpos[body][2]),\n"
+          "                    yaw=math.atan2(d.xmat[body][3], d.xmat[body][0]))", ("tests/test_envs_rover.py",)),
 ]
 
 
