@@ -34,3 +34,18 @@ def test_episodes_split_over_processes_give_the_one_process_table():
 def test_workers_must_be_a_whole_number():
     with pytest.raises(InputError, match="workers"):
         evaluate(None, episodes=2, agents=AGENTS, workers=0)
+
+
+def test_the_same_episodes_can_be_driven_by_the_physics_rover():
+    """`evaluate-policy --env TerrainRL/RoverMujoco-v0`: the same terrains, starts and goals, driven by MuJoCo's
+    rover (wheel speeds under the (v, ω) commands), so the paths differ from the grid's kinematics."""
+    kwargs = dict(episodes=1, seeds="heldout", agents=("planner (oracle)",), env_kwargs={"max_steps": 80})
+    grid = evaluate(None, **kwargs)
+    physics = evaluate(None, env_id="TerrainRL/RoverMujoco-v0", **kwargs)
+    assert physics["env_id"] == "TerrainRL/RoverMujoco-v0"
+    a, b = grid["rows"]["planner (oracle)"]["results"][0], physics["rows"]["planner (oracle)"]["results"][0]
+    assert a["goal"] == b["goal"]
+    assert abs(a["start"][0] - b["start"][0]) < 0.05 and abs(a["start"][1] - b["start"][1]) < 0.05  # it settles
+    assert a["length"] != b["length"]
+    with pytest.raises(InputError, match="env_id"):
+        evaluate(None, env_id="CartPole-v1", **kwargs)

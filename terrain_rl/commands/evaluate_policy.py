@@ -26,6 +26,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--scan-policy", choices=("schedule", "on_demand"), default=None,
                    help="when the rover stops to scan: on a schedule (the config's scan_every / scan_distance) "
                         "or on demand, whenever the ground ahead is undecided (default: the config's)")
+    p.add_argument("--env", default=None, choices=("TerrainRL/RoverGrid-v0", "TerrainRL/RoverMujoco-v0"),
+                   help="the env to drive in (default RoverGrid-v0, where policies train; RoverMujoco-v0: the same "
+                        "terrains and goals with the physics rover, the policy's transfer)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="split the episodes over N processes (the same table as one process, but the decision "
                         "times)")
@@ -70,6 +73,7 @@ def run(args) -> int:
     agents = AGENTS[:1] + (("policy (stochastic)",) if args.stochastic else ()) + AGENTS[1:]
     evaluation = evaluate(args.model, episodes=args.episodes, seeds=parse_seeds(args.seeds), env_kwargs=env_kwargs,
                           agents=agents, trust_pickle=args.trust_pickle, workers=args.workers,
+                          **({"env_id": args.env} if args.env else {}),
                           progress=not args.no_progress and sys.stderr.isatty() and not args.workers)
     table = markdown_table(summarise(evaluation), evaluation["episodes"])
     print(table, end="")

@@ -17,12 +17,14 @@ from ..errors import InputError
 from .config import ENV_ID
 
 AGENTS = ("policy", "planner (sensed)", "planner (oracle)")
+#: The envs an evaluation may run in: the grid env policies train in, and the physics rover.
+ENV_IDS = (ENV_ID, "TerrainRL/RoverMujoco-v0")
 #: Also available: "policy (stochastic)", the policy sampling its actions instead of taking the most likely.
 
 
 def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict | None = None,
              agents=AGENTS, record: int = 6, *, trust_pickle: bool = False, progress: bool = False,
-             workers: int | None = None) -> dict:
+             workers: int | None = None, env_id: str = ENV_ID) -> dict:
     """Run ``episodes`` episodes (terrain ``seeds[k % len]``, start and goal from ``reset(seed=k)``) for each
     agent on the same episodes. Returns ``{"rows": {agent: metrics}, "trajectories": [...], ...}``.
 
@@ -30,7 +32,8 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
     an SB3 ``.zip`` with ``trust_pickle=True`` (it is unpickled: see :mod:`terrain_rl.rl.policy`). ``progress``
     shows a bar of the episodes on stderr. ``workers`` > 1 splits the episodes into that many contiguous
     blocks, each run in its own process: every episode is seeded by its own index, so the results are those of
-    one process (only the decision times differ)."""
+    one process (only the decision times differ). ``env_id`` may be ``TerrainRL/RoverMujoco-v0``: the same
+    terrains, starts and goals driven by the physics rover (a grid-trained policy's transfer)."""
     import gymnasium as gym
 
     from ..envs import world as world_mod
@@ -44,11 +47,13 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
         raise InputError(f"episodes must be a whole number ≥ 1, got {episodes!r}")
     if workers is not None and (int(workers) != workers or workers < 1):
         raise InputError(f"workers must be a whole number ≥ 1, got {workers!r}")
+    if env_id not in ENV_IDS:
+        raise InputError(f"env_id must be one of {', '.join(ENV_IDS)}, got {env_id!r}")
     env_kwargs = {**(env_kwargs or {}), "terrain_seeds": list(seed_list)}
     episodes = int(episodes)
     if not workers or workers == 1:
         rows, trajectories = run_episodes(model_path, range(episodes), env_kwargs, agents, record,
-                                          trust_pickle=trust_pickle, progress=progress)
+                                          trust_pickle=trust_pickle, progress=progress, env_id=env_id)
     else:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
@@ -56,19 +61,19 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
         blocks = [b.tolist() for b in np.array_split(np.arange(episodes), int(workers)) if len(b)]
         # spawn: torch and numba are not fork-safe once loaded
         with ProcessPoolExecutor(len(blocks), mp_context=multiprocessing.get_context("spawn")) as pool:
-            parts = list(pool.map(_run_block, [(model_path, block, env_kwargs, tuple(agents), record, trust_pickle)
-                                               for block in blocks]))
+            parts = list(pool.map(_run_block, [(model_path, block, env_kwargs, tuple(agents), record, trust_pickle,
+                                                env_id) for block in blocks]))
         rows, trajectories = merge_parts(parts, agents)
-    cfg = gym.make(ENV_ID, **env_kwargs).unwrapped.cfg
+    cfg = gym.make(env_id, **env_kwargs).unwrapped.cfg
     return {"rows": rows, "trajectories": trajectories, "episodes": episodes, "seeds": list(seed_list),
             "oracle": episode_oracles(cfg, rows, episodes),
             "dt": cfg.dt, "env_kwargs": {k: v for k, v in env_kwargs.items() if k != "terrain_seeds"},
-            "workers": int(workers or 1)}
+            "workers": int(workers or 1), "env_id": env_id}
 
 
 def _run_block(job):
-    model_path, block, env_kwargs, agents, record, trust_pickle = job
-    return run_episodes(model_path, block, env_kwargs, agents, record, trust_pickle=trust_pickle)
+    model_path, block, env_kwargs, agents, record, trust_pickle, env_id = job
+    return run_episodes(model_path, block, env_kwargs, agents, record, trust_pickle=trust_pickle, env_id=env_id)
 
 
 def merge_parts(parts, agents) -> tuple[dict, list]:
@@ -86,7 +91,7 @@ def merge_parts(parts, agents) -> tuple[dict, list]:
 
 
 def run_episodes(model_path, indices, env_kwargs: dict, agents, record: int = 6, *, trust_pickle: bool = False,
-                 progress: bool = False) -> tuple[dict, list]:
+                 progress: bool = False, env_id: str = ENV_ID) -> tuple[dict, list]:
     """Every agent on the episodes ``indices`` (episode k: terrain ``seeds[k % len]``, ``reset(seed=k)``):
     ``(rows, trajectories)`` as :func:`evaluate` returns them, for those episodes."""
     import sys
@@ -101,7 +106,7 @@ def run_episodes(model_path, indices, env_kwargs: dict, agents, record: int = 6,
 
     seed_list = env_kwargs["terrain_seeds"]
     indices = list(indices)
-    env = gym.make(ENV_ID, **env_kwargs).unwrapped
+    env = gym.make(env_id, **env_kwargs).unwrapped
     torch.set_num_threads(1)  # one observation at a time: threads only add overhead
     model = None
     if any(a.startswith("policy") for a in agents):
