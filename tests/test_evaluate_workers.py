@@ -49,3 +49,12 @@ def test_the_same_episodes_can_be_driven_by_the_physics_rover():
     assert a["length"] != b["length"]
     with pytest.raises(InputError, match="env_id"):
         evaluate(None, env_id="CartPole-v1", **kwargs)
+
+
+def test_the_physics_rovers_ends_count_as_crashes():
+    results = [{"status": s, "cost": 1.0, "length": 1.0, "steps": 10, "scans": 1} for s in
+               ("goal", "timeout", "crash", "off_map", "tipped", "stuck", "collision", "goal")]
+    evaluation = {"rows": {"policy": {"results": results, "decide_seconds": 0.1, "perception": None}},
+                  "dt": 0.1, "episodes": len(results)}
+    row = summarise(evaluation)["policy"]
+    assert (row["success_rate"], row["crash_rate"], row["timeout_rate"]) == (2 / 8, 5 / 8, 1 / 8)

@@ -187,7 +187,9 @@ def summarise(evaluation: dict) -> dict:
         res = row["results"]
         n = len(res)
         ok = [r for r in res if r["status"] == "goal"]
-        crash = [r for r in res if r["status"] in ("crash", "off_map")]
+        # every end but the goal and the clock is a crash: the grid's crash and off_map, and the physics rover's
+        # tipped, stuck and collision
+        crash = [r for r in res if r["status"] not in ("goal", "timeout")]
         steps = sum(r["steps"] for r in res)
         entry = {
             "success_rate": len(ok) / n, "crash_rate": len(crash) / n,
