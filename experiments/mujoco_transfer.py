@@ -1,0 +1,62 @@
+"""Physics transfer: the shipped grid-trained policy and the planners on held-out terrains in RoverMujoco-v0.
+
+    python experiments/mujoco_transfer.py [--episodes 50] [--workers 2]
+
+The same held-out terrains, starts and goals as RoverGrid-v0's evaluation (terrain seeds 100000 …,
+``reset(seed=k)``), driven by MuJoCo's rover: four velocity-servo wheels under the policy's (v, ω) arcs, the
+scanner nodding one line per step from the chassis' true pose. Agents: the shipped policy
+(experiments/policies/ppo_rovergrid.npz, trained on the grid env only), the planner on the sensed map, and the
+planner on the ground truth (what the physics allows a good driver). Replaces the generated block
+``mujoco-transfer`` of docs/results/transfer.md and of the README. Exits 1 if the policy's success in MuJoCo is
+below 90 % (issue 16's target for the grid env, here the bar for "it transfers").
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import time
+from pathlib import Path
+
+from terrain_rl.results import Target, check_targets, parse_results_args, write_generated
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "docs" / "results" / "transfer.md"
+README = ROOT / "README.md"
+BLOCK = "mujoco-transfer"
+POLICY = ROOT / "experiments" / "policies" / "ppo_rovergrid.npz"
+AGENTS = ("policy", "planner (sensed)", "planner (oracle)")
+
+
+def main(argv=None) -> int:
+    from terrain_rl.rl.evaluate import evaluate, summarise
+    from terrain_rl.rl.policy import read_policy_config
+    from terrain_rl.rl.report import markdown_table
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=50, help="held-out episodes (default 50)")
+    parser.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    args, argv = parse_results_args(parser, argv, (RESULTS, README), BLOCK)
+    began = time.perf_counter()
+    evaluation = evaluate(POLICY, episodes=args.episodes, seeds="heldout", env_kwargs=read_policy_config(POLICY)
+                          .env_kwargs(), agents=AGENTS, workers=args.workers, env_id="TerrainRL/RoverMujoco-v0")
+    table = summarise(evaluation)
+    statuses = {}
+    for result in evaluation["rows"]["policy"]["results"]:
+        statuses[result["status"]] = statuses.get(result["status"], 0) + 1
+    command = shlex.join(["python", "experiments/mujoco_transfer.py", *argv])
+    text = (f"`{command}` ({time.perf_counter() - began:.0f} s): {args.episodes} held-out terrains in "
+            "TerrainRL/RoverMujoco-v0, the grid-trained policy with no fine-tuning.\n\n"
+            + markdown_table(table, evaluation["episodes"])
+            + "\nHow the policy's episodes ended: "
+            + ", ".join(f"{name} {count}" for name, count in sorted(statuses.items())) + ".\n")
+    print(text)
+    if args.write:
+        for path in (RESULTS, README):
+            write_generated(path, BLOCK, text)
+    return check_targets([Target("grid-trained policy's success in MuJoCo", table["policy"]["success_rate"] * 100,
+                                 ">=", 90.0, " %")])
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
