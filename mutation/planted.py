@@ -154,6 +154,9 @@ PLANTS = [
           "        pose = Pose.from_matrix(d.xmat[body], d.xpos[body])",
           "        pose = Pose(float(d.xpos[body][0]), float(d.xpos[body][1]), float(d.xpos[body][2]),\n"
           "                    yaw=math.atan2(d.xmat[body][3], d.xmat[body][0]))", ("tests/test_envs_rover.py",)),
+    Plant("the physics rover's collisions counted in no column", "terrain_rl/rl/evaluate.py",
+          'crash = [r for r in res if r["status"] not in ("goal", "timeout")]',
+          'crash = [r for r in res if r["status"] in ("crash", "off_map")]', ("tests/test_evaluate_workers.py",)),
 ]
 
 
