@@ -58,3 +58,19 @@ def test_the_physics_rovers_ends_count_as_crashes():
                   "dt": 0.1, "episodes": len(results)}
     row = summarise(evaluation)["policy"]
     assert (row["success_rate"], row["crash_rate"], row["timeout_rate"]) == (2 / 8, 5 / 8, 1 / 8)
+
+
+def test_training_terrains_are_refused_unless_asked_for():
+    import subprocess
+    import sys
+
+    with pytest.raises(InputError, match="training terrains"):
+        evaluate(None, episodes=1, seeds="train", agents=("planner (oracle)",))
+    with pytest.warns(UserWarning, match="training set"):
+        done = evaluate(None, episodes=1, seeds="train", agents=("planner (oracle)",), allow_training_seeds=True)
+    assert len(done["rows"]["planner (oracle)"]["results"]) == 1
+    policy = str(__import__("pathlib").Path(__file__).resolve().parents[1] / "experiments" / "policies" /
+                 "ppo_rovergrid.npz")
+    cli = subprocess.run([sys.executable, "-m", "terrain_rl.cli", "evaluate-policy", policy, "--seeds", "train",
+                          "--episodes", "1"], capture_output=True, text=True, timeout=300)
+    assert cli.returncode == 2 and "--allow-training-seeds" in cli.stderr

@@ -175,11 +175,14 @@ def test_summary_of_a_hand_made_evaluation():
     assert lines[3] == "| never | 0% | 100% | 0% | nan | nan | nan | nan | 0.00 | 0.00 | – | – |"
 
 
-def test_evaluating_on_training_seeds_warns(smoke_run):
+def test_evaluating_on_training_seeds_is_refused_or_warned_when_allowed(smoke_run):
     out, _, _ = smoke_run
-    with pytest.warns(UserWarning, match="training set"):
+    with pytest.raises(InputError, match="training terrains"):
         evaluate(out / "final_policy.npz", episodes=1, seeds=[0, 100_000], env_kwargs={"action_type": "arcs"},
                  agents=("policy",))
+    with pytest.warns(UserWarning, match="training set"):
+        evaluate(out / "final_policy.npz", episodes=1, seeds=[0, 100_000], env_kwargs={"action_type": "arcs"},
+                 agents=("policy",), allow_training_seeds=True)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         evaluate(out / "final_policy.npz", episodes=1, seeds="heldout", env_kwargs={"action_type": "arcs"},

@@ -19,6 +19,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--episodes", type=int, default=100, help="episodes (default 100)")
     p.add_argument("--seeds", default="heldout",
                    help="terrain seed set: heldout (default), validation, train, or comma-separated integers")
+    p.add_argument("--allow-training-seeds", action="store_true",
+                   help="allow --seeds that include training terrains (refused by default: the figures would not "
+                        "measure generalisation)")
     p.add_argument("--config", default=None, help="training config (default: config.yaml beside the model)")
     p.add_argument("--table", default=None, help="write the Markdown table here")
     p.add_argument("--figure", default=None, help="write the trajectory figure (PNG) here")
@@ -73,6 +76,7 @@ def run(args) -> int:
     agents = AGENTS[:1] + (("policy (stochastic)",) if args.stochastic else ()) + AGENTS[1:]
     evaluation = evaluate(args.model, episodes=args.episodes, seeds=parse_seeds(args.seeds), env_kwargs=env_kwargs,
                           agents=agents, trust_pickle=args.trust_pickle, workers=args.workers,
+                          allow_training_seeds=args.allow_training_seeds,
                           **({"env_id": args.env} if args.env else {}),
                           progress=not args.no_progress and sys.stderr.isatty() and not args.workers)
     table = markdown_table(summarise(evaluation), evaluation["episodes"])

@@ -24,7 +24,7 @@ ENV_IDS = (ENV_ID, "TerrainRL/RoverMujoco-v0")
 
 def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict | None = None,
              agents=AGENTS, record: int = 6, *, trust_pickle: bool = False, progress: bool = False,
-             workers: int | None = None, env_id: str = ENV_ID) -> dict:
+             workers: int | None = None, env_id: str = ENV_ID, allow_training_seeds: bool = False) -> dict:
     """Run ``episodes`` episodes (terrain ``seeds[k % len]``, start and goal from ``reset(seed=k)``) for each
     agent on the same episodes. Returns ``{"rows": {agent: metrics}, "trajectories": [...], ...}``.
 
@@ -33,13 +33,18 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
     shows a bar of the episodes on stderr. ``workers`` > 1 splits the episodes into that many contiguous
     blocks, each run in its own process: every episode is seeded by its own index, so the results are those of
     one process (only the decision times differ). ``env_id`` may be ``TerrainRL/RoverMujoco-v0``: the same
-    terrains, starts and goals driven by the physics rover (a grid-trained policy's transfer)."""
+    terrains, starts and goals driven by the physics rover (a grid-trained policy's transfer). Seeds of the
+    training terrains are refused unless ``allow_training_seeds``."""
     import gymnasium as gym
 
     from ..envs import world as world_mod
 
     seed_list = world_mod.resolve_seeds(seeds)
     overlap = sorted(set(seed_list) & set(world_mod.POLICY_TRAIN_SEEDS))
+    if overlap and not allow_training_seeds:
+        raise InputError(f"{len(overlap)} of the terrain seeds (e.g. {overlap[:3]}) are training terrains: a policy "
+                         "tested on them is not tested on ground it has not seen; evaluate on heldout or "
+                         "validation, or pass --allow-training-seeds to measure it on its training set on purpose")
     if overlap:
         warnings.warn(f"evaluating on {len(overlap)} terrain seed(s) that are in the training set (e.g. "
                       f"{overlap[:3]}); the figures will not measure generalisation", stacklevel=2)
