@@ -121,8 +121,11 @@ PLANTS = [
     Plant("a tile map's neighbour is dropped in the merge", "terrain_rl/mapping/terrain_map.py",
           "    return out.merge(b.window(union) if union != b.grid else b)", "    return out", TILES),
     Plant("survey points judged by the rover's overhang rule", "terrain_rl/mapping/terrain_map.py",
-          "            math.inf, math.inf, math.inf, math.nan)",
-          "            self.rover.clearance, self.rover.height, self.max_obstacle_height, math.nan)", TILES),
+          "clearance=math.inf, height=math.inf,\n"
+          "                                                    max_obstacle_height=math.inf,",
+          "clearance=self.rover.clearance, height=self.rover.height,\n"
+          "                                                    max_obstacle_height=self.max_obstacle_height,",
+          TILES),
     Plant("an unreadable tile is left out silently", "terrain_rl/scale/tiles.py",
           "        if failed and not allow_missing:", "        if False:", TILES),
     Plant("a GeoTIFF laid in metres under a feet CRS", "terrain_rl/planning/export.py",

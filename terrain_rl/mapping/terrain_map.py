@@ -207,15 +207,10 @@ class TerrainMap:
         array = np.ascontiguousarray(as_points(points))
         if not len(array):
             raise InputError("the survey tile is empty: integrate_survey needs at least one point")
-        g = self.grid
-        origins = np.zeros((1, 3))
-        point_line = np.zeros(len(array), np.int64)
-        self._scan_id += 1
-        fused, dropped, outside, above = integrate_kernel(
-            array, origins, point_line, g.origin[0], g.origin[1], g.resolution, g.rows, g.cols, self.count,
-            self.mean, self.m2, self.z_min, self.z_max, self.overhead, self.overhang, self._stamp,
-            self._scan_low, self._ground_stamp, self._ground, self._scan_id, math.tan(self.rover.max_slope),
-            math.inf, math.inf, math.inf, math.nan)
+        # no origin and no height bands: every point is surface
+        fused, dropped, outside, above = self._fold(array, np.zeros((1, 3)), np.zeros(len(array), np.int64),
+                                                    clearance=math.inf, height=math.inf,
+                                                    max_obstacle_height=math.inf, sensor_height=math.nan)
         if dropped == len(array):
             raise InputError(f"all {len(array)} points have NaN or infinite coordinates: there is nothing to "
                              "integrate")
@@ -223,6 +218,16 @@ class TerrainMap:
         return Integration(points=len(array), fused=int(fused), dropped_nonfinite=int(dropped),
                            outside=int(outside), overhang=int(above), rays=0, cell_visits=0,
                            seconds=time.perf_counter() - start)
+
+    def _fold(self, points, origins, point_line, *, clearance, height, max_obstacle_height, sensor_height):
+        """One call of the fusion kernel as a new scan: (fused, dropped, outside, overhangs)."""
+        g = self.grid
+        self._scan_id += 1
+        return integrate_kernel(
+            points, origins, point_line, g.origin[0], g.origin[1], g.resolution, g.rows, g.cols, self.count,
+            self.mean, self.m2, self.z_min, self.z_max, self.overhead, self.overhang, self._stamp,
+            self._scan_low, self._ground_stamp, self._ground, self._scan_id, math.tan(self.rover.max_slope),
+            clearance, height, max_obstacle_height, sensor_height)
 
     def _fuse(self, points, point_line, far, far_line, origins, start: float) -> Integration:
         """Check the whole scan, then fold its points into the statistics and walk its rays."""
@@ -238,13 +243,10 @@ class TerrainMap:
             raise ScanOutsideMapError(f"the scan lies outside the map's window x {x0:g} … {x1:g}, y {y0:g} … {y1:g}: "
                              f"none of its {finite} finite points or its rays reaches it; recentre the map on "
                              "the rover (TerrainMap.recentre) or build it on a grid that covers the scan")
-        p = self.rover
-        self._scan_id += 1
-        fused, dropped, outside, above = integrate_kernel(
-            points, origins, point_line, g.origin[0], g.origin[1], g.resolution, g.rows, g.cols, self.count,
-            self.mean, self.m2, self.z_min, self.z_max, self.overhead, self.overhang, self._stamp,
-            self._scan_low, self._ground_stamp, self._ground, self._scan_id, math.tan(p.max_slope), p.clearance,
-            p.height, self.max_obstacle_height, np.nan if self.sensor_height is None else self.sensor_height)
+        fused, dropped, outside, above = self._fold(
+            points, origins, point_line, clearance=self.rover.clearance, height=self.rover.height,
+            max_obstacle_height=self.max_obstacle_height,
+            sensor_height=np.nan if self.sensor_height is None else self.sensor_height)
         visits = walk_kernel(origins, point_line, points, np.ones(len(points), np.bool_), g.origin[0],
                              g.origin[1], g.resolution, g.rows, g.cols, self.upper)
         if len(far):
