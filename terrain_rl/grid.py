@@ -115,7 +115,8 @@ class GridSpec:
 
     @classmethod
     def covering(cls, points, cells: int | None = 100, resolution: float | None = None,
-                 margin: float = 0.0, *, trim: float = 0.0, max_cells: int | None = None) -> GridSpec:
+                 margin: float = 0.0, *, trim: float = 0.0, max_cells: int | None = None,
+                 what: str = "cost map") -> GridSpec:
         """The grid over a cloud's x-y extent.
 
         With ``cells`` (the paper's 100 × 100 by default) the grid is ``cells × cells`` square cells whose side
@@ -124,7 +125,8 @@ class GridSpec:
         ``trim`` … ``1 − trim`` quantiles of x and of y, widened by :data:`TRIM_SLACK` of their span (never
         past the extremes), so that a few outliers do not stretch the grid while the cloud's own edge stays in
         (the points left outside are counted as outside by the binning). With
-        ``max_cells``, a resolution that would give more cells is refused before anything is allocated.
+        ``max_cells``, a resolution that would give more cells is refused before anything is allocated (the
+        error names the grid as ``what``).
         """
         array = np.ascontiguousarray(as_points(points))
         x_min, x_max, y_min, y_max, n_finite = finite_bounds_kernel(array)
@@ -148,11 +150,11 @@ class GridSpec:
                 raise InputError(f"grid resolution must be a positive number of metres, got {resolution}")
             # +1 cell so a point on the upper edge still falls inside.
             cols, rows = (np.floor(extent / resolution) + 1).tolist()
-            check_grid_size((rows, cols), max_cells=max_cells)
+            check_grid_size((rows, cols), max_cells=max_cells, what=what)
             return cls(origin=(lo[0], lo[1]), resolution=resolution, shape=(int(rows), int(cols)))
         if cells is None or int(cells) != cells or cells <= 0:
             raise InputError(f"the number of cells must be a positive integer, got {cells}")
-        check_grid_size((cells, cells), max_cells=max_cells)
+        check_grid_size((cells, cells), max_cells=max_cells, what=what)
         side = float(extent.max())
         if side <= 0:
             raise InputError(

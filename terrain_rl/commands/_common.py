@@ -116,3 +116,14 @@ def scan_plan_from_args(args):
                         resolution_deg=0.5, interlaced=True, units=args.units)
     return ScanPlan(lines=args.lines, tilt_start_deg=args.tilt_start, tilt_end_deg=args.tilt_end, fov_deg=args.fov,
                     resolution_deg=args.resolution, interlaced=args.interlaced, units=args.units)
+
+
+def print_missing(failed) -> None:
+    """The summary lines of the tiles ``--allow-missing`` left out."""
+    if not failed:
+        return
+    from ..scale.tiles import describe_failure
+
+    print(f"missing     {len(failed)} tile(s) left out (--allow-missing):")
+    for path, reason in failed:
+        print(f"            {describe_failure(path, reason)}")

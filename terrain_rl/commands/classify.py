@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 
-from ._common import add_cloud_arguments, check_output
+from ._common import add_cloud_arguments, check_output, print_missing
 
 
 def add_parser(subparsers):
@@ -80,8 +80,5 @@ def run_tiles(args, start: float) -> int:
           f"{len(result.written)} tiles labelled by {args.model} ({result.engine}) in "
           f"{time.perf_counter() - start:.1f} s")
     print("classes     " + ", ".join(f"{name} {count}" for name, count in sorted(result.counts.items())))
-    if result.failed:
-        print(f"missing     {len(result.failed)} tile(s) left out (--allow-missing):")
-        for path, reason in result.failed:
-            print(f"            {reason if reason.startswith(path) else path + ': ' + reason}")
+    print_missing(result.failed)
     return 0

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 import time
 
-from ._common import add_cloud_arguments, check_figure, check_output, save_map_and_figure
+from ._common import add_cloud_arguments, check_figure, check_output, print_missing, save_map_and_figure
 
 
 def add_parser(subparsers):
@@ -269,10 +269,7 @@ def run_tiles(args, start: float) -> int:
     print(f"points      {result.points} read, {result.fused} fused, {result.outside} outside the grid, "
           f"{result.dropped_nonfinite} NaN/inf dropped" + (f", {result.filtered} left out by --classes"
                                                             if args.classes else ""))
-    if result.failed:
-        print(f"missing     {len(result.failed)} tile(s) left out (--allow-missing):")
-        for path, reason in result.failed:
-            print(f"            {reason if reason.startswith(path) else path + ': ' + reason}")
+    print_missing(result.failed)
     return print_decision(passable, args.figure, start)
 
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import InputError
-from .tiles import MissingTilesError, _reason, engine
+from .tiles import MissingTilesError, _reason, check_engine, engine
 
 
 @dataclass
@@ -68,8 +68,7 @@ def classify_tiles(paths, model: str, folder, *, client=None, workers: int | Non
     if clash:
         raise InputError(f"tiles {', '.join(clash[0])} would write the same labels file "
                          f"{labels_path(folder, clash[0][0]).name}; give tiles with different names")
-    if workers is not None and (int(workers) != workers or workers < 1):
-        raise InputError(f"--workers must be a whole number ≥ 1, got {workers!r}")
+    check_engine(workers, scheduler)
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise InputError(f"{folder} is a file; several tiles write their labels into a folder (-o FOLDER)")

@@ -38,13 +38,25 @@ WORKER_DEATHS_ALLOWED = 3
 MMAP_THRESHOLD = 64 * 1024 * 1024
 
 
+def describe_failure(path: str, reason: str) -> str:
+    """``path: reason``, without naming the file twice when the reason already starts with it."""
+    return reason if reason.startswith(path) else f"{path}: {reason}"
+
+
+def check_engine(workers, scheduler) -> None:
+    """Refuse a bad ``workers`` and ``workers`` with ``scheduler``, before any tile is touched."""
+    if workers is not None and (int(workers) != workers or workers < 1):
+        raise InputError(f"--workers must be a whole number ≥ 1, got {workers!r}")
+    if workers is not None and scheduler is not None:
+        raise InputError("give --workers (a local cluster) or --scheduler (an existing one), not both")
+
+
 class MissingTilesError(InputError):
     """Tiles that could not be read, with ``failed`` the (path, reason) of each."""
 
     def __init__(self, failed):
         self.failed = tuple(failed)
-        names = "; ".join(reason if reason.startswith(path) else f"{path}: {reason}"
-                          for path, reason in self.failed[:5])
+        names = "; ".join(describe_failure(path, reason) for path, reason in self.failed[:5])
         more = f" (and {len(self.failed) - 5} more)" if len(self.failed) > 5 else ""
         super().__init__(f"{len(self.failed)} tile(s) could not be read: {names}{more}; fix or remove them, or "
                          "pass --allow-missing (allow_missing=True) to map the rest and list them")
@@ -150,17 +162,12 @@ def _reason(exc: Exception) -> str:
 
 def survey_grid(bounds, resolution: float, max_cells: int | None = MAX_CELLS) -> GridSpec:
     """The grid of ``resolution`` m cells over the union of the tiles' bounds (the readable ones)."""
-    if not math.isfinite(resolution) or resolution <= 0:
-        raise InputError(f"the resolution must be a positive number of metres, got {resolution!r}")
     good = [b for b in bounds if not b.error]
     if not good:
         raise InputError("none of the tiles could be read, so there is no extent to map")
-    x0, y0 = min(b.x_min for b in good), min(b.y_min for b in good)
-    x1, y1 = max(b.x_max for b in good), max(b.y_max for b in good)
-    # +1 cell so that a point on the upper edge still falls inside, as GridSpec.covering does
-    cols, rows = int(math.floor((x1 - x0) / resolution)) + 1, int(math.floor((y1 - y0) / resolution)) + 1
-    check_grid_size((rows, cols), max_cells=max_cells, what="survey map")
-    return GridSpec(origin=(x0, y0), resolution=float(resolution), shape=(rows, cols))
+    corners = [(b.x_min, b.y_min, 0.0) for b in good] + [(b.x_max, b.y_max, 0.0) for b in good]
+    return GridSpec.covering(np.array(corners), cells=None, resolution=resolution, max_cells=max_cells,
+                             what="survey map")
 
 
 def tile_window(grid: GridSpec, points: np.ndarray) -> GridSpec | None:
@@ -300,10 +307,7 @@ def map_tiles(paths, grid: GridSpec | None = None, *, resolution: float | None =
     paths = [str(p) for p in paths]
     if not paths:
         raise InputError("give at least one tile")
-    if workers is not None and (int(workers) != workers or workers < 1):
-        raise InputError(f"--workers must be a whole number ≥ 1, got {workers!r}")
-    if workers is not None and scheduler is not None:
-        raise InputError("give --workers (a local cluster) or --scheduler (an existing one), not both")
+    check_engine(workers, scheduler)
     if grid is None and resolution is None:
         raise InputError("give the grid, or the resolution to size one from the tiles' bounds")
     classes = None if classes is None else tuple(int(c) for c in classes)
@@ -331,7 +335,7 @@ def map_tiles(paths, grid: GridSpec | None = None, *, resolution: float | None =
                 from dask.distributed import progress as dask_progress
 
                 dask_progress(futures)
-            result = final.result() if hasattr(final, "result") else final
+            result = final.result()
         else:
             result = _tree((map_tile(p, grid, units, classes) for p in readable), combine)
         failed = early_failures + result.failed
