@@ -316,16 +316,17 @@ def test_a_chain_of_transforms_is_composed_and_interpolated(tmp_path, image):
             ns = 10**9 + k * 250_000_000
             writer.write(moving, ns, store.serialize_cdr(_tf(t, "odom", "base_link", ns, (0.25 * k, 0.0, 0.0),
                                                              k * math.pi / 8), "tf2_msgs/msg/TFMessage"))
-    from terrain_rl.ros.bags import open_bag, pose_from, read_transforms
+    from terrain_rl.rangeimage import Pose
+    from terrain_rl.ros.bags import open_bag, read_transforms
 
     with open_bag(tmp_path / "tf") as reader:
         buffer = read_transforms(reader, tmp_path / "tf")
     for s in (0.1, 0.5, 0.8):
-        pose = pose_from(*buffer.lookup("map", "base_link", 10**9 + int(s * 1e9)))
+        pose = Pose.from_matrix(*buffer.lookup("map", "base_link", 10**9 + int(s * 1e9)))
         # odom frame: (s, 0) turned by s·90°; map frame: odom turned 90° → (−0, s) + (10, 5)
         assert pose.x == pytest.approx(10.0, abs=1e-9) and pose.y == pytest.approx(5.0 + s, abs=1e-9)
         assert pose.yaw == pytest.approx(math.pi / 2 + s * math.pi / 2, abs=1e-9)
-    back = pose_from(*buffer.lookup("base_link", "map", 10**9 + 500_000_000))  # walked backwards
+    back = Pose.from_matrix(*buffer.lookup("base_link", "map", 10**9 + 500_000_000))  # walked backwards
     assert back.yaw == pytest.approx(-(math.pi / 2 + math.pi / 4), abs=1e-9)
     with pytest.raises(InputError, match="no chain of transforms from map to laser"):
         buffer.lookup("map", "laser", 10**9)

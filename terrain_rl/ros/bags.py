@@ -275,9 +275,9 @@ def read_tilting_scans(path, scan_topic: str, tilt_topic: str, *, tilt_joint: st
         pose = None
         if transforms is not None:
             lines_ns = stamps[run]
-            pose = pose_from(*transforms.lookup(*tf_frames, int(lines_ns[len(lines_ns) // 2])))
-            first = pose_from(*transforms.lookup(*tf_frames, int(lines_ns[0])))
-            last = pose_from(*transforms.lookup(*tf_frames, int(lines_ns[-1])))
+            pose = Pose.from_matrix(*transforms.lookup(*tf_frames, int(lines_ns[len(lines_ns) // 2])))
+            first = Pose.from_matrix(*transforms.lookup(*tf_frames, int(lines_ns[0])))
+            last = Pose.from_matrix(*transforms.lookup(*tf_frames, int(lines_ns[-1])))
             turned = abs(math.remainder(last.yaw - first.yaw, 2 * math.pi))
             if np.linalg.norm(last.position - first.position) > MOVING_M or turned > MOVING_RAD:
                 read.moving_sweeps += 1
@@ -321,8 +321,10 @@ class TransformBuffer:
     def __init__(self):
         self.edges: dict = {}
         self.static: set = set()
+        self._sorted: dict = {}  # edge → (its times sorted, their order): sorted once, looked up per sweep
 
     def add(self, parent: str, child: str, stamp_ns: int, translation, quaternion, static: bool) -> None:
+        self._sorted.pop((parent.lstrip("/"), child.lstrip("/")), None)
         entry = self.edges.setdefault((parent.lstrip("/"), child.lstrip("/")), ([], [], []))
         entry[0].append(int(stamp_ns))
         entry[1].append(np.asarray(translation, float))
@@ -334,8 +336,10 @@ class TransformBuffer:
         times, translations, quaternions = self.edges[(parent, child)]
         if (parent, child) in self.static or len(times) == 1:
             return translations[-1], _quaternion_matrix(quaternions[-1])
-        order = np.argsort(times, kind="stable")
-        times = np.asarray(times)[order]
+        if (parent, child) not in self._sorted:
+            order = np.argsort(times, kind="stable")
+            self._sorted[(parent, child)] = (np.asarray(times)[order], order)
+        times, order = self._sorted[(parent, child)]
         if t_ns < times[0] or t_ns > times[-1]:
             raise InputError(f"the transform {parent} → {child} is known from {times[0] / 1e9:.3f} s to "
                              f"{times[-1] / 1e9:.3f} s, not at {t_ns / 1e9:.3f} s")
@@ -377,11 +381,6 @@ class TransformBuffer:
             translation = rotation @ t + translation
             rotation = rotation @ r
         return rotation, translation
-
-
-def pose_from(rotation: np.ndarray, translation: np.ndarray) -> Pose:
-    """The :class:`Pose` of a looked-up rotation and translation (:meth:`Pose.from_matrix`)."""
-    return Pose.from_matrix(rotation, translation)
 
 
 def read_transforms(reader, path) -> TransformBuffer:
