@@ -153,18 +153,22 @@ class TrainConfig:
         return yaml.safe_dump(self.to_dict(), sort_keys=False)
 
 
-def load_config(path) -> TrainConfig:
-    """Read and validate a Zoo-style YAML config (see the module docstring)."""
+def read_yaml(path, what: str = "config file"):
+    """A YAML file's content (safe loader); a missing file or bad YAML names the file."""
     import yaml
 
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        return yaml.safe_load(path.read_text())
     except FileNotFoundError:
-        raise InputError(f"{path}: no such config file") from None
+        raise InputError(f"{path}: no such {what}") from None
     except yaml.YAMLError as exc:
         raise FileFormatError(f"{path}: not valid YAML ({exc})") from None
-    return config_from_dict(data, source=str(path))
+
+
+def load_config(path) -> TrainConfig:
+    """Read and validate a Zoo-style YAML config (see the module docstring)."""
+    return config_from_dict(read_yaml(path), source=str(path))
 
 
 def config_from_dict(data, source: str = "config") -> TrainConfig:

@@ -36,7 +36,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import FileFormatError, InputError
+from ..errors import InputError
 
 DISTRIBUTIONS = ("grid", "choice", "uniform", "loguniform", "randint")
 SWEEP_KEYS = ("base", "timesteps", "num_samples", "max_concurrent", "scheduler", "search", "seed")
@@ -55,17 +55,6 @@ class Sweep:
     scheduler: dict | None = None
     seed: int = 0  #: the search's own seed (random dimensions), not a training seed
     source: str = "sweep"
-
-
-def _read_yaml(path: Path):
-    import yaml
-
-    try:
-        return yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except yaml.YAMLError as exc:
-        raise FileFormatError(f"{path}: not valid YAML ({exc})") from None
 
 
 def _set(mapping: dict, dotted: str, value) -> None:
@@ -96,7 +85,9 @@ def load_sweep(path) -> Sweep:
     """Read and validate a sweep file (see the module docstring); every search key is checked against the
     training config's keys by building the config of one draw."""
     path = Path(path)
-    data = _read_yaml(path)
+    from ..rl.config import config_from_dict, read_yaml
+
+    data = read_yaml(path, "sweep file")
     if not isinstance(data, dict):
         raise InputError(f"{path}: a sweep file is a mapping with base, search and the sweep's settings")
     unknown = sorted(set(data) - set(SWEEP_KEYS))
@@ -105,9 +96,7 @@ def load_sweep(path) -> Sweep:
     if "base" not in data:
         raise InputError(f"{path}: name the training config to sweep over with base: CONFIG.yaml")
     base_path = (path.parent / str(data["base"])).resolve()
-    base = _read_yaml(base_path)
-    from ..rl.config import config_from_dict
-
+    base = read_yaml(base_path)
     config = config_from_dict(base, source=str(base_path))
     search = {}
     for key, spec in (data.get("search") or {}).items():
@@ -231,11 +220,12 @@ def sweep(path, out, address: str | None = None, *, verbose: int = 0) -> SweepRe
     finally:
         if started_here:
             ray.shutdown()
+    from .._atomic import write_text_atomic
+
     rows = []
     for result in grid:
         metrics = result.metrics or {}
-        params = {k: v for k, v in (result.config or {}).items()}
-        rows.append({"params": params, "status": "error" if result.error else "done",
+        rows.append({"params": dict(result.config or {}), "status": "error" if result.error else "done",
                      "error": str(result.error)[:300] if result.error else None,
                      "timesteps": metrics.get("timesteps"), "success": metrics.get("success"),
                      "mean_reward": metrics.get("mean_reward"), "trial_dir": metrics.get("trial_dir")})
@@ -245,12 +235,8 @@ def sweep(path, out, address: str | None = None, *, verbose: int = 0) -> SweepRe
     best = finished[0] if finished else None
     best_path = None
     if best is not None:
-        from .._atomic import write_text_atomic
-
         best_path = out / "best_config.yaml"
         write_text_atomic(best_path, trial_config(plan, best["params"]).to_yaml())
-    from .._atomic import write_text_atomic
-
     write_text_atomic(out / "results.json", json.dumps({"sweep": str(path), "rows": rows}, indent=2, default=str))
     write_text_atomic(out / "results.md", results_table(rows) + "\n")
     return SweepResult(rows, best, best_path, out)
