@@ -156,8 +156,9 @@ def run(args) -> int:
     bar.update(1)
     bar.set_postfix_str("building")
     cost_map = build_costmap(points, grid=grid, method=method, source=source, max_cells=None)
-    if cloud.units.crs_metadata():
-        cost_map.metadata["crs"] = cloud.units.crs_metadata()
+    crs = cloud.units.crs_metadata()
+    if crs:
+        cost_map.metadata["crs"] = crs
     bar.update(1)
     bar.set_postfix_str("writing")
     save_map_and_figure(cost_map, args.output, args.figure,

@@ -91,7 +91,7 @@ def bounds_grid(text: str, resolution: float | None = None, cells: int | None = 
 def load_scans(inputs, poses, units=None, bag_args=None):
     """[(kind, data, pose)] with kind "image" (a RangeImage placed by its pose) or "points" (base-frame points
     and the pose that places them); with ``bag_args`` (--scan-topic or --cloud-topic), every input is a ROS bag
-    whose sweeps (or clouds) all stand at that input's --pose."""
+    (:func:`bag_scans`)."""
     import dataclasses
     from pathlib import Path
 
@@ -152,8 +152,9 @@ def step_method(step: str):
 
 
 def bag_scans(name, args, pose):
-    """A bag's sweeps as placed range images (or its clouds as placed points), all at ``pose``: the rover stood
-    still while it scanned (the paper's stop-scan-go); a bag carries no pose of its own here."""
+    """A bag's sweeps as placed range images (or its clouds as placed points): all at the input's ``pose`` (the
+    rover stood still while it scanned, the paper's stop-scan-go), or each sweep where the bag's transforms put
+    it (--tf-frames)."""
     import dataclasses
 
     from ..errors import InputError
@@ -188,10 +189,11 @@ def run(args) -> int:
         check_figure(args.figure)
     if not math.isfinite(args.resolution) or args.resolution <= 0:
         raise InputError(f"--resolution must be a positive number of metres, got {args.resolution}")
-    if args.classes and not is_survey(args):
+    survey = is_survey(args)
+    if args.classes and not survey:
         raise InputError("--classes selects the LAS classes of survey tiles; it applies to point clouds given "
                          "without --pose")
-    if is_survey(args):
+    if survey:
         return run_tiles(args, start)
     from ._bags import is_bag_request
 
