@@ -9,6 +9,7 @@ is named, as for maps.
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,11 +33,24 @@ def labels_path(folder, tile) -> Path:
     return Path(folder) / f"{Path(tile).stem}.labels.npz"
 
 
+@functools.lru_cache(maxsize=4)
+def _cached_model(model: str, stamp):
+    from ..classify.persistence import load_model
+
+    return load_model(model)
+
+
+def loaded_model(model: str):
+    """The fitted model ``model`` names, loaded once per process (a worker labels many tiles with it); a model
+    file that changes on disk is loaded again."""
+    path = Path(model)
+    return _cached_model(str(model), path.stat().st_mtime_ns if path.is_file() else None)
+
+
 def classify_tile(path, model: str, folder, units: str | None = None) -> dict:
     """One tile's task: its labels file written; returns the points, the class counts and the file (or the
     failure)."""
     from ..classify.labelling import class_counts, label_points, save_labels
-    from ..classify.persistence import load_model
     from ..io import read_points
 
     name = str(path)
@@ -44,7 +58,7 @@ def classify_tile(path, model: str, folder, units: str | None = None) -> dict:
         cloud = read_points(path, units=units)
     except (InputError, OSError, ValueError) as exc:
         return {"failed": (name, _reason(exc))}
-    fitted = load_model(model)
+    fitted = loaded_model(model)
     labels, proba = label_points(fitted, cloud.points)
     out = labels_path(folder, path)
     save_labels(out, fitted, cloud.points, labels, proba)
@@ -55,8 +69,6 @@ def classify_tiles(paths, model: str, folder, *, client=None, workers: int | Non
                    scheduler: str | None = None, units: str | None = None, allow_missing: bool = False,
                    on_dashboard=None) -> TileLabels:
     """Label every tile into ``folder`` (see the module docstring); engines as :func:`map_tiles`."""
-    from ..classify.persistence import load_model
-
     start = time.perf_counter()
     paths = [str(p) for p in paths]
     if not paths:
@@ -72,7 +84,7 @@ def classify_tiles(paths, model: str, folder, *, client=None, workers: int | Non
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise InputError(f"{folder} is a file; several tiles write their labels into a folder (-o FOLDER)")
-    load_model(model)  # a wrong model name fails here, not in every task
+    loaded_model(model)  # a wrong model name fails here, not in every task
     folder.mkdir(parents=True, exist_ok=True)
     with engine(client, workers, scheduler, on_dashboard) as (client, what, dashboard):
         if client is not None:
