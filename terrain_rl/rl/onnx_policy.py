@@ -37,14 +37,14 @@ def export_onnx(policy_path, out, *, opset: int = OPSET) -> Path:
     import torch
 
     from .._atomic import atomic_path
-    from .policy import load_policy, read_policy_header
+    from .policy import DeterministicActor, load_policy, read_policy_header
 
     out = Path(out)
     if out.suffix.lower() != ".onnx":
         raise InputError(f"{out}: an ONNX policy is written as .onnx; name it …/{out.stem or 'policy'}.onnx")
     policy = load_policy(policy_path)
     header = read_policy_header(policy_path)
-    actor = _Actor(policy).eval()
+    actor = DeterministicActor(policy).eval()
     space = policy.observation_space
     missing = [k for k in INPUTS if k not in space.spaces]
     if missing or set(space.spaces) != set(INPUTS):
@@ -67,38 +67,6 @@ def export_onnx(policy_path, out, *, opset: int = OPSET) -> Path:
         onnx.checker.check_model(model)
         onnx.save(model, str(temporary))
     return out
-
-
-def _actor_class():
-    import torch
-    from torch import nn
-
-    class Actor(nn.Module):
-        """The deterministic action of an SB3 actor-critic policy, as one traceable module."""
-
-        def __init__(self, policy):
-            super().__init__()
-            self.policy = policy
-            from gymnasium import spaces
-
-            self.discrete = isinstance(policy.action_space, spaces.Discrete)
-            if not self.discrete:
-                self.register_buffer("low", torch.as_tensor(policy.action_space.low, dtype=torch.float32))
-                self.register_buffer("high", torch.as_tensor(policy.action_space.high, dtype=torch.float32))
-
-        def forward(self, map, goal, speed):  # noqa: A002 (the observation's own key)
-            observation = {"map": map, "goal": goal, "speed": speed}
-            features = self.policy.extract_features(observation, self.policy.pi_features_extractor)
-            scores = self.policy.action_net(self.policy.mlp_extractor.forward_actor(features))
-            if self.discrete:
-                return torch.argmax(scores, dim=1), scores
-            return torch.maximum(torch.minimum(scores, self.high), self.low), scores
-
-    return Actor
-
-
-def _Actor(policy):  # noqa: N802 (a class built on first use, so that importing this module needs no torch)
-    return _actor_class()(policy)
 
 
 class OnnxPolicy:

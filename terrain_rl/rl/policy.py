@@ -61,6 +61,30 @@ class SmallCNN(BaseFeaturesExtractor):
         return torch.cat(parts, dim=1)
 
 
+class DeterministicActor(nn.Module):
+    """The deterministic action of an SB3 actor-critic policy as one traceable module (what the ONNX export
+    traces): SB3's preprocessing, the features extractor, the actor's MLP and action head, then the arg-max
+    (discrete actions) or the mean clipped to the action box; returns ``(action, scores)``."""
+
+    def __init__(self, policy):
+        super().__init__()
+        from gymnasium import spaces
+
+        self.policy = policy
+        self.discrete = isinstance(policy.action_space, spaces.Discrete)
+        if not self.discrete:
+            self.register_buffer("low", torch.as_tensor(policy.action_space.low, dtype=torch.float32))
+            self.register_buffer("high", torch.as_tensor(policy.action_space.high, dtype=torch.float32))
+
+    def forward(self, map, goal, speed):  # noqa: A002 (the observation's own key)
+        observation = {"map": map, "goal": goal, "speed": speed}
+        features = self.policy.extract_features(observation, self.policy.pi_features_extractor)
+        scores = self.policy.action_net(self.policy.mlp_extractor.forward_actor(features))
+        if self.discrete:
+            return torch.argmax(scores, dim=1), scores
+        return torch.maximum(torch.minimum(scores, self.high), self.low), scores
+
+
 def check_compatible(model, observation_space, action_space, what: str) -> None:
     """Raise :class:`InputError` if a loaded model's spaces are not the env's."""
     if model.observation_space != observation_space:
