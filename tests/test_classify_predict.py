@@ -162,3 +162,34 @@ def test_all_nan_rows_are_unknown_for_every_covariance_type(data, covariance_typ
     labels = model.predict(np.full((3, 2), np.nan))
     np.testing.assert_array_equal(labels, [7, 7, 7])
     assert np.isnan(model.predict_proba(np.full((3, 2), np.nan))).all()
+
+
+@pytest.mark.parametrize("covariance_type", ["full", "diag", "tied", "spherical"])
+def test_every_class_and_component_enters_the_scores_in_many_dimensions(covariance_type):
+    """Six correlated features, three classes of three components, rows over several blocks (the scores are
+    one matrix product per block of 4096 rows): every class's log-likelihood, not only the best, equals
+    scikit-learn's, and the posteriors do not depend on the number of threads."""
+    rng = np.random.default_rng(11)
+    mixing = rng.normal(size=(6, 6))
+    X = np.vstack([rng.normal(c, 1.0, (900, 6)) @ mixing for c in (-1.5, 0.0, 2.0)])
+    y = np.repeat([3, 4, 6], 900)
+    X_test = rng.normal(0.0, 2.0, (9000, 6)) @ mixing
+    X_test[5000, 2] = np.nan
+    model = SaliencyGMMClassifier(n_components=3, covariance_type=covariance_type, random_state=0,
+                                  n_jobs=1).fit(X, y)
+    oracle, loglik = _oracle_log_posterior(model, X, y, np.nan_to_num(X_test))
+    finite = np.isfinite(X_test).all(axis=1)
+    np.testing.assert_allclose(model.predict_log_proba(X_test)[finite], oracle[finite], rtol=0, atol=1e-9)
+    threaded = SaliencyGMMClassifier(**{**model.get_params(), "n_jobs": 2}).fit(X, y)
+    labels, posteriors, _, familiarity = threaded.predict_with_rejection(X_test)
+    np.testing.assert_allclose(familiarity[finite], loglik[finite].max(axis=1), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(posteriors[finite], np.exp(oracle[finite]), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(posteriors, model.predict_proba(X_test))
+    np.testing.assert_array_equal(labels[finite], model.classes_[np.argmax(oracle[finite], axis=1)])
+    assert labels[5000] == 7 and np.isnan(posteriors[5000]).all()
+
+
+def test_n_jobs_must_be_a_positive_int(data):
+    X, y, _, _ = data
+    with pytest.raises(InputError, match="n_jobs"):
+        SaliencyGMMClassifier(n_components=1, n_jobs=0).fit(X, y)

@@ -24,11 +24,11 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 
 from ..classes import TerrainClass
 from ..errors import InputError
+from ._gmm_kernels import score
 
 #: Largest number of mixture components tried per class by ``n_components="bic"``.
 DEFAULT_MAX_COMPONENTS = 4
 
-_LOG_2PI = np.log(2.0 * np.pi)
 
 
 class PredictionWithRejection(NamedTuple):
@@ -66,6 +66,9 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
             subset; priors still count them all), which bounds EM's time on large classes. None: all.
         reg_covar: added to covariance diagonals (features are standardised, so this is relative).
         max_iter, n_init, random_state: passed to each ``GaussianMixture``.
+        n_jobs: threads that prediction scores blocks of rows on; None: every core this process may use
+            (prediction is one matrix product per block and a few compiled passes; results do not depend on
+            the number of threads).
 
     Fitted attributes: ``classes_``, ``n_features_in_``, ``feature_set_`` (column names when fitted on a
     :class:`~terrain_rl.features.table.FeatureTable`, else None), ``mixtures_`` (one per class),
@@ -77,7 +80,7 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
     def __init__(self, n_components="bic", covariance_type="full", priors="empirical", reject_threshold=None,
                  random_state=None, *, reject_quantile=None, unknown_label=None,
                  max_components=DEFAULT_MAX_COMPONENTS, max_fit_samples=None, reg_covar=1e-3, max_iter=200,
-                 n_init=1):
+                 n_init=1, n_jobs=None):
         self.n_components = n_components
         self.covariance_type = covariance_type
         self.priors = priors
@@ -90,6 +93,7 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
         self.reg_covar = reg_covar
         self.max_iter = max_iter
         self.n_init = n_init
+        self.n_jobs = n_jobs
 
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()
@@ -116,6 +120,9 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
             raise InputError(f"reject_threshold must be a finite log-likelihood, got {self.reject_threshold}")
         if self.reject_quantile is not None and not 0 < self.reject_quantile < 1:
             raise InputError(f"reject_quantile must be in (0, 1), got {self.reject_quantile}")
+        if self.n_jobs is not None and (isinstance(self.n_jobs, bool) or int(self.n_jobs) != self.n_jobs
+                                        or self.n_jobs < 1):
+            raise InputError(f"n_jobs must be a positive int or None (every core), got {self.n_jobs!r}")
 
     def fit(self, X, y):
         """Fit one Gaussian mixture per class by EM. Rows with NaN features are dropped (with a warning).
@@ -240,43 +247,38 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
         return X
 
     def _class_loglik(self, Z):
-        """log p(z | c) for every finite row, shape (n, classes)."""
-        out = np.empty((Z.shape[0], len(self.mixtures_)))
-        if Z.shape[0] == 0:
-            return out
-        for index, mixture in enumerate(self.mixtures_):
-            out[:, index] = _mixture_loglik(mixture, Z)
-        return out
+        """log p(z | c) of standardised rows (all finite), shape (n, classes)."""
+        d = Z.shape[1]
+        return score(self.mixtures_, Z, np.zeros(d), np.ones(d), threads=self.n_jobs).loglik
 
     @staticmethod
     def _best_class_loglik(loglik):
         return loglik.max(axis=1)
 
-    def _joint(self, X):
-        """(finite-row mask, log p(x | c) of those rows)."""
-        finite = np.isfinite(X).all(axis=1)
-        Z = (X[finite] - self.mean_) / self.scale_
-        return finite, self._class_loglik(Z)
+    def _scores(self, X, decide: bool = False):
+        return score(self.mixtures_, X, self.mean_, self.scale_, self.class_log_prior_ if decide else None,
+                     threads=self.n_jobs)
 
     def predict_log_proba(self, X):
         """log P(c | x), shape (n, classes); NaN rows for samples with NaN features."""
         X = self._validated(X)
-        finite, loglik = self._joint(X)
-        joint = loglik + self.class_log_prior_
+        scores = self._scores(X)
+        finite = scores.finite
+        joint = scores.loglik[finite] + self.class_log_prior_
         out = np.full((X.shape[0], self.classes_.size), np.nan)
         out[finite] = joint - _logsumexp_rows(joint)[:, None]
         return out
 
     def predict_proba(self, X):
         """P(c | x) by Bayes' rule, shape (n, classes); rows sum to 1 (NaN for samples with NaN features)."""
-        return np.exp(self.predict_log_proba(X))
+        return self._scores(self._validated(X), decide=True).posteriors
 
     def score_samples(self, X):
         """The best class log-likelihood max_c log p(x | c) (familiarity; rejection compares it)."""
         X = self._validated(X)
-        finite, loglik = self._joint(X)
+        scores = self._scores(X)
         out = np.full(X.shape[0], np.nan)
-        out[finite] = self._best_class_loglik(loglik)
+        out[scores.finite] = self._best_class_loglik(scores.loglik[scores.finite])
         return out
 
     def predict(self, X):
@@ -319,21 +321,15 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
         The four come back as a :class:`PredictionWithRejection` (a named tuple, so it unpacks as one).
         """
         X = self._validated(X)
-        finite, loglik = self._joint(X)
-        joint = loglik + self.class_log_prior_
-        proba = np.full((X.shape[0], self.classes_.size), np.nan)
-        proba[finite] = np.exp(joint - _logsumexp_rows(joint)[:, None])
-        best = np.argmax(joint, axis=1)
+        finite, _, proba, best, familiarity = self._scores(X, decide=True)
         rejected = np.zeros(X.shape[0], dtype=bool)
-        familiarity = np.full(X.shape[0], np.nan)
-        familiarity[finite] = self._best_class_loglik(loglik)
         if self.threshold_ is not None:
             rejected[finite] = familiarity[finite] < self.threshold_
-        if rejected.any() or not finite.all():
+        all_finite = bool(finite.all())
+        if rejected.any() or not all_finite:
             # The unknown label joins the classes in one array, so labels keep a common dtype.
             choices = np.concatenate([self.classes_, np.asarray([self._unknown()])])
-            pick = np.full(X.shape[0], self.classes_.size)
-            pick[finite] = np.where(rejected[finite], self.classes_.size, best)
+            pick = np.where(finite & ~rejected, best, self.classes_.size)
             labels = choices[pick]
         else:
             labels = self.classes_[best]
@@ -356,41 +352,3 @@ def _logsumexp_rows(a: np.ndarray) -> np.ndarray:
     """log Σ exp over axis 1 (finite inputs), without scipy's generic-array overhead."""
     top = a.max(axis=1)
     return top + np.log(np.exp(a - top[:, None]).sum(axis=1))
-
-
-#: Rows per block in prediction: keeps each component's temporaries in cache.
-_BLOCK = 32768
-
-
-def _mixture_loglik(mixture: GaussianMixture, Z: np.ndarray) -> np.ndarray:
-    """log p(z) of a fitted mixture: the quantity of ``mixture.score_samples``, in cache-sized blocks."""
-    if mixture.covariance_type not in ("full", "diag"):
-        return mixture.score_samples(Z)
-    n, d = Z.shape
-    k_count = mixture.n_components
-    log_weights = np.log(mixture.weights_)
-    chol = mixture.precisions_cholesky_
-    if mixture.covariance_type == "full":
-        log_det = np.array([np.sum(np.log(np.diag(c))) for c in chol])
-        shift = np.einsum("kd,kde->ke", mixture.means_, chol)
-    else:
-        log_det = np.sum(np.log(chol), axis=1)
-        precision = chol**2
-        linear = (mixture.means_ * precision).T
-        offset = np.sum(mixture.means_**2 * precision, axis=1)
-    const = log_weights + log_det - 0.5 * d * _LOG_2PI
-    out = np.empty(n)
-    for start in range(0, n, _BLOCK):
-        block = Z[start:start + _BLOCK]
-        per_component = np.empty((block.shape[0], k_count))
-        if mixture.covariance_type == "full":
-            for k in range(k_count):
-                y = block @ chol[k]
-                y -= shift[k]
-                per_component[:, k] = np.einsum("ij,ij->i", y, y)
-        else:
-            per_component[:] = (block * block) @ precision.T - 2.0 * (block @ linear) + offset
-        per_component *= -0.5
-        per_component += const
-        out[start:start + _BLOCK] = per_component[:, 0] if k_count == 1 else _logsumexp_rows(per_component)
-    return out
