@@ -4,7 +4,7 @@ log N(z | μ, Σ) is a quadratic in z: −½ zᵀPz + (Pμ)ᵀz + const with P =
 z_i z_j (i ≤ j) turns every component of every class into one column of a single matrix product, which BLAS
 runs near the core's peak, instead of one triangular solve per component. The log-sum-exps that follow (over
 each class's components, then over the classes) are compiled kernels around NumPy's vectorised ``exp``.
-Blocks of rows are independent, so they run on a few threads: GEMM, ``exp`` and the kernels release the GIL.
+Blocks of rows are independent, so they run on a few threads (:mod:`._blocks`).
 
 The expansion is exact algebra; in float64 it agrees with scikit-learn's ``score_samples`` to about 1e-12 on
 standardised features (the tests hold it to 1e-9).
@@ -12,13 +12,13 @@ standardised features (the tests hold it to 1e-9).
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numba
 import numpy as np
+
+from ._blocks import run_in_blocks
 
 _LOG_2PI = np.log(2.0 * np.pi)
 
@@ -194,13 +194,6 @@ def _score_block(bank: QuadraticBank, x, mean, scale, loglik, finite) -> None:
     _class_loglik_kernel(scores, bank.class_start, best, loglik)
 
 
-def available_threads() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
-
-
 class Scores(NamedTuple):
     """:func:`score`'s result; ``posteriors``, ``best`` and ``familiarity`` only when priors were given."""
 
@@ -230,8 +223,7 @@ def score(mixtures, X: np.ndarray, mean: np.ndarray, scale: np.ndarray, log_prio
         best = np.empty(n, dtype=np.int64)
         familiarity = np.empty(n)
 
-    def run(start):
-        rows = slice(start, start + BLOCK_ROWS)
+    def run(rows):
         _score_block(bank, X[rows], mean, scale, loglik[rows], finite[rows])
         if decide:
             _joint_shift_kernel(loglik[rows], log_prior, finite[rows], posteriors[rows], best[rows],
@@ -239,18 +231,7 @@ def score(mixtures, X: np.ndarray, mean: np.ndarray, scale: np.ndarray, log_prio
             np.exp(posteriors[rows], out=posteriors[rows])
             _normalise_rows_kernel(posteriors[rows])
 
-    starts = range(0, n, BLOCK_ROWS)
-    threads = min(available_threads() if threads is None else int(threads), len(starts))
-    if threads <= 1:
-        for start in starts:
-            run(start)
-    else:
-        from threadpoolctl import threadpool_limits
-
-        # The blocks are the parallelism: a multi-threaded GEMM inside each thread would oversubscribe.
-        with threadpool_limits(1, user_api="blas"), ThreadPoolExecutor(threads) as pool:
-            for _ in pool.map(run, starts):
-                pass
+    run_in_blocks(run, n, BLOCK_ROWS, threads)
     if decide:
         return Scores(finite, loglik, posteriors, best, familiarity)
     return Scores(finite, loglik, None, None, None)

@@ -22,30 +22,76 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from .._atomic import save_npz_atomic
 from ..classes import TerrainClass
 from ..errors import FileFormatError, InputError
+from ._blocks import run_in_blocks
 
 BOOSTED_FORMAT = "terrain_rl.boosted_classifier"
 BOOSTED_VERSION = 1
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def forest_raw_kernel(X, tree_class, tree_start, feature, threshold, missing_left, left, right, is_leaf, value,
-                      baseline, out):
-    """Raw scores: ``baseline`` plus, for every tree, the leaf value X's row reaches, added to the tree's class.
-    A NaN goes to the side the tree learned for missing values; otherwise x ≤ threshold goes left."""
+@numba.njit(cache=True, nogil=True, inline="always")
+def _descend(X, row, node, feature, split, child, nan_right):
+    """One level down a tree: x ≤ threshold goes left (child 0); NaN goes to the side learned for it."""
+    x = X[row, feature[node]]
+    return child[node, np.int32(x > split[node]) | (np.int32(x != x) & nan_right[node])]
+
+
+@numba.njit(cache=True, nogil=True)
+def forest_raw_kernel(X, roots, tree_class, feature, split, child, nan_right, baseline, out):
+    """Raw scores: ``baseline`` plus, for every tree, the value of the leaf X's row reaches, added to the
+    tree's class, trees in order (so the sums are the fitted model's to the last bit).
+
+    Nodes are packed (:func:`pack_forest`): ``feature`` −1 marks a leaf, whose value is in ``split``;
+    ``child`` holds absolute node indices. Trees are the outer loop, so one tree's nodes stay in cache while a
+    block of rows walks it, and four rows walk it in lockstep: their loads are independent, so the core
+    overlaps them (about twice as fast as one row at a time).
+    """
     n = X.shape[0]
     for i in range(n):
         for k in range(baseline.shape[0]):
             out[i, k] = baseline[k]
-        for t in range(tree_start.shape[0] - 1):
-            node = tree_start[t]
-            while not is_leaf[node]:
-                x = X[i, feature[node]]
-                if math.isnan(x):
-                    go_left = missing_left[node]
-                else:
-                    go_left = x <= threshold[node]
-                node = tree_start[t] + (left[node] if go_left else right[node])
-            out[i, tree_class[t]] += value[node]
+    for t in range(roots.shape[0]):
+        root, c = roots[t], tree_class[t]
+        i = 0
+        while i + 4 <= n:
+            n0 = n1 = n2 = n3 = root
+            while feature[n0] >= 0 or feature[n1] >= 0 or feature[n2] >= 0 or feature[n3] >= 0:
+                if feature[n0] >= 0:
+                    n0 = _descend(X, i, n0, feature, split, child, nan_right)
+                if feature[n1] >= 0:
+                    n1 = _descend(X, i + 1, n1, feature, split, child, nan_right)
+                if feature[n2] >= 0:
+                    n2 = _descend(X, i + 2, n2, feature, split, child, nan_right)
+                if feature[n3] >= 0:
+                    n3 = _descend(X, i + 3, n3, feature, split, child, nan_right)
+            out[i, c] += split[n0]
+            out[i + 1, c] += split[n1]
+            out[i + 2, c] += split[n2]
+            out[i + 3, c] += split[n3]
+            i += 4
+        while i < n:
+            node = root
+            while feature[node] >= 0:
+                node = _descend(X, i, node, feature, split, child, nan_right)
+            out[i, c] += split[node]
+            i += 1
+
+
+def pack_forest(forest: dict) -> tuple:
+    """The exported forest (:data:`FOREST_ARRAYS`) in the kernel's layout: (roots, tree_class, feature,
+    split, child, nan_right, baseline)."""
+    starts = forest["tree_start"]
+    first = np.repeat(starts[:-1], np.diff(starts))
+    leaf = forest["is_leaf"]
+    child = np.empty((starts[-1], 2), np.int64)
+    child[:, 0] = np.where(leaf, 0, first + forest["left"])
+    child[:, 1] = np.where(leaf, 0, first + forest["right"])
+    return (np.ascontiguousarray(starts[:-1]), np.ascontiguousarray(forest["tree_class"]),
+            np.where(leaf, -1, forest["feature"]), np.where(leaf, forest["value"], forest["threshold"]),
+            child, (~forest["missing_left"]).astype(np.int32), np.ascontiguousarray(forest["baseline"]))
+
+
+#: Rows per block of prediction (one thread's unit of work).
+PREDICT_BLOCK_ROWS = 2048
 
 
 class BoostedTerrainClassifier(ClassifierMixin, BaseEstimator):
@@ -63,6 +109,8 @@ class BoostedTerrainClassifier(ClassifierMixin, BaseEstimator):
         unknown_label: the label of rejected rows; None means ``TerrainClass.UNKNOWN`` (7) for integer labels
             and ``"unknown"`` for string labels.
         random_state: seeds the held-out split and the trees.
+        n_jobs: threads that prediction walks blocks of rows on; None: every core this process may use (the
+            result does not depend on it).
 
     Fitted attributes: ``classes_``, ``n_features_in_``, ``feature_set_`` (column names of a FeatureTable, or
     None), ``temperature_``, ``n_iter_``, and the exported trees ``forest_`` (a dict of arrays).
@@ -70,7 +118,7 @@ class BoostedTerrainClassifier(ClassifierMixin, BaseEstimator):
 
     def __init__(self, max_iter=200, learning_rate=0.1, max_leaf_nodes=31, min_samples_leaf=20,
                  l2_regularization=0.0, class_weight=None, calibration_fraction=0.1, reject_threshold=None,
-                 unknown_label=None, random_state=None):
+                 unknown_label=None, random_state=None, n_jobs=None):
         self.max_iter = max_iter
         self.learning_rate = learning_rate
         self.max_leaf_nodes = max_leaf_nodes
@@ -81,6 +129,7 @@ class BoostedTerrainClassifier(ClassifierMixin, BaseEstimator):
         self.reject_threshold = reject_threshold
         self.unknown_label = unknown_label
         self.random_state = random_state
+        self.n_jobs = n_jobs
 
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()
@@ -88,6 +137,9 @@ class BoostedTerrainClassifier(ClassifierMixin, BaseEstimator):
         return tags
 
     def _check_params(self):
+        if self.n_jobs is not None and (isinstance(self.n_jobs, bool) or int(self.n_jobs) != self.n_jobs
+                                        or self.n_jobs < 1):
+            raise InputError(f"n_jobs must be a positive int or None (every core), got {self.n_jobs!r}")
         if not 0.0 <= float(self.calibration_fraction) < 0.5:
             raise InputError(f"calibration_fraction must be in [0, 0.5), got {self.calibration_fraction!r}")
         if self.reject_threshold is not None and not 0.0 <= float(self.reject_threshold) <= 1.0:
@@ -144,11 +196,14 @@ class BoostedTerrainClassifier(ClassifierMixin, BaseEstimator):
         return validate_data(self, X, reset=False, ensure_all_finite="allow-nan")
 
     def _raw(self, X):
-        f = self.forest_
+        packed = pack_forest(self.forest_)
         X = np.ascontiguousarray(X, dtype=np.float64)
-        out = np.empty((X.shape[0], f["baseline"].size))
-        forest_raw_kernel(X, f["tree_class"], f["tree_start"], f["feature"], f["threshold"], f["missing_left"],
-                          f["left"], f["right"], f["is_leaf"], f["value"], f["baseline"], out)
+        out = np.empty((X.shape[0], self.forest_["baseline"].size))
+
+        def run(rows):
+            forest_raw_kernel(X[rows], *packed, out[rows])
+
+        run_in_blocks(run, X.shape[0], PREDICT_BLOCK_ROWS, self.n_jobs)
         return out
 
     def decision_function(self, X):

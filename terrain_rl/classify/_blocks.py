@@ -1,0 +1,33 @@
+"""Prediction over blocks of rows on a few threads: the compiled kernels and NumPy release the GIL, and blocks
+are independent, so the result does not depend on the number of threads."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+
+
+def available_threads() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def run_in_blocks(run: Callable[[slice], None], n: int, block_rows: int, threads: int | None = None) -> None:
+    """Call ``run(rows)`` for every block of ``block_rows`` rows of ``n``, on ``threads`` threads (default:
+    :func:`available_threads`)."""
+    blocks = [slice(start, min(start + block_rows, n)) for start in range(0, n, block_rows)]
+    threads = min(available_threads() if threads is None else int(threads), len(blocks))
+    if threads <= 1:
+        for rows in blocks:
+            run(rows)
+        return
+    from threadpoolctl import threadpool_limits
+
+    # The blocks are the parallelism: a multi-threaded BLAS call inside each thread would oversubscribe.
+    with threadpool_limits(1, user_api="blas"), ThreadPoolExecutor(threads) as pool:
+        for _ in pool.map(run, blocks):
+            pass
