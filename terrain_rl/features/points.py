@@ -1,6 +1,7 @@
 """Per-point saliency features (Vandapel et al. 2004) at one or more neighbourhood scales.
 
-For every point, the covariance of its neighbourhood (from a ``scipy.spatial.cKDTree``) gives eigenvalues
+For every point, the covariance of its neighbourhood (radii: a ``scipy.spatial.cKDTree``; k nearest: the exact
+compiled grid search of :mod:`._knn`, about 4 × faster than the tree's query) gives eigenvalues
 λ0 ≥ λ1 ≥ λ2 and the λ2 eigenvector (the normal). From them: scatter λ2, linear λ0 − λ1, surface λ1 − λ2
 (divided by λ0 when ``normalize``), verticality 1 − |n_z|, and height statistics of the neighbourhood.
 
@@ -26,6 +27,7 @@ from scipy.spatial import cKDTree
 from ..errors import InputError
 from ..grid import GridSpec, as_points
 from ._eigen_kernel import eigh3_kernel
+from ._knn import knn_cell_order
 from .cells import cell_features_of_points
 from .eigen import saliencies
 from .grid import bin_points
@@ -107,7 +109,7 @@ def pair_moments_kernel(points, pairs, radii2, moments, z_lo, z_hi):
 def knn_moments_kernel(points, index, limits, moments, z_lo, z_hi):
     """Moments (as in :func:`pair_moments_kernel`) over each point's nearest neighbours, sorted by distance.
 
-    ``index`` (N, K) from a k-d tree query, the point itself first; scale s uses the first ``limits[s]``.
+    ``index`` (N, K) from a nearest-neighbour search, the point itself first; scale s uses the first ``limits[s]``.
     """
     n = points.shape[0]
     width = index.shape[1]
@@ -219,26 +221,27 @@ def point_features(points, radius: float | None = None, scales=None, *, k=None,
     finite = np.isfinite(array).all(axis=1)
     if not finite.any():
         raise InputError(f"all {n} points have NaN or infinite coordinates: there are no features to compute")
-    # Centre on a point of the cloud so the tree's squared distances keep their digits at 10^6 m offsets.
-    centred = np.ascontiguousarray(array[finite] - array[finite][0])
+    # Centre on a point of the cloud so the searches' squared distances keep their digits at 10^6 m offsets.
+    kept = array if finite.all() else array[finite]
+    centred = np.ascontiguousarray(kept - kept[0])
     m = centred.shape[0]
     scales_n = len(radii)
-    tree = cKDTree(centred)
     moments = np.zeros((m, scales_n, 10))
     moments[:, :, 0] = 1.0
     z_lo = np.zeros((m, scales_n))
     z_hi = np.zeros((m, scales_n))
     if k is None:
-        pairs = tree.query_pairs(float(radii.max()), output_type="ndarray")
+        pairs = cKDTree(centred).query_pairs(float(radii.max()), output_type="ndarray")
         pair_moments_kernel(centred, pairs.astype(np.int64, copy=False), np.square(radii), moments, z_lo, z_hi)
     else:
-        # Querying in the tree's own order keeps consecutive queries in cache (about 25 % faster).
-        order = tree.indices
-        width = min(int(limits.max()), m)
-        _, found = tree.query(centred[order], k=width)
-        index = np.empty((m, width), dtype=np.int64)
-        index[order] = found.reshape(m, width)
-        knn_moments_kernel(centred, index, limits, moments, z_lo, z_hi)
+        # The exact grid search (_knn), in its own cell order: consecutive rows are neighbours, so the moments
+        # kernel finds their points in cache; the moments then go back to the points' order (np.take is
+        # several times faster than fancy indexing here).
+        order, index = knn_cell_order(centred, min(int(limits.max()), m))
+        knn_moments_kernel(np.take(centred, order, axis=0), index, limits, moments, z_lo, z_hi)
+        rank = np.empty(m, dtype=np.int64)
+        rank[order] = np.arange(m)
+        moments, z_lo, z_hi = (np.take(a, rank, axis=0) for a in (moments, z_lo, z_hi))
     cov = np.empty((scales_n, m, 6))
     moments_to_covariance_kernel(moments, cov)
     counts = moments[:, :, 0].T.astype(np.int64)
@@ -262,8 +265,10 @@ def point_features(points, radius: float | None = None, scales=None, *, k=None,
                      z_hi_s - z_lo_s, -z_lo_s, z_hi_s)
         columns.extend(per_scale)
         names.extend(f"{feature}@{label}" for feature in POINT_FEATURES)
-    values = np.full((n, len(columns)), np.nan)
-    values[finite] = np.column_stack(columns)
+    values = np.column_stack(columns)
+    if m < n:
+        values, kept_values = np.full((n, len(columns)), np.nan), values
+        values[finite] = kept_values
     neighbors = np.zeros((n, scales_n), dtype=np.int64)
     neighbors[finite] = counts.T
     table = FeatureTable(values, tuple(names), neighbors)
