@@ -1,4 +1,4 @@
-"""The planted bugs of issues 10, 12, 14 and 15: each is planted in a copy of the tree and the suite's tests must fail.
+"""The planted bugs of issues 10, 12, 13, 14 and 15: each is planted in a copy of the tree; the tests must fail.
 
 These are the hand-made bugs that once survived the suite (five of thirteen did), kept as a standing check
 beside the mutation run: a bug a reviewer would plausibly write, in the code that decides what is lethal.
@@ -160,6 +160,20 @@ PLANTS = [
     Plant("the physics rover's collisions counted in no column", "terrain_rl/rl/evaluate.py",
           'crash = [r for r in res if r["status"] not in ("goal", "timeout")]',
           'crash = [r for r in res if r["status"] in ("crash", "off_map")]', ("tests/test_evaluate_workers.py",)),
+    # issue 13: the exact k-nearest search, the two GMM scoring passes and the lockstep tree walk
+    Plant("kNN search skips the last cell of its chord", "terrain_rl/features/_knn.py",
+          "_index((qu + reach - lo_u) * inv, nu) + 1):", "_index((qu + reach - lo_u) * inv, nu)):",
+          ("tests/test_features_knn.py",)),
+    Plant("GMM quadratic forms count each cross term once", "terrain_rl/classify/_gmm_kernels.py",
+          "np.where(rows == cols, 1.0, 2.0)", "np.where(rows == cols, 1.0, 1.0)", ("tests/test_classify_predict.py",)),
+    Plant("GMM class log-likelihood drops its last component", "terrain_rl/classify/_gmm_kernels.py",
+          "            for k in range(class_start[c], class_start[c + 1]):\n"
+          "                total += exp_scores[r, k]",
+          "            for k in range(class_start[c], class_start[c + 1] - 1):\n"
+          "                total += exp_scores[r, k]",
+          ("tests/test_classify_predict.py",)),
+    Plant("boosted lockstep gives the fourth row the third's leaf", "terrain_rl/classify/boosted.py",
+          "out[i + 3, c] += split[n3]", "out[i + 3, c] += split[n2]", ("tests/test_classify_boosted.py",)),
 ]
 
 
