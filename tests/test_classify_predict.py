@@ -167,7 +167,7 @@ def test_all_nan_rows_are_unknown_for_every_covariance_type(data, covariance_typ
 @pytest.mark.parametrize("covariance_type", ["full", "diag", "tied", "spherical"])
 def test_every_class_and_component_enters_the_scores_in_many_dimensions(covariance_type):
     """Six correlated features, three classes of three components, rows over several blocks (the scores are
-    one matrix product per block of 4096 rows): every class's log-likelihood, not only the best, equals
+    one matrix product per block of 2048 rows): every class's log-likelihood, not only the best, equals
     scikit-learn's, and the posteriors do not depend on the number of threads."""
     rng = np.random.default_rng(11)
     mixing = rng.normal(size=(6, 6))
@@ -193,3 +193,21 @@ def test_n_jobs_must_be_a_positive_int(data):
     X, y, _, _ = data
     with pytest.raises(InputError, match="n_jobs"):
         SaliencyGMMClassifier(n_components=1, n_jobs=0).fit(X, y)
+
+
+def test_the_scores_exponential_is_accurate_to_a_few_ulps():
+    """The compiled exp the component sums use: within 4 ulp of NumPy's from −700 to 700 (the scores it gets are
+    ≤ 0), including exact powers of two and zero; below −700 it stops at exp(−700)."""
+    from terrain_rl.classify._gmm_kernels import _exp_kernel
+
+    rng = np.random.default_rng(5)
+    x = np.concatenate([rng.uniform(-700, 0, 20000), rng.uniform(-1, 1, 5000), rng.uniform(0, 700, 2000),
+                        np.log(2.0) * np.arange(-1000, 1001), [0.0, -700.0, 700.0]]).reshape(-1, 1)
+    x = x[np.all(np.abs(x) <= 700, axis=1)]
+    got = x.copy()
+    _exp_kernel(got, np.empty_like(got))
+    want = np.exp(x)
+    assert np.max(np.abs(got - want) / want) <= 4 * np.finfo(float).eps
+    below = np.array([[-701.0, -745.0, -1e300, -np.inf]])
+    _exp_kernel(below, np.empty_like(below))
+    np.testing.assert_array_equal(below, np.exp(-700.0))

@@ -3,7 +3,7 @@
 log N(z | μ, Σ) is a quadratic in z: −½ zᵀPz + (Pμ)ᵀz + const with P = Σ⁻¹. Writing zᵀPz over the products
 z_i z_j (i ≤ j) turns every component of every class into one column of a single matrix product, which BLAS
 runs near the core's peak, instead of one triangular solve per component. The log-sum-exps that follow (over
-each class's components, then over the classes) are compiled kernels around NumPy's vectorised ``exp``.
+each class's components, then over the classes) are compiled passes, with an ``exp`` the compiler vectorises.
 Blocks of rows are independent, so they run on a few threads (:mod:`._blocks`).
 
 The expansion is exact algebra; in float64 it agrees with scikit-learn's ``score_samples`` to about 1e-12 on
@@ -12,6 +12,7 @@ standardised features (the tests hold it to 1e-9).
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -23,14 +24,14 @@ from ._blocks import run_in_blocks
 _LOG_2PI = np.log(2.0 * np.pi)
 
 #: Rows per block: each block's products and scores stay in the core's cache.
-BLOCK_ROWS = 4096
+BLOCK_ROWS = 2048
 
 
 @dataclass(frozen=True)
 class QuadraticBank:
     """All components of all classes as columns: ``scores = [z_i z_j …, z, 1] @ weights``."""
 
-    full: bool  # products of all pairs i ≤ j (row-major), or only the squares (every precision diagonal)
+    full: bool  # products z_i z_j of z extended by a 1 (i ≤ j, row-major), or [z_i², z, 1] (diagonal precisions)
     weights: np.ndarray  # (pairs + features + 1, components): quadratic, linear and constant parts
     class_start: np.ndarray  # (classes + 1,) each class's first column
 
@@ -64,13 +65,21 @@ def quadratic_bank(mixtures) -> QuadraticBank:
     P = np.concatenate(precisions)
     mu = np.concatenate(means)
     diagonal = all(np.count_nonzero(p - np.diag(np.diag(p))) == 0 for p in P)
-    rows, cols = (np.arange(d), np.arange(d)) if diagonal else np.triu_indices(d)
-    quadratic = -0.5 * P[:, rows, cols] * np.where(rows == cols, 1.0, 2.0)
     linear = np.einsum("kij,kj->ki", P, mu)
     constant = (np.concatenate(log_weights) + np.concatenate(log_dets) - 0.5 * d * _LOG_2PI
                 - 0.5 * np.einsum("ki,ki->k", linear, mu))
-    weights = np.ascontiguousarray(np.vstack([quadratic.T, linear.T, constant[None, :]]))
-    return QuadraticBank(not diagonal, weights,
+    if diagonal:
+        squares = -0.5 * np.diagonal(P, axis1=1, axis2=2)
+        weights = np.vstack([squares.T, linear.T, constant[None, :]])
+    else:
+        # z extended by a 1: every term, quadratic, linear and constant, is a product z_i z_j with i ≤ j ≤ d
+        extended = np.zeros((P.shape[0], d + 1, d + 1))
+        extended[:, :d, :d] = -0.5 * P
+        extended[:, :d, d] = extended[:, d, :d] = 0.5 * linear
+        extended[:, d, d] = constant
+        rows, cols = np.triu_indices(d + 1)
+        weights = (extended[:, rows, cols] * np.where(rows == cols, 1.0, 2.0)).T
+    return QuadraticBank(not diagonal, np.ascontiguousarray(weights),
                          np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64))
 
 
@@ -90,25 +99,23 @@ def _standardise_row(x, mean, scale, z) -> bool:
 
 @numba.njit(cache=True, nogil=True)
 def _full_terms_kernel(x, mean, scale, terms, finite):
-    """Each row's terms of the quadratic forms: the products z_i z_j (i ≤ j, row-major), then z, then 1, with
-    z = (x − mean) / scale. A row with a non-finite value is flagged and scored on zeros (its result is
-    discarded)."""
+    """Each row's terms of the quadratic forms: the products z_i z_j (i ≤ j, row-major) of z = (x − mean) /
+    scale extended by a 1, so the linear and constant terms are products too. A row with a non-finite value is
+    flagged and scored on zeros (its result is discarded)."""
     n, d = x.shape
-    z = np.empty(d)
+    z = np.empty(d + 1)
+    z[d] = 1.0
     for r in range(n):
-        finite[r] = _standardise_row(x[r], mean, scale, z)
+        finite[r] = _standardise_row(x[r], mean, scale, z[:d])
         row = terms[r]
         t = 0
-        for i in range(d):
-            # a slice per i lets the compiler vectorise the products (indexing the 2-D array does not)
-            segment = row[t:t + d - i]
+        for i in range(d + 1):
+            # a slice per i, and no other store in the loop, let the compiler vectorise the products
+            segment = row[t:t + d + 1 - i]
             zi = z[i]
-            for j in range(d - i):
+            for j in range(d + 1 - i):
                 segment[j] = zi * z[i + j]
-            t += d - i
-        for i in range(d):
-            row[t + i] = z[i]
-        row[t + d] = 1.0
+            t += d + 1 - i
 
 
 @numba.njit(cache=True, nogil=True)
@@ -135,6 +142,51 @@ def _shift_by_class_best_kernel(scores, class_start, best):
             best[r, c] = top
             for k in range(class_start[c], class_start[c + 1]):
                 scores[r, k] -= top
+
+
+#: Cody and Waite's split of ln 2 (fdlibm's): n · LN2_HI is exact for the n an exponent can take.
+_LN2_HI, _LN2_LO = 6.93147180369123816490e-01, 1.90821492927058770002e-10
+_LOG2_E = 1.4426950408889634
+#: 1.5 · 2^52: adding it rounds x · log2 e to an integer, which then sits in the sum's low bits.
+_SHIFTER = 6755399441055744.0
+_SHIFTER_BITS = int(np.array([_SHIFTER]).view(np.int64)[0])
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _exp_kernel(values, scratch):
+    """exp in place, to ~1.5 ulp, for values ≤ 700 (here: scores shifted by their class's best, all ≤ 0);
+    below −700 it gives exp(−700), which beside the best component's 1 is nothing.
+
+    exp(x) = 2^n · exp(r), n = round(x · log2 e), |r| ≤ ln 2 / 2, exp(r) by its Taylor series to r¹² (the
+    remainder is < 2e-16 relative), 2^n built from n's bits. Written as three branch-free loops over
+    contiguous memory so that the compiler vectorises them: twice as fast as NumPy's exp, which is scalar for
+    float64 on AVX2 cores (and llvmlite has no vector math library to call)."""
+    flat = values.reshape(-1)
+    powers = scratch.reshape(-1)[:flat.size]
+    for i in range(flat.size):
+        x = max(flat[i], -700.0)
+        shifted = x * _LOG2_E + _SHIFTER
+        n = shifted - _SHIFTER
+        r = (x - n * _LN2_HI) - n * _LN2_LO
+        p = 1.0 / 479001600.0
+        p = p * r + 1.0 / 39916800.0
+        p = p * r + 1.0 / 3628800.0
+        p = p * r + 1.0 / 362880.0
+        p = p * r + 1.0 / 40320.0
+        p = p * r + 1.0 / 5040.0
+        p = p * r + 1.0 / 720.0
+        p = p * r + 1.0 / 120.0
+        p = p * r + 1.0 / 24.0
+        p = p * r + 1.0 / 6.0
+        p = p * r + 0.5
+        p = p * r + 1.0
+        flat[i] = p * r + 1.0
+        powers[i] = shifted
+    bits = powers.view(np.int64)
+    for i in range(bits.size):
+        bits[i] = (bits[i] - _SHIFTER_BITS + 1023) << 52
+    for i in range(flat.size):
+        flat[i] *= powers[i]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -183,14 +235,31 @@ def _normalise_rows_kernel(values):
             values[r, c] /= total
 
 
+class _Scratch(threading.local):
+    """One thread's work arrays, reused block after block: fresh ones would page-fault megabytes per block."""
+
+    def arrays(self, bank: QuadraticBank, rows: int, classes: int):
+        shape = (rows, bank.weights.shape[0], bank.weights.shape[1], classes)
+        if getattr(self, "shape", None) != shape:
+            self.shape = shape
+            self.terms = np.empty(shape[:2])
+            self.scores = np.empty((rows, shape[2]))
+            self.best = np.empty((rows, classes))
+            self.powers = np.empty((rows, shape[2]))
+        return self.terms, self.scores, self.best, self.powers
+
+
+_SCRATCH = _Scratch()
+
+
 def _score_block(bank: QuadraticBank, x, mean, scale, loglik, finite) -> None:
     n = x.shape[0]
-    terms = np.empty((n, bank.weights.shape[0]))
+    terms, scores, best, powers = _SCRATCH.arrays(bank, BLOCK_ROWS, loglik.shape[1])
+    terms, scores, best = terms[:n], scores[:n], best[:n]
     (_full_terms_kernel if bank.full else _diagonal_terms_kernel)(x, mean, scale, terms, finite)
-    scores = terms @ bank.weights
-    best = np.empty_like(loglik)
+    np.matmul(terms, bank.weights, out=scores)
     _shift_by_class_best_kernel(scores, bank.class_start, best)
-    np.exp(scores, out=scores)  # NumPy's exp is vectorised; a compiled loop's is not
+    _exp_kernel(scores, powers)
     _class_loglik_kernel(scores, bank.class_start, best, loglik)
 
 
