@@ -4,14 +4,16 @@ Workload (issue 6): 100,000 points of a noisy rolling surface (30 × 30 m, 1 cm 
 neighbours each — a 0.24 m radius, and k = 20 nearest neighbours — end to end (k-d tree, neighbours,
 covariances, eigenvalues, features). The reference is pgeof (the fastest per-point eigen-feature library on
 PyPI we know of; C++/Eigen with nanoflann), given the same neighbourhoods and including its own neighbour
-search. Everything runs pinned to one CPU (one thread). Then classification: fitted SaliencyGMMClassifiers
-of the sizes used here (the per-point model of the LAS benchmark, and the 19-feature cell model) predicting
-1,000,000 rows.
+search. The features run pinned to one CPU (one thread). Then classification, on one thread and on every core
+of the machine: fitted SaliencyGMMClassifiers of the sizes used here (the per-point model of the LAS
+benchmark, and the 19-feature cell model) predicting 1,000,000 rows, and the shipped Oakland point model
+(``oakland-3class``, a BoostedTerrainClassifier of 600 trees) on 200,000 rows of real Oakland features (the
+test crop's, repeated).
 
-Run: ``python benchmarks/features.py [--repeats 5]``. Prints a Markdown table. Targets: features at least as
-fast as pgeof on one thread (both neighbourhoods); classification ≥ 1,000,000 points/s (every model size).
-Exits 1 if one is missed, or if pgeof is not installed (``pip install -e ".[bench]"``): then the feature
-target is not measured.
+Run: ``python benchmarks/features.py [--repeats 5]``. Prints a Markdown table. Targets (issue 13): features
+≥ 1.5× as fast as pgeof on one thread (both neighbourhoods); per-point classification ≥ 1,000,000 points/s
+(GMM and boosted), the cell model ≥ 2,000,000 cells/s, on every core. Exits 1 if one is missed, or if pgeof is
+not installed (``pip install -e ".[bench]"``): then the feature target is not measured.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import platform  # noqa: E402
 import statistics  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
@@ -39,8 +42,11 @@ N_POINTS = 100_000
 SIDE = 30.0
 RADIUS = float(np.sqrt(20 / (np.pi * N_POINTS / SIDE**2)))  # ≈ 20 neighbours on the surface
 K = 20
-TARGET_RATIO = 1.0
+TARGET_RATIO = 1.5
 TARGET_POINTS_PER_S = 1_000_000
+TARGET_CELLS_PER_S = 2_000_000
+OAKLAND_CROP = Path(__file__).resolve().parents[1] / "tests" / "data" / "oakland" / \
+    "oakland_part2_ai_crop.xyz_label_conf"
 
 
 def surface(seed: int = 0) -> np.ndarray:
@@ -83,7 +89,7 @@ def pgeof_runs(points):
     return {"radius": radius, "knn": knn, "version": getattr(pgeof, "__version__", "installed")}
 
 
-def classification_rate(repeats, n_features, n_classes, n_components, covariance_type):
+def classification_rate(repeats, threads, n_features, n_classes, n_components, covariance_type):
     """Seconds for SaliencyGMMClassifier.predict on 1,000,000 rows of a model of the given size."""
     rng = np.random.default_rng(1)
     centres = rng.normal(0, 3, (n_classes, n_features))
@@ -92,8 +98,21 @@ def classification_rate(repeats, n_features, n_classes, n_components, covariance
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         model = SaliencyGMMClassifier(n_components=n_components, covariance_type=covariance_type,
-                                      random_state=0).fit(X, y)
+                                      random_state=0, n_jobs=threads).fit(X, y)
     rows = centres[rng.integers(0, n_classes, 1_000_000)] + rng.normal(0, 1, (1_000_000, n_features))
+    best, median = best_of(lambda: model.predict(rows), repeats)
+    return rows.shape[0], best, median
+
+
+def boosted_rate(repeats, threads):
+    """Seconds for the shipped oakland-3class model's predict on 200,000 rows of real Oakland features."""
+    from terrain_rl.classify import load_model
+    from terrain_rl.classify.datasets import saliency_features
+    from terrain_rl.io import read_points
+
+    model = load_model("oakland-3class").set_params(n_jobs=threads)
+    features = np.asarray(saliency_features(read_points(OAKLAND_CROP).points, scales=(1, 2, 4)))
+    rows = np.ascontiguousarray(np.resize(features, (200_000, features.shape[1])))
     best, median = best_of(lambda: model.predict(rows), repeats)
     return rows.shape[0], best, median
 
@@ -101,9 +120,11 @@ def classification_rate(repeats, n_features, n_classes, n_components, covariance
 #: Model sizes: the real-data per-point model (evaluate.las_features: 4 features, 3 classes, diagonal) and
 #: the synthetic benchmark's cell model (19 cell features, 7 classes, full covariances).
 MODELS = (
-    ("per-point model: 4 features, 3 classes × 4 diag components", (4, 3, 4, "diag")),
-    ("per-point model, full covariances: 4 features, 3 classes × 4 components", (4, 3, 4, "full")),
-    (f"cell model: {len(CELL_FEATURES)} features, 7 classes × 4 full components", (len(CELL_FEATURES), 7, 4, "full")),
+    ("per-point GMM: 4 features, 3 classes × 4 diag components", (4, 3, 4, "diag"), TARGET_POINTS_PER_S),
+    ("per-point GMM, full covariances: 4 features, 3 classes × 4 components", (4, 3, 4, "full"),
+     TARGET_POINTS_PER_S),
+    (f"cell GMM: {len(CELL_FEATURES)} features, 7 classes × 4 full components", (len(CELL_FEATURES), 7, 4, "full"),
+     TARGET_CELLS_PER_S),
 )
 
 
@@ -111,7 +132,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description="per-point features and classification benchmark")
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args(argv)
-    cpu = sorted(os.sched_getaffinity(0))[0]
+    cpus = os.sched_getaffinity(0)
+    cpu = sorted(cpus)[0]
     os.sched_setaffinity(0, {cpu})
     points = surface()
     with warnings.catch_warnings():
@@ -144,14 +166,24 @@ def main(argv=None) -> int:
                   f"**{ratio:.2f}** | {targets[-1].required}: {'met' if targets[-1].met else 'missed'} |")
     if ref is not None:
         print(f"\npgeof {ref['version']} (float32 coordinates, its own nanoflann search, compute_features).")
+    os.sched_setaffinity(0, cpus)
+    cores = len(cpus)
     print()
-    print("| SaliencyGMMClassifier.predict, 1,000,000 rows | best / median (s) | points/s | target ≥ 1,000,000/s |")
-    print("|---|---:|---:|---|")
-    for label, size in MODELS:
-        n, best, median = classification_rate(args.repeats, *size)
-        targets.append(Target(f"classification, {label}", n / best, ">=", TARGET_POINTS_PER_S, " points/s"))
-        print(f"| {label} | {best:.3f} / {median:.3f} | {n / best:,.0f} | "
-              f"{'met' if targets[-1].met else 'missed'} |")
+    print(f"| classification | threads | best / median (s) | rows/s | target (on {cores} threads) |")
+    print("|---|---:|---:|---:|---|")
+    runs = [(label, target, lambda threads, size=size: classification_rate(args.repeats, threads, *size))
+            for label, size, target in MODELS]
+    runs.append(("shipped oakland-3class boosted trees (600), 22 features, real Oakland rows", TARGET_POINTS_PER_S,
+                 lambda threads: boosted_rate(args.repeats, threads)))
+    for label, target, measure in runs:
+        for threads in sorted({1, cores}):
+            n, best, median = measure(threads)
+            verdict = "—"
+            if threads == cores:
+                targets.append(Target(f"classification, {label}, {threads} threads", n / best, ">=", target,
+                                      " rows/s"))
+                verdict = f"≥ {target:,}: {'met' if targets[-1].met else 'missed'}"
+            print(f"| {label} | {threads} | {best:.3f} / {median:.3f} | {n / best:,.0f} | {verdict} |")
     return check_targets(targets)
 
 
