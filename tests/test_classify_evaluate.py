@@ -130,6 +130,33 @@ def test_training_and_test_seeds_are_disjoint():
         E.evaluate_synthetic(train_seeds=(1, 2), test_seeds=(2,), presets=("lunar",))
 
 
+
+def test_other_cell_classifiers_are_trained_and_decided_like_the_gmm(tmp_path):
+    """A boosted cell model given in ``others`` is fitted on the training cells and decides the held-out cells
+    through the same cost method: its figures equal those of the same model fitted and decided by hand, and the
+    report has its row."""
+    from terrain_rl.classify.boosted import BoostedTerrainClassifier
+    from terrain_rl.classify.costs import ClassifierCostMethod
+
+    gmm = E.default_classifier().set_params(max_components=1, max_fit_samples=400)
+    boosted = E.boosted_cell_classifier(max_iter=10)
+    result = E.evaluate_synthetic(train_seeds=(11,), test_seeds=(21,), presets=("lunar",), classifier=gmm,
+                                  others={"BoostedTerrainClassifier": boosted})
+    ours = result["methods"]["BoostedTerrainClassifier"]
+    train, test = D.synthetic_scans((11,), ("lunar",)), D.synthetic_scans((21,), ("lunar",))
+    X, y, _ = D.stack_scans(train)
+    by_hand = BoostedTerrainClassifier(**boosted.get_params()).fit(X, y)
+    method = ClassifierCostMethod(by_hand)
+    predicted = np.concatenate([method.decide(s.layers)["class"].ravel()[s.cells.ravel()] for s in test])
+    truth = np.concatenate([s.truth for s in test])
+    labels = [TerrainClass[name.upper()] for name in result["class_names"]]
+    np.testing.assert_allclose(ours["classes"]["f1"][:len(labels)],
+                               f1_score(truth, np.nan_to_num(predicted, nan=7).astype(int), labels=labels,
+                                        average=None, zero_division=0), rtol=0, atol=1e-12)
+    assert ours["hazard"]["cells"] == result["test_cells"] and "hazard_before_fuse" in ours
+    text = R.markdown_report(result, [])
+    assert "| BoostedTerrainClassifier | " in text and "| SaliencyGMMClassifier | " in text
+
 def test_synthetic_benchmark_compares_both_methods_on_the_same_cells(tmp_path):
     classifier = E.default_classifier().set_params(max_components=2, max_fit_samples=800)
     result = E.evaluate_synthetic(train_seeds=(11, 12), test_seeds=(21,), presets=("lunar",),

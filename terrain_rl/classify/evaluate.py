@@ -58,8 +58,13 @@ def default_classifier(random_state: int = 0) -> SaliencyGMMClassifier:
 
 
 def evaluate_synthetic(train_seeds=CLASSIFIER_TRAIN_SEEDS, test_seeds=CLASSIFIER_HELDOUT_SEEDS, presets=PRESETS,
-                       classifier=None, rover: RoverProfile = K10) -> dict:
-    """Train the saliency classifier on ``train_seeds`` scans, test both methods on ``test_seeds`` scans."""
+                       classifier=None, rover: RoverProfile = K10, others: dict | None = None) -> dict:
+    """Train the saliency classifier on ``train_seeds`` scans, test both methods on ``test_seeds`` scans.
+
+    ``others``: more cell classifiers (name → unfitted estimator with ``predict_proba``, e.g. a
+    :class:`~terrain_rl.classify.boosted.BoostedTerrainClassifier`), each trained and decided the same way as the
+    saliency classifier, and reported under its name in ``methods``.
+    """
     overlap = set(train_seeds) & set(test_seeds)
     if overlap:
         raise InputError(f"training and test seeds must be disjoint; both contain {sorted(overlap)}")
@@ -69,60 +74,67 @@ def evaluate_synthetic(train_seeds=CLASSIFIER_TRAIN_SEEDS, test_seeds=CLASSIFIER
     t_data = time.perf_counter() - t0
     X_train, y_train, _ = stack_scans(train)
     classifier = default_classifier() if classifier is None else classifier
-    t0 = time.perf_counter()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        classifier.fit(X_train, y_train)
-    t_fit = time.perf_counter() - t0
-    method = ClassifierCostMethod(classifier, CostTable.for_rover(rover), rover)
+    learners = {"SaliencyGMMClassifier": classifier, **(others or {})}
     baseline = ThresholdClassifier(continuity_threshold=rover.max_step).fit(X_train)
-    truth, hazard, gmm_pred, gmm_hazard, base_pred, base_hazard, gmm_only = [], [], [], [], [], [], []
-    t_gmm = t_base = 0.0
-    for scan in test:
-        t0 = time.perf_counter()
-        decision = method.decide(scan.layers)
-        labels = decision["class"].ravel()[scan.cells.ravel()]
-        passable = decision["passable"].ravel()[scan.cells.ravel()]
-        t_gmm += time.perf_counter() - t0
-        gmm_pred.append(np.where(np.isfinite(labels), labels, TerrainClass.UNKNOWN).astype(int))
-        gmm_hazard.append(np.where(np.isfinite(passable), 1.0 - passable, np.nan))
-        gmm_only.append(decision["hazard_class"].ravel()[scan.cells.ravel()])
-        t0 = time.perf_counter()
-        rows = baseline.decide_rows(scan.table)  # one scan at a time: the paper normalises per scan
-        t_base += time.perf_counter() - t0
-        base_pred.append(rows["labels"])
-        base_hazard.append(rows["hazard"])
-        truth.append(scan.truth)
-        hazard.append(scan.hazard)
-    truth, hazard = np.concatenate(truth), np.concatenate(hazard)
-    gmm_pred, gmm_hazard = np.concatenate(gmm_pred), np.concatenate(gmm_hazard)
-    base_pred, base_hazard = np.concatenate(base_pred), np.concatenate(base_hazard)
+    truth = np.concatenate([scan.truth for scan in test])
+    hazard = np.concatenate([scan.hazard for scan in test])
     labels = [int(c) for c in TerrainClass if c != TerrainClass.UNKNOWN and np.any(truth == c)]
     label_names = [CLASS_NAMES[c] for c in labels]
     results = {"benchmark": "synthetic", "presets": list(presets), "train_seeds": list(train_seeds),
                "test_seeds": list(test_seeds), "train_cells": int(y_train.size), "test_cells": int(truth.size),
                "cell_resolution": CELL_RESOLUTION, "rover_max_step": rover.max_step, "class_names": label_names,
                "methods": {}}
-    for name, pred, haz, seconds in (("SaliencyGMMClassifier", gmm_pred, gmm_hazard, t_gmm),
-                                     ("ThresholdBaseline", base_pred, base_hazard, t_base)):
+
+    def scored(pred, haz, seconds):
         per_class = class_metrics(truth, pred, labels + [int(TerrainClass.UNKNOWN)])
-        hazard_recall_by_class = {CLASS_NAMES[c]: float(np.mean(np.nan_to_num(haz[truth == c], nan=1.0) > 0.5))
-                                  for c in labels}
-        results["methods"][name] = {
-            "classes": per_class,
-            "macro_f1": float(np.mean([per_class["f1"][i] for i in range(len(labels))])),
-            "hazard": hazard_metrics(hazard, haz),
-            "hazard_recall_by_class": hazard_recall_by_class,
-            "decide_seconds": seconds,
-            "cells_per_second": truth.size / seconds if seconds > 0 else float("inf"),
-        }
-    # The classifier's own hazard call, before the continuity fuse.
-    results["methods"]["SaliencyGMMClassifier"]["hazard_before_fuse"] = hazard_metrics(hazard,
-                                                                                      np.concatenate(gmm_only))
-    results["methods"]["SaliencyGMMClassifier"]["fit_seconds"] = t_fit
+        return {"classes": per_class,
+                "macro_f1": float(np.mean([per_class["f1"][i] for i in range(len(labels))])),
+                "hazard": hazard_metrics(hazard, haz),
+                "hazard_recall_by_class": {CLASS_NAMES[c]: float(np.mean(np.nan_to_num(haz[truth == c], nan=1.0) > 0.5))
+                                           for c in labels},
+                "decide_seconds": seconds,
+                "cells_per_second": truth.size / seconds if seconds > 0 else float("inf")}
+
+    for name, learner in learners.items():
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            learner.fit(X_train, y_train)
+        t_fit = time.perf_counter() - t0
+        method = ClassifierCostMethod(learner, CostTable.for_rover(rover), rover)
+        pred, haz, only, seconds = [], [], [], 0.0
+        for scan in test:
+            t0 = time.perf_counter()
+            decision = method.decide(scan.layers)
+            cell_labels = decision["class"].ravel()[scan.cells.ravel()]
+            passable = decision["passable"].ravel()[scan.cells.ravel()]
+            seconds += time.perf_counter() - t0
+            pred.append(np.where(np.isfinite(cell_labels), cell_labels, TerrainClass.UNKNOWN).astype(int))
+            haz.append(np.where(np.isfinite(passable), 1.0 - passable, np.nan))
+            only.append(decision["hazard_class"].ravel()[scan.cells.ravel()])
+        results["methods"][name] = scored(np.concatenate(pred), np.concatenate(haz), seconds)
+        # the classifier's own hazard call, before the continuity fuse
+        results["methods"][name]["hazard_before_fuse"] = hazard_metrics(hazard, np.concatenate(only))
+        results["methods"][name]["fit_seconds"] = t_fit
+    t_base, base_pred, base_hazard = 0.0, [], []
+    for scan in test:
+        t0 = time.perf_counter()
+        rows = baseline.decide_rows(scan.table)  # one scan at a time: the paper normalises per scan
+        t_base += time.perf_counter() - t0
+        base_pred.append(rows["labels"])
+        base_hazard.append(rows["hazard"])
+    results["methods"]["ThresholdBaseline"] = scored(np.concatenate(base_pred), np.concatenate(base_hazard), t_base)
     results["methods"]["SaliencyGMMClassifier"]["n_components"] = [int(k) for k in classifier.n_components_]
     results["data_seconds"] = t_data
     return results
+
+
+def boosted_cell_classifier(random_state: int = 0, max_iter: int = 200):
+    """The gradient-boosted cell classifier of the synthetic benchmark: classes balanced (ditch edges and linear
+    structures are a few per cent of the cells), temperature-calibrated."""
+    from .boosted import BoostedTerrainClassifier
+
+    return BoostedTerrainClassifier(max_iter=max_iter, class_weight="balanced", random_state=random_state)
 
 
 def fit_predict(classifier, train: FeatureTable, names, test: FeatureTable):
@@ -257,7 +269,9 @@ def run_evaluation(las_pairs=(), mapping: LabelMapping | None = None, synthetic:
         log("synthetic benchmark: generating and scanning terrains …")
         synthetic_result = evaluate_synthetic(QUICK_CLASSIFIER_TRAIN_SEEDS if quick else CLASSIFIER_TRAIN_SEEDS,
                                               QUICK_CLASSIFIER_HELDOUT_SEEDS if quick else CLASSIFIER_HELDOUT_SEEDS,
-                                              classifier=classifier)
+                                              classifier=classifier, others={
+                                                  "BoostedTerrainClassifier": boosted_cell_classifier(
+                                                      max_iter=30 if quick else 200)})
         gmm = synthetic_result["methods"]["SaliencyGMMClassifier"]
         base = synthetic_result["methods"]["ThresholdBaseline"]
         log(f"synthetic: GMM macro-F1 {gmm['macro_f1']:.3f}, hazard F1 {gmm['hazard']['f1']:.3f}; "

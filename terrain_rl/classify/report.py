@@ -79,7 +79,8 @@ def markdown_report(synthetic: dict | None, las: list[dict], speed: dict | None 
             "| method | macro-F1 (terrain types) | hazard precision | hazard recall | hazard F1 | cells/s |",
             "|---|---:|---:|---:|---:|---:|",
         ]
-        for name, m in (("SaliencyGMMClassifier", gmm), ("ThresholdBaseline (paper)", base)):
+        learned = [(name, m) for name, m in synthetic["methods"].items() if name != "ThresholdBaseline"]
+        for name, m in learned + [("ThresholdBaseline (paper)", base)]:
             lines.append(f"| {name} | {_fmt(m['macro_f1'])} | {_fmt(m['hazard']['precision'])} | "
                          f"{_fmt(m['hazard']['recall'])} | {_fmt(m['hazard']['f1'])} | "
                          f"{m['cells_per_second']:,.0f} |")
@@ -87,7 +88,9 @@ def markdown_report(synthetic: dict | None, las: list[dict], speed: dict | None 
         lines += ["", f"Hazard truth is the simulator's lethal mask for the K10 rover. Both methods keep every step "
                   f"over 10 cm lethal: the paper's continuity rule marks both cells of each step, the classifier's "
                   f"fuse the upper one (the rock's top, the ditch's brink). The classifier's own call before that "
-                  f"fuse: precision {pre['precision']:.3f}, recall {pre['recall']:.3f}, F1 {pre['f1']:.3f}.",
+                  f"fuse: precision {pre['precision']:.3f}, recall {pre['recall']:.3f}, F1 {pre['f1']:.3f}"
+                  + "".join(f"; {name}'s: F1 {m['hazard_before_fuse']['f1']:.3f}" for name, m in learned[1:]
+                            if "hazard_before_fuse" in m) + ".",
                   "", f"GMM fit: {gmm['fit_seconds']:.2f} s; components per class {gmm['n_components']}.", ""]
     if las:
         lines += [
