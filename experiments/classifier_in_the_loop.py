@@ -5,11 +5,13 @@
 The planner replanning on the env's fused TerrainMap (``scan_policy="on_demand"``), on the 100 held-out
 RoverGrid-v0 terrains of the ``lunar`` preset (its default) and 100 of the ``field`` preset, once with the map's
 default decision (``mapping.map_cost_method()``: the paper's thresholds with the plane-removed step and the slope
-limit) and once with the shipped saliency classifier's cost method (``classify.default_model()``, the synthetic
-cell model) deciding the same fused cells. The world map's own rules (shadows, hidden far sides, depressions,
-overhead points) apply to both. Replaces the generated block ``classifier-in-the-loop`` of
-docs/results/classifier_in_the_loop.md and the README; exits 1 if the classifier's crash rate is not at most half
-the thresholds' with a success rate no lower, on each preset. About 2 minutes on 2 cores.
+limit), once with the shipped saliency classifier's cost method (``classify.default_model()``, the synthetic
+cell model) and once with gradient-boosted cell trees (``evaluate.boosted_cell_classifier()``, trained in the run
+on the same synthetic training seeds and cell features as the shipped model) deciding the same fused cells. The
+world map's own rules (shadows, hidden far sides, depressions, overhead points) apply to all three. Replaces
+the generated block ``classifier-in-the-loop`` of docs/results/classifier_in_the_loop.md and the README; exits 1
+if the shipped classifier's crash rate is not at most half the thresholds' with a success rate no lower, on each
+preset. About 6 minutes on 2 cores.
 """
 
 from __future__ import annotations
@@ -26,6 +28,21 @@ RESULTS = ROOT / "docs" / "results" / "classifier_in_the_loop.md"
 README = ROOT / "README.md"
 BLOCK = "classifier-in-the-loop"
 PRESETS = ("lunar", "field")
+
+
+def boosted_cost_method():
+    """Boosted cell trees fitted on the synthetic benchmark's training cells, as a cost method."""
+    import warnings
+
+    from terrain_rl.classify import datasets
+    from terrain_rl.classify.costs import ClassifierCostMethod
+    from terrain_rl.classify.evaluate import boosted_cell_classifier
+    from terrain_rl.sim.presets import PRESETS as SCAN_PRESETS
+
+    X, y, _ = datasets.stack_scans(datasets.synthetic_scans(datasets.CLASSIFIER_TRAIN_SEEDS, SCAN_PRESETS))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return ClassifierCostMethod(boosted_cell_classifier().fit(X, y))
 
 
 def main(argv=None) -> int:
@@ -46,8 +63,10 @@ def main(argv=None) -> int:
              "| preset | decision | success | crash | timeout | cost / oracle | hazard recall at decision time | "
              "false-lethal |", "|---|---|---|---|---|---|---|---|"]
     rows, targets = {}, []
+    decisions = (("thresholds (map_cost_method)", None), ("saliency classifier", default_model()),
+                 ("boosted cell trees", boosted_cost_method()))
     for preset in PRESETS:
-        for decision, method in (("thresholds (map_cost_method)", None), ("saliency classifier", default_model())):
+        for decision, method in decisions:
             kwargs = {"scan_policy": "on_demand", "preset": preset}
             if method is not None:
                 kwargs["cost_method"] = method
