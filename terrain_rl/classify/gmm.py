@@ -248,21 +248,21 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
 
     def _class_loglik(self, Z):
         """log p(z | c) of standardised rows (all finite), shape (n, classes)."""
-        d = Z.shape[1]
-        return score(self.mixtures_, Z, np.zeros(d), np.ones(d), threads=self.n_jobs).loglik
+        return score(self.mixtures_, Z, np.zeros_like(self.mean_), np.ones_like(self.scale_),
+                     threads=self.n_jobs).loglik
 
     @staticmethod
     def _best_class_loglik(loglik):
         return loglik.max(axis=1)
 
-    def _scores(self, X, decide: bool = False):
+    def _scores(self, X, *, decide: bool):
         return score(self.mixtures_, X, self.mean_, self.scale_, self.class_log_prior_ if decide else None,
                      threads=self.n_jobs)
 
     def predict_log_proba(self, X):
         """log P(c | x), shape (n, classes); NaN rows for samples with NaN features."""
         X = self._validated(X)
-        scores = self._scores(X)
+        scores = self._scores(X, decide=False)
         finite = scores.finite
         joint = scores.loglik[finite] + self.class_log_prior_
         out = np.full((X.shape[0], self.classes_.size), np.nan)
@@ -276,7 +276,7 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
     def score_samples(self, X):
         """The best class log-likelihood max_c log p(x | c) (familiarity; rejection compares it)."""
         X = self._validated(X)
-        scores = self._scores(X)
+        scores = self._scores(X, decide=False)
         out = np.full(X.shape[0], np.nan)
         out[scores.finite] = self._best_class_loglik(scores.loglik[scores.finite])
         return out
