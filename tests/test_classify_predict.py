@@ -196,7 +196,7 @@ def test_n_jobs_must_be_a_positive_int(data):
 
 
 def test_the_scores_exponential_is_accurate_to_a_few_ulps():
-    """The compiled exp the component sums use: within 4 ulp of NumPy's from −700 to 700 (the scores it gets are
+    """The compiled exp the component sums use: within 2 ulp of NumPy's from −700 to 700 (the scores it gets are
     ≤ 0), including exact powers of two and zero; below −700 it stops at exp(−700)."""
     from terrain_rl.classify._gmm_kernels import _exp_kernel
 
@@ -207,7 +207,7 @@ def test_the_scores_exponential_is_accurate_to_a_few_ulps():
     got = x.copy()
     _exp_kernel(got, np.empty_like(got))
     want = np.exp(x)
-    assert np.max(np.abs(got - want) / want) <= 4 * np.finfo(float).eps
+    assert np.max(np.abs(got - want) / want) <= 2 * np.finfo(float).eps  # measured 1.4 ulp
     below = np.array([[-701.0, -745.0, -1e300, -np.inf]])
     _exp_kernel(below, np.empty_like(below))
     np.testing.assert_array_equal(below, np.exp(-700.0))
