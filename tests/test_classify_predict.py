@@ -211,3 +211,16 @@ def test_the_scores_exponential_is_accurate_to_a_few_ulps():
     below = np.array([[-701.0, -745.0, -1e300, -np.inf]])
     _exp_kernel(below, np.empty_like(below))
     np.testing.assert_array_equal(below, np.exp(-700.0))
+
+
+@pytest.mark.parametrize("covariance_type, terms", [("diag", 2 * 2 + 1), ("spherical", 2 * 2 + 1),
+                                                    ("full", 3 * 4 // 2), ("tied", 3 * 4 // 2)])
+def test_diagonal_precisions_take_the_squares_only_path(covariance_type, terms, data):
+    """A model whose precisions are all diagonal is scored on [z_i², z, 1] (2d + 1 terms), the others on every
+    product of z extended by a 1 ((d + 1)(d + 2) / 2 terms): the shortcut is taken exactly when it is exact."""
+    from terrain_rl.classify._gmm_kernels import quadratic_bank
+
+    X, y, _, _ = data
+    model = SaliencyGMMClassifier(n_components=2, covariance_type=covariance_type, random_state=0).fit(X, y)
+    bank = quadratic_bank(model.mixtures_)
+    assert bank.weights.shape[0] == terms and bank.full == (covariance_type in ("full", "tied"))
