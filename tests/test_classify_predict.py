@@ -224,3 +224,17 @@ def test_diagonal_precisions_take_the_squares_only_path(covariance_type, terms, 
     model = SaliencyGMMClassifier(n_components=2, covariance_type=covariance_type, random_state=0).fit(X, y)
     bank = quadratic_bank(model.mixtures_)
     assert bank.weights.shape[0] == terms and bank.full == (covariance_type in ("full", "tied"))
+
+
+def test_samples_far_from_every_class_keep_exact_log_likelihoods(model, data):
+    """Rejection compares log-likelihoods of samples far from everything seen: thousands of units below zero,
+    where exp underflows unless each class is shifted by its own best component. They still equal
+    scikit-learn's."""
+    X, y, _, _ = data
+    far = np.array([[60.0, -45.0], [-80.0, 90.0], [300.0, 0.0]])
+    _, loglik = _oracle_log_posterior(model, X, y, far)
+    assert loglik.max() < -700  # past where a plain exp of the scores would give 0
+    np.testing.assert_allclose(model.score_samples(far), loglik.max(axis=1), rtol=1e-12)
+    mixture3 = SaliencyGMMClassifier(n_components=3, random_state=0).fit(X, y)
+    _, loglik3 = _oracle_log_posterior(mixture3, X, y, far)
+    np.testing.assert_allclose(mixture3.score_samples(far), loglik3.max(axis=1), rtol=1e-12)
