@@ -238,3 +238,14 @@ def test_samples_far_from_every_class_keep_exact_log_likelihoods(model, data):
     mixture3 = SaliencyGMMClassifier(n_components=3, random_state=0).fit(X, y)
     _, loglik3 = _oracle_log_posterior(mixture3, X, y, far)
     np.testing.assert_allclose(mixture3.score_samples(far), loglik3.max(axis=1), rtol=1e-12)
+
+
+def test_a_tie_between_classes_goes_to_the_first_as_numpys_argmax(rng):
+    """Two classes fitted on the same samples have the same mixture and prior, so every joint ties: the label
+    is the first class, as ``np.argmax`` of the posteriors (and scikit-learn) would pick."""
+    X = rng.normal(size=(300, 3))
+    model = SaliencyGMMClassifier(n_components=1, random_state=0).fit(np.vstack([X, X]), np.repeat([4, 2], 300))
+    probe = rng.normal(size=(50, 3))
+    proba = model.predict_proba(probe)
+    np.testing.assert_array_equal(proba[:, 0], proba[:, 1])
+    np.testing.assert_array_equal(model.predict(probe), np.full(50, model.classes_[0]))
