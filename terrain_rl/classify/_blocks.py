@@ -3,6 +3,7 @@ are independent, so the result does not depend on the number of threads."""
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -16,6 +17,16 @@ def available_threads() -> int:
         return os.cpu_count() or 1
 
 
+@functools.lru_cache(maxsize=1)
+def _blas_controller():
+    """threadpoolctl's view of the loaded BLAS, found once: finding it walks every loaded library (about 3 ms
+    with torch loaded), far more than a small prediction takes. NumPy's BLAS, the one prediction calls, is
+    loaded before any prediction runs."""
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
+
+
 def run_in_blocks(run: Callable[[slice], None], n: int, block_rows: int, threads: int | None = None) -> None:
     """Call ``run(rows)`` for every block of ``block_rows`` rows of ``n``, on ``threads`` threads (default:
     :func:`available_threads`)."""
@@ -25,9 +36,7 @@ def run_in_blocks(run: Callable[[slice], None], n: int, block_rows: int, threads
         for rows in blocks:
             run(rows)
         return
-    from threadpoolctl import threadpool_limits
-
     # The blocks are the parallelism: a multi-threaded BLAS call inside each thread would oversubscribe.
-    with threadpool_limits(1, user_api="blas"), ThreadPoolExecutor(threads) as pool:
+    with _blas_controller().limit(limits=1, user_api="blas"), ThreadPoolExecutor(threads) as pool:
         for _ in pool.map(run, blocks):
             pass
