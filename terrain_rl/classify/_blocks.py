@@ -8,6 +8,8 @@ import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
+from ..errors import InputError
+
 
 def available_threads() -> int:
     """The cores this process may run on."""
@@ -15,6 +17,12 @@ def available_threads() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
         return os.cpu_count() or 1
+
+
+def check_n_jobs(n_jobs) -> None:
+    """An estimator's ``n_jobs``: None (every core) or a positive int."""
+    if n_jobs is not None and (isinstance(n_jobs, bool) or int(n_jobs) != n_jobs or n_jobs < 1):
+        raise InputError(f"n_jobs must be a positive int or None (every core), got {n_jobs!r}")
 
 
 @functools.lru_cache(maxsize=1)

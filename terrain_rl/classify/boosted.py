@@ -22,7 +22,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from .._atomic import save_npz_atomic
 from ..classes import TerrainClass
 from ..errors import FileFormatError, InputError
-from ._blocks import run_in_blocks
+from ._blocks import check_n_jobs, run_in_blocks
 
 BOOSTED_FORMAT = "terrain_rl.boosted_classifier"
 BOOSTED_VERSION = 1
@@ -137,9 +137,7 @@ class BoostedTerrainClassifier(ClassifierMixin, BaseEstimator):
         return tags
 
     def _check_params(self):
-        if self.n_jobs is not None and (isinstance(self.n_jobs, bool) or int(self.n_jobs) != self.n_jobs
-                                        or self.n_jobs < 1):
-            raise InputError(f"n_jobs must be a positive int or None (every core), got {self.n_jobs!r}")
+        check_n_jobs(self.n_jobs)
         if not 0.0 <= float(self.calibration_fraction) < 0.5:
             raise InputError(f"calibration_fraction must be in [0, 0.5), got {self.calibration_fraction!r}")
         if self.reject_threshold is not None and not 0.0 <= float(self.reject_threshold) <= 1.0:

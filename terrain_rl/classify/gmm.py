@@ -24,11 +24,11 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 
 from ..classes import TerrainClass
 from ..errors import InputError
+from ._blocks import check_n_jobs
 from ._gmm_kernels import score
 
 #: Largest number of mixture components tried per class by ``n_components="bic"``.
 DEFAULT_MAX_COMPONENTS = 4
-
 
 
 class PredictionWithRejection(NamedTuple):
@@ -120,9 +120,7 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
             raise InputError(f"reject_threshold must be a finite log-likelihood, got {self.reject_threshold}")
         if self.reject_quantile is not None and not 0 < self.reject_quantile < 1:
             raise InputError(f"reject_quantile must be in (0, 1), got {self.reject_quantile}")
-        if self.n_jobs is not None and (isinstance(self.n_jobs, bool) or int(self.n_jobs) != self.n_jobs
-                                        or self.n_jobs < 1):
-            raise InputError(f"n_jobs must be a positive int or None (every core), got {self.n_jobs!r}")
+        check_n_jobs(self.n_jobs)
 
     def fit(self, X, y):
         """Fit one Gaussian mixture per class by EM. Rows with NaN features are dropped (with a warning).
