@@ -89,8 +89,7 @@ def markdown_report(synthetic: dict | None, las: list[dict], speed: dict | None 
                   f"over 10 cm lethal: the paper's continuity rule marks both cells of each step, the classifier's "
                   f"fuse the upper one (the rock's top, the ditch's brink). The classifier's own call before that "
                   f"fuse: precision {pre['precision']:.3f}, recall {pre['recall']:.3f}, F1 {pre['f1']:.3f}"
-                  + "".join(f"; {name}'s: F1 {m['hazard_before_fuse']['f1']:.3f}" for name, m in learned[1:]
-                            if "hazard_before_fuse" in m) + ".",
+                  + "".join(f"; {name}'s: F1 {m['hazard_before_fuse']['f1']:.3f}" for name, m in learned[1:]) + ".",
                   "", f"GMM fit: {gmm['fit_seconds']:.2f} s; components per class {gmm['n_components']}.", ""]
     if las:
         lines += [
