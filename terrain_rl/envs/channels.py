@@ -34,10 +34,14 @@ def encode_channels(cost_map: CostMap, out: np.ndarray | None = None) -> np.ndar
         out = np.empty(shape, dtype=np.uint8)
     elif out.shape != shape or out.dtype != np.uint8:
         raise InputError(f"out must be a {shape} uint8 array, got {out.shape} {out.dtype}")
-    passable = cost_map.passable
+    return encode_layers(cost_map.cost, cost_map.passable, out)
+
+
+def encode_layers(cost: np.ndarray, passable: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """:func:`encode_channels` of a cost map's ``cost`` and ``passable`` layers, into ``out``."""
     known = ~np.isnan(passable)
     lethal = passable == 0
-    level = np.round(np.clip(np.nan_to_num(cost_map.cost, nan=1.0), 0.0, 1.0) * FULL)
+    level = np.round(np.clip(np.nan_to_num(cost, nan=1.0), 0.0, 1.0) * FULL)
     out[0] = np.where(lethal, FULL, np.where(known, level, 0))
     out[1] = np.where(lethal, FULL, 0)
     out[2] = np.where(known, 0, FULL)

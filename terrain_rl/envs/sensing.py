@@ -28,7 +28,7 @@ from ..decision import ThresholdBaseline
 from ..mapping import ScanOutsideMapError, TerrainMap, map_cost_method
 from ..rangeimage import Reason, ScanPlan
 from ..sim.lidar import SimulatedLidar
-from .channels import encode_channels
+from .channels import encode_channels, encode_layers
 from .world import World
 
 ENV_SCAN_PLAN = ScanPlan(lines=30, tilt_start_deg=-40.0, tilt_end_deg=-5.0, fov_deg=100.0, resolution_deg=1.0)
@@ -110,14 +110,15 @@ class SensedMap:
         return int(len(points))
 
     def _decide(self) -> None:
-        cm = self.terrain_map.cost_map(self.method)
-        passable = cm.passable
+        layers, _ = self.terrain_map.decision_layers(self.method)
+        # float32 as a CostMap stores them, so planners reading cost_map() see exactly what the channels encode
+        passable = layers["passable"].astype(np.float32)
         known = np.isfinite(passable)
-        cost = np.clip(np.nan_to_num(cm.cost, nan=1.0), 0.0, 1.0)
+        cost = np.clip(np.nan_to_num(layers["cost"].astype(np.float32), nan=1.0), 0.0, 1.0)
         self.passable[:] = passable
         self.cost[:] = np.where(known, np.where(passable == 0, 1.0, cost), np.nan)
-        self.visibility[:] = cm["visibility"]
-        encode_channels(self.cost_map(), self.channels)
+        self.visibility[:] = layers["visibility"]
+        encode_layers(self.cost, self.passable, self.channels)
 
     def unknown_ahead(self, x: float, y: float, yaw: float, start: float, lookahead: float,
                       half_width: float) -> int:

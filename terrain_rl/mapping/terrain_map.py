@@ -410,6 +410,13 @@ class TerrainMap:
         cost method's decision on them (default :func:`map_cost_method`), and the map's own layers. Cells
         that are not seen are unknown, except a ``negative_obstacle`` shadow (lethal); a cell with
         ``overhead`` points is lethal whatever the method says."""
+        layers, metadata = self.decision_layers(method)
+        return CostMap(self.grid, layers, metadata)
+
+    def decision_layers(self, method: CostMethod | None = None) -> tuple[dict[str, np.ndarray], dict]:
+        """The layers (float64 grids) and metadata of :meth:`cost_map`, without building the
+        :class:`~terrain_rl.costmap.CostMap`: for a caller that decides again after every scan and reads a few
+        layers (the envs), the map's float32 copies and their checks would cost as much as the decision."""
         start = time.perf_counter()
         method = map_cost_method(self.rover) if method is None else method
         if not hasattr(method, "decide"):
@@ -459,7 +466,7 @@ class TerrainMap:
         metadata = {"method": method.describe(), "source": "terrain map", "scans": self.scans,
                     "points_used": stats.points_used, "seconds": time.perf_counter() - start,
                     "max_obstacle_height": self.max_obstacle_height}
-        return CostMap(self.grid, layers, metadata)
+        return layers, metadata
 
 
 def lattice_offset(grid: GridSpec, other: GridSpec) -> tuple[int, int]:

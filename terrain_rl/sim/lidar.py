@@ -99,41 +99,6 @@ class LidarErrorModel:
                 "threshold_jitter": self.threshold_jitter}
 
 
-def _primitive_normals(terrain: Terrain, targets: np.ndarray, points: np.ndarray) -> np.ndarray:
-    normals = np.zeros_like(points)
-    for k in np.unique(targets):
-        prim = terrain.primitives[k - 1]
-        sel = targets == k
-        rot = prim.rotation
-        local = (points[sel] - np.asarray(prim.pos)) @ rot
-        if prim.shape == "sphere":
-            n = local
-        elif prim.shape == "box":
-            scaled = np.abs(local) / np.maximum(np.asarray(prim.size), 1e-12)
-            axis = np.argmax(scaled, axis=1)
-            n = np.zeros_like(local)
-            n[np.arange(len(axis)), axis] = np.sign(local[np.arange(len(axis)), axis])
-        elif prim.shape == "capsule":
-            n = local.copy()
-            n[:, 2] -= np.clip(local[:, 2], -prim.size[1], prim.size[1])
-        else:
-            cap = np.abs(local[:, 2]) >= prim.size[1] - 1e-9
-            n = local.copy()
-            n[:, 2] = 0.0
-            n[cap] = np.stack([np.zeros(cap.sum()), np.zeros(cap.sum()), np.sign(local[cap, 2])], axis=1)
-        normals[sel] = n @ rot.T
-    return normals
-
-
-def _heightfield_normals(terrain: Terrain, points: np.ndarray) -> np.ndarray:
-    eps = terrain.grid.resolution / 2.0
-    x, y = points[:, 0], points[:, 1]
-    hx = terrain.height_at(x + eps, y) - terrain.height_at(x - eps, y)
-    hy = terrain.height_at(x, y + eps) - terrain.height_at(x, y - eps)
-    n = np.stack([-np.nan_to_num(hx) / (2 * eps), -np.nan_to_num(hy) / (2 * eps), np.ones_like(x)], axis=1)
-    return n
-
-
 class SimulatedLidar:
     """A tilting LMS200 on a rover standing on a :class:`Terrain`.
 
@@ -171,7 +136,7 @@ class SimulatedLidar:
         values = tuple(float(v) for v in pose)
         if len(values) == 3:
             x, y, yaw = values
-            z = self.terrain.height_at(x, y)
+            z = self.terrain.echo_tables.height_at(x, y)
         elif len(values) == 4:
             x, y, z, yaw = values
         else:
@@ -214,9 +179,7 @@ class SimulatedLidar:
         dirs = directions @ self._rotation.T
         dist, target = self.terrain.cast_rays(per_ray, dirs)
         hit = np.isfinite(dist)
-        points = per_ray + np.where(hit, dist, 0.0)[:, None] * dirs
-        labels = np.full(dist.shape, -1, dtype=np.int16)
-        labels[hit] = self.terrain.target_classes(target[hit], points[hit])
+        _, labels, strength = self.terrain.echo_tables.echoes(dist, target, per_ray, dirs)
         reasons = np.full(dist.shape, Reason.NO_ECHO, dtype=np.uint8)
         ranges = np.full(dist.shape, np.nan)
         model = self.errors
@@ -230,14 +193,7 @@ class SimulatedLidar:
         detected = hit.copy()
         if model.dropouts and hit.any():
             idx = np.nonzero(hit)[0]
-            reflect = self._reflectivity(target[idx], points[idx])
-            normals = np.zeros((idx.size, 3))
-            prim = target[idx] > 0
-            normals[prim] = _primitive_normals(self.terrain, target[idx][prim], points[idx][prim])
-            normals[~prim] = _heightfield_normals(self.terrain, points[idx][~prim])
-            norm = np.linalg.norm(normals, axis=1)
-            cos_inc = np.abs(np.einsum("ij,ij->i", normals, dirs[idx])) / np.maximum(norm, 1e-12)
-            reach = model.range_at_10_percent * np.sqrt(np.clip(reflect / 0.1 * cos_inc, 0.0, None))
+            reach = model.range_at_10_percent * np.sqrt(np.clip(strength[idx], 0.0, None))
             if model.threshold_jitter > 0:
                 reach = reach * (1.0 + model.threshold_jitter * self.rng.standard_normal(idx.size))
             detected[idx[dist[idx] > reach]] = False
@@ -247,19 +203,6 @@ class SimulatedLidar:
         reasons[ok] = Reason.OK
         reasons[detected & (measured > limit)] = Reason.OUT_OF_RANGE
         return ranges, reasons, labels
-
-    def _reflectivity(self, targets: np.ndarray, points: np.ndarray) -> np.ndarray:
-        out = np.empty(targets.shape)
-        prim = targets > 0
-        if prim.any():
-            table = np.array([p.reflectivity for p in self.terrain.primitives])
-            out[prim] = table[targets[prim] - 1]
-        if (~prim).any():
-            row, col, _ = self.terrain.grid.world_to_cell(points[~prim, 0], points[~prim, 1])
-            row = np.clip(row, 0, self.terrain.grid.rows - 1)
-            col = np.clip(col, 0, self.terrain.grid.cols - 1)
-            out[~prim] = self.terrain.reflectivity[row, col]
-        return out
 
     # --- LineSource and RangeSource
     def measure_line(self, tilt_rad: float, beam_angles_rad, units: str | None = None):

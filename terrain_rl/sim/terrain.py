@@ -22,6 +22,7 @@ from ..classes import HazardKind, TerrainClass
 from ..errors import InputError
 from ..grid import GridSpec, as_points
 from ..rover import K10, RoverProfile
+from ._echo_kernel import EchoTables
 from .primitives import Primitive
 from .raycast import HeightfieldGeometry, RayCaster
 
@@ -61,6 +62,7 @@ class Terrain:
     layers: dict = field(default_factory=dict)
 
     _caster: RayCaster | None = field(default=None, init=False, repr=False)
+    _echo_tables: EchoTables | None = field(default=None, init=False, repr=False)
 
     @property
     def caster(self) -> RayCaster:
@@ -68,6 +70,13 @@ class Terrain:
         if self._caster is None:
             self._caster = RayCaster(self.heightfield, self.primitives)
         return self._caster
+
+    @property
+    def echo_tables(self) -> EchoTables:
+        """The arrays the simulated scanner's echo pass reads (built once)."""
+        if self._echo_tables is None:
+            self._echo_tables = EchoTables(self)
+        return self._echo_tables
 
     def cast_rays(self, origins, directions, cutoff: float = np.inf):
         """Exact nearest hits in the world frame: ``(distance, target)``, see :meth:`RayCaster.cast`."""
