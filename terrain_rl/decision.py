@@ -130,6 +130,12 @@ class ThresholdBaseline:
             out[candidates] = (values - lo) / (hi - lo) if hi > lo else 0.0
         return out
 
+    def reach_cells(self) -> int | None:
+        """How many cells either side of a cell its decision reads features from: 0 with ``"fixed"``
+        normalisation; None with ``"minmax"`` or ``"rank"``, which rescale over every candidate cell, so a cell's
+        decision depends on the whole map (callers that decide a window of the map must decide all of it)."""
+        return 0 if self.normalization == "fixed" else None
+
     def step_height(self, features: dict[str, np.ndarray]) -> np.ndarray:
         """The height step each cell's step test compares with ``continuity_threshold`` (NaN unknown)."""
         if self.step == "paper":

@@ -110,15 +110,29 @@ class SensedMap:
         return int(len(points))
 
     def _decide(self) -> None:
-        layers, _ = self.terrain_map.decision_layers(self.method)
+        """Decide the map again where the last scans can have changed it: the box around their rays, grown by
+        the reach of the decision (``TerrainMap.decision_reach``); everywhere for a method whose decision is not
+        local. Either way every cell holds what deciding the whole map would give."""
+        changed = self.terrain_map.take_changes()
+        if changed is None:
+            return
+        reach = self.terrain_map.decision_reach(self.method)
+        if reach is None:
+            rows, cols = slice(None), slice(None)
+            layers, _ = self.terrain_map.decision_layers(self.method)
+        else:
+            g = self.grid
+            rows = slice(max(changed[0].start - reach, 0), min(changed[0].stop + reach, g.rows))
+            cols = slice(max(changed[1].start - reach, 0), min(changed[1].stop + reach, g.cols))
+            layers, _ = self.terrain_map.decision_layers(self.method, rows=rows, cols=cols)
         # float32 as a CostMap stores them, so planners reading cost_map() see exactly what the channels encode
         passable = layers["passable"].astype(np.float32)
         known = np.isfinite(passable)
         cost = np.clip(np.nan_to_num(layers["cost"].astype(np.float32), nan=1.0), 0.0, 1.0)
-        self.passable[:] = passable
-        self.cost[:] = np.where(known, np.where(passable == 0, 1.0, cost), np.nan)
-        self.visibility[:] = layers["visibility"]
-        encode_layers(self.cost, self.passable, self.channels)
+        self.passable[rows, cols] = passable
+        self.cost[rows, cols] = np.where(known, np.where(passable == 0, 1.0, cost), np.nan)
+        self.visibility[rows, cols] = layers["visibility"]
+        encode_layers(self.cost[rows, cols], self.passable[rows, cols], self.channels[:, rows, cols])
 
     def unknown_ahead(self, x: float, y: float, yaw: float, start: float, lookahead: float,
                       half_width: float) -> int:

@@ -285,6 +285,23 @@ def image_rays_kernel(ranges, valid, no_echo, origins, directions, rotation, tra
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def extend_box_kernel(rows, box):
+    """Grow ``box`` (x min, x max, y min, y max) to hold the x-y of every row of ``rows`` (N, ≥ 2) whose
+    coordinates are all finite."""
+    for i in range(rows.shape[0]):
+        finite = True
+        for j in range(rows.shape[1]):
+            if not math.isfinite(rows[i, j]):
+                finite = False
+        if not finite:
+            continue
+        box[0] = min(box[0], rows[i, 0])
+        box[1] = max(box[1], rows[i, 0])
+        box[2] = min(box[2], rows[i, 1])
+        box[3] = max(box[3], rows[i, 1])
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def reaches_kernel(points, point_line, far, far_line, origins, x0, x1, y0, y1):
     """(finite points, whether any finite point lies in the window or any ray's x-y box overlaps it)."""
     finite = 0

@@ -35,6 +35,7 @@ from ..rangeimage import RangeImage, Reason, sensor_rays
 from ..rover import K10, RoverProfile
 from ._kernels import (
     depression_kernel,
+    extend_box_kernel,
     image_rays_kernel,
     integrate_kernel,
     negative_obstacle_kernel,
@@ -53,6 +54,9 @@ HIDDEN_BACK_CELLS = 1
 #: How far either side (m) a seen cell's ``depression`` looks for the ground it lies below: bowls and trenches up
 #: to twice as wide are found, however gentle their sides.
 DEPRESSION_REACH = 1.0
+#: Cells either side of a cell whose statistics its feature layers read (``grid_features``: the 8-neighbours'
+#: heights and planes).
+FEATURE_REACH_CELLS = 1
 
 
 def map_cost_method(rover: RoverProfile = K10) -> ThresholdBaseline:
@@ -147,6 +151,62 @@ class TerrainMap:
         self.overhang = np.zeros(size, np.int64)
         self.scans = 0
         self._reset_scratch()
+        self._changed: tuple[int, int, int, int] | None = None
+
+    # ------------------------------------------------------------------------------------------ changes
+    def _mark_changed(self, r0: int, r1: int, c0: int, c1: int) -> None:
+        if r0 >= r1 or c0 >= c1:
+            return
+        if self._changed is not None:
+            a0, a1, b0, b1 = self._changed
+            r0, r1, c0, c1 = min(r0, a0), max(r1, a1), min(c0, b0), max(c1, b1)
+        self._changed = (r0, r1, c0, c1)
+
+    def _mark_all_changed(self) -> None:
+        self._changed = (0, self.grid.rows, 0, self.grid.cols)
+
+    def _mark_rays(self, *arrays: np.ndarray) -> None:
+        """Mark the cells of the box that holds every finite row of ``arrays`` (points, ray ends, origins): a
+        scan's points land, and its rays pass, only inside the box of their ends."""
+        box = np.array([np.inf, -np.inf, np.inf, -np.inf])
+        for rows in arrays:
+            extend_box_kernel(rows, box)
+        if not box[0] <= box[1]:
+            return
+        g = self.grid
+        c0, c1 = (math.floor((v - g.origin[0]) / g.resolution) for v in box[:2])
+        r0, r1 = (math.floor((v - g.origin[1]) / g.resolution) for v in box[2:])
+        self._mark_changed(min(max(r0, 0), g.rows), min(max(r1 + 1, 0), g.rows),
+                           min(max(c0, 0), g.cols), min(max(c1 + 1, 0), g.cols))
+
+    def take_changes(self) -> tuple[slice, slice] | None:
+        """The (rows, cols) box of the cells whose statistics changed since the last call (None: none did), and
+        forget it: a caller that keeps a decided map decides again only around it (:meth:`decision_layers`)."""
+        changed, self._changed = self._changed, None
+        if changed is None:
+            return None
+        r0, r1, c0, c1 = changed
+        return slice(r0, r1), slice(c0, c1)
+
+    def decision_reach(self, method: CostMethod | None = None) -> int | None:
+        """Cells either side of a cell whose statistics its decision (:meth:`cost_map`) depends on, or None
+        when it depends on the whole map (a method without ``reach_cells``, or one that rescales globally)."""
+        method = map_cost_method(self.rover) if method is None else method
+        reach = getattr(method, "reach_cells", None)
+        own = reach() if callable(reach) else None
+        if own is None:
+            return None
+        # the decision reads features (FEATURE_REACH_CELLS) around the method's cells; a shadow's negative
+        # obstacle reads the decided ground within its radius, a depression the heights within its reach, and a
+        # hidden obstacle the lethal cells next to it
+        decided = FEATURE_REACH_CELLS + int(own)
+        return HIDDEN_BACK_CELLS + max(decided + self._shadow_radius(), self._depression_cells(), decided)
+
+    def _shadow_radius(self) -> int:
+        return max(1, min(4, int(math.ceil(SHADOW_REACH / self.grid.resolution))))
+
+    def _depression_cells(self) -> int:
+        return max(1, int(round(DEPRESSION_REACH / self.grid.resolution)))
 
     def _reset_scratch(self) -> None:
         size = self.grid.size
@@ -214,6 +274,7 @@ class TerrainMap:
         if dropped == len(array):
             raise InputError(f"all {len(array)} points have NaN or infinite coordinates: there is nothing to "
                              "integrate")
+        self._mark_rays(array)
         self.scans += 1
         return Integration(points=len(array), fused=int(fused), dropped_nonfinite=int(dropped),
                            outside=int(outside), overhang=int(above), rays=0, cell_visits=0,
@@ -247,6 +308,7 @@ class TerrainMap:
             points, origins, point_line, clearance=self.rover.clearance, height=self.rover.height,
             max_obstacle_height=self.max_obstacle_height,
             sensor_height=np.nan if self.sensor_height is None else self.sensor_height)
+        self._mark_rays(points, far, origins)
         visits = walk_kernel(origins, point_line, points, np.ones(len(points), np.bool_), g.origin[0],
                              g.origin[1], g.resolution, g.rows, g.cols, self.upper)
         if len(far):
@@ -309,6 +371,7 @@ class TerrainMap:
         self.overhead = self.overhead + other.overhead
         self.overhang = self.overhang + other.overhang
         self.scans += other.scans
+        self._mark_all_changed()
         return self
 
     def copy(self) -> TerrainMap:
@@ -317,6 +380,7 @@ class TerrainMap:
         for name in ("count", "mean", "m2", "z_min", "z_max", "upper", "overhead", "overhang"):
             setattr(out, name, getattr(self, name).copy())
         out.scans = self.scans
+        out._changed = self._changed
         return out
 
     # ------------------------------------------------------------------------------------------ windows
@@ -365,6 +429,7 @@ class TerrainMap:
             setattr(self, name, new.reshape((new_grid.size,) + old.shape[1:]))
         self.grid = new_grid
         self._reset_scratch()
+        self._mark_all_changed()
 
     # A map travels between processes (Dask workers) without its per-scan scratch arrays, half its memory.
     def __getstate__(self) -> dict:
@@ -376,6 +441,7 @@ class TerrainMap:
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
         self._reset_scratch()
+        self.__dict__.setdefault("_changed", None)
 
     # ------------------------------------------------------------------------------------------ output
     def stats(self) -> GridStats:
@@ -413,10 +479,50 @@ class TerrainMap:
         layers, metadata = self.decision_layers(method)
         return CostMap(self.grid, layers, metadata)
 
-    def decision_layers(self, method: CostMethod | None = None) -> tuple[dict[str, np.ndarray], dict]:
+    def decision_layers(self, method: CostMethod | None = None, *, rows: slice | None = None,
+                        cols: slice | None = None) -> tuple[dict[str, np.ndarray], dict]:
         """The layers (float64 grids) and metadata of :meth:`cost_map`, without building the
         :class:`~terrain_rl.costmap.CostMap`: for a caller that decides again after every scan and reads a few
-        layers (the envs), the map's float32 copies and their checks would cost as much as the decision."""
+        layers (the envs), the map's float32 copies and their checks would cost as much as the decision.
+
+        With ``rows`` and ``cols`` (slices of the grid), the layers of just that box, equal to the whole map's
+        there: the box is decided on a copy of the statistics around it, :meth:`decision_reach` cells wider,
+        so a box around a scan's changes costs what the box costs, not the map. Needs a method whose decision is
+        local (``decision_reach`` not None)."""
+        if rows is not None or cols is not None:
+            return self._window_decision(method, rows, cols)
+        return self._decision(method)
+
+    def _window_decision(self, method, rows, cols) -> tuple[dict[str, np.ndarray], dict]:
+        reach = self.decision_reach(method)
+        if reach is None:
+            raise InputError("this cost method decides each cell on the whole map (e.g. minmax or rank "
+                             "normalisation), so a window of it cannot be decided alone; decide the whole map")
+        g = self.grid
+        r0, r1, _ = (slice(0, g.rows) if rows is None else rows).indices(g.rows)
+        c0, c1, _ = (slice(0, g.cols) if cols is None else cols).indices(g.cols)
+        w_r0, w_r1 = max(r0 - reach, 0), min(r1 + reach, g.rows)
+        w_c0, w_c1 = max(c0 - reach, 0), min(c1 + reach, g.cols)
+        layers, metadata = self._cut(w_r0, w_r1, w_c0, w_c1)._decision(method)
+        inner = (slice(r0 - w_r0, r1 - w_r0), slice(c0 - w_c0, c1 - w_c0))
+        return {name: layer[inner] for name, layer in layers.items()}, metadata
+
+    def _cut(self, r0: int, r1: int, c0: int, c1: int) -> TerrainMap:
+        """A map of the cells rows r0:r1, cols c0:c1 of this one (their statistics copied, nothing else)."""
+        g = self.grid
+        sub = GridSpec(origin=(g.origin[0] + c0 * g.resolution, g.origin[1] + r0 * g.resolution),
+                       resolution=g.resolution, shape=(r1 - r0, c1 - c0))
+        out = TerrainMap.__new__(TerrainMap)
+        out.grid, out.rover, out.max_obstacle_height = sub, self.rover, self.max_obstacle_height
+        out.sensor_height, out.max_range, out.scans, out._changed = self.sensor_height, self.max_range, self.scans, None
+        rows, cols = g.shape
+        for name in ("count", "mean", "m2", "z_min", "z_max", "upper", "overhead", "overhang"):
+            array = getattr(self, name)
+            box = array.reshape((rows, cols) + array.shape[1:])[r0:r1, c0:c1]
+            setattr(out, name, np.ascontiguousarray(box).reshape((sub.size,) + array.shape[1:]))
+        return out
+
+    def _decision(self, method) -> tuple[dict[str, np.ndarray], dict]:
         start = time.perf_counter()
         method = map_cost_method(self.rover) if method is None else method
         if not hasattr(method, "decide"):
@@ -442,13 +548,12 @@ class TerrainMap:
         # the shadow's ground is what the rover could drive on: cells the decision left passable
         ground = np.where(passable == 1, features["elevation"], np.nan)
         negative = np.zeros(shape)
-        radius = max(1, min(4, int(math.ceil(SHADOW_REACH / self.grid.resolution))))
+        radius = self._shadow_radius()
         negative_obstacle_kernel(stats.count, np.ascontiguousarray(ground),
                                  np.ascontiguousarray(features["upper_bound"]), self.grid.resolution,
                                  math.tan(self.rover.max_slope), self.rover.max_step, radius, negative)
         depression = np.empty(shape)
-        depression_kernel(np.ascontiguousarray(features["elevation"]), max(1, int(round(
-            DEPRESSION_REACH / self.grid.resolution))), depression)
+        depression_kernel(np.ascontiguousarray(features["elevation"]), self._depression_cells(), depression)
         deep = seen & (depression > self.rover.max_step)
         lethal = entangled | (negative == 1) | deep
         passable[lethal] = 0.0

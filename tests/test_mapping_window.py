@@ -1,0 +1,114 @@
+"""Deciding a window of the world map: the box a scan changed, and a box of the map decided on its own, give
+what deciding the whole map gives, cell for cell; methods whose decision is global are decided whole."""
+
+import numpy as np
+import pytest
+
+from terrain_rl.decision import ThresholdBaseline
+from terrain_rl.envs.sensing import NEAR_SCAN_PLAN, SensedMap
+from terrain_rl.envs.world import get_world, sample_episode
+from terrain_rl.errors import InputError
+from terrain_rl.mapping import TerrainMap, map_cost_method
+from terrain_rl.sim.lidar import SimulatedLidar
+
+STATS = ("count", "mean", "m2", "z_min", "z_max", "upper", "overhead", "overhang")
+
+
+def _poses(world, seed, n):
+    """n poses along a drive from a free start towards a goal, turning a little at each."""
+    rng = np.random.default_rng(seed)
+    (x, y, yaw), (gx, gy) = sample_episode(world, rng, (6.0, 9.0))
+    poses = []
+    for k in range(n):
+        t = k / max(n - 1, 1)
+        poses.append((x + t * (gx - x), y + t * (gy - y), yaw + 0.4 * np.sin(k)))
+    return poses
+
+
+def _full(sensed):
+    layers, _ = sensed.terrain_map.decision_layers(sensed.method)
+    passable = layers["passable"].astype(np.float32)
+    return passable, layers["visibility"]
+
+
+@pytest.mark.parametrize("preset, size_m, plan", [("lunar", 16.0, None), ("field", 32.0, NEAR_SCAN_PLAN)])
+def test_the_sensed_map_decided_around_each_scan_equals_the_whole_maps_decision(preset, size_m, plan):
+    world = get_world(7, preset=preset, size_m=size_m)
+    sensed = SensedMap(world, plan=plan, rng=np.random.default_rng(0))
+    windows = []
+    for pose in _poses(world, 3, 10):
+        before = {name: getattr(sensed.terrain_map, name).copy() for name in STATS}
+        sensed.terrain_map._changed = None
+        image = SimulatedLidar(world.terrain, pose=pose, seed=sensed.rng).scan(sensed.plan)
+        sensed.terrain_map.integrate_image(image)
+        changed = sensed.terrain_map._changed
+        windows.append((changed[1] - changed[0]) * (changed[3] - changed[2]) / world.map_grid.size)
+        sensed._decide()
+        passable, visibility = _full(sensed)
+        np.testing.assert_array_equal(sensed.passable, passable)
+        np.testing.assert_array_equal(sensed.visibility, visibility)
+        cost, _ = sensed.terrain_map.decision_layers(sensed.method)
+        known = np.isfinite(passable)
+        expected_cost = np.where(known, np.where(passable == 0, 1.0, np.clip(
+            np.nan_to_num(cost["cost"].astype(np.float32), nan=1.0), 0, 1)), np.nan)
+        np.testing.assert_array_equal(sensed.cost, expected_cost.astype(np.float32))
+        # every cell whose statistics the scan changed lies in the box it marked
+        rows, cols = world.map_grid.shape
+        inside = np.zeros((rows, cols), bool)
+        inside[changed[0]:changed[1], changed[2]:changed[3]] = True
+        for name in STATS:
+            now = getattr(sensed.terrain_map, name).reshape((rows, cols, -1))
+            moved = ~np.all((now == before[name].reshape((rows, cols, -1)))
+                            | (np.isnan(now) & np.isnan(before[name].reshape((rows, cols, -1)))), axis=2)
+            assert not (moved & ~inside).any(), name
+    assert (passable == 0).sum() > 20 and np.isfinite(passable).sum() > 300  # the map decided real hazards
+    if size_m == 32.0:  # on the larger map a scan's box is a part of it, which is the point
+        assert max(windows) < 0.6
+
+
+def test_a_box_decided_alone_equals_that_box_of_the_whole_maps_decision():
+    world = get_world(11, preset="lunar", size_m=16.0)
+    tmap = TerrainMap(world.map_grid, world.profile)
+    for pose in _poses(world, 5, 4):
+        tmap.integrate_image(SimulatedLidar(world.terrain, pose=pose, seed=1).scan(NEAR_SCAN_PLAN))
+    method = map_cost_method(world.profile)
+    whole, _ = tmap.decision_layers(method)
+    rng = np.random.default_rng(2)
+    rows, cols = world.map_grid.shape
+    for _ in range(12):
+        r0, c0 = rng.integers(0, rows - 1), rng.integers(0, cols - 1)
+        r1, c1 = rng.integers(r0 + 1, rows + 1), rng.integers(c0 + 1, cols + 1)
+        box, _ = tmap.decision_layers(method, rows=slice(r0, r1), cols=slice(c0, c1))
+        assert set(box) == set(whole)
+        for name, layer in whole.items():
+            np.testing.assert_array_equal(box[name], layer[r0:r1, c0:c1], err_msg=f"{name} in {r0, r1, c0, c1}")
+
+
+def test_a_global_decision_is_decided_whole():
+    world = get_world(2, preset="lunar", size_m=16.0)
+    minmax = ThresholdBaseline(normalization="minmax")
+    tmap = TerrainMap(world.map_grid, world.profile)
+    assert tmap.decision_reach(minmax) is None
+    assert tmap.decision_reach(map_cost_method(world.profile)) >= 6  # hidden (1) + feature (1) + shadow (4) cells
+    with pytest.raises(InputError, match="whole map"):
+        tmap.decision_layers(minmax, rows=slice(0, 5), cols=slice(0, 5))
+    sensed = SensedMap(world, method=minmax, rng=np.random.default_rng(0))
+    for pose in _poses(world, 1, 3):
+        sensed.scan(*pose)
+    layers, _ = sensed.terrain_map.decision_layers(minmax)
+    np.testing.assert_array_equal(sensed.passable, layers["passable"].astype(np.float32))
+
+
+def test_changes_are_taken_once_and_a_merge_or_a_move_changes_everything():
+    world = get_world(2, preset="lunar", size_m=16.0)
+    tmap = TerrainMap(world.map_grid, world.profile)
+    assert tmap.take_changes() is None
+    pose = _poses(world, 1, 1)[0]
+    tmap.integrate_image(SimulatedLidar(world.terrain, pose=pose, seed=1).scan())
+    rows, cols = tmap.take_changes()
+    assert 0 < (rows.stop - rows.start) * (cols.stop - cols.start) <= world.map_grid.size
+    assert tmap.take_changes() is None
+    tmap.merge(tmap.copy())
+    assert tmap.take_changes() == (slice(0, world.map_grid.rows), slice(0, world.map_grid.cols))
+    tmap.recentre(2.0, 1.0)
+    assert tmap.take_changes() == (slice(0, world.map_grid.rows), slice(0, world.map_grid.cols))
