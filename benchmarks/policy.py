@@ -48,10 +48,9 @@ def per_call(fn, observations, repeats=3) -> float:
 
 
 def main(argv=None) -> int:
-    import gymnasium as gym
     import torch
 
-    import terrain_rl.envs  # noqa: F401
+    from terrain_rl.envs import make_env
     from terrain_rl.results import Target, check_targets, parse_results_args, write_generated
     from terrain_rl.rl.onnx_policy import OnnxPolicy, export_onnx
     from terrain_rl.rl.policy import load_policy, read_policy_config
@@ -61,7 +60,7 @@ def main(argv=None) -> int:
     args, argv = parse_results_args(parser, argv, (RESULTS, README), BLOCK)
     torch.set_num_threads(1)
     policy = load_policy(SHIPPED)
-    env = gym.make("TerrainRL/RoverGrid-v0", **read_policy_config(SHIPPED).env_kwargs()).unwrapped
+    env = make_env("TerrainRL/RoverGrid-v0", **read_policy_config(SHIPPED).env_kwargs()).unwrapped
     recorded, episode = [], 0
     obs, _ = env.reset(seed=episode)
     while len(recorded) < args.observations:

@@ -389,14 +389,15 @@ def test_the_weights_file_acts_exactly_as_the_model_it_came_from(smoke_run):
 def test_the_shipped_policy_is_weights_only_and_loads_without_pickle():
     from pathlib import Path
 
-    from terrain_rl.rl.config import env_kwargs_for_model
+    from terrain_rl.rl.config import config_for_model
     from terrain_rl.rl.policy import read_policy_header
 
     shipped = Path(__file__).resolve().parents[1] / "experiments" / "policies"
     assert not list(shipped.glob("*.zip"))
     header = read_policy_header(shipped / "ppo_rovergrid.npz")
     assert header["observation_space"]["type"] == "Dict"
-    assert env_kwargs_for_model(shipped / "ppo_rovergrid.npz")["scan_plan"]["lines"] == 36
+    config = config_for_model(shipped / "ppo_rovergrid.npz")
+    assert config.env_id == "TerrainRL/RoverGrid-v0" and config.env_kwargs()["scan_plan"]["lines"] == 36
     policy = load_policy(shipped / "ppo_rovergrid.npz")
     assert sum(p.numel() for p in policy.parameters()) == 148618
 

@@ -29,9 +29,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("--scan-policy", choices=("schedule", "on_demand"), default=None,
                    help="when the rover stops to scan: on a schedule (the config's scan_every / scan_distance) "
                         "or on demand, whenever the ground ahead is undecided (default: the config's)")
-    p.add_argument("--env", default=None, choices=("TerrainRL/RoverGrid-v0", "TerrainRL/RoverMujoco-v0"),
-                   help="the env to drive in (default RoverGrid-v0, where policies train; RoverMujoco-v0: the same "
-                        "terrains and goals with the physics rover, the policy's transfer)")
+    p.add_argument("--env", default=None,
+                   choices=("TerrainRL/RoverGrid-v0", "TerrainRL/RoverGrid-v1", "TerrainRL/RoverMujoco-v0"),
+                   help="the env to drive in (default: the one the model's config trained in, else RoverGrid-v0; "
+                        "RoverMujoco-v0: the same terrains and goals with the physics rover, the policy's transfer)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="split the episodes over N processes (the same table as one process, but the decision "
                         "times)")
@@ -58,7 +59,7 @@ def run(args) -> int:
     import sys
 
     from .._atomic import write_text_atomic
-    from ..rl.config import env_kwargs_for_model
+    from ..rl.config import config_for_model
     from ..rl.evaluate import AGENTS, evaluate, summarise
     from ..rl.report import markdown_table, trajectory_figure
     from ._common import check_figure, check_output
@@ -70,14 +71,16 @@ def run(args) -> int:
         check_figure(args.figure)
     if args.json:
         check_output(args.json, (".json",), what="JSON")
-    env_kwargs = env_kwargs_for_model(args.model, args.config)
+    config = config_for_model(args.model, args.config)
+    env_kwargs = {} if config is None else config.env_kwargs()
+    env_id = args.env or (config.env_id if config is not None else None)
     if args.scan_policy is not None:
         env_kwargs = {**env_kwargs, "scan_policy": args.scan_policy}
     agents = AGENTS[:1] + (("policy (stochastic)",) if args.stochastic else ()) + AGENTS[1:]
     evaluation = evaluate(args.model, episodes=args.episodes, seeds=parse_seeds(args.seeds), env_kwargs=env_kwargs,
                           agents=agents, trust_pickle=args.trust_pickle, workers=args.workers,
                           allow_training_seeds=args.allow_training_seeds,
-                          **({"env_id": args.env} if args.env else {}),
+                          **({"env_id": env_id} if env_id else {}),
                           progress=not args.no_progress and sys.stderr.isatty() and not args.workers)
     table = markdown_table(summarise(evaluation), evaluation["episodes"])
     print(table, end="")

@@ -15,7 +15,7 @@ from ..rangeimage import ScanPlan
 from ..rover import K10, RoverProfile
 from .crop import CropSampler
 from .sensing import NEAR_SCAN_PLAN, SensedMap
-from .world import World, get_world, resolve_seeds, sample_episode
+from .world import World, get_world, preset_for, resolve_seeds, sample_episode
 
 SENSING = ("lidar", "oracle")
 SCAN_POLICIES = ("schedule", "on_demand")
@@ -99,6 +99,7 @@ class RoverConfig:
             raise InputError(f"goal_distance must be (low, high) metres with 0 < low ≤ high, got {self.goal_distance}")
         self.goal_distance = (lo, hi)
         self.terrain_seeds = resolve_seeds(self.terrain_seeds)
+        preset_for(self.terrain_seeds[0], self.preset)  # an unknown preset is refused here, not at the first reset
 
     def world_kwargs(self) -> dict:
         return {"preset": self.preset, "size_m": float(self.size_m), "resolution": float(self.resolution),
@@ -178,17 +179,30 @@ def scan_due(cfg: RoverConfig, sensed: SensedMap, pose, scan_pose, since_steps: 
     return sensed.unknown_ahead(x, y, yaw, p.length / 2.0, p.length / 2.0 + cfg.lookahead, p.width / 2.0) > 0
 
 
+@dataclass
+class RoverConfigV1(RoverConfig):
+    """The arguments of ``TerrainRL/RoverGrid-v1``: v0's, with the longer missions on larger, mixed terrains,
+    and scan-on-demand stops (see :class:`~terrain_rl.envs.rover_grid.RoverGridV1Env`)."""
+
+    preset: str = "mixed"
+    size_m: float = 32.0
+    scan_policy: str = "on_demand"
+    goal_distance: tuple = (8.0, 20.0)
+    max_steps: int = 300
+
+
 class RoverEnvBase(gym.Env):
     """Common machinery; subclasses implement the motion (``_drive``) and their own docstring."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
     env_name = "RoverEnv"
+    config_class = RoverConfig
 
     def __init__(self, render_mode: str | None = None, **kwargs):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise InputError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
-        self.cfg = RoverConfig.from_kwargs(self.env_name, kwargs)
+        self.cfg = self.config_class.from_kwargs(self.env_name, kwargs)
         self.observation_space, self.action_space = make_spaces(self.cfg)
         self.arcs = arc_table(self.cfg.profile)
         self.world: World | None = None

@@ -1,11 +1,11 @@
-"""``TerrainRL/RoverGrid-v0``: a unicycle rover on procedural terrain, seeing the sensed cost map."""
+"""``TerrainRL/RoverGrid-v0`` and ``-v1``: a unicycle rover on procedural terrain, seeing the sensed cost map."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from ..planning import PATH_COST_WEIGHT
-from .base import RoverEnvBase
+from .base import RoverConfigV1, RoverEnvBase
 from .dynamics import CRASHED, DS, MEAN_COST, OFF_MAP, REACHED, REWARD, grid_parameters, reward_weights, step_kernel
 
 
@@ -116,3 +116,30 @@ class RoverGridEnv(RoverEnvBase):
         if not terminated:
             self._sense()
         return self._observation(), float(out[0, REWARD]), terminated, truncated, self._info()
+
+
+class RoverGridV1Env(RoverGridEnv):
+    """``TerrainRL/RoverGrid-v1``: :class:`RoverGridEnv` on a realistic task, longer missions on larger terrains
+    of both outdoor presets, the rover scanning whenever the ground ahead is unknown.
+
+    Action space, observation space, rewards, episode end and seeding are v0's (see :class:`RoverGridEnv`); the
+    arguments are v0's with these defaults changed:
+
+    * ``size_m`` 32 (v0: 16): a 32 m × 32 m terrain, 256 × 256 cells of ground truth, a 128 × 128 map;
+    * ``preset`` ``"mixed"`` (v0: ``"lunar"``): terrain seed s is lunar when s is even, field when odd
+      (:func:`~terrain_rl.envs.world.preset_for`), so every seed set holds rocks, craters and mounds, and slopes,
+      rough patches, vegetation, a ditch, a cliff edge, wires and branches;
+    * ``goal_distance`` (8, 20) m (v0: (4, 7));
+    * ``max_steps`` 300 (v0: 120): 20 m at full speed takes 45 steps;
+    * ``scan_policy`` ``"on_demand"`` (v0: ``"schedule"``): the rover stops to scan whenever undecided cells lie
+      in the corridor its front sweeps over the next ``lookahead`` m, with the near scan plan down to the mount's
+      −75° (``envs.sensing.NEAR_SCAN_PLAN``), so it never drives onto ground no scan has seen.
+
+    ## Version history
+    * v1 (this): the task above. A v0 policy runs here unchanged (same spaces); its figures are not v0's.
+    * v0: missions of 4 … 7 m on 16 m lunar terrains, a scan every 8 steps or 2 m. Kept unchanged so that
+      published v0 figures reproduce.
+    """
+
+    env_name = "TerrainRL/RoverGrid-v1"
+    config_class = RoverConfigV1

@@ -21,7 +21,16 @@ from gymnasium.vector.utils import batch_space
 from ..errors import InputError
 from ..planning import PATH_COST_WEIGHT
 from . import dynamics
-from .base import GOAL_SCALE, RoverConfig, arc_table, make_spaces, pinned_start_goal, scan_due, scan_plan_for
+from .base import (
+    GOAL_SCALE,
+    RoverConfig,
+    RoverConfigV1,
+    arc_table,
+    make_spaces,
+    pinned_start_goal,
+    scan_due,
+    scan_plan_for,
+)
 from .crop import CropSampler
 from .sensing import SensedMap
 from .world import get_world, sample_episode
@@ -39,13 +48,15 @@ class RoverGridVectorEnv(VectorEnv):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4, "autoreset_mode": AutoresetMode.SAME_STEP}
+    env_name = "TerrainRL/RoverGrid-v0"
+    config_class = RoverConfig
 
     def __init__(self, num_envs: int = 8, render_mode: str | None = None, **kwargs):
         if int(num_envs) != num_envs or num_envs < 1:
             raise InputError(f"num_envs must be a whole number ≥ 1, got {num_envs!r}")
         self.num_envs = int(num_envs)
         self.render_mode = render_mode
-        self.cfg = RoverConfig.from_kwargs("TerrainRL/RoverGrid-v0 (vector)", kwargs)
+        self.cfg = self.config_class.from_kwargs(f"{self.env_name} (vector)", kwargs)
         self.single_observation_space, self.single_action_space = make_spaces(self.cfg)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
@@ -239,6 +250,13 @@ class RoverGridVectorEnv(VectorEnv):
         return np.concatenate([left, np.full((left.shape[0], 4, 3), 255, np.uint8), right], axis=1)
 
 
+class RoverGridV1VectorEnv(RoverGridVectorEnv):
+    """``num_envs`` rovers of :class:`~terrain_rl.envs.rover_grid.RoverGridV1Env` (``TerrainRL/RoverGrid-v1``)."""
+
+    env_name = "TerrainRL/RoverGrid-v1"
+    config_class = RoverConfigV1
+
+
 class _View:
     """What the renderer reads from a single env, for rover 0 of the batch."""
 
@@ -248,4 +266,4 @@ class _View:
         self._padded = env.channel_view(0)
 
 
-__all__ = ["RoverGridVectorEnv", "STATUS"]
+__all__ = ["RoverGridV1VectorEnv", "RoverGridVectorEnv", "STATUS"]

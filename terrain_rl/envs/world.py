@@ -45,6 +45,11 @@ POLICY_HELDOUT_SEEDS = tuple(range(100_000, 100_100))
 #: The names a config gives them (``terrain_seeds: heldout``).
 SEED_SETS = {"train": POLICY_TRAIN_SEEDS, "validation": POLICY_VALIDATION_SEEDS, "heldout": POLICY_HELDOUT_SEEDS}
 
+#: ``preset="mixed"``: terrain seed s is built with ``MIXED_PRESETS[s % 2]``, half lunar and half field terrains in
+#: every seed set (each set is a range of consecutive seeds).
+MIXED = "mixed"
+MIXED_PRESETS = ("lunar", "field")
+
 #: Extra clearance (m) beyond the inscribed radius of start and goal cells.
 START_ROOM = 0.25
 
@@ -115,11 +120,20 @@ def _class_costs(profile: RoverProfile) -> np.ndarray:
     return np.array([table.cost(name) for name in CLASS_NAMES], dtype=np.float32)
 
 
+def preset_for(seed: int, preset: str) -> str:
+    """The terrain preset of ``seed``: ``preset`` itself, or for ``"mixed"`` the one :data:`MIXED_PRESETS` gives."""
+    if preset == MIXED:
+        return MIXED_PRESETS[int(seed) % len(MIXED_PRESETS)]
+    if preset not in PRESETS:
+        raise InputError(f"unknown terrain preset {preset!r}; choose one of {', '.join(PRESETS + (MIXED,))}")
+    return preset
+
+
 def build_world(seed: int, preset: str = "lunar", size_m: float = 16.0, resolution: float = 0.125,
                 map_resolution: float = 0.25, profile: RoverProfile = K10, margin: float = 1.5) -> World:
-    """Generate terrain ``seed`` and precompute its ground truth (see :class:`World`)."""
-    if preset not in PRESETS:
-        raise InputError(f"unknown terrain preset {preset!r}; choose one of {', '.join(PRESETS)}")
+    """Generate terrain ``seed`` and precompute its ground truth (see :class:`World`); ``preset`` may be
+    ``"mixed"`` (:func:`preset_for`)."""
+    preset = preset_for(seed, preset)
     ratio = map_resolution / resolution
     if map_resolution < resolution or abs(ratio - round(ratio)) > 1e-6:
         raise InputError(f"map_resolution ({map_resolution:g} m) must be a whole multiple of the terrain "

@@ -18,6 +18,8 @@ from pathlib import Path
 from ..errors import FileFormatError, InputError
 
 ENV_ID = "TerrainRL/RoverGrid-v0"
+#: The envs a config may train in: the grid envs, v0 (the reproduction task) and v1 (the realistic one).
+TRAIN_ENV_IDS = (ENV_ID, "TerrainRL/RoverGrid-v1")
 
 #: Keys of a config that are not PPO arguments.
 OWN_KEYS = ("n_envs", "n_timesteps", "policy", "policy_kwargs", "env_kwargs", "vec_env", "eval_freq",
@@ -171,6 +173,19 @@ def load_config(path) -> TrainConfig:
     return config_from_dict(read_yaml(path), source=str(path))
 
 
+def _check_env_kwargs(env_id: str, env_kwargs: dict, source: str) -> None:
+    """Refuse env arguments the env does not take (or values it refuses) when the config is read, not an hour
+    into a sweep; the terrain seeds are the trainer's (it sets the training and validation sets)."""
+    from ..envs.base import RoverConfig, RoverConfigV1
+
+    config_class = RoverConfigV1 if env_id == "TerrainRL/RoverGrid-v1" else RoverConfig
+    kwargs = {k: v for k, v in env_kwargs.items() if k != "terrain_seeds"}
+    try:
+        config_class.from_kwargs(env_id, kwargs)
+    except InputError as exc:
+        raise InputError(f"{source}: env_kwargs: {exc}") from None
+
+
 def config_from_dict(data, source: str = "config") -> TrainConfig:
     if not isinstance(data, dict) or len(data) != 1:
         raise InputError(f"{source}: a config has one top-level key, the env id (e.g. {ENV_ID}:), holding the "
@@ -183,9 +198,9 @@ def config_from_dict(data, source: str = "config") -> TrainConfig:
     if env_id not in registry:
         known = sorted(k for k in registry if k.startswith("TerrainRL/"))
         raise InputError(f"{source}: unknown env id {env_id!r}; terrain_rl registers {', '.join(known)}")
-    if env_id != ENV_ID:
-        raise InputError(f"{source}: training is supported on {ENV_ID} (the MuJoCo env is for evaluation and "
-                         f"transfer), got {env_id!r}")
+    if env_id not in TRAIN_ENV_IDS:
+        raise InputError(f"{source}: training is supported on {' and '.join(TRAIN_ENV_IDS)} (the MuJoCo env is "
+                         f"for evaluation and transfer), got {env_id!r}")
     params = dict(params or {})
     valid = set(OWN_KEYS) | set(ppo_keys())
     unknown = sorted(set(params) - valid)
@@ -216,6 +231,7 @@ def config_from_dict(data, source: str = "config") -> TrainConfig:
         own[key] = int(value)
     if not isinstance(own.get("env_kwargs") or {}, dict):
         raise InputError(f"{source}: env_kwargs must be a mapping of env arguments")
+    _check_env_kwargs(env_id, own.get("env_kwargs") or {}, source)
     parse_policy_kwargs(own.get("policy_kwargs"))
     for key in SCHEDULED:
         if key in params:
@@ -223,19 +239,19 @@ def config_from_dict(data, source: str = "config") -> TrainConfig:
     return TrainConfig(env_id=env_id, own=own, ppo=params, source=source)
 
 
-def env_kwargs_for_model(model_path, config_path=None) -> dict:
-    """The env_kwargs a model was trained with: from ``config_path``; else, for a policy weights ``.npz``, the
-    config in its header; else ``MODEL.yaml`` or the run's ``config.yaml`` beside the model."""
+def config_for_model(model_path, config_path=None) -> TrainConfig | None:
+    """The config a model was trained with: from ``config_path``; else, for a policy weights ``.npz``, the
+    config in its header; else ``MODEL.yaml`` or the run's ``config.yaml`` beside the model; None if none."""
     model_path = Path(model_path)
     if not config_path and model_path.suffix.lower() == ".npz" and model_path.is_file():
         from .policy import read_policy_config
 
-        return read_policy_config(model_path).env_kwargs()
+        return read_policy_config(model_path)
     candidates = [Path(config_path)] if config_path else [model_path.with_suffix(".yaml"),
                                                           model_path.parent / "config.yaml"]
     for path in candidates:
         if path.is_file():
-            return load_config(path).env_kwargs()
+            return load_config(path)
     if config_path:
         raise InputError(f"{config_path}: no such config file")
-    return {}
+    return None

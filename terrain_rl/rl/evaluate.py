@@ -14,11 +14,11 @@ import warnings
 import numpy as np
 
 from ..errors import InputError
-from .config import ENV_ID
+from .config import ENV_ID, TRAIN_ENV_IDS
 
 AGENTS = ("policy", "planner (sensed)", "planner (oracle)")
-#: The envs an evaluation may run in: the grid env policies train in, and the physics rover.
-ENV_IDS = (ENV_ID, "TerrainRL/RoverMujoco-v0")
+#: The envs an evaluation may run in: the grid envs policies train in, and the physics rover.
+ENV_IDS = TRAIN_ENV_IDS + ("TerrainRL/RoverMujoco-v0",)
 #: Also available: "policy (stochastic)", the policy sampling its actions instead of taking the most likely.
 
 
@@ -35,8 +35,7 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
     one process (only the decision times differ). ``env_id`` may be ``TerrainRL/RoverMujoco-v0``: the same
     terrains, starts and goals driven by the physics rover (a grid-trained policy's transfer). Seeds of the
     training terrains are refused unless ``allow_training_seeds``."""
-    import gymnasium as gym
-
+    from ..envs import make_env
     from ..envs import world as world_mod
 
     seed_list = world_mod.resolve_seeds(seeds)
@@ -69,7 +68,7 @@ def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict 
             parts = list(pool.map(_run_block, [(model_path, block, env_kwargs, tuple(agents), record, trust_pickle,
                                                 env_id) for block in blocks]))
         rows, trajectories = merge_parts(parts, agents)
-    cfg = gym.make(env_id, **env_kwargs).unwrapped.cfg
+    cfg = make_env(env_id, **env_kwargs).unwrapped.cfg
     return {"rows": rows, "trajectories": trajectories, "episodes": episodes, "seeds": list(seed_list),
             "oracle": episode_oracles(cfg, rows, episodes),
             "dt": cfg.dt, "env_kwargs": {k: v for k, v in env_kwargs.items() if k != "terrain_seeds"},
@@ -101,17 +100,17 @@ def run_episodes(model_path, indices, env_kwargs: dict, agents, record: int = 6,
     ``(rows, trajectories)`` as :func:`evaluate` returns them, for those episodes."""
     import sys
 
-    import gymnasium as gym
     import torch
     from tqdm import tqdm
 
+    from ..envs import make_env
     from ..envs.baselines import PlannerAgent
     from ..envs.perception import PerceptionCounts, PerceptionTracker
     from .policy import load_agent
 
     seed_list = env_kwargs["terrain_seeds"]
     indices = list(indices)
-    env = gym.make(env_id, **env_kwargs).unwrapped
+    env = make_env(env_id, **env_kwargs).unwrapped
     torch.set_num_threads(1)  # one observation at a time: threads only add overhead
     model = None
     if any(a.startswith("policy") for a in agents):

@@ -28,20 +28,19 @@ def make_vec_env(config: TrainConfig, n_envs: int, seeds: str, seed: int):
     if config.own["vec_env"] == "subproc" and n_envs > 1:
         venv = SubprocVecEnv([_single_env_factory(config.env_id, env_kwargs) for _ in range(n_envs)])
     else:
+        from ..envs import make_vector_env
         from ..envs.sb3 import SB3VecEnvAdapter
 
-        venv = SB3VecEnvAdapter(num_envs=n_envs, **env_kwargs)
+        venv = SB3VecEnvAdapter(make_vector_env(config.env_id, n_envs, **env_kwargs))
     venv.seed(seed)
     return VecCheckNan(VecMonitor(venv), raise_exception=True)
 
 
 def _single_env_factory(env_id: str, env_kwargs: dict):
     def make():
-        import gymnasium as gym
+        from terrain_rl.envs import make_env
 
-        import terrain_rl.envs  # noqa: F401
-
-        return gym.make(env_id, **env_kwargs)
+        return make_env(env_id, **env_kwargs)
 
     return make
 
