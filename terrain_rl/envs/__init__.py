@@ -51,14 +51,22 @@ def make_env(env_id: str, **kwargs):
         return gym.make(env_id, **kwargs)
 
 
-def make_vector_env(env_id: str, num_envs: int, **kwargs):
-    """The batched env of a grid env id (:data:`GRID_IDS`): ``num_envs`` rovers in one ``VectorEnv``."""
+def make_vector_env(env_id: str, num_envs: int, workers: int = 1, **kwargs):
+    """The batched env of a grid env id (:data:`GRID_IDS`): ``num_envs`` rovers in one ``VectorEnv``, stepped in
+    this process, or with ``workers`` > 1 split over that many processes
+    (:class:`~terrain_rl.envs.shards.ShardedVectorEnv`: the LIDAR stops on every core)."""
     from ..errors import InputError
     from .vector import RoverGridV1VectorEnv, RoverGridVectorEnv
 
     classes = {GRID_ID: RoverGridVectorEnv, GRID_V1_ID: RoverGridV1VectorEnv}
     if env_id not in classes:
         raise InputError(f"a batched env is made for {', '.join(classes)}, got {env_id!r}")
+    if int(workers) != workers or workers < 1:
+        raise InputError(f"workers must be a whole number ≥ 1, got {workers!r}")
+    if workers > 1:
+        from .shards import ShardedVectorEnv
+
+        return ShardedVectorEnv(env_id, num_envs, int(workers), **kwargs)
     return classes[env_id](num_envs=num_envs, **kwargs)
 
 

@@ -39,6 +39,22 @@ STATUS = ("running", "goal", "crash", "off_map", "timeout")
 RUNNING, GOAL, CRASH, OFF_MAP, TIMEOUT = range(5)
 
 
+def checked_actions(cfg: RoverConfig, num_envs: int, actions) -> np.ndarray:
+    """A batch of actions as the step reads them: (N,) arc indices, or (N, 2) finite values clipped to ±1;
+    raises :class:`InputError` for indices outside the arc table and for NaN or infinite values."""
+    a = np.asarray(actions)
+    if cfg.action_type == "arcs":
+        a = a.reshape(num_envs).astype(np.intp)
+        arcs = len(arc_table(cfg.profile))
+        if a.min() < 0 or a.max() >= arcs:
+            raise InputError(f"arc indices must be in 0 … {arcs - 1}")
+        return a
+    a = np.clip(np.asarray(a, dtype=np.float64).reshape(num_envs, 2), -1.0, 1.0)
+    if not np.isfinite(a).all():
+        raise InputError("continuous actions must be finite")
+    return a
+
+
 class RoverGridVectorEnv(VectorEnv):
     """``num_envs`` rovers of :class:`~terrain_rl.envs.RoverGridEnv` in one batched env (same arguments).
 
@@ -175,15 +191,9 @@ class RoverGridVectorEnv(VectorEnv):
 
     def _commands(self, actions) -> tuple[np.ndarray, np.ndarray]:
         p = self.cfg.profile
-        a = np.asarray(actions)
+        a = checked_actions(self.cfg, self.num_envs, actions)
         if self.cfg.action_type == "arcs":
-            a = a.reshape(self.num_envs).astype(np.intp)
-            if a.min() < 0 or a.max() >= len(self.arcs):
-                raise InputError(f"arc indices must be in 0 … {len(self.arcs) - 1}")
             return self.arcs[a, 0], self.arcs[a, 1]
-        a = np.clip(np.asarray(a, dtype=np.float64).reshape(self.num_envs, 2), -1.0, 1.0)
-        if not np.isfinite(a).all():
-            raise InputError("continuous actions must be finite")
         return (a[:, 0] + 1.0) * 0.5 * p.max_speed, a[:, 1] * p.max_turn_rate
 
     # --- step

@@ -23,7 +23,7 @@ TRAIN_ENV_IDS = (ENV_ID, "TerrainRL/RoverGrid-v1")
 
 #: Keys of a config that are not PPO arguments.
 OWN_KEYS = ("n_envs", "n_timesteps", "policy", "policy_kwargs", "env_kwargs", "vec_env", "eval_freq",
-            "eval_episodes", "eval_envs", "checkpoint_freq", "torch_threads", "seed")
+            "eval_episodes", "eval_envs", "checkpoint_freq", "torch_threads", "seed", "env_workers")
 VEC_ENVS = ("native", "subproc")
 #: PPO arguments the config may not set (the trainer owns them).
 RESERVED = ("self", "policy", "env", "tensorboard_log", "policy_kwargs", "verbose", "seed", "device",
@@ -217,6 +217,7 @@ def config_from_dict(data, source: str = "config") -> TrainConfig:
     own.setdefault("eval_envs", 10)
     own.setdefault("checkpoint_freq", 50_000)
     own.setdefault("torch_threads", 1)
+    own.setdefault("env_workers", 1)
     own.setdefault("seed", 0)
     if own["policy"] != "MultiInputPolicy":
         raise InputError(f"{source}: policy must be MultiInputPolicy (the observation is a Dict), got "
@@ -224,11 +225,15 @@ def config_from_dict(data, source: str = "config") -> TrainConfig:
     if own["vec_env"] not in VEC_ENVS:
         raise InputError(f"{source}: vec_env must be one of {VEC_ENVS}, got {own['vec_env']!r}")
     for key in ("n_envs", "n_timesteps", "eval_freq", "eval_episodes", "eval_envs", "checkpoint_freq",
-                "torch_threads"):
+                "torch_threads", "env_workers"):
         value = own[key]
         if not isinstance(value, (int, float)) or int(value) != value or value < 1:
             raise InputError(f"{source}: {key} must be a whole number ≥ 1, got {value!r}")
         own[key] = int(value)
+    if own["env_workers"] != 1 and (own["vec_env"] != "native" or own["env_workers"] > own["n_envs"]):
+        raise InputError(f"{source}: env_workers ({own['env_workers']}) splits the native batched env's n_envs "
+                         f"({own['n_envs']}) rovers over processes: it needs vec_env: native and at most n_envs "
+                         "workers")
     if not isinstance(own.get("env_kwargs") or {}, dict):
         raise InputError(f"{source}: env_kwargs must be a mapping of env arguments")
     _check_env_kwargs(env_id, own.get("env_kwargs") or {}, source)

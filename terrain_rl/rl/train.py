@@ -20,8 +20,9 @@ from ..errors import InputError
 from .config import TrainConfig
 
 
-def make_vec_env(config: TrainConfig, n_envs: int, seeds: str, seed: int):
-    """The SB3 vectorised env of a config on a seed set, with VecMonitor and VecCheckNan."""
+def make_vec_env(config: TrainConfig, n_envs: int, seeds: str, seed: int, workers: int = 1):
+    """The SB3 vectorised env of a config on a seed set, with VecMonitor and VecCheckNan; the native batched
+    env's rovers over ``workers`` processes."""
     from stable_baselines3.common.vec_env import SubprocVecEnv, VecCheckNan, VecMonitor
 
     env_kwargs = {**config.env_kwargs(), "terrain_seeds": seeds}
@@ -31,7 +32,7 @@ def make_vec_env(config: TrainConfig, n_envs: int, seeds: str, seed: int):
         from ..envs import make_vector_env
         from ..envs.sb3 import SB3VecEnvAdapter
 
-        venv = SB3VecEnvAdapter(make_vector_env(config.env_id, n_envs, **env_kwargs))
+        venv = SB3VecEnvAdapter(make_vector_env(config.env_id, n_envs, workers=workers, **env_kwargs))
     venv.seed(seed)
     return VecCheckNan(VecMonitor(venv), raise_exception=True)
 
@@ -71,7 +72,7 @@ def train(config: TrainConfig, out, timesteps: int | None = None, resume=None, p
 
     # 1. the envs: training terrains, and validation terrains for the best model
     n_envs = own["n_envs"]
-    env = make_vec_env(config, n_envs, "train", own["seed"])
+    env = make_vec_env(config, n_envs, "train", own["seed"], workers=own["env_workers"])
     eval_env = make_vec_env(config, own["eval_envs"], "validation", own["seed"] + 1)
     (out / "config.yaml").write_text(config.to_yaml())
 
