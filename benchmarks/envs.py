@@ -1,35 +1,55 @@
-"""Env throughput: RoverGrid-v0, the batched vector env and RoverMujoco-v0, against naive references.
+"""Env throughput: RoverGrid-v0/-v1 with their LIDAR stops and resets (the headline), between stops, and
+RoverMujoco-v0, against references measured in the same run.
 
-    python benchmarks/envs.py [--seconds 3]
+    python benchmarks/envs.py [--seconds 3] [--write]
 
-References measured in the same run:
-* a naive one-env-per-step numpy RoverGrid: the same kinematics and ground truth, but the rotated crop is
-  computed every step the obvious way (rotate the 32 × 32 cell centres with cos/sin, floor to map indices,
-  bounds-check, gather each channel);
-* raw MuJoCo physics (``mj_step`` × 50 per 10 Hz env step) on the same scene.
+With scans and resets (the headline): a goal-seeking controller that reads only the observation (it turns
+towards the goal's bearing and drives when it faces it), so episodes end in goals, crashes and timeouts as a
+policy's do, every LIDAR stop runs the whole sense pipeline (simulated LMS200, error model, fusion into the
+rover's world map, the decision around the scan) and every reset builds its episode (the terrains are the 8
+cached worlds, built before the measurement, as a training run's are after its first episodes). The batched env
+runs 64 rovers in this process and over 2 worker processes (``make_vector_env(..., workers=2)``); its reference
+is the same env in one process.
 
-Targets: RoverGrid-v0 ≥ 20,000 steps/s between scans (one process), the batched env ≥ 100,000 steps/s at 64
-rovers, RoverMujoco-v0 ≥ 250 steps/s with one LMS200 line per step. Figures with scans and resets are reported
-too (a goal-seeking controller, so episodes last as long as a policy's). Exits 1 if a target is missed.
+Between scans: references are a naive one-env-per-step numpy RoverGrid (the same kinematics and ground truth,
+the rotated crop computed every step the obvious way) and raw MuJoCo physics (``mj_step`` × 50 per 10 Hz env
+step) on the same scene.
+
+Targets: with scans and resets, RoverGrid-v0 ≥ 5,000 steps/s (one process) and the batched env ≥ 10,000 at 64
+rovers (issue 16); between scans ≥ 20,000 and ≥ 100,000; RoverMujoco-v0 ≥ 250 steps/s with one LMS200 line per
+step. ``--write`` fills the generated block ``envs`` of docs/results/envs_benchmark.md and the README. Exits 1
+if a target is missed.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
+import platform
+import shlex
 import time
+from pathlib import Path
 
 import numpy as np
 
-from terrain_rl.envs import RoverGridEnv, RoverGridVectorEnv
+from terrain_rl.envs import GRID_ID, GRID_V1_ID, RoverGridEnv, RoverGridVectorEnv, make_env, make_vector_env
 from terrain_rl.envs.base import GOAL_SCALE
 from terrain_rl.envs.world import get_world, sample_episode
-from terrain_rl.results import Target, check_targets
+from terrain_rl.results import Target, check_targets, parse_results_args, write_generated
 
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = ROOT / "docs" / "results" / "envs_benchmark.md"
+README = ROOT / "README.md"
+BLOCK = "envs"
 SEEDS = list(range(8))
 TARGET_GRID = 20_000
 TARGET_VECTOR = 100_000
 TARGET_MUJOCO = 250
+TARGET_GRID_SCANS = 5_000
+TARGET_VECTOR_SCANS = 10_000
+ROVERS = 64
+WORKERS = 2
 
 
 class NaiveRoverGrid:
@@ -101,47 +121,62 @@ def spin_action():
     return np.array([-1.0, 0.4], dtype=np.float32)
 
 
-def seek(env) -> np.ndarray:
-    bearing = math.remainder(math.atan2(env.goal[1] - env.y, env.goal[0] - env.x) - env.yaw, 2 * math.pi)
-    return np.array([1.0 if abs(bearing) < 0.5 else -1.0, max(-1.0, min(1.0, 2 * bearing))], dtype=np.float32)
+def seek(obs: dict) -> np.ndarray:
+    """Batched goal seeking from the observation alone: turn towards the goal, drive when facing it."""
+    goal = np.atleast_2d(obs["goal"])
+    bearing = np.arctan2(goal[:, 1], goal[:, 2])
+    return np.stack([np.where(np.abs(bearing) < 0.5, 1.0, -1.0), np.clip(2 * bearing, -1, 1)],
+                    axis=1).astype(np.float32)
 
 
-def bench_single(seconds: float) -> dict:
+def bench_between_scans(seconds: float) -> dict:
     naive = NaiveRoverGrid()
     a = spin_action()
     out = {"naive": rate(lambda: naive.step(a), seconds)}
     env = RoverGridEnv(sensing="oracle", terrain_seeds=SEEDS, max_steps=10**9)
     env.reset(seed=0)
     out["grid_between_scans"] = rate(lambda: env.step(a), seconds)
-    lidar = RoverGridEnv(sensing="lidar", terrain_seeds=SEEDS)
-    lidar.reset(seed=0)
-    for s in SEEDS:
-        get_world(s)
-
-    def with_scans():
-        _, _, term, trunc, _ = lidar.step(seek(lidar))
-        if term or trunc:
-            lidar.reset()
-
-    out["grid_with_scans"] = rate(with_scans, seconds)
+    vector = RoverGridVectorEnv(ROVERS, sensing="oracle", terrain_seeds=SEEDS, max_steps=10**9)
+    vector.reset(seed=0)
+    actions = np.tile(spin_action(), (ROVERS, 1))
+    out["vector_between_scans"] = rate(lambda: vector.step(actions), seconds, ROVERS)
     return out
 
 
-def bench_vector(seconds: float, n: int = 64) -> dict:
-    env = RoverGridVectorEnv(n, sensing="oracle", terrain_seeds=SEEDS, max_steps=10**9)
-    env.reset(seed=0)
-    actions = np.tile(spin_action(), (n, 1))
-    out = {"vector_between_scans": rate(lambda: env.step(actions), seconds, n)}
-    lidar = RoverGridVectorEnv(n, sensing="lidar", terrain_seeds=SEEDS)
-    lidar.reset(seed=0)
+def single_with_scans(env_id: str, seconds: float) -> float:
+    env = make_env(env_id, terrain_seeds=SEEDS).unwrapped
+    state = {"obs": env.reset(seed=0)[0]}
 
-    def seek_all():
-        bearing = np.remainder(np.arctan2(lidar.gy - lidar.y, lidar.gx - lidar.x) - lidar.yaw + np.pi,
-                               2 * np.pi) - np.pi
-        act = np.stack([np.where(np.abs(bearing) < 0.5, 1.0, -1.0), np.clip(2 * bearing, -1, 1)], axis=1)
-        lidar.step(act)
+    def step():
+        obs, _, terminated, truncated, _ = env.step(seek(state["obs"])[0])
+        state["obs"] = env.reset()[0] if terminated or truncated else obs
 
-    out["vector_with_scans"] = rate(seek_all, seconds, n)
+    for _ in range(200):  # every cached world used once, the kernels compiled
+        step()
+    return rate(step, seconds)
+
+
+def vector_with_scans(env_id: str, seconds: float, workers: int) -> float:
+    env = make_vector_env(env_id, ROVERS, workers=workers, terrain_seeds=SEEDS)
+    try:
+        state = {"obs": env.reset(seed=0)[0]}
+
+        def step():
+            state["obs"] = env.step(seek(state["obs"]))[0]
+
+        for _ in range(30):
+            step()
+        return rate(step, seconds, ROVERS)
+    finally:
+        env.close()
+
+
+def bench_with_scans(seconds: float) -> dict:
+    out = {}
+    for version, env_id in (("v0", GRID_ID), ("v1", GRID_V1_ID)):
+        out[f"{version}_single"] = single_with_scans(env_id, seconds)
+        out[f"{version}_vector"] = vector_with_scans(env_id, seconds, 1)
+        out[f"{version}_sharded"] = vector_with_scans(env_id, seconds, WORKERS)
     return out
 
 
@@ -169,38 +204,52 @@ def bench_mujoco(seconds: float) -> dict:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=3.0, help="seconds per measurement")
-    args = parser.parse_args(argv)
-    for s in SEEDS:
-        get_world(s)
-    r = {**bench_single(args.seconds), **bench_vector(args.seconds), **bench_mujoco(args.seconds)}
-    naive = r["naive"]
+    args, argv = parse_results_args(parser, argv, (RESULTS, README), BLOCK)
+    for version in ({}, {"size_m": 32.0, "preset": "mixed"}):
+        for s in SEEDS:
+            get_world(s, **version)
+    r = {**bench_with_scans(args.seconds), **bench_between_scans(args.seconds), **bench_mujoco(args.seconds)}
+    single = Target("RoverGrid-v0 with scans and resets (1 process)", r["v0_single"], ">=", TARGET_GRID_SCANS,
+                    " steps/s")
+    sharded = Target(f"RoverGrid-v0 × {ROVERS} with scans and resets, {WORKERS} workers", r["v0_sharded"], ">=",
+                     TARGET_VECTOR_SCANS, " steps/s")
     grid = Target("RoverGrid-v0, between scans (1 process)", r["grid_between_scans"], ">=", TARGET_GRID,
                   " steps/s")
-    vector = Target("RoverGridVectorEnv × 64, between scans", r["vector_between_scans"], ">=", TARGET_VECTOR,
+    vector = Target(f"RoverGridVectorEnv × {ROVERS}, between scans", r["vector_between_scans"], ">=", TARGET_VECTOR,
                     " steps/s")
     mujoco_env = Target("RoverMujoco-v0, 10 Hz, one LMS200 line per step", r["mujoco_env"], ">=", TARGET_MUJOCO,
                         " steps/s")
-    rows = [
-        ("naive one-env numpy RoverGrid (reference)", r["naive"], "≈ 7,000"),
-        (grid.name, grid.measured, grid),
-        ("RoverGrid-v0, with scans and resets", r["grid_with_scans"], "reported"),
-        (vector.name, vector.measured, vector),
-        ("RoverGridVectorEnv × 64, with scans and resets", r["vector_with_scans"], "reported"),
-    ]
-    print("| env | steps/s | × naive | target | met |")
-    print("|---|---|---|---|---|")
-    for name, value, target in rows:
-        cells = f"{target} | —" if isinstance(target, str) else f"{target.required} | {'yes' if target.met else 'no'}"
-        print(f"| {name} | {value:,.0f} | {value / naive:.1f} | {cells} |")
-    print()
-    print("| env | steps/s | × physics alone | target | met |")
-    print("|---|---|---|---|---|")
+    lines = [f"`{shlex.join(['python', 'benchmarks/envs.py', *argv])}` on {platform.machine()}, "
+             f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the start.", "",
+             "With scans and resets (goal seeking from the observation; 8 cached terrains):", "",
+             "| env | steps/s | × the 1-process batched env | target | met |", "|---|---|---|---|---|"]
+    for version in ("v0", "v1"):
+        base = r[f"{version}_vector"]
+        rows = [(f"RoverGrid-{version}, one env", r[f"{version}_single"], single if version == "v0" else None),
+                (f"RoverGrid-{version} × {ROVERS}, one process", base, None),
+                (f"RoverGrid-{version} × {ROVERS}, {WORKERS} worker processes", r[f"{version}_sharded"],
+                 sharded if version == "v0" else None)]
+        for name, value, target in rows:
+            cells = f"{target.required} | {'yes' if target.met else 'no'}" if target else "reported | —"
+            lines.append(f"| {name} | {value:,.0f} | {value / base:.2f} | {cells} |")
+    naive = r["naive"]
+    lines += ["", "Between scans (no stop, no reset: the rovers turn on the spot):", "",
+              "| env | steps/s | × naive | target | met |", "|---|---|---|---|---|",
+              f"| naive one-env numpy RoverGrid (reference) | {naive:,.0f} | 1.0 | — | — |"]
+    for target in (grid, vector):
+        lines.append(f"| {target.name} | {target.measured:,.0f} | {target.measured / naive:.1f} | {target.required} | "
+                     f"{'yes' if target.met else 'no'} |")
     phys = r["physics_alone"]
-    print(f"| MuJoCo physics alone (50 × mj_step at 2 ms per 10 Hz step, reference) | {phys:,.0f} | 1.0 | "
-          f"≈ 440 (22,000 mj_step/s) | — |")
-    print(f"| {mujoco_env.name} | {r['mujoco_env']:,.0f} | {r['mujoco_env'] / phys:.2f} | {mujoco_env.required} | "
-          f"{'yes' if mujoco_env.met else 'no'} |")
-    return check_targets([grid, vector, mujoco_env])
+    lines += ["", "| env | steps/s | × physics alone | target | met |", "|---|---|---|---|---|",
+              f"| MuJoCo physics alone (50 × mj_step per 10 Hz step, reference) | {phys:,.0f} | 1.0 | — | — |",
+              f"| {mujoco_env.name} | {r['mujoco_env']:,.0f} | {r['mujoco_env'] / phys:.2f} | {mujoco_env.required} | "
+              f"{'yes' if mujoco_env.met else 'no'} |"]
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if args.write:
+        for path in (RESULTS, README):
+            write_generated(path, BLOCK, text)
+    return check_targets([single, sharded, grid, vector, mujoco_env])
 
 
 if __name__ == "__main__":
