@@ -1,7 +1,24 @@
+import os
+
 import numpy as np
 import pytest
 
 DATA = __import__("pathlib").Path(__file__).parent / "data"
+
+
+@pytest.fixture(scope="session", autouse=True)
+def terrain_cache(tmp_path_factory):
+    """The envs' disk cache of terrains in a folder of this test session (never the user's ~/.cache); worker
+    processes the tests spawn inherit it."""
+    from terrain_rl.sim.terrain_store import CACHE_ENV
+
+    old = os.environ.get(CACHE_ENV)
+    os.environ[CACHE_ENV] = str(tmp_path_factory.mktemp("terrains"))
+    yield os.environ[CACHE_ENV]
+    if old is None:
+        os.environ.pop(CACHE_ENV, None)
+    else:
+        os.environ[CACHE_ENV] = old
 
 
 @pytest.fixture

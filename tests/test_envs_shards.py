@@ -72,8 +72,9 @@ def test_a_killed_worker_stops_the_env_with_an_error_naming_it():
 
 
 def test_a_worker_that_stops_answering_times_out_and_is_stopped():
-    env = ShardedVectorEnv(GRID_ID, 2, 2, sensing="oracle", timeout=2.0, **KWARGS)
+    env = ShardedVectorEnv(GRID_ID, 2, 2, sensing="oracle", **KWARGS)
     env.reset(seed=0)
+    env.timeout = 2.0  # after the start and the first reset, whose world builds may take longer on a busy machine
     os.kill(env._processes[0].pid, signal.SIGSTOP)
     with pytest.raises(EnvWorkerError, match=r"worker 0 .* did not answer within 2 s"):
         env.step(np.zeros((2, 2), np.float32))

@@ -13,7 +13,9 @@ A :class:`World` is everything an episode on one terrain seed needs that does no
   encoded by :func:`~terrain_rl.envs.channels.encode_channels` as the sensed map is;
 * ``component``: connected free space, so start and goal can be drawn in the same component in O(1).
 
-:func:`get_world` keeps an LRU cache per process, so resets on a seen seed cost microseconds.
+:func:`get_world` keeps an LRU cache per process, so resets on a seen seed cost microseconds, and the terrains
+come from the disk cache of :mod:`terrain_rl.sim.terrain_store`, so a seed one process (a worker, an earlier run)
+generated is loaded, not generated again, by every other.
 """
 
 from __future__ import annotations
@@ -32,8 +34,9 @@ from ..errors import InputError
 from ..grid import GridSpec
 from ..planning import PATH_COST_WEIGHT
 from ..rover import K10, RoverProfile
-from ..sim.presets import PRESETS, generate_terrain
+from ..sim.presets import PRESETS
 from ..sim.terrain import Terrain
+from ..sim.terrain_store import cached_terrain
 from .channels import encode_channels
 
 #: The envs' terrain seeds for driving policies: training, validation (the EvalCallback's model selection during
@@ -138,7 +141,7 @@ def build_world(seed: int, preset: str = "lunar", size_m: float = 16.0, resoluti
     if map_resolution < resolution or abs(ratio - round(ratio)) > 1e-6:
         raise InputError(f"map_resolution ({map_resolution:g} m) must be a whole multiple of the terrain "
                          f"resolution ({resolution:g} m)")
-    terrain = generate_terrain(int(seed), size_m=size_m, resolution=resolution, preset=preset)
+    terrain = cached_terrain(int(seed), size_m=float(size_m), resolution=float(resolution), preset=preset)
     fine = terrain.grid
     _, lethal = terrain.hazards(profile)
     distance = ndimage.distance_transform_edt(~lethal) * resolution
