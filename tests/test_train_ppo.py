@@ -48,6 +48,8 @@ def test_smoke_training_saves_loads_and_predicts(smoke_run):
     # 4 envs × n_steps 128 = 512 steps a rollout; 3072 is exactly 6 rollouts
     assert summary["timesteps"] == 3072
     assert json.loads((out / "train.json").read_text())["timesteps"] == 3072
+    # the env's share is measured in the run: the lidar env takes a real part of it, never all of it
+    assert 0.05 < summary["env_share"] < 1.0 and summary["env_seconds"] < summary["seconds"]
     assert load_config(out / "config.yaml").to_dict() == load_config(cfg_path).to_dict()
     for name in ("best_model.zip", "final_model.zip", "best_policy.npz", "final_policy.npz"):
         assert (out / name).is_file(), name

@@ -32,6 +32,7 @@ def run(args) -> int:
     summary = train(config, out, timesteps=args.timesteps, resume=args.resume, progress_bar=not args.no_progress,
                     verbose=args.verbose, trust_pickle=args.trust_pickle)
     print(f"trained {summary['timesteps']} steps in {summary['seconds']:.0f} s "
-          f"({summary['steps_per_second']:.0f} steps/s); best policy {out / 'best_policy.npz'} (weights only, "
+          f"({summary['steps_per_second']:.0f} steps/s, {summary['env_share']:.0%} of it in the env); best policy "
+          f"{out / 'best_policy.npz'} (weights only, "
           f"what evaluate-policy loads), resumable model {out / 'best_model.zip'}")
     return 0

@@ -7,6 +7,8 @@ Imports stable-baselines3, so it is loaded on first use.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
@@ -22,9 +24,13 @@ class SB3VecEnvAdapter(VecEnv):
         self.render_mode = self.venv.render_mode
         self._actions = None
         self._seed = None
+        #: Seconds spent inside the env (resets and steps): a training run's env share of its time.
+        self.env_seconds = 0.0
 
     def reset(self):
+        began = time.perf_counter()
         obs, _ = self.venv.reset(seed=self._seed)
+        self.env_seconds += time.perf_counter() - began
         self._seed = None
         return obs
 
@@ -36,7 +42,9 @@ class SB3VecEnvAdapter(VecEnv):
         self._actions = actions
 
     def step_wait(self):
+        began = time.perf_counter()
         obs, rewards, terminated, truncated, infos = self.venv.step(self._actions)
+        self.env_seconds += time.perf_counter() - began
         dones = terminated | truncated
         out = [{} for _ in range(self.num_envs)]
         if dones.any():

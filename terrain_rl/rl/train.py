@@ -113,13 +113,24 @@ def train(config: TrainConfig, out, timesteps: int | None = None, resume=None, p
     if not (out / "best_model.zip").exists():
         model.save(out / "best_model.zip")
         save_policy(model, out / "best_policy.npz", config)
+    env_seconds = _env_seconds(env) + _env_seconds(eval_env)
     summary = {"timesteps": int(model.num_timesteps), "seconds": seconds,
                "steps_per_second": timesteps / seconds if seconds > 0 else math.inf,
+               "env_seconds": env_seconds, "env_share": env_seconds / seconds if seconds > 0 else math.nan,
                "best_mean_reward": float(eval_cb.best_mean_reward), "resumed_from": str(resume) if resume else None}
     (out / "train.json").write_text(json.dumps(summary, indent=2))
     env.close()
     eval_env.close()
     return summary
+
+
+def _env_seconds(venv) -> float:
+    """Seconds the native batched env spent in resets and steps (NaN for ``SubprocVecEnv``, which does not say)."""
+    while not hasattr(venv, "env_seconds"):
+        venv = getattr(venv, "venv", None)
+        if venv is None:
+            return math.nan
+    return float(venv.env_seconds)
 
 
 def _save_policy_on_best(path, config):
