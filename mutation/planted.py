@@ -1,4 +1,4 @@
-"""The planted bugs of issues 10, 12, 13, 14 and 15: each is planted in a copy of the tree; the tests must fail.
+"""The planted bugs of issues 10, 12, 13, 14, 15 and 16: each is planted in a copy of the tree; the tests must fail.
 
 These are the hand-made bugs that once survived the suite (five of thirteen did), kept as a standing check
 beside the mutation run: a bug a reviewer would plausibly write, in the code that decides what is lethal.
@@ -174,6 +174,25 @@ PLANTS = [
           ("tests/test_classify_predict.py",)),
     Plant("boosted lockstep gives the fourth row the third's leaf", "terrain_rl/classify/boosted.py",
           "out[i + 3, c] += split[n3]", "out[i + 3, c] += split[n2]", ("tests/test_classify_boosted.py",)),
+    # issue 16: the scanner's echo pass, the decision around a scan, the sharded env, terrains on disk, seeds
+    Plant("echo pass looks a hit's cell up by (col, row)", "terrain_rl/sim/_echo_kernel.py",
+          "return int(row), int(col)", "return int(col), int(row)", ("tests/test_sim_echo.py",)),
+    Plant("the decision's reach one cell short", "terrain_rl/mapping/terrain_map.py",
+          "return HIDDEN_BACK_CELLS + max(decided + self._shadow_radius(), self._depression_cells(), decided)",
+          "return HIDDEN_BACK_CELLS + max(decided + self._shadow_radius(), self._depression_cells(), decided) - 1",
+          ("tests/test_mapping_window.py",)),
+    Plant("a scan's changed box leaves out its rays", "terrain_rl/mapping/terrain_map.py",
+          "self._mark_rays(points, far, origins)", "self._mark_rays(points)", ("tests/test_mapping_window.py",)),
+    Plant("sharded env returns the new episodes' observations as the final ones", "terrain_rl/envs/shards.py",
+          'merged["final_obs"] = _concat([i.get("final_obs", o) for i, o in zip(infos, observations, strict=True)])',
+          'merged["final_obs"] = _concat(observations)', ("tests/test_envs_shards.py",)),
+    Plant("terrains on disk lose their primitives' rotations", "terrain_rl/sim/terrain_store.py",
+          "mat=tuple(mat.tolist())", "mat=(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)",
+          ("tests/test_sim_terrain_store.py",)),
+    Plant("the seeds' bootstrap resamples the pooled episodes", "terrain_rl/rl/seeds.py",
+          "draws[r] = stats.trim_mean(np.concatenate([g[rng.integers(0, g.size, g.size)] for g in groups]), 0.25)",
+          "pool = np.concatenate(groups)\n        draws[r] = stats.trim_mean(pool[rng.integers(0, pool.size, "
+          "pool.size)], 0.25)", ("tests/test_rl_seeds.py",)),
 ]
 
 
