@@ -487,8 +487,8 @@ class TerrainMap:
 
         With ``rows`` and ``cols`` (slices of the grid), the layers of just that box, equal to the whole map's
         there: the box is decided on a copy of the statistics around it, :meth:`decision_reach` cells wider,
-        so a box around a scan's changes costs what the box costs, not the map. Needs a method whose decision is
-        local (``decision_reach`` not None)."""
+        so a box around a scan's changes costs what the box costs, not the map (the metadata then describe the
+        box's statistics). Needs a method whose decision is local (``decision_reach`` not None)."""
         if rows is not None or cols is not None:
             return self._window_decision(method, rows, cols)
         return self._decision(method)
@@ -520,6 +520,7 @@ class TerrainMap:
             array = getattr(self, name)
             box = array.reshape((rows, cols) + array.shape[1:])[r0:r1, c0:c1]
             setattr(out, name, np.ascontiguousarray(box).reshape((sub.size,) + array.shape[1:]))
+        out._reset_scratch()  # a whole map: it could fuse scans too
         return out
 
     def _decision(self, method) -> tuple[dict[str, np.ndarray], dict]:
