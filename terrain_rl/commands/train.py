@@ -4,7 +4,7 @@ from __future__ import annotations
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser("train", help="train a PPO rover policy on TerrainRL/RoverGrid-v0 (stable-baselines3)",
+    p = subparsers.add_parser("train", help="train a PPO rover policy on RoverGrid-v0 or -v1 (stable-baselines3)",
                               description="Train PPO (MultiInputPolicy with a small CNN) on the natively batched "
                                           "RoverGrid env, as an RL-Zoo-style YAML config says. Writes the best "
                                           "model (validation seeds), checkpoints, TensorBoard logs and "

@@ -1,4 +1,4 @@
-"""PPO training of rover policies on ``TerrainRL/RoverGrid-v0`` (stable-baselines3), read top to bottom.
+"""PPO training of rover policies on ``TerrainRL/RoverGrid-v0`` or ``-v1`` (stable-baselines3), read top to bottom.
 
 :func:`train` does, in order: build the training env (the native batched env behind
 :class:`~terrain_rl.envs.sb3.SB3VecEnvAdapter`, ``vec_env: native``, or ``SubprocVecEnv`` of single envs,
