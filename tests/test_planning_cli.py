@@ -93,7 +93,7 @@ def test_serve_answers_a_real_client_and_stops_on_sigint(tmp_path):
     finally:
         process.send_signal(signal.SIGINT)
         try:
-            process.wait(timeout=10)
+            process.wait(timeout=60)  # a hang guard: a loaded machine took over 10 s to shut down
         except subprocess.TimeoutExpired:
             process.kill()
             process.wait()

@@ -89,6 +89,8 @@ class ShardedVectorEnv(VectorEnv):
 
     def __init__(self, env_id: str, num_envs: int, workers: int = 2, *, timeout: float = DEFAULT_TIMEOUT_S,
                  render_mode: str | None = None, **kwargs):
+        self._conns, self._processes = [], []
+        self.closed = True  # nothing to close until the workers start
         for name, value, low in (("num_envs", num_envs, 1), ("workers", workers, 1)):
             if int(value) != value or value < low:
                 raise InputError(f"{name} must be a whole number ≥ {low}, got {value!r}")
@@ -101,7 +103,6 @@ class ShardedVectorEnv(VectorEnv):
         blocks = np.array_split(np.arange(self.num_envs), self.workers)
         self.blocks = [(int(b[0]), int(b[-1]) + 1) for b in blocks]
         context = multiprocessing.get_context("spawn")
-        self._conns, self._processes = [], []
         self.closed = False
         try:
             for lo, hi in self.blocks:
@@ -114,7 +115,7 @@ class ShardedVectorEnv(VectorEnv):
                 self._processes.append(process)
             answers = self._answers()
         except BaseException:
-            self.close()
+            self._stop()
             raise
         self.single_observation_space, self.single_action_space, self.cfg = answers[0]
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -235,7 +236,7 @@ class ShardedVectorEnv(VectorEnv):
         self._stop()
 
     def __del__(self):
-        if not getattr(self, "closed", True):
+        if not self.__dict__.get("closed", True):
             self.close()
 
 
