@@ -92,12 +92,15 @@ def test_serve_answers_a_real_client_and_stops_on_sigint(tmp_path):
         assert len(list((tmp_path / "served").glob("costmap-*-000001.npz"))) == 1
     finally:
         process.send_signal(signal.SIGINT)
+        # communicate, not wait: it drains both pipes, so a server with more than a pipe's worth of output cannot
+        # block writing it while we wait for it to exit
         try:
-            process.wait(timeout=60)  # a hang guard: a loaded machine took over 10 s to shut down
+            out, err = process.communicate(timeout=60)
         except subprocess.TimeoutExpired:
             process.kill()
-            process.wait()
-    assert process.returncode == 0
+            out, err = process.communicate()
+    assert process.returncode == 0, f"exit {process.returncode}; stdout {out[-2000:]!r}; stderr {err[-4000:]!r}"
+    assert out.strip().endswith("stopped")
 
 
 def test_serve_refuses_public_address_without_token(tmp_path):

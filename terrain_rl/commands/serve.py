@@ -95,4 +95,5 @@ def run(args) -> int:
         print("stopped", flush=True)
     finally:
         server.server_close()
+        service.close()  # no queued scan starts after the server is gone
     return 0
