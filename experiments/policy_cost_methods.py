@@ -1,14 +1,14 @@
 """The shipped RoverGrid-v1 policy driving on each cost method's map: the paper's thresholds it trained with,
-and the saliency classifier (issue 16, item 6).
+the saliency classifier and the boosted cell trees (issue 16, item 6).
 
-    python experiments/policy_cost_methods.py [--episodes 100] [--methods thresholds,saliency] [--write]
+    python experiments/policy_cost_methods.py [--episodes 100] [--methods thresholds,saliency,boosted] [--write]
 
 The same held-out episodes for every decision (``reset(seed=k)``); the policy was trained on the thresholds' maps
-(``mapping.map_cost_method``), so the classifier's rows measure how it drives on another decision's map, without
-retraining. The boosted cell trees are a method too (``--methods …,boosted``), but decided on the whole
-128 × 128 map after every stop they take about 0.4 s a stop here (their context features are window filters,
-so a stop's box cannot be decided alone exactly), about 15 minutes for 100 episodes. ``--write`` fills the block
-``v1-cost-methods`` of docs/results/ppo_rovergrid_v1.md and the README.
+(``mapping.map_cost_method``), so the classifiers' rows measure how it drives on another decision's map, without
+retraining. A classifier is decided on the whole map after every stop (its context features are window filters,
+so a stop's box alone would not be exactly the whole map's); the boosted trees are fitted first, on the synthetic
+benchmark's training cells. ``--write`` fills the block ``v1-cost-methods`` of docs/results/ppo_rovergrid_v1.md
+and the README.
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ def main(argv=None) -> int:
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=100, help="held-out episodes (default 100)")
-    parser.add_argument("--methods", default="thresholds,saliency", help=f"comma-separated, of {', '.join(METHODS)}")
+    parser.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated, of {', '.join(METHODS)}")
     parser.add_argument("--write", action="store_true", help="write the table into the docs' generated blocks")
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
