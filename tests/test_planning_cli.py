@@ -4,6 +4,7 @@ import signal
 import subprocess
 import sys
 import urllib.request
+from pathlib import Path
 
 import numpy as np
 from planning_helpers import make_map
@@ -71,13 +72,30 @@ def test_export_every_format(tmp_path, capsys):
     assert values[0, 30] == 254 and values[0, 0] == 25
 
 
+def _signal_masks(pid) -> str:
+    """The blocked and ignored signal masks of a process (Linux), for a failure message."""
+    try:
+        lines = Path(f"/proc/{pid}/status").read_text().splitlines()
+    except OSError:
+        return "?"
+    return " ".join(line.replace("\t", " ") for line in lines if line.startswith(("SigBlk", "SigIgn")))
+
+
+def _as_from_a_shell():
+    # a shell starts a command with SIGINT at its default and unblocked; a child inherits both from the test
+    # process, where an earlier test's library may have left them otherwise
+    signal.pthread_sigmask(signal.SIG_SETMASK, [])
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_serve_answers_a_real_client_and_stops_on_sigint(tmp_path):
     path = write_map(tmp_path)
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     process = subprocess.Popen(
         [sys.executable, "-m", "terrain_rl.cli", "serve", "--port", "0", "--source", f"file:{path}",
          "--maps-dir", str(tmp_path / "served"), "--quiet"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, preexec_fn=_as_from_a_shell)
+    parent_masks, server_masks = _signal_masks("self"), "?"
     try:
         first = process.stdout.readline()
         assert "serving cost maps" in first, first + process.stderr.read()
@@ -91,6 +109,7 @@ def test_serve_answers_a_real_client_and_stops_on_sigint(tmp_path):
             assert json.loads(response.read())["success"] is True
         assert len(list((tmp_path / "served").glob("costmap-*-000001.npz"))) == 1
     finally:
+        server_masks = _signal_masks(process.pid)
         process.send_signal(signal.SIGINT)
         # communicate, not wait: it drains both pipes, so a server with more than a pipe's worth of output cannot
         # block writing it while we wait for it to exit
@@ -99,7 +118,8 @@ def test_serve_answers_a_real_client_and_stops_on_sigint(tmp_path):
         except subprocess.TimeoutExpired:
             process.kill()
             out, err = process.communicate()
-    assert process.returncode == 0, f"exit {process.returncode}; stdout {out[-2000:]!r}; stderr {err[-4000:]!r}"
+    assert process.returncode == 0, (f"exit {process.returncode}; stdout {out[-2000:]!r}; stderr {err[-4000:]!r}; "
+                                     f"server {server_masks}; test process {parent_masks}")
     assert out.strip().endswith("stopped")
 
 
