@@ -25,6 +25,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..errors import InputError, TerrainRLError
+from .base import arc_table
+from .vector import checked_actions, rover_options
 
 #: Seconds a worker may take for one reset or step before the env gives up on it (a reset may build worlds).
 DEFAULT_TIMEOUT_S = 300.0
@@ -118,6 +120,7 @@ class ShardedVectorEnv(VectorEnv):
             self._stop()
             raise
         self.single_observation_space, self.single_action_space, self.cfg = answers[0]
+        self._arcs = len(arc_table(self.cfg.profile))
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
 
@@ -177,32 +180,15 @@ class ShardedVectorEnv(VectorEnv):
     def reset(self, *, seed=None, options=None):
         seeds = [None] * self.workers if seed is None else \
             [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(int(seed)).spawn(self.workers)]
-        results = self._call([("reset", (seeds[k], self._options(options, k))) for k in range(self.workers)])
+        results = self._call([("reset", (seeds[k], rover_options(options, self.num_envs, slice(*self.blocks[k]))))
+                              for k in range(self.workers)])
         return _concat([r[0] for r in results]), {}
-
-    def _options(self, options, k: int):
-        """Worker k's share of reset options: per-rover sequences are sliced to its rovers."""
-        if not options:
-            return options
-        single_ndim = {"terrain_seed": 0, "start": 1, "goal": 1}
-        lo, hi = self.blocks[k]
-        out = {}
-        for key, value in options.items():
-            if key in single_ndim and np.ndim(value) == single_ndim[key] + 1:
-                if len(value) != self.num_envs:
-                    raise InputError(f"reset option {key!r} has {len(value)} per-rover values for {self.num_envs} "
-                                     "rovers; give one value, or one per rover")
-                value = list(value)[lo:hi]
-            out[key] = value
-        return out
 
     def step(self, actions):
         actions = np.asarray(actions)
         if len(actions) != self.num_envs:
             raise InputError(f"expected {self.num_envs} actions, one per rover, got {len(actions)}")
-        from .vector import checked_actions
-
-        checked_actions(self.cfg, self.num_envs, actions)  # here, so that no worker steps on a bad batch
+        checked_actions(self.cfg, self.num_envs, actions, self._arcs)  # here, so that no worker steps on a bad batch
         results = self._call([("step", (actions[lo:hi],)) for lo, hi in self.blocks])
         obs = _concat([r[0] for r in results])
         reward, terminated, truncated = (np.concatenate([r[j] for r in results]) for j in (1, 2, 3))
@@ -211,7 +197,7 @@ class ShardedVectorEnv(VectorEnv):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        return self._call([("render", ())] + [("render", ())] * (self.workers - 1))[0]
+        return self._call([("render", ())] * self.workers)[0]
 
     def _stop(self) -> None:
         for process in self._processes:

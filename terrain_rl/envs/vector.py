@@ -39,13 +39,13 @@ STATUS = ("running", "goal", "crash", "off_map", "timeout")
 RUNNING, GOAL, CRASH, OFF_MAP, TIMEOUT = range(5)
 
 
-def checked_actions(cfg: RoverConfig, num_envs: int, actions) -> np.ndarray:
-    """A batch of actions as the step reads them: (N,) arc indices, or (N, 2) finite values clipped to ±1;
-    raises :class:`InputError` for indices outside the arc table and for NaN or infinite values."""
+def checked_actions(cfg: RoverConfig, num_envs: int, actions, arcs: int) -> np.ndarray:
+    """A batch of actions as the step reads them: (N,) indices into an arc table of ``arcs`` arcs, or (N, 2)
+    finite values clipped to ±1; raises :class:`InputError` for indices outside the table and for NaN or infinite
+    values."""
     a = np.asarray(actions)
     if cfg.action_type == "arcs":
         a = a.reshape(num_envs).astype(np.intp)
-        arcs = len(arc_table(cfg.profile))
         if a.min() < 0 or a.max() >= arcs:
             raise InputError(f"arc indices must be in 0 … {arcs - 1}")
         return a
@@ -53,6 +53,24 @@ def checked_actions(cfg: RoverConfig, num_envs: int, actions) -> np.ndarray:
     if not np.isfinite(a).all():
         raise InputError("continuous actions must be finite")
     return a
+
+
+def rover_options(options: dict | None, num_envs: int, rovers) -> dict:
+    """The reset options of rover ``rovers`` (an index, or a slice for a block of rovers): the single env's keys
+    (``terrain_seed``, ``start``, ``goal``), each one value for all rovers or a sequence of ``num_envs`` values,
+    one per rover, of which the selected ones are kept."""
+    if not options:
+        return {}
+    single_ndim = {"terrain_seed": 0, "start": 1, "goal": 1}
+    out = {}
+    for key, value in options.items():
+        if key in single_ndim and np.ndim(value) == single_ndim[key] + 1:
+            if len(value) != num_envs:
+                raise InputError(f"reset option {key!r} has {len(value)} per-rover values for {num_envs} "
+                                 "rovers; give one value, or one per rover")
+            value = list(value)[rovers]
+        out[key] = value
+    return out
 
 
 class RoverGridVectorEnv(VectorEnv):
@@ -154,22 +172,8 @@ class RoverGridVectorEnv(VectorEnv):
         each either one value for all rovers or a sequence of ``num_envs`` values, one per rover."""
         super().reset(seed=seed)
         for i in range(self.num_envs):
-            self._reset_one(i, self._rover_options(options, i))
+            self._reset_one(i, rover_options(options, self.num_envs, i))
         return self._observations(), {}
-
-    def _rover_options(self, options: dict | None, i: int) -> dict:
-        if not options:
-            return {}
-        single_ndim = {"terrain_seed": 0, "start": 1, "goal": 1}
-        out = {}
-        for key, value in options.items():
-            if key in single_ndim and np.ndim(value) == single_ndim[key] + 1:
-                if len(value) != self.num_envs:
-                    raise InputError(f"reset option {key!r} has {len(value)} per-rover values for "
-                                     f"{self.num_envs} rovers; give one value, or one per rover")
-                value = value[i]
-            out[key] = value
-        return out
 
     def channel_view(self, i: int) -> np.ndarray:
         """Rover ``i``'s padded channels as a (3, Rp, Cp) view (writes go through)."""
@@ -191,7 +195,7 @@ class RoverGridVectorEnv(VectorEnv):
 
     def _commands(self, actions) -> tuple[np.ndarray, np.ndarray]:
         p = self.cfg.profile
-        a = checked_actions(self.cfg, self.num_envs, actions)
+        a = checked_actions(self.cfg, self.num_envs, actions, len(self.arcs))
         if self.cfg.action_type == "arcs":
             return self.arcs[a, 0], self.arcs[a, 1]
         return (a[:, 0] + 1.0) * 0.5 * p.max_speed, a[:, 1] * p.max_turn_rate
