@@ -51,6 +51,12 @@ def make_env(env_id: str, **kwargs):
         return gym.make(env_id, **kwargs)
 
 
+def config_class(env_id: str):
+    """The arguments' dataclass of an env id: v1's own defaults (:class:`~terrain_rl.envs.base.RoverConfigV1`),
+    else v0's (:class:`~terrain_rl.envs.base.RoverConfig`, which the MuJoCo env takes too)."""
+    return RoverGridV1Env.config_class if env_id == GRID_V1_ID else RoverGridEnv.config_class
+
+
 def make_vector_env(env_id: str, num_envs: int, workers: int = 1, **kwargs):
     """The batched env of a grid env id (:data:`GRID_IDS`): ``num_envs`` rovers in one ``VectorEnv``, stepped in
     this process, or with ``workers`` > 1 split over that many processes
@@ -93,4 +99,4 @@ def __getattr__(name):
 
 __all__ = ["GRID_ID", "GRID_IDS", "GRID_V1_ID", "MUJOCO_ID", "POLICY_HELDOUT_SEEDS", "POLICY_TRAIN_SEEDS",
            "RoverGridEnv", "RoverGridV1Env", "RoverGridV1VectorEnv", "RoverGridVectorEnv", "RoverMujocoEnv",
-           "SB3VecEnvAdapter", "World", "get_world", "make_env", "make_vector_env", "path_cost"]
+           "SB3VecEnvAdapter", "World", "config_class", "get_world", "make_env", "make_vector_env", "path_cost"]

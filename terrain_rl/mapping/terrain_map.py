@@ -54,6 +54,8 @@ HIDDEN_BACK_CELLS = 1
 #: How far either side (m) a seen cell's ``depression`` looks for the ground it lies below: bowls and trenches up
 #: to twice as wide are found, however gentle their sides.
 DEPRESSION_REACH = 1.0
+#: The per-cell arrays a map fuses into: what a copy, a window or a merge carries.
+STATISTICS = ("count", "mean", "m2", "z_min", "z_max", "upper", "overhead", "overhang")
 #: Cells either side of a cell whose statistics its feature layers read (``grid_features``: the 8-neighbours'
 #: heights and planes).
 FEATURE_REACH_CELLS = 1
@@ -377,7 +379,7 @@ class TerrainMap:
     def copy(self) -> TerrainMap:
         out = TerrainMap(self.grid, self.rover, max_obstacle_height=self.max_obstacle_height,
                          sensor_height=self.sensor_height, max_range=self.max_range, max_cells=None)
-        for name in ("count", "mean", "m2", "z_min", "z_max", "upper", "overhead", "overhang"):
+        for name in STATISTICS:
             setattr(out, name, getattr(self, name).copy())
         out.scans = self.scans
         out._changed = self._changed
@@ -508,19 +510,18 @@ class TerrainMap:
         return {name: layer[inner] for name, layer in layers.items()}, metadata
 
     def _cut(self, r0: int, r1: int, c0: int, c1: int) -> TerrainMap:
-        """A map of the cells rows r0:r1, cols c0:c1 of this one (their statistics copied, nothing else)."""
+        """A map of the cells rows r0:r1, cols c0:c1 of this one (their statistics copied)."""
         g = self.grid
         sub = GridSpec(origin=(g.origin[0] + c0 * g.resolution, g.origin[1] + r0 * g.resolution),
                        resolution=g.resolution, shape=(r1 - r0, c1 - c0))
-        out = TerrainMap.__new__(TerrainMap)
-        out.grid, out.rover, out.max_obstacle_height = sub, self.rover, self.max_obstacle_height
-        out.sensor_height, out.max_range, out.scans, out._changed = self.sensor_height, self.max_range, self.scans, None
+        out = TerrainMap(sub, self.rover, max_obstacle_height=self.max_obstacle_height,
+                         sensor_height=self.sensor_height, max_range=self.max_range, max_cells=None)
         rows, cols = g.shape
-        for name in ("count", "mean", "m2", "z_min", "z_max", "upper", "overhead", "overhang"):
+        for name in STATISTICS:
             array = getattr(self, name)
             box = array.reshape((rows, cols) + array.shape[1:])[r0:r1, c0:c1]
             setattr(out, name, np.ascontiguousarray(box).reshape((sub.size,) + array.shape[1:]))
-        out._reset_scratch()  # a whole map: it could fuse scans too
+        out.scans = self.scans
         return out
 
     def _decision(self, method) -> tuple[dict[str, np.ndarray], dict]:

@@ -176,12 +176,11 @@ def load_config(path) -> TrainConfig:
 def _check_env_kwargs(env_id: str, env_kwargs: dict, source: str) -> None:
     """Refuse env arguments the env does not take (or values it refuses) when the config is read, not an hour
     into a sweep; the terrain seeds are the trainer's (it sets the training and validation sets)."""
-    from ..envs.base import RoverConfig, RoverConfigV1
+    from ..envs import config_class
 
-    config_class = RoverConfigV1 if env_id == "TerrainRL/RoverGrid-v1" else RoverConfig
     kwargs = {k: v for k, v in env_kwargs.items() if k != "terrain_seeds"}
     try:
-        config_class.from_kwargs(env_id, kwargs)
+        config_class(env_id).from_kwargs(env_id, kwargs)
     except InputError as exc:
         raise InputError(f"{source}: env_kwargs: {exc}") from None
 

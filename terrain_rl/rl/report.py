@@ -38,12 +38,11 @@ def trajectory_figure(evaluation: dict, path, env_kwargs: dict | None = None) ->
     import matplotlib.pyplot as plt
     from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
-    from ..envs.base import RoverConfig, RoverConfigV1
+    from ..envs import config_class
     from ..envs.world import get_world
 
     env_id = evaluation.get("env_id", ENV_ID)
-    config_class = RoverConfigV1 if env_id == "TerrainRL/RoverGrid-v1" else RoverConfig
-    cfg = config_class.from_kwargs(env_id, {**(env_kwargs or evaluation.get("env_kwargs") or {})})
+    cfg = config_class(env_id).from_kwargs(env_id, {**(env_kwargs or evaluation.get("env_kwargs") or {})})
     episodes = sorted({t["episode"] for t in evaluation["trajectories"]})
     cols = min(3, len(episodes))
     rows = int(math.ceil(len(episodes) / cols))
