@@ -280,8 +280,8 @@ class SimulatedLidar:
 
 
 def cast_rays(terrain: Terrain, origins, directions, cutoff: float = np.inf):
-    """The exact, noise-free caster in the world frame: ``(distance, target)``; class labels of the hits come
-    from ``terrain.target_classes(target, origins + distance · directions)``."""
+    """The exact, noise-free caster in the world frame: ``(distance, target)``; the hits' points, class labels and
+    echo strengths come from ``terrain.echo_tables.echoes(distance, target, origins, directions)``."""
     return terrain.cast_rays(origins, directions, cutoff)
 
 

@@ -82,23 +82,6 @@ class Terrain:
         """Exact nearest hits in the world frame: ``(distance, target)``, see :meth:`RayCaster.cast`."""
         return self.caster.cast(origins, directions, cutoff)
 
-    def target_classes(self, targets: np.ndarray, points: np.ndarray) -> np.ndarray:
-        """Class labels (int16) of cast hits: the primitive's class, or the surface class under the hit."""
-        targets = np.asarray(targets)
-        labels = np.full(targets.shape, -1, dtype=np.int16)
-        prim = targets > 0
-        if prim.any():
-            table = np.array([p.terrain_class for p in self.primitives], dtype=np.int16)
-            labels[prim] = table[targets[prim] - 1]
-        ground = targets == 0
-        if ground.any():
-            pts = np.asarray(points)[ground]
-            row, col, _ = self.grid.world_to_cell(pts[:, 0], pts[:, 1])
-            row = np.clip(row, 0, self.grid.rows - 1)
-            col = np.clip(col, 0, self.grid.cols - 1)
-            labels[ground] = self.surface_classes[row, col]
-        return labels
-
     def height_at(self, x, y):
         """Bilinear height between cell centres; NaN outside the grid, clamped within its half-cell border."""
         x = np.asarray(x, dtype=float)
