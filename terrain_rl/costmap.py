@@ -98,6 +98,8 @@ LAYERS: dict[str, LayerSpec] = {
                                    "1", "binary"),
     "hidden_obstacle": LayerSpec("1 where an unseen cell lies right behind a seen lethal one (its hidden far side)",
                                  "1", "binary"),
+    "pocket": LayerSpec("1 where ground no longer than the rover is shut in by lethal cells (an obstacle's top)",
+                        "1", "binary"),
     "depression": LayerSpec("depth below the lower of the highest ground either side (a bowl or trench)", "m",
                             "non-negative"),
     "overhead": LayerSpec("points above the rover's clearance and below its height over the ground (entangle)",

@@ -54,6 +54,13 @@ HIDDEN_BACK_CELLS = 1
 #: How far either side (m) a seen cell's ``depression`` looks for the ground it lies below: bowls and trenches up
 #: to twice as wide are found, however gentle their sides.
 DEPRESSION_REACH = 1.0
+def pocket_cells(rover: RoverProfile, resolution: float) -> int:
+    """The largest pocket (:func:`fill_pockets`), in cells along rows and along columns, that is marked lethal
+    with the obstacle around it: ground shut in by lethal cells and no longer than the rover is an obstacle's
+    own top (a boulder's crown, a small crater's floor between steep walls), out of the rover's reach."""
+    return max(1, int(math.floor(rover.length / resolution + 1e-9)))
+
+
 #: The per-cell arrays a map fuses into: what a copy, a window or a merge carries.
 STATISTICS = ("count", "mean", "m2", "z_min", "z_max", "upper", "overhead", "overhang")
 #: Cells either side of a cell whose statistics its feature layers read (``grid_features``: the 8-neighbours'
@@ -202,7 +209,9 @@ class TerrainMap:
         # obstacle reads the decided ground within its radius, a depression the heights within its reach, and a
         # hidden obstacle the lethal cells next to it
         decided = FEATURE_REACH_CELLS + int(own)
-        return HIDDEN_BACK_CELLS + max(decided + self._shadow_radius(), self._depression_cells(), decided)
+        lethal = HIDDEN_BACK_CELLS + max(decided + self._shadow_radius(), self._depression_cells(), decided)
+        # a pocket is judged on the lethal cells around it: its cells and its closing ring lie within its size
+        return lethal + pocket_cells(self.rover, self.grid.resolution)
 
     def _shadow_radius(self) -> int:
         return max(1, min(4, int(math.ceil(SHADOW_REACH / self.grid.resolution))))
@@ -567,13 +576,58 @@ class TerrainMap:
             np.zeros(shape, bool)
         passable[hidden] = 0.0
         cost[hidden] = 1.0
+        # an obstacle's top stands above its flanks (or a floor below its walls) by half its height at least: a
+        # pocket level with its ring is ground that false alarms shut in, and stays as it was
+        pocket = fill_pockets(passable == 0, pocket_cells(self.rover, self.grid.resolution), features["elevation"],
+                              self.rover.max_step / 2.0)
+        passable[pocket] = 0.0
+        cost[pocket] = 1.0
         decision.update(passable=passable, cost=cost)
         layers = {**features, **decision, "negative_obstacle": negative, "depression": depression,
-                  "hidden_obstacle": hidden.astype(np.float64)}
+                  "hidden_obstacle": hidden.astype(np.float64), "pocket": pocket.astype(np.float64)}
         metadata = {"method": method.describe(), "source": "terrain map", "scans": self.scans,
                     "points_used": stats.points_used, "seconds": time.perf_counter() - start,
                     "max_obstacle_height": self.max_obstacle_height}
         return layers, metadata
+
+
+def fill_pockets(lethal: np.ndarray, size: int, elevation: np.ndarray | None = None,
+                 rise: float = 0.0) -> np.ndarray:
+    """The cells of the pockets of ``lethal``: each 4-connected group of other cells (passable or unknown) that
+    lethal cells shut in on every side, that does not reach the edge of the array, whose extent is at most
+    ``size`` cells in rows and in columns, and (given ``elevation``) whose median height differs from that of the
+    cells around it by more than ``rise`` (a group with no known height, or no known ring, is a pocket).
+
+    A rover crosses no lethal cell, so it cannot get into a pocket; one shorter than the rover cannot even hold
+    it. A small group that stands above the lethal ring around it is a boulder's crown between its steep flanks,
+    one below it a small crater's floor between its walls: the obstacle's own ground, lethal in fact, and its
+    marking changes no plan. A group that touches the edge may open onto ground beyond it, so it is never a
+    pocket; 4-connected, because a rover cannot pass between two lethal cells that meet at a corner. The result
+    depends only on the cells within ``size`` of each cell, so a window of a map grown by ``size`` gives the same
+    pockets as the whole map."""
+    open_cells = ~lethal
+    labels, count = ndimage.label(open_cells)
+    pocket = np.zeros(lethal.shape, bool)
+    if count == 0:
+        return pocket
+    edge = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    for label, box in enumerate(ndimage.find_objects(labels), start=1):
+        if box is None or box[0].stop - box[0].start > size or box[1].stop - box[1].start > size:
+            continue
+        if label in edge:
+            continue
+        inside = labels[box] == label
+        if elevation is not None:
+            # a pocket never touches the edge, so its ring lies inside the array
+            grown = (slice(box[0].start - 1, box[0].stop + 1), slice(box[1].start - 1, box[1].stop + 1))
+            own = labels[grown] == label
+            ring = ndimage.binary_dilation(own) & ~own
+            heights, around = elevation[grown][own], elevation[grown][ring]
+            heights, around = heights[np.isfinite(heights)], around[np.isfinite(around)]
+            if heights.size and around.size and abs(float(np.median(heights)) - float(np.median(around))) <= rise:
+                continue
+        pocket[box] |= inside
+    return pocket
 
 
 def lattice_offset(grid: GridSpec, other: GridSpec) -> tuple[int, int]:
