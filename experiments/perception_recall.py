@@ -56,7 +56,10 @@ def main(argv=None) -> int:
             "100000 …), the same start and goal for both. The sensed planner plans on the env's fused TerrainMap "
             f"(unknown free beyond its sensor) and never drives into undecided ground; {ORACLE_RULE}. Hazard "
             "recall at decision time: of the ground-truth lethal map cells that came within 1.5 m of the "
-            "footprint, the share the map marked lethal while the rover was still ≥ 1.0 m away. "
+            "footprint, the share the map marked lethal while the rover was still ≥ 1.0 m away; the cells an "
+            "episode starts within 1.5 m of are counted apart, since the rover did not drive up to them and no map "
+            f"can mark those within 1.0 m in time (on demand: {sensed['hazards_met']:,} cells met on the way, "
+            f"{sensed['hazards_at_start']:,} at the starts). "
             "False-lethal: of the seen cells free in the ground truth, the share marked lethal.\n\n"
             + "\n".join(sections))
     for path in (RESULTS, README):

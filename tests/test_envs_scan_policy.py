@@ -146,6 +146,7 @@ def test_hazard_recall_counts_a_hazard_only_if_it_was_marked_before_the_rover_ca
     tracker.update(hx + 1.2 + radius, hy)
     tracker.update(hx + 0.2 + radius, hy)
     late = PerceptionTracker(world, SensedMap(world, rng=np.random.default_rng(0)))
+    late.update(hx + 3.0 + radius, hy)
     late.update(hx + 0.8 + radius, hy)  # already within 1 m when first marked: too late
     late.sensed.passable[target] = 0.0
     late.update(hx + 0.5 + radius, hy)
@@ -165,6 +166,28 @@ def test_hazard_recall_counts_a_hazard_only_if_it_was_marked_before_the_rover_ca
     sensed.visibility[free[0, 0], free[0, 1]] = 1  # a lethal guess about a swept cell is not a misreading
     counts = tracker.counts()
     assert (counts.seen_free, counts.seen_free_marked_lethal) == (3, 1)
+
+
+def test_a_hazard_the_episode_starts_beside_is_counted_apart_not_as_met():
+    world = build_world(5, size_m=10.0)
+    truth = truth_lethal_on_map_grid(world)
+    rows, cols = np.nonzero(truth)
+    target = (rows[0], cols[0])
+    hx, hy = (float(v) for v in world.map_grid.cell_to_world(*target))
+    radius = world.profile.inscribed_radius
+    index = list(zip(rows.tolist(), cols.tolist(), strict=True)).index(target)
+    for start in (0.5, 1.4):  # inside decide, and between decide and near
+        tracker = PerceptionTracker(world, SensedMap(world, rng=np.random.default_rng(0)))
+        tracker.update(hx + start + radius, hy)
+        tracker.update(hx + 0.2 + radius, hy)  # and the rover drives right up to it
+        counts = tracker.counts()
+        assert tracker.at_start[index] and not tracker.met[index], start
+        assert counts.hazards_at_start >= 1 and counts.hazards_at_start == int(tracker.at_start.sum())
+    # 1.6 m away at the start is beyond near: driving up to it unmarked is a miss
+    tracker = PerceptionTracker(world, SensedMap(world, rng=np.random.default_rng(0)))
+    tracker.update(hx + 1.6 + radius, hy)
+    tracker.update(hx + 0.2 + radius, hy)
+    assert tracker.met[index] and not tracker.at_start[index] and not tracker.marked[index]
 
 
 def test_a_bad_scan_policy_is_refused_with_the_choices():

@@ -3,7 +3,10 @@
 * **Hazard recall at decision time**: of the ground-truth lethal map cells that come within ``near`` (1.5 m) of
   the rover's footprint during an episode, the fraction the sensed map marked lethal while the rover was still
   at least ``decide`` (1.0 m) away from them; a hazard first marked when the rover is already upon it came too
-  late to plan around.
+  late to plan around. A hazard the episode *starts* within ``near`` of (the rover is placed beside it, often
+  with it behind, where the forward-looking scanner has never looked) did not come within reach: no map could
+  have marked one that starts within ``decide`` in time. Those are counted apart (``hazards_at_start``) and left
+  out of the rate, which is about the ground the rover drives up to.
 * **False-lethal rate**: of the seen cells (points landed in them, passability decided) that are free in the
   ground truth, the share the map marked lethal, at the episode's end.
 
@@ -30,12 +33,14 @@ class PerceptionCounts:
     hazards_marked_in_time: int = 0
     seen_free: int = 0
     seen_free_marked_lethal: int = 0
+    hazards_at_start: int = 0  #: lethal cells within ``near`` of the footprint at the episode's start (not in the rate)
 
     def add(self, other: PerceptionCounts) -> PerceptionCounts:
         return PerceptionCounts(*(a + b for a, b in zip(self.as_tuple(), other.as_tuple(), strict=True)))
 
-    def as_tuple(self) -> tuple[int, int, int, int]:
-        return (self.hazards_met, self.hazards_marked_in_time, self.seen_free, self.seen_free_marked_lethal)
+    def as_tuple(self) -> tuple[int, int, int, int, int]:
+        return (self.hazards_met, self.hazards_marked_in_time, self.seen_free, self.seen_free_marked_lethal,
+                self.hazards_at_start)
 
     @property
     def hazard_recall(self) -> float:
@@ -69,13 +74,16 @@ class PerceptionTracker:
         self.met = np.zeros(rows.size, bool)
         self.marked = np.zeros(rows.size, bool)
         self.closed = np.zeros(rows.size, bool)  # the rover has been within ``decide``: too late from then on
+        self.at_start: np.ndarray | None = None  # within ``near`` at the first update: not met, counted apart
 
     def update(self, x: float, y: float) -> None:
         distance = np.hypot(self.cx - x, self.cy - y) - self.radius
+        if self.at_start is None:
+            self.at_start = distance <= self.near
         lethal_now = self.sensed.passable[self.cells] == 0
         self.marked |= lethal_now & ~self.closed & (distance >= self.decide)
         self.closed |= distance < self.decide
-        self.met |= distance <= self.near
+        self.met |= (distance <= self.near) & ~self.at_start
 
     def counts(self) -> PerceptionCounts:
         passable = self.sensed.passable
@@ -85,4 +93,5 @@ class PerceptionTracker:
         return PerceptionCounts(hazards_met=int(self.met.sum()),
                                 hazards_marked_in_time=int((self.met & self.marked).sum()),
                                 seen_free=int(seen_free.sum()),
-                                seen_free_marked_lethal=int(np.count_nonzero(seen_free & (passable == 0))))
+                                seen_free_marked_lethal=int(np.count_nonzero(seen_free & (passable == 0))),
+                                hazards_at_start=0 if self.at_start is None else int(self.at_start.sum()))

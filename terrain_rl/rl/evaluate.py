@@ -155,7 +155,7 @@ def run_episodes(model_path, indices, env_kwargs: dict, agents, record: int = 6,
                                      "path": np.asarray(env.path).tolist(), "goal": list(env.goal),
                                      "status": info["status"]})
         rows[agent] = {"results": results, "decide_seconds": decide,
-                       "perception": list(perception.as_tuple()) if perception.as_tuple() != (0, 0, 0, 0) else None}
+                       "perception": list(perception.as_tuple()) if any(perception.as_tuple()) else None}
     bar.close()
     return rows, trajectories
 
@@ -208,6 +208,8 @@ def summarise(evaluation: dict) -> dict:
         counts = PerceptionCounts(*row["perception"]) if row.get("perception") else None
         entry["hazard_recall"] = counts.hazard_recall if counts else math.nan
         entry["false_lethal_rate"] = counts.false_lethal_rate if counts else math.nan
+        entry["hazards_met"] = counts.hazards_met if counts else 0
+        entry["hazards_at_start"] = counts.hazards_at_start if counts else 0
         # The reference of each episode: its lowest-cost crash-free path (≥ 1 by construction); an evaluation
         # from before the oracle paths falls back on the ground-truth planner's row.
         reference = evaluation.get("oracle")
