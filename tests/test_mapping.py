@@ -441,3 +441,31 @@ def test_recentre_in_any_direction_matches_a_map_built_on_the_new_window(to):
     np.testing.assert_array_equal(moved.count[kept], direct.count[kept])
     np.testing.assert_allclose(moved.mean[kept], direct.mean[kept], atol=1e-12)
     assert moved.count[~kept].sum() == 0
+
+
+def test_a_ground_cell_without_a_plane_is_no_step_above_a_steep_flank_it_lies_below():
+    # ground at z = 0; one cell (A) holds a single scan line, so no plane of its own; its neighbour (B) is a
+    # rock's flank rising at 50° away from it. Judged by B's plane alone, A lies 0.2 m above B's surface
+    # extended back to it (a "step"); but A is lower than B: there is no step to climb down from A
+    res = 0.25
+    rng = np.random.default_rng(3)
+    grid = GridSpec(origin=(0.0, 0.0), resolution=res, shape=(6, 6))
+    a, b = (2, 2), (2, 3)
+    points = []
+    for r in range(6):
+        for c in range(6):
+            x0, y0 = c * res, r * res
+            if (r, c) == a:
+                y = rng.uniform(y0, y0 + res, 40)
+                points.append(np.column_stack([np.full(40, x0 + res / 2), y, np.zeros(40)]))
+                continue
+            x, y = rng.uniform(x0, x0 + res, 60), rng.uniform(y0, y0 + res, 60)
+            z = 1.2 * (x - x0) if (r, c) == b else np.zeros(60)
+            points.append(np.column_stack([x, y, z + rng.normal(0, 0.002, 60)]))
+    tm = TerrainMap(grid)
+    tm.integrate_survey(np.concatenate(points))
+    cm = tm.cost_map()
+    assert np.isnan(cm["normal_z"][a]) or cm["lambda1"][a] < (res / 8) ** 2  # A has no plane of its own
+    assert cm["step_plane"][a] < 0.05
+    assert cm.passable[a] == 1
+    assert cm.passable[b] == 0  # the flank itself is too steep

@@ -151,7 +151,9 @@ def plane_steps_kernel(h, mx, my, zmax, nx, ny, nz, x0, y0, resolution, step_pla
     ``step_plane``: the largest |(h_n − h_c) − g · (m_n − m_c)| over the known 8-neighbours n, where m are the
     cells' mean x-y and g the gradient of a cell's PCA plane; each pair is judged with both cells' planes and
     counts the smaller residual, so a plane tilted by the step it straddles cannot hide nor invent one. A cell
-    without a plane borrows its neighbour's; a pair with neither is the paper's |h_n − h_c|.
+    without a plane borrows its neighbour's, and counts the smaller of that residual and the raw drop h_c − h_n:
+    a rock's steep flank, extended back under the ground cell beside it, would put that cell "above" the rock; a
+    pair with neither plane is the paper's |h_n − h_c|.
 
     ``max_rise``: z_max − ground − slack, where ground is the median over the known neighbours of their plane
     extended to the cell's mean x-y (the cell's own mean where that is lower, or where no neighbour is known),
@@ -196,7 +198,8 @@ def plane_steps_kernel(h, mx, my, zmax, nx, ny, nz, x0, y0, resolution, step_pla
                     elif math.isfinite(gcx):
                         residual = drop + gcx * dx + gcy * dy
                     elif math.isfinite(gnx):
-                        residual = drop + gnx * dx + gny * dy
+                        # a cell lower than its neighbour has no step down to it, whatever that plane says
+                        residual = min(drop + gnx * dx + gny * dy, drop)
                     else:
                         residual = drop
                     residual = max(residual, 0.0)
