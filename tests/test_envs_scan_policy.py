@@ -222,3 +222,33 @@ def test_a_false_lethal_cell_beside_the_start_does_not_send_the_planner_through_
     # the path passes the wall through its gap with the inflated clearance (the no-inflation fallback grazes it)
     clearance = np.hypot(path[:, None, 0] - cx[wall][None], path[:, None, 1] - cy[wall][None]).min()
     assert clearance >= env.cfg.profile.inscribed_radius + agent.margin - grid.resolution / 2
+
+
+def test_a_faster_inflation_decay_lets_the_planner_pass_an_obstacle_closer_and_never_inside_its_crash_radius():
+    seeds = list(POLICY_HELDOUT_SEEDS)
+    clearances = {}
+    for factor in (5.0, 20.0):
+        env = RoverGridEnv(terrain_seeds=seeds, scan_policy="on_demand")
+        obs, _ = env.reset(seed=3, options={"terrain_seed": seeds[3]})
+        agent = PlannerAgent(env, "sensed", cost_scaling_factor=factor)
+        grid = env.sensed.grid
+        x, y = env.x, env.y
+        heading = math.atan2(-y, -x)  # toward the map's centre, so that the goal lies on the map
+        cos, sin = math.cos(heading), math.sin(heading)
+        xs, ys = grid.cell_centers()
+        cx, cy = np.meshgrid(xs, ys)
+        along, across = (cx - x) * cos + (cy - y) * sin, (cy - y) * cos - (cx - x) * sin
+        # a block 2 m ahead, its edge 0.4 m left of the straight line to the goal 4 m ahead: the path must bend
+        # right around it, and how wide it swings is the inflation's decay
+        block = (np.abs(along - 2.0) < 0.4) & (across > -0.4) & (across < 1.5)
+        env.sensed.passable[:] = 1.0
+        env.sensed.cost[:] = 0.0
+        env.sensed.passable[block] = 0.0
+        env.sensed.cost[block] = 1.0
+        env.goal = (x + 4.0 * cos, y + 4.0 * sin)
+        agent.reset()
+        agent.act(obs)
+        path = np.asarray(agent.path)
+        clearances[factor] = np.hypot(path[:, None, 0] - cx[block][None], path[:, None, 1] - cy[block][None]).min()
+        assert clearances[factor] >= env.cfg.profile.inscribed_radius + agent.margin - grid.resolution / 2
+    assert clearances[20.0] < clearances[5.0], clearances

@@ -37,6 +37,10 @@ class PlannerAgent:
         lookahead: pure-pursuit lookahead, m.
         margin: extra inscribed radius, m.
         weight: the planner's cost weight (default the planner's, ``PATH_COST_WEIGHT``).
+        cost_scaling_factor: 1/m, how fast the inflation cost decays beyond the inscribed radius (Nav2's
+            parameter). 20, twice Nav2's default: on 150 validation episodes on demand it cut the sensed planner's
+            cost / oracle from 1.18 to 1.15 at the same crash rate (a slower decay keeps it wide of every
+            obstacle; the crash radius is the inscribed one either way).
         guard: turn on the spot rather than bring undecided ground within the crash radius (``map="sensed"``);
             default: when the env stops on demand (``scan_policy="on_demand"``), whose stops then decide that
             ground. On v0's fixed schedule the scanner sees nothing closer than 1.2 m, so a guarded rover would
@@ -44,7 +48,7 @@ class PlannerAgent:
     """
 
     def __init__(self, env, map: str = "sensed", lookahead: float = 0.7, margin: float = 0.15,
-                 weight: float = PATH_COST_WEIGHT, guard: bool | None = None):
+                 weight: float = PATH_COST_WEIGHT, guard: bool | None = None, cost_scaling_factor: float = 20.0):
         if map not in MAPS:
             raise InputError(f"map must be one of {MAPS}, got {map!r}")
         self.env = env
@@ -52,6 +56,7 @@ class PlannerAgent:
         self.lookahead = float(lookahead)
         self.margin = float(margin)
         self.weight = float(weight)
+        self.cost_scaling_factor = float(cost_scaling_factor)
         self.guard = guard
         self.path = None
         self._scans = -1
@@ -61,7 +66,8 @@ class PlannerAgent:
 
     def _inflation(self, margin: float) -> Inflation:
         p = self.env.cfg.profile
-        return Inflation(inflation_radius=p.circumscribed_radius + margin, inscribed_radius=p.inscribed_radius + margin)
+        return Inflation(inflation_radius=p.circumscribed_radius + margin, inscribed_radius=p.inscribed_radius + margin,
+                         cost_scaling_factor=self.cost_scaling_factor)
 
     def _plan(self) -> None:
         env = self.env
