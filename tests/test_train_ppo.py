@@ -255,6 +255,18 @@ def test_cli_evaluate_policy_writes_table_and_figure(smoke_run, tmp_path, capsys
     assert main(["evaluate-policy", str(out / "missing.zip")]) == 2
 
 
+def test_cli_evaluate_policy_drives_on_the_named_cost_methods_map(smoke_run, tmp_path, capsys):
+    out, _, _ = smoke_run
+    report = tmp_path / "e.json"
+    assert main(["evaluate-policy", str(out / "final_policy.npz"), "--episodes", "1", "--cost-method", "saliency",
+                 "--json", str(report), "--no-progress"]) == 0
+    assert json.loads(report.read_text())["env_kwargs"]["cost_method"] == "saliency"
+    capsys.readouterr()
+    assert main(["evaluate-policy", str(out / "final_policy.npz"), "--episodes", "1", "--cost-method", "svm"]) == 2
+    err = capsys.readouterr().err
+    assert "cost_method 'svm' is neither a name (thresholds, saliency)" in err and err.count("\n") == 1
+
+
 def test_smoke_model_actions_are_valid_over_an_episode(smoke_run):
     out, _, _ = smoke_run
     from terrain_rl.envs import RoverGridEnv

@@ -29,6 +29,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--scan-policy", choices=("schedule", "on_demand"), default=None,
                    help="when the rover stops to scan: on a schedule (the config's scan_every / scan_distance) "
                         "or on demand, whenever the ground ahead is undecided (default: the config's)")
+    p.add_argument("--cost-method", default=None, metavar="NAME|MODEL.npz",
+                   help="the sensed map's decision: thresholds, saliency (the shipped cell classifier) or a saved "
+                        "cell model (default: the config's, else thresholds)")
     p.add_argument("--env", default=None,
                    choices=("TerrainRL/RoverGrid-v0", "TerrainRL/RoverGrid-v1", "TerrainRL/RoverMujoco-v0"),
                    help="the env to drive in (default: the one the model's config trained in, else RoverGrid-v0; "
@@ -76,6 +79,8 @@ def run(args) -> int:
     env_id = args.env or (config.env_id if config is not None else None)
     if args.scan_policy is not None:
         env_kwargs = {**env_kwargs, "scan_policy": args.scan_policy}
+    if args.cost_method is not None:
+        env_kwargs = {**env_kwargs, "cost_method": args.cost_method}
     agents = AGENTS[:1] + (("policy (stochastic)",) if args.stochastic else ()) + AGENTS[1:]
     evaluation = evaluate(args.model, episodes=args.episodes, seeds=parse_seeds(args.seeds), env_kwargs=env_kwargs,
                           agents=agents, trust_pickle=args.trust_pickle, workers=args.workers,

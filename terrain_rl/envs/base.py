@@ -14,7 +14,7 @@ from ..planning import PATH_COST_WEIGHT
 from ..rangeimage import ScanPlan
 from ..rover import K10, RoverProfile
 from .crop import CropSampler
-from .sensing import NEAR_SCAN_PLAN, SensedMap
+from .sensing import NEAR_SCAN_PLAN, SensedMap, check_cost_method, resolve_cost_method
 from .world import World, get_world, preset_for, resolve_seeds, sample_episode
 
 SENSING = ("lidar", "oracle")
@@ -83,6 +83,7 @@ class RoverConfig:
             except TypeError as exc:
                 raise InputError(f"scan_plan takes the ScanPlan fields (lines, tilt_start_deg, tilt_end_deg, "
                                  f"fov_deg, resolution_deg, interlaced, units): {exc}") from None
+        check_cost_method(self.cost_method)
         if self.scan_plan is not None and not isinstance(self.scan_plan, ScanPlan):
             raise InputError(f"scan_plan must be a ScanPlan or a mapping of its fields, "
                              f"got {type(self.scan_plan).__name__}")
@@ -205,6 +206,7 @@ class RoverEnvBase(gym.Env):
         self.cfg = self.config_class.from_kwargs(self.env_name, kwargs)
         self.observation_space, self.action_space = make_spaces(self.cfg)
         self.arcs = arc_table(self.cfg.profile)
+        self.cost_method = resolve_cost_method(self.cfg.cost_method, self.cfg.profile)  # a model loads once
         self.world: World | None = None
         self._sampler: CropSampler | None = None
         self._padded = None
@@ -226,7 +228,7 @@ class RoverEnvBase(gym.Env):
             interior[:] = world.oracle_channels
             self.sensed = None
         else:
-            self.sensed = SensedMap(world, interior, scan_plan_for(self.cfg), self.cfg.cost_method, self.np_random)
+            self.sensed = SensedMap(world, interior, scan_plan_for(self.cfg), self.cost_method, self.np_random)
 
     def _new_episode(self, options: dict | None) -> None:
         options = options or {}

@@ -55,7 +55,9 @@ class RoverGridEnv(RoverEnvBase):
     ``size_m`` (16), ``resolution`` (0.125 m ground truth), ``map_resolution`` (0.25 m), ``crop_size`` (32),
     ``crop_back`` (8), ``sensing`` ("lidar" or "oracle"), ``scan_every`` (8), ``scan_distance`` (2 m),
     ``scan_plan`` (a :class:`~terrain_rl.rangeimage.ScanPlan`; default ``envs.sensing.ENV_SCAN_PLAN``),
-    ``cost_method`` (a cost method for ``build_costmap``), ``action_type``, ``dt`` (0.5 s), ``max_steps`` (120),
+    ``cost_method`` (the sensed map's decision: "thresholds", the world map's default; "saliency", the shipped
+    cell classifier; the path of a saved cell model ``.npz``; or a cost method object), ``action_type``,
+    ``dt`` (0.5 s), ``max_steps`` (120),
     ``goal_distance`` ((4, 7) m), ``goal_radius`` (0.5 m), ``profile`` (K10), the reward weights above, and
     ``render_mode`` (None or "rgb_array": the ground truth and the sensed map side by side, with the rover, its
     path and the goal). ``reset(options={"terrain_seed": s, "start": (x, y, yaw), "goal": (x, y)})`` pins an

@@ -21,12 +21,16 @@ extremes, so the same rock would get a different cost in every scan). Any other
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from ..costmap import CostMap
 from ..decision import ThresholdBaseline
+from ..errors import InputError
 from ..mapping import ScanOutsideMapError, TerrainMap, map_cost_method
 from ..rangeimage import Reason, ScanPlan
+from ..rover import K10, RoverProfile
 from ..sim.lidar import SimulatedLidar
 from .channels import encode_channels, encode_layers
 from .world import World
@@ -35,8 +39,47 @@ ENV_SCAN_PLAN = ScanPlan(lines=30, tilt_start_deg=-40.0, tilt_end_deg=-5.0, fov_
 NEAR_SCAN_PLAN = ScanPlan(lines=40, tilt_start_deg=-75.0, tilt_end_deg=-5.0, fov_deg=100.0, resolution_deg=1.0)
 
 
+#: The cost methods an env config may name (besides the path of a saved cell model, or a method object).
+COST_METHOD_NAMES = ("thresholds", "saliency")
+
+
 def default_cost_method() -> ThresholdBaseline:
     return map_cost_method()
+
+
+def check_cost_method(cost_method) -> None:
+    """Refuse a ``cost_method`` an env config cannot use, before any world is built: None, a name of
+    :data:`COST_METHOD_NAMES`, the path of a saved cell model (``.npz``), or an object with ``decide``."""
+    if cost_method is None or hasattr(cost_method, "decide"):
+        return
+    if not isinstance(cost_method, (str, Path)):
+        raise InputError(f"cost_method must be one of {', '.join(COST_METHOD_NAMES)}, the path of a saved cell "
+                         f"model (.npz), or a cost method object, got {type(cost_method).__name__}")
+    if str(cost_method) in COST_METHOD_NAMES:
+        return
+    path = Path(cost_method)
+    if path.suffix != ".npz":
+        raise InputError(f"cost_method {str(cost_method)!r} is neither a name ({', '.join(COST_METHOD_NAMES)}) nor "
+                         "a saved cell model's .npz")
+    if not path.is_file():
+        raise InputError(f"cost_method: no model file at {path}; save a fitted cell classifier there with "
+                         f"terrain_rl.classify.save_model, or name one of {', '.join(COST_METHOD_NAMES)}")
+
+
+def resolve_cost_method(cost_method, rover: RoverProfile = K10):
+    """The cost method object an env's ``cost_method`` names (see :func:`check_cost_method`): the world map's
+    thresholds for this rover (None or "thresholds"), the shipped saliency cell classifier ("saliency"), or a
+    saved cell model loaded (no pickle) and wrapped as a cost method for this rover."""
+    check_cost_method(cost_method)
+    if cost_method is None or str(cost_method) == "thresholds":
+        return map_cost_method(rover)
+    if hasattr(cost_method, "decide"):
+        return cost_method
+    from ..classify import ClassifierCostMethod, default_model, load_model
+
+    if str(cost_method) == "saliency":
+        return default_model(rover)
+    return ClassifierCostMethod(load_model(cost_method), rover=rover)
 
 
 def _window(grid, x: float, y: float, reach: float) -> tuple[slice, slice]:

@@ -32,7 +32,7 @@ from .base import (
     scan_plan_for,
 )
 from .crop import CropSampler
-from .sensing import SensedMap
+from .sensing import SensedMap, resolve_cost_method
 from .world import get_world, sample_episode
 
 STATUS = ("running", "goal", "crash", "off_map", "timeout")
@@ -95,6 +95,7 @@ class RoverGridVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.arcs = arc_table(self.cfg.profile)
+        self.cost_method = resolve_cost_method(self.cfg.cost_method, self.cfg.profile)  # a model loads once
         n = self.num_envs
         world = get_world(self.cfg.terrain_seeds[0], **self.cfg.world_kwargs())
         self.fine = world.fine
@@ -146,7 +147,7 @@ class RoverGridVectorEnv(VectorEnv):
             interior[:] = world.oracle_channels
             self.sensed[i] = None
         else:
-            self.sensed[i] = SensedMap(world, interior, scan_plan_for(cfg), cfg.cost_method, rng)
+            self.sensed[i] = SensedMap(world, interior, scan_plan_for(cfg), self.cost_method, rng)
         pinned = pinned_start_goal(world, options)
         (x, y, yaw), (gx, gy) = sample_episode(world, rng, cfg.goal_distance) if pinned is None else pinned
         self.x[i], self.y[i], self.yaw[i], self.gx[i], self.gy[i] = x, y, yaw, gx, gy
