@@ -48,6 +48,14 @@ def test_a_pocket_level_with_its_ring_is_ground_that_false_alarms_shut_in():
     assert not fill_pockets(lethal, 4, elevation, 0.05).any()
     elevation[inside] = np.nan  # never seen: shut in all the same
     assert fill_pockets(lethal, 4, elevation, 0.05)[inside].all()
+    # medians, not means: one raised cell of four does not lift the group, nor one sunk ring cell of twelve it
+    elevation[inside] = [[0.0, 0.0], [0.0, 0.2]]
+    assert not fill_pockets(lethal, 4, elevation, 0.04).any()
+    elevation[inside] = 0.0
+    elevation[1, 2] = -0.6
+    assert not fill_pockets(lethal, 4, elevation, 0.04).any()
+    elevation[inside] = [[0.1, 0.1], [0.1, np.nan]]  # unknown heights inside do not count
+    assert fill_pockets(lethal, 4, elevation, 0.04)[inside].all()
 
 
 def boulder_map():

@@ -605,29 +605,50 @@ def fill_pockets(lethal: np.ndarray, size: int, elevation: np.ndarray | None = N
     pocket; 4-connected, because a rover cannot pass between two lethal cells that meet at a corner. The result
     depends only on the cells within ``size`` of each cell, so a window of a map grown by ``size`` gives the same
     pockets as the whole map."""
-    open_cells = ~lethal
-    labels, count = ndimage.label(open_cells)
+    labels, count = ndimage.label(~lethal)
     pocket = np.zeros(lethal.shape, bool)
     if count == 0:
         return pocket
-    edge = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
-    for label, box in enumerate(ndimage.find_objects(labels), start=1):
-        if box is None or box[0].stop - box[0].start > size or box[1].stop - box[1].start > size:
-            continue
-        if label in edge:
-            continue
-        inside = labels[box] == label
-        if elevation is not None:
-            # a pocket never touches the edge, so its ring lies inside the array
-            grown = (slice(box[0].start - 1, box[0].stop + 1), slice(box[1].start - 1, box[1].stop + 1))
-            own = labels[grown] == label
-            ring = ndimage.binary_dilation(own) & ~own
-            heights, around = elevation[grown][own], elevation[grown][ring]
-            heights, around = heights[np.isfinite(heights)], around[np.isfinite(around)]
-            if heights.size and around.size and abs(float(np.median(heights)) - float(np.median(around))) <= rise:
-                continue
-        pocket[box] |= inside
-    return pocket
+    index = np.arange(1, count + 1)
+    rows, cols = np.indices(lethal.shape)
+    r0, r1 = ndimage.minimum(rows, labels, index), ndimage.maximum(rows, labels, index)
+    c0, c1 = ndimage.minimum(cols, labels, index), ndimage.maximum(cols, labels, index)
+    small = (r1 - r0 < size) & (c1 - c0 < size)
+    inland = (r0 > 0) & (c0 > 0) & (r1 < lethal.shape[0] - 1) & (c1 < lethal.shape[1] - 1)
+    candidates = index[small & inland]
+    if candidates.size == 0:
+        return pocket
+    inside = np.isin(labels, candidates)
+    if elevation is None:
+        return inside
+    # an inland group's 4-neighbours outside it are all lethal: its ring, inside the array
+    flat_labels, flat_height = labels.ravel(), np.asarray(elevation, dtype=np.float64).ravel()
+    cells = np.flatnonzero(inside)
+    width = lethal.shape[1]
+    ring = np.unique(np.concatenate([flat_labels[cells] * lethal.size + cells + step
+                                     for step in (-width, width, -1, 1)]))
+    ring_label, ring_cell = np.divmod(ring, lethal.size)
+    lethal_neighbour = lethal.ravel()[ring_cell]
+    ring_label, ring_cell = ring_label[lethal_neighbour], ring_cell[lethal_neighbour]
+    own = _group_median(flat_labels[cells], flat_height[cells], candidates)
+    around = _group_median(ring_label, flat_height[ring_cell], candidates)
+    level = np.isfinite(own) & np.isfinite(around) & (np.abs(own - around) <= rise)
+    return np.isin(labels, candidates[~level])
+
+
+def _group_median(keys: np.ndarray, values: np.ndarray, groups: np.ndarray) -> np.ndarray:
+    """np.median of the finite ``values`` of each key in ``groups`` (NaN for a group with none)."""
+    finite = np.isfinite(values)
+    keys, values = keys[finite], values[finite]
+    order = np.lexsort((values, keys))
+    keys, values = keys[order], values[order]
+    start, stop = np.searchsorted(keys, groups, "left"), np.searchsorted(keys, groups, "right")
+    n = stop - start
+    lo, hi = start + np.maximum(n - 1, 0) // 2, start + n // 2
+    last = max(values.size - 1, 0)
+    padded = values if values.size else np.zeros(1)
+    median = (padded[np.minimum(lo, last)] + padded[np.minimum(hi, last)]) / 2.0
+    return np.where(n > 0, median, np.nan)
 
 
 def lattice_offset(grid: GridSpec, other: GridSpec) -> tuple[int, int]:
