@@ -123,7 +123,8 @@ def test_files_that_are_not_exported_policies_are_refused(shipped, tmp_path):
     graph = helper.make_graph([helper.make_node("Identity", ["x"], ["y"])], "g",
                               [helper.make_tensor_value_info("x", TensorProto.FLOAT, [1])],
                               [helper.make_tensor_value_info("y", TensorProto.FLOAT, [1])])
-    onnx.save(helper.make_model(graph), str(tmp_path / "other.onnx"))
+    # stamped with a released opset: onnx's own default can run ahead of what onnxruntime loads
+    onnx.save(helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)]), str(tmp_path / "other.onnx"))
     with pytest.raises(FileFormatError, match="not a terrain_rl policy"):
         OnnxPolicy(tmp_path / "other.onnx")
     other_env = gym.make("TerrainRL/RoverGrid-v0", action_type="continuous", sensing="oracle")
