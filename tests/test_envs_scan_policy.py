@@ -252,3 +252,42 @@ def test_a_faster_inflation_decay_lets_the_planner_pass_an_obstacle_closer_and_n
         clearances[factor] = np.hypot(path[:, None, 0] - cx[block][None], path[:, None, 1] - cy[block][None]).min()
         assert clearances[factor] >= env.cfg.profile.inscribed_radius + agent.margin - grid.resolution / 2
     assert clearances[20.0] < clearances[5.0], clearances
+
+
+def test_the_planner_takes_a_gap_a_little_wider_than_the_rover_rather_than_walk_around_the_wall():
+    seeds = list(POLICY_HELDOUT_SEEDS)
+    env = RoverGridEnv(terrain_seeds=seeds, scan_policy="on_demand")
+    obs, _ = env.reset(seed=3, options={"terrain_seed": seeds[3]})
+    grid = env.sensed.grid
+    x, y = env.x, env.y
+    heading = math.atan2(-y, -x)  # toward the map's centre, so that the goal lies on the map
+    cos, sin = math.cos(heading), math.sin(heading)
+    xs, ys = grid.cell_centers()
+    cx, cy = np.meshgrid(xs, ys)
+    along, across = (cx - x) * cos + (cy - y) * sin, (cy - y) * cos - (cx - x) * sin
+    radius = env.cfg.profile.inscribed_radius
+
+    def plan(gap, wall_half_length, **kwargs):
+        # a wall 1.5 m ahead across the way to a goal 3 m ahead, with a gap of `gap` m around the straight line
+        wall = (np.abs(along - 1.5) < 0.13) & (np.abs(across) < wall_half_length) & (np.abs(across) > gap / 2)
+        env.sensed.passable[:] = 1.0
+        env.sensed.cost[:] = 0.0
+        env.sensed.passable[wall] = 0.0
+        env.sensed.cost[wall] = 1.0
+        env.goal = (x + 3.0 * cos, y + 3.0 * sin)
+        agent = PlannerAgent(env, "sensed", **kwargs)
+        agent.act(obs)
+        path = np.asarray(agent.path)
+        clearance = np.hypot(path[:, None, 0] - cx[wall][None], path[:, None, 1] - cy[wall][None]).min()
+        length = np.hypot(*np.diff(np.vstack([[x, y], path]), axis=0).T).sum()
+        return agent, clearance, length
+
+    # a 1.1 m gap: too narrow for the margin's 0.6 m radius, wide enough for the narrow margin's 0.5 m
+    agent, clearance, length = plan(1.1, 3.5)
+    assert length < 3.6, length  # through the gap, not around a wall 7 m long
+    assert clearance >= radius + agent.narrow_margin - grid.resolution / 2
+    _, _, around = plan(1.1, 3.5, detour_ratio=math.inf)  # never narrower: the walk around the wall
+    assert around > 1.3 * length, (around, length)
+    # a gap as wide as the margin wants is taken with the margin's clearance
+    agent, clearance, length = plan(1.6, 3.5)
+    assert clearance >= radius + agent.margin - grid.resolution / 2 and length < 3.6
