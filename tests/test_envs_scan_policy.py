@@ -224,20 +224,26 @@ def test_a_false_lethal_cell_beside_the_start_does_not_send_the_planner_through_
     assert clearance >= env.cfg.profile.inscribed_radius + agent.margin - grid.resolution / 2
 
 
-def test_a_faster_inflation_decay_lets_the_planner_pass_an_obstacle_closer_and_never_inside_its_crash_radius():
+def _facing_the_centre(seed=3):
+    """An on-demand env reset on a held-out terrain, and the frame of a heading from the rover toward the map's
+    centre (so that a goal ahead lies on the map): (env, obs, x, y, cos, sin, cell x, cell y, along, across)."""
     seeds = list(POLICY_HELDOUT_SEEDS)
+    env = RoverGridEnv(terrain_seeds=seeds, scan_policy="on_demand")
+    obs, _ = env.reset(seed=seed, options={"terrain_seed": seeds[seed]})
+    x, y = env.x, env.y
+    heading = math.atan2(-y, -x)
+    cos, sin = math.cos(heading), math.sin(heading)
+    cx, cy = np.meshgrid(*env.sensed.grid.cell_centers())
+    along, across = (cx - x) * cos + (cy - y) * sin, (cy - y) * cos - (cx - x) * sin
+    return env, obs, x, y, cos, sin, cx, cy, along, across
+
+
+def test_a_faster_inflation_decay_lets_the_planner_pass_an_obstacle_closer_and_never_inside_its_crash_radius():
     clearances = {}
     for factor in (5.0, 20.0):
-        env = RoverGridEnv(terrain_seeds=seeds, scan_policy="on_demand")
-        obs, _ = env.reset(seed=3, options={"terrain_seed": seeds[3]})
+        env, obs, x, y, cos, sin, cx, cy, along, across = _facing_the_centre()
         agent = PlannerAgent(env, "sensed", cost_scaling_factor=factor)
         grid = env.sensed.grid
-        x, y = env.x, env.y
-        heading = math.atan2(-y, -x)  # toward the map's centre, so that the goal lies on the map
-        cos, sin = math.cos(heading), math.sin(heading)
-        xs, ys = grid.cell_centers()
-        cx, cy = np.meshgrid(xs, ys)
-        along, across = (cx - x) * cos + (cy - y) * sin, (cy - y) * cos - (cx - x) * sin
         # a block 2 m ahead, its edge 0.4 m left of the straight line to the goal 4 m ahead: the path must bend
         # right around it, and how wide it swings is the inflation's decay
         block = (np.abs(along - 2.0) < 0.4) & (across > -0.4) & (across < 1.5)
@@ -255,16 +261,8 @@ def test_a_faster_inflation_decay_lets_the_planner_pass_an_obstacle_closer_and_n
 
 
 def test_the_planner_takes_a_gap_a_little_wider_than_the_rover_rather_than_walk_around_the_wall():
-    seeds = list(POLICY_HELDOUT_SEEDS)
-    env = RoverGridEnv(terrain_seeds=seeds, scan_policy="on_demand")
-    obs, _ = env.reset(seed=3, options={"terrain_seed": seeds[3]})
+    env, obs, x, y, cos, sin, cx, cy, along, across = _facing_the_centre()
     grid = env.sensed.grid
-    x, y = env.x, env.y
-    heading = math.atan2(-y, -x)  # toward the map's centre, so that the goal lies on the map
-    cos, sin = math.cos(heading), math.sin(heading)
-    xs, ys = grid.cell_centers()
-    cx, cy = np.meshgrid(xs, ys)
-    along, across = (cx - x) * cos + (cy - y) * sin, (cy - y) * cos - (cx - x) * sin
     radius = env.cfg.profile.inscribed_radius
 
     def plan(gap, wall_half_length, **kwargs):
