@@ -45,7 +45,8 @@ class PlannerAgent:
             a plan with only ``narrow_margin`` (m) over the inscribed radius, the narrow plan is taken: a gap a
             little wider than the rover is worth a slower, closer pass, not a walk around the whole obstacle (on
             150 validation episodes on demand: cost / oracle 1.146 → 1.136 at the same 2 % crashes; the planner
-            on the ground truth 1.117 → 1.108).
+            on the ground truth 1.117 → 1.108). ``math.inf`` never takes it (the physics rover, which slips off
+            a close pass).
         guard: turn on the spot rather than bring undecided ground within the crash radius (``map="sensed"``);
             default: when the env stops on demand (``scan_policy="on_demand"``), whose stops then decide that
             ground. On v0's fixed schedule the scanner sees nothing closer than 1.2 m, so a guarded rover would
