@@ -289,3 +289,16 @@ def test_the_planner_takes_a_gap_a_little_wider_than_the_rover_rather_than_walk_
     # a gap as wide as the margin wants is taken with the margin's clearance
     agent, clearance, length = plan(1.6, 3.5)
     assert clearance >= radius + agent.margin - grid.resolution / 2 and length < 3.6
+
+
+def test_the_physics_rover_never_takes_a_narrow_plan_and_the_grid_rover_does():
+    import gymnasium as gym
+
+    from terrain_rl.envs.baselines import DETOUR_RATIO
+
+    physics = gym.make("TerrainRL/RoverMujoco-v0").unwrapped
+    grid = RoverGridEnv(terrain_seeds=[3])
+    assert not physics.kinematic and grid.kinematic
+    assert PlannerAgent(physics, "oracle").detour_ratio == math.inf
+    assert PlannerAgent(grid, "sensed").detour_ratio == DETOUR_RATIO
+    assert PlannerAgent(physics, "oracle", detour_ratio=2.0).detour_ratio == 2.0  # a caller may still ask for it

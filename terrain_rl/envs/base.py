@@ -198,6 +198,8 @@ class RoverEnvBase(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
     env_name = "RoverEnv"
     config_class = RoverConfig
+    #: the rover moves exactly as commanded (the grid's kinematics); a physics rover slips and lags
+    kinematic = True
 
     def __init__(self, render_mode: str | None = None, **kwargs):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:

@@ -26,6 +26,8 @@ from ..errors import InputError
 from ..planning import PATH_COST_WEIGHT, Inflation, Planner
 
 MAPS = ("sensed", "oracle")
+#: How much longer than a narrow plan the plan with the full margin may be before the narrow one is taken.
+DETOUR_RATIO = 1.3
 
 
 class PlannerAgent:
@@ -45,8 +47,9 @@ class PlannerAgent:
             a plan with only ``narrow_margin`` (m) over the inscribed radius, the narrow plan is taken: a gap a
             little wider than the rover is worth a slower, closer pass, not a walk around the whole obstacle (on
             150 validation episodes on demand: cost / oracle 1.146 → 1.136 at the same 2 % crashes; the planner
-            on the ground truth 1.117 → 1.108). ``math.inf`` never takes it (the physics rover, which slips off
-            a close pass).
+            on the ground truth 1.117 → 1.108). Default :data:`DETOUR_RATIO`, and never (``math.inf``) on an env
+            whose rover is not ``kinematic``: the physics rover slips off a close pass (on the ground truth it
+            crashed in 2 of 50 MuJoCo transfer episodes with narrow plans, none without).
         guard: turn on the spot rather than bring undecided ground within the crash radius (``map="sensed"``);
             default: when the env stops on demand (``scan_policy="on_demand"``), whose stops then decide that
             ground. On v0's fixed schedule the scanner sees nothing closer than 1.2 m, so a guarded rover would
@@ -55,7 +58,7 @@ class PlannerAgent:
 
     def __init__(self, env, map: str = "sensed", lookahead: float = 0.7, margin: float = 0.15,
                  weight: float = PATH_COST_WEIGHT, guard: bool | None = None, cost_scaling_factor: float = 20.0,
-                 narrow_margin: float = 0.05, detour_ratio: float = 1.3):
+                 narrow_margin: float = 0.05, detour_ratio: float | None = None):
         if map not in MAPS:
             raise InputError(f"map must be one of {MAPS}, got {map!r}")
         self.env = env
@@ -65,6 +68,8 @@ class PlannerAgent:
         self.weight = float(weight)
         self.cost_scaling_factor = float(cost_scaling_factor)
         self.narrow_margin = float(narrow_margin)
+        if detour_ratio is None:
+            detour_ratio = DETOUR_RATIO if getattr(env, "kinematic", True) else math.inf
         self.detour_ratio = float(detour_ratio)
         self.guard = guard
         self.path = None

@@ -69,6 +69,7 @@ class RoverMujocoEnv(RoverEnvBase):
     """
 
     env_name = "TerrainRL/RoverMujoco-v0"
+    kinematic = False
 
     def __init__(self, render_mode: str | None = None, **kwargs):
         if "dt" in kwargs and abs(float(kwargs["dt"]) - 1.0 / CONTROL_HZ) > 1e-12:

@@ -18,8 +18,7 @@ from .config import ENV_ID, TRAIN_ENV_IDS
 
 AGENTS = ("policy", "planner (sensed)", "planner (oracle)")
 #: The envs an evaluation may run in: the grid envs policies train in, and the physics rover.
-PHYSICS_ENV_ID = "TerrainRL/RoverMujoco-v0"
-ENV_IDS = TRAIN_ENV_IDS + (PHYSICS_ENV_ID,)
+ENV_IDS = TRAIN_ENV_IDS + ("TerrainRL/RoverMujoco-v0",)
 #: Also available: "policy (stochastic)", the policy sampling its actions instead of taking the most likely.
 
 
@@ -122,9 +121,7 @@ def run_episodes(model_path, indices, env_kwargs: dict, agents, record: int = 6,
     for agent in agents:
         results = []
         learned = agent.startswith("policy")
-        # the physics rover slips off a plan that a grid rover follows exactly: no narrow passes for it
-        narrow = {"detour_ratio": math.inf} if env_id == PHYSICS_ENV_ID else {}
-        planner = None if learned else PlannerAgent(env, "sensed" if "sensed" in agent else "oracle", **narrow)
+        planner = None if learned else PlannerAgent(env, "sensed" if "sensed" in agent else "oracle")
         deterministic = agent != "policy (stochastic)"
         decide = 0.0
         perception = PerceptionCounts()
