@@ -54,18 +54,18 @@ HIDDEN_BACK_CELLS = 1
 #: How far either side (m) a seen cell's ``depression`` looks for the ground it lies below: bowls and trenches up
 #: to twice as wide are found, however gentle their sides.
 DEPRESSION_REACH = 1.0
-def pocket_cells(rover: RoverProfile, resolution: float) -> int:
-    """The largest pocket (:func:`fill_pockets`), in cells along rows and along columns, that is marked lethal
-    with the obstacle around it: ground shut in by lethal cells and no longer than the rover is an obstacle's
-    own top (a boulder's crown, a small crater's floor between steep walls), out of the rover's reach."""
-    return max(1, int(math.floor(rover.length / resolution + 1e-9)))
-
-
 #: The per-cell arrays a map fuses into: what a copy, a window or a merge carries.
 STATISTICS = ("count", "mean", "m2", "z_min", "z_max", "upper", "overhead", "overhang")
 #: Cells either side of a cell whose statistics its feature layers read (``grid_features``: the 8-neighbours'
 #: heights and planes).
 FEATURE_REACH_CELLS = 1
+
+
+def pocket_cells(rover: RoverProfile, resolution: float) -> int:
+    """The largest pocket (:func:`fill_pockets`), in cells along rows and along columns, that is marked lethal
+    with the obstacle around it: ground shut in by lethal cells and no longer than the rover is an obstacle's
+    own top (a boulder's crown, a small crater's floor between steep walls), out of the rover's reach."""
+    return max(1, int(math.floor(rover.length / resolution + 1e-9)))
 
 
 def map_cost_method(rover: RoverProfile = K10) -> ThresholdBaseline:
