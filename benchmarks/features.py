@@ -7,7 +7,7 @@ PyPI we know of; C++/Eigen with nanoflann), given the same neighbourhoods and in
 search. The features run pinned to one CPU (one thread). Then classification, on one thread and on every core
 of the machine: fitted SaliencyGMMClassifiers of the sizes used here (the per-point model of the LAS
 benchmark, and the 19-feature cell model) predicting 1,000,000 rows, and the shipped Oakland point model
-(``oakland-3class``, a BoostedTerrainClassifier of 600 trees) on 200,000 rows of real Oakland features (the
+(``oakland-3class``, a BoostedTerrainClassifier) on 200,000 rows of real Oakland features (the
 test crop's, repeated).
 
 Run: ``python benchmarks/features.py [--repeats 5]``. Prints a Markdown table. Targets (issue 13): features
@@ -107,11 +107,12 @@ def classification_rate(repeats, threads, n_features, n_classes, n_components, c
 def boosted_rate(repeats, threads):
     """Seconds for the shipped oakland-3class model's predict on 200,000 rows of real Oakland features."""
     from terrain_rl.classify import load_model
-    from terrain_rl.classify.datasets import saliency_features
+    from terrain_rl.classify.labelling import feature_maker
     from terrain_rl.io import read_points
 
     model = load_model("oakland-3class").set_params(n_jobs=threads)
-    features = np.asarray(saliency_features(read_points(OAKLAND_CROP).points, scales=(1, 2, 4)))
+    make, radii, k = feature_maker(model)
+    features = np.asarray(make(read_points(OAKLAND_CROP).points, radii, k))
     rows = np.ascontiguousarray(np.resize(features, (200_000, features.shape[1])))
     best, median = best_of(lambda: model.predict(rows), repeats)
     return rows.shape[0], best, median
@@ -173,7 +174,11 @@ def main(argv=None) -> int:
     print("|---|---:|---:|---:|---|")
     runs = [(label, target, lambda threads, size=size: classification_rate(args.repeats, threads, *size))
             for label, size, target in MODELS]
-    runs.append(("shipped oakland-3class boosted trees (600), 22 features, real Oakland rows", TARGET_POINTS_PER_S,
+    from terrain_rl.classify import load_model
+
+    shipped = load_model("oakland-3class")
+    runs.append((f"shipped oakland-3class boosted trees ({shipped.forest_['tree_class'].size}), "
+                 f"{shipped.n_features_in_} features, real Oakland rows", TARGET_POINTS_PER_S,
                  lambda threads: boosted_rate(args.repeats, threads)))
     for label, target, measure in runs:
         for threads in sorted({1, cores}):

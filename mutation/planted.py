@@ -227,6 +227,15 @@ PLANTS = [
           "draws[r] = stats.trim_mean(np.concatenate([g[rng.integers(0, g.size, g.size)] for g in groups]), 0.25)",
           "pool = np.concatenate(groups)\n        draws[r] = stats.trim_mean(pool[rng.integers(0, pool.size, "
           "pool.size)], 0.25)", ("tests/test_rl_seeds.py",)),
+    Plant("radii and nearest-neighbour columns named in the wrong order", "terrain_rl/features/points.py",
+          "labels = radius_labels + k_labels", "labels = k_labels + radius_labels",
+          ("tests/test_classify_points.py",)),
+    Plant("multiscale density read from the nearest-neighbour counts", "terrain_rl/classify/datasets.py",
+          "counts = table.neighbors[:, :len(radii)]", "counts = table.neighbors[:, -len(radii):]",
+          ("tests/test_classify_context.py",)),
+    Plant("a point model's features rebuilt without their nearest-neighbour scales",
+          "terrain_rl/classify/labelling.py", "        return make, scales, k\n", "        return make, scales, ()\n",
+          ("tests/test_classify_context.py",)),
 ]
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from terrain_rl.classify.datasets import CONTEXT_COLUMNS, context_features
+from terrain_rl.classify.datasets import CONTEXT_COLUMNS, context_features, multiscale_features, saliency_features
 
 RNG = np.random.default_rng(3)
 SCALES = (0.5, 1.0, 2.0)
@@ -58,5 +58,43 @@ def test_classify_builds_context_features_for_a_model_that_needs_them():
     class Model:
         feature_set_ = ("linear@1", "dimension@2", "log1p_height_above_ground", *CONTEXT_COLUMNS)
 
-    make, scales = feature_maker(Model())
-    assert make is context_features and scales == (1.0, 2.0)
+    make, scales, k = feature_maker(Model())
+    assert scales == (1.0, 2.0) and k == ()
+    points = np.column_stack([RNG.uniform(0, 4, 500), RNG.uniform(0, 4, 500), RNG.normal(0, 0.02, 500)])
+    assert make(points, scales, k).names == context_features(points, scales).names
+
+
+def test_multiscale_features_add_density_and_dimension_to_the_radii_and_neighbour_saliencies():
+    middle = np.zeros((10, 3)) + RNG.normal(0, 0.01, (10, 3))
+    line = np.column_stack([RNG.uniform(-6, 6, 6000), np.zeros(6000), np.zeros(6000)])
+    plane = np.column_stack([RNG.uniform(-6, 6, 30000), RNG.uniform(-6, 6, 30000), np.zeros(30000)])
+    tables = {}
+    for name, cloud in (("line", line), ("plane", plane)):
+        points = _centred(cloud, middle)
+        table = multiscale_features(points, SCALES, (10, 30))
+        base = saliency_features(points, SCALES, (10, 30))
+        np.testing.assert_array_equal(table.values[:, :len(base.names)], base.values)
+        assert table.names[len(base.names):] == ("log1p_neighbors@0.5", "log1p_neighbors@1", "log1p_neighbors@2",
+                                                 "dimension@1", "dimension@2")
+        np.testing.assert_allclose(np.expm1(table.column("log1p_neighbors@1")), table.neighbors[:, 1], rtol=1e-12)
+        tables[name] = table
+    # ~500 points per metre of line: 2 r · 500 within r; the plane's ~208 per m²: π r² · 208
+    assert np.median(np.expm1(tables["line"].column("log1p_neighbors@1")[:10])) == pytest.approx(1000, rel=0.1)
+    assert np.median(np.expm1(tables["plane"].column("log1p_neighbors@1")[:10])) == pytest.approx(655, rel=0.15)
+    assert np.median(tables["line"].column("dimension@2")[:10]) == pytest.approx(1.0, abs=0.15)
+    assert np.median(tables["line"].column("linear@k30")[10:]) > 0.99  # the line's own points
+    assert np.median(tables["plane"].column("surface@k30")[10:]) > 0.6
+
+
+def test_classify_rebuilds_multiscale_features_with_their_radii_and_neighbour_counts():
+    from terrain_rl.commands.classify import feature_maker
+
+    class Model:
+        feature_set_ = ("linear@0.5", "linear@2", "linear@k10", "linear@k25", "log1p_height_above_ground",
+                        "log1p_neighbors@0.5", "dimension@2")
+
+    make, scales, k = feature_maker(Model())
+    assert make is multiscale_features and scales == (0.5, 2.0) and k == (10, 25)
+    Model.feature_set_ = ("linear@1", "linear@k10", "log1p_height_above_ground")
+    make, scales, k = feature_maker(Model())
+    assert make is saliency_features and scales == (1.0,) and k == (10,)

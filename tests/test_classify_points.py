@@ -99,6 +99,25 @@ def test_isolated_points_get_nan_and_a_report_not_an_identity_covariance(rng):
                                    rtol=1e-9, atol=1e-12)
 
 
+def test_radii_and_nearest_neighbours_together_are_each_run_alone_side_by_side(rng):
+    points = surface_cloud(rng, n=1500, size=3.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        both = point_features(points, scales=(0.4, 0.2), k=(20, 8))
+        radii = point_features(points, scales=(0.2, 0.4))
+        nearest = point_features(points, k=(8, 20))
+    assert both.names == radii.names + nearest.names
+    np.testing.assert_array_equal(both.values, np.hstack([radii.values, nearest.values]))
+    np.testing.assert_array_equal(both.neighbors, np.hstack([radii.neighbors, nearest.neighbors]))
+
+
+def test_the_defaults_are_the_measured_radii_and_neighbour_counts(rng):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        table = point_features(surface_cloud(rng, n=800, size=2.0))
+    assert table.info["scales"] == ["0.5", "1", "2", "k10", "k25", "k50"]
+
+
 def test_nonfinite_rows_get_nan_features(rng):
     points = surface_cloud(rng, n=500, size=2.0)
     points[3] = np.nan
@@ -110,7 +129,7 @@ def test_nonfinite_rows_get_nan_features(rng):
 @pytest.mark.parametrize("kwargs, message", [
     ({"radius": -1.0}, "positive"),
     ({"radius": 0.3, "scales": (0.2, 0.4)}, "not both"),
-    ({"radius": 0.3, "k": 10}, "not both"),
+    ({"radius": 0.3, "k": (10, True)}, "k must be"),
     ({"k": 1}, "k must be"),
     ({"radius": 0.3, "min_neighbors": 2}, "min_neighbors"),
 ])

@@ -39,6 +39,15 @@ def test_evaluate_on_labelled_files_reports_per_class_figures_and_the_confusion(
     assert Image.open(tmp_path / "cm.png").size[0] > 200
 
 
+def test_the_multiscale_features_take_radii_and_nearest_neighbour_counts(tmp_path):
+    rc = main(["evaluate", "--train", AI, "--test", AJ, "--labels", "oakland-3class", "--model", "boosted",
+               "--features", "multiscale", "--scales", "0.5,1", "--k", "12", "--json", str(tmp_path / "e.json")])
+    assert rc == 0
+    result = json.loads((tmp_path / "e.json").read_text())
+    assert result["features"] == "multiscale" and result["scales"] == [0.5, 1.0] and result["k"] == [12]
+    assert result["classifier"] == "BoostedTerrainClassifier"
+
+
 def test_the_same_file_to_train_and_test_on_is_refused(tmp_path):
     result = subprocess.run([sys.executable, "-m", "terrain_rl.cli", "evaluate", "--train", AI, "--test", AI,
                              "--labels", "oakland-3class"], capture_output=True, text=True)
@@ -61,6 +70,9 @@ def test_a_mapping_class_without_training_points_is_refused_before_any_fit(tmp_p
 @pytest.mark.parametrize("extra, message", [
     (["--scales", "0.5,-1"], "positive radii"),
     (["--scales", "half"], "radii in metres"),
+    (["--features", "multiscale", "--k", "10,x"], "whole neighbour counts"),
+    (["--features", "multiscale", "--k", "1,10"], "at least 2"),
+    (["--features", "las", "--k", "10"], "no nearest-neighbour scales"),
     (["--labels", "oakland-9class"], "oakland-3class"),
     (["--json", f"{AI}/e.json"], "is a file, not a folder"),
     (["--json", "e.txt"], "written as .json"),

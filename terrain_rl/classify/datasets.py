@@ -22,7 +22,7 @@ from ..decision import grid_layers
 from ..errors import InputError
 from ..features.cells import cell_feature_table
 from ..features.layers import DEFAULT_MIN_POINTS
-from ..features.points import point_features
+from ..features.points import DEFAULT_K, DEFAULT_SCALES, point_features
 from ..features.table import FeatureTable
 from ..grid import GridSpec
 from ..rover import K10, RoverProfile
@@ -126,12 +126,13 @@ def stack_scans(scans):
 
 
 # --------------------------------------------------------------------------------------------- real data
-def _point_table(points, scales) -> FeatureTable:
-    """``point_features`` at ``scales`` with height above ground, its too-few-neighbours warning silenced (the
-    points it leaves without features are predicted unknown, and the evaluations count them)."""
+def _point_table(points, scales, k=()) -> FeatureTable:
+    """``point_features`` at the radii ``scales`` and the nearest-neighbour counts ``k`` with height above ground,
+    its too-few-neighbours warning silenced (the points it leaves without features are predicted unknown, and
+    the evaluations count them)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return point_features(points, scales=tuple(scales), ground_window=LAS_GROUND_WINDOW,
+        return point_features(points, scales=tuple(scales), k=tuple(k) or None, ground_window=LAS_GROUND_WINDOW,
                               ground_cell=LAS_GROUND_CELL)
 
 
@@ -152,11 +153,12 @@ def las_features(points, scales=LAS_SCALES) -> FeatureTable:
     return FeatureTable(np.column_stack(columns), tuple(names), table.neighbors, dict(table.info))
 
 
-def saliency_features(points, scales=LAS_SCALES) -> FeatureTable:
-    """Every per-point feature at ``scales`` (linear, surface and scatter saliencies, verticality and the
-    neighbourhood's height spread), scatter and the height spread on log scales, and the log of height above
-    ground: the richer set of the Oakland experiments, where wires (linear) and poles (vertical) matter."""
-    table = _point_table(points, scales)
+def saliency_features(points, scales=LAS_SCALES, k=()) -> FeatureTable:
+    """Every per-point feature at the radii ``scales`` and the nearest-neighbour counts ``k`` (linear, surface and
+    scatter saliencies, verticality and the neighbourhood's height spread), scatter and the height spread on log
+    scales, and the log of height above ground: the richer set of the Oakland experiments, where wires (linear)
+    and poles (vertical) matter."""
+    table = _point_table(points, scales, k)
     columns, names = [], []
     for scale in table.info["scales"]:
         for name in ("linear", "surface", "verticality", "z_range", "z_above_min"):
@@ -169,6 +171,45 @@ def saliency_features(points, scales=LAS_SCALES) -> FeatureTable:
     columns.append(np.log1p(np.maximum(table.column("height_above_ground"), 0.0)))
     names.append("log1p_height_above_ground")
     return FeatureTable(np.column_stack(columns), tuple(names), table.neighbors, dict(table.info))
+
+
+#: The radii (m) and nearest-neighbour counts of :func:`multiscale_features`: ``point_features``' defaults.
+MULTISCALE_RADII = DEFAULT_SCALES
+MULTISCALE_K = DEFAULT_K
+
+
+def multiscale_features(points, scales=MULTISCALE_RADII, k=MULTISCALE_K) -> FeatureTable:
+    """The Oakland point models' features: :func:`saliency_features` at the radii ``scales`` and at the ``k``
+    nearest neighbours, and per radius the point's density and its growth:
+
+    * ``log1p_neighbors@<r>``: log(1 + the points within r). A wire or a lone branch holds a few where a road
+      holds hundreds; the trees read it together with height, which is what the density also depends on.
+    * ``dimension@<r>`` (each radius but the smallest): as in :func:`context_features`, about 1 along a line, 2
+      on a surface, 3 in a volume.
+
+    The x-y column features of :func:`context_features` are left out: leave one file out they lowered the
+    three-class macro-F1 (experiments/oakland_classifier.py), the trees learning each site's buildings.
+    """
+    table = saliency_features(points, scales, k)
+    radii = [label for label in table.info["scales"] if not label.startswith("k")]
+    counts = table.neighbors[:, :len(radii)].astype(np.float64)
+    columns, names = [table.values], list(table.names)
+    for i, label in enumerate(radii):
+        columns.append(np.log1p(counts[:, i])[:, None])
+        names.append(f"log1p_neighbors@{label}")
+    columns.append(_dimension_columns(counts, [float(r) for r in radii]))
+    names += [f"dimension@{label}" for label in radii[1:]]
+    return FeatureTable(np.hstack(columns), tuple(names), table.neighbors, dict(table.info))
+
+
+def _dimension_columns(counts, radii) -> np.ndarray:
+    """log(n_r / n_prev) / log(r / r_prev) per radius but the smallest, NaN where undefined."""
+    out = np.full((counts.shape[0], max(len(radii) - 1, 0)), np.nan)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for i in range(1, len(radii)):
+            growth = np.log(counts[:, i] / counts[:, i - 1]) / np.log(radii[i] / radii[i - 1])
+            out[:, i - 1] = np.where((counts[:, i - 1] > 0) & np.isfinite(growth), growth, np.nan)
+    return out
 
 
 #: Side (m) of the x-y columns whose vertical extent is a contextual feature: a pole or a facade fills a tall
@@ -195,12 +236,8 @@ def context_features(points, scales=LAS_SCALES) -> FeatureTable:
     n = len(array)
     radii = [float(s) for s in table.info["scales"]]
     counts = table.neighbors.astype(np.float64)
-    columns, names = [table.values], list(table.names)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        for i in range(1, len(radii)):
-            growth = np.log(counts[:, i] / counts[:, i - 1]) / np.log(radii[i] / radii[i - 1])
-            columns.append(np.where((counts[:, i - 1] > 0) & np.isfinite(growth), growth, np.nan)[:, None])
-            names.append(f"dimension@{table.info['scales'][i]}")
+    columns, names = [table.values, _dimension_columns(counts, radii)], list(table.names)
+    names += [f"dimension@{label}" for label in table.info["scales"][1:]]
     extent = np.full(n, np.nan)
     position = np.full(n, np.nan)
     finite = np.isfinite(array).all(axis=1)

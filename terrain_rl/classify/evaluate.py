@@ -30,10 +30,13 @@ from .datasets import (
     CLASSIFIER_HELDOUT_SEEDS,
     CLASSIFIER_TRAIN_SEEDS,
     LAS_SCALES,
+    MULTISCALE_K,
+    MULTISCALE_RADII,
     QUICK_CLASSIFIER_HELDOUT_SEEDS,
     QUICK_CLASSIFIER_TRAIN_SEEDS,
     context_features,
     las_features,
+    multiscale_features,
     read_labelled,
     saliency_features,
     stack_scans,
@@ -179,17 +182,31 @@ def evaluate_las(train_path, test_path, mapping: LabelMapping | None = None, cla
     }
 
 
-def evaluate_files(train_paths, test_paths, mapping: LabelMapping, *, classifier=None, scales=LAS_SCALES,
+def evaluate_files(train_paths, test_paths, mapping: LabelMapping, *, classifier=None, scales=None, k=None,
                    features: str = "las", log=None) -> dict:
     """Train on labelled files, test on others, per point: the split is by file, never by point (neighbouring
     points are not independent). Each file's features come from its own points (no neighbourhood spans two
-    files): ``features`` is ``"las"`` (:func:`~terrain_rl.classify.datasets.las_features`) or ``"saliency"``
-    (:func:`~terrain_rl.classify.datasets.saliency_features`). ``mapping`` groups the files' class codes; a class
-    of it without a training point is refused."""
-    feature_sets = {"las": las_features, "saliency": saliency_features, "context": context_features}
+    files): ``features`` is ``"las"`` (:func:`~terrain_rl.classify.datasets.las_features`), ``"saliency"``
+    (:func:`~terrain_rl.classify.datasets.saliency_features`), ``"context"`` or ``"multiscale"`` (the shipped
+    Oakland models' set, :func:`~terrain_rl.classify.datasets.multiscale_features`), at the radii ``scales``
+    and, for saliency and multiscale, the nearest-neighbour counts ``k`` (None: the set's defaults).
+    ``mapping`` groups the files' class codes; a class of it without a training point is refused."""
+    feature_sets = {"las": las_features, "saliency": saliency_features, "context": context_features,
+                    "multiscale": multiscale_features}
     if features not in feature_sets:
-        raise InputError(f"unknown feature set {features!r}; choose las, saliency or context")
-    make_features = feature_sets[features]
+        raise InputError(f"unknown feature set {features!r}; choose {', '.join(feature_sets)}")
+    scales = (MULTISCALE_RADII if features == "multiscale" else LAS_SCALES) if scales is None else tuple(scales)
+    if k is None:
+        k = MULTISCALE_K if features == "multiscale" else ()
+    k = tuple(k)
+    if k and features not in ("saliency", "multiscale"):
+        raise InputError(f"the {features} features have no nearest-neighbour scales; give k only with the "
+                         "saliency or multiscale features")
+    chosen = feature_sets[features]
+
+    def make_features(points, radii):
+        return chosen(points, radii, k) if features in ("saliency", "multiscale") else chosen(points, radii)
+
     train_paths, test_paths = [Path(p) for p in train_paths], [Path(p) for p in test_paths]
     if not train_paths or not test_paths:
         raise InputError("give at least one training file and one test file")
@@ -228,7 +245,7 @@ def evaluate_files(train_paths, test_paths, mapping: LabelMapping, *, classifier
     labels = list(mapping.names)
     metrics = class_metrics(truth, pred, labels + ["unknown"])
     return {"benchmark": "files", "train": [p.name for p in train_paths], "test": [p.name for p in test_paths],
-            "mapping": mapping.to_dict(), "class_names": labels, "scales": [float(s) for s in scales],
+            "mapping": mapping.to_dict(), "class_names": labels, "scales": [float(s) for s in scales], "k": list(k),
             "features": features,
             "classifier": type(classifier).__name__, "train_points": int(m_train.sum()),
             "test_points": int(m_test.sum()), "classes": metrics, "accuracy": metrics["accuracy"],

@@ -12,8 +12,9 @@ CHUNK = 100_000
 
 
 def feature_maker(model):
-    """(the feature function, its radii) that built the columns ``model`` was fitted on, from their names."""
-    from .datasets import CONTEXT_COLUMNS, context_features, las_features, saliency_features
+    """(the feature function, its radii, its nearest-neighbour counts) that built the columns ``model`` was fitted
+    on, from their names: ``make(points, radii, k)`` rebuilds them."""
+    from .datasets import CONTEXT_COLUMNS, context_features, las_features, multiscale_features, saliency_features
 
     names = getattr(model, "feature_set_", None)
     if not names:
@@ -22,12 +23,23 @@ def feature_maker(model):
     if not all("@" in n or n == "log1p_height_above_ground" or n in CONTEXT_COLUMNS for n in names):
         raise InputError(f"this is not a point model (its features are {', '.join(names[:4])} …); a cell model "
                          "labels cost-map cells: terrain-rl costmap, or build_costmap(method=...)")
-    scales = tuple(sorted({float(n.split("@")[1]) for n in names if "@" in n}))
+    labels = {n.split("@")[1] for n in names if "@" in n}
+    k = tuple(sorted(int(label[1:]) for label in labels if label.startswith("k")))
+    scales = tuple(sorted(float(label) for label in labels if not label.startswith("k")))
     if CONTEXT_COLUMNS[0] in names:
         make = context_features
+    elif any(n.startswith("log1p_neighbors@") for n in names):
+        make = multiscale_features
+    elif any(n.startswith("linear@") for n in names):
+        make = saliency_features
     else:
-        make = saliency_features if any(n.startswith("linear@") for n in names) else las_features
-    return make, scales
+        make = las_features
+    if make in (saliency_features, multiscale_features):
+        return make, scales, k
+    if k:
+        raise InputError(f"this model's features ({', '.join(names[:4])} …) mix nearest-neighbour scales into a "
+                         "feature set that has none; it was not fitted on terrain_rl's point features")
+    return (lambda points, radii, _k: make(points, radii)), scales, k
 
 
 def label_points(model, points, *, on_chunk=None) -> tuple[np.ndarray, np.ndarray]:
@@ -35,8 +47,8 @@ def label_points(model, points, *, on_chunk=None) -> tuple[np.ndarray, np.ndarra
     ``on_chunk(n)`` is called after each chunk of ``n`` points (a progress bar)."""
     from ..features.table import FeatureTable
 
-    make, scales = feature_maker(model)
-    features = make(points, scales)
+    make, scales, k = feature_maker(model)
+    features = make(points, scales, k)
     if features.names != tuple(model.feature_set_):
         raise InputError(f"the features built for this model ({', '.join(features.names)}) are not the ones it was "
                          f"fitted on ({', '.join(model.feature_set_)})")

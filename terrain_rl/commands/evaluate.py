@@ -28,12 +28,16 @@ def add_parser(subparsers):
     p.add_argument("--model", choices=("gmm", "boosted"), default="gmm",
                    help="learner for --train/--test: gmm, the EM/Bayes saliency classifier (default), or boosted, "
                         "gradient-boosted trees with calibrated probabilities")
-    p.add_argument("--scales", default="1,2,4", help="neighbourhood radii in metres for --train/--test "
-                   "(default 1,2,4)")
-    p.add_argument("--features", choices=("las", "saliency", "context"), default="las",
+    p.add_argument("--scales", help="neighbourhood radii in metres for --train/--test (default 0.5,1,2 for "
+                   "multiscale, 1,2,4 otherwise)")
+    p.add_argument("--k", help="nearest-neighbour counts for --features saliency or multiscale (default 10,25,50 "
+                   "for multiscale, none for saliency)")
+    p.add_argument("--features", choices=("las", "saliency", "context", "multiscale"), default="las",
                    help="per-point features for --train/--test: las (log scatter per radius, height above ground; "
-                        "default), saliency (linear, surface, scatter, verticality, height spread per radius) or "
-                        "context (saliency plus the local dimension between radii and the point's x-y column)")
+                        "default), saliency (linear, surface, scatter, verticality, height spread per radius), "
+                        "context (saliency plus the local dimension between radii and the point's x-y column) or "
+                        "multiscale (saliency per radius and per nearest-neighbour count, density and dimension: "
+                        "the shipped Oakland models' set)")
     p.add_argument("--json", help="with --train/--test: write every number here")
     p.add_argument("--figure", help="with --train/--test: write the confusion matrix here (PNG)")
     p.add_argument("--no-synthetic", action="store_true", help="skip the synthetic benchmark")
@@ -71,19 +75,28 @@ def _evaluate_files(args) -> int:
 
     if not args.train or not args.test:
         raise InputError("give both --train FILES and --test FILES")
-    try:
-        scales = tuple(float(v) for v in args.scales.split(","))
-    except ValueError:
-        raise InputError(f"--scales must be radii in metres separated by commas, got {args.scales!r}") from None
-    if not scales or not all(math.isfinite(v) and v > 0 for v in scales):
-        raise InputError(f"--scales must be positive radii in metres, got {args.scales!r}")
+    scales = k = None
+    if args.scales is not None:
+        try:
+            scales = tuple(float(v) for v in args.scales.split(","))
+        except ValueError:
+            raise InputError(f"--scales must be radii in metres separated by commas, got {args.scales!r}") from None
+        if not scales or not all(math.isfinite(v) and v > 0 for v in scales):
+            raise InputError(f"--scales must be positive radii in metres, got {args.scales!r}")
+    if args.k is not None:
+        try:
+            k = tuple(int(v) for v in args.k.split(","))
+        except ValueError:
+            raise InputError(f"--k must be whole neighbour counts separated by commas, got {args.k!r}") from None
+        if not k or min(k) < 2:
+            raise InputError(f"--k must be neighbour counts of at least 2, got {args.k!r}")
     if args.json:  # refuse a bad output before the work, not after it
         check_output(args.json, (".json",), what="JSON")
     if args.figure:
         check_figure(args.figure)
     mapping = LabelMapping.load(args.labels)
     result = evaluate_files(args.train, args.test, mapping, classifier=file_classifier(args.model), scales=scales,
-                            features=args.features, log=print)
+                            k=k, features=args.features, log=print)
     metrics = result["classes"]
     print(f"\n{result['classifier']} on {result['test_points']} test points ({', '.join(result['test'])}), "
           f"trained on {result['train_points']} ({', '.join(result['train'])}):\n")

@@ -36,12 +36,14 @@ from .table import FeatureTable
 #: Fewest neighbours (the point included) whose covariance has a meaningful λ2: a plane needs 3.
 DEFAULT_MIN_NEIGHBORS = 5
 
+#: The radii (m) and nearest-neighbour counts ``point_features`` uses when given neither: the best multi-scale
+#: set measured leave-one-file-out on the CMU Oakland part-2 files (experiments/oakland_classifier.py, boosted
+#: trees). Fixed radii see a surface's shape at a known size; nearest neighbours adapt to density, so a sparse
+#: wire 8 m up, which a 0.5 m ball holds a handful of points of, still gets a neighbourhood of its own points.
+DEFAULT_SCALES = (0.5, 1.0, 2.0)
+DEFAULT_K = (10, 25, 50)
+
 #: Per-scale point feature names, in column order (each gets an ``@<scale>`` suffix).
-#: The radii (m) ``point_features`` uses when none is given: the best set for Vandapel's three geometric classes,
-#: measured leave-one-file-out on the CMU Oakland part-2 files (experiments/oakland_classifier.py, boosted trees:
-#: macro-F1 0.738 against 0.685 at (0.5, 1, 2); the five-class grouping does a little better at (0.5, 1, 2), 0.754
-#: against 0.726, and its shipped model uses those).
-DEFAULT_SCALES = (1.0, 2.0, 4.0)
 
 POINT_FEATURES = ("linear", "surface", "scatter", "verticality", "z_std", "z_range", "z_above_min",
                   "z_below_max")
@@ -165,25 +167,63 @@ def moments_to_covariance_kernel(moments, cov):
             cov[s, i, 5] = m[9] / c - mz * mz
 
 
-def _scales(radius, scales, k):
-    """Validated (radii, limits, labels) per scale, ordered from the smallest neighbourhood."""
-    if k is not None:
-        ks = (k,) if np.ndim(k) == 0 else tuple(k)
-        if not ks or any(int(v) != v or v < 2 for v in ks):
-            raise InputError(f"k must be one or more integers ≥ 2 (neighbours, the point included), got {k}")
-        if radius is not None or scales is not None:
-            raise InputError("give either k (nearest neighbours) or radius/scales (metres), not both")
-        ks = tuple(sorted(int(v) for v in ks))
-        return np.full(len(ks), np.inf), np.array(ks, dtype=np.int64), tuple(f"k{v}" for v in ks)
-    if scales is None:
-        scales = DEFAULT_SCALES if radius is None else (radius,)
+def _radii(radius, scales, k):
+    """Validated radii (ascending, metres) and their labels; none when only k is given."""
+    if scales is None and radius is None:
+        if k is not None:
+            return (), ()
+        scales = DEFAULT_SCALES
+    elif scales is None:
+        scales = (radius,)
     elif radius is not None:
         raise InputError("give either radius (one scale) or scales (several radii), not both")
     radii = (scales,) if np.ndim(scales) == 0 else tuple(scales)
     if not radii or any(not (np.isfinite(r) and r > 0) for r in radii):
         raise InputError(f"neighbourhood radii must be positive numbers of metres, got {scales}")
     radii = tuple(sorted(float(r) for r in radii))
-    return np.array(radii), np.full(len(radii), np.iinfo(np.int64).max), tuple(f"{r:g}" for r in radii)
+    return radii, tuple(f"{r:g}" for r in radii)
+
+
+def _neighbor_counts(radius, scales, k):
+    """Validated nearest-neighbour counts (ascending) and their labels; with neither radius, scales nor k the
+    defaults, :data:`DEFAULT_K`; none when only radii are given."""
+    if k is None:
+        if radius is not None or scales is not None:
+            return (), ()
+        k = DEFAULT_K
+    ks = (k,) if np.ndim(k) == 0 else tuple(k)
+    if not ks or any(isinstance(v, bool) or int(v) != v or v < 2 for v in ks):
+        raise InputError(f"k must be one or more integers ≥ 2 (neighbours, the point included), got {k}")
+    ks = tuple(sorted(int(v) for v in ks))
+    return ks, tuple(f"k{v}" for v in ks)
+
+
+def _empty_moments(m, scales_n):
+    moments = np.zeros((m, scales_n, 10))
+    moments[:, :, 0] = 1.0
+    return moments, np.zeros((m, scales_n)), np.zeros((m, scales_n))
+
+
+def _radius_moments(centred, radii):
+    """(moments (N, S, 10), z_lo, z_hi (N, S)) within each radius (ascending)."""
+    moments, z_lo, z_hi = _empty_moments(centred.shape[0], radii.size)
+    pairs = cKDTree(centred).query_pairs(float(radii.max()), output_type="ndarray")
+    pair_moments_kernel(centred, pairs.astype(np.int64, copy=False), np.square(radii), moments, z_lo, z_hi)
+    return moments, z_lo, z_hi
+
+
+def _knn_moments(centred, ks):
+    """The same over each point's ``ks`` (ascending) nearest neighbours, the point included."""
+    m = centred.shape[0]
+    moments, z_lo, z_hi = _empty_moments(m, ks.size)
+    # The exact grid search (_knn), in its own cell order: consecutive rows are neighbours, so the moments
+    # kernel finds their points in cache; the moments then go back to the points' order (np.take is several
+    # times faster than fancy indexing here).
+    order, index = knn_cell_order(centred, min(int(ks.max()), m))
+    knn_moments_kernel(np.take(centred, order, axis=0), index, ks, moments, z_lo, z_hi)
+    rank = np.empty(m, dtype=np.int64)
+    rank[order] = np.arange(m)
+    return tuple(np.take(a, rank, axis=0) for a in (moments, z_lo, z_hi))
 
 
 def point_features(points, radius: float | None = None, scales=None, *, k=None,
@@ -193,9 +233,11 @@ def point_features(points, radius: float | None = None, scales=None, *, k=None,
 
     Args:
         points: (N, 3) x, y, z in metres; rows with NaN/inf get NaN features.
-        radius: one neighbourhood radius in metres. With neither radius, scales nor k: :data:`DEFAULT_SCALES`.
+        radius: one neighbourhood radius in metres. With neither radius, scales nor k: the radii
+            :data:`DEFAULT_SCALES` and the nearest-neighbour counts :data:`DEFAULT_K`.
         scales: several radii in metres (multi-scale features), instead of ``radius``.
-        k: nearest-neighbour neighbourhoods instead of radii: an int or several ints (the point included).
+        k: nearest-neighbour neighbourhoods: an int or several ints (the point included); alone, or beside
+            ``radius``/``scales`` (their columns come first).
         min_neighbors: fewer neighbours (the point included) than this give NaN features; such points are
             counted in ``info["too_few_neighbors"]`` and reported with a warning. No identity or zero
             covariance is ever substituted.
@@ -209,10 +251,13 @@ def point_features(points, radius: float | None = None, scales=None, *, k=None,
 
     Returns:
         a :class:`FeatureTable`: columns ``<feature>@<scale>`` for each of :data:`POINT_FEATURES` and scale
-        (``@0.5`` for a radius, ``@k20`` for 20 nearest neighbours), then the optional extras.
+        (``@0.5`` for a radius, ``@k20`` for 20 nearest neighbours; radii first, ascending), then the optional
+        extras. ``neighbors`` (N, scales) holds each scale's neighbour count.
     """
     array = as_points(points)
-    radii, limits, labels = _scales(radius, scales, k)
+    radii, radius_labels = _radii(radius, scales, k)
+    ks, k_labels = _neighbor_counts(radius, scales, k)
+    labels = radius_labels + k_labels
     if int(min_neighbors) != min_neighbors or min_neighbors < 3:
         raise InputError(f"min_neighbors must be an integer ≥ 3 (a plane needs 3 points), got {min_neighbors}")
     n = array.shape[0]
@@ -225,23 +270,13 @@ def point_features(points, radius: float | None = None, scales=None, *, k=None,
     kept = array if finite.all() else array[finite]
     centred = np.ascontiguousarray(kept - kept[0])
     m = centred.shape[0]
-    scales_n = len(radii)
-    moments = np.zeros((m, scales_n, 10))
-    moments[:, :, 0] = 1.0
-    z_lo = np.zeros((m, scales_n))
-    z_hi = np.zeros((m, scales_n))
-    if k is None:
-        pairs = cKDTree(centred).query_pairs(float(radii.max()), output_type="ndarray")
-        pair_moments_kernel(centred, pairs.astype(np.int64, copy=False), np.square(radii), moments, z_lo, z_hi)
-    else:
-        # The exact grid search (_knn), in its own cell order: consecutive rows are neighbours, so the moments
-        # kernel finds their points in cache; the moments then go back to the points' order (np.take is
-        # several times faster than fancy indexing here).
-        order, index = knn_cell_order(centred, min(int(limits.max()), m))
-        knn_moments_kernel(np.take(centred, order, axis=0), index, limits, moments, z_lo, z_hi)
-        rank = np.empty(m, dtype=np.int64)
-        rank[order] = np.arange(m)
-        moments, z_lo, z_hi = (np.take(a, rank, axis=0) for a in (moments, z_lo, z_hi))
+    parts = []
+    if radii:
+        parts.append(_radius_moments(centred, np.array(radii)))
+    if ks:
+        parts.append(_knn_moments(centred, np.array(ks, dtype=np.int64)))
+    moments, z_lo, z_hi = (np.concatenate(arrays, axis=1) for arrays in zip(*parts, strict=True))
+    scales_n = len(labels)
     cov = np.empty((scales_n, m, 6))
     moments_to_covariance_kernel(moments, cov)
     counts = moments[:, :, 0].T.astype(np.int64)
