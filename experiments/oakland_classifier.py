@@ -3,19 +3,20 @@
     python experiments/oakland_classifier.py [--data ../shared/data/oakland]
 
 Each of the ten part-2 files is the test file once, the other nine the training set (split by file, never by
-point). Features come from each file's own points: ``las_features`` (log scatter at each scale and the log of
-height above ground, the airborne-LAS set) and ``saliency_features`` (linear, surface, scatter, verticality and
-the neighbourhood's height spread at each scale) and ``context_features`` (those, the local dimension between
-radii and the point's 1 m x-y column: its extent and the point's place in it), each at the radii (1, 2, 4) m and
-(0.5, 1, 2) m. The learners:
-``default_file_classifier()`` (SaliencyGMMClassifier, diagonal covariances, BIC) on every feature set, and
-BoostedTerrainClassifier (classes balanced, 100 trees per class, fitted on a seeded subsample of at most 150,000
-of the nine training files' points) on ``saliency_features`` and ``context_features``. Per-class F1 and macro-F1
-are over all ten test files' points together; points with too few neighbours for a feature are predicted unknown
-and count as errors. Both groupings: Vandapel's three classes and Munoz et al.'s five. Replaces the generated
-block ``oakland`` of docs/results/oakland.md; exits 1 if the issue's targets are missed (3-class macro-F1 ≥
-0.88 and linear F1 ≥ 0.70, 5-class macro-F1 ≥ 0.75, for the best configuration). About 25 minutes on an idle
-2-core machine (estimated: the twelve configurations before the context rows took 15).
+point). Features come from each file's own points: ``saliency_features`` (linear, surface, scatter, verticality
+and the neighbourhood's height spread at each radius, and height above ground) at the radii (1, 2, 4) m, the
+set the earlier shipped models used, and ``multiscale_features`` (the same at the radii (0.5, 1, 2) m and at the
+10, 25 and 50 nearest neighbours, with the density and local dimension per radius), the shipped models' set now.
+The learners: ``default_file_classifier()`` (SaliencyGMMClassifier, diagonal covariances, BIC), the
+paper-faithful Vandapel method, and BoostedTerrainClassifier (the shipped models' recipe, ``POINT_MODEL_PARAMS``:
+classes balanced, 60 rounds of 63-leaf trees, fitted on a seeded subsample of at most 150,000 of the nine
+training files' points). Per-class F1 and macro-F1 are over all
+ten test files' points together; points with too few neighbours for a feature are predicted unknown by the GMM
+and count as errors (the trees route an undefined feature). Both groupings: Vandapel's three classes and Munoz
+et al.'s five. Replaces the generated block ``oakland`` of docs/results/oakland.md; exits 1 if the issue's
+targets are missed (3-class macro-F1 ≥ 0.88 and linear F1 ≥ 0.70, 5-class macro-F1 ≥ 0.75, for the best
+configuration). The boosted rows are means over two seeded training subsamples (the linear class's F1 moves by
+±0.15 between draws). About 30 minutes on an idle 2-core machine.
 """
 
 from __future__ import annotations
@@ -29,8 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from terrain_rl.classify.boosted import BoostedTerrainClassifier
-from terrain_rl.classify.datasets import context_features, las_features, saliency_features
-from terrain_rl.classify.evaluate import default_file_classifier, fit_predict
+from terrain_rl.classify.datasets import MULTISCALE_K, MULTISCALE_RADII, multiscale_features, saliency_features
+from terrain_rl.classify.evaluate import POINT_MODEL_PARAMS, default_file_classifier, fit_predict
 from terrain_rl.classify.labels import LabelMapping
 from terrain_rl.classify.metrics import class_metrics
 from terrain_rl.features.table import FeatureTable
@@ -40,19 +41,24 @@ from terrain_rl.results import Target, check_targets, require_markers, write_gen
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results" / "oakland.md"
 BLOCK = "oakland"
-FEATURE_SETS = {"las_features": las_features, "saliency_features": saliency_features,
-                "context_features": context_features}
-SCALES = ((1.0, 2.0, 4.0), (0.5, 1.0, 2.0))
+#: (name, function, radii, nearest-neighbour counts, learners) of each feature set compared. The GMM is not fitted on
+#: the 48 multiscale columns: its per-class mixtures need far more points per dimension than wires have.
+FEATURE_SETS = (("saliency_features", saliency_features, (1.0, 2.0, 4.0), (), ("SaliencyGMM", "Boosted")),
+                ("multiscale_features", multiscale_features, MULTISCALE_RADII, MULTISCALE_K, ("Boosted",)))
 GROUPINGS = ("oakland-3class", "oakland-5class")
 #: Largest training set the boosted trees are fitted on per fold (a seeded subsample), which bounds their time.
 BOOSTED_MAX_TRAIN = 150_000
+#: Seeds of the boosted trees' training subsamples; each row is their mean.
+SUBSAMPLE_SEEDS = (0, 1)
 
 
-def learners(set_name):
-    yield "SaliencyGMM", default_file_classifier, None
-    if set_name in ("saliency_features", "context_features"):
-        yield "Boosted", lambda: BoostedTerrainClassifier(max_iter=100, class_weight="balanced", random_state=0), \
-            BOOSTED_MAX_TRAIN
+LEARNERS = {"SaliencyGMM": (default_file_classifier, None),
+            "Boosted": (lambda: BoostedTerrainClassifier(**POINT_MODEL_PARAMS, random_state=0), BOOSTED_MAX_TRAIN)}
+
+
+def _spread(row) -> str:
+    low, high = row["macro_f1_range"]
+    return f" ({low:.3f}–{high:.3f})" if row["runs"] > 1 else ""
 
 
 def main(argv=None) -> int:
@@ -66,49 +72,59 @@ def main(argv=None) -> int:
         raise SystemExit(f"{args.data}: need at least two .xyz_label_conf files, found {len(files)}")
     clouds = [read_points(f) for f in files]
     rows, best = [], {}
-    for set_name, make in FEATURE_SETS.items():
-        for scales in SCALES:
-            began = time.perf_counter()
-            tables = [make(c.points, scales) for c in clouds]
-            seconds = time.perf_counter() - began
-            for grouping in GROUPINGS:
-                mapping = LabelMapping.named(grouping)
-                names = [mapping.apply(c.fields["classification"]) for c in clouds]
-                for learner, make_learner, cap in learners(set_name):
+    for set_name, make, scales, neighbours, learners in FEATURE_SETS:
+        began = time.perf_counter()
+        tables = [make(c.points, scales, neighbours) for c in clouds]
+        seconds = time.perf_counter() - began
+        for grouping in GROUPINGS:
+            mapping = LabelMapping.named(grouping)
+            names = [mapping.apply(c.fields["classification"]) for c in clouds]
+            for learner in learners:
+                make_learner, cap = LEARNERS[learner]
+                runs = []
+                for seed in (SUBSAMPLE_SEEDS if cap is not None else (0,)):
                     truth_all, pred_all = [], []
                     for test in range(len(files)):
                         train = [i for i in range(len(files)) if i != test]
                         x_train = np.concatenate([tables[i].values[names[i][1]] for i in train])
                         y_train = np.concatenate([names[i][0][names[i][1]] for i in train])
                         if cap is not None and len(y_train) > cap:
-                            keep = np.random.default_rng(test).choice(len(y_train), cap, replace=False)
+                            keep = np.random.default_rng([seed, test]).choice(len(y_train), cap, replace=False)
                             x_train, y_train = x_train[keep], y_train[keep]
                         table = tables[test]
                         pred, _, _ = fit_predict(make_learner(), FeatureTable(x_train, table.names), y_train,
                                                   FeatureTable(table.values[names[test][1]], table.names))
                         truth_all.append(names[test][0][names[test][1]].astype(str))
                         pred_all.append(pred)
-                    metrics = class_metrics(np.concatenate(truth_all), np.concatenate(pred_all),
-                                            list(mapping.names) + ["unknown"])
-                    f1 = dict(zip(metrics["labels"], metrics["f1"], strict=True))
-                    row = {"learner": learner, "features": set_name, "scales": scales, "grouping": grouping,
-                           "macro_f1": metrics["macro_f1"], "accuracy": metrics["accuracy"], "f1": f1,
-                           "feature_seconds": seconds}
-                    rows.append(row)
-                    if grouping not in best or row["macro_f1"] > best[grouping]["macro_f1"]:
-                        best[grouping] = row
-                    print(f"{learner} {set_name} {scales} {grouping}: macro-F1 {row['macro_f1']:.3f}, accuracy "
-                          f"{row['accuracy']:.3f}, F1 "
-                          f"{', '.join(f'{k} {v:.2f}' for k, v in f1.items() if k != 'unknown')}", flush=True)
+                    runs.append(class_metrics(np.concatenate(truth_all), np.concatenate(pred_all),
+                                              list(mapping.names) + ["unknown"]))
+                    print(f"  {learner} {set_name} {grouping} seed {seed}: macro-F1 {runs[-1]['macro_f1']:.3f}",
+                          flush=True)
+                labels = runs[0]["labels"]
+                f1 = {label: float(np.mean([r["f1"][j] for r in runs])) for j, label in enumerate(labels)}
+                macro = [r["macro_f1"] for r in runs]
+                row = {"learner": learner, "features": set_name, "scales": scales, "k": neighbours,
+                       "grouping": grouping, "macro_f1": float(np.mean(macro)), "macro_f1_range": (min(macro),
+                                                                                                  max(macro)),
+                       "accuracy": float(np.mean([r["accuracy"] for r in runs])), "f1": f1, "runs": len(runs),
+                       "feature_seconds": seconds}
+                rows.append(row)
+                if grouping not in best or row["macro_f1"] > best[grouping]["macro_f1"]:
+                    best[grouping] = row
+                print(f"{learner} {set_name} {scales} {neighbours} {grouping}: macro-F1 {row['macro_f1']:.3f}, "
+                      f"accuracy {row['accuracy']:.3f}, F1 "
+                      f"{', '.join(f'{k} {v:.2f}' for k, v in f1.items() if k != 'unknown')}", flush=True)
     lines = [f"`{shlex.join(['python', 'experiments/oakland_classifier.py', *argv])}`: leave one file out over "
              f"the {len(files)} part-2 files; F1 over all test points together (points without features count as "
-             "errors).", "",
-             "| learner | features | radii (m) | grouping | macro-F1 | accuracy | per-class F1 |",
-             "|---|---|---|---|---|---|---|"]
+             f"errors). The boosted trees' rows are means over {len(SUBSAMPLE_SEEDS)} seeded training subsamples "
+             "(their range in brackets): the rare linear class swings with which of its points are drawn.", "",
+             "| learner | features | radii (m) | nearest neighbours | grouping | macro-F1 | accuracy | per-class F1 |",
+             "|---|---|---|---|---|---|---|---|"]
     for row in rows:
         per_class = ", ".join(f"{k} {v:.2f}" for k, v in row["f1"].items() if k != "unknown")
         lines.append(f"| {row['learner']} | {row['features']} | {', '.join(f'{s:g}' for s in row['scales'])} | "
-                     f"{row['grouping']} | {row['macro_f1']:.3f} | {row['accuracy']:.3f} | {per_class} |")
+                     f"{', '.join(str(v) for v in row['k']) or '–'} | "
+                     f"{row['grouping']} | {row['macro_f1']:.3f}{_spread(row)} | {row['accuracy']:.3f} | {per_class} |")
     write_generated(RESULTS, BLOCK, "\n".join(lines) + "\n")
     print("\n".join(lines))
     three, five = best["oakland-3class"], best["oakland-5class"]

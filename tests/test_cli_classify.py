@@ -58,12 +58,12 @@ def test_classify_refuses_a_cell_model_and_a_bad_output_name(tmp_path):
 def test_the_shipped_oakland_models_load_by_name_and_label_a_cloud(tmp_path):
     from terrain_rl.classify import load_model
 
-    for name, classes, radii in (("oakland-3class", ["linear", "scatter", "surface"], {"1", "2", "4"}),
-                                 ("oakland-5class", ["facade", "ground", "pole_trunk", "vegetation", "wire"],
-                                  {"0.5", "1", "2"})):
+    scales = {"0.5", "1", "2", "k10", "k25", "k50"}  # the multiscale features' radii and neighbour counts
+    for name, classes in (("oakland-3class", ["linear", "scatter", "surface"]),
+                          ("oakland-5class", ["facade", "ground", "pole_trunk", "vegetation", "wire"])):
         model = load_model(name)
         assert isinstance(model, BoostedTerrainClassifier) and list(model.classes_) == classes
-        assert {n.split("@")[1] for n in model.feature_set_ if "@" in n} == radii
+        assert {n.split("@")[1] for n in model.feature_set_ if "@" in n} == scales
     rc = main(["classify", str(AJ), "-o", str(tmp_path / "l.npz"), "--model", "oakland-3class", "--no-progress"])
     assert rc == 0
     with np.load(tmp_path / "l.npz", allow_pickle=False) as out:

@@ -252,15 +252,22 @@ def evaluate_files(train_paths, test_paths, mapping: LabelMapping, *, classifier
             "macro_f1": metrics["macro_f1"], "seconds": {"fit": t_fit, "predict": t_pred}}
 
 
+#: The boosted point models' recipe (the shipped Oakland models, their leave-one-file-out figures, and
+#: ``evaluate --model boosted``): classes balanced, so wires weigh as much as roads; 60 rounds of 63-leaf trees at
+#: a learning rate of 0.15, which scored as 100 rounds of 31-leaf trees did leave-one-file-out (three-class
+#: macro-F1 0.831 against 0.834) in 60 % of the trees a prediction walks.
+POINT_MODEL_PARAMS = {"max_iter": 60, "max_leaf_nodes": 63, "learning_rate": 0.15, "class_weight": "balanced"}
+
+
 def file_classifier(model: str = "gmm", random_state: int = 0):
     """The learner ``evaluate_files`` fits: ``"gmm"`` (:func:`default_file_classifier`) or ``"boosted"``
-    (:class:`~terrain_rl.classify.boosted.BoostedTerrainClassifier`, classes balanced, 200 trees per class)."""
+    (:class:`~terrain_rl.classify.boosted.BoostedTerrainClassifier` with :data:`POINT_MODEL_PARAMS`)."""
     if model == "gmm":
         return default_file_classifier(random_state)
     if model == "boosted":
         from .boosted import BoostedTerrainClassifier
 
-        return BoostedTerrainClassifier(max_iter=200, class_weight="balanced", random_state=random_state)
+        return BoostedTerrainClassifier(**POINT_MODEL_PARAMS, random_state=random_state)
     raise InputError(f"unknown model {model!r}; choose gmm or boosted")
 
 
