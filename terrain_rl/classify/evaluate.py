@@ -255,7 +255,8 @@ def evaluate_files(train_paths, test_paths, mapping: LabelMapping, *, classifier
 #: The boosted point models' recipe (the shipped Oakland models, their leave-one-file-out figures, and
 #: ``evaluate --model boosted``): classes balanced, so wires weigh as much as roads; 60 rounds of 63-leaf trees at
 #: a learning rate of 0.15, which scored as 100 rounds of 31-leaf trees did leave-one-file-out (three-class
-#: macro-F1 0.831 against 0.834) in 60 % of the trees a prediction walks.
+#: macro-F1 0.831 against 0.834, one subsample draw; draws move it by ±0.1) in 60 % of the trees a prediction
+#: walks.
 POINT_MODEL_PARAMS = {"max_iter": 60, "max_leaf_nodes": 63, "learning_rate": 0.15, "class_weight": "balanced"}
 
 

@@ -37,9 +37,10 @@ from .table import FeatureTable
 DEFAULT_MIN_NEIGHBORS = 5
 
 #: The radii (m) and nearest-neighbour counts ``point_features`` uses when given neither: the best multi-scale
-#: set measured leave-one-file-out on the CMU Oakland part-2 files (experiments/oakland_classifier.py, boosted
-#: trees). Fixed radii see a surface's shape at a known size; nearest neighbours adapt to density, so a sparse
-#: wire 8 m up, which a 0.5 m ball holds a handful of points of, still gets a neighbourhood of its own points.
+#: set measured leave-one-file-out on the CMU Oakland part-2 files (boosted trees; one subsample draw, level with
+#: the 1/2/4 m radii over two: docs/results/oakland.md). Fixed radii see a shape at a known size; nearest
+#: neighbours adapt to density, so a sparse wire 8 m up, which a 0.5 m ball holds a handful of points of, still
+#: gets a neighbourhood of its own points.
 DEFAULT_SCALES = (0.5, 1.0, 2.0)
 DEFAULT_K = (10, 25, 50)
 
