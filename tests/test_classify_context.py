@@ -98,3 +98,14 @@ def test_classify_rebuilds_multiscale_features_with_their_radii_and_neighbour_co
     Model.feature_set_ = ("linear@1", "linear@k10", "log1p_height_above_ground")
     make, scales, k = feature_maker(Model())
     assert make is saliency_features and scales == (1.0,) and k == (10,)
+
+
+def test_classify_refuses_nearest_neighbour_scales_in_a_feature_set_that_has_none():
+    from terrain_rl.commands.classify import feature_maker
+    from terrain_rl.errors import InputError
+
+    class Model:
+        feature_set_ = ("linear@1", "dimension@2", "linear@k10", "log1p_height_above_ground", *CONTEXT_COLUMNS)
+
+    with pytest.raises(InputError, match="mix nearest-neighbour scales"):
+        feature_maker(Model())

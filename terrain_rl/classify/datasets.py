@@ -202,6 +202,10 @@ def multiscale_features(points, scales=MULTISCALE_RADII, k=MULTISCALE_K) -> Feat
     return FeatureTable(np.hstack(columns), tuple(names), table.neighbors, dict(table.info))
 
 
+#: The feature functions that take nearest-neighbour counts (``k``) beside their radii; the others take radii only.
+NEIGHBOUR_COUNT_FEATURES = (saliency_features, multiscale_features)
+
+
 def _dimension_columns(counts, radii) -> np.ndarray:
     """log(n_r / n_prev) / log(r / r_prev) per radius but the smallest, NaN where undefined."""
     out = np.full((counts.shape[0], max(len(radii) - 1, 0)), np.nan)

@@ -32,6 +32,7 @@ from .datasets import (
     LAS_SCALES,
     MULTISCALE_K,
     MULTISCALE_RADII,
+    NEIGHBOUR_COUNT_FEATURES,
     QUICK_CLASSIFIER_HELDOUT_SEEDS,
     QUICK_CLASSIFIER_TRAIN_SEEDS,
     context_features,
@@ -199,13 +200,14 @@ def evaluate_files(train_paths, test_paths, mapping: LabelMapping, *, classifier
     if k is None:
         k = MULTISCALE_K if features == "multiscale" else ()
     k = tuple(k)
-    if k and features not in ("saliency", "multiscale"):
+    chosen = feature_sets[features]
+    takes_k = chosen in NEIGHBOUR_COUNT_FEATURES
+    if k and not takes_k:
         raise InputError(f"the {features} features have no nearest-neighbour scales; give k only with the "
                          "saliency or multiscale features")
-    chosen = feature_sets[features]
 
     def make_features(points, radii):
-        return chosen(points, radii, k) if features in ("saliency", "multiscale") else chosen(points, radii)
+        return chosen(points, radii, k) if takes_k else chosen(points, radii)
 
     train_paths, test_paths = [Path(p) for p in train_paths], [Path(p) for p in test_paths]
     if not train_paths or not test_paths:

@@ -14,7 +14,14 @@ CHUNK = 100_000
 def feature_maker(model):
     """(the feature function, its radii, its nearest-neighbour counts) that built the columns ``model`` was fitted
     on, from their names: ``make(points, radii, k)`` rebuilds them."""
-    from .datasets import CONTEXT_COLUMNS, context_features, las_features, multiscale_features, saliency_features
+    from .datasets import (
+        CONTEXT_COLUMNS,
+        NEIGHBOUR_COUNT_FEATURES,
+        context_features,
+        las_features,
+        multiscale_features,
+        saliency_features,
+    )
 
     names = getattr(model, "feature_set_", None)
     if not names:
@@ -34,7 +41,7 @@ def feature_maker(model):
         make = saliency_features
     else:
         make = las_features
-    if make in (saliency_features, multiscale_features):
+    if make in NEIGHBOUR_COUNT_FEATURES:
         return make, scales, k
     if k:
         raise InputError(f"this model's features ({', '.join(names[:4])} …) mix nearest-neighbour scales into a "
