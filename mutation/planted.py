@@ -236,8 +236,10 @@ PLANTS = [
     Plant("a point model's features rebuilt without their nearest-neighbour scales",
           "terrain_rl/classify/labelling.py", "        return make, scales, k\n", "        return make, scales, ()\n",
           ("tests/test_classify_context.py",)),
-    Plant("classify keeps nearest-neighbour scales for a feature set without them", "terrain_rl/classify/labelling.py",
-          "    if k:\n        raise InputError(f\"this model's", "    if False:\n        raise InputError(f\"this model's",
+    Plant("classify keeps nearest-neighbour scales for a feature set without them",
+          "terrain_rl/classify/labelling.py",
+          "    if k:\n        raise InputError(f\"this model's",
+          "    if False:\n        raise InputError(f\"this model's",
           ("tests/test_classify_context.py",)),
 ]
 
