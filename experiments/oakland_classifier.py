@@ -42,7 +42,8 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results" / "oakland.md"
 BLOCK = "oakland"
 #: (name, function, radii, nearest-neighbour counts, learners) of each feature set compared. The GMM is not fitted on
-#: the 48 multiscale columns: its per-class mixtures need far more points per dimension than wires have.
+#: the 48 multiscale columns, to keep the run's time (not measured: it is the paper-faithful comparison on its
+#: own saliency set).
 FEATURE_SETS = (("saliency_features", saliency_features, (1.0, 2.0, 4.0), (), ("SaliencyGMM", "Boosted")),
                 ("multiscale_features", multiscale_features, MULTISCALE_RADII, MULTISCALE_K, ("Boosted",)))
 GROUPINGS = ("oakland-3class", "oakland-5class")
