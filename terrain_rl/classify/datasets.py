@@ -187,8 +187,9 @@ def multiscale_features(points, scales=MULTISCALE_RADII, k=MULTISCALE_K) -> Feat
     * ``dimension@<r>`` (each radius but the smallest): as in :func:`context_features`, about 1 along a line, 2
       on a surface, 3 in a volume.
 
-    The x-y column features of :func:`context_features` are left out: leave one file out they lowered the
-    three-class macro-F1 (experiments/oakland_classifier.py), the trees learning each site's buildings.
+    The x-y column features of :func:`context_features` are left out: leave one file out, in one subsample draw
+    each (docs/results/oakland.md), they lowered the three-class macro-F1, the trees learning each site's
+    buildings.
     """
     table = saliency_features(points, scales, k)
     radii = [label for label in table.info["scales"] if not label.startswith("k")]
