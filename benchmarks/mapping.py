@@ -6,12 +6,12 @@ line; the map is 0.1 m over the whole terrain (200 × 200 cells). A scan is fuse
 ``TerrainMap.integrate_image``: its echoes into the cells' statistics, then every beam walked through the grid
 (no-echo beams to the LMS200's 8.183 m), so the visibility walk is included. The kernels are single-threaded.
 
-Figures: milliseconds per 72k-point scan (median over repeats, into a map that already holds the earlier
-scans), on the 0.1 m map and on a 0.25 m one (the envs' cell size); the 10th scan fused into the map of the
-first nine, against the same map rebuilt from all ten scans' rays and points in one fresh TerrainMap (the same
-run, the same content, so the ratio is what fusing saves); for scale, ``bin_points`` over all ten scans' points
-(a rebuild without visibility); and one line of 201 beams fused as ``LineFuser`` gets it from the drivers (its
-p99 is how long after the last line the map is ready).
+Figures: milliseconds per 72k-point scan (median over repeats, each into its own copy of a map that already holds
+the earlier scans, copied before the clock starts), on the 0.1 m map and on a 0.25 m one (the envs' cell size);
+the 10th scan fused into the map of the first nine, against the same map rebuilt from all ten scans' rays and
+points in one fresh TerrainMap (the same run, the same content, so the ratio is what fusing saves); for scale,
+``bin_points`` over all ten scans' points (a rebuild without visibility); and one line of 201 beams fused as
+``LineFuser`` gets it from the drivers (its p99 is how long after the last line the map is ready).
 
 Run: ``python benchmarks/mapping.py [--repeats 15] [--write]``. Prints a Markdown table and the targets (with
 ``--write``, also into the generated block ``mapping-benchmark`` of docs/results/mapping_benchmark.md and the
@@ -80,11 +80,16 @@ def main(argv=None) -> int:
     for image in images[:9]:
         nine.integrate_image(image)
 
-    def fuse_tenth():
-        nine.copy().integrate_image(images[9])
-
-    def copy_only():
-        nine.copy()
+    def fused_into_copies(base, image, repeats):
+        """Median time of fusing ``image`` into fresh copies of ``base``, the copies made before the clock
+        starts (timing copy + fuse and subtracting the copy's time doubles the noise)."""
+        copies = [base.copy() for _ in range(repeats)]
+        times = []
+        for target in copies:
+            start = time.perf_counter()
+            target.integrate_image(image)
+            times.append(time.perf_counter() - start)
+        return statistics.median(times)
 
     def rebuild():
         fresh = TerrainMap(grid)
@@ -96,8 +101,7 @@ def main(argv=None) -> int:
     coarse_nine = TerrainMap(coarse)
     for image in images[:9]:
         coarse_nine.integrate_image(image)
-    coarse_s = timed(lambda: coarse_nine.copy().integrate_image(images[9]), args.repeats) - timed(
-        coarse_nine.copy, args.repeats)
+    coarse_s = fused_into_copies(coarse_nine, images[9], args.repeats)
 
     # streaming: each line of the 10th scan fused as it would arrive from the drivers
     class Line:
@@ -113,8 +117,7 @@ def main(argv=None) -> int:
             line_times.append(fuser.last_seconds)
     line_s = statistics.median(line_times)
     line_max_s = float(np.percentile(line_times, 99))
-    copy_s = timed(copy_only, args.repeats)
-    scan_s = timed(fuse_tenth, args.repeats) - copy_s  # the copy keeps each repeat's map the same; not timed
+    scan_s = fused_into_copies(nine, images[9], args.repeats)
     rebuild_s = timed(rebuild, max(3, args.repeats // 3))
     bin_s = timed(lambda: bin_points(points, grid), args.repeats)
     result = nine.copy().integrate_image(images[9])

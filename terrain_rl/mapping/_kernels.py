@@ -13,6 +13,8 @@ import math
 import numba
 import numpy as np
 
+_DIAGONAL = math.sqrt(2.0)  # hypot(1, 1), without a call per neighbour
+
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _cell(x, y, x0, y0, inv, rows, cols):
@@ -46,7 +48,8 @@ def _ground_bound(k, ox, oy, oz, x0, y0, resolution, rows, cols, z_min, stamp, s
             if stamp[j] == scan_id and scan_low[j] < low:
                 low = scan_low[j]
             if low < math.inf:
-                candidate = low + math.hypot(dr, dc) * resolution * tan_slope + reach
+                candidate = low + (_DIAGONAL if dr != 0 and dc != 0 else 1.0 if dr != 0 or dc != 0 else 0.0) \
+                    * resolution * tan_slope + reach
                 if candidate < bound:
                     bound = candidate
     if math.isfinite(sensor_height):
@@ -209,6 +212,7 @@ def walk_kernel(origins, ray_line, ends, hits, x0, y0, resolution, rows, cols, u
         step_c, t_next_x, t_delta_x = _axis_steps(ox, dx, col, x0, resolution)
         step_r, t_next_y, t_delta_y = _axis_steps(oy, dy, row, y0, resolution)
         k = row * cols + col
+        row_step = step_r * cols
         t = t0
         rising = dz >= 0.0
         visits += walked
@@ -216,19 +220,19 @@ def walk_kernel(origins, ray_line, ends, hits, x0, y0, resolution, rows, cols, u
             # the ray leaves this cell at its next border, or at t1 in the last cell (its borders lie beyond)
             t_out = min(t_next_x, t_next_y, t1)
             low = oz + (t if rising else t_out) * dz
-            if low < upper[k]:
-                upper[k] = low
+            bound = upper[k]
+            upper[k] = low if low < bound else bound
             t = t_out
             # step along x when its border comes first, but never past the last column (nor, so, past the last
-            # row): round-off at a corner cannot walk the ray out of its box, or out of the grid
-            if (t_next_x < t_next_y and col != last_col) or row == last_row:
-                col += step_c
-                k += step_c
-                t_next_x += t_delta_x
-            else:
-                row += step_r
-                k += step_r * cols
-                t_next_y += t_delta_y
+            # row): round-off at a corner cannot walk the ray out of its box, or out of the grid. Selects, not
+            # branches: which border comes first is a coin toss on a diagonal ray, and a mispredicted branch
+            # costs more than the cell's whole update
+            along_x = ((t_next_x < t_next_y) & (col != last_col)) | (row == last_row)
+            col = col + step_c if along_x else col
+            row = row if along_x else row + step_r
+            k = k + (step_c if along_x else row_step)
+            t_next_x = t_next_x + t_delta_x if along_x else t_next_x
+            t_next_y = t_next_y if along_x else t_next_y + t_delta_y
     return visits
 
 
@@ -302,8 +306,19 @@ def extend_box_kernel(rows, box):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def reaches_kernel(points, point_line, far, far_line, origins, x0, x1, y0, y1):
-    """(finite points, whether any finite point lies in the window or any ray's x-y box overlaps it)."""
+def _grow(box, x, y):
+    box[0] = min(box[0], x)
+    box[1] = max(box[1], x)
+    box[2] = min(box[2], y)
+    box[3] = max(box[3], y)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def reaches_kernel(points, point_line, far, far_line, origins, x0, x1, y0, y1, box):
+    """(finite points, whether any finite point lies in the window or any ray's x-y box overlaps it), and
+    ``box`` (x min, x max, y min, y max) grown to hold the x-y of every finite point, far end and origin: the
+    scan's points land, and its rays pass, only inside it. One pass, where a second over the same rows would
+    cost a twentieth of the whole fusion."""
     finite = 0
     reaches = False
     for i in range(points.shape[0]):
@@ -312,6 +327,7 @@ def reaches_kernel(points, point_line, far, far_line, origins, x0, x1, y0, y1):
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(points[i, 2])):
             continue
         finite += 1
+        _grow(box, x, y)
         if reaches:
             continue
         if x0 <= x < x1 and y0 <= y < y1:
@@ -322,14 +338,19 @@ def reaches_kernel(points, point_line, far, far_line, origins, x0, x1, y0, y1):
                 and min(y, origins[o, 1]) < y1:
             reaches = True
     for i in range(far.shape[0]):
-        if reaches:
-            break
-        o = far_line[i]
         x = far[i, 0]
         y = far[i, 1]
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(far[i, 2])):
+            continue
+        _grow(box, x, y)
+        if reaches:
+            continue
+        o = far_line[i]
         if max(x, origins[o, 0]) >= x0 and min(x, origins[o, 0]) < x1 and max(y, origins[o, 1]) >= y0 \
                 and min(y, origins[o, 1]) < y1:
             reaches = True
+    for o in range(origins.shape[0]):
+        _grow(box, origins[o, 0], origins[o, 1])
     return finite, reaches
 
 

@@ -180,6 +180,10 @@ class TerrainMap:
         box = np.array([np.inf, -np.inf, np.inf, -np.inf])
         for rows in arrays:
             extend_box_kernel(rows, box)
+        self._mark_box(box)
+
+    def _mark_box(self, box: np.ndarray) -> None:
+        """Mark the cells inside ``box`` (x min, x max, y min, y max; empty when x min > x max)."""
         if not box[0] <= box[1]:
             return
         g = self.grid
@@ -307,7 +311,8 @@ class TerrainMap:
             raise InputError("the scan is empty: integrate needs at least one point or no-echo beam")
         g = self.grid
         x0, x1, y0, y1 = g.extent
-        finite, reaches = reaches_kernel(points, point_line, far, far_line, origins, x0, x1, y0, y1)
+        box = np.array([np.inf, -np.inf, np.inf, -np.inf])
+        finite, reaches = reaches_kernel(points, point_line, far, far_line, origins, x0, x1, y0, y1, box)
         if len(points) and not finite and not len(far):
             raise InputError(f"all {len(points)} points have NaN or infinite coordinates: there is nothing to "
                              "integrate")
@@ -319,7 +324,7 @@ class TerrainMap:
             points, origins, point_line, clearance=self.rover.clearance, height=self.rover.height,
             max_obstacle_height=self.max_obstacle_height,
             sensor_height=np.nan if self.sensor_height is None else self.sensor_height)
-        self._mark_rays(points, far, origins)
+        self._mark_box(box)
         visits = walk_kernel(origins, point_line, points, np.ones(len(points), np.bool_), g.origin[0],
                              g.origin[1], g.resolution, g.rows, g.cols, self.upper)
         if len(far):
