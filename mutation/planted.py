@@ -242,6 +242,12 @@ PLANTS = [
           "    if k:\n        raise InputError(f\"this model's",
           "    if False:\n        raise InputError(f\"this model's",
           ("tests/test_classify_context.py",)),
+    Plant("a smoothed leg may cross cells beside the inflated zone", "terrain_rl/planning/planner.py",
+          "        clear = ndimage.minimum_filter(finite, size=3, mode=\"nearest\")", "        clear = finite",
+          ("tests/test_planning_shortcut.py",)),
+    Plant("a smoothed leg is taken whatever it costs", "terrain_rl/planning/_shortcut.py",
+          "            if cost <= own * (1.0 + 1e-12):", "            if cost < math.inf:",
+          ("tests/test_planning_shortcut.py",)),
 ]
 
 

@@ -26,6 +26,22 @@ def write_map(tmp_path):
     return path
 
 
+def test_plan_smooth_prints_the_shortcut_path(tmp_path, capsys):
+    path = write_map(tmp_path)
+    printed = {}
+    for flags in ([], ["--smooth"]):
+        assert main(["plan", str(path), "--start", "0.5,0.5", "--goal", "5.5,0.5", "--inscribed-radius", "0.15",
+                     "--inflation-radius", "0.3", *flags]) == 0
+        lines = {line.split()[0]: line for line in capsys.readouterr().out.splitlines() if line}
+        printed[bool(flags)] = (float(lines["length"].split()[1]), float(lines["cost"].split()[1]), lines["length"])
+    grid_plan = plan_path(_map(), (0.5, 0.5), (5.5, 0.5),
+                          inflation=Inflation(inflation_radius=0.3, inscribed_radius=0.15))
+    # shorter and cheaper round the same wall
+    assert printed[True][0] < printed[False][0] and printed[True][1] < printed[False][1]
+    assert "straight legs" in printed[True][2] and "cells" in printed[False][2]
+    assert printed[False][:2] == (round(grid_plan.length, 3), round(grid_plan.cost, 3))
+
+
 def test_plan_prints_length_cost_time_and_draws(tmp_path, capsys):
     path = write_map(tmp_path)
     rc = main(["plan", str(path), "--start", "0.5,0.5", "--goal", "5.5,0.5", "--inscribed-radius", "0.15",

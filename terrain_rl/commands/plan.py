@@ -55,6 +55,9 @@ def add_parser(subparsers):
     p.add_argument("--unknown", default="lethal", help="unknown cells: lethal (default), free or a cost in [0, 1]")
     add_inflation_arguments(p)
     p.add_argument("--no-inflation", action="store_true", help="plan for a point robot")
+    p.add_argument("--smooth", action="store_true",
+                   help="shortcut the 8-connected path into straight legs, never dearer than the grid path and "
+                        "never nearer an obstacle than its cell centres (what the envs' planner agent drives)")
     p.add_argument("--figure", help="draw the path on the cost map into this PNG")
     p.set_defaults(func=run)
 
@@ -75,7 +78,7 @@ def run(args) -> int:
     began = time.perf_counter()
     planner = Planner(cost_map, weight=weight, unknown=parse_unknown(args.unknown), inflation=inflation)
     prepared = time.perf_counter() - began
-    result = planner.plan(start, goal)
+    result = planner.plan(start, goal, smooth=args.smooth)
     if not result.success:  # an error like any other: one line on stderr, exit 2, nothing written
         print(f"terrain-rl plan: error: no plan ({result.status.value}): {result.message}", file=sys.stderr)
         return 2
@@ -84,7 +87,8 @@ def run(args) -> int:
 
         path_figure(cost_map, result, args.figure, start=start, goal=goal)
         print(f"wrote {args.figure}")
-    print(f"length      {result.length:.3f} m ({len(result.path)} cells)")
+    shape = f"{len(result.corners) - 1} straight legs" if args.smooth else f"{len(result.path)} cells"
+    print(f"length      {result.length:.3f} m ({shape})")
     print(f"cost        {result.cost:.3f} (weighted metres, w = {weight:g})")
     print(f"time        {result.seconds * 1000:.2f} ms planning, {prepared * 1000:.2f} ms cost field")
     return 0

@@ -48,11 +48,13 @@ from dataclasses import dataclass, field
 from enum import Enum
 
 import numpy as np
+from scipy import ndimage
 from skimage.graph import MCP_Geometric
 
 from ..costmap import CostMap
 from ..errors import InputError
 from ._astar import astar, pad_costs
+from ._shortcut import shortcut
 from .inflation import Inflation
 
 #: The default weight ``w`` of the per-metre cost ``1 + w · cost``: the one value of it. The envs' path cost and
@@ -88,6 +90,8 @@ class PlanResult:
         length: the path's length in metres; ``inf`` on failure.
         seconds: planning time (search and traceback; not the cost-field preparation).
         message: what happened, in words.
+        corners: (M, 2) x, y in metres of the path's corners: with ``smooth``, the ends of its straight legs
+            (``path`` samples them); else ``path`` itself.
     """
 
     status: PlanStatus
@@ -97,6 +101,11 @@ class PlanResult:
     length: float
     seconds: float
     message: str
+    corners: np.ndarray | None = field(default=None, repr=False)
+
+    def __post_init__(self):
+        if self.corners is None:
+            object.__setattr__(self, "corners", self.path)
 
     @property
     def success(self) -> bool:
@@ -235,9 +244,14 @@ class Planner:
             return "unknown and unknown='lethal'"
         return "within the inscribed radius of a lethal cell (inflation)"
 
-    def plan(self, start_xy, goal_xy) -> PlanResult:
+    def plan(self, start_xy, goal_xy, *, smooth: bool = False) -> PlanResult:
         """Plan from ``start_xy`` to ``goal_xy`` (world metres). Failures come back as a :class:`PlanResult`
-        with ``success`` false and a status; malformed coordinates raise :class:`InputError`."""
+        with ``success`` false and a status; malformed coordinates raise :class:`InputError`.
+
+        ``smooth=True`` shortcuts the 8-connected path (:mod:`terrain_rl.planning._shortcut`): straight
+        segments wherever one crosses only passable cells at no higher cost than the path's run it replaces,
+        so its ``cost`` (the exact integral along the segments) is never above the grid path's, and ``path``
+        is the segments sampled at most one cell apart (``cells`` the cells of those points)."""
         began = time.perf_counter()
         start = self._cell(start_xy, "start")
         goal = self._cell(goal_xy, "goal")
@@ -257,12 +271,36 @@ class Planner:
             return self._fail(PlanStatus.NO_PATH, "no path joins the start and the goal through passable cells",
                               began)
         res = self.grid.resolution
+        if smooth and len(cells) > 2:
+            return self._shortcut(cells, began)
         x, y = self.grid.cell_to_world(cells[:, 0], cells[:, 1])
         path = np.column_stack([x, y])
         steps = np.diff(cells, axis=0)
         length = float(np.hypot(steps[:, 0], steps[:, 1]).sum() * res)
         return PlanResult(PlanStatus.OK, path, cells, total * res, length, time.perf_counter() - began,
                           f"path of {len(cells)} cells, {length:.3f} m")
+
+    def _shortcut(self, cells: np.ndarray, began: float) -> PlanResult:
+        finite = np.isfinite(self.costs)
+        # beyond the map's edge is no obstacle: the search cannot leave the map, nor so a segment between its cells
+        clear = ndimage.minimum_filter(finite, size=3, mode="nearest")
+        keep, total = shortcut(np.ascontiguousarray(self.costs), clear, np.ascontiguousarray(cells, dtype=np.int64))
+        corners = cells[keep].astype(np.float64) + 0.5  # (row, col) of the kept centres, in cells
+        legs = np.diff(corners, axis=0)
+        spans = np.hypot(legs[:, 0], legs[:, 1])
+        points = [corners[:1]]
+        for corner, leg, span in zip(corners[:-1], legs, spans, strict=True):
+            steps = max(int(math.ceil(span)), 1)
+            points.append(corner + leg * (np.arange(1, steps + 1)[:, None] / steps))
+        sampled = np.concatenate(points)
+        res = self.grid.resolution
+        path = np.column_stack([self.grid.origin[0] + sampled[:, 1] * res, self.grid.origin[1] + sampled[:, 0] * res])
+        on = np.minimum(np.floor(sampled).astype(np.intp), np.array(self.costs.shape) - 1)
+        length = float(spans.sum() * res)
+        corner_xy = np.column_stack([self.grid.origin[0] + corners[:, 1] * res,
+                                     self.grid.origin[1] + corners[:, 0] * res])
+        return PlanResult(PlanStatus.OK, path, on, float(total) * res, length, time.perf_counter() - began,
+                          f"path of {len(keep) - 1} straight legs, {length:.3f} m", corner_xy)
 
     def _search(self, start, goal) -> tuple[float, np.ndarray | None]:
         """The optimal cost in cell units (``inf`` if none) and the (K, 2) cells of the path."""
