@@ -58,7 +58,7 @@ class PlannerAgent:
 
     def __init__(self, env, map: str = "sensed", lookahead: float = 0.7, margin: float = 0.15,
                  weight: float = PATH_COST_WEIGHT, guard: bool | None = None, cost_scaling_factor: float = 20.0,
-                 narrow_margin: float = 0.05, detour_ratio: float | None = None):
+                 narrow_margin: float = 0.05, detour_ratio: float | None = None, smooth: bool = True):
         if map not in MAPS:
             raise InputError(f"map must be one of {MAPS}, got {map!r}")
         self.env = env
@@ -72,6 +72,7 @@ class PlannerAgent:
             detour_ratio = DETOUR_RATIO if getattr(env, "kinematic", True) else math.inf
         self.detour_ratio = float(detour_ratio)
         self.guard = guard
+        self.smooth = bool(smooth)
         self.path = None
         self._scans = -1
         self._world = None
@@ -105,13 +106,13 @@ class PlannerAgent:
             attempts.append((self._start_freed(cost_map), self._inflation(0.0)))
         attempts.append((cost_map, None))
         for planning_map, inflation in attempts:
-            result = Planner(planning_map, weight=self.weight, unknown=unknown, inflation=inflation).plan(start,
-                                                                                                           goal)
+            result = Planner(planning_map, weight=self.weight, unknown=unknown, inflation=inflation).plan(
+                start, goal, smooth=self.smooth)
             if result.success:
                 break
         if result.success and inflation is attempts[0][1] and self.narrow_margin < self.margin:
             narrow = Planner(cost_map, weight=self.weight, unknown=unknown,
-                             inflation=self._inflation(self.narrow_margin)).plan(start, goal)
+                             inflation=self._inflation(self.narrow_margin)).plan(start, goal, smooth=self.smooth)
             if narrow.success and result.length > self.detour_ratio * narrow.length:
                 result = narrow
         self.path = result.path if result.success and len(result.path) else np.array([goal])
