@@ -615,9 +615,10 @@ def fill_pockets(lethal: np.ndarray, size: int, elevation: np.ndarray | None = N
     if count == 0:
         return pocket
     index = np.arange(1, count + 1)
-    rows, cols = np.indices(lethal.shape)
-    r0, r1 = ndimage.minimum(rows, labels, index), ndimage.maximum(rows, labels, index)
-    c0, c1 = ndimage.minimum(cols, labels, index), ndimage.maximum(cols, labels, index)
+    # each group's bounding box in one pass (ndimage.minimum/maximum per label sort every cell, four times: a
+    # tenth of a rover env's step time went there)
+    boxes = np.array([(rs.start, rs.stop - 1, cs.start, cs.stop - 1) for rs, cs in ndimage.find_objects(labels)])
+    r0, r1, c0, c1 = boxes.T
     small = (r1 - r0 < size) & (c1 - c0 < size)
     inland = (r0 > 0) & (c0 > 0) & (r1 < lethal.shape[0] - 1) & (c1 < lethal.shape[1] - 1)
     candidates = index[small & inland]
