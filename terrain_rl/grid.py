@@ -64,6 +64,32 @@ def finite_bounds_kernel(points):
     return x_min, x_max, y_min, y_max, n_finite
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def cell_box_kernel(points, x0, y0, resolution, rows, cols):
+    """(finite count, row min, row max, col min, col max) of the cells ``floor((x − x0) / resolution)``,
+    ``floor((y − y0) / resolution)`` of the finite rows that fall inside a rows × cols grid; row max < row min
+    when none does. One pass, where masks over the (N, 3) array cost as much as reading a tile."""
+    n_finite = 0
+    r0 = rows
+    r1 = -1
+    c0 = cols
+    c1 = -1
+    for i in range(points.shape[0]):
+        x = points[i, 0]
+        y = points[i, 1]
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(points[i, 2])):
+            continue
+        n_finite += 1
+        c = math.floor((x - x0) / resolution)
+        r = math.floor((y - y0) / resolution)
+        if 0 <= c < cols and 0 <= r < rows:
+            r0 = min(r0, r)
+            r1 = max(r1, r)
+            c0 = min(c0, c)
+            c1 = max(c1, c)
+    return n_finite, r0, r1, c0, c1
+
+
 def as_points(points, name: str = "points") -> np.ndarray:
     """Validate an (N, 3) array of coordinates and return it as float64 (NaN/inf rows kept)."""
     try:

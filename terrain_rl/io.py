@@ -260,7 +260,7 @@ def _read_las(path: Path) -> PointCloud:
     las = laspy.read(str(path))
     units = las_units(las.header, path)
     # Scaled coordinates straight from the integer records keep full float64 precision; then into metres.
-    points = np.stack([np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)], axis=1).astype(np.float64)
+    points = np.stack([np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)], axis=1).astype(np.float64, copy=False)
     fields = {}
     dims = set(las.point_format.dimension_names)
     if "classification" in dims:

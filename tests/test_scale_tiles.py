@@ -269,3 +269,20 @@ def test_cli_names_a_missing_tile_and_lists_it_with_allow_missing(tmp_path, rng)
     kept = subprocess.run(base + ["--allow-missing"], capture_output=True, text=True, timeout=300)
     assert kept.returncode == 0, kept.stderr
     assert "1 tile(s) left out" in kept.stdout and "gone.laz" in kept.stdout
+
+
+def test_a_tile_window_is_the_box_of_the_cells_its_finite_points_fill_inside_the_grid(tmp_path):
+    grid = GridSpec(origin=(OFFSET[0], OFFSET[1]), resolution=0.5, shape=(10, 20))
+    inside = np.array([[1.2, 2.6, 0.0], [3.0, 1.0, 0.1], [2.49, 4.999, 0.2]]) + OFFSET  # cols 2 … 6, rows 2 … 9
+    outside = np.array([[-0.01, 2.0, 0.0], [10.0, 2.0, 0.0], [3.0, 5.0, 0.0]]) + OFFSET  # left, right, above
+    broken = np.array([[np.nan, 2.0, 0.0], [2.0, np.inf, 0.0], [2.0, 2.0, np.nan]])  # would widen the box
+    points = np.concatenate([inside, outside, broken])
+    path = tmp_path / "tile.npy"
+    np.save(path, points)
+    result = map_tile(path, grid)
+    window = result.map.grid
+    assert window.shape == (8, 5)  # rows 2 … 9, cols 2 … 6
+    assert window.origin == pytest.approx((OFFSET[0] + 1.0, OFFSET[1] + 1.0))
+    assert (result.points, result.fused, result.outside, result.dropped_nonfinite) == (9, 3, 3, 3)
+    np.save(path, outside)
+    assert map_tile(path, grid).map is None

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FileFormatError, InputError
-from ..grid import MAX_CELLS, GridSpec, check_grid_size
+from ..grid import MAX_CELLS, GridSpec, cell_box_kernel, check_grid_size
 from ..mapping import TerrainMap, merge_windows
 
 #: How many times the scheduler may lose a tile's task with its worker before it gives up on the run.
@@ -172,17 +172,18 @@ def survey_grid(bounds, resolution: float, max_cells: int | None = MAX_CELLS) ->
 
 def tile_window(grid: GridSpec, points: np.ndarray) -> GridSpec | None:
     """The smallest window of ``grid``'s cells holding the points that fall in ``grid`` (None if none do)."""
+    return _finite_and_window(grid, points)[1]
+
+
+def _finite_and_window(grid: GridSpec, points: np.ndarray) -> tuple[int, GridSpec | None]:
+    """(finite points, :func:`tile_window`) in one pass over the points."""
     res = grid.resolution
-    finite = points[np.isfinite(points).all(axis=1)]
-    cols = np.floor((finite[:, 0] - grid.origin[0]) / res)
-    rows = np.floor((finite[:, 1] - grid.origin[1]) / res)
-    inside = (cols >= 0) & (cols < grid.cols) & (rows >= 0) & (rows < grid.rows)
-    if not inside.any():
-        return None
-    c0, c1 = int(cols[inside].min()), int(cols[inside].max())
-    r0, r1 = int(rows[inside].min()), int(rows[inside].max())
-    return GridSpec(origin=(grid.origin[0] + c0 * res, grid.origin[1] + r0 * res), resolution=res,
-                    shape=(r1 - r0 + 1, c1 - c0 + 1))
+    finite, r0, r1, c0, c1 = cell_box_kernel(np.ascontiguousarray(points, dtype=np.float64), grid.origin[0],
+                                             grid.origin[1], res, grid.rows, grid.cols)
+    if r1 < r0:
+        return int(finite), None
+    return int(finite), GridSpec(origin=(grid.origin[0] + c0 * res, grid.origin[1] + r0 * res), resolution=res,
+                                 shape=(r1 - r0 + 1, c1 - c0 + 1))
 
 
 def map_tile(path, grid: GridSpec, units: str | None = None, classes=None) -> TileResult:
@@ -193,8 +194,7 @@ def map_tile(path, grid: GridSpec, units: str | None = None, classes=None) -> Ti
         points, filtered, crs = _read(path, units, classes)
     except (InputError, OSError, ValueError) as exc:
         return TileResult(None, tiles=0, failed=((name, _reason(exc)),))
-    finite = int(np.isfinite(points).all(axis=1).sum())
-    window = tile_window(grid, points) if len(points) else None
+    finite, window = _finite_and_window(grid, points) if len(points) else (0, None)
     if window is None:
         return TileResult(None, tiles=1, points=len(points), outside=finite,
                           dropped_nonfinite=len(points) - finite, filtered=filtered, crs=crs)
