@@ -38,6 +38,19 @@ def test_its_exported_trees_score_exactly_as_scikit_learns_own():
         BoostedTerrainClassifier(n_jobs=0).fit(X, y)
 
 
+def test_a_feature_without_any_training_value_is_left_out_not_a_crash():
+    # a neighbourhood scale too small for a sparse survey gives a column of NaN; scikit-learn's binning fails on
+    # it ("window shape cannot be larger than input array shape"); the model is then the other features' model
+    X, y = overlapping(800, 3)
+    with_empty = np.insert(X, 1, np.nan, axis=1)
+    ours = BoostedTerrainClassifier(max_iter=15, random_state=0).fit(with_empty, y)
+    without = BoostedTerrainClassifier(max_iter=15, random_state=0).fit(X, y)
+    X_test, _ = overlapping(500, 4)
+    test_with = np.insert(X_test, 1, 3.0, axis=1)  # whatever the column holds when predicting
+    np.testing.assert_allclose(ours.predict_proba(test_with), without.predict_proba(X_test), rtol=0, atol=1e-12)
+    assert np.isnan(with_empty[:, 1]).all()  # the caller's array is left as it was
+
+
 def _log_loss(proba, y):
     return -np.mean(np.log(np.clip(proba[np.arange(y.size), y], 1e-12, None)))
 

@@ -175,7 +175,14 @@ class BoostedTerrainClassifier(ClassifierMixin, BaseEstimator):
             min_samples_leaf=self.min_samples_leaf, l2_regularization=self.l2_regularization,
             class_weight=self.class_weight, early_stopping=False, random_state=self.random_state)
         fit_rows = ~held if held.any() and np.unique(y_index[~held]).size == classes.size else np.ones(y.size, bool)
-        model.fit(X[fit_rows], y_index[fit_rows])
+        fit_X = X[fit_rows]
+        # a feature with no value in the training rows (a neighbourhood scale too small for a sparse survey) makes
+        # scikit-learn's binning fail deep inside; as a constant column no tree splits on it, which is what an
+        # empty feature deserves, and the trees are those of the other features alone
+        empty = np.isnan(fit_X).all(axis=0)
+        if empty.any():
+            fit_X[:, empty] = 0.0
+        model.fit(fit_X, y_index[fit_rows])
         if model.classes_.size != classes.size:
             raise InputError("a class lost all its points to the calibration split; lower calibration_fraction")
         self.forest_ = export_forest(model)
