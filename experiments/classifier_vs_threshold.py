@@ -9,7 +9,8 @@ number, docs/figures/confusion_*.png and the trained per-cell classifier shipped
 (CLASSIFIER_TRAIN_SEEDS, CLASSIFIER_HELDOUT_SEEDS); everything else is seeded, so a rerun gives the same numbers
 (timings aside). About 2–3 minutes on 2 cores. Exits 1 if a target is missed: on the synthetic held-out seeds
 hazard F1 ≥ 0.95, macro-F1 ≥ 0.85 and a higher F1 than ThresholdBaseline on every hazard class; on each LAS pair
-overall accuracy ≥ 0.90.
+overall accuracy ≥ 0.90 for the boosted trees on the multiscale features (the shipped point models' recipe; the
+saliency GMM on the LAS features is reported beside it).
 """
 
 from __future__ import annotations
@@ -92,10 +93,14 @@ def targets(result: dict, data: Path) -> list[Target]:
             i = synthetic["class_names"].index(CLASS_NAMES[c])
             found.append(Target(f"{CLASS_NAMES[c]}: classifier F1 − ThresholdBaseline F1",
                                 gmm["classes"]["f1"][i] - base["classes"]["f1"][i], ">", 0.0))
-    accuracy = {(r["train"], r["test"]): r["accuracy"] for r in result["las"]}
+    # the learned classifier of the LAS pairs is the shipped point models' recipe (boosted trees, multiscale
+    # features); the GMM's rows are the paper-faithful comparison
+    accuracy = {(r["train"], r["test"]): r["accuracy"] for r in result["las"]
+                if r.get("learner") == "BoostedTerrainClassifier"}
     for train, test in PAIRS:
-        found.append(Target(f"LAS {train} → {test}, overall accuracy", accuracy.get((train, test)), ">=",
-                            TARGET_LAS_ACCURACY, note=f"not both files under {data}"))
+        found.append(Target(f"LAS {train} → {test}, overall accuracy (boosted, multiscale)",
+                            accuracy.get((train, test)), ">=", TARGET_LAS_ACCURACY,
+                            note=f"not both files under {data}"))
     return found
 
 

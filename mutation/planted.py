@@ -248,6 +248,10 @@ PLANTS = [
     Plant("a smoothed leg is taken whatever it costs", "terrain_rl/planning/_shortcut.py",
           "            if cost <= own * (1.0 + 1e-12):", "            if cost < math.inf:",
           ("tests/test_planning_shortcut.py",)),
+    Plant("the boosted trees fit a feature with no training value as it is", "terrain_rl/classify/boosted.py",
+          "        if empty.any():\n            fit_X[:, empty] = 0.0",
+          "        if False:\n            fit_X[:, empty] = 0.0",
+          ("tests/test_classify_boosted.py",)),
 ]
 
 

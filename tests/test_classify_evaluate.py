@@ -42,6 +42,7 @@ class FixedPredictions:
 
     def fit(self, X, y):
         self.fit_rows, self.fit_labels = len(X), np.asarray(y)
+        self.fit_columns = list(getattr(X, "names", ()))
         return self
 
     def predict(self, X):
@@ -220,3 +221,16 @@ def test_evaluate_command_on_las_files(tmp_path, data_dir, capsys):
     assert "overall accuracy" in capsys.readouterr().out
     report = json.loads((tmp_path / "t.json").read_text())
     assert report["las"][0]["class_names"] == ["ground", "vegetation"]
+
+
+def test_las_evaluation_takes_a_learner_and_a_feature_set(data_dir):
+    stub = FixedPredictions(["ground"] * 276)
+    result = E.evaluate_las(data_dir / "pdal-warsaw-small.las", data_dir / "laspy-simple.las", classifier=stub,
+                            features="multiscale")
+    assert result["learner"] == "FixedPredictions" and result["features"] == "multiscale"
+    assert result["accuracy"] == 1.0
+    # the stub saw the multiscale set's columns, not the LAS set's
+    assert any(name.startswith("log1p_neighbors@") for name in stub.fit_columns)
+    assert len(stub.fit_columns) == 48
+    with pytest.raises(InputError, match="unknown feature set 'sift' for the LAS benchmark"):
+        E.evaluate_las(data_dir / "pdal-warsaw-small.las", data_dir / "laspy-simple.las", features="sift")

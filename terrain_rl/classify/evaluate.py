@@ -153,18 +153,28 @@ def fit_predict(classifier, train: FeatureTable, names, test: FeatureTable):
     return pred, t_fit, time.perf_counter() - t0
 
 
-def evaluate_las(train_path, test_path, mapping: LabelMapping | None = None, classifier=None) -> dict:
-    """Train on one labelled LAS/LAZ file, test on another (per point)."""
+#: The per-point feature sets :func:`evaluate_las` builds, by name (each at its own default scales).
+LAS_FEATURE_SETS = {"las": las_features, "multiscale": multiscale_features}
+
+
+def evaluate_las(train_path, test_path, mapping: LabelMapping | None = None, classifier=None,
+                 features: str = "las") -> dict:
+    """Train on one labelled LAS/LAZ file, test on another (per point). ``classifier`` defaults to the
+    paper-faithful saliency GMM; ``features`` names a set of :data:`LAS_FEATURE_SETS` (default the LAS set)."""
+    if features not in LAS_FEATURE_SETS:
+        raise InputError(f"unknown feature set {features!r} for the LAS benchmark; choose "
+                         f"{', '.join(LAS_FEATURE_SETS)}")
+    make = LAS_FEATURE_SETS[features]
     mapping = LabelMapping.default() if mapping is None else mapping
     t0 = time.perf_counter()
     p_train, n_train, m_train = read_labelled(train_path, mapping)
     p_test, n_test, m_test = read_labelled(test_path, mapping)
     t_read = time.perf_counter() - t0
     t0 = time.perf_counter()
-    f_train = las_features(p_train)
+    f_train = make(p_train)
     t_feat_train = time.perf_counter() - t0
     t0 = time.perf_counter()
-    f_test = las_features(p_test)
+    f_test = make(p_test)
     t_feat = time.perf_counter() - t0
     classifier = SaliencyGMMClassifier(covariance_type="diag", random_state=0) if classifier is None else classifier
     pred, t_fit, t_pred = fit_predict(classifier, f_train.select(m_train), n_train[m_train],
@@ -174,6 +184,7 @@ def evaluate_las(train_path, test_path, mapping: LabelMapping | None = None, cla
     metrics = class_metrics(truth, pred, labels + ["unknown"])
     return {
         "benchmark": "las", "train": Path(train_path).name, "test": Path(test_path).name,
+        "learner": type(classifier).__name__, "features": features,
         "mapping": mapping.to_dict(), "train_points": int(m_train.sum()), "test_points": int(m_test.sum()),
         "class_names": labels, "classes": metrics, "accuracy": metrics["accuracy"],
         "seconds": {"read": t_read, "features_train": t_feat_train, "features_test": t_feat, "fit": t_fit,
@@ -309,9 +320,14 @@ def run_evaluation(las_pairs=(), mapping: LabelMapping | None = None, synthetic:
             save_model(classifier, model_path)
             log(f"wrote {model_path}")
     for train, test in las_pairs:
-        result = evaluate_las(train, test, mapping)
-        las_results.append(result)
-        log(f"LAS {result['train']} → {result['test']}: overall accuracy {result['accuracy']:.3f}")
+        # the paper-faithful GMM on the LAS set, and the shipped point models' recipe (boosted trees on the
+        # multiscale set), on the same files
+        boosted = file_classifier("boosted")
+        for result in (evaluate_las(train, test, mapping),
+                       evaluate_las(train, test, mapping, classifier=boosted, features="multiscale")):
+            las_results.append(result)
+            log(f"LAS {result['train']} → {result['test']} ({result['learner']}, {result['features']} features): "
+                f"overall accuracy {result['accuracy']:.3f}")
     if out_md is not None:
         for path in write_report(synthetic_result, las_results, out_md, figure_dir or Path(out_md).parent):
             log(f"wrote {path}")

@@ -95,9 +95,9 @@ def markdown_report(synthetic: dict | None, las: list[dict], speed: dict | None 
         lines += [
             "### Real labelled LAS (per point, train on one file, test on another)",
             "",
-            "| train → test | test points | overall accuracy | "
+            "| train → test | learner (features) | test points | overall accuracy | "
             + " | ".join(f"{n} P / R / F1" for n in las[0]["class_names"]) + " | features (points/s) |",
-            "|---|---:|---:|" + "---:|" * len(las[0]["class_names"]) + "---:|",
+            "|---|---|---:|---:|" + "---:|" * len(las[0]["class_names"]) + "---:|",
         ]
         for r in las:
             cells = []
@@ -105,7 +105,8 @@ def markdown_report(synthetic: dict | None, las: list[dict], speed: dict | None 
                 c = r["classes"]
                 cells.append(f"{c['precision'][i]:.2f} / {c['recall'][i]:.2f} / {c['f1'][i]:.2f}"
                              if c["support"][i] else "— (absent)")
-            lines.append(f"| {r['train']} → {r['test']} | {r['test_points']} | **{r['accuracy']:.3f}** | "
+            learner = f"{r.get('learner', 'SaliencyGMMClassifier')} ({r.get('features', 'las')})"
+            lines.append(f"| {r['train']} → {r['test']} | {learner} | {r['test_points']} | **{r['accuracy']:.3f}** | "
                          + " | ".join(cells) + f" | {r['test_points_per_second_features']:,} |")
         lines.append("")
     if speed:
@@ -129,8 +130,11 @@ def write_report(synthetic: dict | None, las: list[dict], out_md, figure_dir, sp
                            f"{name}, synthetic held-out seeds", path)
             written.append(path)
     for r in las:
-        path = figure_dir / f"confusion_las_{Path(r['train']).stem}_to_{Path(r['test']).stem}.png"
-        plot_confusion(r["classes"], r["class_names"], f"{r['train']} → {r['test']}", path)
+        # the GMM's figures keep their names; another learner's carry its tag
+        tag = "" if r.get("learner", "SaliencyGMMClassifier") == "SaliencyGMMClassifier" else "_boosted"
+        path = figure_dir / f"confusion_las_{Path(r['train']).stem}_to_{Path(r['test']).stem}{tag}.png"
+        plot_confusion(r["classes"], r["class_names"], f"{r['train']} → {r['test']} ({r.get('learner', 'GMM')})",
+                       path)
         written.append(path)
     out_md.write_text(markdown_report(synthetic, las, speed))
     written.append(out_md)
