@@ -143,6 +143,13 @@ def test_fetch_map_in_every_form_and_plan(server, tmp_path):
     assert status == 200 and plan["success"] and plan["map_id"] == 1
     assert plan["cost"] == pytest.approx(plan["length"] * 1.2)
     assert len(plan["path"]) > 10
+    assert plan["corners"] == plan["path"]  # a grid plan's corners are its cells
+    status, body, _ = call(server.url + "/plan", "POST", {"start": [0.5, 2.0], "goal": [4.5, 2.0],
+                                                         "inflation": None, "weight": 1.0, "smooth": True})
+    smooth = json.loads(body)
+    assert status == 200 and smooth["success"]
+    assert smooth["length"] <= plan["length"] + 1e-9 and smooth["cost"] <= plan["cost"] + 1e-9
+    assert len(smooth["corners"]) < len(plan["corners"]) and smooth["corners"][0] == smooth["path"][0]
     status, body, _ = call(server.url + "/plan", "POST", {"start": [2.55, 2.0], "goal": [4.5, 2.0],
                                                          "inflation": None})
     assert status == 200 and json.loads(body)["status"] == "start_blocked"
@@ -159,6 +166,7 @@ def test_malformed_requests_get_4xx_with_a_message(server):
         ("/plan", "POST", b'{"start": [0, 0]}', 400, "goal"),
         ("/plan", "POST", b'{"start": [0, "x"], "goal": [1, 1]}', 400, "start"),
         ("/plan", "POST", b'{"start": [0, 0], "goal": [1, 1], "inflation": {"radius": 1}}', 400, "inflation"),
+        ("/plan", "POST", b'{"start": [0, 0], "goal": [1, 1], "smooth": "yes"}', 400, "smooth must be true or false"),
         ("/nowhere", "GET", None, 404, "no endpoint"),
         ("/scan", "GET", None, 405, "POST"),
         ("/map.yaml?mode=fancy", "GET", None, 400, "mode"),

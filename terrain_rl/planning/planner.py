@@ -121,6 +121,7 @@ class PlanResult:
             "length": self.length if self.success else None,
             "seconds": self.seconds,
             "path": self.path.tolist(),
+            "corners": self.corners.tolist(),
         }
 
 
