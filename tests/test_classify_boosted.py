@@ -80,6 +80,18 @@ def test_the_reject_option_labels_unsure_rows_unknown():
     assert np.all(ints.predict(X)[unsure] == 7)  # TerrainClass.UNKNOWN
 
 
+def test_a_row_without_any_feature_value_is_unknown_not_the_trees_prior():
+    X, y = overlapping(1000, 6)
+    model = BoostedTerrainClassifier(max_iter=10, random_state=0).fit(X, y)
+    rows = X[:4].copy()
+    rows[1] = np.nan  # no neighbours at any scale
+    rows[2, :3] = np.nan  # some features missing: the trees decide as they learned
+    labels = model.predict(rows)
+    assert labels[1] == 7 and labels[0] != 7 and labels[2] != 7 and labels[3] != 7  # TerrainClass.UNKNOWN
+    named = BoostedTerrainClassifier(max_iter=10, random_state=0).fit(X, np.array(["rock", "sand", "grass"])[y])
+    assert named.predict(rows).tolist()[1] == "unknown"
+
+
 def test_a_saved_model_predicts_what_the_fitted_one_did(tmp_path):
     X, y = overlapping(2000, 6)
     table = FeatureTable(X, ("a", "b", "c", "d"))
