@@ -26,7 +26,11 @@ def read_versioned_npz(path, *, format_key: str, version_key: str, expected_form
     :class:`FileFormatError` that names the file and the ``kind`` of file expected.
     """
     try:
-        with np.load(path, allow_pickle=False) as data:
+        loaded = np.load(path, allow_pickle=False)
+        if not hasattr(loaded, "files"):  # a bare .npy array, not an archive of named arrays
+            raise FileFormatError(f"{path}: a single array, not a terrain_rl {kind} (expected an .npz written by "
+                                  f"{writer})")
+        with loaded as data:
             files = getattr(data, "files", None)
             if files is None or format_key not in files or str(data[format_key]) != expected_format:
                 raise FileFormatError(f"{path}: not a terrain_rl {kind} (expected an .npz written by {writer})")

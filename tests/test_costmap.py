@@ -96,6 +96,9 @@ def test_load_rejects_wrong_and_corrupt_files(tmp_path, office_map):
         CostMap.load(tmp_path / "text.npz")
     with pytest.raises(FileFormatError, match="no such file"):
         CostMap.load(tmp_path / "missing.npz")
+    np.save(tmp_path / "cloud.npy", np.zeros((3, 3)))  # a point cloud handed to `plan`
+    with pytest.raises(FileFormatError, match=r"cloud.npy: a single array, not a terrain_rl cost map"):
+        CostMap.load(tmp_path / "cloud.npy")
 
 
 def test_build_costmap_bad_input(rng):
