@@ -82,3 +82,11 @@ def test_demo_runs_the_whole_pipeline(tmp_path, capsys):
     # A second run into the same folder replaces the demo's own scratch record rather than refusing it.
     assert main(["demo", "--out", str(out), "--lines", "40"]) == 0
     assert RangeImage.load(out / "scan.npz").shape == (80, 361)
+
+
+def test_demo_names_an_output_folder_it_cannot_create(tmp_path, capsys):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    assert main(["demo", "--out", str(blocker / "demo"), "--lines", "40"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot create the output folder" in err and str(blocker / "demo") in err and "Traceback" not in err

@@ -48,6 +48,7 @@ def run(args) -> int:
     from ..classify import DEFAULT_MODEL_RESOLUTION, default_model
     from ..decision import ThresholdBaseline, build_costmap
     from ..drivers.emulate import emulated_scan
+    from ..errors import InputError
     from ..grid import GridSpec
     from ..mapping import TerrainMap
     from ..mapping.stream import LineFuser
@@ -61,7 +62,11 @@ def run(args) -> int:
     from ._common import parse_xy, print_summary
 
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--out {out}: cannot create the output folder ({exc.strerror or exc}); choose a folder "
+                         "you can write to") from None
     goal = parse_xy(args.goal, "goal")
     plan = ScanPlan(lines=args.lines, fov_deg=180.0, resolution_deg=0.5, interlaced=True)
     print(f"terrain-rl demo: {args.preset} scene, seed {args.seed}, {plan.lines} × 2 interlaced lines, "
