@@ -50,6 +50,10 @@ class PlannerAgent:
             on the ground truth 1.117 → 1.108). Default :data:`DETOUR_RATIO`, and never (``math.inf``) on an env
             whose rover is not ``kinematic``: the physics rover slips off a close pass (on the ground truth it
             crashed in 2 of 50 MuJoCo transfer episodes with narrow plans, none without).
+        smooth: follow plans shortcut into straight legs (``Planner.plan(smooth=True)``) rather than the
+            8-connected cells: on 150 validation episodes on demand the planner on the ground truth drove 1.109 →
+            1.076 × the oracle's cost; the sensed one 1.137 → 1.151 over its successes (one more episode reached
+            its goal, the long way), the same 3 crashes.
         guard: turn on the spot rather than bring undecided ground within the crash radius (``map="sensed"``);
             default: when the env stops on demand (``scan_policy="on_demand"``), whose stops then decide that
             ground. On v0's fixed schedule the scanner sees nothing closer than 1.2 m, so a guarded rover would
