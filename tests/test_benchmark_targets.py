@@ -129,14 +129,18 @@ def test_classifier_targets_name_each_miss():
         "synthetic": {"class_names": names, "methods": {
             "SaliencyGMMClassifier": {"hazard": {"f1": 0.96}, "macro_f1": 0.84, "classes": {"f1": gmm_f1}},
             "ThresholdBaseline": {"hazard": {"f1": 0.7}, "macro_f1": 0.1, "classes": {"f1": base_f1}}}},
-        "las": [{"train": a, "test": b, "accuracy": 0.95} for a, b in script.PAIRS[1:]],
+        # the boosted rows are the ones judged: the first pair has only a GMM row, however good
+        "las": [{"train": a, "test": b, "accuracy": 0.95, "learner": "BoostedTerrainClassifier"}
+                for a, b in script.PAIRS[1:]]
+               + [{"train": a, "test": b, "accuracy": 0.99, "learner": "SaliencyGMMClassifier"}
+                  for a, b in script.PAIRS[:1]],
     }
     status, _, err = run_check(script.targets(result, Path("/data")))
     assert status == 1
     missed = [line.split(": ")[1] for line in err.splitlines() if line.startswith("target missed")]
     first_train, first_test = script.PAIRS[0]
     assert missed == ["synthetic macro-F1 over terrain types", "ditch",
-                      f"LAS {first_train} → {first_test}, overall accuracy"]
+                      f"LAS {first_train} → {first_test}, overall accuracy (boosted, multiscale)"]
     assert "short by 0.01" in err and "not measured (not both files under /data)" in err
 
 
