@@ -152,12 +152,24 @@ def test_the_command_adds_the_planned_path(tmp_path):
     assert np.hypot(poses[0].pose.position.x - 1, poses[0].pose.position.y - 1) <= half_diagonal
     assert np.hypot(poses[-1].pose.position.x - 5, poses[-1].pose.position.y - 5) <= half_diagonal
     assert list(messages["/grid_map"][3].layers) == ["elevation", "cost"]
+    # off the diagonal the grid path is a diagonal leg and a straight one; --smooth makes it the line
+    for flags, straight in (([], False), (["--smooth"], True)):
+        done = subprocess.run(cli + ["export", str(tmp_path / "m.npz"), "--format", "mcap", "-o",
+                                     str(tmp_path / "s.mcap"), "--start", "1,1", "--goal", "5,2.6", *flags],
+                              capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        poses = mcap_messages(tmp_path / "s.mcap")["/plan"][3].poses
+        xy = np.array([(q.pose.position.x, q.pose.position.y) for q in poses])
+        along = (xy[-1] - xy[0]) / np.hypot(*(xy[-1] - xy[0]))
+        off_line = np.abs((xy - xy[0]) @ np.array([-along[1], along[0]]))
+        assert (off_line.max() < 1e-9) == straight, off_line.max()
 
 
 @pytest.mark.parametrize("extra, message", [
     (["--format", "mcap", "--cog"], "--cog"),
     (["--format", "nav2", "--start", "1,1", "--goal", "2,2"], "--start"),
     (["--format", "mcap", "--start", "1,1"], "both"),
+    (["--format", "mcap", "--smooth"], "--smooth shapes the planned path"),
 ])
 def test_the_command_refuses_options_that_do_not_apply(tmp_path, extra, message):
     distinct_map().save(tmp_path / "m.npz")

@@ -33,6 +33,8 @@ def add_parser(subparsers):
                    help="--format geotiff, mcap, rosbag2: these layers only (default all)")
     p.add_argument("--start", help="--format mcap, rosbag2: plan from X,Y (m) and add the path on /plan")
     p.add_argument("--goal", help="--format mcap, rosbag2: the plan's goal X,Y (m)")
+    p.add_argument("--smooth", action="store_true",
+                   help="with --start and --goal: the plan shortcut into straight legs (as `terrain-rl plan --smooth`)")
     p.add_argument("--frame-id", default="map", help="--format mcap, rosbag2: the messages' frame (default map)")
     add_inflation_arguments(p)
     p.set_defaults(func=run)
@@ -52,6 +54,8 @@ def run(args) -> int:
         raise InputError("--start and --goal add a path to --format mcap and rosbag2")
     if bool(args.start) != bool(args.goal):
         raise InputError("give both --start and --goal to add a planned path")
+    if args.smooth and not args.start:
+        raise InputError("--smooth shapes the planned path: give --start and --goal with it")
     cost_map = CostMap.load(args.map)
     path_xy = planned_path(cost_map, args) if args.start else None
     inflation = inflation_from_args(args, default_on=False)
@@ -80,7 +84,8 @@ def planned_path(cost_map, args):
     from .plan import parse_xy
 
     start, goal = parse_xy(args.start, "start"), parse_xy(args.goal, "goal")
-    result = Planner(cost_map, inflation=inflation_from_args(args, default_on=True)).plan(start, goal)
+    result = Planner(cost_map, inflation=inflation_from_args(args, default_on=True)).plan(start, goal,
+                                                                                          smooth=args.smooth)
     if not result.success:
         raise InputError(f"no plan from {args.start} to {args.goal} ({result.status.value}): {result.message}")
     return result.path
