@@ -24,6 +24,9 @@ from .errors import InputError
 MAX_CELLS = 10_000_000
 #: How far beyond a trimmed extent's quantiles the grid still reaches, as a share of their span.
 TRIM_SLACK = 0.1
+#: The widest x-y span, in metres, a grid may be sized from: a tenth of the Earth's circumference. A cloud wider
+#: than that holds corrupt coordinates or is in the wrong units, and its squared offsets overflow the features.
+MAX_EXTENT_M = 4e6
 #: Peak bytes a cell of each build takes (tracemalloc over a 1000 × 1000 build), for the refusal's estimate.
 COSTMAP_BYTES_PER_CELL = 420
 WORLD_MAP_BYTES_PER_CELL = 800
@@ -171,6 +174,12 @@ class GridSpec:
         lo = np.array([x_min, y_min]) - margin
         hi = np.array([x_max, y_max]) + margin
         extent = hi - lo
+        if not np.isfinite(extent).all() or extent.max() > MAX_EXTENT_M:
+            raise InputError(f"the cloud spans {extent[0]:.3g} m × {extent[1]:.3g} m in x-y, more than any survey "
+                             f"({MAX_EXTENT_M:.0e} m): some coordinates are corrupt or in the wrong units; leave the "
+                             "outliers out of the extent (GridSpec.covering(points, trim=0.001), as `terrain-rl "
+                             "costmap` does unless --full-extent), give the grid or its --bounds, or check the file's "
+                             "scale and units")
         if resolution is not None:
             if not np.isfinite(resolution) or resolution <= 0:
                 raise InputError(f"grid resolution must be a positive number of metres, got {resolution}")

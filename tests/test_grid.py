@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+import terrain_rl
 from terrain_rl import GridSpec, InputError
 from terrain_rl.grid import as_points
 
@@ -100,6 +101,22 @@ def test_covering_a_cloud_of_one_spot_needs_a_resolution():
     with pytest.raises(InputError, match="zero x-y extent"):
         GridSpec.covering(spot)
     assert GridSpec.covering(np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0]]), cells=2).resolution > 0.25
+
+
+def test_a_cloud_wider_than_any_survey_is_refused_and_trimming_keeps_its_bulk():
+    # one corrupt coordinate (a 1e300 from a broken record) used to overflow the features deep inside numpy
+    rng = np.random.default_rng(0)
+    cloud = np.column_stack([rng.uniform(0, 10, (2000, 2)), rng.normal(0, 0.01, 2000)])
+    cloud[7] = (1e300, 5.0, 0.0)
+    for kwargs in ({}, {"resolution": 0.5}):
+        with pytest.raises(InputError, match=r"spans 1e\+300 m × 9.99 m in x-y.*trim=0.001"):
+            GridSpec.covering(cloud, **kwargs)
+    with pytest.raises(InputError, match="more than any survey"):
+        terrain_rl.build_costmap(cloud)
+    grid = GridSpec.covering(cloud, resolution=0.5, trim=0.001)
+    assert grid.extent[1] < 12.0  # the bulk, 0 … 10 m, not the outlier
+    wide = np.array([[0.0, 0.0, 0.0], [3.9e6, 1.0, 0.0]])  # a country-wide span is still a grid
+    assert GridSpec.covering(wide, cells=10).resolution == pytest.approx(3.9e5, rel=1e-6)
 
 
 @pytest.mark.parametrize("bad, word", [(np.zeros((3, 2)), "shape"), (np.zeros(3), "shape"),
