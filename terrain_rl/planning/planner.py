@@ -220,6 +220,7 @@ class Planner:
         self.unknown = unknown
         self.inflation = inflation
         self.backend = backend
+        self._clear = None  # the cells a smoothed leg may cross, made on the first smoothed plan
         if backend == "mcp":
             self._mcp = MCP_Geometric(self.costs, fully_connected=True)
         else:
@@ -282,26 +283,26 @@ class Planner:
                           f"path of {len(cells)} cells, {length:.3f} m")
 
     def _shortcut(self, cells: np.ndarray, began: float) -> PlanResult:
-        finite = np.isfinite(self.costs)
-        # beyond the map's edge is no obstacle: the search cannot leave the map, nor so a segment between its cells
-        clear = ndimage.minimum_filter(finite, size=3, mode="nearest")
-        keep, total = shortcut(np.ascontiguousarray(self.costs), clear, np.ascontiguousarray(cells, dtype=np.int64))
-        corners = cells[keep].astype(np.float64) + 0.5  # (row, col) of the kept centres, in cells
-        legs = np.diff(corners, axis=0)
-        spans = np.hypot(legs[:, 0], legs[:, 1])
+        if self._clear is None:
+            # a cell a leg may cross: it and its 8 neighbours passable; beyond the map's edge is no obstacle (the
+            # search cannot leave the map, nor so a leg between its cells). Kept: it depends on the costs only
+            self._clear = ndimage.minimum_filter(np.isfinite(self.costs), size=3, mode="nearest")
+        keep, total = shortcut(np.ascontiguousarray(self.costs), self._clear,
+                               np.ascontiguousarray(cells, dtype=np.int64))
+        kept = cells[keep]
+        corners = np.column_stack(self.grid.cell_to_world(kept[:, 0], kept[:, 1]))
+        spans = np.hypot(*np.diff(kept, axis=0).T)  # each leg's length in cells
         points = [corners[:1]]
-        for corner, leg, span in zip(corners[:-1], legs, spans, strict=True):
+        for a, b, span in zip(corners[:-1], corners[1:], spans, strict=True):
             steps = max(int(math.ceil(span)), 1)
-            points.append(corner + leg * (np.arange(1, steps + 1)[:, None] / steps))
-        sampled = np.concatenate(points)
+            points.append(a + (b - a) * (np.arange(1, steps + 1)[:, None] / steps))
+        path = np.concatenate(points)
+        rows, cols, _ = self.grid.world_to_cell(path[:, 0], path[:, 1])
         res = self.grid.resolution
-        path = np.column_stack([self.grid.origin[0] + sampled[:, 1] * res, self.grid.origin[1] + sampled[:, 0] * res])
-        on = np.minimum(np.floor(sampled).astype(np.intp), np.array(self.costs.shape) - 1)
         length = float(spans.sum() * res)
-        corner_xy = np.column_stack([self.grid.origin[0] + corners[:, 1] * res,
-                                     self.grid.origin[1] + corners[:, 0] * res])
-        return PlanResult(PlanStatus.OK, path, on, float(total) * res, length, time.perf_counter() - began,
-                          f"path of {len(keep) - 1} straight legs, {length:.3f} m", corner_xy)
+        return PlanResult(PlanStatus.OK, path, np.column_stack([rows, cols]), float(total) * res, length,
+                          time.perf_counter() - began, f"path of {len(keep) - 1} straight legs, {length:.3f} m",
+                          corners)
 
     def _search(self, start, goal) -> tuple[float, np.ndarray | None]:
         """The optimal cost in cell units (``inf`` if none) and the (K, 2) cells of the path."""
