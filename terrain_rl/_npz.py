@@ -31,8 +31,7 @@ def read_versioned_npz(path, *, format_key: str, version_key: str, expected_form
             raise FileFormatError(f"{path}: a single array, not a terrain_rl {kind} (expected an .npz written by "
                                   f"{writer})")
         with loaded as data:
-            files = getattr(data, "files", None)
-            if files is None or format_key not in files or str(data[format_key]) != expected_format:
+            if format_key not in data.files or str(data[format_key]) != expected_format:
                 raise FileFormatError(f"{path}: not a terrain_rl {kind} (expected an .npz written by {writer})")
             version = int(data[version_key])
             if version > max_version:

@@ -217,16 +217,19 @@ class BoostedTerrainClassifier(ClassifierMixin, BaseEstimator):
 
     def predict_proba(self, X):
         """Calibrated class probabilities, (N, n_classes)."""
-        return _probabilities(self._raw(self._validated(X)) / self.temperature_)
+        return self._calibrated(self._validated(X))
+
+    def _calibrated(self, X):
+        return _probabilities(self._raw(X) / self.temperature_)
 
     def predict(self, X):
         """The most probable class; ``unknown_label`` for a row below ``reject_threshold`` and for a row with no
         feature value at all (a point without neighbours at any scale: the trees would answer with their prior,
         a guess about nothing, where the saliency GMM says unknown)."""
         X = self._validated(X)
-        proba = _probabilities(self._raw(X) / self.temperature_)
+        proba = self._calibrated(X)
         labels = self.classes_[np.argmax(proba, axis=1)]
-        rejected = np.isnan(X).all(axis=1) if X.shape[1] else np.zeros(X.shape[0], bool)
+        rejected = np.isnan(X).all(axis=1)
         if self.reject_threshold is not None:
             rejected |= proba.max(axis=1) < self.reject_threshold
         if not rejected.any():

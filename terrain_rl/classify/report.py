@@ -49,6 +49,11 @@ def _fmt(value) -> str:
     return f"{value:.3f}" if isinstance(value, float) else str(value)
 
 
+def _learner(result: dict) -> str:
+    """The learner of a LAS row (rows written before the benchmark named one are the saliency GMM's)."""
+    return result.get("learner", "SaliencyGMMClassifier")
+
+
 def markdown_report(synthetic: dict | None, las: list[dict], speed: dict | None = None) -> str:
     """The evaluation as Markdown tables."""
     lines = []
@@ -105,7 +110,7 @@ def markdown_report(synthetic: dict | None, las: list[dict], speed: dict | None 
                 c = r["classes"]
                 cells.append(f"{c['precision'][i]:.2f} / {c['recall'][i]:.2f} / {c['f1'][i]:.2f}"
                              if c["support"][i] else "— (absent)")
-            learner = f"{r.get('learner', 'SaliencyGMMClassifier')} ({r.get('features', 'las')})"
+            learner = f"{_learner(r)} ({r.get('features', 'las')})"
             lines.append(f"| {r['train']} → {r['test']} | {learner} | {r['test_points']} | **{r['accuracy']:.3f}** | "
                          + " | ".join(cells) + f" | {r['test_points_per_second_features']:,} |")
         lines.append("")
@@ -131,10 +136,9 @@ def write_report(synthetic: dict | None, las: list[dict], out_md, figure_dir, sp
             written.append(path)
     for r in las:
         # the GMM's figures keep their names; another learner's carry its tag
-        tag = "" if r.get("learner", "SaliencyGMMClassifier") == "SaliencyGMMClassifier" else "_boosted"
+        tag = "" if _learner(r) == "SaliencyGMMClassifier" else "_boosted"
         path = figure_dir / f"confusion_las_{Path(r['train']).stem}_to_{Path(r['test']).stem}{tag}.png"
-        plot_confusion(r["classes"], r["class_names"], f"{r['train']} → {r['test']} ({r.get('learner', 'GMM')})",
-                       path)
+        plot_confusion(r["classes"], r["class_names"], f"{r['train']} → {r['test']} ({_learner(r)})", path)
         written.append(path)
     out_md.write_text(markdown_report(synthetic, las, speed))
     written.append(out_md)

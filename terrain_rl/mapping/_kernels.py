@@ -289,6 +289,14 @@ def image_rays_kernel(ranges, valid, no_echo, origins, directions, rotation, tra
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _grow(box, x, y):
+    box[0] = min(box[0], x)
+    box[1] = max(box[1], x)
+    box[2] = min(box[2], y)
+    box[3] = max(box[3], y)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def extend_box_kernel(rows, box):
     """Grow ``box`` (x min, x max, y min, y max) to hold the x-y of every row of ``rows`` (N, ≥ 2) whose
     coordinates are all finite."""
@@ -299,18 +307,7 @@ def extend_box_kernel(rows, box):
                 finite = False
         if not finite:
             continue
-        box[0] = min(box[0], rows[i, 0])
-        box[1] = max(box[1], rows[i, 0])
-        box[2] = min(box[2], rows[i, 1])
-        box[3] = max(box[3], rows[i, 1])
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _grow(box, x, y):
-    box[0] = min(box[0], x)
-    box[1] = max(box[1], x)
-    box[2] = min(box[2], y)
-    box[3] = max(box[3], y)
+        _grow(box, rows[i, 0], rows[i, 1])
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
