@@ -173,7 +173,10 @@ PLANTS = [
           "                total += exp_scores[r, k]",
           ("tests/test_classify_predict.py",)),
     Plant("boosted lockstep gives the fourth row the third's leaf", "terrain_rl/classify/boosted.py",
-          "out[i + 3, c] += split[n3]", "out[i + 3, c] += split[n2]", ("tests/test_classify_boosted.py",)),
+          "out[i + 3, c] += leaf_value[n3]", "out[i + 3, c] += leaf_value[n2]", ("tests/test_classify_boosted.py",)),
+    Plant("boosted trees send a value on a split whose missing values go right to the right (x < t, not x ≤ t)",
+          "terrain_rl/classify/boosted.py", "flipped = -np.nextafter(threshold, np.inf)", "flipped = -threshold",
+          ("tests/test_classify_boosted.py",)),
     # issue 16: the scanner's echo pass, the decision around a scan, the sharded env, terrains on disk, seeds
     Plant("echo pass looks a hit's cell up by (col, row)", "terrain_rl/sim/_echo_kernel.py",
           "return int(row), int(col)", "return int(col), int(row)", ("tests/test_sim_echo.py",)),

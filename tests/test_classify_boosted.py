@@ -34,6 +34,16 @@ def test_its_exported_trees_score_exactly_as_scikit_learns_own():
     np.testing.assert_allclose(ours.predict_proba(X_test), theirs.predict_proba(X_test), rtol=0, atol=1e-12)
     ours.set_params(n_jobs=2)
     np.testing.assert_array_equal(ours.decision_function(X_test), theirs.decision_function(X_test))
+    # a value exactly on a split goes left (x ≤ threshold) and NaN to its learned side, on the nodes whose
+    # missing values go right as on the others
+    forest = ours.forest_
+    inner = np.nonzero(~forest["is_leaf"])[0]
+    assert forest["missing_left"][inner].any() and not forest["missing_left"][inner].all()
+    on_split = np.repeat(X_test[:len(inner)], 2, axis=0)
+    rows = np.arange(len(inner))
+    on_split[2 * rows, forest["feature"][inner]] = forest["threshold"][inner]
+    on_split[2 * rows + 1, forest["feature"][inner]] = np.nan
+    np.testing.assert_array_equal(ours.decision_function(on_split), theirs.decision_function(on_split))
     with pytest.raises(InputError, match="n_jobs"):
         BoostedTerrainClassifier(n_jobs=0).fit(X, y)
 
@@ -131,6 +141,9 @@ def test_loading_a_hostile_file_runs_no_code_and_names_the_problem(tmp_path):
     (lambda a: a.update(__version__=np.array(99)), "version 99"),
     (lambda a: a.update(forest_left=a["forest_left"] + 10_000), "indices out of range"),
     (lambda a: a.update(forest_feature=a["forest_feature"] + 50), "indices out of range"),
+    # both children one node: the walk would meet it twice (a loop, in a hand-made file, would never end)
+    (lambda a: a.update(forest_left=np.where(a["forest_is_leaf"], a["forest_left"], a["forest_right"])),
+     "a node reached twice"),
     (lambda a: a.pop("forest_threshold"), "lacks the tree arrays threshold"),
 ])
 def test_a_model_file_of_the_wrong_kind_version_or_shape_is_refused(tmp_path, change, message):

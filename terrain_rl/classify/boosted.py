@@ -28,70 +28,161 @@ BOOSTED_FORMAT = "terrain_rl.boosted_classifier"
 BOOSTED_VERSION = 1
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def _descend(X, row, node, feature, split, child, nan_right):
-    """One level down a tree: x ≤ threshold goes left (child 0); NaN goes to the side learned for it."""
-    x = X[row, feature[node]]
-    return child[node, np.int32(x > split[node]) | (np.int32(x != x) & nan_right[node])]
+#: Bits of a packed node word that hold its feature column; the rest hold its first child's index.
+_FEATURE_BITS = np.uint64(16)
+_FEATURE_MASK = np.uint64((1 << 16) - 1)
 
 
-@numba.njit(cache=True, nogil=True)
-def forest_raw_kernel(X, roots, tree_class, feature, split, child, nan_right, baseline, out):
-    """Raw scores: ``baseline`` plus, for every tree, the value of the leaf X's row reaches, added to the
-    tree's class, trees in order (so the sums are the fitted model's to the last bit).
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _next(X, offset, node, packed, split):
+    """One level down a packed tree: the first child when X's value is not above the split, the second when it
+    is; a leaf (split +inf, its own first child) stays where it is."""
+    word = packed[node]
+    return (word >> _FEATURE_BITS) + np.uint64(X[offset + (word & _FEATURE_MASK)] > split[node])
 
-    Nodes are packed (:func:`pack_forest`): ``feature`` −1 marks a leaf, whose value is in ``split``;
-    ``child`` holds absolute node indices. Trees are the outer loop, so one tree's nodes stay in cache while a
-    block of rows walks it, and four rows walk it in lockstep: their loads are independent, so the core
-    overlaps them (about twice as fast as one row at a time).
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def forest_raw_kernel(X, n, width, roots, tree_class, packed, split, leaf_value, baseline, out):
+    """Raw scores: ``baseline`` plus, for every tree, the value of the leaf row i reaches, added to the tree's
+    class, trees in order (so the sums are the fitted model's to the last bit).
+
+    ``X`` is the flattened (n, width) block of rows and their negations (:func:`pack_forest`); the nodes are
+    packed: a word of feature column and first child (the second is the next node), a split, a leaf value.
+    Trees are the outer loop, so one tree's nodes stay in cache while a block of rows walks it, and four rows
+    walk it in lockstep, two levels between checks: their loads are independent, so the core overlaps them,
+    and a leaf is its own child, so a row that arrived waits there without a test of its own.
     """
-    n = X.shape[0]
     for i in range(n):
         for k in range(baseline.shape[0]):
             out[i, k] = baseline[k]
+    stride = np.uint64(width)
     for t in range(roots.shape[0]):
         root, c = roots[t], tree_class[t]
         i = 0
         while i + 4 <= n:
+            o0 = np.uint64(i) * stride
+            o1 = o0 + stride
+            o2 = o1 + stride
+            o3 = o2 + stride
             n0 = n1 = n2 = n3 = root
-            while feature[n0] >= 0 or feature[n1] >= 0 or feature[n2] >= 0 or feature[n3] >= 0:
-                if feature[n0] >= 0:
-                    n0 = _descend(X, i, n0, feature, split, child, nan_right)
-                if feature[n1] >= 0:
-                    n1 = _descend(X, i + 1, n1, feature, split, child, nan_right)
-                if feature[n2] >= 0:
-                    n2 = _descend(X, i + 2, n2, feature, split, child, nan_right)
-                if feature[n3] >= 0:
-                    n3 = _descend(X, i + 3, n3, feature, split, child, nan_right)
-            out[i, c] += split[n0]
-            out[i + 1, c] += split[n1]
-            out[i + 2, c] += split[n2]
-            out[i + 3, c] += split[n3]
+            while True:
+                m0 = _next(X, o0, n0, packed, split)
+                m1 = _next(X, o1, n1, packed, split)
+                m2 = _next(X, o2, n2, packed, split)
+                m3 = _next(X, o3, n3, packed, split)
+                if (m0 == n0) & (m1 == n1) & (m2 == n2) & (m3 == n3):
+                    break
+                n0 = _next(X, o0, m0, packed, split)
+                n1 = _next(X, o1, m1, packed, split)
+                n2 = _next(X, o2, m2, packed, split)
+                n3 = _next(X, o3, m3, packed, split)
+            out[i, c] += leaf_value[n0]
+            out[i + 1, c] += leaf_value[n1]
+            out[i + 2, c] += leaf_value[n2]
+            out[i + 3, c] += leaf_value[n3]
             i += 4
         while i < n:
-            node = root
-            while feature[node] >= 0:
-                node = _descend(X, i, node, feature, split, child, nan_right)
-            out[i, c] += split[node]
+            o0 = np.uint64(i) * stride
+            n0 = root
+            m0 = _next(X, o0, n0, packed, split)
+            while m0 != n0:
+                n0 = m0
+                m0 = _next(X, o0, n0, packed, split)
+            out[i, c] += leaf_value[n0]
             i += 1
 
 
-def pack_forest(forest: dict) -> tuple:
-    """The exported forest (:data:`FOREST_ARRAYS`) in the kernel's layout: (roots, tree_class, feature,
-    split, child, nan_right, baseline)."""
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _pack_kernel(starts, feature, threshold, flipped_threshold, missing_left, left, right, is_leaf, value,
+                 n_features, packed, split, leaf_value, roots):
+    """Lay each tree out breadth first with siblings side by side (see :func:`pack_forest`). Returns the
+    number of nodes laid out, or −1 when a tree is not a tree (a child out of range or reached twice: a
+    corrupt file, whose walk could loop for ever)."""
+    size_max = 0
+    for t in range(starts.size - 1):
+        size_max = max(size_max, starts[t + 1] - starts[t])
+    queue = np.empty(size_max, np.int64)
+    new_index = np.empty(size_max, np.int64)
+    reached = np.zeros(size_max, np.bool_)
+    laid = 0
+    for t in range(starts.size - 1):
+        first, size = starts[t], starts[t + 1] - starts[t]
+        reached[:size] = False
+        reached[0] = True
+        queue[0] = 0
+        new_index[0] = laid
+        roots[t] = laid
+        laid += 1
+        head, tail = 0, 1
+        while head < tail:
+            old = queue[head]
+            head += 1
+            me = new_index[old]
+            g = first + old
+            if is_leaf[g]:
+                packed[me] = np.uint64(me) << _FEATURE_BITS
+                split[me] = np.inf
+                leaf_value[me] = value[g]
+                continue
+            a, b = left[g], right[g]
+            if a < 0 or a >= size or b < 0 or b >= size or reached[a] or reached[b] or a == b:
+                return -1
+            reached[a] = True
+            reached[b] = True
+            if missing_left[g]:  # x > threshold goes right, NaN (never above) left: as laid out
+                column, near, far, cut = feature[g], a, b, threshold[g]
+            else:  # NaN goes right: test −x > −threshold⁺ (x ≤ threshold), children swapped; NaN fails it
+                column, near, far, cut = feature[g] + n_features, b, a, flipped_threshold[g]
+            new_index[near] = laid
+            new_index[far] = laid + 1
+            queue[tail] = near
+            queue[tail + 1] = far
+            tail += 2
+            packed[me] = (np.uint64(laid) << _FEATURE_BITS) | np.uint64(column)
+            split[me] = cut
+            leaf_value[me] = 0.0
+            laid += 2
+    return laid
+
+
+def pack_forest(forest: dict, n_features: int) -> tuple | None:
+    """The exported forest (:data:`FOREST_ARRAYS`) of a model of ``n_features`` columns in the kernel's layout:
+    (roots, tree_class, packed, split, leaf_value, baseline), or None if its trees are not trees.
+
+    Each tree is laid out breadth first with a node's two children side by side, so the next node is the
+    first child plus the comparison, and a leaf is its own first child with a split no value exceeds. A node
+    whose missing values go right is turned round: it compares the negated column (:func:`extended_rows`)
+    with the negated next float above its threshold, −x > −t⁺ being x ≤ t, with its children swapped, and NaN
+    fails every comparison, so it takes the far child either way round.
+    """
+    if 2 * n_features > int(_FEATURE_MASK) + 1:
+        raise InputError(f"the boosted trees take at most {(int(_FEATURE_MASK) + 1) // 2} feature columns, "
+                         f"this model has {n_features}")
     starts = forest["tree_start"]
-    first = np.repeat(starts[:-1], np.diff(starts))
-    leaf = forest["is_leaf"]
-    child = np.empty((starts[-1], 2), np.int64)
-    child[:, 0] = np.where(leaf, 0, first + forest["left"])
-    child[:, 1] = np.where(leaf, 0, first + forest["right"])
-    return (np.ascontiguousarray(starts[:-1]), np.ascontiguousarray(forest["tree_class"]),
-            np.where(leaf, -1, forest["feature"]), np.where(leaf, forest["value"], forest["threshold"]),
-            child, (~forest["missing_left"]).astype(np.int32), np.ascontiguousarray(forest["baseline"]))
+    n_nodes = int(starts[-1])
+    packed = np.empty(n_nodes, np.uint64)
+    split = np.empty(n_nodes, np.float64)
+    leaf_value = np.empty(n_nodes, np.float64)
+    roots = np.empty(starts.size - 1, np.uint64)
+    threshold = forest["threshold"]
+    flipped = -np.nextafter(threshold, np.inf)
+    laid = _pack_kernel(starts, forest["feature"], threshold, flipped, forest["missing_left"], forest["left"],
+                        forest["right"], forest["is_leaf"], forest["value"], n_features, packed, split,
+                        leaf_value, roots)
+    if laid < 0:
+        return None
+    return (roots, forest["tree_class"].astype(np.uint64), packed[:laid], split[:laid], leaf_value[:laid],
+            np.ascontiguousarray(forest["baseline"]))
 
 
-#: Rows per block of prediction (one thread's unit of work).
-PREDICT_BLOCK_ROWS = 2048
+def extended_rows(X: np.ndarray) -> np.ndarray:
+    """X beside −X, one row each: the columns the turned-round nodes of :func:`pack_forest` read."""
+    return np.concatenate([X, -X], axis=1)
+
+
+#: Rows per block of prediction (one thread's unit of work): a block's rows and their negations, 256 × 2 × the
+#: columns, stay in the core's L2 cache while every tree walks them (2,048 rows walked at 0.75 of the speed).
+PREDICT_BLOCK_ROWS = 256
 
 
 class BoostedTerrainClassifier(ClassifierMixin, BaseEstimator):
@@ -201,12 +292,13 @@ class BoostedTerrainClassifier(ClassifierMixin, BaseEstimator):
         return validate_data(self, X, reset=False, ensure_all_finite="allow-nan")
 
     def _raw(self, X):
-        packed = pack_forest(self.forest_)
-        X = np.ascontiguousarray(X, dtype=np.float64)
+        packed = pack_forest(self.forest_, self.n_features_in_)
+        X = np.asarray(X, dtype=np.float64)
         out = np.empty((X.shape[0], self.forest_["baseline"].size))
 
         def run(rows):
-            forest_raw_kernel(X[rows], *packed, out[rows])
+            block = extended_rows(X[rows])
+            forest_raw_kernel(block.reshape(-1), block.shape[0], block.shape[1], *packed, out[rows])
 
         run_in_blocks(run, X.shape[0], PREDICT_BLOCK_ROWS, self.n_jobs)
         return out
@@ -340,9 +432,10 @@ def _check_forest(forest: dict, n_features: int, path) -> None:
         ok = bool(np.all((forest["feature"][inner] >= 0) & (forest["feature"][inner] < n_features))
                   and np.all((forest["left"][inner] > 0) & (forest["left"][inner] < size_of[inner]))
                   and np.all((forest["right"][inner] > 0) & (forest["right"][inner] < size_of[inner])))
+    ok = ok and pack_forest(forest, n_features) is not None
     if not ok:
-        raise FileFormatError(f"{path}: the model's trees are inconsistent (indices out of range); the file is "
-                              "corrupt or not written by terrain_rl")
+        raise FileFormatError(f"{path}: the model's trees are inconsistent (indices out of range, or a node "
+                              "reached twice); the file is corrupt or not written by terrain_rl")
 
 
 def _probabilities(raw: np.ndarray) -> np.ndarray:
