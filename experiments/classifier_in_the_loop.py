@@ -8,7 +8,10 @@ default decision (``mapping.map_cost_method()``: the paper's thresholds with the
 limit), once with the shipped saliency classifier's cost method (``classify.default_model()``, the synthetic
 cell model) and once with gradient-boosted cell trees (``evaluate.boosted_cell_classifier()``, trained in the run
 on the same synthetic training seeds and cell features as the shipped model) deciding the same fused cells. The
-world map's own rules (shadows, hidden far sides, depressions, overhead points) apply to all three. Replaces
+classifiers keep the thresholds' geometric limits (plane-removed steps, the highest point over the ground, the
+slope limit) lethal whatever they say (``ClassifierCostMethod(geometry=map_cost_method())``, as the envs'
+``cost_method="saliency"`` does), and the world map's own rules (shadows, hidden far sides, depressions,
+overhead points) apply to all three. Replaces
 the generated block ``classifier-in-the-loop`` of docs/results/classifier_in_the_loop.md and the README; exits 1
 if the shipped classifier's crash rate is not at most half the thresholds' with a success rate no lower, on each
 preset. About 6 minutes on 2 cores.
@@ -37,16 +40,18 @@ def boosted_cost_method():
     from terrain_rl.classify import datasets
     from terrain_rl.classify.costs import ClassifierCostMethod
     from terrain_rl.classify.evaluate import boosted_cell_classifier
+    from terrain_rl.mapping import map_cost_method
     from terrain_rl.sim.presets import PRESETS as SCAN_PRESETS
 
     X, y, _ = datasets.stack_scans(datasets.synthetic_scans(datasets.CLASSIFIER_TRAIN_SEEDS, SCAN_PRESETS))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return ClassifierCostMethod(boosted_cell_classifier().fit(X, y))
+        return ClassifierCostMethod(boosted_cell_classifier().fit(X, y), geometry=map_cost_method())
 
 
 def main(argv=None) -> int:
     from terrain_rl.classify import default_model
+    from terrain_rl.mapping import map_cost_method
     from terrain_rl.rl.evaluate import evaluate, summarise
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -63,7 +68,8 @@ def main(argv=None) -> int:
              "| preset | decision | success | crash | timeout | cost / oracle | hazard recall at decision time | "
              "false-lethal |", "|---|---|---|---|---|---|---|---|"]
     rows, targets = {}, []
-    decisions = (("thresholds (map_cost_method)", None), ("saliency classifier", default_model()),
+    decisions = (("thresholds (map_cost_method)", None),
+                 ("saliency classifier", default_model(geometry=map_cost_method())),
                  ("boosted cell trees", boosted_cost_method()))
     for preset in PRESETS:
         for decision, method in decisions:

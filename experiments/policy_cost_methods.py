@@ -5,10 +5,10 @@ the saliency classifier and the boosted cell trees (issue 16, item 6).
 
 The same held-out episodes for every decision (``reset(seed=k)``); the policy was trained on the thresholds' maps
 (``mapping.map_cost_method``), so the classifiers' rows measure how it drives on another decision's map, without
-retraining. A classifier is decided on the whole map after every stop (its context features are window filters,
-so a stop's box alone would not be exactly the whole map's); the boosted trees are fitted first, on the synthetic
-benchmark's training cells. ``--write`` fills the block ``v1-cost-methods`` of docs/results/ppo_rovergrid_v1.md
-and the README.
+retraining. A classifier keeps the world map's step and slope limits (``ClassifierCostMethod(geometry=)``) and is
+decided around what each stop changed, its reach grown by its widest context window (11 × 11 cells); the boosted
+trees are fitted first, on the synthetic benchmark's training cells. ``--write`` fills the block
+``v1-cost-methods`` of docs/results/ppo_rovergrid_v1.md and the README.
 """
 
 from __future__ import annotations
@@ -32,9 +32,7 @@ def cost_method(name: str):
     if name == "thresholds":
         return None  # the env's default: mapping.map_cost_method()
     if name == "saliency":
-        from terrain_rl.classify import default_model
-
-        return default_model()
+        return "saliency"  # the env's shipped cell classifier, with the world map's step and slope limits
     sys.path.insert(0, str(ROOT / "experiments"))
     from classifier_in_the_loop import boosted_cost_method
 

@@ -148,19 +148,26 @@ class ThresholdBaseline:
         return np.where(np.isnan(step_plane), rise, np.where(np.isnan(rise), step_plane,
                                                              np.maximum(step_plane, rise)))
 
-    def decide(self, features: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    def geometric_hazards(self, features: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(step height, steep, tilted): the step each cell's test compares (NaN unknown), the cells whose step
+        exceeds ``continuity_threshold``, and those steeper than ``slope_threshold`` (none without one). These are
+        the rover's physical limits, which hold whatever a cell's roughness or a classifier says."""
         continuity = self.step_height(features)
-        roughness = features["roughness"]
         with np.errstate(invalid="ignore"):
             steep = continuity > self.continuity_threshold
-            continuity_ok = continuity <= self.continuity_threshold
             tilted = np.zeros(continuity.shape, bool)
             if self.slope_threshold is not None:
                 if "surface_slope" not in features:
                     raise InputError("slope_threshold needs the feature layer surface_slope; build the features "
                                      "with grid_features")
                 tilted = features["surface_slope"] > self.slope_threshold
-                continuity_ok &= ~tilted
+        return continuity, steep, tilted
+
+    def decide(self, features: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        continuity, steep, tilted = self.geometric_hazards(features)
+        roughness = features["roughness"]
+        with np.errstate(invalid="ignore"):
+            continuity_ok = (continuity <= self.continuity_threshold) & ~tilted
         candidates = continuity_ok & np.isfinite(roughness)
         normalized = self.normalize_roughness(roughness, candidates)
         with np.errstate(invalid="ignore"):

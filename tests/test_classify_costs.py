@@ -1,5 +1,7 @@
 """The classifier as a cost-map method: probability layers, class → cost table, the continuity fuse."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -140,3 +142,32 @@ def test_threshold_classifier_makes_the_baselines_decision(rng):
     assert (labels[(baseline["passable"].ravel() == 1) & valid] == TerrainClass.SMOOTH).all()
     with pytest.raises(InputError, match="needs the cell features"):
         clf.predict(type(table)(table.values[:, :3], table.names[:3]))
+
+
+def test_a_geometry_keeps_the_rovers_slope_and_plane_step_lethal_whatever_the_classifier_says(rng):
+    # a smooth 25° ramp: steeper than the K10's 20°, yet no 0.2 m cell steps 10 cm to its neighbour, so the
+    # paper's continuity lets it through; a classifier that knows only smooth and rough ground calls most of it
+    # drivable (the rest it rejects as unfamiliar)
+    model, grid = fitted_on_smooth_and_rough(rng)
+    points = ground_cloud(rng)
+    ramp = (points[:, 0] > 2.0) & (points[:, 0] < 4.0)
+    points[ramp, 2] += (points[ramp, 0] - 2.0) * math.tan(math.radians(25.0))
+    points[points[:, 0] >= 4.0, 2] += 2.0 * math.tan(math.radians(25.0))
+    on_ramp = np.zeros(grid.shape, bool)
+    cols = grid.cell_centers()[0]
+    on_ramp[:, (cols > 2.3) & (cols < 3.7)] = True
+    bare = build_costmap(points, grid=grid, method=ClassifierCostMethod(model))
+    assert (bare.passable[on_ramp] == 1).mean() > 0.5
+    geometry = ThresholdBaseline(continuity_threshold=0.10, normalization="fixed", roughness_scale=2e-3,
+                                 step="plane", slope_threshold=math.radians(20.0))
+    held = build_costmap(points, grid=grid, method=ClassifierCostMethod(model, geometry=geometry))
+    assert (held.passable[on_ramp] == 0).all()
+    assert (held["hazard_slope"][on_ramp] == 1).all()
+    # off the ramp the classifier still decides, and its costs are its own
+    flat = np.zeros(grid.shape, bool)
+    flat[:, cols < 1.5] = True
+    np.testing.assert_array_equal(held.passable[flat], bare.passable[flat])
+    np.testing.assert_array_equal(held.cost[flat], bare.cost[flat])
+    assert held.metadata["method"]["geometry"]["slope_threshold"] == pytest.approx(math.radians(20.0))
+    with pytest.raises(InputError, match="geometry must be a ThresholdBaseline"):
+        ClassifierCostMethod(model, geometry="plane")

@@ -7,6 +7,7 @@ from terrain_rl.classify import DEFAULT_MODEL, ClassifierCostMethod, default_mod
 from terrain_rl.decision import ThresholdBaseline
 from terrain_rl.envs import RoverGridEnv, RoverGridVectorEnv
 from terrain_rl.errors import InputError
+from terrain_rl.mapping import map_cost_method
 from terrain_rl.rl.config import config_from_dict
 from terrain_rl.rover import K10, RoverProfile
 
@@ -26,10 +27,24 @@ def test_a_named_cost_method_decides_the_sensed_map():
                               np.nan_to_num(saliency.sensed.passable, nan=-1))
     assert np.array_equal(np.nan_to_num(saliency.sensed.passable, nan=-1),
                           np.nan_to_num(from_file.sensed.passable, nan=-1))
-    reference = RoverGridEnv(cost_method=default_model(), terrain_seeds=[3])
+    reference = RoverGridEnv(cost_method=default_model(geometry=map_cost_method()), terrain_seeds=[3])
     reference.reset(seed=0)
     assert np.array_equal(np.nan_to_num(reference.sensed.passable, nan=-1),
                           np.nan_to_num(saliency.sensed.passable, nan=-1))
+
+
+def test_a_named_classifier_keeps_every_step_and_slope_the_thresholds_find_lethal():
+    thresholds = RoverGridEnv(cost_method="thresholds", terrain_seeds=[3], preset="field")
+    saliency = RoverGridEnv(cost_method="saliency", terrain_seeds=[3], preset="field")
+    bare = RoverGridEnv(cost_method=default_model(), terrain_seeds=[3], preset="field")
+    for env in (thresholds, saliency, bare):
+        env.reset(seed=0)  # the same stop, the same scan: the same fused statistics
+    layers = thresholds.sensed.terrain_map.cost_map(thresholds.cost_method)
+    geometric = (layers["hazard_continuity"] == 1) | (layers["hazard_slope"] == 1)
+    assert geometric.sum() > 20
+    assert (saliency.sensed.passable[geometric] == 0).all()
+    # the classifier on its own (the paper's continuity as its only limit) lets some of them through
+    assert (bare.sensed.passable[geometric] == 1).any()
 
 
 def test_the_thresholds_are_the_configured_rovers():

@@ -4,6 +4,7 @@ what deciding the whole map gives, cell for cell; methods whose decision is glob
 import numpy as np
 import pytest
 
+from terrain_rl.classify import default_model
 from terrain_rl.decision import ThresholdBaseline
 from terrain_rl.envs.sensing import NEAR_SCAN_PLAN, SensedMap
 from terrain_rl.envs.world import get_world, sample_episode
@@ -66,12 +67,16 @@ def test_the_sensed_map_decided_around_each_scan_equals_the_whole_maps_decision(
         assert max(windows) < 0.6
 
 
-def test_a_box_decided_alone_equals_that_box_of_the_whole_maps_decision():
+@pytest.mark.parametrize("decision", ["thresholds", "classifier"])
+def test_a_box_decided_alone_equals_that_box_of_the_whole_maps_decision(decision):
     world = get_world(11, preset="lunar", size_m=16.0)
     tmap = TerrainMap(world.map_grid, world.profile)
     for pose in _poses(world, 5, 4):
         tmap.integrate_image(SimulatedLidar(world.terrain, pose=pose, seed=1).scan(NEAR_SCAN_PLAN))
     method = map_cost_method(world.profile)
+    if decision == "classifier":  # its context windows (up to 11 × 11 cells) read features around each cell
+        method = default_model(world.profile, geometry=method)
+        assert tmap.decision_reach(method) > tmap.decision_reach(map_cost_method(world.profile))
     whole, _ = tmap.decision_layers(method)
     rng = np.random.default_rng(2)
     rows, cols = world.map_grid.shape
@@ -81,7 +86,12 @@ def test_a_box_decided_alone_equals_that_box_of_the_whole_maps_decision():
         box, _ = tmap.decision_layers(method, rows=slice(r0, r1), cols=slice(c0, c1))
         assert set(box) == set(whole)
         for name, layer in whole.items():
-            np.testing.assert_array_equal(box[name], layer[r0:r1, c0:c1], err_msg=f"{name} in {r0, r1, c0, c1}")
+            where = f"{name} in {r0, r1, c0, c1}"
+            if decision == "classifier" and (name.startswith("p_") or name in ("familiarity", "cost")):
+                # the GMM's scores are matrix products over a block of rows, whose last bit depends on the block
+                np.testing.assert_allclose(box[name], layer[r0:r1, c0:c1], rtol=1e-12, atol=1e-12, err_msg=where)
+            else:
+                np.testing.assert_array_equal(box[name], layer[r0:r1, c0:c1], err_msg=where)
 
 
 def test_a_global_decision_is_decided_whole():

@@ -14,12 +14,13 @@ DEFAULT_MODEL = __import__("pathlib").Path(__file__).parent / "models" / "salien
 DEFAULT_MODEL_RESOLUTION = CELL_RESOLUTION
 
 
-def default_model(rover=None) -> ClassifierCostMethod:
+def default_model(rover=None, geometry=None) -> ClassifierCostMethod:
     """The shipped saliency classifier as a cost method for ``build_costmap`` (use a grid of
-    ``DEFAULT_MODEL_RESOLUTION`` cells, the size it was trained at)."""
+    ``DEFAULT_MODEL_RESOLUTION`` cells, the size it was trained at); ``geometry`` as for
+    :class:`ClassifierCostMethod` (the world map passes its own step and slope limits)."""
     from ..rover import K10
 
-    return ClassifierCostMethod(load_model(DEFAULT_MODEL), rover=rover or K10)
+    return ClassifierCostMethod(load_model(DEFAULT_MODEL), rover=rover or K10, geometry=geometry)
 
 __all__ = [
     "ASPRS_DEFAULT",

@@ -18,7 +18,8 @@ unknown        1.0      unfamiliar terrain (rejected by the classifier) is never
 A class with cost 1 is *lethal*. A cell is impassable when the posterior mass of the lethal classes reaches
 ``hazard_probability`` (0.5), when the classifier rejects it as unknown, or — whatever the classifier says —
 when it is the upper side of a height step to a neighbour over the rover's ``max_step`` (the paper's 10 cm): every
-such step keeps one lethal cell, whatever the classifier says.
+such step keeps one lethal cell. With a ``geometry`` (a threshold method, e.g. the world map's), its step test and
+slope limit take that place: the rover's physical limits always hold, the classifier adds the terrain types.
 The cost of a passable cell is its expected class cost Σ P(c | x) cost(c).
 """
 
@@ -30,7 +31,7 @@ import numpy as np
 
 from ..classes import CLASS_NAMES, TerrainClass
 from ..errors import InputError
-from ..features.cells import CELL_FEATURES, cell_feature_table
+from ..features.cells import CELL_FEATURES, CONTEXT_WINDOWS, cell_feature_table
 from ..features.layers import DEFAULT_MIN_POINTS
 from ..rover import K10, RoverProfile
 
@@ -94,15 +95,20 @@ class ClassifierCostMethod:
         rover: its ``max_step`` is the continuity limit that stays lethal whatever the classifier says.
         hazard_probability: posterior mass of lethal classes from which a cell is impassable.
         min_points: the fewest points per cell for PCA (cells with fewer are unknown unless a step is lethal).
+        geometry: a :class:`~terrain_rl.decision.ThresholdBaseline` whose geometric hazards (its step test and
+            slope limit, not its roughness) stay lethal whatever the classifier says, e.g. the world map's
+            ``mapping.map_cost_method(rover)`` (plane-removed steps, the highest point over the ground, the
+            rover's steepest climb); None: the paper's continuity, the upper side of a step over ``max_step``.
 
     Layers added: ``p_<class>`` per class of the classifier, ``class`` (label code; ``unknown`` = 7 for
     rejected cells; NaN where features are missing), ``familiarity`` (best class log-likelihood when the
     classifier has ``score_samples``), ``hazard_class`` (1/0/NaN), ``hazard_continuity`` (1/0/NaN: the upper
-    side of a step over ``max_step``), ``cost`` and ``passable``.
+    side of a step over ``max_step``, or the geometry's step), ``hazard_slope`` (with a geometry that has a
+    slope limit), ``cost`` and ``passable``.
     """
 
     def __init__(self, classifier, cost_table: CostTable | None = None, rover: RoverProfile = K10,
-                 hazard_probability: float = 0.5, min_points: int = DEFAULT_MIN_POINTS):
+                 hazard_probability: float = 0.5, min_points: int = DEFAULT_MIN_POINTS, geometry=None):
         if not hasattr(classifier, "predict_proba") or not hasattr(classifier, "classes_"):
             raise InputError("ClassifierCostMethod needs a fitted classifier with predict_proba and classes_")
         if not 0.0 < hazard_probability <= 1.0:
@@ -112,6 +118,10 @@ class ClassifierCostMethod:
         self.cost_table = CostTable.for_rover(rover) if cost_table is None else cost_table
         self.hazard_probability = float(hazard_probability)
         self.min_points = int(min_points)
+        if geometry is not None and not hasattr(geometry, "geometric_hazards"):
+            raise InputError(f"geometry must be a ThresholdBaseline (its step and slope limits), got "
+                             f"{type(geometry).__name__}")
+        self.geometry = geometry
         names = getattr(classifier, "feature_set_", None)
         if names is not None and tuple(names) != CELL_FEATURES:
             raise InputError(f"a cost map classifies cells, so the classifier must be trained on the cell feature "
@@ -131,7 +141,18 @@ class ClassifierCostMethod:
             "cost_table": self.cost_table.to_dict(),
             "max_step": self.rover.max_step,
             "hazard_probability": self.hazard_probability,
+            "geometry": None if self.geometry is None else self.geometry.describe(),
         }
+
+    def reach_cells(self) -> int | None:
+        """Cells either side of a cell whose features its decision reads: the widest context window's half
+        (each row is classified on its own), so a world map decides only around what a scan changed; None when
+        the geometry rescales over the whole map."""
+        own = max(max(np.atleast_1d(w)) for w in CONTEXT_WINDOWS.values()) // 2
+        if self.geometry is None:
+            return int(own)
+        reach = self.geometry.reach_cells()
+        return None if reach is None else max(int(own), int(reach))
 
     def decide(self, features: dict) -> dict:
         shape = np.shape(features["continuity"])
@@ -157,16 +178,25 @@ class ClassifierCostMethod:
         p_lethal = proba[:, self._lethal].sum(axis=1) if self._lethal.any() else np.where(valid, 0.0, np.nan)
         expected = proba @ self._costs
         hazard_class = np.where(valid, (p_lethal >= self.hazard_probability) | rejected, np.nan)
-        continuity = np.asarray(features["continuity"], dtype=float).ravel()
-        # Every step over max_step has one lethal cell: the upper one (the rock's top, the ditch's brink), whose
-        # drop to a neighbour exceeds the limit. Marking the lower one too, as the symmetric continuity does,
-        # blocks the free ground at the foot of every obstacle without blocking any step more.
-        drop = np.asarray(features["drop"], dtype=float).ravel()
-        with np.errstate(invalid="ignore"):
-            step = drop > self.rover.max_step
+        extra = {}
+        if self.geometry is None:
+            # Every step over max_step has one lethal cell: the upper one (the rock's top, the ditch's brink),
+            # whose drop to a neighbour exceeds the limit. Marking the lower one too, as the symmetric continuity
+            # does, blocks the free ground at the foot of every obstacle without blocking any step more.
+            continuity = np.asarray(features["continuity"], dtype=float).ravel()
+            drop = np.asarray(features["drop"], dtype=float).ravel()
+            with np.errstate(invalid="ignore"):
+                step = drop > self.rover.max_step
+            lethal = step
+        else:
+            height, steep, tilted = self.geometry.geometric_hazards(features)
+            continuity, step = np.asarray(height, dtype=float).ravel(), np.asarray(steep).ravel()
+            lethal = step | np.asarray(tilted).ravel()
+            if self.geometry.slope_threshold is not None:
+                extra["hazard_slope"] = np.where(np.isfinite(features["surface_slope"]), tilted, np.nan)
         passable = np.full(n, np.nan)
         passable[valid] = np.where(hazard_class[valid] == 1, 0.0, 1.0)
-        passable[step] = 0.0
+        passable[lethal] = 0.0
         cost = np.where(passable == 1.0, np.minimum(expected, 1.0), np.nan)
         cost[passable == 0.0] = 1.0
         out = {f"p_{class_name(c)}": proba[:, i].reshape(shape) for i, c in enumerate(classes)}
@@ -177,6 +207,7 @@ class ClassifierCostMethod:
             "hazard_continuity": np.where(np.isfinite(continuity), step, np.nan).reshape(shape),
             "passable": passable.reshape(shape),
             "cost": cost.reshape(shape),
+            **extra,
         })
         return out
 

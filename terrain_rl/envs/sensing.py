@@ -69,7 +69,9 @@ def check_cost_method(cost_method) -> None:
 def resolve_cost_method(cost_method, rover: RoverProfile = K10):
     """The cost method object an env's ``cost_method`` names (see :func:`check_cost_method`): the world map's
     thresholds for this rover (None or "thresholds"), the shipped saliency cell classifier ("saliency"), or a
-    saved cell model loaded (no pickle) and wrapped as a cost method for this rover."""
+    saved cell model loaded (no pickle) and wrapped as a cost method for this rover. A classifier named so
+    keeps the world map's step and slope limits lethal whatever it says (``ClassifierCostMethod(geometry=)``);
+    a cost method object is used as it is."""
     check_cost_method(cost_method)
     if cost_method is None or str(cost_method) == "thresholds":
         return map_cost_method(rover)
@@ -78,8 +80,8 @@ def resolve_cost_method(cost_method, rover: RoverProfile = K10):
     from ..classify import ClassifierCostMethod, default_model, load_model
 
     if str(cost_method) == "saliency":
-        return default_model(rover)
-    return ClassifierCostMethod(load_model(cost_method), rover=rover)
+        return default_model(rover, geometry=map_cost_method(rover))
+    return ClassifierCostMethod(load_model(cost_method), rover=rover, geometry=map_cost_method(rover))
 
 
 def _window(grid, x: float, y: float, reach: float) -> tuple[slice, slice]:
