@@ -9,7 +9,8 @@ policy's do, every LIDAR stop runs the whole sense pipeline (simulated LMS200, e
 rover's world map, the decision around the scan) and every reset builds its episode (the terrains are the 8
 cached worlds, built before the measurement, as a training run's are after its first episodes). The batched env
 runs 64 rovers in this process and over 2 worker processes (``make_vector_env(..., workers=2)``); its reference
-is the same env in one process.
+is the same env in one process. One more row runs the single v1 env on the shipped saliency classifier's map
+(``cost_method="saliency"``) instead of the thresholds'.
 
 Between scans: references are a naive one-env-per-step numpy RoverGrid (the same kinematics and ground truth,
 the rotated crop computed every step the obvious way) and raw MuJoCo physics (``mj_step`` × 50 per 10 Hz env
@@ -143,8 +144,8 @@ def bench_between_scans(seconds: float) -> dict:
     return out
 
 
-def single_with_scans(env_id: str, seconds: float) -> float:
-    env = make_env(env_id, terrain_seeds=SEEDS).unwrapped
+def single_with_scans(env_id: str, seconds: float, **env_kwargs) -> float:
+    env = make_env(env_id, terrain_seeds=SEEDS, **env_kwargs).unwrapped
     state = {"obs": env.reset(seed=0)[0]}
 
     def step():
@@ -177,6 +178,8 @@ def bench_with_scans(seconds: float) -> dict:
         out[f"{version}_single"] = single_with_scans(env_id, seconds)
         out[f"{version}_vector"] = vector_with_scans(env_id, seconds, 1)
         out[f"{version}_sharded"] = vector_with_scans(env_id, seconds, WORKERS)
+    # the shipped cell classifier deciding the map (with the map's step and slope limits) instead of the thresholds
+    out["v1_single_saliency"] = single_with_scans(GRID_V1_ID, seconds, cost_method="saliency")
     return out
 
 
@@ -229,6 +232,9 @@ def main(argv=None) -> int:
                 (f"RoverGrid-{version} × {ROVERS}, one process", base, None),
                 (f"RoverGrid-{version} × {ROVERS}, {WORKERS} worker processes", r[f"{version}_sharded"],
                  sharded if version == "v0" else None)]
+        if version == "v1":
+            rows.append(("RoverGrid-v1, one env, `cost_method=\"saliency\"` (the shipped cell classifier's map)",
+                         r["v1_single_saliency"], None))
         for name, value, target in rows:
             cells = f"{target.required} | {'yes' if target.met else 'no'}" if target else "reported | —"
             lines.append(f"| {name} | {value:,.0f} | {value / base:.2f} | {cells} |")
