@@ -204,7 +204,8 @@ class BoostedTerrainClassifier(ClassifierMixin, BaseEstimator):
             result does not depend on it).
 
     Fitted attributes: ``classes_``, ``n_features_in_``, ``feature_set_`` (column names of a FeatureTable, or
-    None), ``temperature_``, ``n_iter_``, and the exported trees ``forest_`` (a dict of arrays).
+    None), ``temperature_``, ``n_iter_``, the exported trees ``forest_`` (a dict of arrays, what is saved) and
+    ``packed_forest_``, the same trees in the walk's layout (:func:`pack_forest`), laid out once, not per call.
     """
 
     def __init__(self, max_iter=200, learning_rate=0.1, max_leaf_nodes=31, min_samples_leaf=20,
@@ -277,6 +278,7 @@ class BoostedTerrainClassifier(ClassifierMixin, BaseEstimator):
         if model.classes_.size != classes.size:
             raise InputError("a class lost all its points to the calibration split; lower calibration_fraction")
         self.forest_ = export_forest(model)
+        self.packed_forest_ = pack_forest(self.forest_, self.n_features_in_)
         self.n_iter_ = int(model.n_iter_)
         self.temperature_ = 1.0
         if held.any() and fit_rows.sum() < y.size:
@@ -292,7 +294,7 @@ class BoostedTerrainClassifier(ClassifierMixin, BaseEstimator):
         return validate_data(self, X, reset=False, ensure_all_finite="allow-nan")
 
     def _raw(self, X):
-        packed = pack_forest(self.forest_, self.n_features_in_)
+        packed = self.packed_forest_
         X = np.asarray(X, dtype=np.float64)
         out = np.empty((X.shape[0], self.forest_["baseline"].size))
 
@@ -384,7 +386,7 @@ class BoostedTerrainClassifier(ClassifierMixin, BaseEstimator):
         model.n_iter_ = int(header["n_iter"])
         model.feature_set_ = None if header["feature_set"] is None else tuple(header["feature_set"])
         model.forest_ = {name: np.ascontiguousarray(forest[name], dtype=dtype) for name, dtype in FOREST_ARRAYS.items()}
-        _check_forest(model.forest_, model.n_features_in_, path)
+        model.packed_forest_ = _check_forest(model.forest_, model.n_features_in_, path)
         return model
 
 
@@ -416,8 +418,9 @@ def export_forest(model) -> dict:
             "baseline": np.asarray(model._baseline_prediction, np.float64).reshape(-1)}
 
 
-def _check_forest(forest: dict, n_features: int, path) -> None:
-    """Refuse a forest whose indices would walk outside its arrays (a corrupt or hostile file)."""
+def _check_forest(forest: dict, n_features: int, path) -> tuple:
+    """The forest in the walk's layout (:func:`pack_forest`); refuse one whose indices would walk outside its
+    arrays, or whose walk could loop (a corrupt or hostile file)."""
     starts, n_nodes = forest["tree_start"], forest["feature"].size
     sizes = np.diff(starts)
     ok = starts.size >= 2 and starts[0] == 0 and starts[-1] == n_nodes and np.all(sizes > 0)
@@ -432,10 +435,11 @@ def _check_forest(forest: dict, n_features: int, path) -> None:
         ok = bool(np.all((forest["feature"][inner] >= 0) & (forest["feature"][inner] < n_features))
                   and np.all((forest["left"][inner] > 0) & (forest["left"][inner] < size_of[inner]))
                   and np.all((forest["right"][inner] > 0) & (forest["right"][inner] < size_of[inner])))
-    ok = ok and pack_forest(forest, n_features) is not None
-    if not ok:
+    packed = pack_forest(forest, n_features) if ok else None
+    if packed is None:
         raise FileFormatError(f"{path}: the model's trees are inconsistent (indices out of range, or a node "
                               "reached twice); the file is corrupt or not written by terrain_rl")
+    return packed
 
 
 def _probabilities(raw: np.ndarray) -> np.ndarray:
