@@ -56,7 +56,8 @@ class RoverGridEnv(RoverEnvBase):
     ``crop_back`` (8), ``sensing`` ("lidar" or "oracle"), ``scan_every`` (8), ``scan_distance`` (2 m),
     ``scan_plan`` (a :class:`~terrain_rl.rangeimage.ScanPlan`; default ``envs.sensing.ENV_SCAN_PLAN``),
     ``cost_method`` (the sensed map's decision: "thresholds", the world map's default; "saliency", the shipped
-    cell classifier; the path of a saved cell model ``.npz``; or a cost method object), ``action_type``,
+    cell classifier, or the path of a saved cell model ``.npz``, either keeping the world map's step and slope
+    limits lethal whatever it says; or a cost method object, used as it is), ``action_type``,
     ``dt`` (0.5 s), ``max_steps`` (120),
     ``goal_distance`` ((4, 7) m), ``goal_radius`` (0.5 m), ``profile`` (K10), the reward weights above, and
     ``render_mode`` (None or "rgb_array": the ground truth and the sensed map side by side, with the rover, its
