@@ -31,7 +31,7 @@ import numpy as np
 
 from ..classes import CLASS_NAMES, TerrainClass
 from ..errors import InputError
-from ..features.cells import CELL_FEATURES, CONTEXT_WINDOWS, cell_feature_table
+from ..features.cells import CELL_FEATURES, CONTEXT_REACH_CELLS, cell_feature_table
 from ..features.layers import DEFAULT_MIN_POINTS
 from ..rover import K10, RoverProfile
 
@@ -145,14 +145,13 @@ class ClassifierCostMethod:
         }
 
     def reach_cells(self) -> int | None:
-        """Cells either side of a cell whose features its decision reads: the widest context window's half
-        (each row is classified on its own), so a world map decides only around what a scan changed; None when
-        the geometry rescales over the whole map."""
-        own = max(max(np.atleast_1d(w)) for w in CONTEXT_WINDOWS.values()) // 2
+        """Cells either side of a cell whose features its decision reads: its context features' reach (each row
+        is classified on its own), so a world map decides only around what a scan changed; None when the
+        geometry rescales over the whole map."""
         if self.geometry is None:
-            return int(own)
+            return CONTEXT_REACH_CELLS
         reach = self.geometry.reach_cells()
-        return None if reach is None else max(int(own), int(reach))
+        return None if reach is None else max(CONTEXT_REACH_CELLS, int(reach))
 
     def decide(self, features: dict) -> dict:
         shape = np.shape(features["continuity"])

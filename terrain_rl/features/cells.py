@@ -22,6 +22,8 @@ CELL_FEATURES = ("cell:log_roughness", "cell:linear", "cell:surface", "cell:scat
 
 #: Context windows (cells) of the neighbourhood features: local relief, rise/fall, emptiness and slope.
 CONTEXT_WINDOWS = {"relief": (3, 7, 11), "step": 5, "empty": 5, "slope": 7, "grade": (7, 11)}
+#: Cells either side of a cell that its context features read: half the widest window.
+CONTEXT_REACH_CELLS = max(max(sizes) if isinstance(sizes, tuple) else sizes for sizes in CONTEXT_WINDOWS.values()) // 2
 
 #: λ floor (m²) inside logs, well below a LIDAR's range noise squared, so a perfect plane is finite.
 LOG_FLOOR = 1e-8
