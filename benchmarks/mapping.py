@@ -7,7 +7,8 @@ line; the map is 0.1 m over the whole terrain (200 × 200 cells). A scan is fuse
 (no-echo beams to the LMS200's 8.183 m), so the visibility walk is included. The kernels are single-threaded.
 
 Figures: milliseconds per 72k-point scan (median over repeats, each into its own copy of a map that already holds
-the earlier scans, copied before the clock starts), on the 0.1 m map and on a 0.25 m one (the envs' cell size);
+the earlier scans, copied before the clock starts), on the 0.1 m map and on a 0.25 m one (the envs' cell size),
+and the first scan into an empty map (where the walk can cross few blocks of cells whole);
 the 10th scan fused into the map of the first nine, against the same map rebuilt from all ten scans' rays and
 points in one fresh TerrainMap (the same run, the same content, so the ratio is what fusing saves); for scale,
 ``bin_points`` over all ten scans' points (a rebuild without visibility); and one line of 201 beams fused as
@@ -118,6 +119,8 @@ def main(argv=None) -> int:
     line_s = statistics.median(line_times)
     line_max_s = float(np.percentile(line_times, 99))
     scan_s = fused_into_copies(nine, images[9], args.repeats)
+    # the first scan into an empty map: every block holds unseen cells, so no ray crosses a block whole
+    first_s = fused_into_copies(TerrainMap(grid), images[0], args.repeats)
     rebuild_s = timed(rebuild, max(3, args.repeats // 3))
     bin_s = timed(lambda: bin_points(points, grid), args.repeats)
     result = nine.copy().integrate_image(images[9])
@@ -130,6 +133,7 @@ def main(argv=None) -> int:
         "at 0.1 m.", "",
         "| what | time (ms) |", "|---|---|",
         f"| fuse one 72k-sample scan (the 10th into the map of 9), walk included | {scan_s * 1e3:.2f} |",
+        f"| fuse the first scan into an empty map (its rays cross few blocks whole) | {first_s * 1e3:.2f} |",
         f"| rebuild the map from all 10 scans (a fresh TerrainMap, walk included) | {rebuild_s * 1e3:.1f} |",
         f"| bin_points over all 10 scans' points (no visibility) | {bin_s * 1e3:.1f} |",
         f"| fuse one 72k-sample scan into a 0.25 m map (80 × 80, the envs' cell size) | {coarse_s * 1e3:.2f} |",

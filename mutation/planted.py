@@ -84,7 +84,7 @@ PLANTS = [
     Plant("CRC polynomial slip (0x8005 → 0x8850)", "terrain_rl/drivers/lms2xx_protocol.py",
           "reg ^= 0x8005", "reg ^= 0x8850", ("tests/test_drivers_lms2xx.py",)),
     Plant("the ray walk sweeps the cell it ended in", MAP_KERNELS,
-          "walked = n - 1 if hits[i] and t1 >= 1.0 else n", "walked = n", MAPPING),
+          "skip_last = 1 if hits[i] and t1 >= 1.0 else 0", "skip_last = 0", MAPPING),
     Plant("overhangs fused into the surface", MAP_KERNELS,
           "if rise > max_obstacle_height:", "if rise > max_obstacle_height + 100.0:", MAPPING),
     Plant("the plane step without the plane", LAYERS,
@@ -266,6 +266,14 @@ PLANTS = [
           "        if empty.any():\n            fit_X[:, empty] = 0.0",
           "        if False:\n            fit_X[:, empty] = 0.0",
           ("tests/test_classify_boosted.py",)),
+    Plant("a rising ray's lowest height over a block read at the block's far side", MAP_KERNELS,
+          "if oz + (t if rising else min(t_bx, t_by)) * dz < block_max[br * block_cols + bc]:",
+          "if oz + min(t_bx, t_by) * dz < block_max[br * block_cols + bc]:", MAPPING),
+    Plant("the walk's block bounds kept after the map's bounds were replaced", "terrain_rl/mapping/terrain_map.py",
+          "        if self._blocks_of is not self.upper:", "        if self._blocks is None:", MAPPING),
+    Plant("a block's bound recomputed as its lowest cell", MAP_KERNELS,
+          "                if v > high:\n                    high = v\n        block_max[b] = high",
+          "                if v < -high:\n                    high = -v\n        block_max[b] = -high", MAPPING),
 ]
 
 

@@ -469,3 +469,71 @@ def test_a_ground_cell_without_a_plane_is_no_step_above_a_steep_flank_it_lies_be
     assert cm["step_plane"][a] < 0.05
     assert cm.passable[a] == 1
     assert cm.passable[b] == 0  # the flank itself is too steep
+
+
+def test_crossing_blocks_whole_gives_the_cell_by_cell_walks_bounds_after_scans_a_recentre_and_a_merge():
+    # rays over a hill higher than the sensor (rays rising up its side lower cells there), a ditch and a box,
+    # from six poses; the map that crosses blocks a ray cannot lower must end where the walk of every cell of
+    # every ray ends
+    def height(x, y):
+        hill = 2.5 * np.exp(-((x - 5.5) ** 2 + (y + 1.0) ** 2) / 3.0)
+        ditch = np.where((x > 2.6) & (x < 3.1) & (y > 0.5), -0.4, 0.0)
+        box = np.where((np.abs(x - 3.5) < 0.2) & (np.abs(y + 2.0) < 0.3), 0.35, 0.0)
+        return hill + ditch + box
+
+    el, az = np.meshgrid(np.radians(np.arange(-60.0, 15.0, 1.5)), np.radians(np.arange(-50.0, 50.5, 1.5)),
+                         indexing="ij")
+    directions = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=-1).reshape(-1, 3)
+    scans = []
+    for x, y, yaw in [(0.0, 0.0, 0.0), (0.6, 0.3, 0.2), (1.3, -0.4, -0.3), (2.0, 0.1, 0.1), (2.2, -1.5, 0.6),
+                      (1.0, 1.2, -0.8)]:
+        rotation = np.array([[math.cos(yaw), -math.sin(yaw), 0.0], [math.sin(yaw), math.cos(yaw), 0.0],
+                             [0.0, 0.0, 1.0]])
+        rotated = directions @ rotation.T
+        origin = np.array([x, y, 0.8 + height(np.array([x]), np.array([y]))[0]])
+        hits = cast(height, origin, rotated, step=0.004)
+        hit = np.isfinite(hits).all(axis=1)
+        scans.append((hits[hit], origin, origin + 8.0 * rotated[~hit]))
+    grid = GridSpec(origin=(-2.0, -4.5), resolution=0.125, shape=(70, 90))
+
+    def build(cross):
+        tm = TerrainMap(grid)
+        if not cross:  # every block's bound infinite: no ray can cross a block whole
+            tm._upper_blocks = lambda: np.full_like(TerrainMap._upper_blocks(tm), np.inf)
+        for points, origin, misses in scans[:3]:
+            tm.integrate(points, origin, misses=misses)
+        tm.recentre(2.3, -0.2)
+        other = TerrainMap(tm.grid)
+        if not cross:
+            other._upper_blocks = tm._upper_blocks
+        for points, origin, misses in scans[3:5]:
+            other.integrate(points, origin, misses=misses)
+        tm.merge(other)
+        points, origin, misses = scans[5]
+        tm.integrate(points, origin, misses=misses)
+        return tm
+
+    crossing, cell_by_cell = build(True), build(False)
+    swept = np.isfinite(cell_by_cell.upper)
+    assert swept.sum() > 2000
+    np.testing.assert_array_equal(np.isfinite(crossing.upper), swept)
+    np.testing.assert_allclose(crossing.upper[swept], cell_by_cell.upper[swept], rtol=0, atol=1e-12)
+
+
+def test_a_rising_ray_lowers_the_cells_of_a_block_whose_bound_lies_between_its_heights_in_and_out():
+    # every cell swept at 2 m first; then a ray rising from 1 m to 3 m crosses 2 m inside a block, so that
+    # block's bound (2 m) lies between the ray's height where it enters the block and where it leaves it
+    grid = GridSpec(origin=(0.0, 0.0), resolution=0.125, shape=(16, 48))
+    tm = TerrainMap(grid)
+    for y in (np.arange(16) + 0.5) * 0.125:
+        tm.integrate(np.empty((0, 3)), [0.0, y, 2.0], misses=np.array([[6.5, y, 2.0]]))
+    assert np.all(tm.upper == 2.0)
+    origin, end = np.array([0.05, 1.0, 1.0]), np.array([6.5, 1.06, 3.2])
+    tm.integrate(np.empty((0, 3)), origin, misses=end[None])
+    t = np.linspace(0.0, 1.0, 400_001)
+    ray = origin + t[:, None] * (end - origin)
+    row, col, inside = grid.world_to_cell(ray[:, 0], ray[:, 1])
+    expected = np.full(grid.size, 2.0)
+    np.minimum.at(expected, (row * grid.cols + col)[inside], ray[inside, 2])
+    assert (expected < 2.0 - 0.1).sum() >= 10
+    np.testing.assert_allclose(tm.upper, expected, rtol=0, atol=2e-5)

@@ -146,25 +146,14 @@ def integrate_kernel(points, origins, point_line, x0, y0, resolution, rows, cols
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _clip_axis(o, d, lower, upper, t0, t1):
-    """(t0, t1) narrowed to where o + t·d lies in [lower, upper) on one axis; an empty interval (t0 ≥ t1) when a
-    ray parallel to the axis lies outside."""
+def _clip_axis(o, d, inv_d, lower, upper, t0, t1):
+    """(t0, t1) narrowed to where o + t·d lies in [lower, upper) on one axis (``inv_d`` = 1/d); an empty interval
+    (t0 ≥ t1) when a ray parallel to the axis lies outside."""
     if d == 0.0:
         return (t0, t1) if lower <= o < upper else (1.0, 0.0)
-    a = (lower - o) / d
-    b = (upper - o) / d
+    a = (lower - o) * inv_d
+    b = (upper - o) * inv_d
     return max(t0, min(a, b)), min(t1, max(a, b))
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _axis_steps(o, d, index, lower, resolution):
-    """One axis of the grid walk: (cell step, t at the next cell border, t per cell) of o + t·d from cell
-    ``index``."""
-    if d > 0.0:
-        return 1, (lower + (index + 1) * resolution - o) / d, resolution / d
-    if d < 0.0:
-        return -1, (lower + index * resolution - o) / d, -resolution / d
-    return 0, math.inf, math.inf
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -178,16 +167,98 @@ def _cell_at(x, y, dx, dy, x0, y0, inv, rows, cols, toward):
     return min(max(col, 0), cols - 1), min(max(row, 0), rows - 1)
 
 
+#: Side of the blocks of cells (a power of two, 2 ** BLOCK_SHIFT) over which the walk keeps the highest upper bound.
+BLOCK_SHIFT = 3
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def walk_kernel(origins, ray_line, ends, hits, x0, y0, resolution, rows, cols, upper):
+def block_max_kernel(upper, rows, cols, out):
+    """``out[b]``: the highest upper bound in block b of 2 ** BLOCK_SHIFT × 2 ** BLOCK_SHIFT cells (blocks
+    row-major, the last row and column of blocks cut by the grid's edge)."""
+    block_cols = (cols + (1 << BLOCK_SHIFT) - 1) >> BLOCK_SHIFT
+    out[:] = -math.inf
+    for r in range(rows):
+        base = (r >> BLOCK_SHIFT) * block_cols
+        for c in range(cols):
+            b = base + (c >> BLOCK_SHIFT)
+            v = upper[r * cols + c]
+            if v > out[b]:
+                out[b] = v
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _refresh_blocks(upper, rows, cols, block_max, touched, n_touched):
+    """Recompute the highest upper bound of the ``n_touched`` blocks listed in ``touched`` (their cells may
+    have been lowered)."""
+    block_cols = (cols + (1 << BLOCK_SHIFT) - 1) >> BLOCK_SHIFT
+    side = 1 << BLOCK_SHIFT
+    for j in range(n_touched):
+        b = touched[j]
+        br = b // block_cols
+        bc = b - br * block_cols
+        high = -math.inf
+        for r in range(br * side, min((br + 1) * side, rows)):
+            for c in range(bc * side, min((bc + 1) * side, cols)):
+                v = upper[r * cols + c]
+                if v > high:
+                    high = v
+        block_max[b] = high
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _toward(last, current, step):
+    """The last index of a walk's axis, never behind the first in the walk's direction: a ray that runs along a
+    cell border can have its two ends' cells on either side of it, and the walk must only go forward."""
+    if step > 0:
+        return max(last, current)
+    if step < 0:
+        return min(last, current)
+    return current
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _border_t(origin, inv_d, lower, index, step, size):
+    """t at the border a ray (origin + t·d, ``inv_d`` = 1/d) crosses next leaving cell ``index`` of ``size`` along
+    one axis, in the direction ``step``; inf when the ray does not move along it."""
+    if step > 0:
+        return (lower + (index + 1) * size - origin) * inv_d
+    if step < 0:
+        return (lower + index * size - origin) * inv_d
+    return math.inf
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _entry_index(coordinate, lower, inv, current_low, current_high, last, step):
+    """The cell index of ``coordinate`` on the axis a ray did not enter a block by, held inside the block
+    (current_low … current_high) and not past the last cell in the walk's direction (round-off at a corner)."""
+    index = int(math.floor((coordinate - lower) * inv))
+    index = min(max(index, current_low), current_high)
+    return min(index, last) if step > 0 else max(index, last) if step < 0 else index
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def walk_kernel(origins, ray_line, ends, hits, x0, y0, resolution, rows, cols, upper, block_max):
     """Walk each ray ``origins[ray_line[i]]`` → ``ends[i]`` through the grid (Amanatides & Woo) and lower
     each cell's upper bound to the lowest height the ray has over it. A ray that ended on a surface
     (``hits``) leaves the cell it ended in alone: that cell is seen, not passed over. Returns the number of
-    cell visits."""
+    cell visits (every cell a ray crossed, jumped over or not).
+
+    ``block_max`` holds, for each block of 2 ** BLOCK_SHIFT cells a side, a bound at or above the highest upper
+    bound among its cells (:func:`block_max_kernel`). The ray is walked block by block (the same walk on the
+    coarse grid); where its lowest height inside a block is no lower than the block's bound, it cannot lower
+    any of the block's cells and goes on to the next block. Only the other blocks are walked cell by cell, and
+    get their bound recomputed at the end. In a map that has seen the ground before, most of a ray's length
+    runs high over cells whose bounds lower rays already set, so most of it is crossed block by block."""
     visits = 0
     x1 = x0 + cols * resolution
     y1 = y0 + rows * resolution
     inv = 1.0 / resolution
+    side = 1 << BLOCK_SHIFT
+    block_cols = (cols + side - 1) >> BLOCK_SHIFT
+    block_side = side * resolution
+    touched = np.empty(block_max.shape[0], np.int64)
+    marked = np.zeros(block_max.shape[0], np.bool_)
+    n_touched = 0
     for i in range(ends.shape[0]):
         o = ray_line[i]
         ox = origins[o, 0]
@@ -198,41 +269,107 @@ def walk_kernel(origins, ray_line, ends, hits, x0, y0, resolution, rows, cols, u
         dz = ends[i, 2] - oz
         if not (math.isfinite(dx) and math.isfinite(dy) and math.isfinite(dz)):
             continue
+        # one reciprocal per axis: a ray's setup is a good part of its cost once most blocks are crossed whole
+        inv_dx = 1.0 / dx if dx != 0.0 else math.inf
+        inv_dy = 1.0 / dy if dy != 0.0 else math.inf
         # clip t ∈ [0, 1] to the grid's rectangle (Liang–Barsky), one axis at a time
-        t0, t1 = _clip_axis(ox, dx, x0, x1, 0.0, 1.0)
-        t0, t1 = _clip_axis(oy, dy, y0, y1, t0, t1)
+        t0, t1 = _clip_axis(ox, dx, inv_dx, x0, x1, 0.0, 1.0)
+        t0, t1 = _clip_axis(oy, dy, inv_dy, y0, y1, t0, t1)
         if t0 >= t1:
             continue
         col, row = _cell_at(ox + t0 * dx, oy + t0 * dy, dx, dy, x0, y0, inv, rows, cols, 1)
         last_col, last_row = _cell_at(ox + t1 * dx, oy + t1 * dy, dx, dy, x0, y0, inv, rows, cols, -1)
-        # a 4-connected walk crosses exactly this many cells, so the loop needs no bounds tests
-        n = abs(last_col - col) + abs(last_row - row) + 1
-        # a ray that ended on a surface inside the grid leaves its last cell, the one it ended in, alone
-        walked = n - 1 if hits[i] and t1 >= 1.0 else n
-        step_c, t_next_x, t_delta_x = _axis_steps(ox, dx, col, x0, resolution)
-        step_r, t_next_y, t_delta_y = _axis_steps(oy, dy, row, y0, resolution)
-        k = row * cols + col
-        row_step = step_r * cols
-        t = t0
-        rising = dz >= 0.0
+        step_c = 1 if dx > 0.0 else -1 if dx < 0.0 else 0
+        step_r = 1 if dy > 0.0 else -1 if dy < 0.0 else 0
+        t_next_x = _border_t(ox, inv_dx, x0, col, step_c, resolution)
+        t_next_y = _border_t(oy, inv_dy, y0, row, step_r, resolution)
+        t_delta_x = resolution * abs(inv_dx)
+        t_delta_y = resolution * abs(inv_dy)
+        last_col = _toward(last_col, col, step_c)
+        last_row = _toward(last_row, row, step_r)
+        # a 4-connected walk crosses exactly this many cells, so the loop needs no bounds tests; a ray that
+        # ended on a surface inside the grid leaves its last cell, the one it ended in, alone
+        skip_last = 1 if hits[i] and t1 >= 1.0 else 0
+        walked = abs(last_col - col) + abs(last_row - row) + 1 - skip_last
+        if walked <= 0:
+            continue
         visits += walked
-        for _ in range(walked):
-            # the ray leaves this cell at its next border, or at t1 in the last cell (its borders lie beyond)
-            t_out = min(t_next_x, t_next_y, t1)
-            low = oz + (t if rising else t_out) * dz
-            bound = upper[k]
-            upper[k] = low if low < bound else bound
-            t = t_out
-            # step along x when its border comes first, but never past the last column (nor, so, past the last
-            # row): round-off at a corner cannot walk the ray out of its box, or out of the grid. Selects, not
-            # branches: which border comes first is a coin toss on a diagonal ray, and a mispredicted branch
-            # costs more than the cell's whole update
-            along_x = ((t_next_x < t_next_y) & (col != last_col)) | (row == last_row)
-            col = col + step_c if along_x else col
-            row = row if along_x else row + step_r
-            k = k + (step_c if along_x else row_step)
-            t_next_x = t_next_x + t_delta_x if along_x else t_next_x
-            t_next_y = t_next_y if along_x else t_next_y + t_delta_y
+        row_step = step_r * cols
+        rising = dz >= 0.0
+        last_bc = last_col >> BLOCK_SHIFT
+        last_br = last_row >> BLOCK_SHIFT
+        bc = col >> BLOCK_SHIFT
+        br = row >> BLOCK_SHIFT
+        t_bx = _border_t(ox, inv_dx, x0, bc, step_c, block_side)
+        t_by = _border_t(oy, inv_dy, y0, br, step_r, block_side)
+        t_delta_bx = side * t_delta_x
+        t_delta_by = side * t_delta_y
+        t = t0
+        k = row * cols + col
+        on_cell = True  # col, row, k and t_next_* are the cell the ray is in at t
+        entered_x = True
+        while True:
+            # block by block while the ray cannot lower a cell of the block: on to the next block, along the
+            # axis whose border comes first, never past the last block's column or row (selects, as below)
+            while bc != last_bc or br != last_br:
+                if oz + (t if rising else min(t_bx, t_by)) * dz < block_max[br * block_cols + bc]:
+                    break
+                entered_x = ((t_bx < t_by) & (bc != last_bc)) | (br == last_br)
+                t = t_bx if entered_x else t_by
+                bc = bc + step_c if entered_x else bc
+                br = br if entered_x else br + step_r
+                t_bx = t_bx + t_delta_bx if entered_x else t_bx
+                t_by = t_by if entered_x else t_by + t_delta_by
+                on_cell = False
+            b = br * block_cols + bc
+            if not on_cell:
+                # the cell the ray enters the block by
+                if entered_x:
+                    col = bc * side if step_c > 0 else min((bc + 1) * side, cols) - 1
+                    row = _entry_index(oy + t * dy, y0, inv, br * side, min((br + 1) * side, rows) - 1, last_row,
+                                       step_r)
+                else:
+                    row = br * side if step_r > 0 else min((br + 1) * side, rows) - 1
+                    col = _entry_index(ox + t * dx, x0, inv, bc * side, min((bc + 1) * side, cols) - 1, last_col,
+                                       step_c)
+                t_next_x = _border_t(ox, inv_dx, x0, col, step_c, resolution)
+                t_next_y = _border_t(oy, inv_dy, y0, row, step_r, resolution)
+                k = row * cols + col
+            if not marked[b]:
+                marked[b] = True
+                touched[n_touched] = b
+                n_touched += 1
+            remaining = abs(last_col - col) + abs(last_row - row) + 1 - skip_last
+            while remaining > 0:
+                # the ray leaves this cell at its next border, or at t1 in the last cell (its borders lie
+                # beyond)
+                t_out = min(t_next_x, t_next_y, t1)
+                low = oz + (t if rising else t_out) * dz
+                bound = upper[k]
+                upper[k] = low if low < bound else bound
+                t = t_out
+                remaining -= 1
+                # step along x when its border comes first, but never past the last column (nor, so, past the
+                # last row): round-off at a corner cannot walk the ray out of its box, or out of the grid.
+                # Selects, not branches: which border comes first is a coin toss on a diagonal ray, and a
+                # mispredicted branch costs more than the cell's whole update
+                along_x = ((t_next_x < t_next_y) & (col != last_col)) | (row == last_row)
+                col = col + step_c if along_x else col
+                row = row if along_x else row + step_r
+                k = k + (step_c if along_x else row_step)
+                t_next_x = t_next_x + t_delta_x if along_x else t_next_x
+                t_next_y = t_next_y if along_x else t_next_y + t_delta_y
+                if (col >> BLOCK_SHIFT) != bc or (row >> BLOCK_SHIFT) != br:
+                    break
+            if remaining <= 0:
+                break
+            # the walk stepped into the next block, on a known cell
+            on_cell = True
+            bc = col >> BLOCK_SHIFT
+            br = row >> BLOCK_SHIFT
+            t_bx = _border_t(ox, inv_dx, x0, bc, step_c, block_side)
+            t_by = _border_t(oy, inv_dy, y0, br, step_r, block_side)
+    _refresh_blocks(upper, rows, cols, block_max, touched, n_touched)
     return visits
 
 

@@ -34,6 +34,8 @@ from ..grid import MAX_CELLS, WORLD_MAP_BYTES_PER_CELL, GridSpec, as_points, che
 from ..rangeimage import RangeImage, Reason, sensor_rays
 from ..rover import K10, RoverProfile
 from ._kernels import (
+    BLOCK_SHIFT,
+    block_max_kernel,
     depression_kernel,
     extend_box_kernel,
     image_rays_kernel,
@@ -161,6 +163,8 @@ class TerrainMap:
         self.scans = 0
         self._reset_scratch()
         self._changed: tuple[int, int, int, int] | None = None
+        self._blocks: np.ndarray | None = None
+        self._blocks_of: np.ndarray | None = None
 
     # ------------------------------------------------------------------------------------------ changes
     def _mark_changed(self, r0: int, r1: int, c0: int, c1: int) -> None:
@@ -325,15 +329,28 @@ class TerrainMap:
             max_obstacle_height=self.max_obstacle_height,
             sensor_height=np.nan if self.sensor_height is None else self.sensor_height)
         self._mark_box(box)
+        blocks = self._upper_blocks()
         visits = walk_kernel(origins, point_line, points, np.ones(len(points), np.bool_), g.origin[0],
-                             g.origin[1], g.resolution, g.rows, g.cols, self.upper)
+                             g.origin[1], g.resolution, g.rows, g.cols, self.upper, blocks)
         if len(far):
             visits += walk_kernel(origins, far_line, far, np.zeros(len(far), np.bool_), g.origin[0], g.origin[1],
-                                  g.resolution, g.rows, g.cols, self.upper)
+                                  g.resolution, g.rows, g.cols, self.upper, blocks)
         self.scans += 1
         return Integration(points=len(points), fused=int(fused), dropped_nonfinite=int(dropped),
                            outside=int(outside), overhang=int(above), rays=int(finite) + len(far),
                            cell_visits=int(visits), seconds=time.perf_counter() - start)
+
+    def _upper_blocks(self) -> np.ndarray:
+        """The highest upper bound of each block of cells, which lets the walk jump over blocks a ray cannot
+        lower. The walk only lowers bounds and keeps the blocks it lowered exact; anything else that replaces
+        ``upper`` (a merge, a copy, a move, a load) makes a new array, and the blocks are computed afresh."""
+        if self._blocks_of is not self.upper:
+            g = self.grid
+            side = 1 << BLOCK_SHIFT
+            blocks = np.empty(((g.rows + side - 1) // side) * ((g.cols + side - 1) // side))
+            block_max_kernel(self.upper, g.rows, g.cols, blocks)
+            self._blocks, self._blocks_of = blocks, self.upper
+        return self._blocks
 
     def _origins(self, origin, n: int, what: str) -> tuple[np.ndarray, np.ndarray]:
         """(origins, the origin row of each of the n rays): one row for a single origin, n for one per ray."""
@@ -450,7 +467,7 @@ class TerrainMap:
     # A map travels between processes (Dask workers) without its per-scan scratch arrays, half its memory.
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
-        for name in ("_stamp", "_scan_low", "_ground_stamp", "_ground", "_scan_id"):
+        for name in ("_stamp", "_scan_low", "_ground_stamp", "_ground", "_scan_id", "_blocks", "_blocks_of"):
             state.pop(name, None)
         return state
 
@@ -458,6 +475,7 @@ class TerrainMap:
         self.__dict__.update(state)
         self._reset_scratch()
         self.__dict__.setdefault("_changed", None)
+        self._blocks = self._blocks_of = None
 
     # ------------------------------------------------------------------------------------------ output
     def stats(self) -> GridStats:
