@@ -9,7 +9,7 @@ set the earlier shipped models used, and ``multiscale_features`` (the same at th
 10, 25 and 50 nearest neighbours, with the density and local dimension per radius), the shipped models' set now.
 The learners: ``default_file_classifier()`` (SaliencyGMMClassifier, diagonal covariances, BIC), the
 paper-faithful Vandapel method, and BoostedTerrainClassifier (the shipped models' recipe, ``POINT_MODEL_PARAMS``:
-classes balanced, 60 rounds of 63-leaf trees, fitted on a seeded subsample of at most 150,000 of the nine
+classes balanced, 20 rounds of 255-leaf trees, fitted on a seeded subsample of at most 150,000 of the nine
 training files' points). Per-class F1 and macro-F1 are over all
 ten test files' points together; points with too few neighbours for a feature are predicted unknown by the GMM
 and count as errors (the trees route an undefined feature). Both groupings: Vandapel's three classes and Munoz
@@ -62,15 +62,22 @@ def _spread(row) -> str:
     return f" ({low:.3f}–{high:.3f})" if row["runs"] > 1 else ""
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def oakland_files(argv, description: str, block: str) -> tuple[list, list[Path]]:
+    """(argv, the part-2 files) of an Oakland experiment's command line (``--data``), after checking that the
+    results file holds the experiment's generated block."""
+    parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "oakland"))
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
-    require_markers(RESULTS, BLOCK)
+    require_markers(RESULTS, block)
     files = sorted(Path(args.data).glob("*.xyz_label_conf"))
     if len(files) < 2:
         raise SystemExit(f"{args.data}: need at least two .xyz_label_conf files, found {len(files)}")
+    return argv, files
+
+
+def main(argv=None) -> int:
+    argv, files = oakland_files(argv, __doc__.splitlines()[0], BLOCK)
     clouds = [read_points(f) for f in files]
     rows, best = [], {}
     for set_name, make, scales, neighbours, learners in FEATURE_SETS:

@@ -5,7 +5,7 @@
 One BoostedTerrainClassifier per grouping (``oakland-3class``, ``oakland-5class``): ``multiscale_features`` of
 each file's own points (radii 0.5, 1 and 2 m and the 10, 25 and 50 nearest neighbours: level with the 1/2/4 m
 saliency set leave-one-file-out, in a third of the trees) and the recipe ``POINT_MODEL_PARAMS`` (classes
-balanced, 60 rounds of 63-leaf trees), fitted on a seeded subsample of at most 300,000 of the ten files' labelled
+balanced, 20 rounds of 255-leaf trees), fitted on a seeded subsample of at most 300,000 of the ten files' labelled
 points (the leave-one-file-out figures of experiments/oakland_classifier.py use the same recipe on nine files and
 150,000 points).
 Writes terrain_rl/classify/models/oakland-3class.npz and oakland-5class.npz, loadable as

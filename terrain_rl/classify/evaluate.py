@@ -266,11 +266,12 @@ def evaluate_files(train_paths, test_paths, mapping: LabelMapping, *, classifier
 
 
 #: The boosted point models' recipe (the shipped Oakland models, their leave-one-file-out figures, and
-#: ``evaluate --model boosted``): classes balanced, so wires weigh as much as roads; 60 rounds of 63-leaf trees at
-#: a learning rate of 0.15, which scored as 100 rounds of 31-leaf trees did leave-one-file-out (three-class
-#: macro-F1 0.831 against 0.834, one subsample draw; draws move it by ±0.1) in 60 % of the trees a prediction
-#: walks.
-POINT_MODEL_PARAMS = {"max_iter": 60, "max_leaf_nodes": 63, "learning_rate": 0.15, "class_weight": "balanced"}
+#: ``evaluate --model boosted``): classes balanced, so wires weigh as much as roads; 20 rounds of 255-leaf trees at
+#: a learning rate of 0.3. Chosen by experiments/oakland_tree_shapes.py (three classes, leave one file out, the same
+#: two training draws for each shape): macro-F1 0.819 and 0.812 against 0.733 and 0.728 for the 60 rounds of 63-leaf
+#: trees before, in a third of the trees (60 for three classes), 1.5x as fast to predict; 12 rounds of 511 leaves
+#: were faster still and scored 0.814 and 0.797.
+POINT_MODEL_PARAMS = {"max_iter": 20, "max_leaf_nodes": 255, "learning_rate": 0.3, "class_weight": "balanced"}
 
 
 def file_classifier(model: str = "gmm", random_state: int = 0):
