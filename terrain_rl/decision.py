@@ -163,6 +163,13 @@ class ThresholdBaseline:
                 tilted = features["surface_slope"] > self.slope_threshold
         return continuity, steep, tilted
 
+    def slope_layers(self, features: dict[str, np.ndarray], tilted: np.ndarray) -> dict[str, np.ndarray]:
+        """``{"hazard_slope": …}`` (1/0, NaN where the slope is unknown) for a method with a slope limit, else
+        ``{}``: the decision layer of ``tilted`` from :meth:`geometric_hazards`."""
+        if self.slope_threshold is None:
+            return {}
+        return {"hazard_slope": np.where(np.isfinite(features["surface_slope"]), tilted, np.nan)}
+
     def decide(self, features: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         continuity, steep, tilted = self.geometric_hazards(features)
         roughness = features["roughness"]
@@ -178,10 +185,7 @@ class ThresholdBaseline:
         passable[steep | tilted] = 0.0
         cost = np.where(passable == 1.0, normalized, np.nan)
         cost[passable == 0.0] = 1.0
-        extra = {}
-        if self.slope_threshold is not None:
-            extra["hazard_slope"] = np.where(np.isfinite(features["surface_slope"]), tilted, np.nan)
-        return {**extra,
+        return {**self.slope_layers(features, tilted),
             "roughness_normalized": normalized,
             "hazard_continuity": np.where(np.isfinite(continuity), steep, np.nan),
             "hazard_roughness": np.where(candidates, rough, np.nan),

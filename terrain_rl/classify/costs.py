@@ -191,8 +191,7 @@ class ClassifierCostMethod:
             height, steep, tilted = self.geometry.geometric_hazards(features)
             continuity, step = np.asarray(height, dtype=float).ravel(), np.asarray(steep).ravel()
             lethal = step | np.asarray(tilted).ravel()
-            if self.geometry.slope_threshold is not None:
-                extra["hazard_slope"] = np.where(np.isfinite(features["surface_slope"]), tilted, np.nan)
+            extra = self.geometry.slope_layers(features, tilted)
         passable = np.full(n, np.nan)
         passable[valid] = np.where(hazard_class[valid] == 1, 0.0, 1.0)
         passable[lethal] = 0.0

@@ -171,19 +171,17 @@ def _cell_at(x, y, dx, dy, x0, y0, inv, rows, cols, toward):
 BLOCK_SHIFT = 3
 
 
+def block_count(rows: int, cols: int) -> int:
+    """How many blocks of 2 ** BLOCK_SHIFT × 2 ** BLOCK_SHIFT cells cover a grid of rows × cols (the last row and
+    column of blocks cut by the grid's edge)."""
+    side = 1 << BLOCK_SHIFT
+    return ((rows + side - 1) // side) * ((cols + side - 1) // side)
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def block_max_kernel(upper, rows, cols, out):
-    """``out[b]``: the highest upper bound in block b of 2 ** BLOCK_SHIFT × 2 ** BLOCK_SHIFT cells (blocks
-    row-major, the last row and column of blocks cut by the grid's edge)."""
-    block_cols = (cols + (1 << BLOCK_SHIFT) - 1) >> BLOCK_SHIFT
-    out[:] = -math.inf
-    for r in range(rows):
-        base = (r >> BLOCK_SHIFT) * block_cols
-        for c in range(cols):
-            b = base + (c >> BLOCK_SHIFT)
-            v = upper[r * cols + c]
-            if v > out[b]:
-                out[b] = v
+    """``out[b]``: the highest upper bound in block b (blocks row-major, :func:`block_count` of them)."""
+    _refresh_blocks(upper, rows, cols, out, np.arange(out.shape[0]), out.shape[0])
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")

@@ -34,7 +34,7 @@ from ..grid import MAX_CELLS, WORLD_MAP_BYTES_PER_CELL, GridSpec, as_points, che
 from ..rangeimage import RangeImage, Reason, sensor_rays
 from ..rover import K10, RoverProfile
 from ._kernels import (
-    BLOCK_SHIFT,
+    block_count,
     block_max_kernel,
     depression_kernel,
     extend_box_kernel,
@@ -346,8 +346,7 @@ class TerrainMap:
         ``upper`` (a merge, a copy, a move, a load) makes a new array, and the blocks are computed afresh."""
         if self._blocks_of is not self.upper:
             g = self.grid
-            side = 1 << BLOCK_SHIFT
-            blocks = np.empty(((g.rows + side - 1) // side) * ((g.cols + side - 1) // side))
+            blocks = np.empty(block_count(g.rows, g.cols))
             block_max_kernel(self.upper, g.rows, g.cols, blocks)
             self._blocks, self._blocks_of = blocks, self.upper
         return self._blocks
