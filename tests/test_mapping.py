@@ -502,12 +502,14 @@ def test_crossing_blocks_whole_gives_the_cell_by_cell_walks_bounds_after_scans_a
             tm._upper_blocks = lambda: np.full_like(TerrainMap._upper_blocks(tm), np.inf)
         for points, origin, misses in scans[:3]:
             tm.integrate(points, origin, misses=misses)
-        tm.recentre(2.3, -0.2)
+        tm.recentre(2.3, -0.2)  # cells move and unseen ones enter: blocks of the old window no longer apply
+        points, origin, misses = scans[3]
+        tm.integrate(points, origin, misses=misses)
         other = TerrainMap(tm.grid)
         if not cross:
             other._upper_blocks = tm._upper_blocks
-        for points, origin, misses in scans[3:5]:
-            other.integrate(points, origin, misses=misses)
+        points, origin, misses = scans[4]
+        other.integrate(points, origin, misses=misses)
         tm.merge(other)
         points, origin, misses = scans[5]
         tm.integrate(points, origin, misses=misses)
@@ -537,3 +539,20 @@ def test_a_rising_ray_lowers_the_cells_of_a_block_whose_bound_lies_between_its_h
     np.minimum.at(expected, (row * grid.cols + col)[inside], ray[inside, 2])
     assert (expected < 2.0 - 0.1).sum() >= 10
     np.testing.assert_allclose(tm.upper, expected, rtol=0, atol=2e-5)
+
+
+def test_cells_a_recentre_brings_in_are_swept_by_the_next_ray_over_them():
+    # every cell swept low (0.5 m), then the window moves 2 m along x: its last 16 columns are new and unseen, and
+    # a ray at 1 m over the whole row must sweep them, though it lowers none of the cells that stayed
+    grid = GridSpec(origin=(0.0, 0.0), resolution=0.125, shape=(16, 48))
+    tm = TerrainMap(grid)
+    for y in (np.arange(16) + 0.5) * 0.125:
+        tm.integrate(np.empty((0, 3)), [-0.1, y, 0.5], misses=np.array([[6.5, y, 0.5]]))
+    assert np.all(tm.upper == 0.5)
+    tm.recentre(3.0 + 2.0, 1.0)
+    assert tm.grid.origin == (2.0, 0.0)
+    tm.integrate(np.empty((0, 3)), [2.01, 1.01, 1.0], misses=np.array([[8.5, 1.01, 1.0]]))
+    upper = tm.upper.reshape(grid.shape)
+    np.testing.assert_array_equal(upper[8, :32], 0.5)  # kept: the ray is higher
+    np.testing.assert_array_equal(upper[8, 32:], 1.0)  # brought in by the move, swept by the ray
+    assert np.isinf(upper[:8, 32:]).all() and np.isinf(upper[9:, 32:]).all()
