@@ -90,9 +90,8 @@ PLANTS = [
     Plant("the plane step without the plane", LAYERS,
           "residual = min(drop + gcx * dx + gcy * dy, drop + gnx * dx + gny * dy)",
           "residual = drop", MAPPING),
-    Plant("merge without the means' cross term", "terrain_rl/mapping/terrain_map.py",
-          "self.m2[:, j] + other.m2[:, j] + delta[:, a] * delta[:, b] * weight",
-          "self.m2[:, j] + other.m2[:, j]", MAPPING),
+    Plant("merge without the means' cross term", MAP_KERNELS,
+          "                    weight = fa * fb / n\n", "                    weight = 0.0\n", MAPPING),
     Plant("the sensed planner drives into undecided ground", "terrain_rl/envs/baselines.py",
           "if self.map == \"sensed\" and guard and env.sensed is not None and self._enters_unseen(bearing):",
           "if False:", ("tests/test_envs_scan_policy.py",)),
@@ -119,7 +118,9 @@ PLANTS = [
           "return PointCloud(points, fields, units)", ("tests/test_io_units.py",)),
     # issue 15's survey tiles, GeoTIFF and ROS exports
     Plant("a tile map's neighbour is dropped in the merge", "terrain_rl/mapping/terrain_map.py",
-          "    return out.merge(b.window(union) if union != b.grid else b)", "    return out", TILES),
+          "    out._fold_cells(b, dr - r0, dc - c0)\n", "", TILES),
+    Plant("a tile map that crossed Dask keeps the socket's read-only buffers", "terrain_rl/scale/_dask_wire.py",
+          "buffer = bytearray(view) if view.readonly else view", "buffer = view", TILES),
     Plant("survey points judged by the rover's overhang rule", "terrain_rl/mapping/terrain_map.py",
           "clearance=math.inf, height=math.inf,\n"
           "                                                    max_obstacle_height=math.inf,",

@@ -143,6 +143,33 @@ def test_a_map_sent_to_a_worker_keeps_its_statistics_and_can_fuse_again(rng):
     assert_same_statistics(copy, points)
 
 
+def test_a_tile_result_crosses_dask_as_frames_and_arrives_whole_and_fusable(tmp_path, rng):
+    from distributed.protocol import deserialize, serialize
+
+    from terrain_rl.mapping.terrain_map import STATISTICS
+    from terrain_rl.scale import _dask_wire  # noqa: F401  (registers the layout)
+
+    path = write_tiles(tmp_path, rng, layout=(1, 1), n=3000)[0]
+    points = read_points(path).points
+    grid = GridSpec.covering(points, cells=None, resolution=0.5)
+    sent = map_tile(path, grid)
+    sent.failed = (("elsewhere.las", "unreadable"),)
+    header, frames = serialize(sent, serializers=("dask",), on_error="raise")
+    assert len(frames) == len(STATISTICS)  # a frame per statistic, not one pickle of the map
+    got = deserialize(header, [bytes(f) for f in frames])  # as a socket delivers them: read-only
+    for field in ("tiles", "points", "fused", "outside", "dropped_nonfinite", "filtered", "failed", "crs"):
+        assert getattr(got, field) == getattr(sent, field), field
+    assert got.map.grid == sent.map.grid and got.map.scans == sent.map.scans
+    for name in STATISTICS:
+        np.testing.assert_array_equal(getattr(got.map, name), getattr(sent.map, name), err_msg=name)
+    more = surface(rng, 0, 0, 6, 500)
+    got.map.integrate_survey(more)  # read-only frames would refuse this
+    assert_same_statistics(got.map, np.concatenate([points, more]))
+    empty = deserialize(*serialize(type(sent)(None, tiles=0, failed=sent.failed), serializers=("dask",),
+                                   on_error="raise"))
+    assert empty.map is None and empty.failed == sent.failed
+
+
 # ------------------------------------------------------------------------------ map_tiles
 def test_tile_bounds_come_from_the_las_header(tmp_path, rng):
     path = write_tiles(tmp_path, rng, layout=(1, 1))[0]

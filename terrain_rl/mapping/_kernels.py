@@ -554,3 +554,51 @@ def depression_kernel(elevation, radius, out):
                 if math.isfinite(a) and math.isfinite(b):
                     depth = max(depth, min(a, b) - h)
             out[r, c] = depth
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def merge_cells_kernel(count, mean, m2, z_min, z_max, upper, overhead, overhang, cols, o_count, o_mean, o_m2,
+                       o_z_min, o_z_max, o_upper, o_overhead, o_overhang, o_rows, o_cols, r0, c0):
+    """Fold another map's cells into this one's (Chan's parallel update), the other's cell (i, j) being this
+    map's cell (r0 + i, c0 + j): one pass over the other's window, no temporaries of either map's size. The
+    arithmetic is TerrainMap.merge's expression for expression, so a merged map does not depend on which of
+    the two windows held it."""
+    for i in range(o_rows):
+        for j in range(o_cols):
+            s = i * o_cols + j
+            d = (r0 + i) * cols + c0 + j
+            nb = o_count[s]
+            if nb > 0:
+                na = count[d]
+                if na == 0:
+                    for k in range(3):
+                        mean[d, k] = o_mean[s, k]
+                    for k in range(6):
+                        m2[d, k] = o_m2[s, k]
+                else:
+                    fa = float(na)
+                    fb = float(nb)
+                    n = fa + fb
+                    weight = fa * fb / n
+                    share = fb / n
+                    dx = o_mean[s, 0] - mean[d, 0]
+                    dy = o_mean[s, 1] - mean[d, 1]
+                    dz = o_mean[s, 2] - mean[d, 2]
+                    m2[d, 0] = m2[d, 0] + o_m2[s, 0] + dx * dx * weight
+                    m2[d, 1] = m2[d, 1] + o_m2[s, 1] + dx * dy * weight
+                    m2[d, 2] = m2[d, 2] + o_m2[s, 2] + dx * dz * weight
+                    m2[d, 3] = m2[d, 3] + o_m2[s, 3] + dy * dy * weight
+                    m2[d, 4] = m2[d, 4] + o_m2[s, 4] + dy * dz * weight
+                    m2[d, 5] = m2[d, 5] + o_m2[s, 5] + dz * dz * weight
+                    mean[d, 0] = mean[d, 0] + dx * share
+                    mean[d, 1] = mean[d, 1] + dy * share
+                    mean[d, 2] = mean[d, 2] + dz * share
+                count[d] = na + nb
+            if o_z_min[s] < z_min[d]:
+                z_min[d] = o_z_min[s]
+            if o_z_max[s] > z_max[d]:
+                z_max[d] = o_z_max[s]
+            if o_upper[s] < upper[d]:
+                upper[d] = o_upper[s]
+            overhead[d] += o_overhead[s]
+            overhang[d] += o_overhang[s]

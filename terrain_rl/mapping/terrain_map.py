@@ -40,6 +40,7 @@ from ._kernels import (
     extend_box_kernel,
     image_rays_kernel,
     integrate_kernel,
+    merge_cells_kernel,
     negative_obstacle_kernel,
     reaches_kernel,
     walk_kernel,
@@ -343,7 +344,8 @@ class TerrainMap:
     def _upper_blocks(self) -> np.ndarray:
         """The highest upper bound of each block of cells, which lets the walk jump over blocks a ray cannot
         lower. The walk only lowers bounds and keeps the blocks it lowered exact; anything else that replaces
-        ``upper`` (a merge, a copy, a move, a load) makes a new array, and the blocks are computed afresh."""
+        ``upper`` (a copy, a move, a load) makes a new array, a merge lowers it in place and drops the blocks,
+        and they are computed afresh."""
         if self._blocks_of is not self.upper:
             g = self.grid
             blocks = np.empty(block_count(g.rows, g.cols))
@@ -382,29 +384,19 @@ class TerrainMap:
         if other.grid != self.grid:
             raise InputError(f"cannot merge maps on different grids: {self.grid} and {other.grid}; build the "
                              "maps on one shared GridSpec (same origin, resolution and shape)")
-        na = self.count.astype(np.float64)
-        nb = other.count.astype(np.float64)
-        n = na + nb
-        both = (na > 0) & (nb > 0)
-        only_b = (na == 0) & (nb > 0)
-        delta = other.mean - self.mean
-        with np.errstate(invalid="ignore", divide="ignore"):
-            weight = np.where(both, na * nb / n, 0.0)
-            share = np.where(both, nb / n, 0.0)
-        pairs = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
-        for j, (a, b) in enumerate(pairs):
-            self.m2[:, j] = np.where(only_b, other.m2[:, j],
-                                     self.m2[:, j] + other.m2[:, j] + delta[:, a] * delta[:, b] * weight)
-        self.mean = np.where(only_b[:, None], other.mean, self.mean + delta * share[:, None])
-        self.count = self.count + other.count
-        self.z_min = np.minimum(self.z_min, other.z_min)
-        self.z_max = np.maximum(self.z_max, other.z_max)
-        self.upper = np.minimum(self.upper, other.upper)
-        self.overhead = self.overhead + other.overhead
-        self.overhang = self.overhang + other.overhang
+        self._fold_cells(other, 0, 0)
         self.scans += other.scans
         self._mark_all_changed()
         return self
+
+    def _fold_cells(self, other: TerrainMap, r0: int, c0: int) -> None:
+        """Fold ``other``'s statistics into this map's cells, its cell (0, 0) being this map's (r0, c0) (its
+        window inside this one's, on the same lattice)."""
+        rows, cols = other.grid.shape
+        merge_cells_kernel(self.count, self.mean, self.m2, self.z_min, self.z_max, self.upper, self.overhead,
+                           self.overhang, self.grid.cols, other.count, other.mean, other.m2, other.z_min,
+                           other.z_max, other.upper, other.overhead, other.overhang, rows, cols, r0, c0)
+        self._blocks = self._blocks_of = None  # upper was lowered in place: the walk's block bounds are stale
 
     def copy(self) -> TerrainMap:
         out = TerrainMap(self.grid, self.rover, max_obstacle_height=self.max_obstacle_height,
@@ -438,7 +430,10 @@ class TerrainMap:
         of cells apart): the cells the two windows share keep their statistics exactly, the rest start empty.
         Tile maps are built on their own small windows and joined with :func:`merge_windows`."""
         shift_r, shift_c = lattice_offset(self.grid, grid)
-        out = self.copy()
+        # a shallow twin: _move_to lays fresh arrays and only reads the ones it replaces, so this map's are
+        # read once, not copied first
+        out = object.__new__(TerrainMap)
+        out.__dict__.update(self.__dict__)
         out._move_to(grid, shift_r, shift_c)
         return out
 
@@ -707,4 +702,7 @@ def merge_windows(a: TerrainMap, b: TerrainMap) -> TerrainMap:
     union = GridSpec(origin=(a.grid.origin[0] + c0 * res, a.grid.origin[1] + r0 * res), resolution=res,
                      shape=(r1 - r0, c1 - c0))
     out = a.window(union) if union != a.grid else a.copy()
-    return out.merge(b.window(union) if union != b.grid else b)
+    out._fold_cells(b, dr - r0, dc - c0)
+    out.scans += b.scans
+    out._mark_all_changed()
+    return out

@@ -21,6 +21,7 @@ fault: it comes back as a failure naming the file and the reason, and :func:`map
 from __future__ import annotations
 
 import math
+import sys
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -272,6 +273,9 @@ def engine(client=None, workers: int | None = None, scheduler: str | None = None
         yield None, "one process", None
         return
     client, cluster, what = _client(client, workers, scheduler)
+    from ._dask_wire import TileFramesPlugin
+
+    client.register_plugin(TileFramesPlugin())  # idempotent: every worker, and any that joins or restarts
     dashboard = getattr(client, "dashboard_link", None)
     if on_dashboard is not None and dashboard:
         on_dashboard(dashboard)
@@ -354,3 +358,8 @@ def map_tiles(paths, grid: GridSpec | None = None, *, resolution: float | None =
         return TileMapping(survey_map, result.tiles, result.points, result.fused, result.outside,
                            result.dropped_nonfinite, result.filtered, failed, what, crs, dashboard,
                            time.perf_counter() - start)
+
+
+# A process that has Dask loaded (a worker unpickling a tile result's type) lays tile results out as frames too.
+if "distributed" in sys.modules:
+    from . import _dask_wire  # noqa: E402, F401
