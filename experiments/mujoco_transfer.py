@@ -8,7 +8,7 @@ scanner nodding one line per step from the chassis' true pose. Agents: the shipp
 (experiments/policies/ppo_rovergrid.npz, trained on the grid env only), the planner on the sensed map, and the
 planner on the ground truth (what the physics allows a good driver). Replaces the generated block
 ``mujoco-transfer`` of docs/results/transfer.md and of the README. Exits 1 if the policy's success in MuJoCo is
-below 90 % (issue 16's target for the grid env, here the bar for "it transfers").
+below 85 % (issue 16's target for RoverMujoco-v0, transferred or fine-tuned).
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ def main(argv=None) -> int:
         for path in (RESULTS, README):
             write_generated(path, BLOCK, text)
     return check_targets([Target("grid-trained policy's success in MuJoCo", table["policy"]["success_rate"] * 100,
-                                 ">=", 90.0, " %")])
+                                 ">=", 85.0, " %")])
 
 
 if __name__ == "__main__":

@@ -344,6 +344,36 @@ def test_mujoco_env_drives_and_senses_line_by_line():
     assert abs(math.remainder(env.yaw - yaw0, 2 * math.pi)) < 0.1
 
 
+def test_each_wheel_is_steered_along_its_contact_points_velocity_on_the_commanded_motion():
+    from terrain_rl.envs.rover_mujoco import wheel_commands
+    from terrain_rl.rover import K10
+
+    half_track, half_base = K10.width / 2 - min(0.08, K10.width / 6), K10.length / 2 - K10.wheel_radius
+    wheels = ((half_base, half_track), (half_base, -half_track), (-half_base, half_track), (-half_base, -half_track))
+    for v, omega in ((0.9, 0.0), (0.0, 1.0), (0.0, -1.0), (0.6, 0.5), (-0.3, 0.8)):
+        speeds, headings = wheel_commands(v, omega, K10, np.zeros(4))
+        assert np.all(np.abs(headings) <= math.pi / 2)
+        for (x, y), spin, heading in zip(wheels, speeds, headings, strict=True):
+            rolled = spin * K10.wheel_radius * np.array([math.cos(heading), math.sin(heading)])
+            np.testing.assert_allclose(rolled, (v - omega * y, omega * x), atol=1e-12)
+    # a wheel asked for no motion keeps the heading it has
+    _, kept = wheel_commands(0.0, 0.0, K10, np.array([0.1, -0.2, 0.3, -0.4]))
+    np.testing.assert_array_equal(kept, [0.1, -0.2, 0.3, -0.4])
+
+
+def test_the_physics_rover_turns_on_the_spot_at_the_commanded_rate():
+    # skid-steered, this rover turned on the spot at 4-20 % of the commanded rate (its tyres scrubbing sideways)
+    env = gym.make(MUJOCO_ID, terrain_seeds=FEW).unwrapped
+    for seed in (1, 3):
+        env.reset(seed=seed)
+        rates = []
+        for _ in range(25):
+            _, _, term, trunc, _ = env.step(np.array([-1.0, 1.0], np.float32))  # v = 0, ω = the rover's maximum
+            assert not term and not trunc
+            rates.append(env.omega)
+        assert np.mean(rates[5:]) > 0.8 * env.cfg.profile.max_turn_rate, (seed, np.round(rates, 2))
+
+
 def test_a_pinned_start_off_the_terrain_is_refused():
     env = RoverGridEnv(terrain_seeds=FEW)
     with pytest.raises(InputError, match="must lie on the terrain"):

@@ -22,27 +22,55 @@ TIP_ANGLE = math.radians(45.0)
 STUCK_STEPS = 20
 STUCK_SPEED = 0.3
 STUCK_DISTANCE = 0.1
+#: Index of the first steering servo in ``data.ctrl`` (after the four wheels and the tilt; ``sim.scene.ACTUATORS``).
+STEER_CTRL = 5
 #: Scenes kept per env (compiling one takes a few ms, but the LIDAR caster and contacts warm up per scene).
 SCENE_CACHE = 8
+
+
+def wheel_commands(v: float, omega: float, profile, headings_now) -> tuple[np.ndarray, np.ndarray]:
+    """(wheel angular velocities in rad/s, wheel headings in rad) that drive the chassis centre at ``v`` m/s and
+    turn it at ``omega`` rad/s, for the wheels in ``sim.scene.WHEELS`` order: each wheel steered along the velocity
+    its contact point has on the wanted motion, (v − ω·y, ω·x) from the centre. A heading beyond ±90° is turned
+    round and the wheel driven backwards, so no knuckle turns more than a quarter; a wheel asked for no motion
+    keeps its heading (``headings_now``) rather than swinging to an arbitrary one."""
+    half_track = profile.width / 2 - min(0.08, profile.width / 6)
+    half_base = profile.length / 2 - profile.wheel_radius
+    speeds, headings = np.zeros(4), np.array(headings_now, dtype=np.float64)
+    for k, (x, y) in enumerate(((half_base, half_track), (half_base, -half_track), (-half_base, half_track),
+                                (-half_base, -half_track))):
+        vx, vy = v - omega * y, omega * x
+        speed = math.hypot(vx, vy)
+        if speed < 1e-6:
+            continue
+        heading = math.atan2(vy, vx)
+        if heading > math.pi / 2:
+            heading, speed = heading - math.pi, -speed
+        elif heading < -math.pi / 2:
+            heading, speed = heading + math.pi, -speed
+        speeds[k], headings[k] = speed / profile.wheel_radius, heading
+    return speeds, headings
 
 
 class RoverMujocoEnv(RoverEnvBase):
     """Drive the simulator's MuJoCo rover (``sim.scene``) on the terrain's heightfield to a goal.
 
     ## Description
-    The terrain, the goal, the sensed map and the observation are those of ``TerrainRL/RoverGrid-v0``; the
-    motion is physics: a 100 kg K10-like rover with four velocity-servo wheels (skid steering) and a tilting
-    scanner on a free joint, MuJoCo at a 2 ms step, controlled at 10 Hz (50 physics steps per env step). The
-    scanner nods through the lines of the scan plan, **one simulated LMS200 line per step** at the tilt joint's
-    actual angle and the rover's pose of that step; when a sweep completes its points (world frame, each line
-    with its own pose) are fused into the sensed map with ``build_costmap``. The episode starts with a full scan
-    at rest. The simulated scanner casts from the chassis body's own frame as MuJoCo has it at that step (origin
-    on the ground below the mounting face), pitch and roll included: a rover tilted by a rock or a slope sees the
-    ground where a tilted scanner would.
+    The terrain, the goal, the sensed map and the observation are those of ``TerrainRL/RoverGrid-v0``; the motion is
+    physics: a 100 kg K10-like rover with four velocity-servo wheels, each steered (the K10's all-wheel steering),
+    and a tilting scanner on a free joint, MuJoCo at a 2 ms step, controlled at 10 Hz (50 physics steps per env
+    step). The scanner nods through the lines of the scan plan, **one simulated LMS200 line per step** at the tilt
+    joint's actual angle and the rover's pose of that step; when a sweep completes its points (world frame, each
+    line with its own pose) are fused into the sensed map with ``build_costmap``. The episode starts with a full
+    scan at rest. The simulated scanner casts from the chassis body's own frame as MuJoCo has it at that step
+    (origin on the ground below the mounting face), pitch and roll included: a rover tilted by a rock or a slope
+    sees the ground where a tilted scanner would.
 
     ## Action space
-    As ``RoverGrid-v0`` (continuous (speed, turn) or ``action_type="arcs"``); the (v, ω) command becomes wheel
-    angular velocities ``(v ∓ ω · track / 2) / wheel_radius`` for the left and right wheels.
+    As ``RoverGrid-v0`` (continuous (speed, turn) or ``action_type="arcs"``); the (v, ω) command becomes, for
+    each wheel, a heading and an angular velocity (:func:`wheel_commands`): the wheel steered along the velocity
+    its contact point has on that motion, so an arc, a straight run and a turn on the spot are all rolled, not
+    scrubbed.
 
     ## Observation space
     As ``RoverGrid-v0``: ``Dict(map=(3, H, W) uint8 [cost, lethal, unknown], goal=(3,), speed=(2,))`` with the
@@ -66,6 +94,9 @@ class RoverMujocoEnv(RoverEnvBase):
     ## Version history
     * v0: the first release. Until 2026-12-18 its scanner cast from a level frame at the rover's (x, y, yaw);
       it now casts from the chassis' true pose (no policy has been trained or evaluated on v0, so its id stays).
+      Until 2026-12-24 its wheels were fixed (skid steering): a turn on the spot reached 4–20 % of the commanded
+      rate, and the planner on the ground truth timed out in a third of the transfer episodes; the wheels are
+      now steered. Only the transfer table had been measured on the skid-steered rover, and it was measured again.
     """
 
     env_name = "TerrainRL/RoverMujoco-v0"
@@ -190,10 +221,9 @@ class RoverMujocoEnv(RoverEnvBase):
         p = self.cfg.profile
         scene = self.scene
         m, d = scene.model, scene.data
-        track = p.width - 2 * min(0.08, p.width / 6)
-        left = (v - w * track / 2.0) / p.wheel_radius
-        right = (v + w * track / 2.0) / p.wheel_radius
-        d.ctrl[0], d.ctrl[1], d.ctrl[2], d.ctrl[3] = left, right, left, right
+        speeds, headings = wheel_commands(v, w, p, d.ctrl[STEER_CTRL:STEER_CTRL + 4])
+        d.ctrl[:4] = speeds
+        d.ctrl[STEER_CTRL:STEER_CTRL + 4] = headings
         x_prev, y_prev = self.x, self.y
         n = int(round(self.cfg.dt / PHYSICS_DT))
         collided = False

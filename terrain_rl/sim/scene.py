@@ -9,17 +9,21 @@ the benchmarks code against them):
 * body ``rover`` with a free joint ``rover_root``. Its frame *is* the REP-103 base frame of the sensor
   geometry: origin on the ground below the front mounting face, x forward, y left, z up. The chassis is a box
   behind the face (x from −length to 0) with its underside ``clearance`` above the ground; four wheels on hinge
-  joints; a mast; and body ``lidar`` on hinge joint ``tilt`` about the lateral axis at the paper's pivot
+  joints, each on its own steering knuckle (a vertical hinge ``<wheel>_steer``: the K10's all-wheel steering); a
+  mast; and body ``lidar`` on hinge joint ``tilt`` about the lateral axis at the paper's pivot
   (``Mount().pivot``: 8.3 in forward of the face, 4.0 in below the 1 m top), positive = tilting up.
   Sites: ``base`` (base-frame origin), ``lidar`` (the tilt pivot, scan origin), ``lidar_top`` (1 m high).
   Every rover geom is in group 3, so ray casts exclude the rover with ``geomgroup=[1, 1, 1, 0, 1, 1]``
   (``bodyexclude`` excludes one body only).
 * actuators, in this order (``ACTUATORS``): ``wheel_front_left``, ``wheel_front_right``, ``wheel_rear_left``,
   ``wheel_rear_right`` (velocity servos, ctrl = wheel angular velocity in rad/s, positive drives forward),
-  then ``tilt`` (position servo, ctrl = tilt angle in rad, −75° … +15°).
+  then ``tilt`` (position servo, ctrl = tilt angle in rad, −75° … +15°), then the four steering servos
+  ``<wheel>_steer`` (position servos, ctrl = the wheel's heading from the chassis' x axis in rad, ±95°).
+  Skid steering (fixed wheels) was the first model: with this footprint's wheelbase about its track and grippy
+  tyres, the lateral scrub of four fixed wheels held a turn on the spot to 4–20 % of the commanded rate.
 
-Masses: the rover's total mass is ``RoverProfile.mass`` (the scanner 4.5 kg, wheels 5 kg each, the rest the
-chassis and mast).
+Masses: the rover's total mass is ``RoverProfile.mass`` (the scanner 4.5 kg, wheels 5 kg and knuckles 0.5 kg
+each, the rest the chassis and mast).
 """
 
 from __future__ import annotations
@@ -40,11 +44,14 @@ VEGETATION_GROUP = 2
 #: geomgroup for ray casts that must not see the rover.
 RAY_GROUPS = np.array([1, 1, 1, 0, 1, 1], dtype=np.uint8)
 
-ACTUATORS = ("wheel_front_left", "wheel_front_right", "wheel_rear_left", "wheel_rear_right", "tilt")
-WHEELS = ACTUATORS[:4]
+WHEELS = ("wheel_front_left", "wheel_front_right", "wheel_rear_left", "wheel_rear_right")
+ACTUATORS = (*WHEELS, "tilt", *(f"{w}_steer" for w in WHEELS))
 
 SCANNER_MASS = 4.5
 WHEEL_MASS = 5.0
+#: Each wheel's steering knuckle (kg) and how far it turns either way (a little past the ±90° the commands use).
+STEER_MASS = 0.5
+STEER_LIMIT = math.radians(95.0)
 #: LMS200 housing, m: width (lateral), depth (forward), height.
 SCANNER_BOX = (0.155, 0.156, 0.210)
 
@@ -152,7 +159,7 @@ def build_scene(terrain: Terrain, rover: RoverProfile = K10, mount: Mount | None
     body.add_freejoint(name="rover_root")
     length, width, r = rover.length, rover.width, rover.wheel_radius
     wheel_half_width = min(0.08, width / 6)
-    chassis_mass = rover.mass - SCANNER_MASS - 4 * WHEEL_MASS
+    chassis_mass = rover.mass - SCANNER_MASS - 4 * (WHEEL_MASS + STEER_MASS)
     if chassis_mass <= 0:
         raise InputError(f"RoverProfile.mass {rover.mass:g} kg is too small for a scanner and four wheels "
                          f"({SCANNER_MASS + 4 * WHEEL_MASS:g} kg)")
@@ -180,8 +187,15 @@ def build_scene(terrain: Terrain, rover: RoverProfile = K10, mount: Mount | None
         left = "left" in name
         wx = -length / 2 + (1 if front else -1) * (length / 2 - r)
         wy = (1 if left else -1) * (width / 2 - wheel_half_width)
-        wheel = body.add_body(name=name, pos=[wx, wy, r])
+        steer = body.add_body(name=f"{name}_steer", pos=[wx, wy, r])
+        steer.mass = STEER_MASS
+        steer.inertia = [0.01, 0.01, 0.01]
+        steer.explicitinertial = True
+        steer.add_joint(name=f"{name}_steer", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1], damping=2.0,
+                        range=[-STEER_LIMIT, STEER_LIMIT], limited=True)
+        wheel = steer.add_body(name=name, pos=[0, 0, 0])
         wheel.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0], damping=0.5)
+        spec.add_exclude(bodyname1="rover", bodyname2=name)  # the tyre runs beside the chassis, not through it
         wheel.add_geom(name=f"{name}_tyre", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[r, wheel_half_width, 0],
                        quat=wheel_quat, mass=WHEEL_MASS, friction=[1.2, 0.02, 0.001], group=ROVER_GROUP,
                        rgba=[0.15, 0.15, 0.15, 1])
@@ -206,6 +220,11 @@ def build_scene(terrain: Terrain, rover: RoverProfile = K10, mount: Mount | None
     tilt.set_to_position(kp=200.0, kv=10.0)
     tilt.ctrlrange = [math.radians(TILT_MIN_DEG), math.radians(TILT_MAX_DEG)]
     tilt.ctrllimited = True
+    for name in WHEELS:
+        act = spec.add_actuator(name=f"{name}_steer", target=f"{name}_steer", trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        act.set_to_position(kp=300.0, kv=10.0)
+        act.ctrlrange = [-STEER_LIMIT, STEER_LIMIT]
+        act.ctrllimited = True
 
     model = spec.compile()
     if not np.array_equal(np.asarray(model.hfield_data, dtype=np.float32), hf.data.ravel()):
