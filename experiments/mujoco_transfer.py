@@ -1,14 +1,16 @@
 """Physics transfer: the shipped grid-trained policy and the planners on held-out terrains in RoverMujoco-v0.
 
-    python experiments/mujoco_transfer.py [--episodes 50] [--workers 2]
+    python experiments/mujoco_transfer.py [--episodes 50] [--workers 2] [--fine-tuned POLICY.npz]
 
 The same held-out terrains, starts and goals as RoverGrid-v0's evaluation (terrain seeds 100000 …,
 ``reset(seed=k)``), driven by MuJoCo's rover: four velocity-servo wheels under the policy's (v, ω) arcs, the
 scanner nodding one line per step from the chassis' true pose. Agents: the shipped policy
 (experiments/policies/ppo_rovergrid.npz, trained on the grid env only), the planner on the sensed map, and the
-planner on the ground truth (what the physics allows a good driver). Replaces the generated block
+planner on the ground truth (what the physics allows a good driver); with ``--fine-tuned``, also that policy (the
+grid policy fine-tuned in MuJoCo: ``terrain-rl train --config experiments/configs/ppo_mujoco_finetune.yaml
+--init-weights experiments/policies/ppo_rovergrid.npz``) on the same episodes. Replaces the generated block
 ``mujoco-transfer`` of docs/results/transfer.md and of the README. Exits 1 if the policy's success in MuJoCo is
-below 85 % (issue 16's target for RoverMujoco-v0, transferred or fine-tuned).
+below 85 % (issue 16's target for RoverMujoco-v0, transferred or fine-tuned: the better of the two).
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ README = ROOT / "README.md"
 BLOCK = "mujoco-transfer"
 POLICY = ROOT / "experiments" / "policies" / "ppo_rovergrid.npz"
 AGENTS = ("policy", "planner (sensed)", "planner (oracle)")
+TUNED = "policy, fine-tuned in MuJoCo"
 
 
 def main(argv=None) -> int:
@@ -36,17 +39,27 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=50, help="held-out episodes (default 50)")
     parser.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    parser.add_argument("--fine-tuned", default=None, help="a policy fine-tuned in MuJoCo, evaluated beside")
     args, argv = parse_results_args(parser, argv, (RESULTS, README), BLOCK)
     began = time.perf_counter()
     evaluation = evaluate(POLICY, episodes=args.episodes, seeds="heldout", env_kwargs=read_policy_config(POLICY)
                           .env_kwargs(), agents=AGENTS, workers=args.workers, env_id="TerrainRL/RoverMujoco-v0")
     table = summarise(evaluation)
+    if args.fine_tuned:
+        # with the planner on the ground truth again (deterministic: the same episodes), for its cost / oracle
+        tuned = summarise(evaluate(Path(args.fine_tuned), episodes=args.episodes, seeds="heldout",
+                                   env_kwargs=read_policy_config(Path(args.fine_tuned)).env_kwargs(),
+                                   agents=("policy", "planner (oracle)"), workers=args.workers,
+                                   env_id="TerrainRL/RoverMujoco-v0"))
+        table = {"policy": table["policy"], TUNED: tuned["policy"],
+                 **{k: v for k, v in table.items() if k != "policy"}}
     statuses = {}
     for result in evaluation["rows"]["policy"]["results"]:
         statuses[result["status"]] = statuses.get(result["status"], 0) + 1
     command = shlex.join(["python", "experiments/mujoco_transfer.py", *argv])
     text = (f"`{command}` ({time.perf_counter() - began:.0f} s): {args.episodes} held-out terrains in "
-            "TerrainRL/RoverMujoco-v0, the grid-trained policy with no fine-tuning.\n\n"
+            "TerrainRL/RoverMujoco-v0, the grid-trained policy with no fine-tuning"
+            + (f" and {TUNED} ({args.fine_tuned})" if args.fine_tuned else "") + ".\n\n"
             + markdown_table(table, evaluation["episodes"])
             + "\nHow the policy's episodes ended: "
             + ", ".join(f"{name} {count}" for name, count in sorted(statuses.items())) + ".\n")
@@ -54,7 +67,8 @@ def main(argv=None) -> int:
     if args.write:
         for path in (RESULTS, README):
             write_generated(path, BLOCK, text)
-    return check_targets([Target("grid-trained policy's success in MuJoCo", table["policy"]["success_rate"] * 100,
+    best = max(table[k]["success_rate"] for k in ("policy", TUNED) if k in table)
+    return check_targets([Target("the policy's success in MuJoCo (transferred or fine-tuned)", best * 100,
                                  ">=", 85.0, " %")])
 
 

@@ -421,3 +421,41 @@ def test_evaluation_progress_bar_counts_every_agents_episodes(smoke_run, capsys)
     evaluate(out / "final_policy.npz", episodes=2, env_kwargs={"action_type": "arcs"}, progress=True)
     err = capsys.readouterr().err
     assert "evaluate" in err and "6/6" in err  # three agents × two episodes
+
+
+def test_the_mujoco_rover_trains_in_one_process_per_env_only():
+    mujoco = {"n_envs": 2, "policy": "MultiInputPolicy"}
+    with pytest.raises(InputError, match="vec_env: subproc"):
+        config_from_dict({"TerrainRL/RoverMujoco-v0": mujoco})
+    assert config_from_dict({"TerrainRL/RoverMujoco-v0": {**mujoco, "vec_env": "subproc"}}).own["vec_env"] == "subproc"
+    # the fine-tuning config builds the grid policy's env and network, so its weights fit
+    tune, grid = load_config("experiments/configs/ppo_mujoco_finetune.yaml"), load_config(
+        "experiments/configs/ppo_rovergrid.yaml")
+    assert tune.env_id == "TerrainRL/RoverMujoco-v0"
+    assert tune.env_kwargs() == grid.env_kwargs() and tune.policy_kwargs() == grid.policy_kwargs()
+
+
+def test_init_weights_starts_the_new_model_from_the_policy_exactly(smoke_run, tmp_path):
+    import torch
+    from stable_baselines3 import PPO
+
+    from terrain_rl.rl.train import make_vec_env, start_from_weights
+
+    out, _, _ = smoke_run
+    config = config_from_dict(SMOKE)
+    env = make_vec_env(config, 1, "train", 0)
+    try:
+        model = PPO("MultiInputPolicy", env, policy_kwargs=config.policy_kwargs(), device="cpu", seed=3)
+        source = load_policy(out / "best_policy.npz", env.observation_space, env.action_space).state_dict()
+        assert any(not torch.equal(t, source[k]) for k, t in model.policy.state_dict().items())  # a fresh net differs
+        start_from_weights(model, out / "best_policy.npz")
+        for name, tensor in model.policy.state_dict().items():
+            assert torch.equal(tensor, source[name]), name
+        wider = {**config.policy_kwargs(), "net_arch": [48]}
+        other = PPO("MultiInputPolicy", env, policy_kwargs=wider, device="cpu", seed=3)
+        with pytest.raises(InputError, match="network is not this config's"):
+            start_from_weights(other, out / "best_policy.npz")
+    finally:
+        env.close()
+    with pytest.raises(InputError, match="not both"):
+        train(config, tmp_path, resume=out / "best_model.zip", init_weights=out / "best_policy.npz")

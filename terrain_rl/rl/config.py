@@ -18,8 +18,10 @@ from pathlib import Path
 from ..errors import FileFormatError, InputError
 
 ENV_ID = "TerrainRL/RoverGrid-v0"
-#: The envs a config may train in: the grid envs, v0 (the reproduction task) and v1 (the realistic one).
-TRAIN_ENV_IDS = (ENV_ID, "TerrainRL/RoverGrid-v1")
+MUJOCO_ENV_ID = "TerrainRL/RoverMujoco-v0"
+#: The envs a config may train in: the grid envs, v0 (the reproduction task) and v1 (the realistic one), and the
+#: MuJoCo rover (fine-tuning a grid-trained policy in physics: one process per env, ``vec_env: subproc``).
+TRAIN_ENV_IDS = (ENV_ID, "TerrainRL/RoverGrid-v1", MUJOCO_ENV_ID)
 
 #: Keys of a config that are not PPO arguments.
 OWN_KEYS = ("n_envs", "n_timesteps", "policy", "policy_kwargs", "env_kwargs", "vec_env", "eval_freq",
@@ -198,8 +200,7 @@ def config_from_dict(data, source: str = "config") -> TrainConfig:
         known = sorted(k for k in registry if k.startswith("TerrainRL/"))
         raise InputError(f"{source}: unknown env id {env_id!r}; terrain_rl registers {', '.join(known)}")
     if env_id not in TRAIN_ENV_IDS:
-        raise InputError(f"{source}: training is supported on {' and '.join(TRAIN_ENV_IDS)} (the MuJoCo env is "
-                         f"for evaluation and transfer), got {env_id!r}")
+        raise InputError(f"{source}: training is supported on {', '.join(TRAIN_ENV_IDS)}, got {env_id!r}")
     params = dict(params or {})
     valid = set(OWN_KEYS) | set(ppo_keys())
     unknown = sorted(set(params) - valid)
@@ -235,6 +236,9 @@ def config_from_dict(data, source: str = "config") -> TrainConfig:
                          "workers")
     if not isinstance(own.get("env_kwargs") or {}, dict):
         raise InputError(f"{source}: env_kwargs must be a mapping of env arguments")
+    if env_id == MUJOCO_ENV_ID and own["vec_env"] != "subproc":
+        raise InputError(f"{source}: {env_id} has no batched env (each rover is its own physics model): set "
+                         "vec_env: subproc, one process per env")
     _check_env_kwargs(env_id, own.get("env_kwargs") or {}, source)
     parse_policy_kwargs(own.get("policy_kwargs"))
     for key in SCHEDULED:

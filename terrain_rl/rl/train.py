@@ -47,7 +47,7 @@ def _single_env_factory(env_id: str, env_kwargs: dict):
 
 
 def train(config: TrainConfig, out, timesteps: int | None = None, resume=None, progress_bar: bool = True,
-          verbose: int = 0, *, trust_pickle: bool = False, on_evaluation=None) -> dict:
+          verbose: int = 0, *, trust_pickle: bool = False, on_evaluation=None, init_weights=None) -> dict:
     """Train PPO as ``config`` says. Returns a summary.
 
     Writes ``out/best_policy.npz`` and ``out/final_policy.npz`` (weights only, safe to load: what evaluation
@@ -55,7 +55,9 @@ def train(config: TrainConfig, out, timesteps: int | None = None, resume=None, p
     checkpoints, ``out/evaluations.npz``, TensorBoard logs under ``out/tb``, ``out/config.yaml`` and
     ``out/train.json``. Resuming from an SB3 ``.zip`` unpickles it, so it needs ``trust_pickle=True``.
     ``on_evaluation`` is called after every validation with ``{"timesteps", "success", "mean_reward"}`` (a
-    sweep reports it to its scheduler)."""
+    sweep reports it to its scheduler). ``init_weights``: a weights-only policy (``.npz``) whose network the new
+    model starts from, e.g. a grid-trained policy fine-tuned in the MuJoCo env; its spaces and network must be
+    this config's."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
@@ -69,6 +71,9 @@ def train(config: TrainConfig, out, timesteps: int | None = None, resume=None, p
     timesteps = int(own["n_timesteps"] if timesteps is None else timesteps)
     if timesteps < 1:
         raise InputError(f"timesteps must be ≥ 1, got {timesteps}")
+    if resume is not None and init_weights is not None:
+        raise InputError("give --resume (a checkpoint to continue) or --init-weights (a policy to start from), "
+                         "not both")
 
     # 1. the envs: training terrains, and validation terrains for the best model
     n_envs = own["n_envs"]
@@ -88,6 +93,8 @@ def train(config: TrainConfig, out, timesteps: int | None = None, resume=None, p
         except TypeError as exc:
             raise InputError(f"{config.source}: stable-baselines3 rejected the config ({exc})") from None
         reset = True
+        if init_weights is not None:
+            start_from_weights(model, init_weights)
 
     # 3. the callbacks: evaluation (best model, evaluations.npz) and checkpoints, every so many env steps
     eval_cb = EvalCallback(eval_env, n_eval_episodes=own["eval_episodes"],
@@ -122,6 +129,18 @@ def train(config: TrainConfig, out, timesteps: int | None = None, resume=None, p
     env.close()
     eval_env.close()
     return summary
+
+
+def start_from_weights(model, path) -> None:
+    """Load a weights-only policy's network into ``model``'s (the value head included): same spaces, same net."""
+    from .policy import load_policy
+
+    source = load_policy(path, model.observation_space, model.action_space)
+    try:
+        model.policy.load_state_dict(source.state_dict())
+    except RuntimeError as exc:
+        raise InputError(f"{path}: its network is not this config's ({str(exc).splitlines()[0]}); use the "
+                         "policy_kwargs it was trained with") from None
 
 
 def _env_seconds(venv) -> float:
