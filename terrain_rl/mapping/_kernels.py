@@ -560,9 +560,9 @@ def depression_kernel(elevation, radius, out):
 def merge_cells_kernel(count, mean, m2, z_min, z_max, upper, overhead, overhang, cols, o_count, o_mean, o_m2,
                        o_z_min, o_z_max, o_upper, o_overhead, o_overhang, o_rows, o_cols, r0, c0):
     """Fold another map's cells into this one's (Chan's parallel update), the other's cell (i, j) being this
-    map's cell (r0 + i, c0 + j): one pass over the other's window, no temporaries of either map's size. The
-    arithmetic is TerrainMap.merge's expression for expression, so a merged map does not depend on which of
-    the two windows held it."""
+    map's cell (r0 + i, c0 + j): one pass over the other's window, no temporaries of either map's size. Both
+    TerrainMap.merge (one grid) and merge_windows (a window inside the union) fold here, so a merge does not
+    depend on how the two maps' windows lie."""
     for i in range(o_rows):
         for j in range(o_cols):
             s = i * o_cols + j

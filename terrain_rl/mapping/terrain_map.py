@@ -385,18 +385,18 @@ class TerrainMap:
             raise InputError(f"cannot merge maps on different grids: {self.grid} and {other.grid}; build the "
                              "maps on one shared GridSpec (same origin, resolution and shape)")
         self._fold_cells(other, 0, 0)
-        self.scans += other.scans
-        self._mark_all_changed()
         return self
 
     def _fold_cells(self, other: TerrainMap, r0: int, c0: int) -> None:
-        """Fold ``other``'s statistics into this map's cells, its cell (0, 0) being this map's (r0, c0) (its
-        window inside this one's, on the same lattice)."""
+        """Fold ``other`` (its statistics and its scans) into this map, its cell (0, 0) being this map's (r0, c0)
+        (its window inside this one's, on the same lattice)."""
         rows, cols = other.grid.shape
         merge_cells_kernel(self.count, self.mean, self.m2, self.z_min, self.z_max, self.upper, self.overhead,
                            self.overhang, self.grid.cols, other.count, other.mean, other.m2, other.z_min,
                            other.z_max, other.upper, other.overhead, other.overhang, rows, cols, r0, c0)
         self._blocks = self._blocks_of = None  # upper was lowered in place: the walk's block bounds are stale
+        self.scans += other.scans
+        self._mark_all_changed()
 
     def copy(self) -> TerrainMap:
         out = TerrainMap(self.grid, self.rover, max_obstacle_height=self.max_obstacle_height,
@@ -703,6 +703,4 @@ def merge_windows(a: TerrainMap, b: TerrainMap) -> TerrainMap:
                      shape=(r1 - r0, c1 - c0))
     out = a.window(union) if union != a.grid else a.copy()
     out._fold_cells(b, dr - r0, dc - c0)
-    out.scans += b.scans
-    out._mark_all_changed()
     return out
