@@ -345,11 +345,19 @@ def test_mujoco_env_drives_and_senses_line_by_line():
 
 
 def test_each_wheel_is_steered_along_its_contact_points_velocity_on_the_commanded_motion():
+    import mujoco
+
     from terrain_rl.envs.rover_mujoco import wheel_commands
     from terrain_rl.rover import K10
+    from terrain_rl.sim.scene import WHEELS
 
-    half_track, half_base = K10.width / 2 - min(0.08, K10.width / 6), K10.length / 2 - K10.wheel_radius
-    wheels = ((half_base, half_track), (half_base, -half_track), (-half_base, half_track), (-half_base, -half_track))
+    # where the compiled model puts each knuckle, from the chassis centre (the base frame's origin is the front face)
+    env = gym.make(MUJOCO_ID, terrain_seeds=FEW).unwrapped
+    env.reset(seed=0)
+    model = env.scene.model
+    knuckle = [model.body_pos[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{w}_steer")] for w in WHEELS]
+    wheels = [(float(p[0]) + K10.length / 2, float(p[1])) for p in knuckle]
+    assert {(x > 0, y > 0) for x, y in wheels} == {(True, True), (True, False), (False, True), (False, False)}
     for v, omega in ((0.9, 0.0), (0.0, 1.0), (0.0, -1.0), (0.6, 0.5), (-0.3, 0.8)):
         speeds, headings = wheel_commands(v, omega, K10, np.zeros(4))
         assert np.all(np.abs(headings) <= math.pi / 2)

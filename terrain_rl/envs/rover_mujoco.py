@@ -11,6 +11,7 @@ from ..errors import InputError
 from ..planning import PATH_COST_WEIGHT
 from ..rangeimage import Pose, Reason, sensor_rays
 from ..sim.lidar import SimulatedLidar
+from ..sim.scene import ACTUATORS, WHEELS, wheel_offsets
 from .base import RoverEnvBase
 
 #: Physics time step (s) and control rate (Hz): 50 physics steps per env step.
@@ -22,8 +23,8 @@ TIP_ANGLE = math.radians(45.0)
 STUCK_STEPS = 20
 STUCK_SPEED = 0.3
 STUCK_DISTANCE = 0.1
-#: Index of the first steering servo in ``data.ctrl`` (after the four wheels and the tilt; ``sim.scene.ACTUATORS``).
-STEER_CTRL = 5
+#: Index of the first steering servo in ``data.ctrl`` (``sim.scene.ACTUATORS``: the wheels, the tilt, the knuckles).
+STEER_CTRL = ACTUATORS.index(f"{WHEELS[0]}_steer")
 #: Scenes kept per env (compiling one takes a few ms, but the LIDAR caster and contacts warm up per scene).
 SCENE_CACHE = 8
 
@@ -34,11 +35,8 @@ def wheel_commands(v: float, omega: float, profile, headings_now) -> tuple[np.nd
     its contact point has on the wanted motion, (v − ω·y, ω·x) from the centre. A heading beyond ±90° is turned
     round and the wheel driven backwards, so no knuckle turns more than a quarter; a wheel asked for no motion
     keeps its heading (``headings_now``) rather than swinging to an arbitrary one."""
-    half_track = profile.width / 2 - min(0.08, profile.width / 6)
-    half_base = profile.length / 2 - profile.wheel_radius
     speeds, headings = np.zeros(4), np.array(headings_now, dtype=np.float64)
-    for k, (x, y) in enumerate(((half_base, half_track), (half_base, -half_track), (-half_base, half_track),
-                                (-half_base, -half_track))):
+    for k, (x, y) in enumerate(wheel_offsets(profile)):
         vx, vy = v - omega * y, omega * x
         speed = math.hypot(vx, vy)
         if speed < 1e-6:

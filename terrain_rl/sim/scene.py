@@ -55,6 +55,18 @@ STEER_LIMIT = math.radians(95.0)
 #: LMS200 housing, m: width (lateral), depth (forward), height.
 SCANNER_BOX = (0.155, 0.156, 0.210)
 
+
+def wheel_half_width(rover: RoverProfile) -> float:
+    """Half a tyre's width (m)."""
+    return min(0.08, rover.width / 6)
+
+
+def wheel_offsets(rover: RoverProfile) -> tuple[tuple[float, float], ...]:
+    """Each wheel's contact point (x forward, y left, m) from the chassis centre, in :data:`WHEELS` order: the
+    wheels a radius in from the footprint's front and back, a tyre's half width in from its sides."""
+    x, y = rover.length / 2 - rover.wheel_radius, rover.width / 2 - wheel_half_width(rover)
+    return tuple(((x if "front" in name else -x), (y if "left" in name else -y)) for name in WHEELS)
+
 _SHAPE_TYPES = {"sphere": "mjGEOM_SPHERE", "capsule": "mjGEOM_CAPSULE", "cylinder": "mjGEOM_CYLINDER",
                 "box": "mjGEOM_BOX"}
 
@@ -158,12 +170,12 @@ def build_scene(terrain: Terrain, rover: RoverProfile = K10, mount: Mount | None
                                                                            math.sin(yaw / 2)])
     body.add_freejoint(name="rover_root")
     length, width, r = rover.length, rover.width, rover.wheel_radius
-    wheel_half_width = min(0.08, width / 6)
+    tyre_half_width = wheel_half_width(rover)
     chassis_mass = rover.mass - SCANNER_MASS - 4 * (WHEEL_MASS + STEER_MASS)
     if chassis_mass <= 0:
-        raise InputError(f"RoverProfile.mass {rover.mass:g} kg is too small for a scanner and four wheels "
-                         f"({SCANNER_MASS + 4 * WHEEL_MASS:g} kg)")
-    chassis_half = [length / 2, width / 2 - 2 * wheel_half_width, 0.08]
+        raise InputError(f"RoverProfile.mass {rover.mass:g} kg is too small for a scanner and four steered wheels "
+                         f"({SCANNER_MASS + 4 * (WHEEL_MASS + STEER_MASS):g} kg)")
+    chassis_half = [length / 2, width / 2 - 2 * tyre_half_width, 0.08]
     chassis_z = rover.clearance + chassis_half[2]
     common = {"group": ROVER_GROUP, "rgba": [0.8, 0.8, 0.85, 1]}
     body.add_geom(name="chassis", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[-length / 2, 0, chassis_z],
@@ -182,12 +194,8 @@ def build_scene(terrain: Terrain, rover: RoverProfile = K10, mount: Mount | None
     body.add_site(name="chassis_center", pos=[-length / 2, 0, chassis_z])
     body.add_site(name="lidar_top", pos=[pivot[0], 0, top])
     wheel_quat = [math.cos(math.pi / 4), math.sin(math.pi / 4), 0, 0]  # cylinder axis z → y
-    for name in WHEELS:
-        front = "front" in name
-        left = "left" in name
-        wx = -length / 2 + (1 if front else -1) * (length / 2 - r)
-        wy = (1 if left else -1) * (width / 2 - wheel_half_width)
-        steer = body.add_body(name=f"{name}_steer", pos=[wx, wy, r])
+    for name, (wx, wy) in zip(WHEELS, wheel_offsets(rover), strict=True):
+        steer = body.add_body(name=f"{name}_steer", pos=[-length / 2 + wx, wy, r])
         steer.mass = STEER_MASS
         steer.inertia = [0.01, 0.01, 0.01]
         steer.explicitinertial = True
@@ -196,7 +204,7 @@ def build_scene(terrain: Terrain, rover: RoverProfile = K10, mount: Mount | None
         wheel = steer.add_body(name=name, pos=[0, 0, 0])
         wheel.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0], damping=0.5)
         spec.add_exclude(bodyname1="rover", bodyname2=name)  # the tyre runs beside the chassis, not through it
-        wheel.add_geom(name=f"{name}_tyre", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[r, wheel_half_width, 0],
+        wheel.add_geom(name=f"{name}_tyre", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[r, tyre_half_width, 0],
                        quat=wheel_quat, mass=WHEEL_MASS, friction=[1.2, 0.02, 0.001], group=ROVER_GROUP,
                        rgba=[0.15, 0.15, 0.15, 1])
     lidar = body.add_body(name="lidar", pos=list(pivot))
