@@ -133,6 +133,8 @@ PLANTS = [
           "    out._fold_cells(b, dr - r0, dc - c0)\n", "", TILES),
     Plant("a tile map that crossed Dask keeps the socket's read-only buffers", "terrain_rl/scale/_dask_wire.py",
           "buffer = bytearray(view) if view.readonly else view", "buffer = view", TILES),
+    Plant("a run on Dask leaves its workers pickling tile maps whole", "terrain_rl/scale/tiles.py",
+          "    client.register_plugin(TileFramesPlugin())", "    TileFramesPlugin()", TILES),
     Plant("survey points judged by the rover's overhang rule", "terrain_rl/mapping/terrain_map.py",
           "clearance=math.inf, height=math.inf,\n"
           "                                                    max_obstacle_height=math.inf,",

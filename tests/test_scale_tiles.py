@@ -170,6 +170,27 @@ def test_a_tile_result_crosses_dask_as_frames_and_arrives_whole_and_fusable(tmp_
     assert empty.map is None and empty.failed == sent.failed
 
 
+def _frames_registered() -> bool:
+    from distributed.protocol.serialize import dask_serialize
+
+    from terrain_rl.scale.tiles import TileResult
+
+    try:
+        dask_serialize.dispatch(TileResult)
+    except TypeError:
+        return False
+    return True
+
+
+def test_a_run_on_dask_lays_tile_results_out_as_frames_on_every_worker(tmp_path, rng):
+    from dask.distributed import Client
+
+    paths = write_tiles(tmp_path, rng, layout=(2, 1), n=2000)
+    with local_cluster(2) as made, Client(made) as client:  # fresh workers: nothing registered yet
+        map_tiles(paths, resolution=0.5, client=client)
+        assert all(client.run(_frames_registered).values())
+
+
 # ------------------------------------------------------------------------------ map_tiles
 def test_tile_bounds_come_from_the_las_header(tmp_path, rng):
     path = write_tiles(tmp_path, rng, layout=(1, 1))[0]

@@ -50,8 +50,8 @@ def tile_result_from_frames(header, frames) -> TileResult:
 
 
 class TileFramesPlugin(WorkerPlugin):
-    """Registers the frame layout on each worker as it starts (a worker that imported the tile module before
-    Dask, as a LocalCluster's spawned workers do, would otherwise pickle tile maps whole)."""
+    """Registers the frame layout on each worker as it starts, and on those already running when it is
+    registered (:func:`~terrain_rl.scale.tiles.engine` does, for every run on Dask)."""
 
     name = "terrain_rl-tile-frames"
     idempotent = True

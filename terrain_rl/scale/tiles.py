@@ -21,7 +21,6 @@ fault: it comes back as a failure naming the file and the reason, and :func:`map
 from __future__ import annotations
 
 import math
-import sys
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -358,8 +357,3 @@ def map_tiles(paths, grid: GridSpec | None = None, *, resolution: float | None =
         return TileMapping(survey_map, result.tiles, result.points, result.fused, result.outside,
                            result.dropped_nonfinite, result.filtered, failed, what, crs, dashboard,
                            time.perf_counter() - start)
-
-
-# A process that has Dask loaded (a worker unpickling a tile result's type) lays tile results out as frames too.
-if "distributed" in sys.modules:
-    from . import _dask_wire  # noqa: E402, F401
