@@ -42,15 +42,16 @@ def main(argv=None) -> int:
     parser.add_argument("--fine-tuned", default=None, help="a policy fine-tuned in MuJoCo, evaluated beside")
     args, argv = parse_results_args(parser, argv, (RESULTS, README), BLOCK)
     began = time.perf_counter()
-    evaluation = evaluate(POLICY, episodes=args.episodes, seeds="heldout", env_kwargs=read_policy_config(POLICY)
-                          .env_kwargs(), agents=AGENTS, workers=args.workers, env_id="TerrainRL/RoverMujoco-v0")
+
+    def held_out(policy: Path, agents):
+        return evaluate(policy, episodes=args.episodes, seeds="heldout", env_kwargs=read_policy_config(policy)
+                        .env_kwargs(), agents=agents, workers=args.workers, env_id="TerrainRL/RoverMujoco-v0")
+
+    evaluation = held_out(POLICY, AGENTS)
     table = summarise(evaluation)
     if args.fine_tuned:
         # with the planner on the ground truth again (deterministic: the same episodes), for its cost / oracle
-        tuned = summarise(evaluate(Path(args.fine_tuned), episodes=args.episodes, seeds="heldout",
-                                   env_kwargs=read_policy_config(Path(args.fine_tuned)).env_kwargs(),
-                                   agents=("policy", "planner (oracle)"), workers=args.workers,
-                                   env_id="TerrainRL/RoverMujoco-v0"))
+        tuned = summarise(held_out(Path(args.fine_tuned), ("policy", "planner (oracle)")))
         table = {"policy": table["policy"], TUNED: tuned["policy"],
                  **{k: v for k, v in table.items() if k != "policy"}}
     statuses = {}

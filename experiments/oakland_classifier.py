@@ -76,6 +76,24 @@ def oakland_files(argv, description: str, block: str) -> tuple[list, list[Path]]
     return argv, files
 
 
+def leave_one_file_out(make_learner, x_of, y_of, columns, labels, cap=None, draw=0) -> dict:
+    """``class_metrics`` over every file's points, each file predicted by a learner (``make_learner()``) fitted on
+    the other files' points (``x_of``, ``y_of``: one array per file), on at most ``cap`` of them drawn with the
+    seed ``[draw, test file]``."""
+    truth, predicted = [], []
+    for test in range(len(x_of)):
+        train = [i for i in range(len(x_of)) if i != test]
+        x = np.concatenate([x_of[i] for i in train])
+        y = np.concatenate([y_of[i] for i in train])
+        if cap is not None and len(y) > cap:
+            keep = np.random.default_rng([draw, test]).choice(len(y), cap, replace=False)
+            x, y = x[keep], y[keep]
+        pred, _, _ = fit_predict(make_learner(), FeatureTable(x, columns), y, FeatureTable(x_of[test], columns))
+        truth.append(y_of[test].astype(str))
+        predicted.append(pred)
+    return class_metrics(np.concatenate(truth), np.concatenate(predicted), labels)
+
+
 def main(argv=None) -> int:
     argv, files = oakland_files(argv, __doc__.splitlines()[0], BLOCK)
     clouds = [read_points(f) for f in files]
@@ -87,25 +105,14 @@ def main(argv=None) -> int:
         for grouping in GROUPINGS:
             mapping = LabelMapping.named(grouping)
             names = [mapping.apply(c.fields["classification"]) for c in clouds]
+            x_of = [t.values[labelled] for t, (_, labelled) in zip(tables, names, strict=True)]
+            y_of = [named[labelled] for named, labelled in names]
             for learner in learners:
                 make_learner, cap = LEARNERS[learner]
                 runs = []
                 for seed in (SUBSAMPLE_SEEDS if cap is not None else (0,)):
-                    truth_all, pred_all = [], []
-                    for test in range(len(files)):
-                        train = [i for i in range(len(files)) if i != test]
-                        x_train = np.concatenate([tables[i].values[names[i][1]] for i in train])
-                        y_train = np.concatenate([names[i][0][names[i][1]] for i in train])
-                        if cap is not None and len(y_train) > cap:
-                            keep = np.random.default_rng([seed, test]).choice(len(y_train), cap, replace=False)
-                            x_train, y_train = x_train[keep], y_train[keep]
-                        table = tables[test]
-                        pred, _, _ = fit_predict(make_learner(), FeatureTable(x_train, table.names), y_train,
-                                                  FeatureTable(table.values[names[test][1]], table.names))
-                        truth_all.append(names[test][0][names[test][1]].astype(str))
-                        pred_all.append(pred)
-                    runs.append(class_metrics(np.concatenate(truth_all), np.concatenate(pred_all),
-                                              list(mapping.names) + ["unknown"]))
+                    runs.append(leave_one_file_out(make_learner, x_of, y_of, tables[0].names,
+                                                   list(mapping.names) + ["unknown"], cap, seed))
                     print(f"  {learner} {set_name} {grouping} seed {seed}: macro-F1 {runs[-1]['macro_f1']:.3f}",
                           flush=True)
                 labels = runs[0]["labels"]

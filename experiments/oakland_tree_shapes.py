@@ -24,15 +24,14 @@ import numpy as np
 
 from terrain_rl.classify.boosted import BoostedTerrainClassifier
 from terrain_rl.classify.datasets import MULTISCALE_K, MULTISCALE_RADII, multiscale_features
-from terrain_rl.classify.evaluate import POINT_MODEL_PARAMS, fit_predict
+from terrain_rl.classify.evaluate import POINT_MODEL_PARAMS
 from terrain_rl.classify.labels import LabelMapping
-from terrain_rl.classify.metrics import class_metrics
 from terrain_rl.features.table import FeatureTable
 from terrain_rl.io import read_points
 from terrain_rl.results import write_generated
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from oakland_classifier import RESULTS, oakland_files  # noqa: E402
+from oakland_classifier import RESULTS, leave_one_file_out, oakland_files  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 BLOCK = "oakland-tree-shapes"
@@ -79,19 +78,8 @@ def main(argv=None) -> int:
         began = time.perf_counter()
         draws = []
         for draw in DRAWS:
-            truth, predicted = [], []
-            for test in range(len(files)):
-                train = [i for i in range(len(files)) if i != test]
-                x = np.concatenate([x_of[i] for i in train])
-                y = np.concatenate([y_of[i] for i in train])
-                if len(y) > MAX_TRAIN:
-                    keep = np.random.default_rng([draw, test]).choice(len(y), MAX_TRAIN, replace=False)
-                    x, y = x[keep], y[keep]
-                pred, _, _ = fit_predict(_learner(rounds, leaves, rate), FeatureTable(x, columns), y,
-                                         FeatureTable(x_of[test], columns))
-                truth.append(y_of[test])
-                predicted.append(pred)
-            metrics = class_metrics(np.concatenate(truth), np.concatenate(predicted), labels)
+            metrics = leave_one_file_out(lambda shape=(rounds, leaves, rate): _learner(*shape), x_of, y_of, columns,
+                                         labels, MAX_TRAIN, draw)
             draws.append((metrics["macro_f1"], metrics["f1"][labels.index("linear")]))
         model = _learner(rounds, leaves, rate).fit(FeatureTable(x_all[keep_all], columns), y_all[keep_all])
         speed = {threads: _rows_per_second(model, rows, threads) for threads in (1, 2)}

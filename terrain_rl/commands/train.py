@@ -26,6 +26,7 @@ def add_parser(subparsers) -> None:
 
 
 def run(args) -> int:
+    import math
     from pathlib import Path
 
     from ..rl.config import load_config
@@ -35,9 +36,9 @@ def run(args) -> int:
     out = Path(args.out) if args.out else Path("runs") / Path(args.config).stem
     summary = train(config, out, timesteps=args.timesteps, resume=args.resume, progress_bar=not args.no_progress,
                     verbose=args.verbose, trust_pickle=args.trust_pickle, init_weights=args.init_weights)
-    share = summary["env_share"]
     # SB3's process-per-env wrapper does not time its envs
-    share = "the env's share not measured" if share != share else f"{share:.0%} of it in the env"
+    share = ("the env's share not measured" if math.isnan(summary["env_share"])
+             else f"{summary['env_share']:.0%} of it in the env")
     print(f"trained {summary['timesteps']} steps in {summary['seconds']:.0f} s "
           f"({summary['steps_per_second']:.0f} steps/s, {share}); best policy "
           f"{out / 'best_policy.npz'} (weights only, "
