@@ -3,8 +3,10 @@
     python experiments/mujoco_transfer.py [--episodes 50] [--workers 2] [--fine-tuned POLICY.npz]
 
 The same held-out terrains, starts and goals as RoverGrid-v0's evaluation (terrain seeds 100000 …,
-``reset(seed=k)``), driven by MuJoCo's rover: four velocity-servo wheels under the policy's (v, ω) arcs, the
-scanner nodding one line per step from the chassis' true pose. Agents: the shipped policy
+``reset(seed=k)``), driven by MuJoCo's rover: four steered velocity-servo wheels under the policy's (v, ω) arcs,
+re-steered at 10 Hz, the scanner nodding one line per tick from the chassis' true pose. Each agent decides as often
+as the policy learned to (``dt`` 0.5 s, RoverGrid-v0's: ``TrainConfig.env_kwargs_for``), each command held for five
+control ticks. Agents: the shipped policy
 (experiments/policies/ppo_rovergrid.npz, trained on the grid env only), the planner on the sensed map, and the
 planner on the ground truth (what the physics allows a good driver); with ``--fine-tuned``, also that policy (the
 grid policy fine-tuned in MuJoCo: ``terrain-rl train --config experiments/configs/ppo_mujoco_finetune.yaml
@@ -26,6 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results" / "transfer.md"
 README = ROOT / "README.md"
 BLOCK = "mujoco-transfer"
+ENV_ID = "TerrainRL/RoverMujoco-v0"
 POLICY = ROOT / "experiments" / "policies" / "ppo_rovergrid.npz"
 AGENTS = ("policy", "planner (sensed)", "planner (oracle)")
 TUNED = "policy, fine-tuned in MuJoCo"
@@ -45,7 +48,7 @@ def main(argv=None) -> int:
 
     def held_out(policy: Path, agents):
         return evaluate(policy, episodes=args.episodes, seeds="heldout", env_kwargs=read_policy_config(policy)
-                        .env_kwargs(), agents=agents, workers=args.workers, env_id="TerrainRL/RoverMujoco-v0")
+                        .env_kwargs_for(ENV_ID), agents=agents, workers=args.workers, env_id=ENV_ID)
 
     evaluation = held_out(POLICY, AGENTS)
     table = summarise(evaluation)

@@ -442,3 +442,40 @@ def test_mujoco_scanner_casts_from_the_chassis_true_pose():
     assert np.abs(directions @ normal).max() < 1e-6
     ground = env.world.terrain.height_at(points[:, 0], points[:, 1])
     assert np.median(np.abs(points[:, 2] - ground)) < 0.03  # rocks stand above the heightfield: the median
+
+
+def _drive(env, command, seed, limit):
+    """Reset with ``seed`` and hold ``command`` until the episode ends or ``limit`` steps: (pose, status, steps)."""
+    env.reset(seed=seed)
+    for _ in range(limit):
+        _, _, terminated, truncated, info = env.step(command)
+        if terminated or truncated:
+            break
+    return (env.x, env.y, env.yaw, env.path_length, env.path_cost), info["status"], info["steps"]
+
+
+def test_a_mujoco_step_of_half_a_second_is_five_control_ticks_under_one_command():
+    # a grid policy acts every 0.5 s; RoverMujoco-v0 holds its command for dt, the wheels re-steered at 10 Hz
+    command = np.array([0.6, 0.3], np.float32)
+    tick = gym.make(MUJOCO_ID, terrain_seeds=FEW).unwrapped
+    held = gym.make(MUJOCO_ID, terrain_seeds=FEW, dt=0.5).unwrapped
+    assert (tick.cfg.max_steps, held.cfg.max_steps) == (600, 120)  # 60 s either way
+    ticks, _, _ = _drive(tick, command, seed=2, limit=10)
+    steps, _, _ = _drive(held, command, seed=2, limit=2)
+    np.testing.assert_allclose(steps, ticks, rtol=0, atol=1e-9)
+    assert held.sensed.scans == tick.sensed.scans and held.steps == 2
+    # an episode that ends inside a step ends at that tick, not at the step's end
+    near = dict(terrain_seeds=FEW, size_m=6.0, goal_distance=(1.0, 2.0), goal_radius=0.1)
+    full_speed = np.array([1.0, 0.0], np.float32)
+    ticks, status, tick_steps = _drive(gym.make(MUJOCO_ID, **near).unwrapped, full_speed, seed=3, limit=600)
+    steps, held_status, held_steps = _drive(gym.make(MUJOCO_ID, **near, dt=0.5).unwrapped, full_speed, seed=3,
+                                            limit=120)
+    assert status != "timeout" and held_status == status
+    assert held_steps == math.ceil(tick_steps / 5)
+    np.testing.assert_allclose(steps, ticks, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("dt", [0.25, 0.0, -0.5, float("nan"), "fast"])
+def test_a_mujoco_step_that_is_not_whole_control_ticks_is_refused(dt):
+    with pytest.raises(InputError, match=r"dt .*whole multiple of 0\.1 s"):
+        gym.make(MUJOCO_ID, terrain_seeds=FEW, dt=dt)

@@ -435,6 +435,17 @@ def test_the_mujoco_rover_trains_in_one_process_per_env_only():
     assert tune.env_kwargs() == grid.env_kwargs() and tune.policy_kwargs() == grid.policy_kwargs()
 
 
+def test_a_policy_moved_to_another_env_acts_as_often_as_it_learned_to():
+    # the grid policy, queried at MuJoCo's 10 Hz instead of its 0.5 s, turned back and forth on the spot
+    grid = config_from_dict({"TerrainRL/RoverGrid-v0": {"env_kwargs": {"action_type": "arcs"}}})
+    assert grid.env_kwargs_for("TerrainRL/RoverMujoco-v0") == {"action_type": "arcs", "dt": 0.5}
+    assert grid.env_kwargs_for("TerrainRL/RoverGrid-v0") == {"action_type": "arcs"}
+    quick = config_from_dict({"TerrainRL/RoverGrid-v1": {"env_kwargs": {"dt": 0.3}}})
+    assert quick.env_kwargs_for("TerrainRL/RoverMujoco-v0") == {"dt": 0.3}
+    physics = config_from_dict({"TerrainRL/RoverMujoco-v0": {"vec_env": "subproc"}})
+    assert physics.env_kwargs_for("TerrainRL/RoverGrid-v0") == {"dt": 0.1}
+
+
 def test_init_weights_starts_the_new_model_from_the_policy_exactly(smoke_run, tmp_path):
     import torch
     from stable_baselines3 import PPO

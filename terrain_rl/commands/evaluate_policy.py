@@ -75,8 +75,8 @@ def run(args) -> int:
     if args.json:
         check_output(args.json, (".json",), what="JSON")
     config = config_for_model(args.model, args.config)
-    env_kwargs = {} if config is None else config.env_kwargs()
     env_id = args.env or (config.env_id if config is not None else None)
+    env_kwargs = {} if config is None else config.env_kwargs_for(env_id)
     if args.scan_policy is not None:
         env_kwargs = {**env_kwargs, "scan_policy": args.scan_policy}
     if args.cost_method is not None:

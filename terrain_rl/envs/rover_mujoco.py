@@ -1,4 +1,4 @@
-"""``TerrainRL/RoverMujoco-v0``: the simulator's MuJoCo rover on its heightfield, one LMS200 line per step."""
+"""``TerrainRL/RoverMujoco-v0``: the simulator's MuJoCo rover on its heightfield, one LMS200 line per 10 Hz tick."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from ..sim.lidar import SimulatedLidar
 from ..sim.scene import ACTUATORS, WHEELS, wheel_offsets
 from .base import RoverEnvBase
 
-#: Physics time step (s) and control rate (Hz): 50 physics steps per env step.
+#: Physics time step (s) and control rate (Hz): 50 physics steps per control tick (an env step holds dt / 0.1 s).
 PHYSICS_DT = 0.002
 CONTROL_HZ = 10.0
 #: Tip-over when the chassis' up axis leans more than this from vertical.
@@ -25,8 +25,24 @@ STUCK_SPEED = 0.3
 STUCK_DISTANCE = 0.1
 #: Index of the first steering servo in ``data.ctrl`` (``sim.scene.ACTUATORS``: the wheels, the tilt, the knuckles).
 STEER_CTRL = ACTUATORS.index(f"{WHEELS[0]}_steer")
+#: An episode's time limit (s) when ``max_steps`` is not given: 600 steps at 10 Hz, 120 at the grid's 0.5 s.
+EPISODE_SECONDS = 60.0
 #: Scenes kept per env (compiling one takes a few ms, but the LIDAR caster and contacts warm up per scene).
 SCENE_CACHE = 8
+
+
+def control_ticks(dt) -> int:
+    """How many 10 Hz control ticks one env step of ``dt`` seconds holds its command for (``dt`` a whole multiple
+    of the control period: 0.1 s, or a policy's decision period such as RoverGrid's 0.5 s)."""
+    try:
+        ticks = float(dt) * CONTROL_HZ
+    except (TypeError, ValueError):
+        ticks = math.nan
+    if not math.isfinite(ticks) or ticks < 0.5 or abs(ticks - round(ticks)) > 1e-9:
+        raise InputError(f"RoverMujoco-v0's wheels are controlled at {CONTROL_HZ:g} Hz, so dt (how long a step "
+                         f"holds its command) must be a whole multiple of {1 / CONTROL_HZ:g} s, e.g. 0.1 or the "
+                         f"grid policy's 0.5; got {dt!r}")
+    return int(round(ticks))
 
 
 def wheel_commands(v: float, omega: float, profile, headings_now) -> tuple[np.ndarray, np.ndarray]:
@@ -56,9 +72,10 @@ class RoverMujocoEnv(RoverEnvBase):
     ## Description
     The terrain, the goal, the sensed map and the observation are those of ``TerrainRL/RoverGrid-v0``; the motion is
     physics: a 100 kg K10-like rover with four velocity-servo wheels, each steered (the K10's all-wheel steering),
-    and a tilting scanner on a free joint, MuJoCo at a 2 ms step, controlled at 10 Hz (50 physics steps per env
-    step). The scanner nods through the lines of the scan plan, **one simulated LMS200 line per step** at the tilt
-    joint's actual angle and the rover's pose of that step; when a sweep completes its points (world frame, each
+    and a tilting scanner on a free joint, MuJoCo at a 2 ms step, controlled at 10 Hz (50 physics steps per control
+    tick; an env step holds its command for ``dt``, one tick by default). The scanner nods through the lines of the
+    scan plan, **one simulated LMS200 line per tick** at the tilt joint's actual angle and the rover's pose of that
+    tick; when a sweep completes its points (world frame, each
     line with its own pose) are fused into the sensed map with ``build_costmap``. The episode starts with a full
     scan at rest. The simulated scanner casts from the chassis body's own frame as MuJoCo has it at that step
     (origin on the ground below the mounting face), pitch and roll included: a rover tilted by a rock or a slope
@@ -81,10 +98,15 @@ class RoverMujocoEnv(RoverEnvBase):
     Terminated on the goal, a ground-truth crash cell, leaving the map, **tip-over** (chassis tilted over 45°),
     **stuck** (commanded over 0.3 m/s for 2 s but moved under 0.1 m), or **collision** (a chassis, mast or
     scanner geom touching anything, or any rover geom touching an obstacle primitive); ``info["status"]`` says
-    which (``"tipped"``, ``"stuck"``, ``"collision"``). Truncated after ``max_steps`` (default 600, 60 s).
+    which (``"tipped"``, ``"stuck"``, ``"collision"``). Each is checked at every tick, and a step ends at the tick
+    that ends the episode. Truncated after ``max_steps`` (default 60 s: 600 steps of 0.1 s, 120 of 0.5 s).
 
     ## Arguments
-    Those of ``RoverGrid-v0`` (``dt`` is fixed at 0.1 s), and ``render_mode="rgb_array"`` (the map panels).
+    Those of ``RoverGrid-v0``, and ``render_mode="rgb_array"`` (the map panels). ``dt`` (s) is how long a step
+    holds its (v, ω) command: a whole multiple of the 0.1 s control tick, default one tick. A policy trained on the
+    grid acts every 0.5 s there and should here too (``dt=0.5``, what ``evaluate-policy --env`` and
+    experiments/mujoco_transfer.py pass): queried every tick instead, the grid policy turns back and forth on the
+    spot until it times out. The wheels are re-steered and the scanner nods a line at every tick either way.
 
     ## Seeding
     ``reset(seed=s)``: the same seed gives the same terrain, start, goal, scanner noise and physics.
@@ -95,17 +117,20 @@ class RoverMujocoEnv(RoverEnvBase):
       Until 2026-12-24 its wheels were fixed (skid steering): a turn on the spot reached 4–20 % of the commanded
       rate, and the planner on the ground truth timed out in a third of the transfer episodes; the wheels are
       now steered. Only the transfer table had been measured on the skid-steered rover, and it was measured again.
+      Until 2026-12-24 (later that day) ``dt`` was fixed at one tick; it may now be a whole number of ticks (the
+      default, and so every earlier figure, unchanged).
     """
 
     env_name = "TerrainRL/RoverMujoco-v0"
     kinematic = False
 
     def __init__(self, render_mode: str | None = None, **kwargs):
-        if "dt" in kwargs and abs(float(kwargs["dt"]) - 1.0 / CONTROL_HZ) > 1e-12:
-            raise InputError(f"RoverMujoco-v0 runs at {CONTROL_HZ:g} Hz; dt is fixed at {1 / CONTROL_HZ:g} s")
-        kwargs.setdefault("max_steps", 600)
-        kwargs["dt"] = 1.0 / CONTROL_HZ
+        dt = kwargs.get("dt", 1.0 / CONTROL_HZ)
+        ticks = control_ticks(dt)
+        kwargs["dt"] = ticks / CONTROL_HZ
+        kwargs.setdefault("max_steps", int(round(EPISODE_SECONDS * CONTROL_HZ / ticks)))
         super().__init__(render_mode=render_mode, **kwargs)
+        self._ticks = ticks
         self._scenes: dict = {}
         self.scene = None
 
@@ -211,11 +236,32 @@ class RoverMujocoEnv(RoverEnvBase):
 
     # --- step
     def step(self, action):
-        import mujoco
-
         if self.scene is None:
             raise RuntimeError("call reset() before step()")
         v, w = self._command(action)
+        driven = cost_driven = 0.0
+        failed = reached = False
+        for _ in range(self._ticks):
+            ds, mean_cost, failed, reached = self._tick(v, w)
+            driven += ds
+            cost_driven += ds * mean_cost
+            if failed or reached:
+                break
+        self.steps += 1
+        # the reward of the whole step, as the grid scores its arc: progress, the cost along it, one time penalty
+        reward = self._reward(driven, cost_driven / driven if driven > 0 else 0.0, failed, reached)
+        terminated = failed or reached
+        truncated = not terminated and self.steps >= self.cfg.max_steps
+        if truncated:
+            self.status = "timeout"
+        return self._observation(), reward, terminated, truncated, self._info()
+
+    def _tick(self, v: float, w: float) -> tuple[float, float, bool, bool]:
+        """One 10 Hz control period under the command (v, ω): the wheels re-steered from their headings now, 50
+        physics steps, the checks of the episode's end, and (unless it ended) the next LIDAR line. Returns (metres
+        moved, mean cost under them, failed, reached); ``status`` says why a tick ended the episode."""
+        import mujoco
+
         p = self.cfg.profile
         scene = self.scene
         m, d = scene.model, scene.data
@@ -223,9 +269,7 @@ class RoverMujocoEnv(RoverEnvBase):
         d.ctrl[:4] = speeds
         d.ctrl[STEER_CTRL:STEER_CTRL + 4] = headings
         x_prev, y_prev = self.x, self.y
-        n = int(round(self.cfg.dt / PHYSICS_DT))
-        collided = False
-        for _ in range(n):
+        for _ in range(int(round(1.0 / (CONTROL_HZ * PHYSICS_DT)))):
             mujoco.mj_step(m, d)
         collided = self._collided()
         self._sync_pose()
@@ -235,7 +279,6 @@ class RoverMujocoEnv(RoverEnvBase):
         self.omega = float(vel[5])
         self.v = min(max(self.v, -p.max_speed), p.max_speed)
         self.omega = min(max(self.omega, -p.max_turn_rate), p.max_turn_rate)
-        self.steps += 1
         # Off the map where the world grid ends or the terrain's heightfield does (its edge lies half a cell
         # inside the grid's): beyond it there is no ground to stand on, scan or score.
         off_map = not (bool(self.world.fine.contains(self.x, self.y))
@@ -252,16 +295,13 @@ class RoverMujocoEnv(RoverEnvBase):
                                 self._recent[-1][2] - self._recent[0][2]) < STUCK_DISTANCE)
         failed = off_map or crashed or tipped or stuck or collided
         reached = not failed and math.hypot(self.goal[0] - self.x, self.goal[1] - self.y) <= self.cfg.goal_radius
-        reward = self._reward(ds, mean_cost, failed, reached)
-        terminated = failed or reached
-        truncated = not terminated and self.steps >= self.cfg.max_steps
-        for flag, name in ((truncated, "timeout"), (reached, "goal"), (stuck, "stuck"), (collided, "collision"),
-                           (tipped, "tipped"), (crashed, "crash"), (off_map, "off_map")):
+        for flag, name in ((reached, "goal"), (stuck, "stuck"), (collided, "collision"), (tipped, "tipped"),
+                           (crashed, "crash"), (off_map, "off_map")):
             if flag:
                 self.status = name
-        if not terminated:
+        if not (failed or reached):
             self._measure_line()
-        return self._observation(), reward, terminated, truncated, self._info()
+        return ds, mean_cost, failed, reached
 
     def _collided(self) -> bool:
         scene = self.scene

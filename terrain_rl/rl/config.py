@@ -143,6 +143,28 @@ class TrainConfig:
     def env_kwargs(self) -> dict:
         return copy.deepcopy(dict(self.own.get("env_kwargs") or {}))
 
+    def decision_period(self) -> float:
+        """Seconds each of the policy's actions was held in training: its env's ``dt``."""
+        given = self.own.get("env_kwargs") or {}
+        if "dt" in given:
+            return float(given["dt"])
+        if self.env_id == MUJOCO_ENV_ID:
+            from ..envs.rover_mujoco import CONTROL_HZ
+
+            return 1.0 / CONTROL_HZ
+        from ..envs import config_class
+
+        return float(config_class(self.env_id).dt)
+
+    def env_kwargs_for(self, env_id: str) -> dict:
+        """The env arguments that run this config's policy in ``env_id``: its own and, in an env other than the
+        one it trained in, the period it learned to act at (``dt``). RoverMujoco-v0's own step is one 10 Hz
+        control tick; a grid policy (0.5 s) queried five times as often turns back and forth on the spot."""
+        kwargs = self.env_kwargs()
+        if env_id != self.env_id:
+            kwargs.setdefault("dt", self.decision_period())
+        return kwargs
+
     def ppo_kwargs(self) -> dict:
         """PPO's keyword arguments, with the Zoo's ``lin_<value>`` schedules as functions of progress."""
         return {k: _schedule(v) if k in SCHEDULED else v for k, v in self.ppo.items()}
