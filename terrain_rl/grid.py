@@ -236,6 +236,13 @@ class GridSpec:
         col = np.where(inside, col, 0).astype(np.intp)
         return row, col, inside
 
+    def cell_of(self, x: float, y: float) -> tuple[int, int] | None:
+        """The (row, col) of one point, as :meth:`world_to_cell` finds it, or None outside the grid (or NaN):
+        without NumPy's per-call overhead, for callers that look up one position at a time."""
+        col = math.floor((x - self.origin[0]) / self.resolution) if math.isfinite(x) else -1
+        row = math.floor((y - self.origin[1]) / self.resolution) if math.isfinite(y) else -1
+        return (row, col) if 0 <= row < self.rows and 0 <= col < self.cols else None
+
     def cell_to_world(self, row, col):
         """World (x, y) of cell centres."""
         x = self.origin[0] + (np.asarray(col, dtype=float) + 0.5) * self.resolution

@@ -479,3 +479,33 @@ def test_a_mujoco_step_of_half_a_second_is_five_control_ticks_under_one_command(
 def test_a_mujoco_step_that_is_not_whole_control_ticks_is_refused(dt):
     with pytest.raises(InputError, match=r"dt .*whole multiple of 0\.1 s"):
         gym.make(MUJOCO_ID, terrain_seeds=FEW, dt=dt)
+
+
+def test_the_physics_rover_collides_with_walls_and_the_ground_but_not_by_standing_on_its_tyres():
+    import mujoco
+
+    env = gym.make(MUJOCO_ID, terrain_seeds=FEW, preset="office").unwrapped
+    env.reset(seed=0)
+    scene = env.scene
+    m, d, q = scene.model, scene.data, scene.ids["root_q"]
+    assert d.ncon >= 4 and not env._collided()  # the tyres on the floor
+    rest = d.qpos.copy()
+    wall = next(int(g) for g in scene.obstacle_geoms if m.geom_size[g][2] > 0.5)
+    d.qpos[q:q + 2] = m.geom_pos[wall][:2]  # the chassis moved into a wall
+    mujoco.mj_forward(m, d)
+    assert env._collided()
+    # alongside the wall, 0.4 m off its face: only the outer tyres touch it (a tyre on an obstacle is a collision)
+    d.qpos[:] = rest
+    d.qpos[q:q + 2] = m.geom_pos[wall][0] + m.geom_size[wall][0] + 0.4, m.geom_pos[wall][1]
+    d.qpos[q + 3:q + 7] = (math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4))  # heading along the wall
+    mujoco.mj_forward(m, d)
+    touching = {int(g) for pair in d.contact.geom[:d.ncon] if wall in pair for g in pair} - {wall}
+    assert touching and touching <= scene.ids["tyres"]
+    assert env._collided()
+    d.qpos[:] = rest
+    d.qpos[q + 2] -= 0.35  # the chassis sunk into the floor
+    mujoco.mj_forward(m, d)
+    assert env._collided()
+    d.qpos[:] = rest
+    mujoco.mj_forward(m, d)
+    assert not env._collided()

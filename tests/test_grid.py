@@ -39,6 +39,18 @@ def test_world_to_cell_uses_half_open_cells_and_zero_indices_outside(grid):
     np.testing.assert_array_equal(grid.contains(x, y), inside)
 
 
+def test_cell_of_one_point_is_world_to_cell_of_it(grid):
+    x = [10.0, 11.999, 12.0, 9.999, 10.5, 11.0, nan, 10.2, float("inf")]
+    y = [-2.0, -0.501, -1.0, -1.0, -0.5, -2.001, -1.0, nan, -1.0]
+    assert [grid.cell_of(a, b) for a, b in zip(x, y, strict=True)] == [(0, 0), (2, 3)] + [None] * 7
+    rng = np.random.default_rng(1)
+    xs, ys = rng.uniform(9.5, 12.5, 300), rng.uniform(-2.5, 0.0, 300)
+    row, col, inside = grid.world_to_cell(xs, ys)
+    expected = [(int(r), int(c)) if i else None for r, c, i in zip(row, col, inside, strict=True)]
+    assert [grid.cell_of(float(a), float(b)) for a, b in zip(xs, ys, strict=True)] == expected
+    assert 0 < inside.sum() < 300
+
+
 def test_round_trip_through_a_dict(grid):
     assert GridSpec.from_dict(grid.to_dict()) == grid
     assert grid.to_dict() == {"origin": [10.0, -2.0], "resolution": 0.5, "shape": [3, 4]}

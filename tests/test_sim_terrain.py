@@ -54,6 +54,20 @@ def test_height_at_interpolates_cell_centres(terrains):
     assert math.isnan(t.height_at(50.0, 0.0))
 
 
+def test_height_at_one_point_is_the_arrays_value_exactly(terrains):
+    # the physics env asks for one point at a time; that path must not drift from the vectorised one
+    t = terrains["lunar"]
+    rng = np.random.default_rng(5)
+    x0, y0 = t.grid.origin
+    side = t.grid.shape[1] * t.grid.resolution
+    x = np.concatenate([rng.uniform(x0 - 1.0, x0 + side + 1.0, 400), [x0, x0 + side, x0 + 0.01, np.nan, np.inf]])
+    y = np.concatenate([rng.uniform(y0 - 1.0, y0 + side + 1.0, 400), [y0, y0 + side, y0 + side - 0.01, 0.0, 0.0]])
+    many = t.height_at(x, y)
+    one = np.array([t.height_at(float(a), float(b)) for a, b in zip(x, y, strict=True)])
+    assert np.isnan(many).sum() > 20 and np.isfinite(many).sum() > 200
+    np.testing.assert_array_equal(one, many)
+
+
 @pytest.mark.parametrize("kind, preset", [
     (HazardKind.STEP, "lunar"), (HazardKind.DITCH, "lunar"), (HazardKind.BELLY, "lunar"),
     (HazardKind.SLOPE, "field"), (HazardKind.ENTANGLE, "field"), (HazardKind.BELLY, "field"),

@@ -17,6 +17,7 @@ from .base import RoverEnvBase
 #: Physics time step (s) and control rate (Hz): 50 physics steps per control tick (an env step holds dt / 0.1 s).
 PHYSICS_DT = 0.002
 CONTROL_HZ = 10.0
+PHYSICS_STEPS = int(round(1.0 / (CONTROL_HZ * PHYSICS_DT)))
 #: Tip-over when the chassis' up axis leans more than this from vertical.
 TIP_ANGLE = math.radians(45.0)
 #: Stuck: commanded speed above STUCK_SPEED for STUCK_STEPS steps with less than STUCK_DISTANCE of motion.
@@ -156,8 +157,11 @@ class RoverMujocoEnv(RoverEnvBase):
                 "tyres": {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{w}_tyre")
                           for w in ("wheel_front_left", "wheel_front_right", "wheel_rear_left", "wheel_rear_right")},
             }
-            scene.rover_set = set(int(g) for g in scene.rover_geoms)
-            scene.obstacle_set = set(int(g) for g in scene.obstacle_geoms)
+            # per geom id: the rover's own, an obstacle primitive's, a tyre's (the contact test reads them by index)
+            scene.is_rover, scene.is_obstacle, scene.is_tyre = (np.zeros(m.ngeom, bool) for _ in range(3))
+            scene.is_rover[list(scene.rover_geoms)] = True
+            scene.is_obstacle[list(scene.obstacle_geoms)] = True
+            scene.is_tyre[list(scene.ids["tyres"])] = True
         return scene
 
     def _place(self, scene) -> None:
@@ -269,8 +273,7 @@ class RoverMujocoEnv(RoverEnvBase):
         d.ctrl[:4] = speeds
         d.ctrl[STEER_CTRL:STEER_CTRL + 4] = headings
         x_prev, y_prev = self.x, self.y
-        for _ in range(int(round(1.0 / (CONTROL_HZ * PHYSICS_DT)))):
-            mujoco.mj_step(m, d)
+        mujoco.mj_step(m, d, PHYSICS_STEPS)
         collided = self._collided()
         self._sync_pose()
         ds = math.hypot(self.x - x_prev, self.y - y_prev)
@@ -281,10 +284,12 @@ class RoverMujocoEnv(RoverEnvBase):
         self.omega = min(max(self.omega, -p.max_turn_rate), p.max_turn_rate)
         # Off the map where the world grid ends or the terrain's heightfield does (its edge lies half a cell
         # inside the grid's): beyond it there is no ground to stand on, scan or score.
-        off_map = not (bool(self.world.fine.contains(self.x, self.y))
-                       and math.isfinite(float(self.world.terrain.height_at(self.x, self.y))))
-        crashed = not off_map and bool(self.world.is_blocked(self.x, self.y))
-        mean_cost = 1.0 if off_map else float(self.world.cost_at((self.x + x_prev) / 2, (self.y + y_prev) / 2))
+        world = self.world
+        cell = world.fine.cell_of(self.x, self.y)
+        off_map = cell is None or not math.isfinite(world.terrain.height_at(self.x, self.y))
+        crashed = not off_map and bool(world.blocked[cell])
+        middle = world.fine.cell_of((self.x + x_prev) / 2, (self.y + y_prev) / 2)
+        mean_cost = 1.0 if off_map or middle is None else float(world.cost[middle])
         self.path_cost += ds * (1.0 + PATH_COST_WEIGHT * mean_cost)
         self.path_length += ds
         self.path.append((self.x, self.y))
@@ -304,14 +309,16 @@ class RoverMujocoEnv(RoverEnvBase):
         return ds, mean_cost, failed, reached
 
     def _collided(self) -> bool:
+        """Does a rover geom touch something it may not: anything but a tyre touching the outside world, or any
+        rover geom touching an obstacle primitive?"""
         scene = self.scene
-        d = scene.data
-        rover, obstacles, tyres = scene.rover_set, scene.obstacle_set, scene.ids["tyres"]
-        for i in range(d.ncon):
-            g1, g2 = int(d.contact[i].geom1), int(d.contact[i].geom2)
-            for a, b in ((g1, g2), (g2, g1)):
-                if a in rover and b not in rover and (a not in tyres or b in obstacles):
-                    return True
+        if scene.data.ncon == 0:
+            return False
+        pairs = scene.data.contact.geom
+        rover, obstacle, tyre = scene.is_rover, scene.is_obstacle, scene.is_tyre
+        for a, b in ((pairs[:, 0], pairs[:, 1]), (pairs[:, 1], pairs[:, 0])):
+            if np.any(rover[a] & ~rover[b] & (~tyre[a] | obstacle[b])):
+                return True
         return False
 
 

@@ -84,6 +84,8 @@ class Terrain:
 
     def height_at(self, x, y):
         """Bilinear height between cell centres; NaN outside the grid, clamped within its half-cell border."""
+        if isinstance(x, (float, int)) and isinstance(y, (float, int)):
+            return self._height_at_point(float(x), float(y))
         x = np.asarray(x, dtype=float)
         y = np.asarray(y, dtype=float)
         x0, y0 = self.grid.origin
@@ -103,6 +105,26 @@ class Terrain:
                  + h[r0 + 1, c0] * (1 - fx) * fy + h[r0 + 1, c0 + 1] * fx * fy)
         value = np.where(inside, value, np.nan)
         return float(value) if value.ndim == 0 else value
+
+    def _height_at_point(self, x: float, y: float) -> float:
+        """:meth:`height_at` of one point, in the same arithmetic without NumPy's per-call overhead (the physics
+        env asks it for the rover's position at every 10 Hz tick)."""
+        x0, y0 = self.grid.origin
+        res = self.grid.resolution
+        gx = (x - x0) / res - 0.5
+        gy = (y - y0) / res - 0.5
+        rows, cols = self.grid.shape
+        if not (-0.5 <= gx <= cols - 0.5 and -0.5 <= gy <= rows - 0.5):
+            return math.nan
+        gx = min(max(gx, 0.0), cols - 1.0)
+        gy = min(max(gy, 0.0), rows - 1.0)
+        c0 = min(math.floor(gx), cols - 2)
+        r0 = min(math.floor(gy), rows - 2)
+        fx, fy = gx - c0, gy - r0
+        h = self.height
+        h00, h01 = float(h[r0, c0]), float(h[r0, c0 + 1])
+        h10, h11 = float(h[r0 + 1, c0]), float(h[r0 + 1, c0 + 1])
+        return h00 * (1 - fx) * (1 - fy) + h01 * fx * (1 - fy) + h10 * (1 - fx) * fy + h11 * fx * fy
 
     def label_points(self, points, tolerance: float = 0.05) -> np.ndarray:
         """Ground-truth class (int16) of the surface each 3-D point lies on.
