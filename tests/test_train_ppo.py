@@ -428,11 +428,12 @@ def test_the_mujoco_rover_trains_in_one_process_per_env_only():
     with pytest.raises(InputError, match="vec_env: subproc"):
         config_from_dict({"TerrainRL/RoverMujoco-v0": mujoco})
     assert config_from_dict({"TerrainRL/RoverMujoco-v0": {**mujoco, "vec_env": "subproc"}}).own["vec_env"] == "subproc"
-    # the fine-tuning config builds the grid policy's env and network, so its weights fit
+    # the fine-tuning config builds the grid policy's env and network, so its weights fit, acting as often
     tune, grid = load_config("experiments/configs/ppo_mujoco_finetune.yaml"), load_config(
         "experiments/configs/ppo_rovergrid.yaml")
     assert tune.env_id == "TerrainRL/RoverMujoco-v0"
-    assert tune.env_kwargs() == grid.env_kwargs() and tune.policy_kwargs() == grid.policy_kwargs()
+    assert tune.env_kwargs() == grid.env_kwargs_for(tune.env_id) and tune.policy_kwargs() == grid.policy_kwargs()
+    assert tune.decision_period() == grid.decision_period() == 0.5
 
 
 def test_a_policy_moved_to_another_env_acts_as_often_as_it_learned_to():

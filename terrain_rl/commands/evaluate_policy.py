@@ -35,7 +35,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--env", default=None,
                    choices=("TerrainRL/RoverGrid-v0", "TerrainRL/RoverGrid-v1", "TerrainRL/RoverMujoco-v0"),
                    help="the env to drive in (default: the one the model's config trained in, else RoverGrid-v0; "
-                        "RoverMujoco-v0: the same terrains and goals with the physics rover, the policy's transfer)")
+                        "RoverMujoco-v0: the same terrains and goals with the physics rover, the policy's transfer); "
+                        "in another env than its own the policy still acts every dt of its training (0.5 s for a "
+                        "grid policy)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="split the episodes over N processes (the same table as one process, but the decision "
                         "times)")
