@@ -302,3 +302,44 @@ def test_the_physics_rover_never_takes_a_narrow_plan_and_the_grid_rover_does():
     assert PlannerAgent(physics, "oracle").detour_ratio == math.inf
     assert PlannerAgent(grid, "sensed").detour_ratio == DETOUR_RATIO
     assert PlannerAgent(physics, "oracle", detour_ratio=2.0).detour_ratio == 2.0  # a caller may still ask for it
+
+
+def test_a_goal_beside_a_rock_is_planned_to_from_its_free_side_with_the_rovers_clearance():
+    env, obs, x, y, cos, sin, cx, cy, along, across = _facing_the_centre()
+    radius = env.cfg.profile.inscribed_radius
+    goal = (x + 3.0 * cos, y + 3.0 * sin)
+    # a rock whose nearest cell centre lies 0.37 m beyond the goal: within the rover's radius of the goal
+    rock = (along > 3.2) & (along < 3.9) & (np.abs(across) < 0.5)
+    env.sensed.passable[:] = 1.0
+    env.sensed.cost[:] = 0.0
+    env.sensed.passable[rock] = 0.0
+    env.sensed.cost[rock] = 1.0
+    env.goal = goal
+    agent = PlannerAgent(env, "sensed")
+    agent.act(obs)
+    path = np.asarray(agent.path)
+    assert len(path) > 2
+    clearance = np.hypot(path[:, None, 0] - cx[rock][None], path[:, None, 1] - cy[rock][None]).min()
+    assert clearance >= radius  # the plans to the goal itself (no margin, or a point robot) come within 0.36 m
+    assert math.hypot(path[-1][0] - goal[0], path[-1][1] - goal[1]) <= env.cfg.goal_radius
+
+
+def test_with_no_plan_the_rover_fits_the_turning_fallback_turns_on_the_spot_and_the_point_one_drives():
+    actions = {}
+    for fallback in ("point", "turn"):
+        env, obs, x, y, cos, sin, cx, cy, along, across = _facing_the_centre()
+        env.cfg.action_type = "arcs"
+        # the rover walled in by lethal ground 1 m around it, a gap 0.4 m wide straight ahead
+        ring = (np.abs(np.hypot(cx - x, cy - y) - 1.0) < 0.15) & ~((along > 0) & (np.abs(across) < 0.2))
+        env.sensed.passable[:] = 1.0
+        env.sensed.cost[:] = 0.0
+        env.sensed.passable[ring] = 0.0
+        env.sensed.cost[ring] = 1.0
+        env.goal = (x + 3.0 * cos, y + 3.0 * sin)
+        env.yaw = math.atan2(sin, cos)
+        agent = PlannerAgent(env, "sensed", fallback=fallback, guard=False)
+        actions[fallback] = int(agent.act(obs))
+        turns = {len(env.arcs) - 1, len(env.arcs) - 2}
+        assert (actions[fallback] in turns) == (fallback == "turn"), actions
+    with pytest.raises(InputError, match="fallback"):
+        PlannerAgent(env, "sensed", fallback="reverse")

@@ -73,6 +73,19 @@ def test_plan_failure_and_bad_arguments(tmp_path, capsys):
     assert "--start must be X,Y" in capsys.readouterr().err
 
 
+def test_plan_with_a_goal_tolerance_ends_beside_a_blocked_goal(tmp_path, capsys):
+    path = write_map(tmp_path)
+    goal = ["--goal", "3.05,1.0"]  # on the wall
+    common = ["plan", str(path), "--start", "0.5,0.5", "--inscribed-radius", "0.15", "--inflation-radius", "0.3"]
+    assert main([*common, *goal]) == 2
+    assert "goal_blocked" in capsys.readouterr().err
+    assert main([*common, *goal, "--goal-tolerance", "0.3"]) == 0
+    out = capsys.readouterr().out
+    assert "m from the goal (within the tolerance of 0.3 m)" in out
+    assert main([*common, *goal, "--goal-tolerance", "-1"]) == 2
+    assert "goal_tolerance must be a distance" in capsys.readouterr().err
+
+
 def test_export_every_format(tmp_path, capsys):
     path = write_map(tmp_path)
     out = tmp_path / "out"

@@ -89,6 +89,41 @@ def test_failures_say_why(start, goal, status):
     assert result.message and result.to_dict()["status"] == status.value
 
 
+def test_a_goal_the_rover_does_not_fit_beside_is_reached_from_the_nearest_cell_within_the_tolerance():
+    # a rock (lethal 3 × 3 block) with the goal on its edge, cells of 0.1 m: the inflated goal cell is blocked
+    passable = np.ones((20, 30))
+    passable[9:12, 19:22] = 0
+    cost_map = make_map(np.zeros((20, 30)), passable)
+    start, goal = (0.55, 1.05), (1.85, 1.05)  # the goal cell (10, 18) touches the rock
+    inflation = Inflation(inflation_radius=0.3, inscribed_radius=0.25, cost_scaling_factor=10.0)
+    planner = Planner(cost_map, inflation=inflation)
+    assert planner.plan(start, goal).status is PlanStatus.GOAL_BLOCKED
+    tight = planner.plan(start, goal, goal_tolerance=0.05)  # no free cell centre that near
+    assert tight.status is PlanStatus.GOAL_BLOCKED and "0.05 m" in tight.message
+    reached = planner.plan(start, goal, goal_tolerance=0.4)
+    assert reached.success and "from the goal" in reached.message
+    end = reached.path[-1]
+    # the cell centre nearest the goal that lies ≥ 0.25 m (the inscribed radius) from every rock cell's centre
+    x, y = cost_map.grid.cell_centers()
+    cx, cy = np.meshgrid(x, y)
+    rock = np.column_stack([cx[passable == 0], cy[passable == 0]])
+    clear = np.min(np.hypot(cx.ravel()[:, None] - rock[:, 0], cy.ravel()[:, None] - rock[:, 1]), axis=1) > 0.25
+    nearest = np.min(np.hypot(cx.ravel() - goal[0], cy.ravel() - goal[1])[clear])
+    assert math.hypot(end[0] - goal[0], end[1] - goal[1]) == pytest.approx(nearest, abs=1e-9)
+    assert reached.path[-1][0] < 1.85 and np.isfinite(planner.costs[tuple(reached.cells[-1])])
+    # a reachable goal is planned to exactly, tolerance or not
+    free_goal = (1.05, 0.25)
+    assert np.allclose(planner.plan(start, free_goal, goal_tolerance=0.4).path[-1], free_goal, atol=0.05 + 1e-9)
+    # a goal behind a full wall: none of the cells near it can be reached either
+    walled = passable.copy()
+    walled[:, 15] = 0
+    blocked = Planner(make_map(np.zeros((20, 30)), walled)).plan(start, (2.55, 1.05), goal_tolerance=0.4)
+    assert blocked.status is PlanStatus.NO_PATH and "0.4 m" in blocked.message
+    for bad in (-0.1, math.nan, "near"):
+        with pytest.raises(InputError, match="goal_tolerance"):
+            planner.plan(start, goal, goal_tolerance=bad)
+
+
 def test_unknown_policies():
     passable = np.ones((10, 20))
     passable[:, 10] = np.nan  # a band of unknown cells

@@ -58,6 +58,9 @@ def add_parser(subparsers):
     p.add_argument("--smooth", action="store_true",
                    help="shortcut the 8-connected path into straight legs, never dearer than the grid path and "
                         "never nearer an obstacle than its cell centres (what the envs' planner agent drives)")
+    p.add_argument("--goal-tolerance", type=float, default=0.0, metavar="M",
+                   help="if the goal cell is blocked or out of reach, end at the nearest reachable cell within M "
+                        "metres of it (Nav2's planner tolerance; default 0: the goal cell or no plan)")
     p.add_argument("--figure", help="draw the path on the cost map into this PNG")
     p.set_defaults(func=run)
 
@@ -78,7 +81,7 @@ def run(args) -> int:
     began = time.perf_counter()
     planner = Planner(cost_map, weight=weight, unknown=parse_unknown(args.unknown), inflation=inflation)
     prepared = time.perf_counter() - began
-    result = planner.plan(start, goal, smooth=args.smooth)
+    result = planner.plan(start, goal, smooth=args.smooth, goal_tolerance=args.goal_tolerance)
     if not result.success:  # an error like any other: one line on stderr, exit 2, nothing written
         print(f"terrain-rl plan: error: no plan ({result.status.value}): {result.message}", file=sys.stderr)
         return 2
@@ -90,5 +93,7 @@ def run(args) -> int:
     shape = f"{len(result.corners) - 1} straight legs" if args.smooth else f"{len(result.path)} cells"
     print(f"length      {result.length:.3f} m ({shape})")
     print(f"cost        {result.cost:.3f} (weighted metres, w = {weight:g})")
+    if "from the goal" in result.message:
+        print(f"goal        {result.message.split(', ending ', 1)[1]}")
     print(f"time        {result.seconds * 1000:.2f} ms planning, {prepared * 1000:.2f} ms cost field")
     return 0

@@ -26,6 +26,8 @@ from ..errors import InputError
 from ..planning import PATH_COST_WEIGHT, Inflation, Planner
 
 MAPS = ("sensed", "oracle")
+#: What the agent does when no plan fits the rover: plan for a point and drive it, or turn on the spot.
+FALLBACKS = ("point", "turn")
 #: How much longer than a narrow plan the plan with the full margin may be before the narrow one is taken.
 DETOUR_RATIO = 1.3
 
@@ -58,13 +60,22 @@ class PlannerAgent:
             default: when the env stops on demand (``scan_policy="on_demand"``), whose stops then decide that
             ground. On v0's fixed schedule the scanner sees nothing closer than 1.2 m, so a guarded rover would
             not set off; there it plans and drives optimistically, as before.
+        fallback: when no plan with the rover's footprint reaches the goal region (every plan may end at the
+            nearest cell the rover fits within ``goal_radius`` − half a cell of the goal): ``"point"`` (default)
+            plans for a point robot and drives that, straight at the goal if even that fails; ``"turn"`` turns on
+            the spot toward the goal until a stop shows a way (on 100 validation episodes on demand no crashes,
+            but 2 % (lunar) and 11 % (field) timeouts where ``"point"`` reached 100 % and 96 %).
     """
 
     def __init__(self, env, map: str = "sensed", lookahead: float = 0.7, margin: float = 0.15,
                  weight: float = PATH_COST_WEIGHT, guard: bool | None = None, cost_scaling_factor: float = 20.0,
-                 narrow_margin: float = 0.05, detour_ratio: float | None = None, smooth: bool = True):
+                 narrow_margin: float = 0.05, detour_ratio: float | None = None, smooth: bool = True,
+                 fallback: str = "point"):
         if map not in MAPS:
             raise InputError(f"map must be one of {MAPS}, got {map!r}")
+        if fallback not in FALLBACKS:
+            raise InputError(f"fallback must be one of {FALLBACKS}, got {fallback!r}")
+        self.fallback = fallback
         self.env = env
         self.map = map
         self.lookahead = float(lookahead)
@@ -104,22 +115,30 @@ class PlannerAgent:
                 cost_map = CostMap(cost_map.grid, {"cost": cost, "passable": passable}, cost_map.metadata)
         # with the margin first; a rover already within it (or a sensed map that boxes it in with a false lethal
         # cell) falls back to the plain inscribed radius, then (sensed) to a map where the lethal cells that wall
-        # in its start are only the dearest ground, then to no inflation
+        # in its start are only the dearest ground, and only then (fallback "point") to a plan without the
+        # footprint. Each may end short of a goal the rover does not fit beside, at the nearest cell it fits within
+        # the goal radius (the episode ends there): a goal by a rock is reached from its free side
+        tolerance = max(env.cfg.goal_radius - cost_map.grid.resolution / 2.0, 0.0)
         attempts = [(cost_map, self._inflation(self.margin)), (cost_map, self._inflation(0.0))]
         if self.map == "sensed":
             attempts.append((self._start_freed(cost_map), self._inflation(0.0)))
-        attempts.append((cost_map, None))
+        if self.fallback == "point":
+            attempts.append((cost_map, None))
         for planning_map, inflation in attempts:
             result = Planner(planning_map, weight=self.weight, unknown=unknown, inflation=inflation).plan(
-                start, goal, smooth=self.smooth)
+                start, goal, smooth=self.smooth, goal_tolerance=tolerance)
             if result.success:
                 break
         if result.success and inflation is attempts[0][1] and self.narrow_margin < self.margin:
             narrow = Planner(cost_map, weight=self.weight, unknown=unknown,
-                             inflation=self._inflation(self.narrow_margin)).plan(start, goal, smooth=self.smooth)
+                             inflation=self._inflation(self.narrow_margin)).plan(
+                start, goal, smooth=self.smooth, goal_tolerance=tolerance)
             if narrow.success and result.length > self.detour_ratio * narrow.length:
                 result = narrow
-        self.path = result.path if result.success and len(result.path) else np.array([goal])
+        if result.success and len(result.path):
+            self.path = result.path
+        else:
+            self.path = np.array([goal]) if self.fallback == "point" else np.zeros((0, 2))
 
     def _start_freed(self, cost_map: CostMap) -> CostMap:
         """``cost_map`` with the lethal cells within the inflated radius of the rover's centre made the dearest
@@ -139,6 +158,9 @@ class PlannerAgent:
         if self.path is None or env.world is not self._world or (self.map == "sensed" and scans != self._scans):
             self._world, self._scans = env.world, scans
             self._plan()
+        if not len(self.path):  # no plan the rover fits: it turns toward the goal until a stop shows a way
+            return self._turn(math.remainder(math.atan2(env.goal[1] - env.y, env.goal[0] - env.x) - env.yaw,
+                                             2 * math.pi))
         target = self._target()
         bearing = math.remainder(math.atan2(target[1] - env.y, target[0] - env.x) - env.yaw, 2 * math.pi)
         p = env.cfg.profile
@@ -148,10 +170,7 @@ class PlannerAgent:
             self._plan()
             target = self._target()
             bearing = math.remainder(math.atan2(target[1] - env.y, target[0] - env.x) - env.yaw, 2 * math.pi)
-            turn = 1.0 if bearing >= 0 else -1.0
-            if env.cfg.action_type == "arcs":
-                return len(env.arcs) - 1 if turn > 0 else len(env.arcs) - 2
-            return np.array([-1.0, turn], dtype=np.float32)
+            return self._turn(bearing)
         if env.cfg.action_type == "arcs":
             if abs(bearing) > 0.6:
                 return len(env.arcs) - 1 if bearing > 0 else len(env.arcs) - 2
@@ -161,6 +180,13 @@ class PlannerAgent:
         turn = max(-1.0, min(1.0, bearing / (env.cfg.dt * p.max_turn_rate)))
         speed = 1.0 if abs(bearing) < 0.6 else -1.0
         return np.array([speed, turn], dtype=np.float32)
+
+    def _turn(self, bearing: float):
+        """The env's action for a turn on the spot toward ``bearing`` (rad from the heading)."""
+        turn = 1.0 if bearing >= 0 else -1.0
+        if self.env.cfg.action_type == "arcs":
+            return len(self.env.arcs) - 1 if turn > 0 else len(self.env.arcs) - 2
+        return np.array([-1.0, turn], dtype=np.float32)
 
     def _enters_unseen(self, bearing: float) -> bool:
         """Would driving toward ``bearing`` this step bring an undecided cell ahead of the bumper within the

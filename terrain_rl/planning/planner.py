@@ -242,13 +242,19 @@ class Planner:
         passable = self._passable[cell]
         if passable == 0:
             return "lethal"
-        if not np.isfinite(passable) or not np.isfinite(self._cost[cell]):
+        unknown = not np.isfinite(passable) or not np.isfinite(self._cost[cell])
+        if unknown and math.isinf(_unknown_cost(self.unknown)):
             return "unknown and unknown='lethal'"
-        return "within the inscribed radius of a lethal cell (inflation)"
+        return ("unknown, and " if unknown else "") + "within the inscribed radius of a lethal cell (inflation)"
 
-    def plan(self, start_xy, goal_xy, *, smooth: bool = False) -> PlanResult:
+    def plan(self, start_xy, goal_xy, *, smooth: bool = False, goal_tolerance: float = 0.0) -> PlanResult:
         """Plan from ``start_xy`` to ``goal_xy`` (world metres). Failures come back as a :class:`PlanResult`
         with ``success`` false and a status; malformed coordinates raise :class:`InputError`.
+
+        ``goal_tolerance`` (m, as Nav2's planners' ``tolerance``): when the goal's cell is impassable (lethal,
+        or within the inflation's inscribed radius of a lethal cell: a goal beside a rock) or no path reaches
+        it, the plan ends instead at the reachable cell whose centre lies nearest the goal within that distance
+        (ties: the cheaper plan); the message says so. 0 (the default) plans to the goal's cell or fails.
 
         ``smooth=True`` shortcuts the 8-connected path (:mod:`terrain_rl.planning._shortcut`): straight
         segments wherever one crosses only passable cells at no higher cost than the path's run it replaces,
@@ -262,27 +268,63 @@ class Planner:
         if start is None:
             return self._fail(PlanStatus.START_OFF_MAP, f"the start {tuple(start_xy)} is off the map ({bounds})",
                               began)
-        if goal is None:
+        tolerance = _check_tolerance(goal_tolerance)
+        if goal is None and tolerance == 0.0:
             return self._fail(PlanStatus.GOAL_OFF_MAP, f"the goal {tuple(goal_xy)} is off the map ({bounds})", began)
         if not np.isfinite(self.costs[start]):
             return self._fail(PlanStatus.START_BLOCKED, f"the start cell is {self._blocked_reason(start)}", began)
-        if not np.isfinite(self.costs[goal]):
+        goal_blocked = goal is not None and not np.isfinite(self.costs[goal])
+        if goal_blocked and tolerance == 0.0:
             return self._fail(PlanStatus.GOAL_BLOCKED, f"the goal cell is {self._blocked_reason(goal)}", began)
-        total, cells = self._search(start, goal)
+        total, cells = (math.inf, None) if goal is None or goal_blocked else self._search(start, goal)
+        note = ""
+        if not np.isfinite(total) and tolerance > 0.0:
+            for cell, distance in self._near_goal(goal_xy, tolerance, exclude=goal):
+                total, cells = self._search(start, cell)
+                if np.isfinite(total):
+                    note = f", ending {distance:.2f} m from the goal (within the tolerance of {tolerance:g} m)"
+                    break
         if not np.isfinite(total):
-            return self._fail(PlanStatus.NO_PATH, "no path joins the start and the goal through passable cells",
-                              began)
+            if goal is None:
+                return self._fail(PlanStatus.GOAL_OFF_MAP, f"the goal {tuple(goal_xy)} is off the map ({bounds}) "
+                                  f"and no cell within {tolerance:g} m of it can be reached", began)
+            if goal_blocked:
+                return self._fail(PlanStatus.GOAL_BLOCKED, f"the goal cell is {self._blocked_reason(goal)} and no "
+                                  f"cell within {tolerance:g} m of it can be reached", began)
+            return self._fail(PlanStatus.NO_PATH, "no path joins the start and the goal through passable cells"
+                              + (f", nor any cell within {tolerance:g} m of the goal" if tolerance else ""), began)
         res = self.grid.resolution
         if smooth and len(cells) > 2:
-            return self._shortcut(cells, began)
+            return self._shortcut(cells, began, note)
         x, y = self.grid.cell_to_world(cells[:, 0], cells[:, 1])
         path = np.column_stack([x, y])
         steps = np.diff(cells, axis=0)
         length = float(np.hypot(steps[:, 0], steps[:, 1]).sum() * res)
         return PlanResult(PlanStatus.OK, path, cells, total * res, length, time.perf_counter() - began,
-                          f"path of {len(cells)} cells, {length:.3f} m")
+                          f"path of {len(cells)} cells, {length:.3f} m{note}")
 
-    def _shortcut(self, cells: np.ndarray, began: float) -> PlanResult:
+    def _near_goal(self, goal_xy, tolerance: float, exclude):
+        """The passable cells whose centres lie within ``tolerance`` of the goal, nearest first: (cell, metres)."""
+        gx, gy = _as_xy(goal_xy, "goal")
+        g = self.grid
+        reach = int(math.ceil(tolerance / g.resolution)) + 1
+        col0 = int(math.floor((gx - g.origin[0]) / g.resolution))
+        row0 = int(math.floor((gy - g.origin[1]) / g.resolution))
+        rows = np.arange(max(row0 - reach, 0), min(row0 + reach + 1, g.rows))
+        cols = np.arange(max(col0 - reach, 0), min(col0 + reach + 1, g.cols))
+        if rows.size == 0 or cols.size == 0:
+            return []
+        rr, cc = np.meshgrid(rows, cols, indexing="ij")
+        x, y = g.cell_to_world(rr, cc)
+        distance = np.hypot(x - gx, y - gy)
+        keep = (distance <= tolerance) & np.isfinite(self.costs[rr, cc])
+        if exclude is not None:
+            keep &= ~((rr == exclude[0]) & (cc == exclude[1]))
+        order = np.lexsort((self.costs[rr, cc][keep], distance[keep]))
+        cells = np.column_stack([rr[keep], cc[keep]])[order]
+        return [((int(r), int(c)), float(d)) for (r, c), d in zip(cells, distance[keep][order], strict=True)]
+
+    def _shortcut(self, cells: np.ndarray, began: float, note: str = "") -> PlanResult:
         if self._clear is None:
             # a cell a leg may cross: it and its 8 neighbours passable; beyond the map's edge is no obstacle (the
             # search cannot leave the map, nor so a leg between its cells). Kept: it depends on the costs only
@@ -301,8 +343,8 @@ class Planner:
         res = self.grid.resolution
         length = float(spans.sum() * res)
         return PlanResult(PlanStatus.OK, path, np.column_stack([rows, cols]), float(total) * res, length,
-                          time.perf_counter() - began, f"path of {len(keep) - 1} straight legs, {length:.3f} m",
-                          corners)
+                          time.perf_counter() - began,
+                          f"path of {len(keep) - 1} straight legs, {length:.3f} m{note}", corners)
 
     def _search(self, start, goal) -> tuple[float, np.ndarray | None]:
         """The optimal cost in cell units (``inf`` if none) and the (K, 2) cells of the path."""
@@ -322,11 +364,21 @@ class Planner:
 
 
 def plan_path(cost_map: CostMap, start_xy, goal_xy, *, weight: float = PATH_COST_WEIGHT, unknown="lethal",
-              inflation: Inflation | None = None, backend: str = "astar") -> PlanResult:
+              inflation: Inflation | None = None, backend: str = "astar", goal_tolerance: float = 0.0) -> PlanResult:
     """Minimum-cost path from ``start_xy`` to ``goal_xy`` (world metres) on ``cost_map``.
 
-    See :class:`Planner` for the arguments and the module docstring for the cost model. For many plans on one
-    map build a :class:`Planner` once.
+    See :class:`Planner` for the arguments (and :meth:`Planner.plan` for ``goal_tolerance``) and the module
+    docstring for the cost model. For many plans on one map build a :class:`Planner` once.
     """
     return Planner(cost_map, weight=weight, unknown=unknown, inflation=inflation,
-                   backend=backend).plan(start_xy, goal_xy)
+                   backend=backend).plan(start_xy, goal_xy, goal_tolerance=goal_tolerance)
+
+
+def _check_tolerance(value) -> float:
+    try:
+        tolerance = float(value)
+    except (TypeError, ValueError):
+        tolerance = math.nan
+    if not math.isfinite(tolerance) or tolerance < 0:
+        raise InputError(f"goal_tolerance must be a distance in metres ≥ 0, got {value!r}")
+    return tolerance
