@@ -1,5 +1,6 @@
 import http.client
 import json
+import math
 import threading
 import time
 import urllib.error
@@ -153,6 +154,14 @@ def test_fetch_map_in_every_form_and_plan(server, tmp_path):
     status, body, _ = call(server.url + "/plan", "POST", {"start": [2.55, 2.0], "goal": [4.5, 2.0],
                                                          "inflation": None})
     assert status == 200 and json.loads(body)["status"] == "start_blocked"
+    # a goal on the wall: blocked, unless a tolerance lets the plan end beside it
+    on_wall = {"start": [0.5, 2.0], "goal": [2.55, 2.0], "inflation": None}
+    status, body, _ = call(server.url + "/plan", "POST", on_wall)
+    assert status == 200 and json.loads(body)["status"] == "goal_blocked"
+    status, body, _ = call(server.url + "/plan", "POST", {**on_wall, "goal_tolerance": 0.3})
+    beside = json.loads(body)
+    assert status == 200 and beside["success"] and "from the goal" in beside["message"]
+    assert 0 < math.dist(beside["path"][-1], [2.55, 2.0]) <= 0.3
 
 
 def test_malformed_requests_get_4xx_with_a_message(server):
@@ -167,6 +176,7 @@ def test_malformed_requests_get_4xx_with_a_message(server):
         ("/plan", "POST", b'{"start": [0, "x"], "goal": [1, 1]}', 400, "start"),
         ("/plan", "POST", b'{"start": [0, 0], "goal": [1, 1], "inflation": {"radius": 1}}', 400, "inflation"),
         ("/plan", "POST", b'{"start": [0, 0], "goal": [1, 1], "smooth": "yes"}', 400, "smooth must be true or false"),
+        ("/plan", "POST", b'{"start": [0, 0], "goal": [1, 1], "goal_tolerance": -1}', 400, "goal_tolerance"),
         ("/nowhere", "GET", None, 404, "no endpoint"),
         ("/scan", "GET", None, 405, "POST"),
         ("/map.yaml?mode=fancy", "GET", None, 400, "mode"),

@@ -11,9 +11,10 @@ In the paper the robot requests a cost map and waits for it; ``POST /scan`` is t
 ``GET  /map.yaml``         Nav2 map_server YAML (``?mode=trinary|scale|raw``); its ``image`` is ``map.pgm``
                            (``map.png`` in scale mode), served by ``GET /map.pgm`` / ``GET /map.png``
 ``POST /plan``             ``{"start": [x, y], "goal": [x, y], "weight": w, "unknown": "lethal"|"free"|c,
-                           "inflation": {...} | null, "smooth": false}`` → the plan on the latest map
-                           (``success`` false with a ``status`` when no path exists; ``smooth`` shortcuts it
-                           into straight legs, whose ends are its ``corners``)
+                           "inflation": {...} | null, "smooth": false, "goal_tolerance": 0}`` → the plan on
+                           the latest map (``success`` false with a ``status`` when no path exists; ``smooth``
+                           shortcuts it into straight legs, whose ends are its ``corners``; ``goal_tolerance``
+                           m: a blocked or unreachable goal is planned to the nearest reachable cell that near)
 =========================  ===================================================================================
 
 Every map endpoint takes ``?map_id=N`` to fetch an earlier map (from disk) and answers with an ``X-Map-Id``
@@ -109,7 +110,7 @@ _ROUTES = {
     "/plan": ("POST",),
 }
 
-_PLAN_KEYS = {"start", "goal", "weight", "unknown", "inflation", "map_id", "smooth"}
+_PLAN_KEYS = {"start", "goal", "weight", "unknown", "inflation", "map_id", "smooth", "goal_tolerance"}
 _INFLATION_KEYS = {"inflation_radius", "cost_scaling_factor", "inscribed_radius", "inflate_unknown"}
 
 
@@ -347,6 +348,9 @@ class _Handler(BaseHTTPRequestHandler):
                             f"{body['unknown']!r}")
         if "smooth" in body and not isinstance(body["smooth"], bool):
             raise HTTPError(HTTPStatus.BAD_REQUEST, f"smooth must be true or false, got {body['smooth']!r}")
+        if "goal_tolerance" in body and not (_is_number(body["goal_tolerance"]) and body["goal_tolerance"] >= 0):
+            raise HTTPError(HTTPStatus.BAD_REQUEST, f"goal_tolerance must be a finite number of metres ≥ 0, got "
+                            f"{body['goal_tolerance']!r}")
         if "map_id" in body:
             if isinstance(body["map_id"], bool) or not isinstance(body["map_id"], int) or body["map_id"] < 0:
                 raise HTTPError(HTTPStatus.BAD_REQUEST, f"map_id must be an integer ≥ 0, got {body['map_id']!r}")
@@ -371,7 +375,8 @@ class _Handler(BaseHTTPRequestHandler):
             result = self.server.service.plan(record, body["start"], body["goal"],
                                               weight=body.get("weight", PATH_COST_WEIGHT),
                                               unknown=body.get("unknown", "lethal"), inflation=inflation,
-                                              smooth=body.get("smooth", False))
+                                              smooth=body.get("smooth", False),
+                                              goal_tolerance=body.get("goal_tolerance", 0.0))
         except InputError as exc:
             raise HTTPError(HTTPStatus.BAD_REQUEST, str(exc)) from None
         document = result.to_dict()

@@ -215,7 +215,7 @@ class CostMapService:
                          str(meta.get("source", "")))
 
     def plan(self, record: MapRecord, start, goal, *, weight: float = PATH_COST_WEIGHT, unknown="lethal",
-             inflation: Inflation | None | str = "default", smooth: bool = False):
+             inflation: Inflation | None | str = "default", smooth: bool = False, goal_tolerance: float = 0.0):
         inflation = self.inflation if isinstance(inflation, str) and inflation == "default" else inflation
         weight = _check_weight(weight)
         _unknown_cost(unknown)  # an InputError naming the value, before it goes into the cache key
@@ -227,7 +227,7 @@ class CostMapService:
             planner = Planner(record.cost_map, weight=weight, unknown=unknown, inflation=inflation)
             with self._lock:
                 self._planner_key, self._planner = key, planner
-        return planner.plan(start, goal, smooth=smooth)
+        return planner.plan(start, goal, smooth=smooth, goal_tolerance=goal_tolerance)
 
     def map_yaml(self, record: MapRecord, mode: str = "trinary") -> bytes:
         """Nav2 map_server YAML of a map; its ``image`` is ``map.png`` in scale mode, else ``map.pgm``."""
