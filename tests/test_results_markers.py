@@ -160,6 +160,7 @@ GENERATED_FILES = [
     ("docs/results/rovergrid.md", "rovergrid"),
     ("docs/results/fig7.md", "fig7"),
     ("docs/results/classifier_vs_threshold.md", "classifier_vs_threshold"),
+    ("docs/results/classifier_vs_threshold.md", "las-leave-one-out"),
 ]
 
 
