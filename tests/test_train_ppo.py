@@ -445,6 +445,9 @@ def test_a_policy_moved_to_another_env_acts_as_often_as_it_learned_to():
     assert quick.env_kwargs_for("TerrainRL/RoverMujoco-v0") == {"dt": 0.3}
     physics = config_from_dict({"TerrainRL/RoverMujoco-v0": {"vec_env": "subproc"}})
     assert physics.env_kwargs_for("TerrainRL/RoverGrid-v0") == {"dt": 0.1}
+    # a physics step that is not whole control ticks is refused when the config is read, not when training starts
+    with pytest.raises(InputError, match=r"env_kwargs: .*whole multiple of 0\.1 s"):
+        config_from_dict({"TerrainRL/RoverMujoco-v0": {"vec_env": "subproc", "env_kwargs": {"dt": 0.25}}})
 
 
 def test_init_weights_starts_the_new_model_from_the_policy_exactly(smoke_run, tmp_path):

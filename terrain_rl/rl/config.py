@@ -205,6 +205,10 @@ def _check_env_kwargs(env_id: str, env_kwargs: dict, source: str) -> None:
     kwargs = {k: v for k, v in env_kwargs.items() if k != "terrain_seeds"}
     try:
         config_class(env_id).from_kwargs(env_id, kwargs)
+        if env_id == MUJOCO_ENV_ID and "dt" in kwargs:
+            from ..envs.rover_mujoco import control_ticks
+
+            control_ticks(kwargs["dt"])
     except InputError as exc:
         raise InputError(f"{source}: env_kwargs: {exc}") from None
 
