@@ -108,7 +108,7 @@ PLANTS = [
           "    if env_id == MUJOCO_ENV_ID and own[\"vec_env\"] != \"subproc\":", "    if False:",
           ("tests/test_train_ppo.py",)),
     Plant("a MuJoCo step holds its command for one control tick", "terrain_rl/envs/rover_mujoco.py",
-          "        for _ in range(self._ticks):\n", "        for _ in range(1):\n", ("tests/test_envs_rover.py",)),
+          "        for _ in range(self.cfg.ticks):\n", "        for _ in range(1):\n", ("tests/test_envs_rover.py",)),
     Plant("a MuJoCo step drives on past the episode's end", "terrain_rl/envs/rover_mujoco.py",
           "            if failed or reached:\n                break\n",
           "            if False:\n                break\n", ("tests/test_envs_rover.py",)),

@@ -53,7 +53,12 @@ def make_env(env_id: str, **kwargs):
 
 def config_class(env_id: str):
     """The arguments' dataclass of an env id: v1's own defaults (:class:`~terrain_rl.envs.base.RoverConfigV1`),
-    else v0's (:class:`~terrain_rl.envs.base.RoverConfig`, which the MuJoCo env takes too)."""
+    the MuJoCo env's (:class:`~terrain_rl.envs.rover_mujoco.RoverMujocoConfig`: v0's with its own step), else
+    v0's (:class:`~terrain_rl.envs.base.RoverConfig`)."""
+    if env_id == MUJOCO_ID:
+        from .rover_mujoco import RoverMujocoConfig  # not at import: it loads the MuJoCo scene's module
+
+        return RoverMujocoConfig
     return RoverGridV1Env.config_class if env_id == GRID_V1_ID else RoverGridEnv.config_class
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -12,7 +13,7 @@ from ..planning import PATH_COST_WEIGHT
 from ..rangeimage import Pose, Reason, sensor_rays
 from ..sim.lidar import SimulatedLidar
 from ..sim.scene import ACTUATORS, WHEELS, wheel_offsets
-from .base import RoverEnvBase
+from .base import RoverConfig, RoverEnvBase
 
 #: Physics time step (s) and control rate (Hz): 50 physics steps per control tick (an env step holds dt / 0.1 s).
 PHYSICS_DT = 0.002
@@ -44,6 +45,27 @@ def control_ticks(dt) -> int:
                          f"holds its command) must be a whole multiple of {1 / CONTROL_HZ:g} s, e.g. 0.1 or the "
                          f"grid policy's 0.5; got {dt!r}")
     return int(round(ticks))
+
+
+@dataclass
+class RoverMujocoConfig(RoverConfig):
+    """RoverGrid-v0's arguments with the physics env's step: ``dt`` whole control ticks (default one, 0.1 s) and,
+    unless given, ``max_steps`` the steps of a 60 s episode at that ``dt``."""
+
+    dt: float = 1.0 / CONTROL_HZ
+    max_steps: int | None = None
+
+    def validate(self) -> None:
+        ticks = control_ticks(self.dt)
+        self.dt = ticks / CONTROL_HZ
+        if self.max_steps is None:
+            self.max_steps = int(round(EPISODE_SECONDS * CONTROL_HZ / ticks))
+        super().validate()
+
+    @property
+    def ticks(self) -> int:
+        """Control ticks a step holds its command for."""
+        return int(round(self.dt * CONTROL_HZ))
 
 
 def wheel_commands(v: float, omega: float, profile, headings_now) -> tuple[np.ndarray, np.ndarray]:
@@ -123,15 +145,11 @@ class RoverMujocoEnv(RoverEnvBase):
     """
 
     env_name = "TerrainRL/RoverMujoco-v0"
+    config_class = RoverMujocoConfig
     kinematic = False
 
     def __init__(self, render_mode: str | None = None, **kwargs):
-        dt = kwargs.get("dt", 1.0 / CONTROL_HZ)
-        ticks = control_ticks(dt)
-        kwargs["dt"] = ticks / CONTROL_HZ
-        kwargs.setdefault("max_steps", int(round(EPISODE_SECONDS * CONTROL_HZ / ticks)))
         super().__init__(render_mode=render_mode, **kwargs)
-        self._ticks = ticks
         self._scenes: dict = {}
         self.scene = None
 
@@ -154,8 +172,7 @@ class RoverMujocoEnv(RoverEnvBase):
                 "root_v": m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "rover_root")],
                 "tilt_q": m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "tilt")],
                 "body": mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "rover"),
-                "tyres": {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{w}_tyre")
-                          for w in ("wheel_front_left", "wheel_front_right", "wheel_rear_left", "wheel_rear_right")},
+                "tyres": {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{w}_tyre") for w in WHEELS},
             }
             # per geom id: the rover's own, an obstacle primitive's, a tyre's (the contact test reads them by index)
             scene.is_rover, scene.is_obstacle, scene.is_tyre = (np.zeros(m.ngeom, bool) for _ in range(3))
@@ -245,7 +262,7 @@ class RoverMujocoEnv(RoverEnvBase):
         v, w = self._command(action)
         driven = cost_driven = 0.0
         failed = reached = False
-        for _ in range(self._ticks):
+        for _ in range(self.cfg.ticks):
             ds, mean_cost, failed, reached = self._tick(v, w)
             driven += ds
             cost_driven += ds * mean_cost

@@ -148,10 +148,6 @@ class TrainConfig:
         given = self.own.get("env_kwargs") or {}
         if "dt" in given:
             return float(given["dt"])
-        if self.env_id == MUJOCO_ENV_ID:
-            from ..envs.rover_mujoco import CONTROL_HZ
-
-            return 1.0 / CONTROL_HZ
         from ..envs import config_class
 
         return float(config_class(self.env_id).dt)
@@ -205,10 +201,6 @@ def _check_env_kwargs(env_id: str, env_kwargs: dict, source: str) -> None:
     kwargs = {k: v for k, v in env_kwargs.items() if k != "terrain_seeds"}
     try:
         config_class(env_id).from_kwargs(env_id, kwargs)
-        if env_id == MUJOCO_ENV_ID and "dt" in kwargs:
-            from ..envs.rover_mujoco import control_ticks
-
-            control_ticks(kwargs["dt"])
     except InputError as exc:
         raise InputError(f"{source}: env_kwargs: {exc}") from None
 
