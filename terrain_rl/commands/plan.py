@@ -66,6 +66,7 @@ def add_parser(subparsers):
 
 
 def run(args) -> int:
+    import math
     import time
 
     from ..costmap import CostMap
@@ -93,7 +94,10 @@ def run(args) -> int:
     shape = f"{len(result.corners) - 1} straight legs" if args.smooth else f"{len(result.path)} cells"
     print(f"length      {result.length:.3f} m ({shape})")
     print(f"cost        {result.cost:.3f} (weighted metres, w = {weight:g})")
-    if "from the goal" in result.message:
-        print(f"goal        {result.message.split(', ending ', 1)[1]}")
+    end = tuple(int(v) for v in result.cells[-1])
+    if end != cost_map.grid.cell_of(*goal):  # the goal's cell was out of reach: the plan ends within the tolerance
+        end_x, end_y = cost_map.grid.cell_to_world(*end)
+        print(f"goal        ended {math.hypot(end_x - goal[0], end_y - goal[1]):.2f} m from the goal (within "
+              f"the tolerance of {args.goal_tolerance:g} m)")
     print(f"time        {result.seconds * 1000:.2f} ms planning, {prepared * 1000:.2f} ms cost field")
     return 0

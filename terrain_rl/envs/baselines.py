@@ -159,18 +159,14 @@ class PlannerAgent:
             self._world, self._scans = env.world, scans
             self._plan()
         if not len(self.path):  # no plan the rover fits: it turns toward the goal until a stop shows a way
-            return self._turn(math.remainder(math.atan2(env.goal[1] - env.y, env.goal[0] - env.x) - env.yaw,
-                                             2 * math.pi))
-        target = self._target()
-        bearing = math.remainder(math.atan2(target[1] - env.y, target[0] - env.x) - env.yaw, 2 * math.pi)
+            return self._turn(self._bearing(env.goal))
+        bearing = self._bearing(self._target())
         p = env.cfg.profile
         guard = self.guard if self.guard is not None else env.cfg.scan_policy == "on_demand"
         if self.map == "sensed" and guard and env.sensed is not None and self._enters_unseen(bearing):
             self.held += 1
-            self._plan()
-            target = self._target()
-            bearing = math.remainder(math.atan2(target[1] - env.y, target[0] - env.x) - env.yaw, 2 * math.pi)
-            return self._turn(bearing)
+            self._plan()  # around what it just added to avoid; that plan may find nothing the rover fits
+            return self._turn(self._bearing(self._target() if len(self.path) else env.goal))
         if env.cfg.action_type == "arcs":
             if abs(bearing) > 0.6:
                 return len(env.arcs) - 1 if bearing > 0 else len(env.arcs) - 2
@@ -180,6 +176,11 @@ class PlannerAgent:
         turn = max(-1.0, min(1.0, bearing / (env.cfg.dt * p.max_turn_rate)))
         speed = 1.0 if abs(bearing) < 0.6 else -1.0
         return np.array([speed, turn], dtype=np.float32)
+
+    def _bearing(self, point) -> float:
+        """The angle (rad, −π … π) from the rover's heading to ``point``."""
+        env = self.env
+        return math.remainder(math.atan2(point[1] - env.y, point[0] - env.x) - env.yaw, 2 * math.pi)
 
     def _turn(self, bearing: float):
         """The env's action for a turn on the spot toward ``bearing`` (rad from the heading)."""

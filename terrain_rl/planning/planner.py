@@ -254,7 +254,7 @@ class Planner:
         ``goal_tolerance`` (m, as Nav2's planners' ``tolerance``): when the goal's cell is impassable (lethal,
         or within the inflation's inscribed radius of a lethal cell: a goal beside a rock) or no path reaches
         it, the plan ends instead at the reachable cell whose centre lies nearest the goal within that distance
-        (ties: the cheaper plan); the message says so. 0 (the default) plans to the goal's cell or fails.
+        (ties: the cheaper cell); the message says so. 0 (the default) plans to the goal's cell or fails.
 
         ``smooth=True`` shortcuts the 8-connected path (:mod:`terrain_rl.planning._shortcut`): straight
         segments wherever one crosses only passable cells at no higher cost than the path's run it replaces,
