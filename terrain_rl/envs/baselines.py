@@ -165,8 +165,8 @@ class PlannerAgent:
         guard = self.guard if self.guard is not None else env.cfg.scan_policy == "on_demand"
         if self.map == "sensed" and guard and env.sensed is not None and self._enters_unseen(bearing):
             self.held += 1
-            self._plan()  # around what it just added to avoid; that plan may find nothing the rover fits
-            return self._turn(self._bearing(self._target() if len(self.path) else env.goal))
+            self._plan()  # around what it just added to avoid: those cells become passable, so a plan still exists
+            return self._turn(self._bearing(self._target()))
         if env.cfg.action_type == "arcs":
             if abs(bearing) > 0.6:
                 return len(env.arcs) - 1 if bearing > 0 else len(env.arcs) - 2
