@@ -29,7 +29,7 @@ def test_its_exported_trees_score_exactly_as_scikit_learns_own():
     X, y = overlapping(1500, 1)
     ours = BoostedTerrainClassifier(max_iter=20, calibration_fraction=0.0, random_state=0).fit(X, y)
     theirs = HistGradientBoostingClassifier(max_iter=20, early_stopping=False, random_state=0).fit(X, y)
-    X_test, _ = overlapping(5003, 2)  # three blocks of rows, and a tail beside the four rows in lockstep
+    X_test, _ = overlapping(5003, 2)  # three blocks of rows, and a tail beside the eight rows in lockstep
     np.testing.assert_array_equal(ours.decision_function(X_test), theirs.decision_function(X_test))
     np.testing.assert_allclose(ours.predict_proba(X_test), theirs.predict_proba(X_test), rtol=0, atol=1e-12)
     ours.set_params(n_jobs=2)

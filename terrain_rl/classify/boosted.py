@@ -22,7 +22,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from .._atomic import save_npz_atomic
 from ..classes import TerrainClass
 from ..errors import FileFormatError, InputError
-from ._blocks import check_n_jobs, run_in_blocks
+from ._blocks import available_threads, check_n_jobs, run_in_blocks
 
 BOOSTED_FORMAT = "terrain_rl.boosted_classifier"
 BOOSTED_VERSION = 1
@@ -48,9 +48,11 @@ def forest_raw_kernel(X, n, width, roots, tree_class, packed, split, leaf_value,
 
     ``X`` is the flattened (n, width) block of rows and their negations (:func:`pack_forest`); the nodes are
     packed: a word of feature column and first child (the second is the next node), a split, a leaf value.
-    Trees are the outer loop, so one tree's nodes stay in cache while a block of rows walks it, and four rows
+    Trees are the outer loop, so one tree's nodes stay in cache while a block of rows walks it, and eight rows
     walk it in lockstep, two levels between checks: their loads are independent, so the core overlaps them,
-    and a leaf is its own child, so a row that arrived waits there without a test of its own.
+    and a leaf is its own child, so a row that arrived waits there without a test of its own. Eight chains
+    keep every node and offset in registers (x86-64 has 16); four left the core waiting on loads (1.4× slower),
+    and lanes held in an array (8 to 32 of them) spill to memory and are slower still.
     """
     for i in range(n):
         for k in range(baseline.shape[0]):
@@ -59,28 +61,45 @@ def forest_raw_kernel(X, n, width, roots, tree_class, packed, split, leaf_value,
     for t in range(roots.shape[0]):
         root, c = roots[t], tree_class[t]
         i = 0
-        while i + 4 <= n:
+        while i + 8 <= n:
             o0 = np.uint64(i) * stride
             o1 = o0 + stride
             o2 = o1 + stride
             o3 = o2 + stride
-            n0 = n1 = n2 = n3 = root
+            o4 = o3 + stride
+            o5 = o4 + stride
+            o6 = o5 + stride
+            o7 = o6 + stride
+            n0 = n1 = n2 = n3 = n4 = n5 = n6 = n7 = root
             while True:
                 m0 = _next(X, o0, n0, packed, split)
                 m1 = _next(X, o1, n1, packed, split)
                 m2 = _next(X, o2, n2, packed, split)
                 m3 = _next(X, o3, n3, packed, split)
-                if (m0 == n0) & (m1 == n1) & (m2 == n2) & (m3 == n3):
+                m4 = _next(X, o4, n4, packed, split)
+                m5 = _next(X, o5, n5, packed, split)
+                m6 = _next(X, o6, n6, packed, split)
+                m7 = _next(X, o7, n7, packed, split)
+                if ((m0 == n0) & (m1 == n1) & (m2 == n2) & (m3 == n3)
+                        & (m4 == n4) & (m5 == n5) & (m6 == n6) & (m7 == n7)):
                     break
                 n0 = _next(X, o0, m0, packed, split)
                 n1 = _next(X, o1, m1, packed, split)
                 n2 = _next(X, o2, m2, packed, split)
                 n3 = _next(X, o3, m3, packed, split)
+                n4 = _next(X, o4, m4, packed, split)
+                n5 = _next(X, o5, m5, packed, split)
+                n6 = _next(X, o6, m6, packed, split)
+                n7 = _next(X, o7, m7, packed, split)
             out[i, c] += leaf_value[n0]
             out[i + 1, c] += leaf_value[n1]
             out[i + 2, c] += leaf_value[n2]
             out[i + 3, c] += leaf_value[n3]
-            i += 4
+            out[i + 4, c] += leaf_value[n4]
+            out[i + 5, c] += leaf_value[n5]
+            out[i + 6, c] += leaf_value[n6]
+            out[i + 7, c] += leaf_value[n7]
+            i += 8
         while i < n:
             o0 = np.uint64(i) * stride
             n0 = root
@@ -151,7 +170,7 @@ def pack_forest(forest: dict, n_features: int) -> tuple | None:
 
     Each tree is laid out breadth first with a node's two children side by side, so the next node is the
     first child plus the comparison, and a leaf is its own first child with a split no value exceeds. A node
-    whose missing values go right is turned round: it compares the negated column (:func:`extended_rows`)
+    whose missing values go right is turned round: it compares the negated column (:func:`forest_raw_rows`)
     with the negated next float above its threshold, −x > −t⁺ being x ≤ t, with its children swapped, and NaN
     fails every comparison, so it takes the far child either way round.
     """
@@ -175,14 +194,37 @@ def pack_forest(forest: dict, n_features: int) -> tuple | None:
             np.ascontiguousarray(forest["baseline"]))
 
 
-def extended_rows(X: np.ndarray) -> np.ndarray:
-    """X beside −X, one row each: the columns the turned-round nodes of :func:`pack_forest` read."""
-    return np.concatenate([X, -X], axis=1)
-
-
-#: Rows per block of prediction (one thread's unit of work): a block's rows and their negations, 256 × 2 × the
-#: columns, stay in the core's L2 cache while every tree walks them (2,048 rows walked at 0.75 of the speed).
+#: Rows per block of the walk: a block's rows and their negations, 256 × 2 × the columns, stay in the core's L2
+#: cache while every tree walks them (2,048 rows walked at 0.75 of the speed).
 PREDICT_BLOCK_ROWS = 256
+
+#: Pieces of work per thread: a thread takes a run of blocks in one compiled call (:func:`forest_raw_rows`), and a
+#: few pieces each keep the threads level when one core is slower (the machine is shared).
+PIECES_PER_THREAD = 4
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def forest_raw_rows(X, roots, tree_class, packed, split, leaf_value, baseline, out, no_value):
+    """:func:`forest_raw_kernel` over the rows of ``X`` (n, columns), block by block: each block's rows and
+    their negations (the columns the turned-round nodes of :func:`pack_forest` read) are laid side by side in
+    one reused buffer, and ``no_value[i]`` says whether row i has no value at all (every column NaN). One call
+    walks many blocks: with a Python call, an allocation and a future per 256-row block, two threads made 1.3×
+    one thread's rows a second, this way 1.9×."""
+    n, columns = X.shape
+    block = np.empty(PREDICT_BLOCK_ROWS * 2 * columns)
+    for start in range(0, n, PREDICT_BLOCK_ROWS):
+        m = min(PREDICT_BLOCK_ROWS, n - start)
+        for i in range(m):
+            empty = True
+            base = i * 2 * columns
+            for f in range(columns):
+                x = X[start + i, f]
+                block[base + f] = x
+                block[base + columns + f] = -x
+                empty &= x != x
+            no_value[start + i] = empty
+        forest_raw_kernel(block, m, 2 * columns, roots, tree_class, packed, split, leaf_value, baseline,
+                          out[start:start + m])
 
 
 class BoostedTerrainClassifier(ClassifierMixin, BaseEstimator):
@@ -294,16 +336,24 @@ class BoostedTerrainClassifier(ClassifierMixin, BaseEstimator):
         return validate_data(self, X, reset=False, ensure_all_finite="allow-nan")
 
     def _raw(self, X):
+        return self._scores(X)[0]
+
+    def _scores(self, X):
+        """The raw scores of the rows of X, and which rows have no feature value at all."""
         packed = self.packed_forest_
-        X = np.asarray(X, dtype=np.float64)
-        out = np.empty((X.shape[0], self.forest_["baseline"].size))
+        X = np.ascontiguousarray(X, dtype=np.float64)
+        n = X.shape[0]
+        out = np.empty((n, self.forest_["baseline"].size))
+        no_value = np.empty(n, np.bool_)
+        threads = available_threads() if self.n_jobs is None else int(self.n_jobs)
+        blocks = -(-n // PREDICT_BLOCK_ROWS)
+        piece = PREDICT_BLOCK_ROWS * max(1, -(-blocks // (threads * PIECES_PER_THREAD)))
 
         def run(rows):
-            block = extended_rows(X[rows])
-            forest_raw_kernel(block.reshape(-1), block.shape[0], block.shape[1], *packed, out[rows])
+            forest_raw_rows(X[rows], *packed, out[rows], no_value[rows])
 
-        run_in_blocks(run, X.shape[0], PREDICT_BLOCK_ROWS, self.n_jobs)
-        return out
+        run_in_blocks(run, n, piece, threads)
+        return out, no_value
 
     def decision_function(self, X):
         raw = self._raw(self._validated(X))
@@ -321,10 +371,14 @@ class BoostedTerrainClassifier(ClassifierMixin, BaseEstimator):
         feature value at all (a point without neighbours at any scale: the trees would answer with their prior,
         a guess about nothing, where the saliency GMM says unknown)."""
         X = self._validated(X)
-        proba = self._calibrated(X)
-        labels = self.classes_[np.argmax(proba, axis=1)]
-        rejected = np.isnan(X).all(axis=1)
-        if self.reject_threshold is not None:
+        raw, rejected = self._scores(X)
+        if self.reject_threshold is None:
+            # the most probable class is the highest score: the softmax is monotone, so it is skipped (it took
+            # a tenth of a large prediction's time)
+            labels = self.classes_[(raw[:, 0] > 0).astype(np.intp) if raw.shape[1] == 1 else np.argmax(raw, axis=1)]
+        else:
+            proba = _probabilities(raw / self.temperature_)
+            labels = self.classes_[np.argmax(proba, axis=1)]
             rejected |= proba.max(axis=1) < self.reject_threshold
         if not rejected.any():
             return labels
