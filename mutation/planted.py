@@ -196,10 +196,10 @@ PLANTS = [
     Plant("GMM quadratic forms count each cross term once", "terrain_rl/classify/_gmm_kernels.py",
           "np.where(rows == cols, 1.0, 2.0)", "np.where(rows == cols, 1.0, 1.0)", ("tests/test_classify_predict.py",)),
     Plant("GMM class log-likelihood drops its last component", "terrain_rl/classify/_gmm_kernels.py",
-          "            for k in range(class_start[c], class_start[c + 1]):\n"
-          "                total += exp_scores[r, k]",
-          "            for k in range(class_start[c], class_start[c + 1] - 1):\n"
-          "                total += exp_scores[r, k]",
+          "        for k in range(class_start[c], class_start[c + 1]):\n"
+          "            row = exp_scores[k]",
+          "        for k in range(class_start[c], class_start[c + 1] - 1):\n"
+          "            row = exp_scores[k]",
           ("tests/test_classify_predict.py",)),
     Plant("boosted lockstep gives the fourth row the third's leaf", "terrain_rl/classify/boosted.py",
           "out[i + 3, c] += leaf_value[n3]", "out[i + 3, c] += leaf_value[n2]", ("tests/test_classify_boosted.py",)),

@@ -223,7 +223,7 @@ def test_diagonal_precisions_take_the_squares_only_path(covariance_type, terms, 
     X, y, _, _ = data
     model = SaliencyGMMClassifier(n_components=2, covariance_type=covariance_type, random_state=0).fit(X, y)
     bank = quadratic_bank(model.mixtures_)
-    assert bank.weights.shape[0] == terms and bank.full == (covariance_type in ("full", "tied"))
+    assert bank.weights.shape[1] == terms and bank.full == (covariance_type in ("full", "tied"))
 
 
 def test_samples_far_from_every_class_keep_exact_log_likelihoods(model, data):

@@ -23,16 +23,17 @@ from ._blocks import run_in_blocks
 
 _LOG_2PI = np.log(2.0 * np.pi)
 
-#: Rows per block: each block's products and scores stay in the core's cache.
+#: Rows per block: the 19-feature cell model's terms of a block are 3.4 MB, in the shared cache; 512 or 1,024
+#: rows ran no faster on two threads (the product is less efficient on short blocks), 256 a third slower.
 BLOCK_ROWS = 2048
 
 
 @dataclass(frozen=True)
 class QuadraticBank:
-    """All components of all classes as columns: ``scores = [z_i z_j …, z, 1] @ weights``."""
+    """All components of all classes as rows: ``scores = weights @ [z_i z_j …, z, 1]``, a column per sample."""
 
     full: bool  # products z_i z_j of z extended by a 1 (i ≤ j, row-major), or [z_i², z, 1] (diagonal precisions)
-    weights: np.ndarray  # (pairs + features + 1, components): quadratic, linear and constant parts
+    weights: np.ndarray  # (components, pairs + features + 1): quadratic, linear and constant parts
     class_start: np.ndarray  # (classes + 1,) each class's first column
 
 
@@ -70,7 +71,7 @@ def quadratic_bank(mixtures) -> QuadraticBank:
                 - 0.5 * np.einsum("ki,ki->k", linear, mu))
     if diagonal:
         squares = -0.5 * np.diagonal(P, axis1=1, axis2=2)
-        weights = np.vstack([squares.T, linear.T, constant[None, :]])
+        weights = np.hstack([squares, linear, constant[:, None]])
     else:
         # z extended by a 1: every term, quadratic, linear and constant, is a product z_i z_j with i ≤ j ≤ d
         extended = np.zeros((P.shape[0], d + 1, d + 1))
@@ -78,70 +79,84 @@ def quadratic_bank(mixtures) -> QuadraticBank:
         extended[:, :d, d] = extended[:, d, :d] = 0.5 * linear
         extended[:, d, d] = constant
         rows, cols = np.triu_indices(d + 1)
-        weights = (extended[:, rows, cols] * np.where(rows == cols, 1.0, 2.0)).T
+        weights = extended[:, rows, cols] * np.where(rows == cols, 1.0, 2.0)
     return QuadraticBank(not diagonal, np.ascontiguousarray(weights),
                          np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64))
 
 
 @numba.njit(cache=True, nogil=True)
-def _standardise_row(x, mean, scale, z) -> bool:
-    """z = (x − mean) / scale; False (and z zeroed) if x has a non-finite value."""
-    ok = True
-    for i in range(x.size):
-        v = x[i]
-        if not np.isfinite(v):
-            ok = False
-        z[i] = (v - mean[i]) / scale[i]
-    if not ok:
-        z[:] = 0.0
-    return ok
+def _standardise_kernel(x, mean, scale, z, finite):
+    """z = (x − mean) / scale, a row per feature and a column per sample (so the passes after it run along
+    contiguous memory, which the compiler vectorises); a sample with a non-finite value is flagged and its
+    column zeroed (it is scored on zeros and the result discarded)."""
+    n, d = x.shape
+    for r in range(n):
+        finite[r] = True
+    for i in range(d):
+        row = z[i]
+        m, s = mean[i], scale[i]
+        for r in range(n):
+            row[r] = x[r, i]
+        for r in range(n):
+            v = row[r]
+            finite[r] &= np.isfinite(v)
+            row[r] = (v - m) / s
+    for r in range(n):
+        if not finite[r]:
+            for i in range(d):
+                z[i, r] = 0.0
 
 
 @numba.njit(cache=True, nogil=True)
-def _full_terms_kernel(x, mean, scale, terms, finite):
-    """Each row's terms of the quadratic forms: the products z_i z_j (i ≤ j, row-major) of z = (x − mean) /
-    scale extended by a 1, so the linear and constant terms are products too. A row with a non-finite value is
-    flagged and scored on zeros (its result is discarded)."""
-    n, d = x.shape
-    z = np.empty(d + 1)
-    z[d] = 1.0
-    for r in range(n):
-        finite[r] = _standardise_row(x[r], mean, scale, z[:d])
-        row = terms[r]
-        t = 0
-        for i in range(d + 1):
-            # a slice per i, and no other store in the loop, let the compiler vectorise the products
-            segment = row[t:t + d + 1 - i]
-            zi = z[i]
-            for j in range(d + 1 - i):
-                segment[j] = zi * z[i + j]
-            t += d + 1 - i
+def _full_terms_kernel(z, terms):
+    """The terms of the quadratic forms, a row each: the products z_i z_j (i ≤ j, row-major) of z extended by a
+    1 (its last row), so the linear and constant terms are products too."""
+    rows, n = z.shape
+    t = 0
+    for i in range(rows):
+        zi = z[i]
+        for j in range(i, rows):
+            zj = z[j]
+            out = terms[t]
+            for r in range(n):
+                out[r] = zi[r] * zj[r]
+            t += 1
 
 
 @numba.njit(cache=True, nogil=True)
-def _diagonal_terms_kernel(x, mean, scale, terms, finite):
-    """As :func:`_full_terms_kernel` with only the squares z_i², for banks whose precisions are diagonal."""
-    n, d = x.shape
-    z = np.empty(d)
+def _diagonal_terms_kernel(z, terms):
+    """As :func:`_full_terms_kernel` with only the squares z_i², then z and a 1, for banks whose precisions are
+    diagonal."""
+    d, n = z.shape
+    for i in range(d):
+        zi = z[i]
+        square, linear = terms[i], terms[d + i]
+        for r in range(n):
+            square[r] = zi[r] * zi[r]
+            linear[r] = zi[r]
+    ones = terms[2 * d]
     for r in range(n):
-        finite[r] = _standardise_row(x[r], mean, scale, z)
-        for i in range(d):
-            terms[r, i] = z[i] * z[i]
-            terms[r, d + i] = z[i]
-        terms[r, 2 * d] = 1.0
+        ones[r] = 1.0
 
 
 @numba.njit(cache=True, nogil=True)
 def _shift_by_class_best_kernel(scores, class_start, best):
-    """Subtract each class's best component score in place, so the exponentials cannot overflow."""
-    for r in range(scores.shape[0]):
-        for c in range(class_start.size - 1):
-            top = -np.inf
-            for k in range(class_start[c], class_start[c + 1]):
-                top = max(top, scores[r, k])
-            best[r, c] = top
-            for k in range(class_start[c], class_start[c + 1]):
-                scores[r, k] -= top
+    """Subtract each class's best component score (a row per component, a column per sample) in place, so the
+    exponentials cannot overflow; ``best`` gets a row per class."""
+    n = scores.shape[1]
+    for c in range(class_start.size - 1):
+        top = best[c]
+        first = scores[class_start[c]]
+        for r in range(n):
+            top[r] = first[r]
+        for k in range(class_start[c] + 1, class_start[c + 1]):
+            row = scores[k]
+            for r in range(n):
+                top[r] = max(top[r], row[r])
+        for k in range(class_start[c], class_start[c + 1]):
+            row = scores[k]
+            for r in range(n):
+                row[r] -= top[r]
 
 
 #: Cody and Waite's split of ln 2 (fdlibm's): n · LN2_HI is exact for the n an exponent can take.
@@ -190,14 +205,21 @@ def _exp_kernel(values, scratch):
 
 
 @numba.njit(cache=True, nogil=True)
-def _class_loglik_kernel(exp_scores, class_start, best, loglik):
-    """log p(z | c) = best + log Σ_k exp(score_k − best) for every row and class."""
-    for r in range(exp_scores.shape[0]):
+def _class_loglik_kernel(exp_scores, class_start, best, total, loglik):
+    """log p(z | c) = best + log Σ_k exp(score_k − best) for every sample and class: the sums along the
+    components' rows (``total``, a row per class), then ``loglik`` a row per sample."""
+    n = exp_scores.shape[1]
+    for c in range(class_start.size - 1):
+        sums = total[c]
+        for r in range(n):
+            sums[r] = 0.0
+        for k in range(class_start[c], class_start[c + 1]):
+            row = exp_scores[k]
+            for r in range(n):
+                sums[r] += row[r]
+    for r in range(n):
         for c in range(class_start.size - 1):
-            total = 0.0
-            for k in range(class_start[c], class_start[c + 1]):
-                total += exp_scores[r, k]
-            loglik[r, c] = best[r, c] + np.log(total)
+            loglik[r, c] = best[c, r] + np.log(total[c, r])
 
 
 @numba.njit(cache=True, nogil=True)
@@ -226,8 +248,12 @@ def _joint_shift_kernel(loglik, log_prior, finite, joint, best, familiarity):
 
 
 @numba.njit(cache=True, nogil=True)
-def _normalise_rows_kernel(values):
+def _normalise_rows_kernel(values, finite):
+    """Each finite row divided by its sum; the others NaN."""
     for r in range(values.shape[0]):
+        if not finite[r]:
+            values[r, :] = np.nan
+            continue
         total = 0.0
         for c in range(values.shape[1]):
             total += values[r, c]
@@ -236,31 +262,48 @@ def _normalise_rows_kernel(values):
 
 
 class _Scratch(threading.local):
-    """One thread's work arrays, reused block after block: fresh ones would page-fault megabytes per block."""
+    """One thread's work arrays, reused block after block: fresh ones would page-fault megabytes per block. Flat,
+    so that a short block's arrays are contiguous views of their first elements."""
 
-    def arrays(self, bank: QuadraticBank, rows: int, classes: int):
-        shape = (rows, bank.weights.shape[0], bank.weights.shape[1], classes)
+    def arrays(self, bank: QuadraticBank, rows: int, features: int, classes: int):
+        shape = (rows, bank.weights.shape[0], bank.weights.shape[1], features, classes)
         if getattr(self, "shape", None) != shape:
             self.shape = shape
-            self.terms = np.empty(shape[:2])
-            self.scores = np.empty((rows, shape[2]))
-            self.best = np.empty((rows, classes))
-            self.powers = np.empty((rows, shape[2]))
-        return self.terms, self.scores, self.best, self.powers
+            self.z = np.empty((features + 1) * rows)
+            self.terms = np.empty(shape[2] * rows)
+            self.scores = np.empty(shape[1] * rows)
+            self.powers = np.empty(shape[1] * rows)
+            self.best = np.empty(classes * rows)
+            self.total = np.empty(classes * rows)
+        return self
 
 
 _SCRATCH = _Scratch()
 
 
 def _score_block(bank: QuadraticBank, x, mean, scale, loglik, finite) -> None:
-    n = x.shape[0]
-    terms, scores, best, powers = _SCRATCH.arrays(bank, BLOCK_ROWS, loglik.shape[1])
-    terms, scores, best = terms[:n], scores[:n], best[:n]
-    (_full_terms_kernel if bank.full else _diagonal_terms_kernel)(x, mean, scale, terms, finite)
-    np.matmul(terms, bank.weights, out=scores)
+    """Every class's log-likelihood of a block of rows. The block is worked on transposed (a row per feature,
+    term and component, a column per sample): the passes around the product then run along contiguous rows
+    and vectorise (the 19-feature cell model's stages besides the product, 0.7 → 0.45 ms a 2,048-row block with
+    the block in cache; end to end, where the product and memory dominate, about 7 % on two threads)."""
+    n, d = x.shape
+    components, n_terms = bank.weights.shape
+    classes = loglik.shape[1]
+    work = _SCRATCH.arrays(bank, BLOCK_ROWS, d, classes)
+    z = work.z[:(d + 1) * n].reshape(d + 1, n)
+    terms = work.terms[:n_terms * n].reshape(n_terms, n)
+    scores = work.scores[:components * n].reshape(components, n)
+    best = work.best[:classes * n].reshape(classes, n)
+    _standardise_kernel(x, mean, scale, z[:d], finite)
+    if bank.full:
+        z[d] = 1.0
+        _full_terms_kernel(z, terms)
+    else:
+        _diagonal_terms_kernel(z[:d], terms)
+    np.matmul(bank.weights, terms, out=scores)
     _shift_by_class_best_kernel(scores, bank.class_start, best)
-    _exp_kernel(scores, powers)
-    _class_loglik_kernel(scores, bank.class_start, best, loglik)
+    _exp_kernel(scores, work.powers[:components * n].reshape(components, n))
+    _class_loglik_kernel(scores, bank.class_start, best, work.total[:classes * n].reshape(classes, n), loglik)
 
 
 class Scores(NamedTuple):
@@ -297,8 +340,9 @@ def score(mixtures, X: np.ndarray, mean: np.ndarray, scale: np.ndarray, log_prio
         if decide:
             _joint_shift_kernel(loglik[rows], log_prior, finite[rows], posteriors[rows], best[rows],
                                 familiarity[rows])
-            np.exp(posteriors[rows], out=posteriors[rows])
-            _normalise_rows_kernel(posteriors[rows])
+            # the shifted joints are ≤ 0, the compiled exp's range (NumPy's, scalar, took a tenth of the time)
+            _exp_kernel(posteriors[rows], np.empty_like(posteriors[rows]))
+            _normalise_rows_kernel(posteriors[rows], finite[rows])
 
     run_in_blocks(run, n, BLOCK_ROWS, threads)
     if decide:
