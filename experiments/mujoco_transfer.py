@@ -8,11 +8,14 @@ re-steered at 10 Hz, the scanner nodding one line per tick from the chassis' tru
 as the policy learned to (``dt`` 0.5 s, RoverGrid-v0's: ``TrainConfig.env_kwargs_for``), each command held for five
 control ticks. Agents: the shipped policy
 (experiments/policies/ppo_rovergrid.npz, trained on the grid env only), the planner on the sensed map, and the
-planner on the ground truth (what the physics allows a good driver); with ``--fine-tuned``, also that policy (the
+planner on the ground truth (what the physics allows a good driver); then the policy and the sensed planner again
+with the env's stops on demand (``scan_policy="on_demand"``: a full scan whenever the ground ahead is undecided,
+besides the nodding lines); with ``--fine-tuned``, also that policy (the
 grid policy fine-tuned in MuJoCo: ``terrain-rl train --config experiments/configs/ppo_mujoco_finetune.yaml
 --init-weights experiments/policies/ppo_rovergrid.npz``) on the same episodes. Replaces the generated block
 ``mujoco-transfer`` of docs/results/transfer.md and of the README. Exits 1 if the policy's success in MuJoCo is
-below 85 % (issue 16's target for RoverMujoco-v0, transferred or fine-tuned: the better of the two).
+below 85 % (issue 16's target for RoverMujoco-v0, transferred or fine-tuned: the better of the two, in the env's
+default sensing; the rows with stops on demand are reported, not counted).
 """
 
 from __future__ import annotations
@@ -32,6 +35,9 @@ ENV_ID = "TerrainRL/RoverMujoco-v0"
 POLICY = ROOT / "experiments" / "policies" / "ppo_rovergrid.npz"
 AGENTS = ("policy", "planner (sensed)", "planner (oracle)")
 TUNED = "policy, fine-tuned in MuJoCo"
+#: The agents measured again with the env's stops on demand, and the suffix of their rows.
+ON_DEMAND_AGENTS = ("policy", "planner (sensed)")
+ON_DEMAND = ", stops on demand"
 
 
 def main(argv=None) -> int:
@@ -46,9 +52,10 @@ def main(argv=None) -> int:
     args, argv = parse_results_args(parser, argv, (RESULTS, README), BLOCK)
     began = time.perf_counter()
 
-    def held_out(policy: Path, agents):
-        return evaluate(policy, episodes=args.episodes, seeds="heldout", env_kwargs=read_policy_config(policy)
-                        .env_kwargs_for(ENV_ID), agents=agents, workers=args.workers, env_id=ENV_ID)
+    def held_out(policy: Path, agents, **env_kwargs):
+        return evaluate(policy, episodes=args.episodes, seeds="heldout",
+                        env_kwargs={**read_policy_config(policy).env_kwargs_for(ENV_ID), **env_kwargs},
+                        agents=agents, workers=args.workers, env_id=ENV_ID)
 
     evaluation = held_out(POLICY, AGENTS)
     table = summarise(evaluation)
@@ -57,6 +64,9 @@ def main(argv=None) -> int:
         tuned = summarise(held_out(Path(args.fine_tuned), ("policy", "planner (oracle)")))
         table = {"policy": table["policy"], TUNED: tuned["policy"],
                  **{k: v for k, v in table.items() if k != "policy"}}
+    # with the planner on the ground truth again, for the cost / oracle of the rows
+    on_demand = summarise(held_out(POLICY, ON_DEMAND_AGENTS + ("planner (oracle)",), scan_policy="on_demand"))
+    table.update({agent + ON_DEMAND: on_demand[agent] for agent in ON_DEMAND_AGENTS})
     statuses = {}
     for result in evaluation["rows"]["policy"]["results"]:
         statuses[result["status"]] = statuses.get(result["status"], 0) + 1

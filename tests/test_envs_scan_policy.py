@@ -343,3 +343,60 @@ def test_with_no_plan_the_rover_fits_the_turning_fallback_turns_on_the_spot_and_
         assert (actions[fallback] in turns) == (fallback == "turn"), actions
     with pytest.raises(InputError, match="fallback"):
         PlannerAgent(env, "sensed", fallback="reverse")
+
+
+def test_the_physics_rover_stops_on_demand_from_its_chassis_true_pose_and_on_the_schedule_never():
+    import gymnasium as gym
+
+    from terrain_rl.rangeimage import Pose
+
+    for policy in ("on_demand", "schedule"):
+        env = gym.make("TerrainRL/RoverMujoco-v0", terrain_seeds=[3], scan_policy=policy).unwrapped
+        env.reset(seed=5)
+        stops = []
+        scan = env.sensed.scan
+
+        def spy(x, y, yaw, *, pose=None, scan=scan, stops=stops):
+            stops.append(pose)
+            return scan(x, y, yaw, pose=pose)
+
+        env.sensed.scan = spy
+        for _ in range(100):  # one tick a step: a stop's pose is the chassis' at the end of the step
+            before = len(stops)
+            _, _, terminated, truncated, _ = env.step(np.array([0.6, 0.3], np.float32))
+            if len(stops) > before:
+                d = env.scene.data
+                body = env.scene.ids["body"]
+                chassis = Pose.from_matrix(d.xmat[body], d.xpos[body])
+                fields = ("x", "y", "z", "roll", "pitch", "yaw")
+                assert stops[-1] is not None
+                np.testing.assert_allclose([getattr(stops[-1], f) for f in fields],
+                                           [getattr(chassis, f) for f in fields], rtol=0, atol=1e-12)
+                assert abs(stops[-1].roll) + abs(stops[-1].pitch) > 0  # not a level frame
+            if terminated or truncated:
+                break
+        if policy == "schedule":
+            assert stops == []  # the nodding lines are its only scans after the first
+        else:
+            assert len(stops) >= 3, "no stop while the rover drove into ground the first scan had not decided"
+
+
+def test_the_physics_planner_with_stops_on_demand_is_not_guarded_and_reaches_its_goal():
+    """The physics rover's scanner rides at the chassis' front face: a stop sees nothing just ahead of the bumper,
+    so a guard waiting for a stop to decide that ground turns back and forth until the time runs out (validation
+    episode 3 of the MuJoCo env at 0.5 s, as measured); unguarded, the stops on demand take it to the goal."""
+    import gymnasium as gym
+
+    env = gym.make("TerrainRL/RoverMujoco-v0", terrain_seeds="validation", scan_policy="on_demand", dt=0.5).unwrapped
+    grid = RoverGridEnv(terrain_seeds=[3], scan_policy="on_demand")
+    assert PlannerAgent(grid, "sensed")._guarded() and not PlannerAgent(env, "sensed")._guarded()
+    outcomes = {}
+    for guard in (None, True):
+        env.reset(seed=3)
+        agent = PlannerAgent(env, "sensed", guard=guard)
+        while True:
+            _, _, terminated, truncated, _ = env.step(agent.act())
+            if terminated or truncated:
+                break
+        outcomes[guard] = env.status
+    assert outcomes == {None: "goal", True: "timeout"}, outcomes

@@ -58,8 +58,12 @@ class PlannerAgent:
             its goal, the long way), the same 3 crashes.
         guard: turn on the spot rather than bring undecided ground within the crash radius (``map="sensed"``);
             default: when the env stops on demand (``scan_policy="on_demand"``), whose stops then decide that
-            ground. On v0's fixed schedule the scanner sees nothing closer than 1.2 m, so a guarded rover would
-            not set off; there it plans and drives optimistically, as before.
+            ground, and its rover is ``kinematic``. On v0's fixed schedule the scanner sees nothing closer than
+            1.2 m, so a guarded rover would not set off; there it plans and drives optimistically, as before. The
+            physics rover's scanner rides at the chassis' front face, so a stop sees nothing within about half a
+            metre of the bumper, ground the guard waits for a stop to decide: guarded there, 6 of 20 validation
+            episodes timed out turning back and forth; unguarded, with the stops on demand, all 20 reached the
+            goal.
         fallback: when no plan with the rover's footprint reaches the goal region (every plan may end at the
             nearest cell the rover fits within ``goal_radius`` − half a cell of the goal): ``"point"`` (default)
             plans for a point robot and drives that, straight at the goal if even that fails; ``"turn"`` turns on
@@ -162,8 +166,7 @@ class PlannerAgent:
             return self._turn(self._bearing(env.goal))
         bearing = self._bearing(self._target())
         p = env.cfg.profile
-        guard = self.guard if self.guard is not None else env.cfg.scan_policy == "on_demand"
-        if self.map == "sensed" and guard and env.sensed is not None and self._enters_unseen(bearing):
+        if self.map == "sensed" and self._guarded() and env.sensed is not None and self._enters_unseen(bearing):
             self.held += 1
             self._plan()  # around what it just added to avoid: those cells become passable, so a plan still exists
             return self._turn(self._bearing(self._target()))
@@ -176,6 +179,12 @@ class PlannerAgent:
         turn = max(-1.0, min(1.0, bearing / (env.cfg.dt * p.max_turn_rate)))
         speed = 1.0 if abs(bearing) < 0.6 else -1.0
         return np.array([speed, turn], dtype=np.float32)
+
+    def _guarded(self) -> bool:
+        """Does the agent hold rather than bring undecided ground within its crash radius (see ``guard``)?"""
+        if self.guard is not None:
+            return bool(self.guard)
+        return self.env.cfg.scan_policy == "on_demand" and self.env.kinematic
 
     def _bearing(self, point) -> float:
         """The angle (rad, −π … π) from the rover's heading to ``point``."""

@@ -125,7 +125,11 @@ class RoverMujocoEnv(RoverEnvBase):
     that ends the episode. Truncated after ``max_steps`` (default 60 s: 600 steps of 0.1 s, 120 of 0.5 s).
 
     ## Arguments
-    Those of ``RoverGrid-v0``, and ``render_mode="rgb_array"`` (the map panels). ``dt`` (s) is how long a step
+    Those of ``RoverGrid-v0``, and ``render_mode="rgb_array"`` (the map panels). With ``scan_policy="on_demand"``
+    the rover also stops to scan as RoverGrid's does, whenever undecided cells lie in the corridor ``lookahead`` m
+    ahead of its bumper (checked at every tick): a full scan of the near plan from the chassis' true pose, taking
+    no simulated time, as RoverGrid's stops take none. On the default schedule the nodding lines are its only scans
+    after the first. ``dt`` (s) is how long a step
     holds its (v, ω) command: a whole multiple of the 0.1 s control tick, default one tick. A policy trained on the
     grid acts every 0.5 s there and should here too (``dt=0.5``, what ``evaluate-policy --env`` and
     experiments/mujoco_transfer.py pass): queried every tick instead, the grid policy turns back and forth on the
@@ -141,7 +145,10 @@ class RoverMujocoEnv(RoverEnvBase):
       rate, and the planner on the ground truth timed out in a third of the transfer episodes; the wheels are
       now steered. Only the transfer table had been measured on the skid-steered rover, and it was measured again.
       Until 2026-12-24 (later that day) ``dt`` was fixed at one tick; it may now be a whole number of ticks (the
-      default, and so every earlier figure, unchanged).
+      default, and so every earlier figure, unchanged). Until 2026-12-24 (a later session) ``scan_policy=
+      "on_demand"`` was accepted and ignored: no stop came, and the planner agent, whose guard waits for the stop
+      that decides the ground ahead, timed out in 7 of 10 validation episodes. It now stops; the default
+      schedule, and every figure measured on it, is unchanged.
     """
 
     env_name = "TerrainRL/RoverMujoco-v0"
@@ -222,11 +229,34 @@ class RoverMujocoEnv(RoverEnvBase):
         self.x, self.y, self.yaw = bx - half * math.cos(yaw), by - half * math.sin(yaw), yaw
         self._up = float(mat[2, 2])
 
-    # --- sensing: one line per step
+    # --- sensing: one line per tick, and with scan_policy="on_demand" a stop whenever the ground ahead is undecided
     def _sense(self, force: bool = False) -> bool:
+        """The reset's full scan (``force``: from a level frame at the start, before the rover is placed), or, with
+        ``scan_policy="on_demand"``, a stop when one is due (:func:`~terrain_rl.envs.base.scan_due`): a full scan
+        of the stop's plan from the chassis' true pose. Like RoverGrid's stops it takes no simulated time. On the
+        schedule the nodding lines are the only scans."""
         if force:
             return super()._sense(force=True)
-        return False
+        if self.cfg.scan_policy != "on_demand" or self.sensed is None or not self._scan_due():
+            return False
+        pose = self._scanner_pose()
+        if pose is None:
+            return False
+        self.sensed.scan(self.x, self.y, self.yaw, pose=pose)
+        self._scan_pose = (self.x, self.y, self.yaw)
+        self.since_scan_steps = 0
+        self.since_scan_m = 0.0
+        return True
+
+    def _scanner_pose(self) -> Pose | None:
+        """The scanner's base frame: the chassis body's own (origin on the ground below the mounting face), as MuJoCo
+        has it now, pitched and rolled by the ground under the wheels; None where that origin is off the terrain."""
+        d = self.scene.data
+        body = self.scene.ids["body"]
+        pose = Pose.from_matrix(d.xmat[body], d.xpos[body])
+        # It rides half a rover length ahead: at the terrain's edge it is past the ground the simulator can place
+        # it on while the rover itself is still on the map. It sees nothing there.
+        return pose if math.isfinite(float(self.world.terrain.height_at(pose.x, pose.y))) else None
 
     def _measure_line(self) -> None:
         if self.sensed is None:
@@ -234,14 +264,9 @@ class RoverMujocoEnv(RoverEnvBase):
         d = self.scene.data
         tilt = float(d.qpos[self.scene.ids["tilt_q"]])
         tilt = min(max(tilt, math.radians(-75.0)), math.radians(15.0))
-        # The scanner's base frame is the chassis body's own (origin on the ground below the mounting face), as
-        # MuJoCo has it now: pitched and rolled by the ground under the wheels, not a level frame at its (x, y).
-        body = self.scene.ids["body"]
-        pose = Pose.from_matrix(d.xmat[body], d.xpos[body])
-        # It rides half a rover length ahead: at the terrain's edge it is past the ground the simulator can place
-        # it on while the rover itself is still on the map. That line sees nothing.
+        pose = self._scanner_pose()
         ok = np.zeros(0, dtype=bool)
-        if math.isfinite(float(self.world.terrain.height_at(pose.x, pose.y))):
+        if pose is not None:
             lidar = SimulatedLidar(self.world.terrain, pose=pose, seed=self.sensed.rng)
             ranges, reasons, _ = lidar.measure_line(tilt, self._beams)
             ok = reasons == Reason.OK
@@ -323,6 +348,7 @@ class RoverMujocoEnv(RoverEnvBase):
                 self.status = name
         if not (failed or reached):
             self._measure_line()
+            self._sense()
         return ds, mean_cost, failed, reached
 
     def _collided(self) -> bool:

@@ -130,9 +130,11 @@ class SensedMap:
         self.scans = 0
         encode_channels(self.cost_map(), self.channels)
 
-    def scan(self, x: float, y: float, yaw: float) -> int:
-        """Take a scan at pose (x, y, yaw) and fuse it; returns the number of points it gave."""
-        lidar = SimulatedLidar(self.world.terrain, pose=(x, y, yaw), seed=self.rng)
+    def scan(self, x: float, y: float, yaw: float, *, pose=None) -> int:
+        """Take a scan at pose (x, y, yaw), from a level base frame there, and fuse it; returns the number of points
+        it gave. ``pose``: the scanner's base frame instead (a :class:`~terrain_rl.rangeimage.Pose`, e.g. a chassis
+        pitched and rolled by the ground under its wheels)."""
+        lidar = SimulatedLidar(self.world.terrain, pose=(x, y, yaw) if pose is None else pose, seed=self.rng)
         image = lidar.scan(self.plan)
         self.scans += 1
         if not image.valid.any() and not (image.reasons == Reason.NO_ECHO).any():
