@@ -251,8 +251,9 @@ def test_bad_arguments_are_refused_before_any_cluster_starts(tmp_path):
         map_tiles([tmp_path / "a.las"], resolution=0.5, workers=2, scheduler="tcp://127.0.0.1:1")
     with pytest.raises(InputError, match="scheduler address"):
         map_tiles([tmp_path / "a.las"], resolution=0.5, scheduler="localhost")
-    with pytest.raises(InputError, match="none of the tiles"):
+    with pytest.raises(InputError, match="none of the tiles") as caught:
         map_tiles([tmp_path / "a.las"], resolution=0.5)
+    assert f"{tmp_path / 'a.las'}: no such file" in str(caught.value)  # which tile, and why
 
 
 def test_a_worker_killed_mid_run_costs_no_result(tmp_path, rng):

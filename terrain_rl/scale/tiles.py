@@ -164,7 +164,10 @@ def survey_grid(bounds, resolution: float, max_cells: int | None = MAX_CELLS) ->
     """The grid of ``resolution`` m cells over the union of the tiles' bounds (the readable ones)."""
     good = [b for b in bounds if not b.error]
     if not good:
-        raise InputError("none of the tiles could be read, so there is no extent to map")
+        bad = [b for b in bounds if b.error]
+        listed = "; ".join(b.error if b.error.startswith(b.path) else f"{b.path}: {b.error}" for b in bad[:3])
+        more = f" (and {len(bad) - 3} more)" if len(bad) > 3 else ""
+        raise InputError(f"none of the tiles could be read, so there is no extent to map: {listed}{more}")
     corners = [(b.x_min, b.y_min, 0.0) for b in good] + [(b.x_max, b.y_max, 0.0) for b in good]
     return GridSpec.covering(np.array(corners), cells=None, resolution=resolution, max_cells=max_cells,
                              what="survey map")
