@@ -129,3 +129,31 @@ def test_refused_export_options_create_no_folder(good_files, tmp_path):
                           *extra])
         assert code == 2 and len(err.strip().splitlines()) == 1, (extra, err)
         assert not (tmp_path / "new").exists() and not (tmp_path / "escape.yaml").exists()
+
+
+def test_an_output_that_is_one_of_the_inputs_is_refused_and_the_input_kept(good_files, tmp_path):
+    """``-o`` naming the file a command reads (directly, through ``..`` or a symbolic link) would replace the data
+    with what is made from it: refused before any work, the input byte for byte as it was."""
+    scan = tmp_path / "scan.npz"
+    scan.write_bytes(good_files["scan.npz"])
+    cloud = tmp_path / "cloud.npy"
+    cloud.write_bytes(good_files["cloud.npy"])
+    (tmp_path / "sub").mkdir()
+    link = tmp_path / "link.npz"
+    link.symlink_to(scan)
+    cases = [["costmap", str(scan), "-o", str(scan)],
+             ["costmap", str(link), "-o", str(scan)],
+             ["map", str(scan), "-o", str(tmp_path / "sub" / ".." / "scan.npz")],
+             ["classify", str(cloud), "-o", str(cloud.with_suffix(".npz")), "--model", "oakland-3class"]]
+    for argv in cases[:3]:
+        code, err = _run(argv)
+        assert code == 2 and "is the input" in err and "another path" in err, (argv, err)
+        assert scan.read_bytes() == good_files["scan.npz"]
+    code, err = _run(cases[3])  # a different file (.npz beside .npy) is not the input: it is written
+    assert code == 0, err
+    labels = tmp_path / "labels.npz"
+    labels.write_bytes(good_files["cloud.npy"])
+    code, err = _run(["classify", str(labels), "-o", str(labels), "--model", "oakland-3class", "--format", "npy"])
+    assert code == 2 and "is the input" in err and labels.read_bytes() == good_files["cloud.npy"], err
+    code, err = _run(["scan", "--emulate", "-o", str(tmp_path / "s.npz"), "--map", str(tmp_path / "s.npz")])
+    assert code == 2 and "--map" in err and not (tmp_path / "s.npz").exists(), err

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 
 def print_summary(cost_map, seconds: float, *, warm_up: float | None = None) -> None:
     """The summary lines of a built cost map. ``warm_up``: the seconds the compiled kernels took to get ready
@@ -41,9 +43,10 @@ def add_cloud_arguments(p, *, formats: bool = True) -> None:
                        help="read the input as this format whatever its extension (default: by extension)")
 
 
-def check_output(path, suffixes: tuple[str, ...] | None = None, *, what: str = "output"):
+def check_output(path, suffixes: tuple[str, ...] | None = None, *, what: str = "output", inputs=()):
     """Refuse a bad output path before any work starts: a folder, a path under a file, an unwritable folder,
-    or (with ``suffixes``) a name whose extension is not one of them. Returns the path."""
+    (with ``suffixes``) a name whose extension is not one of them, or one of the command's ``inputs`` (the
+    output would replace the file it is made from). Returns the path."""
     from .._atomic import check_writable
     from ..errors import InputError
 
@@ -51,7 +54,24 @@ def check_output(path, suffixes: tuple[str, ...] | None = None, *, what: str = "
     if suffixes and path.suffix.lower() not in suffixes:
         wanted = " or ".join(suffixes)
         raise InputError(f"{what} {path}: the file is written as {wanted}; name it …/{path.stem or 'out'}{suffixes[0]}")
+    for source in inputs:
+        if same_file(path, source):
+            raise InputError(f"{what} {path} is the input {source}: writing it would replace the data it is made "
+                             f"from; give -o another path")
     return path
+
+
+def same_file(a, b) -> bool:
+    """Are the paths ``a`` and ``b`` one file (the same path, or links to one file)?"""
+    import os
+
+    a, b = Path(a), Path(b)
+    try:
+        if a.exists() and b.exists():
+            return os.path.samefile(a, b)
+    except OSError:
+        pass
+    return a.resolve() == b.resolve()
 
 
 #: What ``--figure`` may be called: the formats matplotlib's Agg, PDF, PS and SVG backends write.

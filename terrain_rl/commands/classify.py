@@ -50,7 +50,7 @@ def run(args) -> int:
     start = time.perf_counter()
     if len(args.inputs) > 1 or args.workers is not None or args.scheduler is not None:
         return run_tiles(args, start)
-    output = check_output(args.output, (".npz",), what="labels")
+    output = check_output(args.output, (".npz",), what="labels", inputs=args.inputs)
     model = load_model(args.model)
     cloud = read_points(args.inputs[0], units=args.units, format=args.format)
     n = len(cloud)

@@ -126,7 +126,7 @@ def run(args) -> int:
     from ..rover import K10
 
     start = time.perf_counter()
-    check_output(args.output, (".npz",), what="cost map")
+    check_output(args.output, (".npz",), what="cost map", inputs=(args.input,))
     if args.figure:
         check_figure(args.figure)
     large = Path(args.input).is_file() and Path(args.input).stat().st_size > PROGRESS_BYTES

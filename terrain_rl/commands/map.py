@@ -184,7 +184,7 @@ def run(args) -> int:
     from ..rangeimage import Mount, world_points
 
     start = time.perf_counter()
-    check_output(args.output, (".npz",), what="world map")
+    check_output(args.output, (".npz",), what="world map", inputs=args.inputs)
     if args.figure:
         check_figure(args.figure)
     if not math.isfinite(args.resolution) or args.resolution <= 0:

@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from ._common import add_scan_plan_arguments, check_output, scan_plan_from_args
+from ._common import add_scan_plan_arguments, check_output, same_file, scan_plan_from_args
 
 
 def add_parser(subparsers):
@@ -50,6 +50,9 @@ def run(args) -> int:
     output = check_output(args.output, (".npz",), what="range image")
     if args.map:
         check_output(args.map, (".npz",), what="world map")
+        if same_file(args.map, output):
+            raise InputError(f"--map {args.map} is also the range image's output (-o): one would overwrite the "
+                             "other; give them different paths")
     record = output.with_name(output.name + ".lines")
     check_record_target(record, resume=args.resume, overwrite=args.overwrite)
     progress = not args.no_progress and sys.stderr.isatty()
