@@ -93,7 +93,7 @@ PLANTS = [
     Plant("merge without the means' cross term", MAP_KERNELS,
           "                    weight = fa * fb / n\n", "                    weight = 0.0\n", MAPPING),
     Plant("the sensed planner drives into undecided ground", "terrain_rl/envs/baselines.py",
-          "if self.map == \"sensed\" and guard and env.sensed is not None and self._enters_unseen(bearing):",
+          "if self.map == \"sensed\" and self._guarded() and env.sensed is not None and self._enters_unseen(bearing):",
           "if False:", ("tests/test_envs_scan_policy.py",)),
     Plant("the physics rover's wheels are not steered (skid steering)", "terrain_rl/envs/rover_mujoco.py",
           "        d.ctrl[STEER_CTRL:STEER_CTRL + 4] = headings\n", "        d.ctrl[STEER_CTRL:STEER_CTRL + 4] = 0.0\n",
