@@ -99,6 +99,11 @@ def test_export_every_format(tmp_path, capsys):
     assert json.loads((out / "map_occupancy.json").read_text())["info"]["width"] == 60
     values, _ = load_costmap_2d(out / "map_costmap.npz")
     assert values[0, 30] == 254 and values[0, 0] == 25
+    # -o naming the YAML, as map_server's yaml_filename does: the YAML there, its image beside it, no folder
+    assert main(["export", str(path), "--format", "nav2", "-o", str(tmp_path / "site.yaml")]) == 0
+    assert (tmp_path / "site.yaml").is_file() and (tmp_path / "site.pgm").is_file()
+    assert load_nav2_map(tmp_path / "site.yaml").array[0, 30] == 100
+    assert main(["export", str(path), "--format", "nav2", "-o", str(tmp_path / "b.yaml"), "--name", "c"]) == 2
 
 
 def _signal_masks(pid) -> str:

@@ -20,7 +20,8 @@ def add_parser(subparsers):
     p.add_argument("map", help="cost map .npz")
     p.add_argument("--format", required=True, choices=("nav2", "occupancy", "costmap", "geotiff", "mcap", "rosbag2"),
                    help="what to write")
-    p.add_argument("-o", "--output", required=True, help="output folder (for geotiff, also a .tif file)")
+    p.add_argument("-o", "--output", required=True, help="output folder (for nav2, also the map's .yaml, the "
+                   "image written beside it; for geotiff, also a .tif file)")
     p.add_argument("--name", default="map", help="file name stem (default map)")
     p.add_argument("--mode", default="trinary", choices=("trinary", "scale", "raw"),
                    help="map_server mode for --format nav2 (default trinary)")
@@ -56,10 +57,11 @@ def run(args) -> int:
         raise InputError("give both --start and --goal to add a planned path")
     if args.smooth and not args.start:
         raise InputError("--smooth shapes the planned path: give --start and --goal with it")
+    output, name = nav2_target(args)
     cost_map = CostMap.load(args.map)
     path_xy = planned_path(cost_map, args) if args.start else None
     inflation = inflation_from_args(args, default_on=False)
-    files = export_costmap(cost_map, args.output, args.format, name=args.name, mode=args.mode,
+    files = export_costmap(cost_map, output, args.format, name=name, mode=args.mode,
                            image_format=args.image_format, inflation=inflation,
                            occupied_thresh=args.occupied_thresh, free_thresh=args.free_thresh, cog=args.cog,
                            layers=[v.strip() for v in args.layers.split(",") if v.strip()] if args.layers else None,
@@ -75,6 +77,25 @@ def run(args) -> int:
             print(f"crs         {'the WKT of the input' if crs.get('wkt') else 'EPSG:' + str(crs.get('epsg'))}, "
                   f"in its own units ({crs.get('horizontal_m', 1.0):g} m each)")
     return 0
+
+
+def nav2_target(args) -> tuple[str, str]:
+    """The folder and file stem to export to. Nav2 users name the map by its YAML (map_server's
+    ``yaml_filename``, map_saver's ``-f``): ``--format nav2 -o site.yaml`` writes site.yaml with its image beside
+    it, where a folder called site.yaml would be a surprise. A path that is already a folder stays one."""
+    from pathlib import Path
+
+    from ..errors import InputError
+
+    output = Path(args.output)
+    if args.format != "nav2" or output.suffix.lower() not in (".yaml", ".yml") or output.is_dir():
+        return args.output, args.name
+    if args.name not in ("map", output.stem):
+        raise InputError(f"-o {args.output} names the map's YAML, so its name is {output.stem!r}; --name "
+                         f"{args.name!r} says otherwise: give one of them")
+    if output.suffix != ".yaml":
+        raise InputError(f"-o {args.output}: the map's YAML is written as {output.stem}.yaml; name it so")
+    return str(output.parent), output.stem
 
 
 def planned_path(cost_map, args):
