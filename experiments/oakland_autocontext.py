@@ -1,6 +1,6 @@
 """Exploratory: a contextual second stage (auto-context, stacked boosted trees) on CMU Oakland part 2, three classes.
 
-    python experiments/oakland_autocontext.py [--data ../shared/data/oakland]
+    python experiments/oakland_autocontext.py [--data ../shared/data/oakland] [--draw N]
 
 Leave one file out, one training draw per fold. Stage 1 is the shipped point models' recipe (``POINT_MODEL_PARAMS``
 on ``multiscale_features``, at most 150,000 training points). Stage 2 is the same recipe on those features plus
@@ -55,7 +55,10 @@ def main() -> int:
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "oakland"))
-    files = sorted(Path(parser.parse_args().data).glob("*.xyz_label_conf"))
+    parser.add_argument("--draw", type=int, default=0, help="training subsample draw (default 0)")
+    args = parser.parse_args()
+    files = sorted(Path(args.data).glob("*.xyz_label_conf"))
+    prefix = [args.draw] if args.draw else []
     if len(files) < 3:
         raise SystemExit(f"need the Oakland part-2 files (.xyz_label_conf), found {len(files)}; give --data")
     began = time.perf_counter()
@@ -77,14 +80,14 @@ def main() -> int:
         for group in (train[0::3], train[1::3], train[2::3]):
             rest = [i for i in train if i not in group]
             model = fit(np.concatenate([X[i] for i in rest]), np.concatenate([Y[i] for i in rest]),
-                        [test, len(group), group[0]])
+                        [*prefix, test, len(group), group[0]])
             for i in group:
                 out_of_fold[i] = model.predict_proba(X[i])
-        stage1 = fit(np.concatenate([X[i] for i in train]), np.concatenate([Y[i] for i in train]), [test])
+        stage1 = fit(np.concatenate([X[i] for i in train]), np.concatenate([Y[i] for i in train]), [*prefix, test])
         proba = stage1.predict_proba(X[test])
         first.append(stage1.classes_[np.argmax(proba, axis=1)].astype(str))
         stage2 = fit(np.concatenate([np.hstack([X[i], context(out_of_fold[i], near[i], linear)]) for i in train]),
-                     np.concatenate([Y[i] for i in train]), [test, 99])
+                     np.concatenate([Y[i] for i in train]), [*prefix, test, 99])
         second.append(np.asarray(stage2.predict(np.hstack([X[test], context(proba, near[test], linear)]))).astype(str))
         truth.append(Y[test])
         print(f"{files[test].name} tested ({time.perf_counter() - began:.0f} s)", flush=True)
