@@ -267,7 +267,12 @@ class RoverEnvBase(gym.Env):
             return False
         if not force and not self._scan_due():
             return False
-        self.sensed.scan(self.x, self.y, self.yaw)
+        return self._stop()
+
+    def _stop(self, pose=None) -> bool:
+        """A LIDAR stop here: a full scan fused into the sensed map (from ``pose``, the scanner's base frame, where
+        given; else a level frame at the rover's (x, y, yaw)), and the counters of the stop schedule restarted."""
+        self.sensed.scan(self.x, self.y, self.yaw, pose=pose)
         self._scan_pose = (self.x, self.y, self.yaw)
         self.since_scan_steps = 0
         self.since_scan_m = 0.0

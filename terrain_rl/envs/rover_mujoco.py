@@ -240,13 +240,7 @@ class RoverMujocoEnv(RoverEnvBase):
         if self.cfg.scan_policy != "on_demand" or self.sensed is None or not self._scan_due():
             return False
         pose = self._scanner_pose()
-        if pose is None:
-            return False
-        self.sensed.scan(self.x, self.y, self.yaw, pose=pose)
-        self._scan_pose = (self.x, self.y, self.yaw)
-        self.since_scan_steps = 0
-        self.since_scan_m = 0.0
-        return True
+        return pose is not None and self._stop(pose)
 
     def _scanner_pose(self) -> Pose | None:
         """The scanner's base frame: the chassis body's own (origin on the ground below the mounting face), as MuJoCo
