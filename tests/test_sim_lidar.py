@@ -240,3 +240,30 @@ def test_measure_line_refuses_an_out_of_range_tilt():
         lidar.measure_line(0.0, np.radians([90.0]), units="inch")
     with pytest.raises(InputError, match="outside the terrain"):
         SimulatedLidar(flat_terrain(size_m=4.0), pose=(10.0, 0.0, 0.0))
+
+
+def test_the_compiled_error_model_is_the_datasheets_formulas():
+    from terrain_rl.sim._error_kernel import error_kernel
+
+    rng = np.random.default_rng(2)
+    n = 4000
+    dist = rng.uniform(0.1, 40.0, n)
+    dist[rng.random(n) < 0.2] = np.inf  # rays that hit nothing
+    strength = rng.uniform(0.0, 3.0, n)
+    hit = np.isfinite(dist)
+    noise = rng.normal(0.0, 0.005, n)
+    jitter = rng.standard_normal(int(hit.sum()))
+    ranges, reasons = np.empty(n), np.empty(n, np.uint8)
+    error_kernel(dist, strength, noise, jitter, 0.001, True, 30.0, 0.05, 8.182, ranges, reasons)
+    # written out from the LMS200 description: Gaussian error, the mm unit, the reach of a diffuse target at
+    # 10 % (30 m) scaled by sqrt(strength) with a 5 % threshold jitter (one draw per hit, in ray order), 8.182 m
+    measured = np.maximum(np.round((dist + noise) / 0.001) * 0.001, 0.0)
+    reach = np.full(n, np.inf)
+    reach[hit] = 30.0 * np.sqrt(strength[hit]) * (1.0 + 0.05 * jitter)
+    detected = hit & (dist <= reach)
+    ok = detected & (measured <= 8.182)
+    np.testing.assert_array_equal(reasons, np.where(ok, Reason.OK, np.where(detected, Reason.OUT_OF_RANGE,
+                                                                            Reason.NO_ECHO)))
+    np.testing.assert_array_equal(ranges[ok], measured[ok])
+    assert np.isnan(ranges[~ok]).all()
+    assert 0 < (hit & ~detected).sum() and 0 < (detected & ~ok).sum() and ok.sum() > 100

@@ -50,74 +50,82 @@ def _cell(x0, y0, res, rows, cols, x, y):
     return 0, 0
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def echo_one(d, t, ox, oy, oz, dx, dy, dz, height, x0, y0, res, reflectivity, surface_classes, ptype, ppos, prot,
+             psize, prefl, pclass):
+    """One ray's echo: ``(px, py, pz, label, strength)``, the hit (or the origin where nothing is hit), its
+    class (−1 for none) and ρ / 0.1 · |cos α| (NaN for none)."""
+    rows, cols = height.shape
+    eps = res / 2.0
+    hit = math.isfinite(d)
+    step = d if hit else 0.0
+    px = ox + step * dx
+    py = oy + step * dy
+    pz = oz + step * dz
+    if not hit:
+        return px, py, pz, -1, np.nan
+    if t > 0:
+        k = t - 1
+        label = pclass[k]
+        reflect = prefl[k]
+        r = prot[k]
+        qx, qy, qz = px - ppos[k, 0], py - ppos[k, 1], pz - ppos[k, 2]
+        lx = qx * r[0, 0] + qy * r[1, 0] + qz * r[2, 0]
+        ly = qx * r[0, 1] + qy * r[1, 1] + qz * r[2, 1]
+        lz = qx * r[0, 2] + qy * r[1, 2] + qz * r[2, 2]
+        shape = ptype[k]
+        if shape == SPHERE:
+            mx, my, mz = lx, ly, lz
+        elif shape == BOX:
+            sx = abs(lx) / max(psize[k, 0], 1e-12)
+            sy = abs(ly) / max(psize[k, 1], 1e-12)
+            sz = abs(lz) / max(psize[k, 2], 1e-12)
+            mx = my = mz = 0.0
+            if sx >= sy and sx >= sz:
+                mx = np.sign(lx)
+            elif sy >= sz:
+                my = np.sign(ly)
+            else:
+                mz = np.sign(lz)
+        elif shape == CAPSULE:
+            mx, my = lx, ly
+            mz = lz - min(max(lz, -psize[k, 1]), psize[k, 1])
+        else:  # cylinder: the flat caps, else the side
+            if abs(lz) >= psize[k, 1] - 1e-9:
+                mx, my, mz = 0.0, 0.0, np.sign(lz)
+            else:
+                mx, my, mz = lx, ly, 0.0
+        nx = mx * r[0, 0] + my * r[0, 1] + mz * r[0, 2]
+        ny = mx * r[1, 0] + my * r[1, 1] + mz * r[1, 2]
+        nz = mx * r[2, 0] + my * r[2, 1] + mz * r[2, 2]
+    else:
+        row, col = _cell(x0, y0, res, rows, cols, px, py)
+        label = surface_classes[row, col]
+        reflect = reflectivity[row, col]
+        hx = height_at(height, x0, y0, res, px + eps, py) - height_at(height, x0, y0, res, px - eps, py)
+        hy = height_at(height, x0, y0, res, px, py + eps) - height_at(height, x0, y0, res, px, py - eps)
+        nx = -_zero_nan(hx) / (2 * eps)
+        ny = -_zero_nan(hy) / (2 * eps)
+        nz = 1.0
+    norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+    cos_inc = abs(nx * dx + ny * dy + nz * dz) / max(norm, 1e-12)
+    return px, py, pz, label, reflect / 0.1 * cos_inc
+
+
 @numba.njit(cache=True, nogil=True)
 def echo_kernel(dist, target, origins, dirs, height, x0, y0, res, reflectivity, surface_classes,
                 ptype, ppos, prot, psize, prefl, pclass, points, labels, strength):
     """Per ray: ``points`` (the hit, or the origin where nothing is hit), ``labels`` (the hit's class, −1 for
     none) and ``strength`` (ρ / 0.1 · |cos α|, NaN for none). ``origins`` is (1, 3) or one per ray."""
-    rows, cols = height.shape
-    eps = res / 2.0
     single = origins.shape[0] == 1
     for i in range(dist.shape[0]):
         o = 0 if single else i
-        d = dist[i]
-        hit = math.isfinite(d)
-        step = d if hit else 0.0
-        px = origins[o, 0] + step * dirs[i, 0]
-        py = origins[o, 1] + step * dirs[i, 1]
-        pz = origins[o, 2] + step * dirs[i, 2]
+        px, py, pz, label, s = echo_one(dist[i], target[i], origins[o, 0], origins[o, 1], origins[o, 2], dirs[i, 0],
+                                        dirs[i, 1], dirs[i, 2], height, x0, y0, res, reflectivity, surface_classes,
+                                        ptype, ppos, prot, psize, prefl, pclass)
         points[i, 0], points[i, 1], points[i, 2] = px, py, pz
-        if not hit:
-            labels[i] = -1
-            strength[i] = np.nan
-            continue
-        t = target[i]
-        if t > 0:
-            k = t - 1
-            labels[i] = pclass[k]
-            reflect = prefl[k]
-            r = prot[k]
-            qx, qy, qz = px - ppos[k, 0], py - ppos[k, 1], pz - ppos[k, 2]
-            lx = qx * r[0, 0] + qy * r[1, 0] + qz * r[2, 0]
-            ly = qx * r[0, 1] + qy * r[1, 1] + qz * r[2, 1]
-            lz = qx * r[0, 2] + qy * r[1, 2] + qz * r[2, 2]
-            shape = ptype[k]
-            if shape == SPHERE:
-                mx, my, mz = lx, ly, lz
-            elif shape == BOX:
-                sx = abs(lx) / max(psize[k, 0], 1e-12)
-                sy = abs(ly) / max(psize[k, 1], 1e-12)
-                sz = abs(lz) / max(psize[k, 2], 1e-12)
-                mx = my = mz = 0.0
-                if sx >= sy and sx >= sz:
-                    mx = np.sign(lx)
-                elif sy >= sz:
-                    my = np.sign(ly)
-                else:
-                    mz = np.sign(lz)
-            elif shape == CAPSULE:
-                mx, my = lx, ly
-                mz = lz - min(max(lz, -psize[k, 1]), psize[k, 1])
-            else:  # cylinder: the flat caps, else the side
-                if abs(lz) >= psize[k, 1] - 1e-9:
-                    mx, my, mz = 0.0, 0.0, np.sign(lz)
-                else:
-                    mx, my, mz = lx, ly, 0.0
-            nx = mx * r[0, 0] + my * r[0, 1] + mz * r[0, 2]
-            ny = mx * r[1, 0] + my * r[1, 1] + mz * r[1, 2]
-            nz = mx * r[2, 0] + my * r[2, 1] + mz * r[2, 2]
-        else:
-            row, col = _cell(x0, y0, res, rows, cols, px, py)
-            labels[i] = surface_classes[row, col]
-            reflect = reflectivity[row, col]
-            hx = height_at(height, x0, y0, res, px + eps, py) - height_at(height, x0, y0, res, px - eps, py)
-            hy = height_at(height, x0, y0, res, px, py + eps) - height_at(height, x0, y0, res, px, py - eps)
-            nx = -_zero_nan(hx) / (2 * eps)
-            ny = -_zero_nan(hy) / (2 * eps)
-            nz = 1.0
-        norm = math.sqrt(nx * nx + ny * ny + nz * nz)
-        cos_inc = abs(nx * dirs[i, 0] + ny * dirs[i, 1] + nz * dirs[i, 2]) / max(norm, 1e-12)
-        strength[i] = reflect / 0.1 * cos_inc
+        labels[i] = label
+        strength[i] = s
 
 
 class EchoTables:
@@ -136,6 +144,11 @@ class EchoTables:
         self.psize = np.array([p.size for p in prims], dtype=np.float64).reshape(-1, 3)
         self.prefl = np.array([p.reflectivity for p in prims], dtype=np.float64)
         self.pclass = np.array([p.terrain_class for p in prims], dtype=np.int16)
+
+    def kernel_tables(self) -> tuple:
+        """The arrays :func:`echo_one` reads after the ray, in its order (``x0, y0, res`` as one array)."""
+        return (self.height, np.array([self.origin[0], self.origin[1], self.resolution]), self.reflectivity,
+                self.surface_classes, self.ptype, self.ppos, self.prot, self.psize, self.prefl, self.pclass)
 
     def echoes(self, dist, target, origins, dirs):
         """(points (N, 3), labels (N,) int16, strength (N,)) of cast rays; see :func:`echo_kernel`."""

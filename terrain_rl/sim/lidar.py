@@ -41,12 +41,12 @@ from ..rangeimage import (
     Mount,
     Pose,
     RangeImage,
-    Reason,
     ScanPlan,
     interlace,
     sensor_rays,
     validate_tilt,
 )
+from ._error_kernel import error_kernel
 from .terrain import Terrain
 
 #: Datasheet figures of the LMS200.
@@ -99,6 +99,58 @@ class LidarErrorModel:
                 "threshold_jitter": self.threshold_jitter}
 
 
+def draw_errors(model: LidarErrorModel, rng: np.random.Generator, rays: int, hits: int):
+    """The random numbers of one pass of ``rays`` rays of which ``hits`` hit something, in the scanner's order:
+    ``(noise, jitter)``, one Gaussian range error per ray and one threshold jitter per hit (empty arrays where
+    the model has none)."""
+    noise = rng.normal(0.0, model.noise_sigma, size=rays) if model.noise_sigma > 0 else np.empty(0)
+    draws_jitter = model.dropouts and hits > 0 and model.threshold_jitter > 0
+    jitter = rng.standard_normal(hits) if draws_jitter else np.empty(0)
+    return noise, jitter
+
+
+def apply_errors(model: LidarErrorModel, units: str, dist: np.ndarray, strength: np.ndarray,
+                 rng: np.random.Generator):
+    """Exact ranges (inf for no hit) and echo strengths of one pass → ``(ranges, reasons)`` with the error model,
+    its random numbers drawn from ``rng`` (:func:`draw_errors`)."""
+    noise, jitter = draw_errors(model, rng, dist.shape[0], int(np.count_nonzero(np.isfinite(dist))))
+    ranges = np.empty(dist.shape)
+    reasons = np.empty(dist.shape, dtype=np.uint8)
+    error_kernel(dist, strength, noise, jitter, QUANTUM[units] if model.quantize else 0.0, model.dropouts,
+                 model.range_at_10_percent, model.threshold_jitter, model.limit(units), ranges, reasons)
+    return ranges, reasons
+
+
+def terrain_pose(terrain: Terrain, pose) -> Pose:
+    """The base frame's :class:`~terrain_rl.rangeimage.Pose` on ``terrain``: a Pose as it is, or (x, y, yaw) on the
+    ground there (level), or (x, y, z, yaw); raises :class:`InputError` off the terrain or for non-finite values."""
+    if isinstance(pose, Pose):  # a full pose, roll and pitch included: a chassis tilted by the ground
+        return pose
+    values = tuple(float(v) for v in pose)
+    if len(values) == 3:
+        x, y, yaw = values
+        z = terrain.echo_tables.height_at(x, y)
+    elif len(values) == 4:
+        x, y, z, yaw = values
+    else:
+        raise InputError(f"pose must be (x, y, yaw) or (x, y, z, yaw), got {pose!r}")
+    if not all(math.isfinite(v) for v in (x, y, yaw)) or not math.isfinite(z):
+        raise InputError(f"the pose ({x:g}, {y:g}) is outside the terrain or not finite; the terrain covers "
+                         f"x {terrain.grid.extent[0]:g} … {terrain.grid.extent[1]:g}, "
+                         f"y {terrain.grid.extent[2]:g} … {terrain.grid.extent[3]:g}")
+    return Pose(x, y, z, yaw=yaw)
+
+
+def scan_meta(terrain: Terrain, plan: ScanPlan, errors: LidarErrorModel, seed) -> dict:
+    """The metadata a simulated scan carries: its source, terrain, plan, error model and seed."""
+    return {
+        "source": "simulator", "device": "LMS200 (simulated)", "frame": "base",
+        "terrain": {"preset": terrain.preset, "seed": terrain.seed, "grid": terrain.grid.to_dict()},
+        "plan": plan.to_dict(), "errors": errors.to_dict(), "seed": seed,
+        "line_period_s": plan.line_period_s, "units": plan.units,
+    }
+
+
 class SimulatedLidar:
     """A tilting LMS200 on a rover standing on a :class:`Terrain`.
 
@@ -127,25 +179,8 @@ class SimulatedLidar:
         self.units = units
         self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
         self.seed = seed if isinstance(seed, (int, np.integer)) else None
-        self.pose = self._resolve_pose(terrain.start if pose is None else pose)
+        self.pose = terrain_pose(terrain, terrain.start if pose is None else pose)
         self._rotation = self.pose.rotation
-
-    def _resolve_pose(self, pose) -> Pose:
-        if isinstance(pose, Pose):  # a full pose, roll and pitch included: a chassis tilted by the ground
-            return pose
-        values = tuple(float(v) for v in pose)
-        if len(values) == 3:
-            x, y, yaw = values
-            z = self.terrain.echo_tables.height_at(x, y)
-        elif len(values) == 4:
-            x, y, z, yaw = values
-        else:
-            raise InputError(f"pose must be (x, y, yaw) or (x, y, z, yaw), got {pose!r}")
-        if not all(math.isfinite(v) for v in (x, y, yaw)) or not math.isfinite(z):
-            raise InputError(f"the pose ({x:g}, {y:g}) is outside the terrain or not finite; the terrain covers "
-                             f"x {self.terrain.grid.extent[0]:g} … {self.terrain.grid.extent[1]:g}, "
-                             f"y {self.terrain.grid.extent[2]:g} … {self.terrain.grid.extent[3]:g}")
-        return Pose(x, y, z, yaw=yaw)
 
     # --- geometry
     def world_rays(self, tilt_rad, beam_angles_rad):
@@ -178,30 +213,8 @@ class SimulatedLidar:
         per_ray = self.pose.to_world(origins)
         dirs = directions @ self._rotation.T
         dist, target = self.terrain.cast_rays(per_ray, dirs)
-        hit = np.isfinite(dist)
         _, labels, strength = self.terrain.echo_tables.echoes(dist, target, per_ray, dirs)
-        reasons = np.full(dist.shape, Reason.NO_ECHO, dtype=np.uint8)
-        ranges = np.full(dist.shape, np.nan)
-        model = self.errors
-        measured = dist.copy()
-        if model.noise_sigma > 0:
-            measured = measured + self.rng.normal(0.0, model.noise_sigma, size=dist.shape)
-        if model.quantize:
-            q = QUANTUM[units]
-            measured = np.round(measured / q) * q
-        measured = np.maximum(measured, 0.0)
-        detected = hit.copy()
-        if model.dropouts and hit.any():
-            idx = np.nonzero(hit)[0]
-            reach = model.range_at_10_percent * np.sqrt(np.clip(strength[idx], 0.0, None))
-            if model.threshold_jitter > 0:
-                reach = reach * (1.0 + model.threshold_jitter * self.rng.standard_normal(idx.size))
-            detected[idx[dist[idx] > reach]] = False
-        limit = model.limit(units)
-        ok = detected & (measured <= limit)
-        ranges[ok] = measured[ok]
-        reasons[ok] = Reason.OK
-        reasons[detected & (measured > limit)] = Reason.OUT_OF_RANGE
+        ranges, reasons = apply_errors(self.errors, units, dist, strength, self.rng)
         return ranges, reasons, labels
 
     # --- LineSource and RangeSource
@@ -256,7 +269,7 @@ class SimulatedLidar:
             return first
         second = self._pass(plan, second=True, t0=plan.lines * plan.line_period_s)
         merged = interlace(first, second)
-        merged.meta.update(self._meta(plan))
+        merged.meta.update(scan_meta(self.terrain, plan, self.errors, self.seed))
         merged.meta["passes"] = 2
         return merged
 
@@ -266,17 +279,9 @@ class SimulatedLidar:
         ranges, reasons, labels = self._measure(tilt, beams, plan.units)
         timestamps = t0 + plan.line_period_s * np.arange(plan.lines)
         return RangeImage(ranges=ranges, reasons=reasons, beam_angles=beams, tilt_angles=tilt,
-                          timestamps=timestamps, mount=self.mount, labels=labels, meta=self._meta(plan),
+                          timestamps=timestamps, mount=self.mount, labels=labels,
+                          meta=scan_meta(self.terrain, plan, self.errors, self.seed),
                           pose=self.pose)
-
-    def _meta(self, plan: ScanPlan) -> dict:
-        return {
-            "source": "simulator", "device": "LMS200 (simulated)", "frame": "base",
-            "terrain": {"preset": self.terrain.preset, "seed": self.terrain.seed,
-                        "grid": self.terrain.grid.to_dict()},
-            "plan": plan.to_dict(), "errors": self.errors.to_dict(), "seed": self.seed,
-            "line_period_s": plan.line_period_s, "units": plan.units,
-        }
 
 
 def cast_rays(terrain: Terrain, origins, directions, cutoff: float = np.inf):

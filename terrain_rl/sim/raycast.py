@@ -509,6 +509,12 @@ class RayCaster:
         self._bitems = np.array([k for items in per_block for k in items], dtype=np.int64)
         self._gitems = np.array(global_items, dtype=np.int64)
 
+    def kernel_tables(self) -> tuple:
+        """The arrays :func:`_cast_one` reads, in its order from ``hpos`` to ``gitems`` (``blk`` after
+        ``bmin``): what a compiled caller holds per terrain (``sim.scan_batch``)."""
+        return (self._hpos, self._hsize, self._zdata, self._bmax, self._bmin, self.block, self._ptype, self._ppos,
+                self._pmat, self._psize, self._bstart, self._bitems, self._gitems)
+
     def cast(self, origins, directions, cutoff: float = np.inf):
         """Nearest hit of each ray.
 
