@@ -42,6 +42,8 @@ TILES = ("tests/test_scale_tiles.py",)
 GEOTIFF = ("tests/test_export_geotiff.py",)
 RECORD = ("tests/test_drivers_record.py",)
 SERVICE = ("tests/test_planning_service_hardening.py",)
+SCAN_BATCH = "terrain_rl/sim/scan_batch.py"
+SCANS = ("tests/test_sim_scan_batch.py",)
 
 PLANTS = [
     Plant("continuity = rise + drop", LAYERS,
@@ -325,6 +327,18 @@ PLANTS = [
     Plant("a block's bound recomputed as its lowest cell", MAP_KERNELS,
           "                if v > high:\n                    high = v\n        block_max[b] = high",
           "                if v < -high:\n                    high = -v\n        block_max[b] = -high", MAPPING),
+    Plant("the batch turns each ray by the transposed rotation", SCAN_BATCH,
+          "dx = rot[0, 0] * ux + rot[0, 1] * uy + rot[0, 2] * uz",
+          "dx = rot[0, 0] * ux + rot[1, 0] * uy + rot[2, 0] * uz", SCANS),
+    Plant("an interlaced pass draws its jitter for the hits of both passes", SCAN_BATCH,
+          "np.count_nonzero(np.isfinite(dist[k, chunk]))", "np.count_nonzero(np.isfinite(dist[k]))", SCANS),
+    Plant("a thread starts one item late", SCAN_BATCH,
+          "work[k].append((lo - start, hi - start,", "work[k].append((lo - start + 1, hi - start,", SCANS),
+    Plant("the dropout threshold's jitter stays on the first hit", "terrain_rl/sim/_error_kernel.py",
+          "                k += 1\n", "", ("tests/test_sim_lidar.py",)),
+    Plant("the vector env scans every rover on the first one's terrain", "terrain_rl/envs/vector.py",
+          "scan([self.worlds[i].terrain for i in sensing]", "scan([self.worlds[sensing[0]].terrain for i in sensing]",
+          SCANS),
 ]
 
 

@@ -4,19 +4,11 @@ are independent, so the result does not depend on the number of threads."""
 from __future__ import annotations
 
 import functools
-import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
+from .._threads import available_threads
 from ..errors import InputError
-
-
-def available_threads() -> int:
-    """The cores this process may run on."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
 
 
 def check_n_jobs(n_jobs) -> None:

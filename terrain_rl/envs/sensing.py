@@ -21,6 +21,7 @@ extremes, so the same rock would get a different cost in every scan). Any other
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -29,14 +30,32 @@ from ..costmap import CostMap
 from ..decision import ThresholdBaseline
 from ..errors import InputError
 from ..mapping import ScanOutsideMapError, TerrainMap, map_cost_method
-from ..rangeimage import Reason, ScanPlan
+from ..rangeimage import RangeImage, Reason, ScanPlan
 from ..rover import K10, RoverProfile
-from ..sim.lidar import SimulatedLidar
+from ..sim.scan_batch import ScanBatch
 from .channels import encode_channels, encode_layers
 from .world import World
 
 ENV_SCAN_PLAN = ScanPlan(lines=30, tilt_start_deg=-40.0, tilt_end_deg=-5.0, fov_deg=100.0, resolution_deg=1.0)
 NEAR_SCAN_PLAN = ScanPlan(lines=40, tilt_start_deg=-75.0, tilt_end_deg=-5.0, fov_deg=100.0, resolution_deg=1.0)
+
+
+_scan_threads: int | None = None
+
+
+def set_scan_threads(threads: int | None) -> None:
+    """Threads each LIDAR batch of this process casts on (None: every core it may use). A process that shares
+    the cores with others (a worker of the sharded env) sets 1."""
+    global _scan_threads
+    _scan_threads = threads
+    scan_batch.cache_clear()
+
+
+@functools.lru_cache(maxsize=8)
+def scan_batch(plan: ScanPlan) -> ScanBatch:
+    """The process's :class:`~terrain_rl.sim.scan_batch.ScanBatch` for a plan, shared by every env and episode
+    (its rays are computed once)."""
+    return ScanBatch(plan, threads=_scan_threads)
 
 
 #: The cost methods an env config may name (besides the path of a saved cell model, or a method object).
@@ -134,8 +153,12 @@ class SensedMap:
         """Take a scan at pose (x, y, yaw), from a level base frame there, and fuse it; returns the number of points
         it gave. ``pose``: the scanner's base frame instead (a :class:`~terrain_rl.rangeimage.Pose`, e.g. a chassis
         pitched and rolled by the ground under its wheels)."""
-        lidar = SimulatedLidar(self.world.terrain, pose=(x, y, yaw) if pose is None else pose, seed=self.rng)
-        image = lidar.scan(self.plan)
+        image = scan_batch(self.plan).scan([self.world.terrain], [(x, y, yaw) if pose is None else pose], self.rng)
+        return self.fuse_image(image[0])
+
+    def fuse_image(self, image: RangeImage) -> int:
+        """Fuse one stop's range image (with its world pose) and decide the map again; returns the number of
+        points it gave. A stop counts even when it saw nothing."""
         self.scans += 1
         if not image.valid.any() and not (image.reasons == Reason.NO_ECHO).any():
             return 0

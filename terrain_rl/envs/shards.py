@@ -38,7 +38,9 @@ class EnvWorkerError(TerrainRLError, RuntimeError):
 
 def _worker(conn, env_id: str, num_envs: int, kwargs: dict) -> None:
     from . import make_vector_env
+    from .sensing import set_scan_threads
 
+    set_scan_threads(1)  # the workers are the parallelism: threads inside each would share the same cores
     try:
         env = make_vector_env(env_id, num_envs, **kwargs)
     except InputError as exc:

@@ -2,8 +2,9 @@
 
 Every per-rover quantity is an array over the batch; each rover's ground truth (blocked mask, cost) and padded
 map channels live in one stacked array. The step is the single env's own dynamics (:mod:`.dynamics`, one compiled
-call for all rovers), and the egocentric crops of all rovers are one gather. Only the LIDAR stops (one scan each,
-about 3 ms) and resets loop over the rovers that need them.
+call for all rovers), and the egocentric crops of all rovers are one gather. The LIDAR stops due in a step are
+cast together (:class:`~terrain_rl.sim.scan_batch.ScanBatch`: one compiled call per terrain, the rovers' lines
+shared over the cores); each rover's scan is then fused into its own world map and decided, one rover at a time.
 
 Autoreset is ``SAME_STEP``: a rover whose episode ended is reset within the same ``step``; the observation
 returned is its new episode's first, and ``infos["final_obs"]`` / ``infos["final_info"]`` carry the last one
@@ -32,7 +33,7 @@ from .base import (
     scan_plan_for,
 )
 from .crop import CropSampler
-from .sensing import SensedMap, resolve_cost_method
+from .sensing import SensedMap, resolve_cost_method, scan_batch
 from .world import get_world, sample_episode
 
 STATUS = ("running", "goal", "crash", "off_map", "timeout")
@@ -160,11 +161,21 @@ class RoverGridVectorEnv(VectorEnv):
         self._scan(i)
 
     def _scan(self, i: int) -> None:
-        self.since_steps[i] = 0
-        self.since_m[i] = 0.0
-        if self.sensed[i] is not None:
-            pose = (float(self.x[i]), float(self.y[i]), float(self.yaw[i]))
-            self.sensed[i].scan(*pose)
+        self._scan_many([i])
+
+    def _scan_many(self, rovers) -> None:
+        """A LIDAR stop for each of ``rovers``: their scans cast in one batch (in rover order, so the random
+        draws are those of the stops taken one by one), then each fused into its own map."""
+        self.since_steps[rovers] = 0
+        self.since_m[rovers] = 0.0
+        sensing = [i for i in rovers if self.sensed[i] is not None]
+        if not sensing:
+            return
+        poses = [(float(self.x[i]), float(self.y[i]), float(self.yaw[i])) for i in sensing]
+        images = scan_batch(self.sensed[sensing[0]].plan).scan([self.worlds[i].terrain for i in sensing], poses,
+                                                                 self.np_random)
+        for i, pose, image in zip(sensing, poses, images, strict=True):
+            self.sensed[i].fuse_image(image)
             self.scan_pose[i] = pose
             self.scans[i] = self.sensed[i].scans
 
@@ -236,8 +247,7 @@ class RoverGridVectorEnv(VectorEnv):
             due = np.array([not terminated[i] and self.sensed[i] is not None and scan_due(
                 cfg, self.sensed[i], (float(self.x[i]), float(self.y[i]), float(self.yaw[i])), self.scan_pose[i],
                 int(self.since_steps[i]), float(self.since_m[i])) for i in range(self.num_envs)], dtype=bool)
-        for i in np.nonzero(due)[0]:
-            self._scan(i)
+        self._scan_many(np.nonzero(due)[0])
         infos = {"status": status, "is_success": reached, "path_cost": self.path_cost.copy(),
                  "path_length": self.path_length.copy(), "steps": self.steps.copy(), "scans": self.scans.copy(),
                  "terrain_seed": self.terrain_seed.copy()}
