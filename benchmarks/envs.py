@@ -36,8 +36,11 @@ import numpy as np
 
 from terrain_rl.envs import GRID_ID, GRID_V1_ID, RoverGridEnv, RoverGridVectorEnv, make_env, make_vector_env
 from terrain_rl.envs.base import GOAL_SCALE
+from terrain_rl.envs.sensing import ENV_SCAN_PLAN
 from terrain_rl.envs.world import get_world, sample_episode
 from terrain_rl.results import Target, check_targets, parse_results_args, write_generated
+from terrain_rl.sim.lidar import SimulatedLidar
+from terrain_rl.sim.scan_batch import ScanBatch
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "docs" / "results" / "envs_benchmark.md"
@@ -183,6 +186,29 @@ def bench_with_scans(seconds: float) -> dict:
     return out
 
 
+def bench_scan_batch(seconds: float) -> dict:
+    """The LIDAR stops alone: 64 rovers' scans (the envs' plan, on the 8 cached terrains, at sampled starts) cast
+    one by one with ``SimulatedLidar`` (the reference: what the envs did before the batch) and as one
+    ``ScanBatch`` on one thread and on every core. Scans per second."""
+    rng = np.random.default_rng(0)
+    worlds = [get_world(s) for s in SEEDS]
+    terrains = [worlds[k % len(worlds)].terrain for k in range(ROVERS)]
+    poses = [sample_episode(worlds[k % len(worlds)], rng)[0] for k in range(ROVERS)]
+    batch_1, batch = ScanBatch(ENV_SCAN_PLAN, threads=1), ScanBatch(ENV_SCAN_PLAN)
+    calls = {"scans_one_by_one": lambda: [SimulatedLidar(t, pose=p, seed=rng).scan(ENV_SCAN_PLAN)
+                                          for t, p in zip(terrains, poses, strict=True)],
+             "scans_batch_1": lambda: batch_1.scan(terrains, poses, rng),
+             "scans_batch": lambda: batch.scan(terrains, poses, rng)}
+    times: dict[str, list] = {name: [] for name in calls}
+    began = time.perf_counter()
+    while time.perf_counter() - began < seconds or len(times["scans_batch"]) < 5:  # paired rounds, medians
+        for name, call in calls.items():
+            start = time.perf_counter()
+            call()
+            times[name].append(time.perf_counter() - start)
+    return {name: ROVERS / float(np.median(t)) for name, t in times.items()}
+
+
 def bench_mujoco(seconds: float) -> dict:
     import mujoco
 
@@ -211,7 +237,8 @@ def main(argv=None) -> int:
     for version in ({}, {"size_m": 32.0, "preset": "mixed"}):
         for s in SEEDS:
             get_world(s, **version)
-    r = {**bench_with_scans(args.seconds), **bench_between_scans(args.seconds), **bench_mujoco(args.seconds)}
+    r = {**bench_with_scans(args.seconds), **bench_scan_batch(args.seconds), **bench_between_scans(args.seconds),
+         **bench_mujoco(args.seconds)}
     single = Target("RoverGrid-v0 with scans and resets (1 process)", r["v0_single"], ">=", TARGET_GRID_SCANS,
                     " steps/s")
     sharded = Target(f"RoverGrid-v0 × {ROVERS} with scans and resets, {WORKERS} workers", r["v0_sharded"], ">=",
@@ -238,6 +265,13 @@ def main(argv=None) -> int:
         for name, value, target in rows:
             cells = f"{target.required} | {'yes' if target.met else 'no'}" if target else "reported | —"
             lines.append(f"| {name} | {value:,.0f} | {value / base:.2f} | {cells} |")
+    lines += ["", f"The LIDAR stops alone ({ROVERS} rovers' scans of the envs' plan, paired rounds, medians):", "",
+              "| scans | scans/s | × one by one |", "|---|---|---|",
+              f"| `SimulatedLidar`, one rover after another (reference) | {r['scans_one_by_one']:,.0f} | 1.00 |",
+              f"| `ScanBatch`, one thread | {r['scans_batch_1']:,.0f} | "
+              f"{r['scans_batch_1'] / r['scans_one_by_one']:.2f} |",
+              f"| `ScanBatch`, {os.cpu_count()} threads (the envs' default) | {r['scans_batch']:,.0f} | "
+              f"{r['scans_batch'] / r['scans_one_by_one']:.2f} |"]
     naive = r["naive"]
     lines += ["", "Between scans (no stop, no reset: the rovers turn on the spot):", "",
               "| env | steps/s | × naive | target | met |", "|---|---|---|---|---|",
