@@ -339,6 +339,8 @@ PLANTS = [
     Plant("the vector env scans every rover on the first one's terrain", "terrain_rl/envs/vector.py",
           "scan([self.worlds[i].terrain for i in sensing]", "scan([self.worlds[sensing[0]].terrain for i in sensing]",
           SCANS),
+    Plant("a forked child keeps its parent's pool, whose threads it has not", SCAN_BATCH,
+          "if self._pool is None or self._pool_pid != os.getpid():", "if self._pool is None:", SCANS),
 ]
 
 

@@ -104,3 +104,32 @@ def test_bad_batches_are_refused_before_anything_is_cast(terrains):
     with pytest.raises(InputError, match="ScanPlan"):
         ScanBatch("env plan")
     assert batch.scan([], [], rng) == []
+
+
+def _scan_in_child(batch, terrains, queue):
+    images = batch.scan(terrains * 2, POSES[:3] * 2, np.random.default_rng(1))
+    queue.put([image.ranges for image in images])
+
+
+def test_a_forked_child_scans_on_threads_of_its_own(terrains):
+    import multiprocessing
+
+    batch = ScanBatch(ENV_PLAN, threads=2)
+    # six scans: enough lines for both threads, so the parent's pool now holds two
+    here = batch.scan(terrains * 2, POSES[:3] * 2, np.random.default_rng(1))
+    assert batch._pool is not None
+    context = multiprocessing.get_context("fork")
+    queue = context.Queue()
+    child = context.Process(target=_scan_in_child, args=(batch, terrains, queue), daemon=True)
+    child.start()
+    try:
+        ranges = queue.get(timeout=120)  # read before join: a child exits only once its queue is drained
+    except Exception:  # noqa: BLE001  (queue.Empty: no answer within the time)
+        ranges = None
+    child.join(timeout=30)
+    if child.is_alive():
+        child.kill()
+    assert ranges is not None, "the forked child's scan never finished: it waited on the parent's threads"
+    assert child.exitcode == 0
+    for got, want in zip(ranges, here, strict=True):
+        np.testing.assert_array_equal(got, want.ranges)

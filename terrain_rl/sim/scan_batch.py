@@ -21,6 +21,7 @@ them, the images are equal (tested) unless a range falls within that of a quantu
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 
@@ -116,6 +117,7 @@ class ScanBatch:
         self._origins = np.ascontiguousarray(np.concatenate([o for o, _ in rays]))
         self._dirs = np.ascontiguousarray(np.concatenate([d for _, d in rays]))
         self._pool: ThreadPoolExecutor | None = None
+        self._pool_pid = 0
 
     # --- scanning
     def scan(self, terrains: Sequence[Terrain], poses: Sequence, rng) -> list[RangeImage]:
@@ -183,8 +185,10 @@ class ScanBatch:
         if threads == 1:
             _run(work[0])
             return
-        if self._pool is None:
+        if self._pool is None or self._pool_pid != os.getpid():
+            # a forked child inherits the pool but not its threads: work submitted there would never run
             self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="terrain_rl_scan_batch")
+            self._pool_pid = os.getpid()
         for future in [self._pool.submit(_run, calls_k) for calls_k in work]:
             future.result()
 
