@@ -8,7 +8,8 @@ each point's stage-1 probabilities, their means over its 10 and 25 nearest label
 largest probability among them. The training files' stage-1 probabilities are out of fold: the nine training files
 in three groups, each predicted by a stage-1 model fitted on the other six, so stage 2 learns from probabilities
 like those it will get on the test file. Prints both stages' macro-F1 and per-class F1 over all test points; writes
-nothing. About 25 minutes on 2 cores. A lead for issue 13, not the shipped models (see docs/design-notes.md).
+nothing. About 20–25 minutes on 2 cores. A lead for issue 13, not the shipped models: draws 0 and 1 gave macro-F1
+0.813 → 0.835 and 0.812 → 0.841 (docs/design-notes.md).
 """
 
 from __future__ import annotations
