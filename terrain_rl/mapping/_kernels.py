@@ -602,3 +602,109 @@ def merge_cells_kernel(count, mean, m2, z_min, z_max, upper, overhead, overhang,
                 upper[d] = o_upper[s]
             overhead[d] += o_overhead[s]
             overhang[d] += o_overhang[s]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _median_sorted(values, n):
+    """np.median of the first ``n`` values, sorted in place (NaN for none)."""
+    if n == 0:
+        return np.nan
+    part = np.sort(values[:n])
+    return (part[(n - 1) // 2] + part[n // 2]) / 2.0
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def pockets_kernel(lethal, size, elevation, use_height, rise, out):
+    """``fill_pockets`` in one pass: the 4-connected groups of non-lethal cells (flood fill in row-major order of
+    their first cell), each one's bounding box, and for the small inland ones the medians of their finite heights
+    and of their lethal 4-neighbours'; ``out`` (rows, cols) bool is set where a pocket lies."""
+    rows, cols = lethal.shape
+    n = rows * cols
+    label = np.full(n, -1, np.int64)
+    stack = np.empty(n, np.int64)
+    members = np.empty(n, np.int64)
+    ring_mark = np.full(n, -1, np.int64)
+    own = np.empty(n)
+    around = np.empty(n)
+    out[:, :] = False
+    group = 0
+    for seed in range(n):
+        if lethal.flat[seed] or label[seed] >= 0:
+            continue
+        label[seed] = group
+        top = 0
+        stack[top] = seed
+        top += 1
+        count = 0
+        r0, r1, c0, c1 = rows, -1, cols, -1
+        while top > 0:
+            top -= 1
+            k = stack[top]
+            members[count] = k
+            count += 1
+            r = k // cols
+            c = k - r * cols
+            r0, r1, c0, c1 = min(r0, r), max(r1, r), min(c0, c), max(c1, c)
+            for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):  # 4-connected: no way between corner-to-corner cells
+                rr, cc = r + dr, c + dc
+                if rr < 0 or rr >= rows or cc < 0 or cc >= cols:
+                    continue
+                j = rr * cols + cc
+                if not lethal.flat[j] and label[j] < 0:
+                    label[j] = group
+                    stack[top] = j
+                    top += 1
+        small = r1 - r0 < size and c1 - c0 < size
+        inland = r0 > 0 and c0 > 0 and r1 < rows - 1 and c1 < cols - 1
+        if small and inland:
+            pocket = True
+            if use_height:
+                n_own = 0
+                n_ring = 0
+                for m in range(count):
+                    k = members[m]
+                    h = elevation.flat[k]
+                    if math.isfinite(h):
+                        own[n_own] = h
+                        n_own += 1
+                    r = k // cols
+                    c = k - r * cols
+                    for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+                        j = (r + dr) * cols + (c + dc)  # inland: every neighbour is inside the array
+                        if lethal.flat[j] and ring_mark[j] != group:
+                            ring_mark[j] = group
+                            h = elevation.flat[j]
+                            if math.isfinite(h):
+                                around[n_ring] = h
+                                n_ring += 1
+                a = _median_sorted(own, n_own)
+                b = _median_sorted(around, n_ring)
+                pocket = not (math.isfinite(a) and math.isfinite(b) and abs(a - b) <= rise)
+            if pocket:
+                for m in range(count):
+                    out.flat[members[m]] = True
+        group += 1
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def stats_kernel(count, mean, m2, z_min, z_max, x0, y0, resolution, cols, mean_out, covariance_out, z_min_out,
+                 z_max_out):
+    """``TerrainMap.stats`` per cell: the absolute mean (the corner-relative x-y mean put back on its cell), the
+    covariance (co-moments over the count) and the z range, NaN where a cell has no points."""
+    for k in range(count.shape[0]):
+        if count[k] == 0:
+            for j in range(3):
+                mean_out[k, j] = np.nan
+            for j in range(6):
+                covariance_out[k, j] = np.nan
+            z_min_out[k] = np.nan
+            z_max_out[k] = np.nan
+            continue
+        n = np.float64(count[k])
+        mean_out[k, 0] = (x0 + (k % cols) * resolution) + mean[k, 0]
+        mean_out[k, 1] = (y0 + (k // cols) * resolution) + mean[k, 1]
+        mean_out[k, 2] = mean[k, 2]
+        for j in range(6):
+            covariance_out[k, j] = m2[k, j] / n
+        z_min_out[k] = z_min[k]
+        z_max_out[k] = z_max[k]

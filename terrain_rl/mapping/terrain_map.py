@@ -42,7 +42,9 @@ from ._kernels import (
     integrate_kernel,
     merge_cells_kernel,
     negative_obstacle_kernel,
+    pockets_kernel,
     reaches_kernel,
+    stats_kernel,
     walk_kernel,
 )
 
@@ -477,16 +479,10 @@ class TerrainMap:
         would give for all the surface points fused so far."""
         g = self.grid
         rows, cols = g.shape
-        empty = self.count == 0
-        n = np.where(empty, 1, self.count).astype(np.float64)
-        corner_x = g.origin[0] + (np.arange(g.size) % cols) * g.resolution
-        corner_y = g.origin[1] + (np.arange(g.size) // cols) * g.resolution
-        mean = np.stack([corner_x + self.mean[:, 0], corner_y + self.mean[:, 1], self.mean[:, 2]], axis=1)
-        mean[empty] = np.nan
-        covariance = self.m2 / n[:, None]
-        covariance[empty] = np.nan
-        z_min = np.where(empty, np.nan, self.z_min)
-        z_max = np.where(empty, np.nan, self.z_max)
+        mean, covariance = np.empty((g.size, 3)), np.empty((g.size, 6))
+        z_min, z_max = np.empty(g.size), np.empty(g.size)
+        stats_kernel(self.count, self.mean, self.m2, self.z_min, self.z_max, float(g.origin[0]), float(g.origin[1]),
+                     float(g.resolution), cols, mean, covariance, z_min, z_max)
         used = int(self.count.sum())
         return GridStats(grid=g, count=self.count.reshape(rows, cols), mean=mean.reshape(rows, cols, 3),
                          z_min=z_min.reshape(rows, cols), z_max=z_max.reshape(rows, cols),
@@ -622,51 +618,11 @@ def fill_pockets(lethal: np.ndarray, size: int, elevation: np.ndarray | None = N
     pocket; 4-connected, because a rover cannot pass between two lethal cells that meet at a corner. The result
     depends only on the cells within ``size`` of each cell, so a window of a map grown by ``size`` gives the same
     pockets as the whole map."""
-    labels, count = ndimage.label(~lethal)
-    pocket = np.zeros(lethal.shape, bool)
-    if count == 0:
-        return pocket
-    index = np.arange(1, count + 1)
-    # each group's bounding box in one pass (ndimage.minimum/maximum per label sort every cell, four times: a
-    # tenth of a rover env's step time went there)
-    boxes = np.array([(rs.start, rs.stop - 1, cs.start, cs.stop - 1) for rs, cs in ndimage.find_objects(labels)])
-    r0, r1, c0, c1 = boxes.T
-    small = (r1 - r0 < size) & (c1 - c0 < size)
-    inland = (r0 > 0) & (c0 > 0) & (r1 < lethal.shape[0] - 1) & (c1 < lethal.shape[1] - 1)
-    candidates = index[small & inland]
-    if candidates.size == 0:
-        return pocket
-    inside = np.isin(labels, candidates)
-    if elevation is None:
-        return inside
-    # an inland group's 4-neighbours outside it are all lethal: its ring, inside the array
-    flat_labels, flat_height = labels.ravel(), np.asarray(elevation, dtype=np.float64).ravel()
-    cells = np.flatnonzero(inside)
-    width = lethal.shape[1]
-    ring = np.unique(np.concatenate([flat_labels[cells] * lethal.size + cells + step
-                                     for step in (-width, width, -1, 1)]))
-    ring_label, ring_cell = np.divmod(ring, lethal.size)
-    lethal_neighbour = lethal.ravel()[ring_cell]
-    ring_label, ring_cell = ring_label[lethal_neighbour], ring_cell[lethal_neighbour]
-    own = _group_median(flat_labels[cells], flat_height[cells], candidates)
-    around = _group_median(ring_label, flat_height[ring_cell], candidates)
-    level = np.isfinite(own) & np.isfinite(around) & (np.abs(own - around) <= rise)
-    return np.isin(labels, candidates[~level])
-
-
-def _group_median(keys: np.ndarray, values: np.ndarray, groups: np.ndarray) -> np.ndarray:
-    """np.median of the finite ``values`` of each key in ``groups`` (NaN for a group with none)."""
-    finite = np.isfinite(values)
-    keys, values = keys[finite], values[finite]
-    order = np.lexsort((values, keys))
-    keys, values = keys[order], values[order]
-    start, stop = np.searchsorted(keys, groups, "left"), np.searchsorted(keys, groups, "right")
-    n = stop - start
-    lo, hi = start + np.maximum(n - 1, 0) // 2, start + n // 2
-    last = max(values.size - 1, 0)
-    padded = values if values.size else np.zeros(1)
-    median = (padded[np.minimum(lo, last)] + padded[np.minimum(hi, last)]) / 2.0
-    return np.where(n > 0, median, np.nan)
+    lethal = np.ascontiguousarray(lethal, dtype=np.bool_)
+    pocket = np.empty(lethal.shape, np.bool_)
+    heights = np.zeros((1, 1)) if elevation is None else np.ascontiguousarray(elevation, dtype=np.float64)
+    pockets_kernel(lethal, int(size), heights, elevation is not None, float(rise), pocket)
+    return pocket
 
 
 def lattice_offset(grid: GridSpec, other: GridSpec) -> tuple[int, int]:
