@@ -1,6 +1,7 @@
 """Pockets: ground shut in by lethal cells and no longer than the rover is the obstacle's own (a boulder's crown)."""
 
 import numpy as np
+from scipy import ndimage
 
 from terrain_rl.grid import GridSpec
 from terrain_rl.mapping import TerrainMap, map_cost_method
@@ -97,3 +98,42 @@ def test_the_largest_pocket_is_no_longer_than_the_rover():
     assert pocket_cells(K10, 0.25) == 4  # the K10 is 1.2 m long
     assert pocket_cells(K10, 0.1) == 12
     assert pocket_cells(K10, 3.6) == 1
+
+
+def _pockets_by_definition(lethal, size, elevation, rise):
+    """fill_pockets' docstring, group by group: scipy's 4-connected labels, each group's box, np.median of its
+    finite heights and of its lethal 4-neighbours'."""
+    labels, count = ndimage.label(~lethal)
+    out = np.zeros(lethal.shape, bool)
+    rows, cols = lethal.shape
+    for group in range(1, count + 1):
+        cells = np.argwhere(labels == group)
+        (r0, c0), (r1, c1) = cells.min(axis=0), cells.max(axis=0)
+        if not (r1 - r0 < size and c1 - c0 < size and r0 > 0 and c0 > 0 and r1 < rows - 1 and c1 < cols - 1):
+            continue
+        if elevation is not None:
+            ring = {(r + dr, c + dc) for r, c in cells for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1))
+                    if lethal[r + dr, c + dc]}
+            own = elevation[labels == group]
+            around = np.array([elevation[cell] for cell in sorted(ring)])
+            own, around = own[np.isfinite(own)], around[np.isfinite(around)]
+            if own.size and around.size and abs(np.median(own) - np.median(around)) <= rise:
+                continue
+        out[labels == group] = True
+    return out
+
+
+def test_the_pockets_are_those_of_their_definition_on_random_maps():
+    rng = np.random.default_rng(4)
+    found = 0
+    for k in range(150):
+        shape = (int(rng.integers(3, 30)), int(rng.integers(3, 30)))
+        lethal = rng.random(shape) < rng.uniform(0.3, 0.7)
+        elevation = np.round(rng.normal(0.0, 0.1, shape), 1 if k % 2 else 3)  # ties and even counts in medians
+        elevation[rng.random(shape) < 0.2] = np.nan
+        size, rise = int(rng.integers(1, 6)), float(rng.choice([0.0, 0.05, 0.1]))
+        for heights in (elevation, None):
+            want = _pockets_by_definition(lethal, size, heights, rise)
+            np.testing.assert_array_equal(fill_pockets(lethal, size, heights, rise), want, err_msg=f"map {k}")
+            found += int(want.sum())
+    assert found > 500
