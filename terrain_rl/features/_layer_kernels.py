@@ -145,6 +145,19 @@ def _cell_gradient(nx, ny, nz, r, c):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _median_small(values, n):
+    """np.median of ``values[:n]`` (n ≤ 8, finite), by an insertion sort in place: no copy per cell."""
+    for i in range(1, n):
+        v = values[i]
+        j = i - 1
+        while j >= 0 and values[j] > v:
+            values[j + 1] = values[j]
+            j -= 1
+        values[j + 1] = v
+    return (values[(n - 1) // 2] + values[n // 2]) / 2.0
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def plane_steps_kernel(h, mx, my, zmax, nx, ny, nz, x0, y0, resolution, step_plane, max_rise):
     """The height step after removing the local plane, and the rise of a cell's highest point over its ground.
 
@@ -161,6 +174,11 @@ def plane_steps_kernel(h, mx, my, zmax, nx, ny, nz, x0, y0, resolution, step_pla
     """
     rows, cols = h.shape
     predictions = np.empty(8)
+    # every cell's plane gradient once (each is read by its nine neighbourhoods)
+    grad_x, grad_y = np.empty((rows, cols)), np.empty((rows, cols))
+    for r in range(rows):
+        for c in range(cols):
+            grad_x[r, c], grad_y[r, c] = _cell_gradient(nx, ny, nz, r, c)
     for r in range(rows):
         for c in range(cols):
             hc = h[r, c]
@@ -168,7 +186,7 @@ def plane_steps_kernel(h, mx, my, zmax, nx, ny, nz, x0, y0, resolution, step_pla
                 step_plane[r, c] = np.nan
                 max_rise[r, c] = np.nan
                 continue
-            gcx, gcy = _cell_gradient(nx, ny, nz, r, c)
+            gcx, gcy = grad_x[r, c], grad_y[r, c]
             best = -1.0
             k = 0
             gmin = math.inf
@@ -191,7 +209,7 @@ def plane_steps_kernel(h, mx, my, zmax, nx, ny, nz, x0, y0, resolution, step_pla
                         continue
                     dx = mx[rr, cc] - mx[r, c]
                     dy = my[rr, cc] - my[r, c]
-                    gnx, gny = _cell_gradient(nx, ny, nz, rr, cc)
+                    gnx, gny = grad_x[rr, cc], grad_y[rr, cc]
                     drop = hc - hn
                     if math.isfinite(gcx) and math.isfinite(gnx):
                         residual = min(drop + gcx * dx + gcy * dy, drop + gnx * dx + gny * dy)
@@ -222,7 +240,7 @@ def plane_steps_kernel(h, mx, my, zmax, nx, ny, nz, x0, y0, resolution, step_pla
                 continue
             ground = hc
             if k > 0:
-                median = np.median(predictions[:k])
+                median = _median_small(predictions, k)
                 if median < ground:
                     ground = median
             left = x0 + c * resolution
