@@ -493,6 +493,12 @@ def negative_obstacle_kernel(count, elevation, upper, resolution, tan_slope, max
     the distance: driving from there into the shadow would drop further than the rover can, whatever the
     surface under the rays is (it lies below them)."""
     rows, cols = count.shape
+    # how far the rover's steepest climb lowers the ground over each offset, once (not once per cell)
+    width = 2 * radius + 1
+    fall = np.empty((width, width))
+    for dr in range(-radius, radius + 1):
+        for dc in range(-radius, radius + 1):
+            fall[dr + radius, dc + radius] = math.hypot(dr, dc) * resolution * tan_slope
     for r in range(rows):
         for c in range(cols):
             out[r, c] = 0.0
@@ -510,7 +516,7 @@ def negative_obstacle_kernel(count, elevation, upper, resolution, tan_slope, max
                         continue
                     h = elevation[rr, cc]
                     if math.isfinite(h):
-                        lowered = h - math.hypot(dr, dc) * resolution * tan_slope
+                        lowered = h - fall[dr + radius, dc + radius]
                         if lowered > ground:
                             ground = lowered
             if ground > -math.inf and bound < ground - max_step:
