@@ -340,6 +340,11 @@ PLANTS = [
     Plant("the vector env scans every rover on the first one's terrain", "terrain_rl/envs/vector.py",
           "scan([self.worlds[i].terrain for i in sensing]", "scan([self.worlds[sensing[0]].terrain for i in sensing]",
           SCANS),
+    Plant("the channels floor the cost level", "terrain_rl/envs/channels.py",
+          "out[0, r, c] = np.uint8(np.rint(level * np.float32(FULL)))",
+          "out[0, r, c] = np.uint8(math.floor(level * np.float32(FULL)))", ("tests/test_envs_channels.py",)),
+    Plant("a lethal cell keeps its method's cost in the sensed map", "terrain_rl/envs/channels.py",
+          "            elif p == 0:\n                stored = np.float32(1.0)\n", "", ("tests/test_envs_channels.py",)),
     Plant("a forked child keeps its parent's pool, whose threads it has not", SCAN_BATCH,
           "if self._pool is None or self._pool_pid != os.getpid():", "if self._pool is None:", SCANS),
 ]

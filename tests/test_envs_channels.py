@@ -49,6 +49,11 @@ def test_the_sensed_map_is_encoded_by_it(world):
         x, y = world.fine.cell_to_world(*world.free_cells[k])
         sensed.scan(float(x), float(y), 1.0)
         np.testing.assert_array_equal(sensed.channels, encode_channels(sensed.cost_map()))
+        # what a planner reads: cost 1 on every lethal cell, none on an undecided one, 0 … 1 elsewhere
+        cost, passable = sensed.cost_map().cost, sensed.cost_map().passable
+        assert (passable == 0).any() and (cost[passable == 0] == 1.0).all()
+        assert np.isnan(cost[np.isnan(passable)]).all()
+        assert ((cost[passable == 1] >= 0) & (cost[passable == 1] <= 1)).all()
     known = sensed.cost_map().known
     assert known.any() and (sensed.channels[2][known] == 0).all()
     sensed.clear()
@@ -65,3 +70,36 @@ def test_the_oracle_channels_pool_the_ground_truth(world):
     np.testing.assert_array_equal(channels[1], np.where(blocks_lethal, FULL, 0))
     np.testing.assert_array_equal(channels[0], np.where(blocks_lethal, FULL, np.round(blocks_cost * FULL)))
     assert not channels[2].any()
+
+
+class _LowCostEverywhere:
+    """The world map's thresholds, but a cost layer of 0.3 wherever they decided, lethal cells included (a
+    method whose cost is a score, not 1 where it says impassable)."""
+
+    min_points = 3
+
+    def __init__(self):
+        from terrain_rl.mapping import map_cost_method
+
+        self.base = map_cost_method()
+
+    def reach_cells(self):
+        return self.base.reach_cells()
+
+    def decide(self, features):
+        decision = dict(self.base.decide(features))
+        decision["cost"] = np.where(np.isfinite(decision["passable"]), 0.3, np.nan)
+        return decision
+
+    def describe(self):
+        return {"method": "low cost everywhere"}
+
+
+def test_a_lethal_cell_costs_1_in_the_sensed_map_whatever_the_methods_cost_layer_says(world):
+    sensed = SensedMap(world, method=_LowCostEverywhere(), rng=np.random.default_rng(2))
+    x, y = world.fine.cell_to_world(*world.free_cells[len(world.free_cells) // 2])
+    sensed.scan(float(x), float(y), 0.5)
+    cost, passable = sensed.cost_map().cost, sensed.cost_map().passable
+    assert (passable == 0).any() and (passable == 1).any()
+    assert (cost[passable == 0] == 1.0).all() and (cost[passable == 1] == np.float32(0.3)).all()
+    assert (sensed.channels[0][passable == 1] == round(0.3 * FULL)).all()

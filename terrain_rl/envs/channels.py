@@ -12,6 +12,9 @@ kinds of sensing encode alike. The planes, in :data:`CHANNELS` order:
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 
 from ..costmap import CostMap
@@ -39,10 +42,58 @@ def encode_channels(cost_map: CostMap, out: np.ndarray | None = None) -> np.ndar
 
 def encode_layers(cost: np.ndarray, passable: np.ndarray, out: np.ndarray) -> np.ndarray:
     """:func:`encode_channels` of a cost map's ``cost`` and ``passable`` layers, into ``out``."""
-    known = ~np.isnan(passable)
-    lethal = passable == 0
-    level = np.round(np.clip(np.nan_to_num(cost, nan=1.0), 0.0, 1.0) * FULL)
-    out[0] = np.where(lethal, FULL, np.where(known, level, 0))
-    out[1] = np.where(lethal, FULL, 0)
-    out[2] = np.where(known, 0, FULL)
+    rows, cols = np.shape(passable)
+    cost32 = np.asarray(cost, dtype=np.float32).reshape(rows, cols)
+    passable32 = np.asarray(passable, dtype=np.float32).reshape(rows, cols)
+    _encode_kernel(cost32, passable32, out)
     return out
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _encode_cell(cost, passable, out, r, c):
+    """The three channel values of one cell from its float32 cost and passability, as the module docstring
+    says (the cost rounded in float32 arithmetic, as NumPy rounds a float32 layer times 255)."""
+    if passable == 0:
+        out[0, r, c] = FULL
+        out[1, r, c] = FULL
+        out[2, r, c] = 0
+        return
+    out[1, r, c] = 0
+    if math.isnan(passable):
+        out[0, r, c] = 0
+        out[2, r, c] = FULL
+        return
+    level = np.float32(1.0) if math.isnan(cost) else min(max(cost, np.float32(0.0)), np.float32(1.0))
+    out[0, r, c] = np.uint8(np.rint(level * np.float32(FULL)))
+    out[2, r, c] = 0
+
+
+@numba.njit(cache=True, nogil=True)
+def _encode_kernel(cost, passable, out):
+    rows, cols = passable.shape
+    for r in range(rows):
+        for c in range(cols):
+            _encode_cell(cost[r, c], passable[r, c], out, r, c)
+
+
+@numba.njit(cache=True, nogil=True)
+def store_decision_kernel(passable, cost, visibility, passable_out, cost_out, visibility_out, channels):
+    """A decided box (float64 layers) into the sensed map's float32 ``passable`` and ``cost``, int8 ``visibility``
+    and uint8 channels, in one pass: passability as float32, the cost clipped to 0 … 1 (an unknown one counted
+    as 1, a lethal cell's 1, an undecided cell's NaN), and the channels encoded from those stored values."""
+    rows, cols = passable.shape
+    for r in range(rows):
+        for c in range(cols):
+            p = np.float32(passable[r, c])
+            raw = np.float32(cost[r, c])
+            clipped = np.float32(1.0) if math.isnan(raw) else min(max(raw, np.float32(0.0)), np.float32(1.0))
+            if math.isnan(p):
+                stored = np.float32(np.nan)
+            elif p == 0:
+                stored = np.float32(1.0)
+            else:
+                stored = clipped
+            passable_out[r, c] = p
+            cost_out[r, c] = stored
+            visibility_out[r, c] = np.int8(visibility[r, c])
+            _encode_cell(stored, p, channels, r, c)

@@ -33,7 +33,7 @@ from ..mapping import ScanOutsideMapError, TerrainMap, map_cost_method
 from ..rangeimage import RangeImage, Reason, ScanPlan
 from ..rover import K10, RoverProfile
 from ..sim.scan_batch import ScanBatch
-from .channels import encode_channels, encode_layers
+from .channels import encode_channels, store_decision_kernel
 from .world import World
 
 ENV_SCAN_PLAN = ScanPlan(lines=30, tilt_start_deg=-40.0, tilt_end_deg=-5.0, fov_deg=100.0, resolution_deg=1.0)
@@ -196,13 +196,10 @@ class SensedMap:
             cols = slice(max(changed[1].start - reach, 0), min(changed[1].stop + reach, g.cols))
             layers, _ = self.terrain_map.decision_layers(self.method, rows=rows, cols=cols)
         # float32 as a CostMap stores them, so planners reading cost_map() see exactly what the channels encode
-        passable = layers["passable"].astype(np.float32)
-        known = np.isfinite(passable)
-        cost = np.clip(np.nan_to_num(layers["cost"].astype(np.float32), nan=1.0), 0.0, 1.0)
-        self.passable[rows, cols] = passable
-        self.cost[rows, cols] = np.where(known, np.where(passable == 0, 1.0, cost), np.nan)
-        self.visibility[rows, cols] = layers["visibility"]
-        encode_layers(self.cost[rows, cols], self.passable[rows, cols], self.channels[:, rows, cols])
+        store_decision_kernel(np.ascontiguousarray(layers["passable"], dtype=np.float64),
+                              np.ascontiguousarray(layers["cost"], dtype=np.float64),
+                              np.ascontiguousarray(layers["visibility"], dtype=np.float64), self.passable[rows, cols],
+                              self.cost[rows, cols], self.visibility[rows, cols], self.channels[:, rows, cols])
 
     def unknown_ahead(self, x: float, y: float, yaw: float, start: float, lookahead: float,
                       half_width: float) -> int:
