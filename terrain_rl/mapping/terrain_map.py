@@ -532,12 +532,18 @@ class TerrainMap:
         return {name: layer[inner] for name, layer in layers.items()}, metadata
 
     def _cut(self, r0: int, r1: int, c0: int, c1: int) -> TerrainMap:
-        """A map of the cells rows r0:r1, cols c0:c1 of this one (their statistics copied)."""
+        """A map of the cells rows r0:r1, cols c0:c1 of this one (their statistics copied), to decide."""
         g = self.grid
         sub = GridSpec(origin=(g.origin[0] + c0 * g.resolution, g.origin[1] + r0 * g.resolution),
                        resolution=g.resolution, shape=(r1 - r0, c1 - c0))
-        out = TerrainMap(sub, self.rover, max_obstacle_height=self.max_obstacle_height,
-                         sensor_height=self.sensor_height, max_range=self.max_range, max_cells=None)
+        # a shallow twin with the box's statistics: the decision reads nothing else, so the constructor's checks
+        # and its dozen fresh arrays (the fusion's scratch among them) are not needed
+        out = object.__new__(TerrainMap)
+        out.__dict__.update(self.__dict__)
+        out.grid = sub
+        out._stamp = out._scan_low = out._ground_stamp = out._ground = None  # a twin for deciding, never fusing
+        out._changed = None
+        out._blocks = out._blocks_of = None
         rows, cols = g.shape
         for name in STATISTICS:
             array = getattr(self, name)
