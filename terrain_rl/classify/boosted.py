@@ -395,14 +395,19 @@ class BoostedTerrainClassifier(ClassifierMixin, BaseEstimator):
     # -------------------------------------------------------------------------------------- persistence
     def save(self, path) -> None:
         """Write the model as ``.npz`` of plain arrays and a JSON header: no pickle, nothing that runs code."""
+        header, arrays = self.to_record()
+        save_npz_atomic(path, {"__format__": np.array(BOOSTED_FORMAT), "__version__": np.array(BOOSTED_VERSION),
+                               "__header__": np.array(json.dumps(header)), **arrays})
+
+    def to_record(self) -> tuple[dict, dict]:
+        """(JSON-able header, arrays ``forest_<name>``): what :meth:`save` writes and :meth:`from_record` reads
+        (a model of two stages stores each stage's record under its own prefix)."""
         check_is_fitted(self, "forest_")
         header = {"params": self.get_params(), "classes": self.classes_.tolist(),
                   "classes_kind": self.classes_.dtype.kind, "temperature": self.temperature_,
                   "n_features_in": int(self.n_features_in_), "n_iter": self.n_iter_,
                   "feature_set": None if self.feature_set_ is None else list(self.feature_set_)}
-        arrays = {f"forest_{name}": value for name, value in self.forest_.items()}
-        save_npz_atomic(path, {"__format__": np.array(BOOSTED_FORMAT), "__version__": np.array(BOOSTED_VERSION),
-                               "__header__": np.array(json.dumps(header)), **arrays})
+        return header, {f"forest_{name}": value for name, value in self.forest_.items()}
 
     @classmethod
     def load(cls, path) -> BoostedTerrainClassifier:
@@ -426,20 +431,32 @@ class BoostedTerrainClassifier(ClassifierMixin, BaseEstimator):
         except CORRUPT_FILE_ERRORS as exc:
             raise FileFormatError(f"{path}: not a readable boosted classifier ({type(exc).__name__}: {exc})") \
                 from exc
+        return cls.from_record(header, forest, path)
+
+    @classmethod
+    def from_record(cls, header: dict, forest: dict, path) -> BoostedTerrainClassifier:
+        """The model of a :meth:`to_record` header and its tree arrays (``forest`` without the prefix); a
+        record that is incomplete or whose trees are inconsistent raises :class:`FileFormatError` naming
+        ``path``."""
         missing = sorted(set(FOREST_ARRAYS) - set(forest))
         if missing:
             raise FileFormatError(f"{path}: the model lacks the tree arrays {', '.join(missing)}")
-        model = cls(**header["params"])
-        kind = header["classes_kind"]
-        model.classes_ = np.asarray(header["classes"], dtype=np.int64 if kind in "iu" else
-                                    (np.float64 if kind == "f" else None))
-        if model.classes_.dtype.kind == "O":
-            model.classes_ = model.classes_.astype(str)
-        model.temperature_ = float(header["temperature"])
-        model.n_features_in_ = int(header["n_features_in"])
-        model.n_iter_ = int(header["n_iter"])
-        model.feature_set_ = None if header["feature_set"] is None else tuple(header["feature_set"])
-        model.forest_ = {name: np.ascontiguousarray(forest[name], dtype=dtype) for name, dtype in FOREST_ARRAYS.items()}
+        try:
+            model = cls(**header["params"])
+            kind = header["classes_kind"]
+            model.classes_ = np.asarray(header["classes"], dtype=np.int64 if kind in "iu" else
+                                        (np.float64 if kind == "f" else None))
+            if model.classes_.dtype.kind == "O":
+                model.classes_ = model.classes_.astype(str)
+            model.temperature_ = float(header["temperature"])
+            model.n_features_in_ = int(header["n_features_in"])
+            model.n_iter_ = int(header["n_iter"])
+            model.feature_set_ = None if header["feature_set"] is None else tuple(header["feature_set"])
+            model.forest_ = {name: np.ascontiguousarray(forest[name], dtype=dtype)
+                             for name, dtype in FOREST_ARRAYS.items()}
+        except (KeyError, TypeError, ValueError) as exc:
+            raise FileFormatError(f"{path}: inconsistent boosted classifier header ({type(exc).__name__}: "
+                                  f"{exc})") from exc
         model.packed_forest_ = _check_forest(model.forest_, model.n_features_in_, path)
         return model
 
