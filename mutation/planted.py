@@ -44,6 +44,8 @@ RECORD = ("tests/test_drivers_record.py",)
 SERVICE = ("tests/test_planning_service_hardening.py",)
 SCAN_BATCH = "terrain_rl/sim/scan_batch.py"
 SCANS = ("tests/test_sim_scan_batch.py",)
+CONTEXTUAL = "terrain_rl/classify/contextual.py"
+CONTEXT_TESTS = ("tests/test_classify_contextual.py",)
 
 PLANTS = [
     Plant("continuity = rise + drop", LAYERS,
@@ -240,6 +242,23 @@ PLANTS = [
     Plant("boosted trees send a value on a split whose missing values go right to the right (x < t, not x ≤ t)",
           "terrain_rl/classify/boosted.py", "flipped = -np.nextafter(threshold, np.inf)", "flipped = -threshold",
           ("tests/test_classify_boosted.py",)),
+    Plant("the contextual model's second stage learns from stage 1's in-sample answers, not out of fold",
+          CONTEXTUAL, "                    oof[here] = model.predict_proba(FeatureTable(f.values[here], names))",
+          "                    oof[here] = self.first_.predict_proba(FeatureTable(f.values[here], names))",
+          CONTEXT_TESTS),
+    Plant("the context's neighbour means run over the classes, not the neighbours", CONTEXTUAL,
+          "out[lo:hi, base:base + c] = around.mean(axis=1)",
+          "out[lo:hi, base:base + c] = around.mean(axis=2, keepdims=True)", CONTEXT_TESTS),
+    Plant("the context reads each point's own answer k times (no neighbours)", CONTEXTUAL,
+          "around = proba[neighbours[lo:hi, :k]]", "around = proba[neighbours[lo:hi, :1]]", CONTEXT_TESTS),
+    Plant("a balanced subsample draws the rare class instead of keeping it whole", CONTEXTUAL,
+          "quota[k] = min(int(counts[k]), share)", "quota[k] = min(int(counts[k]) // 2, share)", CONTEXT_TESTS),
+    Plant("slabs band a cloud along its shorter axis", CONTEXTUAL,
+          "axis = int(np.argmax(np.ptp(p[:, :2], axis=0)))", "axis = int(np.argmin(np.ptp(p[:, :2], axis=0)))",
+          CONTEXT_TESTS),
+    Plant("a contextual model file is loaded without checking its stages fit together", CONTEXTUAL,
+          "        if (model.first_.feature_set_ != model.feature_set_ or model.second_.feature_set_ != expected",
+          "        if (False and model.second_.feature_set_ != expected", CONTEXT_TESTS),
     # issue 16: the scanner's echo pass, the decision around a scan, the sharded env, terrains on disk, seeds
     Plant("echo pass looks a hit's cell up by (col, row)", "terrain_rl/sim/_echo_kernel.py",
           "return int(row), int(col)", "return int(col), int(row)", ("tests/test_sim_echo.py",)),

@@ -1,7 +1,9 @@
 """Terrain classification: the EM/Bayesian saliency classifier, the paper's threshold rule as an estimator,
-class → cost tables, persistence without pickle, label mappings and the evaluation."""
+boosted trees and the two-stage contextual point model, class → cost tables, persistence without pickle, label
+mappings and the evaluation."""
 
 from .boosted import BoostedTerrainClassifier
+from .contextual import ContextualPointClassifier
 from .costs import CELL_RESOLUTION, ClassifierCostMethod, CostTable, class_name
 from .gmm import PredictionWithRejection, SaliencyGMMClassifier
 from .labels import ASPRS_DEFAULT, LabelMapping
@@ -26,6 +28,7 @@ __all__ = [
     "ASPRS_DEFAULT",
     "BoostedTerrainClassifier",
     "ClassifierCostMethod",
+    "ContextualPointClassifier",
     "DEFAULT_MODEL",
     "DEFAULT_MODEL_RESOLUTION",
     "CostTable",

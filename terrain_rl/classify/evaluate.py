@@ -25,6 +25,7 @@ from ..features.table import FeatureTable
 from ..io import read_points
 from ..rover import K10, RoverProfile
 from ..sim.presets import PRESETS
+from .contextual import ContextualPointClassifier
 from .costs import CELL_RESOLUTION, ClassifierCostMethod, CostTable
 from .datasets import (
     CLASSIFIER_HELDOUT_SEEDS,
@@ -229,31 +230,43 @@ def evaluate_files(train_paths, test_paths, mapping: LabelMapping, *, classifier
                          "measure memory, not generalisation")
 
     def features_of(paths, role):
-        tables, names, masks, codes = [], [], [], []
+        clouds = []
         for path in paths:
             t0 = time.perf_counter()
             cloud = read_points(path)
             if "classification" not in cloud.fields:
                 raise InputError(f"{path}: has no per-point classification to {role} on")
             named, mapped = mapping.apply(cloud.fields["classification"], source=str(path))
-            table = make_features(cloud.points, scales)
-            tables.append(table)
-            names.append(named)
-            masks.append(mapped)
-            codes.append(cloud.fields["classification"])
+            clouds.append((cloud.points, make_features(cloud.points, scales), named, mapped,
+                           cloud.fields["classification"]))
             if log:
                 log(f"  {role} {path.name}: {int(mapped.sum())} labelled points, features in "
                     f"{time.perf_counter() - t0:.1f} s")
-        values = np.concatenate([t.values for t in tables])
-        return FeatureTable(values, tables[0].names, None, dict(tables[0].info)), np.concatenate(names), \
-            np.concatenate(masks), np.concatenate(codes)
+        return clouds
 
-    f_train, n_train, m_train, c_train = features_of(train_paths, "train")
+    def stacked(clouds):
+        tables = [c[1] for c in clouds]
+        values = np.concatenate([t.values for t in tables])
+        return (FeatureTable(values, tables[0].names, None, dict(tables[0].info)),
+                *(np.concatenate([c[i] for c in clouds]) for i in (2, 3, 4)))
+
+    train_clouds = features_of(train_paths, "train")
+    f_train, n_train, m_train, c_train = stacked(train_clouds)
     mapping.check_training(c_train, source=", ".join(p.name for p in train_paths))
-    f_test, n_test, m_test, _ = features_of(test_paths, "test")
+    test_clouds = features_of(test_paths, "test")
+    f_test, n_test, m_test, _ = stacked(test_clouds)
     classifier = default_file_classifier() if classifier is None else classifier
-    pred, t_fit, t_pred = fit_predict(classifier, f_train.select(m_train), n_train[m_train],
-                                       f_test.select(m_test))
+    if isinstance(classifier, ContextualPointClassifier):  # it reads each cloud's points, one cloud at a time
+        t0 = time.perf_counter()
+        classifier.fit([c[0] for c in train_clouds], [c[1] for c in train_clouds],
+                       [np.asarray(c[2]).astype(str) for c in train_clouds], [c[3] for c in train_clouds])
+        t_fit = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        pred = np.concatenate([classifier.predict(c[0], c[1])[c[3]] for c in test_clouds])
+        t_pred = time.perf_counter() - t0
+    else:
+        pred, t_fit, t_pred = fit_predict(classifier, f_train.select(m_train), n_train[m_train],
+                                           f_test.select(m_test))
     truth = n_test[m_test].astype(str)
     labels = list(mapping.names)
     metrics = class_metrics(truth, pred, labels + ["unknown"])
@@ -275,15 +288,19 @@ POINT_MODEL_PARAMS = {"max_iter": 20, "max_leaf_nodes": 255, "learning_rate": 0.
 
 
 def file_classifier(model: str = "gmm", random_state: int = 0):
-    """The learner ``evaluate_files`` fits: ``"gmm"`` (:func:`default_file_classifier`) or ``"boosted"``
-    (:class:`~terrain_rl.classify.boosted.BoostedTerrainClassifier` with :data:`POINT_MODEL_PARAMS`)."""
+    """The learner ``evaluate_files`` fits: ``"gmm"`` (:func:`default_file_classifier`), ``"boosted"``
+    (:class:`~terrain_rl.classify.boosted.BoostedTerrainClassifier` with :data:`POINT_MODEL_PARAMS`) or
+    ``"contextual"`` (:class:`~terrain_rl.classify.contextual.ContextualPointClassifier`: that recipe twice, the
+    second stage reading the first's answers at each point's neighbours)."""
     if model == "gmm":
         return default_file_classifier(random_state)
     if model == "boosted":
         from .boosted import BoostedTerrainClassifier
 
         return BoostedTerrainClassifier(**POINT_MODEL_PARAMS, random_state=random_state)
-    raise InputError(f"unknown model {model!r}; choose gmm or boosted")
+    if model == "contextual":
+        return ContextualPointClassifier(random_state=random_state)
+    raise InputError(f"unknown model {model!r}; choose gmm, boosted or contextual")
 
 
 def default_file_classifier(random_state: int = 0) -> SaliencyGMMClassifier:

@@ -53,6 +53,8 @@ def label_points(model, points, *, on_chunk=None) -> tuple[np.ndarray, np.ndarra
     """(labels as class names, "unknown" where rejected or undefined; probabilities (N, classes) float32).
     ``on_chunk(n)`` is called after each chunk of ``n`` points (a progress bar)."""
     from ..features.table import FeatureTable
+    from .boosted import BoostedTerrainClassifier
+    from .contextual import ContextualPointClassifier
 
     make, scales, k = feature_maker(model)
     features = make(points, scales, k)
@@ -60,17 +62,20 @@ def label_points(model, points, *, on_chunk=None) -> tuple[np.ndarray, np.ndarra
         raise InputError(f"the features built for this model ({', '.join(features.names)}) are not the ones it was "
                          f"fitted on ({', '.join(model.feature_set_)})")
     n = len(points)
-    proba = np.empty((n, len(model.classes_)), np.float32)
-    for lo in range(0, n, CHUNK):
-        hi = min(n, lo + CHUNK)
-        proba[lo:hi] = model.predict_proba(FeatureTable(features.values[lo:hi], features.names))
-        if on_chunk is not None:
-            on_chunk(hi - lo)
+    if isinstance(model, ContextualPointClassifier):  # its second stage reads the whole cloud's first answers
+        proba = model.predict_proba(points, features, on_chunk=on_chunk, chunk=CHUNK).astype(np.float32)
+    else:
+        proba = np.empty((n, len(model.classes_)), np.float32)
+        for lo in range(0, n, CHUNK):
+            hi = min(n, lo + CHUNK)
+            proba[lo:hi] = model.predict_proba(FeatureTable(features.values[lo:hi], features.names))
+            if on_chunk is not None:
+                on_chunk(hi - lo)
     labels = np.asarray(model.classes_).astype(str).astype(object)[np.argmax(proba, axis=1)]
     threshold = getattr(model, "reject_threshold", None)
     if threshold is not None:
         labels[proba.max(axis=1) < threshold] = "unknown"
-    if not hasattr(model, "forest_"):  # the trees route an undefined feature; the mixtures have no posterior for it
+    if not isinstance(model, (BoostedTerrainClassifier, ContextualPointClassifier)):  # trees route a missing value
         labels[~np.isfinite(features.values).all(axis=1)] = "unknown"
     return labels.astype(str), proba
 

@@ -82,9 +82,10 @@ def save_model(model, path) -> None:
     """Write a fitted classifier to ``path``: ``.npz`` (arrays + JSON header) or ``.json`` (all text; the
     saliency GMM and the threshold rule). A boosted model writes its own ``.npz`` (its trees as arrays)."""
     from .boosted import BoostedTerrainClassifier
+    from .contextual import ContextualPointClassifier
 
     path = Path(path)
-    if isinstance(model, BoostedTerrainClassifier):
+    if isinstance(model, (BoostedTerrainClassifier, ContextualPointClassifier)):
         if path.suffix.lower() != ".npz":
             raise InputError(f"{path}: a boosted model is saved as .npz, got {path.suffix or 'no extension'}")
         model.save(path)
@@ -132,6 +133,7 @@ def load_model(path):
     ``oakland-3class``, ``oakland-5class``, ``saliency_cells``); wrong or corrupt files raise
     ``FileFormatError``."""
     from .boosted import BOOSTED_FORMAT, BoostedTerrainClassifier
+    from .contextual import CONTEXTUAL_FORMAT, ContextualPointClassifier
 
     if isinstance(path, str) and path in shipped_models():
         path = MODELS_DIR / f"{path}.npz"
@@ -142,11 +144,13 @@ def load_model(path):
     if path.suffix.lower() == ".npz":
         try:
             with np.load(path, allow_pickle=False) as data:
-                boosted = "__format__" in data.files and str(data["__format__"]) == BOOSTED_FORMAT
+                kind = str(data["__format__"]) if "__format__" in data.files else None
         except (OSError, ValueError, EOFError) as exc:
             raise FileFormatError(f"{path}: corrupt or unreadable model ({type(exc).__name__}: {exc})") from exc
-        if boosted:
+        if kind == BOOSTED_FORMAT:
             return BoostedTerrainClassifier.load(path)
+        if kind == CONTEXTUAL_FORMAT:
+            return ContextualPointClassifier.load(path)
     header, arrays = _read(path)
     try:
         if header["estimator"] == "ThresholdClassifier":

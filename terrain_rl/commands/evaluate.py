@@ -25,9 +25,10 @@ def add_parser(subparsers):
     p.add_argument("--labels", default="asprs",
                    help="label mapping for --train/--test: a shipped one (asprs, oakland-3class, "
                         "oakland-5class) or a .json/.yaml file (default asprs)")
-    p.add_argument("--model", choices=("gmm", "boosted"), default="gmm",
-                   help="learner for --train/--test: gmm, the EM/Bayes saliency classifier (default), or boosted, "
-                        "gradient-boosted trees with calibrated probabilities")
+    p.add_argument("--model", choices=("gmm", "boosted", "contextual"), default="gmm",
+                   help="learner for --train/--test: gmm, the EM/Bayes saliency classifier (default); boosted, "
+                        "gradient-boosted trees with calibrated probabilities; or contextual, two boosted stages, "
+                        "the second reading the first's answers at each point's neighbours")
     p.add_argument("--scales", help="neighbourhood radii in metres for --train/--test (default 0.5,1,2 for "
                    "multiscale, 1,2,4 otherwise)")
     p.add_argument("--k", help="nearest-neighbour counts for --features saliency or multiscale (default 10,25,50 "
