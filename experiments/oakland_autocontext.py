@@ -1,101 +1,110 @@
-"""Exploratory: a contextual second stage (auto-context, stacked boosted trees) on CMU Oakland part 2, three classes.
+"""The contextual point classifier against its first stage alone on CMU Oakland part 2, leave one file out.
 
-    python experiments/oakland_autocontext.py [--data ../shared/data/oakland] [--draw N]
+    python experiments/oakland_autocontext.py [--data ../shared/data/oakland] [--grouping oakland-3class]
+        [--draws 0,1] [--subsample uniform|balanced] [--context-max rarest|all]
 
-Leave one file out, one training draw per fold. Stage 1 is the shipped point models' recipe (``POINT_MODEL_PARAMS``
-on ``multiscale_features``, at most 150,000 training points). Stage 2 is the same recipe on those features plus
-each point's stage-1 probabilities, their means over its 10 and 25 nearest labelled points, and the linear class's
-largest probability among them. The training files' stage-1 probabilities are out of fold: the nine training files
-in three groups, each predicted by a stage-1 model fitted on the other six, so stage 2 learns from probabilities
-like those it will get on the test file. Prints both stages' macro-F1 and per-class F1 over all test points; writes
-nothing. About 20–25 minutes on 2 cores. A lead for issue 13, not the shipped models: draws 0 and 1 gave macro-F1
-0.813 → 0.835 and 0.812 → 0.841 (docs/design-notes.md).
+Each of the ten part-2 files is the test file once, the other nine the training set (split by file, never by
+point). For each training draw (``random_state``: which 150,000 points each stage is fitted on, and the trees'
+seeds) a ``ContextualPointClassifier`` is fitted on the nine files' ``multiscale_features`` — stage 1 the boosted
+point recipe ``POINT_MODEL_PARAMS``, stage 2 the same recipe on those features plus stage 1's probabilities, their
+means over every point's 10 and 25 nearest points and the largest among them of the rarest class's (or, with
+``--context-max all``, of every class's), learned from out-of-fold answers (the nine files in three groups) —
+exactly as ``evaluate --model contextual`` fits it. Both stages are scored on the test file: stage 1 alone is the
+single boosted model of the same draw. F1 over all test points together. Replaces the generated block
+``oakland-contextual-<grouping>-<subsample>-<context-max>`` of docs/results/oakland.md. About 17 minutes a draw for
+three classes on 2 cores.
 """
 
 from __future__ import annotations
 
 import argparse
+import shlex
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+from terrain_rl.classify.contextual import ContextualPointClassifier
+from terrain_rl.classify.datasets import MULTISCALE_K, MULTISCALE_RADII, multiscale_features
+from terrain_rl.classify.labels import LabelMapping
+from terrain_rl.classify.metrics import class_metrics
+from terrain_rl.io import read_points
+from terrain_rl.results import require_markers, write_generated
+
 ROOT = Path(__file__).resolve().parents[1]
-#: Largest training set each boosted model is fitted on (a seeded subsample), as experiments/oakland_classifier.py.
-CAP = 150_000
-#: Nearest labelled points the second stage reads the first stage's probabilities over.
-CONTEXT_K = (10, 25)
+RESULTS = ROOT / "docs" / "results" / "oakland.md"
 
 
-def fit(x, y, seed):
-    """The shipped point models' recipe on at most CAP rows of (x, y), drawn with ``seed``."""
-    from terrain_rl.classify.boosted import BoostedTerrainClassifier
-    from terrain_rl.classify.evaluate import POINT_MODEL_PARAMS
-
-    if len(y) > CAP:
-        keep = np.random.default_rng(seed).choice(len(y), CAP, replace=False)
-        x, y = x[keep], y[keep]
-    return BoostedTerrainClassifier(**POINT_MODEL_PARAMS, random_state=0).fit(x, y)
+def _row(name, draws, scores) -> str:
+    macro = [s["macro_f1"] for s in scores]
+    per_class = {label: np.mean([s["f1"][i] for s in scores]) for i, label in enumerate(scores[0]["labels"])
+                 if label != "unknown"}
+    spread = f" ({min(macro):.3f}–{max(macro):.3f})" if len(macro) > 1 else ""
+    return (f"| {name} | {', '.join(map(str, draws))} | {np.mean(macro):.3f}{spread} | "
+            + ", ".join(f"{label} {f1:.2f}" for label, f1 in per_class.items()) + " |")
 
 
-def context(proba, neighbours, linear: int) -> np.ndarray:
-    """A point's probabilities, their means over its CONTEXT_K nearest points and the linear class's largest."""
-    columns = [proba]
-    for k in CONTEXT_K:
-        around = proba[neighbours[:, :k]]
-        columns += [around.mean(axis=1), around[:, :, linear].max(axis=1)[:, None]]
-    return np.hstack(columns)
-
-
-def main() -> int:
-    from terrain_rl.classify.datasets import MULTISCALE_K, MULTISCALE_RADII, multiscale_features
-    from terrain_rl.classify.labels import LabelMapping
-    from terrain_rl.classify.metrics import class_metrics
-    from terrain_rl.features._knn import knn_index
-    from terrain_rl.io import read_points
-
+def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "oakland"))
-    parser.add_argument("--draw", type=int, default=0, help="training subsample draw (default 0)")
-    args = parser.parse_args()
+    parser.add_argument("--grouping", default="oakland-3class", choices=("oakland-3class", "oakland-5class"))
+    parser.add_argument("--draws", default="0,1", help="training draws (random_state), comma-separated")
+    parser.add_argument("--subsample", default="uniform", choices=("uniform", "balanced"),
+                        help="how each stage's 150,000 training points are drawn (default uniform, the "
+                             "classifier's default)")
+    parser.add_argument("--context-max", default="rarest", choices=("rarest", "all"),
+                        help="whose largest neighbour probability stage 2 reads (default the rarest class's, the "
+                             "classifier's default)")
+    args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+    draws = [int(v) for v in args.draws.split(",")]
+    block = f"oakland-contextual-{args.grouping}-{args.subsample}-{args.context_max}"
+    require_markers(RESULTS, block)
     files = sorted(Path(args.data).glob("*.xyz_label_conf"))
-    prefix = [args.draw] if args.draw else []
     if len(files) < 3:
         raise SystemExit(f"need the Oakland part-2 files (.xyz_label_conf), found {len(files)}; give --data")
     began = time.perf_counter()
-    mapping = LabelMapping.named("oakland-3class")
-    X, Y, near = [], [], []
+    mapping = LabelMapping.named(args.grouping)
+    clouds = []
     for path in files:
         cloud = read_points(path)
-        table = multiscale_features(cloud.points, MULTISCALE_RADII, MULTISCALE_K)
         named, labelled = mapping.apply(cloud.fields["classification"])
-        X.append(table.values[labelled])
-        Y.append(named[labelled].astype(str))
-        near.append(knn_index(np.ascontiguousarray(cloud.points[labelled]), max(CONTEXT_K)))
-    labels = sorted(set(np.concatenate(Y)))
-    linear = labels.index("linear")
-    truth, first, second = [], [], []
-    for test in range(len(files)):
-        train = [i for i in range(len(files)) if i != test]
-        out_of_fold = {}
-        for group in (train[0::3], train[1::3], train[2::3]):
-            rest = [i for i in train if i not in group]
-            model = fit(np.concatenate([X[i] for i in rest]), np.concatenate([Y[i] for i in rest]),
-                        [*prefix, test, len(group), group[0]])
-            for i in group:
-                out_of_fold[i] = model.predict_proba(X[i])
-        stage1 = fit(np.concatenate([X[i] for i in train]), np.concatenate([Y[i] for i in train]), [*prefix, test])
-        proba = stage1.predict_proba(X[test])
-        first.append(stage1.classes_[np.argmax(proba, axis=1)].astype(str))
-        stage2 = fit(np.concatenate([np.hstack([X[i], context(out_of_fold[i], near[i], linear)]) for i in train]),
-                     np.concatenate([Y[i] for i in train]), [*prefix, test, 99])
-        second.append(np.asarray(stage2.predict(np.hstack([X[test], context(proba, near[test], linear)]))).astype(str))
-        truth.append(Y[test])
-        print(f"{files[test].name} tested ({time.perf_counter() - began:.0f} s)", flush=True)
-    for name, predicted in (("stage 1 (the shipped recipe)", first), ("stage 2 (with context)", second)):
-        result = class_metrics(np.concatenate(truth), np.concatenate(predicted), labels)
-        per_class = ", ".join(f"{label} {f1:.3f}" for label, f1 in zip(result["labels"], result["f1"], strict=True))
-        print(f"{name}: macro-F1 {result['macro_f1']:.3f}; F1 {per_class}")
+        clouds.append((cloud.points, multiscale_features(cloud.points, MULTISCALE_RADII, MULTISCALE_K),
+                       named.astype(str), labelled))
+    print(f"features of {len(files)} files ({time.perf_counter() - began:.0f} s)", flush=True)
+    labels = list(mapping.names)
+    first_scores, second_scores = [], []
+    for draw in draws:
+        truth, first, second = [], [], []
+        for test in range(len(files)):
+            train = [c for i, c in enumerate(clouds) if i != test]
+            model = ContextualPointClassifier(subsample=args.subsample, context_max=args.context_max,
+                                              random_state=draw)
+            model.fit(*zip(*train, strict=True))
+            points, features, named, labelled = clouds[test]
+            truth.append(named[labelled])
+            first.append(np.asarray(model.first_.predict(features)).astype(str)[labelled])
+            second.append(model.predict(points, features)[labelled])
+            print(f"draw {draw}: {files[test].name} tested ({time.perf_counter() - began:.0f} s)", flush=True)
+        for store, predicted in ((first_scores, first), (second_scores, second)):
+            store.append(class_metrics(np.concatenate(truth), np.concatenate(predicted), labels + ["unknown"]))
+            store[-1]["macro_f1"] = float(np.mean(store[-1]["f1"][:len(labels)]))
+        print(f"draw {draw}: stage 1 macro-F1 {first_scores[-1]['macro_f1']:.3f}, stage 2 "
+              f"{second_scores[-1]['macro_f1']:.3f}", flush=True)
+    command = "python experiments/oakland_autocontext.py " + shlex.join(
+        a for a in (sys.argv[1:] if argv is None else argv) if not a.startswith(str(ROOT.parent)))
+    maximum = "every class" if args.context_max == "all" else "the rarest class"
+    lines = [f"`{command.strip()}` ({args.grouping}): leave one file out over the {len(files)} part-2 files, "
+             f"{time.perf_counter() - began:.0f} s on this machine; each stage's training points a {args.subsample} "
+             f"subsample, stage 2 reading the neighbourhood maximum of {maximum}. The contextual model of each "
+             "draw, and its stage 1 alone (the single boosted recipe, "
+             "fitted on the same draw's points); macro-F1 over the draws' means (range in brackets), per-class F1 "
+             "their means.", "",
+             "| model | draws | macro-F1 | per-class F1 |", "|---|---|---|---|",
+             _row("stage 1 alone (BoostedTerrainClassifier)", draws, first_scores),
+             _row("ContextualPointClassifier (both stages)", draws, second_scores)]
+    write_generated(RESULTS, block, "\n".join(lines))
+    print("\n".join(lines))
     return 0
 
 

@@ -161,6 +161,8 @@ GENERATED_FILES = [
     ("docs/results/fig7.md", "fig7"),
     ("docs/results/classifier_vs_threshold.md", "classifier_vs_threshold"),
     ("docs/results/classifier_vs_threshold.md", "las-leave-one-out"),
+    *(("docs/results/oakland.md", f"oakland-contextual-oakland-3class-{variant}")
+      for variant in ("uniform-rarest", "uniform-all", "balanced-all")),
 ]
 
 
