@@ -250,3 +250,26 @@ def test_the_rarest_class_alone_can_give_the_neighbourhood_maximum(tmp_path):
     points, features, _ = clouds[0]
     np.testing.assert_array_equal(load_model(tmp_path / "m.npz").predict_proba(points, features),
                                   model.predict_proba(points, features))
+
+
+def test_terrain_rl_classify_labels_a_cloud_with_a_saved_contextual_model(tmp_path):
+    from terrain_rl.classify.datasets import multiscale_features
+    from terrain_rl.classify.labels import LabelMapping
+    from terrain_rl.cli import main
+    from terrain_rl.io import read_points
+
+    data = Path(__file__).parent / "data" / "oakland"
+    train, test = sorted(data.glob("*.xyz_label_conf"))
+    cloud = read_points(train)
+    names, mapped = LabelMapping.named("oakland-3class").apply(cloud.fields["classification"])
+    features = multiscale_features(cloud.points, (0.5, 1.0), (10,))
+    model = ContextualPointClassifier(stage_params=SMALL).fit([cloud.points], [features], [names.astype(str)],
+                                                              [mapped])
+    model.save(tmp_path / "contextual.npz")
+    assert main(["classify", str(test), "-o", str(tmp_path / "labels.npz"), "--model",
+                 str(tmp_path / "contextual.npz"), "--no-progress"]) == 0
+    points = read_points(test).points
+    expected = model.predict_proba(points, multiscale_features(points, (0.5, 1.0), (10,)))
+    with np.load(tmp_path / "labels.npz", allow_pickle=False) as out:
+        np.testing.assert_allclose(out["probability"], expected, atol=1e-6)
+        np.testing.assert_array_equal(out["label"], model.classes_[np.argmax(expected, axis=1)])
