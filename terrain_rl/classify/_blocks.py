@@ -8,13 +8,6 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
 from .._threads import available_threads
-from ..errors import InputError
-
-
-def check_n_jobs(n_jobs) -> None:
-    """An estimator's ``n_jobs``: None (every core) or a positive int."""
-    if n_jobs is not None and (isinstance(n_jobs, bool) or int(n_jobs) != n_jobs or n_jobs < 1):
-        raise InputError(f"n_jobs must be a positive int or None (every core), got {n_jobs!r}")
 
 
 @functools.lru_cache(maxsize=1)

@@ -20,9 +20,10 @@ from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from .._atomic import save_npz_atomic
+from .._threads import check_threads
 from ..classes import TerrainClass
 from ..errors import FileFormatError, InputError
-from ._blocks import available_threads, check_n_jobs, run_in_blocks
+from ._blocks import available_threads, run_in_blocks
 
 BOOSTED_FORMAT = "terrain_rl.boosted_classifier"
 BOOSTED_VERSION = 1
@@ -271,7 +272,7 @@ class BoostedTerrainClassifier(ClassifierMixin, BaseEstimator):
         return tags
 
     def _check_params(self):
-        check_n_jobs(self.n_jobs)
+        check_threads(self.n_jobs, "n_jobs")
         if not 0.0 <= float(self.calibration_fraction) < 0.5:
             raise InputError(f"calibration_fraction must be in [0, 0.5), got {self.calibration_fraction!r}")
         if self.reject_threshold is not None and not 0.0 <= float(self.reject_threshold) <= 1.0:

@@ -22,9 +22,9 @@ from sklearn.mixture import GaussianMixture
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from .._threads import check_threads
 from ..classes import TerrainClass
 from ..errors import InputError
-from ._blocks import check_n_jobs
 from ._gmm_kernels import score
 
 #: Largest number of mixture components tried per class by ``n_components="bic"``.
@@ -120,7 +120,7 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
             raise InputError(f"reject_threshold must be a finite log-likelihood, got {self.reject_threshold}")
         if self.reject_quantile is not None and not 0 < self.reject_quantile < 1:
             raise InputError(f"reject_quantile must be in (0, 1), got {self.reject_quantile}")
-        check_n_jobs(self.n_jobs)
+        check_threads(self.n_jobs, "n_jobs")
 
     def fit(self, X, y):
         """Fit one Gaussian mixture per class by EM. Rows with NaN features are dropped (with a warning).

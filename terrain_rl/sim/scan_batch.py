@@ -28,7 +28,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numba
 import numpy as np
 
-from .._threads import available_threads
+from .._threads import available_threads, check_threads
 from ..errors import InputError
 from ..rangeimage import Mount, RangeImage, ScanPlan, interlace, sensor_rays
 from ._echo_kernel import echo_one
@@ -107,8 +107,7 @@ class ScanBatch:
             raise InputError(f"ScanBatch needs a ScanPlan, got {type(self.plan).__name__}")
         self.mount = Mount() if mount is None else mount
         self.errors = LidarErrorModel() if errors is None else errors
-        if threads is not None and (isinstance(threads, bool) or int(threads) != threads or threads < 1):
-            raise InputError(f"threads must be a positive whole number or None (every core), got {threads!r}")
+        check_threads(threads, "threads")
         self.threads = available_threads() if threads is None else int(threads)
         self._beams = np.radians(self.plan.beam_angles_deg())
         passes = (False, True) if self.plan.interlaced else (False,)
