@@ -245,16 +245,16 @@ def evaluate_files(train_paths, test_paths, mapping: LabelMapping, *, classifier
         return clouds
 
     def stacked(clouds):
+        """The clouds' labelled rows as one table, and their class names."""
         tables = [c[1] for c in clouds]
-        values = np.concatenate([t.values for t in tables])
+        values = np.concatenate([t.values[c[3]] for t, c in zip(tables, clouds, strict=True)])
         return (FeatureTable(values, tables[0].names, None, dict(tables[0].info)),
-                *(np.concatenate([c[i] for c in clouds]) for i in (2, 3, 4)))
+                np.concatenate([np.asarray(c[2])[c[3]] for c in clouds]))
 
     train_clouds = features_of(train_paths, "train")
-    f_train, n_train, m_train, c_train = stacked(train_clouds)
-    mapping.check_training(c_train, source=", ".join(p.name for p in train_paths))
+    mapping.check_training(np.concatenate([c[4] for c in train_clouds]),
+                           source=", ".join(p.name for p in train_paths))
     test_clouds = features_of(test_paths, "test")
-    f_test, n_test, m_test, _ = stacked(test_clouds)
     classifier = default_file_classifier() if classifier is None else classifier
     if isinstance(classifier, ContextualPointClassifier):  # it reads each cloud's points, one cloud at a time
         t0 = time.perf_counter()
@@ -265,16 +265,17 @@ def evaluate_files(train_paths, test_paths, mapping: LabelMapping, *, classifier
         pred = np.concatenate([classifier.predict(c[0], c[1])[c[3]] for c in test_clouds])
         t_pred = time.perf_counter() - t0
     else:
-        pred, t_fit, t_pred = fit_predict(classifier, f_train.select(m_train), n_train[m_train],
-                                           f_test.select(m_test))
-    truth = n_test[m_test].astype(str)
+        (f_train, n_train), (f_test, _) = stacked(train_clouds), stacked(test_clouds)
+        pred, t_fit, t_pred = fit_predict(classifier, f_train, n_train, f_test)
+    truth = np.concatenate([np.asarray(c[2])[c[3]] for c in test_clouds]).astype(str)
+    n_train_points = sum(int(np.count_nonzero(c[3])) for c in train_clouds)
     labels = list(mapping.names)
     metrics = class_metrics(truth, pred, labels + ["unknown"])
     return {"benchmark": "files", "train": [p.name for p in train_paths], "test": [p.name for p in test_paths],
             "mapping": mapping.to_dict(), "class_names": labels, "scales": [float(s) for s in scales], "k": list(k),
             "features": features,
-            "classifier": type(classifier).__name__, "train_points": int(m_train.sum()),
-            "test_points": int(m_test.sum()), "classes": metrics, "accuracy": metrics["accuracy"],
+            "classifier": type(classifier).__name__, "train_points": n_train_points,
+            "test_points": int(truth.size), "classes": metrics, "accuracy": metrics["accuracy"],
             "macro_f1": metrics["macro_f1"], "seconds": {"fit": t_fit, "predict": t_pred}}
 
 
