@@ -612,7 +612,7 @@ def merge_cells_kernel(count, mean, m2, z_min, z_max, upper, overhead, overhang,
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _median_sorted(values, n):
-    """np.median of the first ``n`` values, sorted in place (NaN for none)."""
+    """np.median of the first ``n`` values, from a sorted copy (NaN for none)."""
     if n == 0:
         return np.nan
     part = np.sort(values[:n])
