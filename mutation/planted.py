@@ -46,6 +46,8 @@ SCAN_BATCH = "terrain_rl/sim/scan_batch.py"
 SCANS = ("tests/test_sim_scan_batch.py",)
 CONTEXTUAL = "terrain_rl/classify/contextual.py"
 CONTEXT_TESTS = ("tests/test_classify_contextual.py",)
+ROUTE = "terrain_rl/envs/route.py"
+ROUTE_TESTS = ("tests/test_envs_route.py", "tests/test_envs_v1.py")
 
 PLANTS = [
     Plant("continuity = rise + drop", LAYERS,
@@ -366,6 +368,23 @@ PLANTS = [
           "            elif p == 0:\n                stored = np.float32(1.0)\n", "", ("tests/test_envs_channels.py",)),
     Plant("a forked child keeps its parent's pool, whose threads it has not", SCAN_BATCH,
           "if self._pool is None or self._pool_pid != os.getpid():", "if self._pool is None:", SCANS),
+    Plant("the route's carrot measured from the route's start, not from its point nearest the rover", ROUTE,
+          "s = self.along[nearest] + self.lookahead", "s = self.lookahead", ROUTE_TESTS),
+    Plant("the carrot's bearing taken with the heading added", ROUTE,
+          "bearing = math.atan2(cy - y, cx - x) - yaw", "bearing = math.atan2(cy - y, cx - x) + yaw", ROUTE_TESTS),
+    Plant("the route planned for a point, never with the rover's footprint", ROUTE,
+          "for inflation in (*self.inflations, None):", "for inflation in (None,):", ROUTE_TESTS),
+    Plant("no bare-footprint plan between the margin's and a point's", ROUTE,
+          "for margin in (ROUTE_MARGIN, 0.0)]", "for margin in (ROUTE_MARGIN,)]", ROUTE_TESTS),
+    Plant("the single env's route not planned again after a stop", "terrain_rl/envs/base.py",
+          "        self.since_scan_m = 0.0\n        self._replan()\n", "        self.since_scan_m = 0.0\n",
+          ROUTE_TESTS),
+    Plant("the batched env's route not planned again after a stop", "terrain_rl/envs/vector.py",
+          "            if self.routes is not None:\n                self.routes[i].plan(",
+          "            if False:\n                self.routes[i].plan(", ROUTE_TESTS),
+    Plant("the exported actor leaves the route out of its observation", "terrain_rl/rl/policy.py",
+          "        if route is not None:  # the envs' route hint", "        if False:  # the envs' route hint",
+          ("tests/test_rl_onnx.py",)),
 ]
 
 

@@ -9,7 +9,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-from terrain_rl.envs import GRID_ID, GRID_V1_ID, RoverGridEnv, RoverGridV1Env, make_vector_env
+from terrain_rl.envs import GRID_ID, GRID_V1_ID, RoverGridEnv, RoverGridV1Env, make_env, make_vector_env
 from terrain_rl.envs.world import preset_for
 from terrain_rl.errors import InputError
 from terrain_rl.rl.config import config_from_dict
@@ -61,10 +61,11 @@ def test_v1_refuses_an_unknown_argument_naming_v1_and_its_valid_arguments():
         config_from_dict({GRID_V1_ID: {"env_kwargs": {"crop_width": 40}}})
 
 
-def test_a_one_rover_v1_vector_env_is_the_single_v1_env():
-    kwargs = dict(terrain_seeds=[0, 1, 2], max_steps=40)
-    single = RoverGridV1Env(**kwargs)
-    vector = make_vector_env(GRID_V1_ID, 1, **kwargs)
+@pytest.mark.parametrize("env_id, guidance", [(GRID_V1_ID, "none"), (GRID_V1_ID, "route"), (GRID_ID, "route")])
+def test_a_one_rover_v1_vector_env_is_the_single_v1_env(env_id, guidance):
+    kwargs = dict(terrain_seeds=[0, 1, 2], max_steps=40, guidance=guidance)
+    single = make_env(env_id, **kwargs).unwrapped
+    vector = make_vector_env(env_id, 1, **kwargs)
     assert vector.cfg == single.cfg
     obs, _ = single.reset(seed=4)
     v_obs, _ = vector.reset(seed=4)
@@ -82,7 +83,7 @@ def test_a_one_rover_v1_vector_env_is_the_single_v1_env():
             obs, _ = single.reset()
         for key in obs:
             np.testing.assert_array_equal(obs[key], v_obs[key][0], err_msg=f"{key} at step {step}")
-    assert ends >= 2
+    assert ends >= 2 and ("route" in obs) == (guidance == "route")
 
 
 def test_v1_is_a_new_id_beside_v0_and_trains_from_a_config():

@@ -34,9 +34,8 @@ def torch_scores(policy, batch) -> np.ndarray:
 def observations(space, env, n_random=9500, n_recorded=500, seed=0) -> dict:
     """10,000 observations: random ones over the whole space, and ones the env gives on a random drive."""
     rng = np.random.default_rng(seed)
-    batch = {"map": rng.integers(0, 256, (n_random,) + space["map"].shape, dtype=np.uint8),
-             "goal": rng.uniform(-1, 1, (n_random, 3)).astype(np.float32),
-             "speed": rng.uniform(-1, 1, (n_random, 2)).astype(np.float32)}
+    batch = {key: (rng.integers(0, 256, (n_random,) + box.shape, dtype=np.uint8) if key == "map" else
+                   rng.uniform(-1, 1, (n_random,) + box.shape).astype(np.float32)) for key, box in space.items()}
     recorded = []
     obs, _ = env.reset(seed=seed)
     for k in range(n_recorded):
@@ -94,6 +93,37 @@ def test_a_continuous_policy_is_clipped_to_its_box(tmp_path):
     np.testing.assert_allclose(scores, torch_scores(policy, batch), rtol=0, atol=1e-5)
     np.testing.assert_allclose(actions, policy.predict(batch, deterministic=True)[0], rtol=0, atol=1e-5)
     assert actions.max() == 1.0 and scores.max() > 1.0
+
+
+def test_a_route_guided_policy_takes_its_route_as_an_input(tmp_path):
+    from stable_baselines3 import PPO
+
+    from terrain_rl.rl.config import config_from_dict
+    from terrain_rl.rl.policy import SmallCNN
+
+    config = config_from_dict({"TerrainRL/RoverGrid-v1": {
+        "n_envs": 1, "policy_kwargs": "dict(net_arch=dict(pi=[16], vf=[16]), features_extractor_kwargs="
+                                      "dict(features_dim=16))",
+        "env_kwargs": {"action_type": "arcs", "guidance": "route", "terrain_seeds": [0, 1]}}})
+    env = gym.make("TerrainRL/RoverGrid-v1", **config.env_kwargs())
+    model = PPO("MultiInputPolicy", env, seed=3, device="cpu",
+                policy_kwargs={**config.policy_kwargs(), "features_extractor_class": SmallCNN})
+    save_policy(model, tmp_path / "p.npz", config)
+    path = export_onnx(tmp_path / "p.npz", tmp_path / "p.onnx")
+    policy = load_policy(tmp_path / "p.npz")
+    env.action_space.seed(0)
+    batch = observations(policy.observation_space, env.unwrapped, n_random=300, n_recorded=20)
+    onnx_policy = OnnxPolicy(path, env.observation_space, env.action_space)
+    assert onnx_policy.inputs == ("map", "goal", "speed", "route")
+    actions, scores, _ = onnx_policy.run(batch)
+    np.testing.assert_allclose(scores, torch_scores(policy, batch), rtol=0, atol=1e-5)
+    np.testing.assert_array_equal(actions, policy.predict(batch, deterministic=True)[0])
+    turned = {**batch, "route": -batch["route"]}  # the same scenes with the route elsewhere: other scores
+    assert np.abs(onnx_policy.run(turned)[1] - scores).max() > 1e-3
+    with pytest.raises(InputError, match="dict of map, goal, speed, route"):
+        onnx_policy.run({k: v for k, v in batch.items() if k != "route"})
+    with pytest.raises(InputError, match="different observation space"):
+        OnnxPolicy(path, gym.make("TerrainRL/RoverGrid-v1").observation_space)
 
 
 def test_onnx_policy_runs_without_torch(shipped):

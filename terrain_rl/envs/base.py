@@ -14,6 +14,7 @@ from ..planning import PATH_COST_WEIGHT
 from ..rangeimage import ScanPlan
 from ..rover import K10, RoverProfile
 from .crop import CropSampler
+from .route import GUIDANCE, RouteGuide
 from .sensing import NEAR_SCAN_PLAN, SensedMap, check_cost_method, resolve_cost_method
 from .world import World, get_world, preset_for, resolve_seeds, sample_episode
 
@@ -56,6 +57,8 @@ class RoverConfig:
     time_penalty: float = 0.05
     goal_reward: float = 10.0
     crash_penalty: float = 10.0
+    guidance: str = "none"
+    route_lookahead: float = 2.0
 
     @classmethod
     def from_kwargs(cls, env_name: str, kwargs: dict) -> RoverConfig:
@@ -73,6 +76,8 @@ class RoverConfig:
             raise InputError(f"sensing must be one of {SENSING}, got {self.sensing!r}")
         if self.scan_policy not in SCAN_POLICIES:
             raise InputError(f"scan_policy must be one of {SCAN_POLICIES}, got {self.scan_policy!r}")
+        if self.guidance not in GUIDANCE:
+            raise InputError(f"guidance must be one of {GUIDANCE}, got {self.guidance!r}")
         if self.action_type not in ACTION_TYPES:
             raise InputError(f"action_type must be one of {ACTION_TYPES}, got {self.action_type!r}")
         if not isinstance(self.profile, RoverProfile):
@@ -87,7 +92,8 @@ class RoverConfig:
         if self.scan_plan is not None and not isinstance(self.scan_plan, ScanPlan):
             raise InputError(f"scan_plan must be a ScanPlan or a mapping of its fields, "
                              f"got {type(self.scan_plan).__name__}")
-        for name in ("dt", "goal_radius", "scan_distance", "lookahead", "size_m", "resolution", "map_resolution"):
+        for name in ("dt", "goal_radius", "scan_distance", "lookahead", "size_m", "resolution", "map_resolution",
+                     "route_lookahead"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
                 raise InputError(f"{name} must be a positive number, got {value!r}")
@@ -117,11 +123,14 @@ def arc_table(profile: RoverProfile) -> np.ndarray:
 
 def make_spaces(cfg: RoverConfig):
     size = cfg.crop_size
-    observation = spaces.Dict({
+    keys = {
         "map": spaces.Box(0, 255, (3, size, size), dtype=np.uint8),
         "goal": spaces.Box(-1.0, 1.0, (3,), dtype=np.float32),
         "speed": spaces.Box(-1.0, 1.0, (2,), dtype=np.float32),
-    })
+    }
+    if cfg.guidance == "route":
+        keys["route"] = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
+    observation = spaces.Dict(keys)
     if cfg.action_type == "arcs":
         action = spaces.Discrete(len(arc_table(cfg.profile)))
     else:
@@ -216,6 +225,8 @@ class RoverEnvBase(gym.Env):
         self.sensed: SensedMap | None = None
         self.path: list = []
         self._scan_pose = (math.nan, math.nan, math.nan)
+        self.route = (RouteGuide(self.cfg.profile, self.cfg.route_lookahead, self.cfg.goal_radius)
+                      if self.cfg.guidance == "route" else None)
 
     # --- episode set-up
     def _setup_world(self, seed_value: int) -> None:
@@ -258,6 +269,18 @@ class RoverEnvBase(gym.Env):
         self.status = "running"
         self._distance = math.hypot(goal[0] - self.x, goal[1] - self.y)
         self._sense(force=True)
+        if self.sensed is None:
+            self._replan()
+
+    def _replan(self) -> None:
+        """The route hint planned again from here (``guidance="route"``): on the sensed map after a stop, on the
+        ground truth once per episode with ``sensing="oracle"``."""
+        if self.route is None:
+            return
+        if self.sensed is None:
+            self.route.plan(self.world.truth_map, (self.x, self.y), self.goal, unknown="lethal")
+        else:
+            self.route.plan(self.sensed.cost_map(), (self.x, self.y), self.goal)
 
     def _sense(self, force: bool = False) -> bool:
         """Scan if a stop is due: every ``scan_every`` steps or ``scan_distance`` metres (``"schedule"``), or
@@ -276,6 +299,7 @@ class RoverEnvBase(gym.Env):
         self._scan_pose = (self.x, self.y, self.yaw)
         self.since_scan_steps = 0
         self.since_scan_m = 0.0
+        self._replan()
         return True
 
     def _scan_due(self) -> bool:
@@ -286,11 +310,14 @@ class RoverEnvBase(gym.Env):
     def _observation(self) -> dict:
         g0, g1, g2, _ = goal_features(self.x, self.y, self.yaw, *self.goal)
         p = self.cfg.profile
-        return {
+        observation = {
             "map": self._sampler.crop(self._flat, self.x, self.y, self.yaw),
             "goal": np.array((g0, g1, g2), dtype=np.float32),
             "speed": np.array((self.v / p.max_speed, self.omega / p.max_turn_rate), dtype=np.float32),
         }
+        if self.route is not None:
+            observation["route"] = np.array(self.route.features(self.x, self.y, self.yaw), dtype=np.float32)
+        return observation
 
     def _command(self, action) -> tuple[float, float]:
         """(v, ω) of an action: arcs index the table; continuous maps [−1, 1]² to [0, v_max] × [−ω_max, ω_max]."""

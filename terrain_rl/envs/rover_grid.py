@@ -33,7 +33,12 @@ class RoverGridEnv(RoverEnvBase):
       bottom; ``map_resolution`` m per cell). Channels: cost (0 … 255; 255 lethal), lethal (255 or 0), unknown
       (255 where never seen). Off the map reads lethal. Unknown is a channel, so no NaN ever appears;
     * ``"goal"``: ``Box(-1, 1, (3,), float32)``, min(distance / 10 m, 1), sin and cos of the goal's bearing;
-    * ``"speed"``: ``Box(-1, 1, (2,), float32)``, the last speed and turn rate over their limits.
+    * ``"speed"``: ``Box(-1, 1, (2,), float32)``, the last speed and turn rate over their limits;
+    * ``"route"``, only with ``guidance="route"``: ``Box(-1, 1, (3,), float32)``, the route hint: min(distance /
+      ``route_lookahead``, 1), sin and cos of the bearing of the point ``route_lookahead`` m along a plan from
+      the plan's point nearest the rover. The plan is the planner agent's planner (the rover's footprint
+      inflated, unknown ground free) on the sensed map, made again after every stop
+      (:class:`~terrain_rl.envs.route.RouteGuide`); with ``sensing="oracle"``, on the ground truth once.
 
     With ``sensing="oracle"`` the crop is of the ground truth (pooled onto the map grid), for ablations.
 
@@ -59,7 +64,8 @@ class RoverGridEnv(RoverEnvBase):
     cell classifier, or the path of a saved cell model ``.npz``, either keeping the world map's step and slope
     limits lethal whatever it says; or a cost method object, used as it is), ``action_type``,
     ``dt`` (0.5 s), ``max_steps`` (120),
-    ``goal_distance`` ((4, 7) m), ``goal_radius`` (0.5 m), ``profile`` (K10), the reward weights above, and
+    ``goal_distance`` ((4, 7) m), ``goal_radius`` (0.5 m), ``profile`` (K10), the reward weights above,
+    ``guidance`` ("none", or "route" for the ``"route"`` observation), ``route_lookahead`` (2 m), and
     ``render_mode`` (None or "rgb_array": the ground truth and the sensed map side by side, with the rover, its
     path and the goal). ``reset(options={"terrain_seed": s, "start": (x, y, yaw), "goal": (x, y)})`` pins an
     episode.
@@ -140,6 +146,8 @@ class RoverGridV1Env(RoverGridEnv):
 
     ## Version history
     * v1 (this): the task above. A v0 policy runs here unchanged (same spaces); its figures are not v0's.
+      ``guidance="route"`` (2026-12-24) adds the route hint to the observation; the default, ``"none"``,
+      leaves v1's spaces, dynamics and figures as they were, so no new version.
     * v0: missions of 4 … 7 m on 16 m lunar terrains, a scan every 8 steps or 2 m. Kept unchanged so that
       published v0 figures reproduce.
     """

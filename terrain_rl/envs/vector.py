@@ -33,6 +33,7 @@ from .base import (
     scan_plan_for,
 )
 from .crop import CropSampler
+from .route import RouteGuide
 from .sensing import SensedMap, resolve_cost_method, scan_batch
 from .world import get_world, sample_episode
 
@@ -129,6 +130,8 @@ class RoverGridVectorEnv(VectorEnv):
         self._weights = dynamics.reward_weights(self.cfg, PATH_COST_WEIGHT)
         self._grid = dynamics.grid_parameters(self.fine)
         self.path0: list = []
+        self.routes = ([RouteGuide(self.cfg.profile, self.cfg.route_lookahead, self.cfg.goal_radius)
+                        for _ in range(n)] if self.cfg.guidance == "route" else None)
 
     # --- resets
     def _reset_one(self, i: int, options: dict | None = None) -> None:
@@ -159,6 +162,8 @@ class RoverGridVectorEnv(VectorEnv):
         if i == 0:
             self.path0 = [(x, y)]
         self._scan(i)
+        if self.routes is not None and self.sensed[i] is None:
+            self.routes[i].plan(world.truth_map, (x, y), (gx, gy), unknown="lethal")
 
     def _scan(self, i: int) -> None:
         self._scan_many([i])
@@ -178,6 +183,8 @@ class RoverGridVectorEnv(VectorEnv):
             self.sensed[i].fuse_image(image)
             self.scan_pose[i] = pose
             self.scans[i] = self.sensed[i].scans
+            if self.routes is not None:
+                self.routes[i].plan(self.sensed[i].cost_map(), pose[:2], (float(self.gx[i]), float(self.gy[i])))
 
     def reset(self, *, seed=None, options=None):
         """Reset every rover. ``options`` takes the single env's keys (``terrain_seed``, ``start``, ``goal``),
@@ -203,7 +210,12 @@ class RoverGridVectorEnv(VectorEnv):
         p = self.cfg.profile
         speed = np.stack([self.v / p.max_speed, self.w / p.max_turn_rate], axis=1)
         crop = np.ascontiguousarray(crop).reshape(self.num_envs, 3, size, size)
-        return {"map": crop, "goal": goal.astype(np.float32), "speed": speed.astype(np.float32)}
+        observations = {"map": crop, "goal": goal.astype(np.float32), "speed": speed.astype(np.float32)}
+        if self.routes is not None:
+            observations["route"] = np.array([route.features(float(x), float(y), float(yaw)) for route, x, y, yaw
+                                              in zip(self.routes, self.x, self.y, self.yaw, strict=True)],
+                                             dtype=np.float32)
+        return observations
 
     def _commands(self, actions) -> tuple[np.ndarray, np.ndarray]:
         p = self.cfg.profile

@@ -1,7 +1,8 @@
 """A trained policy as ONNX, and :class:`OnnxPolicy`, which runs it with onnxruntime and no torch.
 
 :func:`export_onnx` (needs torch; ``terrain-rl export-policy POLICY.npz -o policy.onnx``) traces the deterministic
-actor of a policy weights file: the observation's ``map`` (uint8), ``goal`` and ``speed`` in, SB3's own
+actor of a policy weights file: the observation's ``map`` (uint8), ``goal``, ``speed`` (and ``route``, for a
+policy trained with the envs' route hint) in, SB3's own
 preprocessing (the map scaled to [0, 1]), the features extractor, the actor's MLP and action head, and out
 ``action`` (the arg-max arc for the ``arcs`` actions, the mean clipped to the action box for continuous ones)
 and ``scores`` (the logits or the mean before clipping). The training config and both spaces go into the
@@ -26,6 +27,8 @@ from .spaces import describe_space
 #: The metadata key holding the policy's header (config YAML, spaces) in an exported model.
 METADATA_KEY = "terrain_rl.policy"
 INPUTS = ("map", "goal", "speed")
+#: Every observation key of the rover envs, in the order a model takes them: ``route`` only with guidance.
+ROVER_INPUTS = (*INPUTS, "route")
 OPSET = 17
 
 
@@ -46,17 +49,17 @@ def export_onnx(policy_path, out, *, opset: int = OPSET) -> Path:
     header = read_policy_header(policy_path)
     actor = DeterministicActor(policy).eval()
     space = policy.observation_space
-    missing = [k for k in INPUTS if k not in space.spaces]
-    if missing or set(space.spaces) != set(INPUTS):
+    inputs = [k for k in ROVER_INPUTS if k in space.spaces]
+    if not set(INPUTS) <= set(space.spaces) <= set(ROVER_INPUTS):
         raise InputError(f"{policy_path}: the policy's observation has {sorted(space.spaces)}; the ONNX export "
-                         f"takes the rover envs' {', '.join(INPUTS)}")
+                         f"takes the rover envs' {', '.join(INPUTS)} (and route, with guidance)")
     example = tuple(torch.zeros((1,) + space[k].shape, dtype=torch.uint8 if k == "map" else torch.float32)
-                    for k in INPUTS)
-    batch = {name: {0: "batch"} for name in (*INPUTS, "action", "scores")}
+                    for k in inputs)
+    batch = {name: {0: "batch"} for name in (*inputs, "action", "scores")}
     with atomic_path(out) as temporary, warnings.catch_warnings():
         # the TorchScript exporter: the torch.export one needs onnxscript, one more dependency for the same graph
         warnings.simplefilter("ignore", DeprecationWarning)
-        torch.onnx.export(actor, example, str(temporary), input_names=list(INPUTS), output_names=["action", "scores"],
+        torch.onnx.export(actor, example, str(temporary), input_names=inputs, output_names=["action", "scores"],
                           dynamic_axes=batch, opset_version=opset, dynamo=False)
         model = onnx.load(str(temporary))
         entry = model.metadata_props.add()
@@ -96,10 +99,11 @@ class OnnxPolicy:
                                   "one with terrain-rl export-policy POLICY.npz -o policy.onnx") from exc
         meta = self.session.get_modelmeta().custom_metadata_map.get(METADATA_KEY)
         names = [i.name for i in self.session.get_inputs()]
-        if meta is None or names != list(INPUTS):
+        if meta is None or names not in (list(INPUTS), list(ROVER_INPUTS)):
             raise FileFormatError(f"{self.path}: an ONNX model, but not a terrain_rl policy (inputs {names}, no "
                                   f"{METADATA_KEY!r} metadata); export one with terrain-rl export-policy")
         self.header = json.loads(meta)
+        self.inputs = tuple(names)
         for what, space in (("observation", observation_space), ("action", action_space)):
             if space is not None and describe_space(space) != self.header[f"{what}_space"]:
                 raise InputError(f"{self.path} was trained on a different {what} space "
@@ -109,9 +113,9 @@ class OnnxPolicy:
     def run(self, observation) -> tuple[np.ndarray, np.ndarray, bool]:
         """(actions, scores, batched) for one observation dict or a batch of them."""
         try:
-            arrays = {k: np.asarray(observation[k]) for k in INPUTS}
+            arrays = {k: np.asarray(observation[k]) for k in self.inputs}
         except (KeyError, TypeError, IndexError):
-            raise InputError(f"an observation is a dict of {', '.join(INPUTS)}") from None
+            raise InputError(f"an observation of this policy is a dict of {', '.join(self.inputs)}") from None
         batched = arrays["map"].ndim == 4
         feeds = {k: (v if batched else v[None]).astype(np.uint8 if k == "map" else np.float32, copy=False)
                  for k, v in arrays.items()}

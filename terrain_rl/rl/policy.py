@@ -76,8 +76,10 @@ class DeterministicActor(nn.Module):
             self.register_buffer("low", torch.as_tensor(policy.action_space.low, dtype=torch.float32))
             self.register_buffer("high", torch.as_tensor(policy.action_space.high, dtype=torch.float32))
 
-    def forward(self, map, goal, speed):  # noqa: A002 (the observation's own key)
+    def forward(self, map, goal, speed, route=None):  # noqa: A002 (the observation's own key)
         observation = {"map": map, "goal": goal, "speed": speed}
+        if route is not None:  # the envs' route hint (guidance="route")
+            observation["route"] = route
         features = self.policy.extract_features(observation, self.policy.pi_features_extractor)
         scores = self.policy.action_net(self.policy.mlp_extractor.forward_actor(features))
         if self.discrete:
