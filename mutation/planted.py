@@ -48,6 +48,8 @@ CONTEXTUAL = "terrain_rl/classify/contextual.py"
 CONTEXT_TESTS = ("tests/test_classify_contextual.py",)
 ROUTE = "terrain_rl/envs/route.py"
 ROUTE_TESTS = ("tests/test_envs_route.py", "tests/test_envs_v1.py")
+SHIELD = "terrain_rl/envs/shield.py"
+SHIELD_TESTS = ("tests/test_envs_shield.py",)
 
 PLANTS = [
     Plant("continuity = rise + drop", LAYERS,
@@ -382,6 +384,19 @@ PLANTS = [
     Plant("the batched env's route not planned again after a stop", "terrain_rl/envs/vector.py",
           "            if self.routes is not None:\n                self.routes[i].plan(",
           "            if False:\n                self.routes[i].plan(", ROUTE_TESTS),
+    Plant("the shield sweeps every arc as a straight line", SHIELD,
+          "        if abs(w) > STRAIGHT_TURN_RATE:\n            th = yaw + w * t",
+          "        if False:\n            th = yaw + w * t", SHIELD_TESTS),
+    Plant("the shield checks an arc's end pose only", SHIELD,
+          "p = self.poses(arc, x, y, yaw)\n", "p = self.poses(arc, x, y, yaw)[-1:]\n", SHIELD_TESTS),
+    Plant("the shield lets no rover inside the margin move, even away", SHIELD,
+          "safe[arc] = nearest >= self.clearance or nearest >= now", "safe[arc] = nearest >= self.clearance",
+          SHIELD_TESTS),
+    Plant("the shield prefers a turn on the spot nearer in turn rate to an arc that moves", SHIELD,
+          "key=lambda a: (self.arcs[a, 0] == 0.0, abs(self.arcs[a, 1] - w), a))",
+          "key=lambda a: (abs(self.arcs[a, 1] - w), a))", SHIELD_TESTS),
+    Plant("evaluate's shielded policy drives its arcs unshielded", "terrain_rl/rl/evaluate.py",
+          "                    if shield is not None:\n", "                    if False:\n", SHIELD_TESTS),
     Plant("the exported actor leaves the route out of its observation", "terrain_rl/rl/policy.py",
           "        if route is not None:  # the envs' route hint", "        if False:  # the envs' route hint",
           ("tests/test_rl_onnx.py",)),

@@ -44,6 +44,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--stochastic", action="store_true",
                    help="also run the policy sampling its actions (a 'policy (stochastic)' row)")
+    p.add_argument("--shield", action="store_true",
+                   help="also run the policy with its arcs through the safety shield (a 'policy (shielded)' row: "
+                        "no arc that brings the rover within its inscribed radius + 0.05 m of a lethal cell of its "
+                        "sensed map)")
     p.set_defaults(func=run)
 
 
@@ -83,7 +87,8 @@ def run(args) -> int:
         env_kwargs = {**env_kwargs, "scan_policy": args.scan_policy}
     if args.cost_method is not None:
         env_kwargs = {**env_kwargs, "cost_method": args.cost_method}
-    agents = AGENTS[:1] + (("policy (stochastic)",) if args.stochastic else ()) + AGENTS[1:]
+    agents = (AGENTS[:1] + (("policy (stochastic)",) if args.stochastic else ())
+              + (("policy (shielded)",) if args.shield else ()) + AGENTS[1:])
     evaluation = evaluate(args.model, episodes=args.episodes, seeds=parse_seeds(args.seeds), env_kwargs=env_kwargs,
                           agents=agents, trust_pickle=args.trust_pickle, workers=args.workers,
                           allow_training_seeds=args.allow_training_seeds,

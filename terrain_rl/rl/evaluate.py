@@ -19,7 +19,8 @@ from .config import ENV_ID, TRAIN_ENV_IDS
 AGENTS = ("policy", "planner (sensed)", "planner (oracle)")
 #: The envs an evaluation may run in: the grid envs policies train in, and the physics rover.
 ENV_IDS = TRAIN_ENV_IDS + ("TerrainRL/RoverMujoco-v0",)
-#: Also available: "policy (stochastic)", the policy sampling its actions instead of taking the most likely.
+#: Also available: "policy (stochastic)", the policy sampling its actions instead of taking the most likely, and
+#: "policy (shielded)", the policy's arcs through :class:`~terrain_rl.envs.shield.ArcShield` on its sensed map.
 
 
 def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict | None = None,
@@ -106,6 +107,7 @@ def run_episodes(model_path, indices, env_kwargs: dict, agents, record: int = 6,
     from ..envs import make_env
     from ..envs.baselines import PlannerAgent
     from ..envs.perception import PerceptionCounts, PerceptionTracker
+    from ..envs.shield import ArcShield
     from .policy import load_agent
 
     seed_list = env_kwargs["terrain_seeds"]
@@ -123,6 +125,7 @@ def run_episodes(model_path, indices, env_kwargs: dict, agents, record: int = 6,
         learned = agent.startswith("policy")
         planner = None if learned else PlannerAgent(env, "sensed" if "sensed" in agent else "oracle")
         deterministic = agent != "policy (stochastic)"
+        shield = ArcShield.for_env(env) if agent == "policy (shielded)" else None
         decide = 0.0
         perception = PerceptionCounts()
         for k in indices:
@@ -138,6 +141,8 @@ def run_episodes(model_path, indices, env_kwargs: dict, agents, record: int = 6,
                 t0 = time.perf_counter()
                 if planner is None:
                     action, _ = model.predict(obs, deterministic=deterministic)
+                    if shield is not None:
+                        action = shield.filter_env(env, action)
                 else:
                     action = planner.act(obs)
                 decide += time.perf_counter() - t0

@@ -47,7 +47,8 @@ def trajectory_figure(evaluation: dict, path, env_kwargs: dict | None = None) ->
     cols = min(3, len(episodes))
     rows = int(math.ceil(len(episodes) / cols))
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 4.2 * rows), squeeze=False)
-    colors = {"policy": "tab:blue", "policy (stochastic)": "tab:purple", "planner (sensed)": "tab:orange",
+    colors = {"policy": "tab:blue", "policy (stochastic)": "tab:purple", "policy (shielded)": "tab:red",
+              "planner (sensed)": "tab:orange",
               "planner (oracle)": "tab:green"}
     for ax, ep in zip(axes.ravel(), episodes, strict=False):
         tr = [t for t in evaluation["trajectories"] if t["episode"] == ep]

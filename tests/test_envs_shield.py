@@ -1,0 +1,156 @@
+"""The arc shield: which arcs keep a rover clear of its map's lethal cells, against hand-worked scenes, the env's
+own dynamics and real episodes; and bad input."""
+
+import math
+
+import numpy as np
+import pytest
+
+from terrain_rl.envs import GRID_ID, make_env
+from terrain_rl.envs.base import arc_table
+from terrain_rl.envs.shield import SHIELD_MARGIN, ArcShield
+from terrain_rl.errors import InputError
+from terrain_rl.grid import GridSpec
+from terrain_rl.rover import K10
+
+RES = 0.25
+DT = 0.5
+ARCS = arc_table(K10)  # seven arcs at 0.9 m/s, ω from −1 to 1 rad/s, then turns on the spot (ω −1, +1)
+STRAIGHT, LEFT_TURNS, RIGHT_TURNS, SPOT = 3, (4, 5, 6), (0, 1, 2), (7, 8)
+
+
+def scene(lethal=()):
+    """A 40 × 40 map of 0.25 m cells from (0, 0): cell (r, c) has its centre at ((c + ½) · 0.25, (r + ½) · 0.25)."""
+    passable = np.ones((40, 40), np.float32)
+    for r, c in lethal:
+        passable[r, c] = 0.0
+    return passable, GridSpec(origin=(0.0, 0.0), resolution=RES, shape=(40, 40))
+
+
+def shield(margin=SHIELD_MARGIN):
+    return ArcShield(K10, ARCS, DT, margin)
+
+
+def test_on_open_ground_every_arc_is_driven_as_asked():
+    passable, grid = scene()
+    s = shield()
+    for arc in range(len(ARCS)):
+        assert s.filter(arc, passable, grid, 5.0, 5.0, 0.3) == arc
+    assert s.overrides == 0
+
+
+def test_a_wall_ahead_leaves_only_the_turns_on_the_spot():
+    # a wall along x = 5.125 m, the rover 0.85 m before it facing it: in 0.5 s the straight arc ends 0.40 m from
+    # it, the sharpest turns (ω ±1, 0.9 m/s) 0.9 · sin 0.5 = 0.43 m along, so 0.42 m from it: all within 0.45 + 0.05
+    passable, grid = scene([(r, 20) for r in range(40)])
+    s = shield()
+    safe = s.safe_arcs(passable, grid, 4.275, 5.0, 0.0)
+    assert safe.tolist() == [False] * 7 + [True, True]
+    assert s.filter(STRAIGHT, passable, grid, 4.275, 5.0, 0.0) in SPOT
+    assert s.overrides == 1
+
+
+def test_far_from_the_wall_the_straight_arc_is_safe():
+    # 1.2 m before the wall: the straight arc ends 0.75 m from it
+    passable, grid = scene([(r, 20) for r in range(40)])
+    assert shield().filter(STRAIGHT, passable, grid, 3.925, 5.0, 0.0) == STRAIGHT
+
+
+def test_a_rover_inside_the_margin_may_draw_away_but_not_come_nearer():
+    # a lethal cell centred (5.125, 5.125), 0.10 m ahead and √0.15 = 0.387 m to the left: 0.40 m, inside 0.45 + 0.05.
+    # After a sixth of a second the straight arc is 0.05 m past it (0.390 m), ω −2/3 at (0.150, −0.008) (0.399 m),
+    # both nearer; ω −1 at (0.149, −0.012) is 0.403 m away and draws away after; the left arcs come nearer still
+    passable, grid = scene([(20, 20)])
+    s = shield()
+    safe = s.safe_arcs(passable, grid, 5.025, 5.125 - math.sqrt(0.15), 0.0)
+    assert safe.tolist() == [True] + [False] * 6 + [True, True]
+    # and of the safe arcs, one that moves is driven before a turn on the spot, even one nearer in turn rate
+    assert s.filter(STRAIGHT, passable, grid, 5.025, 5.125 - math.sqrt(0.15), 0.0) == 0
+    assert s.filter(6, passable, grid, 5.025, 5.125 - math.sqrt(0.15), 0.0) == 0
+
+
+def test_an_unsafe_arc_becomes_the_safe_arc_nearest_in_turn_rate():
+    # the cell 0.85 m ahead and 0.25 m to the left: after 0.5 s the straight arc ends 0.47 m from it, ω −1/3 at
+    # (0.448, −0.037) 0.49 m, ω −2/3 at (0.442, −0.074) 0.52 m and ω −1 0.55 m; the left arcs nearer
+    passable, grid = scene([(20, 20)])
+    s = shield()
+    safe = s.safe_arcs(passable, grid, 4.275, 4.875, 0.0)
+    assert safe.tolist() == [True, True] + [False] * 5 + [True, True]
+    assert s.filter(STRAIGHT, passable, grid, 4.275, 4.875, 0.0) == 1
+    assert s.filter(6, passable, grid, 4.275, 4.875, 0.0) == 1
+
+
+def test_the_shields_poses_are_where_the_envs_dynamics_take_the_rover():
+    env = make_env(GRID_ID, terrain_seeds=[100000], scan_policy="on_demand", action_type="arcs").unwrapped
+    s = ArcShield.for_env(env)
+    for arc in range(len(ARCS)):
+        env.reset(seed=arc)
+        x, y, yaw = env.x, env.y, env.yaw
+        env.step(arc)
+        np.testing.assert_allclose(s.poses(arc, x, y, yaw)[-1], (env.x, env.y), atol=1e-9)
+
+
+def test_with_the_shield_a_random_driver_never_comes_within_the_clearance_of_what_its_map_holds_lethal():
+    env = make_env(GRID_ID, terrain_seeds=[100000, 100002, 100004], scan_policy="on_demand",
+                   action_type="arcs").unwrapped
+    s = ArcShield.for_env(env)
+    clearance = K10.inscribed_radius + SHIELD_MARGIN
+    rng = np.random.default_rng(7)
+    checked = 0
+    for episode in range(6):
+        env.reset(seed=episode)
+        done = False
+        while not done:
+            xs, ys = env.sensed.grid.cell_centers()
+            r, c = np.nonzero(env.sensed.passable == 0)
+            lethal = np.column_stack([xs[c], ys[r]])
+            before = np.min(np.hypot(lethal[:, 0] - env.x, lethal[:, 1] - env.y)) if len(lethal) else math.inf
+            action = s.filter_env(env, int(rng.integers(len(ARCS))))
+            _, _, terminated, truncated, _ = env.step(action)
+            done = terminated or truncated
+            if len(lethal):
+                after = np.min(np.hypot(lethal[:, 0] - env.x, lethal[:, 1] - env.y))
+                assert after >= min(clearance, before) - 1e-9
+                checked += 1
+    assert checked > 100 and s.overrides > 10  # the random driver did ask for unsafe arcs
+
+
+def test_bad_input_is_refused_by_name():
+    with pytest.raises(InputError, match="margin"):
+        ArcShield(K10, ARCS, DT, margin=-0.1)
+    with pytest.raises(InputError, match="margin"):
+        ArcShield(K10, ARCS, DT, margin=float("nan"))
+    with pytest.raises(InputError, match="arc table"):
+        ArcShield(K10, np.zeros(3), DT)
+    passable, grid = scene()
+    with pytest.raises(InputError, match="arc index"):
+        shield().filter(9, passable, grid, 5.0, 5.0, 0.0)
+    with pytest.raises(InputError, match="action_type='arcs'"):
+        ArcShield.for_env(make_env(GRID_ID, action_type="continuous"))
+    with pytest.raises(InputError, match="sensing='lidar'"):
+        ArcShield.for_env(make_env(GRID_ID, action_type="arcs", sensing="oracle"))
+    with pytest.raises(InputError, match="grid env"):
+        ArcShield.for_env(object())
+    with pytest.raises(InputError, match="reset the env"):
+        ArcShield.for_env(make_env(GRID_ID, action_type="arcs")).filter_env(make_env(GRID_ID, action_type="arcs"), 0)
+
+
+def test_evaluate_puts_every_action_of_the_shielded_policy_and_only_its_through_the_shield(monkeypatch):
+    from pathlib import Path
+
+    from terrain_rl.envs.shield import ArcShield as Shield
+    from terrain_rl.rl.evaluate import evaluate
+
+    calls = []
+    original = Shield.filter_env
+
+    def spy(self, env, action):
+        calls.append(int(np.asarray(action).reshape(-1)[0]))
+        return original(self, env, action)
+
+    monkeypatch.setattr(Shield, "filter_env", spy)
+    policy = Path(__file__).resolve().parents[1] / "experiments" / "policies" / "ppo_rovergrid_v1_route.npz"
+    done = evaluate(policy, episodes=2, env_id="TerrainRL/RoverGrid-v1", agents=("policy", "policy (shielded)"),
+                    env_kwargs={"action_type": "arcs", "sensing": "lidar", "guidance": "route"})
+    shielded_steps = sum(r["steps"] for r in done["rows"]["policy (shielded)"]["results"])
+    assert len(calls) == shielded_steps > 0
