@@ -21,6 +21,7 @@ from ..errors import InputError
 from ..grid import GridSpec
 from ..rover import RoverProfile
 from .dynamics import STRAIGHT_TURN_RATE, SUBSTEPS
+from .sensing import _window
 
 #: Metres over the inscribed radius an arc keeps from a lethal cell's centre (measured on the 100 held-out v1
 #: episodes with the route-guided policy: 0, 0.05, 0.1 and 0.15 m; design notes, "The arc shield").
@@ -58,7 +59,7 @@ class ArcShield:
         if env.cfg.action_type != "arcs":
             raise InputError(f"the shield chooses among the env's arcs; this env's action_type is "
                              f"{env.cfg.action_type!r}: make it with action_type='arcs'")
-        if getattr(env, "sensed", None) is None and env.cfg.sensing != "lidar":
+        if env.cfg.sensing != "lidar":
             raise InputError("the shield reads the rover's sensed map; with sensing='oracle' there is none: "
                              "make the env with sensing='lidar'")
         return cls(env.cfg.profile, env.arcs, env.cfg.dt, margin)
@@ -74,12 +75,10 @@ class ArcShield:
 
     def _lethal_near(self, passable: np.ndarray, grid: GridSpec, x: float, y: float) -> np.ndarray:
         """(k, 2) centres of the lethal cells an arc of this step could come within the clearance of."""
-        xs, ys = grid.cell_centers()
         reach = float(np.max(np.abs(self.arcs[:, 0]))) * self.dt + self.clearance + grid.resolution
-        cols = np.nonzero(np.abs(xs - x) <= reach)[0]
-        rows = np.nonzero(np.abs(ys - y) <= reach)[0]
-        r, c = np.nonzero(passable[np.ix_(rows, cols)] == 0)
-        return np.column_stack([xs[cols[c]], ys[rows[r]]])
+        rows, cols = _window(grid, x, y, reach)
+        r, c = np.nonzero(passable[rows, cols] == 0)
+        return np.column_stack(grid.cell_to_world(r + rows.start, c + cols.start))
 
     def safe_arcs(self, passable: np.ndarray, grid: GridSpec, x: float, y: float, yaw: float) -> np.ndarray:
         """(n,) bool: which arcs keep the clearance (or come no nearer than now) on ``passable`` (0 lethal)."""
