@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from terrain_rl.envs import GRID_ID, make_env
+from terrain_rl.envs import GRID_ID, make_env, make_vector_env
 from terrain_rl.envs.base import arc_table
 from terrain_rl.envs.shield import SHIELD_MARGIN, ArcShield
 from terrain_rl.errors import InputError
@@ -154,3 +154,71 @@ def test_evaluate_puts_every_action_of_the_shielded_policy_and_only_its_through_
                     env_kwargs={"action_type": "arcs", "sensing": "lidar", "guidance": "route"})
     shielded_steps = sum(r["steps"] for r in done["rows"]["policy (shielded)"]["results"])
     assert len(calls) == shielded_steps > 0
+
+
+GRID_V1_ID = "TerrainRL/RoverGrid-v1"
+SHIELDED = dict(terrain_seeds=[0, 1, 2], action_type="arcs", guidance="route")
+
+
+def test_an_env_made_with_the_shield_drives_what_the_shield_outside_it_lets_through():
+    inside = make_env(GRID_V1_ID, shield=True, max_steps=50, **SHIELDED).unwrapped
+    outside = make_env(GRID_V1_ID, max_steps=50, **SHIELDED).unwrapped
+    s = ArcShield.for_env(outside)
+    inside.reset(seed=3)
+    outside.reset(seed=3)
+    rng = np.random.default_rng(0)
+    overridden, ends = 0, []
+    for step in range(200):
+        asked = int(rng.integers(len(ARCS)))
+        driven = s.filter_env(outside, asked)
+        overridden += driven != asked
+        obs, reward, terminated, truncated, info = inside.step(asked)
+        o_obs, o_reward, o_terminated, o_truncated, o_info = outside.step(driven)
+        assert (reward, terminated, truncated) == (o_reward, o_terminated, o_truncated), step
+        for key in obs:
+            np.testing.assert_array_equal(obs[key], o_obs[key], err_msg=f"{key} at step {step}")
+        assert info["shielded"] == overridden and o_info["shielded"] == 0
+        if terminated or truncated:
+            ends.append(overridden)
+            inside.reset()
+            outside.reset()
+            overridden = 0
+    assert any(ends[:-1])  # an episode in which the driver asked for unsafe arcs ended, and another began
+
+
+def test_each_rover_of_a_shielded_vector_env_is_shielded_on_its_own_map():
+    inside = make_vector_env(GRID_V1_ID, 3, shield=True, **SHIELDED)
+    outside = make_vector_env(GRID_V1_ID, 3, **SHIELDED)
+    s = ArcShield(K10, ARCS, DT)
+    inside.reset(seed=5)
+    outside.reset(seed=5)
+    rng = np.random.default_rng(1)
+    overridden = np.zeros(3, dtype=int)
+    for step in range(120):
+        asked = rng.integers(len(ARCS), size=3)
+        driven = np.array([s.filter(a, m.passable, m.grid, x, y, yaw) for a, m, x, y, yaw
+                           in zip(asked, outside.sensed, outside.x, outside.y, outside.yaw, strict=True)])
+        overridden += driven != asked
+        obs, reward, terminated, truncated, info = inside.step(asked)
+        o_obs, o_reward, *_ = outside.step(driven)
+        np.testing.assert_array_equal(reward, o_reward, err_msg=f"step {step}")
+        for key in obs:
+            np.testing.assert_array_equal(obs[key], o_obs[key], err_msg=f"{key} at step {step}")
+        # the episode's count of shielded steps, the step's own included (an ended episode's before its reset)
+        np.testing.assert_array_equal(info["shielded"], overridden, err_msg=f"step {step}")
+        overridden[terminated | truncated] = 0
+    assert s.overrides > 20
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(shield="yes"), "shield must be true or false"),
+    (dict(shield=True, action_type="continuous"), "action_type='arcs'"),
+    (dict(shield=True, action_type="arcs", sensing="oracle"), "sensing='lidar'"),
+    (dict(shield=True, action_type="arcs", shield_margin=-0.1), "shield_margin"),
+    (dict(shield=True, action_type="arcs", shield_margin=float("nan")), "shield_margin"),
+])
+def test_a_bad_shield_argument_is_refused_by_name(kwargs, message):
+    with pytest.raises(InputError, match=message):
+        make_env(GRID_V1_ID, **kwargs)
+    with pytest.raises(InputError, match=message):
+        make_vector_env(GRID_V1_ID, 2, **kwargs)

@@ -16,6 +16,7 @@ from ..rover import K10, RoverProfile
 from .crop import CropSampler
 from .route import GUIDANCE, RouteGuide
 from .sensing import NEAR_SCAN_PLAN, SensedMap, check_cost_method, resolve_cost_method
+from .shield import SHIELD_MARGIN, ArcShield
 from .world import World, get_world, preset_for, resolve_seeds, sample_episode
 
 SENSING = ("lidar", "oracle")
@@ -59,6 +60,8 @@ class RoverConfig:
     crash_penalty: float = 10.0
     guidance: str = "none"
     route_lookahead: float = 2.0
+    shield: bool = False
+    shield_margin: float = SHIELD_MARGIN
 
     @classmethod
     def from_kwargs(cls, env_name: str, kwargs: dict) -> RoverConfig:
@@ -89,6 +92,7 @@ class RoverConfig:
                 raise InputError(f"scan_plan takes the ScanPlan fields (lines, tilt_start_deg, tilt_end_deg, "
                                  f"fov_deg, resolution_deg, interlaced, units): {exc}") from None
         check_cost_method(self.cost_method)
+        self._validate_shield()
         if self.scan_plan is not None and not isinstance(self.scan_plan, ScanPlan):
             raise InputError(f"scan_plan must be a ScanPlan or a mapping of its fields, "
                              f"got {type(self.scan_plan).__name__}")
@@ -107,6 +111,19 @@ class RoverConfig:
         self.goal_distance = (lo, hi)
         self.terrain_seeds = resolve_seeds(self.terrain_seeds)
         preset_for(self.terrain_seeds[0], self.preset)  # an unknown preset is refused here, not at the first reset
+
+    def _validate_shield(self) -> None:
+        if not isinstance(self.shield, (bool, np.bool_)):
+            raise InputError(f"shield must be true or false, got {self.shield!r}")
+        margin = self.shield_margin
+        if not isinstance(margin, (int, float)) or not math.isfinite(margin) or margin < 0:
+            raise InputError(f"shield_margin is metres ≥ 0 over the rover's inscribed radius, got {margin!r}")
+        if self.shield and self.action_type != "arcs":
+            raise InputError(f"shield=True chooses among the arcs; action_type is {self.action_type!r}: "
+                             "set action_type='arcs'")
+        if self.shield and self.sensing != "lidar":
+            raise InputError("shield=True reads the rover's sensed map, and with sensing='oracle' there is none: "
+                             "set sensing='lidar'")
 
     def world_kwargs(self) -> dict:
         return {"preset": self.preset, "size_m": float(self.size_m), "resolution": float(self.resolution),
@@ -227,6 +244,9 @@ class RoverEnvBase(gym.Env):
         self._scan_pose = (math.nan, math.nan, math.nan)
         self.route = (RouteGuide(self.cfg.profile, self.cfg.route_lookahead, self.cfg.goal_radius)
                       if self.cfg.guidance == "route" else None)
+        self.shield = (ArcShield(self.cfg.profile, self.arcs, self.cfg.dt, self.cfg.shield_margin)
+                       if self.cfg.shield else None)
+        self.shielded_steps = 0
 
     # --- episode set-up
     def _setup_world(self, seed_value: int) -> None:
@@ -266,6 +286,7 @@ class RoverEnvBase(gym.Env):
         self.path_length = 0.0
         self.since_scan_steps = 0
         self.since_scan_m = 0.0
+        self.shielded_steps = 0
         self.status = "running"
         self._distance = math.hypot(goal[0] - self.x, goal[1] - self.y)
         self._sense(force=True)
@@ -326,6 +347,10 @@ class RoverEnvBase(gym.Env):
             a = int(np.asarray(action).reshape(-1)[0]) if np.ndim(action) else int(action)
             if not 0 <= a < len(self.arcs):
                 raise InputError(f"arc index must be in 0 … {len(self.arcs) - 1}, got {a}")
+            if self.shield is not None:
+                safe = self.shield.filter_env(self, a)
+                self.shielded_steps += safe != a
+                a = safe
             v, w = self.arcs[a]
             return float(v), float(w)
         try:
@@ -353,7 +378,7 @@ class RoverEnvBase(gym.Env):
     def _info(self) -> dict:
         return {"status": self.status, "is_success": self.status == "goal", "terrain_seed": self.terrain_seed,
                 "path_cost": self.path_cost, "path_length": self.path_length, "steps": self.steps,
-                "scans": 0 if self.sensed is None else self.sensed.scans}
+                "scans": 0 if self.sensed is None else self.sensed.scans, "shielded": self.shielded_steps}
 
     # --- rendering
     def render(self):

@@ -53,7 +53,7 @@ class RoverGridEnv(RoverEnvBase):
     its centre enters a cell within the inscribed radius of a ground-truth lethal cell (a rock, a ditch, a belly
     or slope hazard: ``"crash"``), or leaves the map (``"off_map"``). Truncated after ``max_steps`` steps
     (``"timeout"``). ``info`` also carries ``is_success``, ``path_cost`` (∫ (1 + w cost) ds on the ground
-    truth), ``path_length``, ``steps``, ``scans`` and ``terrain_seed``.
+    truth), ``path_length``, ``steps``, ``scans``, ``terrain_seed`` and ``shielded`` (arcs the shield replaced).
 
     ## Arguments
     ``terrain_seeds`` ("train", "heldout" or a list of ints), ``preset`` ("lunar", "field", "office"),
@@ -65,7 +65,11 @@ class RoverGridEnv(RoverEnvBase):
     limits lethal whatever it says; or a cost method object, used as it is), ``action_type``,
     ``dt`` (0.5 s), ``max_steps`` (120),
     ``goal_distance`` ((4, 7) m), ``goal_radius`` (0.5 m), ``profile`` (K10), the reward weights above,
-    ``guidance`` ("none", or "route" for the ``"route"`` observation), ``route_lookahead`` (2 m), and
+    ``guidance`` ("none", or "route" for the ``"route"`` observation), ``route_lookahead`` (2 m), ``shield``
+    (False; True puts every arc through :class:`~terrain_rl.envs.shield.ArcShield` on the sensed map before it is
+    driven: an arc that would bring the rover within its inscribed radius + ``shield_margin`` (0.05 m) of a lethal
+    map cell, and nearer than it is, becomes the safe arc nearest in turn rate; needs ``action_type="arcs"`` and
+    ``sensing="lidar"``; ``info["shielded"]`` counts the episode's replaced arcs), and
     ``render_mode`` (None or "rgb_array": the ground truth and the sensed map side by side, with the rover, its
     path and the goal). ``reset(options={"terrain_seed": s, "start": (x, y, yaw), "goal": (x, y)})`` pins an
     episode.
@@ -147,7 +151,8 @@ class RoverGridV1Env(RoverGridEnv):
     ## Version history
     * v1 (this): the task above. A v0 policy runs here unchanged (same spaces); its figures are not v0's.
       ``guidance="route"`` (2026-12-24) adds the route hint to the observation; the default, ``"none"``,
-      leaves v1's spaces, dynamics and figures as they were, so no new version.
+      leaves v1's spaces, dynamics and figures as they were, so no new version. ``shield=True`` (2026-12-25)
+      drives every arc through the arc shield; the default, False, leaves v1 as it was.
     * v0: missions of 4 … 7 m on 16 m lunar terrains, a scan every 8 steps or 2 m. Kept unchanged so that
       published v0 figures reproduce.
     """

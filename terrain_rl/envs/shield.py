@@ -66,12 +66,18 @@ class ArcShield:
 
     def poses(self, arc: int, x: float, y: float, yaw: float) -> np.ndarray:
         """The (SUBSTEPS, 2) centres an arc passes through over one step, as the env's dynamics place them."""
-        v, w = self.arcs[arc]
+        return self.all_poses(x, y, yaw)[arc]
+
+    def all_poses(self, x: float, y: float, yaw: float) -> np.ndarray:
+        """(arcs, SUBSTEPS, 2): the centres every arc passes through over one step, as the dynamics place them."""
+        v, w = self.arcs[:, 0:1], self.arcs[:, 1:2]
         t = self.dt / SUBSTEPS * np.arange(1, SUBSTEPS + 1)
-        if abs(w) > STRAIGHT_TURN_RATE:
-            th = yaw + w * t
-            return np.column_stack([x + v / w * (np.sin(th) - math.sin(yaw)), y - v / w * (np.cos(th) - math.cos(yaw))])
-        return np.column_stack([x + v * t * math.cos(yaw), y + v * t * math.sin(yaw)])
+        turning = np.abs(w) > STRAIGHT_TURN_RATE
+        w_safe = np.where(turning, w, 1.0)  # the straight arcs' v / ω is not used; this keeps it finite
+        th = yaw + w_safe * t
+        px = np.where(turning, x + v / w_safe * (np.sin(th) - math.sin(yaw)), x + v * t * math.cos(yaw))
+        py = np.where(turning, y - v / w_safe * (np.cos(th) - math.cos(yaw)), y + v * t * math.sin(yaw))
+        return np.stack([px, py], axis=-1)
 
     def _lethal_near(self, passable: np.ndarray, grid: GridSpec, x: float, y: float) -> np.ndarray:
         """(k, 2) centres of the lethal cells an arc of this step could come within the clearance of."""
@@ -86,12 +92,10 @@ class ArcShield:
         if not len(lethal):
             return np.ones(len(self.arcs), dtype=bool)
         now = float(np.min(np.hypot(lethal[:, 0] - x, lethal[:, 1] - y)))
-        safe = np.empty(len(self.arcs), dtype=bool)
-        for arc in range(len(self.arcs)):
-            p = self.poses(arc, x, y, yaw)
-            nearest = float(np.min(np.hypot(p[:, 0, None] - lethal[None, :, 0], p[:, 1, None] - lethal[None, :, 1])))
-            safe[arc] = nearest >= self.clearance or nearest >= now
-        return safe
+        p = self.all_poses(x, y, yaw).reshape(-1, 1, 2)
+        nearest = np.min(np.hypot(p[:, :, 0] - lethal[None, :, 0], p[:, :, 1] - lethal[None, :, 1]), axis=1)
+        nearest = nearest.reshape(len(self.arcs), SUBSTEPS).min(axis=1)
+        return (nearest >= self.clearance) | (nearest >= now)
 
     def filter(self, action, passable: np.ndarray, grid: GridSpec, x: float, y: float, yaw: float) -> int:
         """``action`` if it is safe, else the safe arc nearest to it in turn rate (moving arcs first)."""

@@ -35,6 +35,7 @@ from .base import (
 from .crop import CropSampler
 from .route import RouteGuide
 from .sensing import SensedMap, resolve_cost_method, scan_batch
+from .shield import ArcShield
 from .world import get_world, sample_episode
 
 STATUS = ("running", "goal", "crash", "off_map", "timeout")
@@ -80,7 +81,7 @@ class RoverGridVectorEnv(VectorEnv):
 
     Observations are the single env's, batched (``"map"`` (N, 3, H, W) uint8 …); actions (N, 2) or (N,).
     ``infos`` holds per-rover arrays ``status`` (index into :data:`STATUS`), ``is_success``, ``path_cost``,
-    ``path_length``, ``steps``, ``scans`` and ``terrain_seed`` of the episode that ran in that step.
+    ``path_length``, ``steps``, ``scans``, ``terrain_seed`` and ``shielded`` of the episode that ran in that step.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4, "autoreset_mode": AutoresetMode.SAME_STEP}
@@ -127,6 +128,9 @@ class RoverGridVectorEnv(VectorEnv):
         self.scan_pose = np.full((n, 3), np.nan)
         self.terrain_seed = np.zeros(n, dtype=np.int64)
         self.scans = np.zeros(n, dtype=np.int64)
+        self.shielded = np.zeros(n, dtype=np.int64)
+        self.shield = (ArcShield(self.cfg.profile, self.arcs, self.cfg.dt, self.cfg.shield_margin)
+                       if self.cfg.shield else None)
         self._weights = dynamics.reward_weights(self.cfg, PATH_COST_WEIGHT)
         self._grid = dynamics.grid_parameters(self.fine)
         self.path0: list = []
@@ -157,7 +161,7 @@ class RoverGridVectorEnv(VectorEnv):
         self.x[i], self.y[i], self.yaw[i], self.gx[i], self.gy[i] = x, y, yaw, gx, gy
         self.v[i] = self.w[i] = 0.0
         self.dist[i] = math.hypot(gx - x, gy - y)
-        self.steps[i] = 0
+        self.steps[i] = self.shielded[i] = 0
         self.path_cost[i] = self.path_length[i] = 0.0
         if i == 0:
             self.path0 = [(x, y)]
@@ -221,8 +225,18 @@ class RoverGridVectorEnv(VectorEnv):
         p = self.cfg.profile
         a = checked_actions(self.cfg, self.num_envs, actions, len(self.arcs))
         if self.cfg.action_type == "arcs":
+            if self.shield is not None:
+                a = self._shielded(a)
             return self.arcs[a, 0], self.arcs[a, 1]
         return (a[:, 0] + 1.0) * 0.5 * p.max_speed, a[:, 1] * p.max_turn_rate
+
+    def _shielded(self, arcs: np.ndarray) -> np.ndarray:
+        """Each rover's arc through the shield on its own sensed map (``shield=True``)."""
+        safe = np.array([self.shield.filter(arc, m.passable, m.grid, x, y, yaw) for arc, m, x, y, yaw
+                         in zip(arcs.tolist(), self.sensed, self.x.tolist(), self.y.tolist(), self.yaw.tolist(),
+                                strict=True)], dtype=np.intp)
+        self.shielded += safe != arcs
+        return safe
 
     # --- step
     def step(self, actions):
@@ -262,7 +276,7 @@ class RoverGridVectorEnv(VectorEnv):
         self._scan_many(np.nonzero(due)[0])
         infos = {"status": status, "is_success": reached, "path_cost": self.path_cost.copy(),
                  "path_length": self.path_length.copy(), "steps": self.steps.copy(), "scans": self.scans.copy(),
-                 "terrain_seed": self.terrain_seed.copy()}
+                 "terrain_seed": self.terrain_seed.copy(), "shielded": self.shielded.copy()}
         if done.any():
             final = self._observations()
             for i in np.nonzero(done)[0]:
