@@ -396,6 +396,8 @@ PLANTS = [
           "key=lambda a: (abs(self.arcs[a, 1] - w), a))", SHIELD_TESTS),
     Plant("evaluate's shielded policy drives its arcs unshielded", "terrain_rl/rl/evaluate.py",
           "                    if shield is not None:\n", "                    if False:\n", SHIELD_TESTS),
+    Plant("evaluate drives the planners through the shield of an env made with it", "terrain_rl/rl/evaluate.py",
+          "    env = policy_env if learned else planner_env\n", "    env = policy_env\n", SHIELD_TESTS),
     Plant("an env made with the shield drives its arcs unshielded", "terrain_rl/envs/base.py",
           "            if self.shield is not None:\n                safe = self.shield.filter_env(self, a)",
           "            if False:\n                safe = self.shield.filter_env(self, a)", SHIELD_TESTS),

@@ -222,3 +222,25 @@ def test_a_bad_shield_argument_is_refused_by_name(kwargs, message):
         make_env(GRID_V1_ID, **kwargs)
     with pytest.raises(InputError, match=message):
         make_vector_env(GRID_V1_ID, 2, **kwargs)
+
+
+def test_evaluate_drives_the_planners_unshielded_in_an_env_made_with_the_shield(monkeypatch):
+    from pathlib import Path
+
+    from terrain_rl.envs.shield import ArcShield as Shield
+    from terrain_rl.rl.evaluate import evaluate
+
+    calls = {"n": 0}
+    original = Shield.filter_env
+
+    def spy(self, env, action):
+        calls["n"] += 1
+        return original(self, env, action)
+
+    monkeypatch.setattr(Shield, "filter_env", spy)
+    policy = Path(__file__).resolve().parents[1] / "experiments" / "policies" / "ppo_rovergrid_v1_route.npz"
+    kwargs = {"action_type": "arcs", "sensing": "lidar", "guidance": "route", "shield": True}
+    done = evaluate(policy, episodes=1, env_id=GRID_V1_ID, agents=("planner (sensed)",), env_kwargs=kwargs)
+    assert calls["n"] == 0 and done["rows"]["planner (sensed)"]["results"][0]["steps"] > 0
+    done = evaluate(policy, episodes=1, env_id=GRID_V1_ID, agents=("policy",), env_kwargs=kwargs)
+    assert calls["n"] == done["rows"]["policy"]["results"][0]["steps"] > 0

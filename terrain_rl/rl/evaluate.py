@@ -112,17 +112,22 @@ def run_episodes(model_path, indices, env_kwargs: dict, agents, record: int = 6,
 
     seed_list = env_kwargs["terrain_seeds"]
     indices = list(indices)
-    env = make_env(env_id, **env_kwargs).unwrapped
+    policy_env = make_env(env_id, **env_kwargs).unwrapped
+    # the planners drive as they are: an env made with the shield would put their arcs through it too
+    planner_env = (make_env(env_id, **{**env_kwargs, "shield": False}).unwrapped if policy_env.cfg.shield
+                   else policy_env)
     torch.set_num_threads(1)  # one observation at a time: threads only add overhead
     model = None
     if any(a.startswith("policy") for a in agents):
-        model = load_agent(model_path, env.observation_space, env.action_space, trust_pickle=trust_pickle)
+        model = load_agent(model_path, policy_env.observation_space, policy_env.action_space,
+                           trust_pickle=trust_pickle)
     rows, trajectories = {}, []
     bar = tqdm(total=len(agents) * len(indices), unit="episode", desc="evaluate", file=sys.stderr,
                disable=not progress)
     for agent in agents:
         results = []
         learned = agent.startswith("policy")
+        env = policy_env if learned else planner_env
         planner = None if learned else PlannerAgent(env, "sensed" if "sensed" in agent else "oracle")
         deterministic = agent != "policy (stochastic)"
         shield = ArcShield.for_env(env) if agent == "policy (shielded)" else None
