@@ -50,6 +50,8 @@ ROUTE = "terrain_rl/envs/route.py"
 ROUTE_TESTS = ("tests/test_envs_route.py", "tests/test_envs_v1.py")
 SHIELD = "terrain_rl/envs/shield.py"
 SHIELD_TESTS = ("tests/test_envs_shield.py",)
+RECOVERY = "terrain_rl/envs/recovery.py"
+RECOVERY_TESTS = ("tests/test_envs_recovery.py",)
 
 PLANTS = [
     Plant("continuity = rise + drop", LAYERS,
@@ -398,6 +400,28 @@ PLANTS = [
           "                    if shield is not None:\n", "                    if False:\n", SHIELD_TESTS),
     Plant("evaluate drives the planners through the shield of an env made with it", "terrain_rl/rl/evaluate.py",
           "    env = policy_env if learned else planner_env\n", "    env = policy_env\n", SHIELD_TESTS),
+    Plant("the progress check never fails", RECOVERY,
+          "if math.hypot(env.x - x0, env.y - y0) < self.radius:", "if math.hypot(env.x - x0, env.y - y0) < 0.0:",
+          RECOVERY_TESTS),
+    Plant("the progress check measures from the pose one step back", RECOVERY,
+          "x0, y0 = self._poses[0]", "x0, y0 = self._poses[-2]", RECOVERY_TESTS),
+    Plant("after a recovery the check goes on with the poses from before it", RECOVERY,
+          "            self._poses.clear()  # the policy gets", "            pass  # the policy gets", RECOVERY_TESTS),
+    Plant("the recovery's planner takes over with the plan of its last stop", RECOVERY,
+          "self.planner.path = None  # planned afresh", "pass  # planned afresh", RECOVERY_TESTS),
+    Plant("a reset leaves a recovery running", RECOVERY,
+          "        self._left = 0\n        self.driven = 0", "        self.driven = 0", RECOVERY_TESTS),
+    Plant("evaluate's recovering policy is never recovered", "terrain_rl/rl/evaluate.py",
+          "action = recovery.act(action)", "action = action", RECOVERY_TESTS),
+    Plant("evaluate shields the recovering policy before the recovery, the planner's arcs unshielded",
+          "terrain_rl/rl/evaluate.py",
+          "                    if recovery is not None:\n                        action = recovery.act(action)\n"
+          "                    if shield is not None:\n"
+          "                        action = shield.filter_env(env, action)\n",
+          "                    if shield is not None:\n"
+          "                        action = shield.filter_env(env, action)\n"
+          "                    if recovery is not None:\n                        action = recovery.act(action)\n",
+          RECOVERY_TESTS),
     Plant("an env made with the shield drives its arcs unshielded", "terrain_rl/envs/base.py",
           "            if self.shield is not None:\n                safe = self.shield.filter_env(self, a)",
           "            if False:\n                safe = self.shield.filter_env(self, a)", SHIELD_TESTS),

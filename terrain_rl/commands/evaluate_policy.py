@@ -48,6 +48,10 @@ def add_parser(subparsers) -> None:
                    help="also run the policy with its arcs through the safety shield (a 'policy (shielded)' row: "
                         "no arc that brings the rover within its inscribed radius + 0.05 m of a lethal cell of its "
                         "sensed map)")
+    p.add_argument("--recovery", action="store_true",
+                   help="also run the shielded policy with a progress check and recovery (a 'policy (shield + "
+                        "recovery)' row: when the rover has not moved 0.5 m in 10 s the planner agent on its sensed "
+                        "map drives for 5 s, its arcs through the shield too)")
     p.set_defaults(func=run)
 
 
@@ -69,7 +73,7 @@ def run(args) -> int:
 
     from .._atomic import write_text_atomic
     from ..rl.config import config_for_model
-    from ..rl.evaluate import AGENTS, evaluate, summarise
+    from ..rl.evaluate import AGENTS, RECOVERING, SHIELDED, evaluate, summarise
     from ..rl.report import markdown_table, trajectory_figure
     from ._common import check_figure, check_output
 
@@ -88,7 +92,7 @@ def run(args) -> int:
     if args.cost_method is not None:
         env_kwargs = {**env_kwargs, "cost_method": args.cost_method}
     agents = (AGENTS[:1] + (("policy (stochastic)",) if args.stochastic else ())
-              + (("policy (shielded)",) if args.shield else ()) + AGENTS[1:])
+              + ((SHIELDED,) if args.shield else ()) + ((RECOVERING,) if args.recovery else ()) + AGENTS[1:])
     evaluation = evaluate(args.model, episodes=args.episodes, seeds=parse_seeds(args.seeds), env_kwargs=env_kwargs,
                           agents=agents, trust_pickle=args.trust_pickle, workers=args.workers,
                           allow_training_seeds=args.allow_training_seeds,

@@ -19,8 +19,11 @@ from .config import ENV_ID, TRAIN_ENV_IDS
 AGENTS = ("policy", "planner (sensed)", "planner (oracle)")
 #: The envs an evaluation may run in: the grid envs policies train in, and the physics rover.
 ENV_IDS = TRAIN_ENV_IDS + ("TerrainRL/RoverMujoco-v0",)
-#: Also available: "policy (stochastic)", the policy sampling its actions instead of taking the most likely, and
-#: "policy (shielded)", the policy's arcs through :class:`~terrain_rl.envs.shield.ArcShield` on its sensed map.
+#: Also available: "policy (stochastic)", the policy sampling its actions instead of taking the most likely;
+#: "policy (shielded)", the policy's arcs through :class:`~terrain_rl.envs.shield.ArcShield` on its sensed map; and
+#: "policy (shield + recovery)", those arcs with :class:`~terrain_rl.envs.recovery.ProgressRecovery` before the
+#: shield: when the rover has not moved 0.5 m in 10 s the planner agent drives for 5 s, its arcs shielded too.
+SHIELDED, RECOVERING = "policy (shielded)", "policy (shield + recovery)"
 
 
 def evaluate(model_path, episodes: int = 100, seeds="heldout", env_kwargs: dict | None = None,
@@ -107,6 +110,7 @@ def run_episodes(model_path, indices, env_kwargs: dict, agents, record: int = 6,
     from ..envs import make_env
     from ..envs.baselines import PlannerAgent
     from ..envs.perception import PerceptionCounts, PerceptionTracker
+    from ..envs.recovery import ProgressRecovery
     from ..envs.shield import ArcShield
     from .policy import load_agent
 
@@ -130,7 +134,8 @@ def run_episodes(model_path, indices, env_kwargs: dict, agents, record: int = 6,
         env = policy_env if learned else planner_env
         planner = None if learned else PlannerAgent(env, "sensed" if "sensed" in agent else "oracle")
         deterministic = agent != "policy (stochastic)"
-        shield = ArcShield.for_env(env) if agent == "policy (shielded)" else None
+        shield = ArcShield.for_env(env) if agent in (SHIELDED, RECOVERING) else None
+        recovery = ProgressRecovery(env) if agent == RECOVERING else None
         decide = 0.0
         perception = PerceptionCounts()
         for k in indices:
@@ -138,6 +143,8 @@ def run_episodes(model_path, indices, env_kwargs: dict, agents, record: int = 6,
             start, goal = (float(env.x), float(env.y)), (float(env.goal[0]), float(env.goal[1]))
             if planner is not None:
                 planner.reset()
+            if recovery is not None:
+                recovery.reset()
             tracker = None if env.sensed is None else PerceptionTracker(env.world, env.sensed)
             done = False
             while not done:
@@ -146,6 +153,8 @@ def run_episodes(model_path, indices, env_kwargs: dict, agents, record: int = 6,
                 t0 = time.perf_counter()
                 if planner is None:
                     action, _ = model.predict(obs, deterministic=deterministic)
+                    if recovery is not None:
+                        action = recovery.act(action)
                     if shield is not None:
                         action = shield.filter_env(env, action)
                 else:
@@ -158,7 +167,8 @@ def run_episodes(model_path, indices, env_kwargs: dict, agents, record: int = 6,
                 perception = perception.add(tracker.counts())
             results.append({"status": info["status"], "cost": info["path_cost"], "length": info["path_length"],
                             "steps": info["steps"], "scans": info["scans"], "terrain_seed": info["terrain_seed"],
-                            "start": start, "goal": goal})
+                            "start": start, "goal": goal,
+                            **({} if recovery is None else {"recovery_steps": recovery.driven})})
             bar.update(1)
             if k < record:
                 trajectories.append({"agent": agent, "episode": k, "terrain_seed": info["terrain_seed"],

@@ -48,6 +48,7 @@ def trajectory_figure(evaluation: dict, path, env_kwargs: dict | None = None) ->
     rows = int(math.ceil(len(episodes) / cols))
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 4.2 * rows), squeeze=False)
     colors = {"policy": "tab:blue", "policy (stochastic)": "tab:purple", "policy (shielded)": "tab:red",
+              "policy (shield + recovery)": "tab:brown",
               "planner (sensed)": "tab:orange",
               "planner (oracle)": "tab:green"}
     for ax, ep in zip(axes.ravel(), episodes, strict=False):
