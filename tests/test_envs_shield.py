@@ -244,3 +244,21 @@ def test_evaluate_drives_the_planners_unshielded_in_an_env_made_with_the_shield(
     assert calls["n"] == 0 and done["rows"]["planner (sensed)"]["results"][0]["steps"] > 0
     done = evaluate(policy, episodes=1, env_id=GRID_V1_ID, agents=("policy",), env_kwargs=kwargs)
     assert calls["n"] == done["rows"]["policy"]["results"][0]["steps"] > 0
+
+
+def test_the_physics_rover_made_with_the_shield_drives_what_the_shield_outside_it_lets_through():
+    kwargs = dict(action_type="arcs", terrain_seeds=[100000, 100002], max_steps=60)
+    inside = make_env("TerrainRL/RoverMujoco-v0", shield=True, **kwargs).unwrapped
+    outside = make_env("TerrainRL/RoverMujoco-v0", **kwargs).unwrapped
+    s = ArcShield.for_env(outside)
+    inside.reset(seed=6)
+    outside.reset(seed=6)
+    rng = np.random.default_rng(3)
+    for step in range(60):
+        asked = int(rng.integers(len(ARCS)))
+        obs, reward, terminated, truncated, info = inside.step(asked)
+        o_obs, o_reward, *_ = outside.step(s.filter_env(outside, asked))
+        assert reward == o_reward and info["shielded"] == s.overrides, step
+        if terminated or truncated:
+            break
+    assert s.overrides > 0
