@@ -7,7 +7,13 @@ import numpy as np
 import pytest
 
 from terrain_rl.envs import GRID_ID, make_env
-from terrain_rl.envs.recovery import PROGRESS_RADIUS, PROGRESS_WINDOW, RECOVERY_STEPS, ProgressRecovery
+from terrain_rl.envs.recovery import (
+    PROGRESS_RADIUS,
+    PROGRESS_WINDOW,
+    RECOVERY_SHIELD_MARGIN,
+    RECOVERY_STEPS,
+    ProgressRecovery,
+)
 from terrain_rl.errors import InputError
 
 GRID_V1_ID = "TerrainRL/RoverGrid-v1"
@@ -141,7 +147,7 @@ def test_evaluate_recovers_then_shields_every_action_of_its_recovering_policy(mo
     from terrain_rl.envs.shield import ArcShield
     from terrain_rl.rl.evaluate import RECOVERING, evaluate
 
-    order = []
+    order, margins = [], set()
     original_act, original_filter = ProgressRecovery.act, ArcShield.filter_env
 
     def act(self, action):
@@ -150,6 +156,7 @@ def test_evaluate_recovers_then_shields_every_action_of_its_recovering_policy(mo
 
     def filter_env(self, env, action):
         order.append("shield")
+        margins.add(self.margin)
         return original_filter(self, env, action)
 
     monkeypatch.setattr(ProgressRecovery, "act", act)
@@ -160,4 +167,5 @@ def test_evaluate_recovers_then_shields_every_action_of_its_recovering_policy(mo
     results = done["rows"][RECOVERING]["results"]
     steps = sum(r["steps"] for r in results)
     assert order == ["recovery", "shield"] * steps and steps > 0
+    assert margins == {RECOVERY_SHIELD_MARGIN}  # the recovery's wider margin, not the shield's own default
     assert all(0 <= r["recovery_steps"] <= r["steps"] for r in results)

@@ -24,6 +24,11 @@ from .baselines import PlannerAgent
 PROGRESS_RADIUS, PROGRESS_WINDOW = 0.5, 20
 #: Steps the planner agent drives once the checker has failed (5 s: up to 4.5 m at the K10's speed).
 RECOVERY_STEPS = 10
+#: The shield's margin (m over the inscribed radius) for a policy with the recovery: wider than the shield's own
+#: default, since the timeouts a wider margin makes are what the recovery mends. On 300 validation episodes of
+#: the shipped route policy: 0.05 m 94.7 % success, 8 crashes, 8 timeouts; 0.1 m 94.3 %, 5, 12; 0.15 m 93.7 %,
+#: 7, 12 (design notes, "The progress check and recovery").
+RECOVERY_SHIELD_MARGIN = 0.1
 
 
 class ProgressRecovery:

@@ -21,8 +21,9 @@ AGENTS = ("policy", "planner (sensed)", "planner (oracle)")
 ENV_IDS = TRAIN_ENV_IDS + ("TerrainRL/RoverMujoco-v0",)
 #: Also available: "policy (stochastic)", the policy sampling its actions instead of taking the most likely;
 #: "policy (shielded)", the policy's arcs through :class:`~terrain_rl.envs.shield.ArcShield` on its sensed map; and
-#: "policy (shield + recovery)", those arcs with :class:`~terrain_rl.envs.recovery.ProgressRecovery` before the
-#: shield: when the rover has not moved 0.5 m in 10 s the planner agent drives for 5 s, its arcs shielded too.
+#: "policy (shield + recovery)", its arcs with :class:`~terrain_rl.envs.recovery.ProgressRecovery` before the
+#: shield (margin ``RECOVERY_SHIELD_MARGIN``, 0.1 m): when the rover has not moved 0.5 m in 10 s the planner agent
+#: drives for 5 s, its arcs shielded too.
 SHIELDED, RECOVERING = "policy (shielded)", "policy (shield + recovery)"
 
 
@@ -110,7 +111,7 @@ def run_episodes(model_path, indices, env_kwargs: dict, agents, record: int = 6,
     from ..envs import make_env
     from ..envs.baselines import PlannerAgent
     from ..envs.perception import PerceptionCounts, PerceptionTracker
-    from ..envs.recovery import ProgressRecovery
+    from ..envs.recovery import RECOVERY_SHIELD_MARGIN, ProgressRecovery
     from ..envs.shield import ArcShield
     from .policy import load_agent
 
@@ -134,7 +135,8 @@ def run_episodes(model_path, indices, env_kwargs: dict, agents, record: int = 6,
         env = policy_env if learned else planner_env
         planner = None if learned else PlannerAgent(env, "sensed" if "sensed" in agent else "oracle")
         deterministic = agent != "policy (stochastic)"
-        shield = ArcShield.for_env(env) if agent in (SHIELDED, RECOVERING) else None
+        shield = (ArcShield.for_env(env) if agent == SHIELDED else
+                  ArcShield.for_env(env, RECOVERY_SHIELD_MARGIN) if agent == RECOVERING else None)
         recovery = ProgressRecovery(env) if agent == RECOVERING else None
         decide = 0.0
         perception = PerceptionCounts()
