@@ -74,3 +74,15 @@ def test_training_terrains_are_refused_unless_asked_for():
     cli = subprocess.run([sys.executable, "-m", "terrain_rl.cli", "evaluate-policy", policy, "--seeds", "train",
                           "--episodes", "1"], capture_output=True, text=True, timeout=300)
     assert cli.returncode == 2 and "--allow-training-seeds" in cli.stderr
+
+
+def test_the_cli_table_names_the_terrains_it_was_measured_on():
+    import subprocess
+    import sys
+
+    policy = str(__import__("pathlib").Path(__file__).resolve().parents[1] / "experiments" / "policies" /
+                 "ppo_rovergrid.npz")
+    cli = subprocess.run([sys.executable, "-m", "terrain_rl.cli", "evaluate-policy", policy, "--seeds", "validation",
+                          "--episodes", "1", "--no-progress"], capture_output=True, text=True, timeout=300)
+    assert cli.returncode == 0, cli.stderr
+    assert "| agent (1 validation episodes) |" in cli.stdout and "held-out" not in cli.stdout

@@ -139,7 +139,8 @@ def test_evaluation_compares_policy_and_planners_on_the_same_episodes(smoke_run)
             assert np.hypot(*(path[-1] - tr["goal"])) <= 0.5
             assert r["length"] >= np.hypot(*(path[0] - tr["goal"])) - 0.5
     text = markdown_table(table, 3)
-    assert text.count("\n") == 5 and "| policy |" in text
+    assert text.count("\n") == 5 and "| policy |" in text and "(3 held-out episodes)" in text
+    assert "| agent (3 validation episodes) |" in markdown_table(table, 3, "validation")
 
 
 def test_summary_of_a_hand_made_evaluation():

@@ -98,7 +98,8 @@ def run(args) -> int:
                           allow_training_seeds=args.allow_training_seeds,
                           **({"env_id": env_id} if env_id else {}),
                           progress=not args.no_progress and sys.stderr.isatty() and not args.workers)
-    table = markdown_table(summarise(evaluation), evaluation["episodes"])
+    seed_set = {"heldout": "held-out", "validation": "validation", "train": "training"}.get(args.seeds, "chosen")
+    table = markdown_table(summarise(evaluation), evaluation["episodes"], seed_set)
     print(table, end="")
     if args.table:
         write_text_atomic(args.table, table)

@@ -12,9 +12,10 @@ from ..errors import InputError
 from .config import ENV_ID
 
 
-def markdown_table(table: dict, episodes: int) -> str:
-    """The rows of :func:`terrain_rl.rl.evaluate.summarise` as a Markdown table."""
-    lines = [f"| agent ({episodes} held-out episodes) | success | crash | timeout | mean path length (m) | "
+def markdown_table(table: dict, episodes: int, seed_set: str = "held-out") -> str:
+    """The rows of :func:`terrain_rl.rl.evaluate.summarise` as a Markdown table; ``seed_set`` names the episodes'
+    terrains in its header ("held-out", "validation", …)."""
+    lines = [f"| agent ({episodes} {seed_set} episodes) | success | crash | timeout | mean path length (m) | "
              "mean path cost | cost / oracle | mean time (s) | decision (ms/step) | scans / m | "
              "hazard recall at decision time | false-lethal |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
