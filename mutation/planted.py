@@ -425,6 +425,8 @@ PLANTS = [
           "                        action = shield.filter_env(env, action)\n"
           "                    if recovery is not None:\n                        action = recovery.act(action)\n",
           RECOVERY_TESTS),
+    Plant("the deployed seeds' table shows each mean for its spread", "experiments/deployed_seeds.py",
+          "{over[agent][k][1]:.1%}", "{over[agent][k][0]:.1%}", ("tests/test_experiments_deployed_seeds.py",)),
     Plant("an env made with the shield drives its arcs unshielded", "terrain_rl/envs/base.py",
           "            if self.shield is not None:\n                safe = self.shield.filter_env(self, a)",
           "            if False:\n                safe = self.shield.filter_env(self, a)", SHIELD_TESTS),
