@@ -262,3 +262,23 @@ def test_the_physics_rover_made_with_the_shield_drives_what_the_shield_outside_i
         if terminated or truncated:
             break
     assert s.overrides > 0
+
+
+def test_a_sharded_env_made_with_the_shield_shields_in_its_workers_as_the_env_here_does():
+    sharded = make_vector_env(GRID_V1_ID, 4, workers=2, shield=True, **SHIELDED)
+    try:
+        seeds = [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(9).spawn(2)]
+        here = [make_vector_env(GRID_V1_ID, hi - lo, shield=True, **SHIELDED) for lo, hi in sharded.blocks]
+        sharded.reset(seed=9)
+        for env, seed in zip(here, seeds, strict=True):
+            env.reset(seed=seed)
+        rng = np.random.default_rng(4)
+        for step in range(60):
+            actions = rng.integers(len(ARCS), size=4)
+            _, reward, _, _, info = sharded.step(actions)
+            outs = [env.step(actions[lo:hi]) for env, (lo, hi) in zip(here, sharded.blocks, strict=True)]
+            np.testing.assert_array_equal(reward, np.concatenate([o[1] for o in outs]), err_msg=f"step {step}")
+            np.testing.assert_array_equal(info["shielded"], np.concatenate([o[4]["shielded"] for o in outs]))
+        assert info["shielded"].sum() > 0
+    finally:
+        sharded.close()
