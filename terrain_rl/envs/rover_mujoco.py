@@ -134,6 +134,8 @@ class RoverMujocoEnv(RoverEnvBase):
     grid acts every 0.5 s there and should here too (``dt=0.5``, what ``evaluate-policy --env`` and
     experiments/mujoco_transfer.py pass): queried every tick instead, the grid policy turns back and forth on the
     spot until it times out. The wheels are re-steered and the scanner nods a line at every tick either way.
+    ``shield=True`` puts each arc through the arc shield as on the grid, swept with the grid's kinematics from the
+    chassis' pose at the step's start (the physics rover follows an arc with some slip).
 
     ## Seeding
     ``reset(seed=s)``: the same seed gives the same terrain, start, goal, scanner noise and physics.
