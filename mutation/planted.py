@@ -431,6 +431,8 @@ PLANTS = [
           "env = make_vector_env(env_id, num_envs, **kwargs)",
           "env = make_vector_env(env_id, num_envs, **{k: v for k, v in kwargs.items() if k != 'shield'})",
           SHIELD_TESTS),
+    Plant("the shield accepts an env with no sensed map", SHIELD,
+          '    if sensing != "lidar":\n', "    if False:\n", SHIELD_TESTS),
     Plant("an env made with the shield drives its arcs unshielded", "terrain_rl/envs/base.py",
           "            if self.shield is not None:\n                safe = self.shield.filter_env(self, a)",
           "            if False:\n                safe = self.shield.filter_env(self, a)", SHIELD_TESTS),

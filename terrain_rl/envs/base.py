@@ -16,7 +16,7 @@ from ..rover import K10, RoverProfile
 from .crop import CropSampler
 from .route import GUIDANCE, RouteGuide
 from .sensing import NEAR_SCAN_PLAN, SensedMap, check_cost_method, resolve_cost_method
-from .shield import SHIELD_MARGIN, ArcShield
+from .shield import SHIELD_MARGIN, ArcShield, check_shieldable
 from .world import World, get_world, preset_for, resolve_seeds, sample_episode
 
 SENSING = ("lidar", "oracle")
@@ -118,12 +118,8 @@ class RoverConfig:
         margin = self.shield_margin
         if not isinstance(margin, (int, float)) or not math.isfinite(margin) or margin < 0:
             raise InputError(f"shield_margin is metres ≥ 0 over the rover's inscribed radius, got {margin!r}")
-        if self.shield and self.action_type != "arcs":
-            raise InputError(f"shield=True chooses among the arcs; action_type is {self.action_type!r}: "
-                             "set action_type='arcs'")
-        if self.shield and self.sensing != "lidar":
-            raise InputError("shield=True reads the rover's sensed map, and with sensing='oracle' there is none: "
-                             "set sensing='lidar'")
+        if self.shield:
+            check_shieldable(self.action_type, self.sensing)
 
     def world_kwargs(self) -> dict:
         return {"preset": self.preset, "size_m": float(self.size_m), "resolution": float(self.resolution),

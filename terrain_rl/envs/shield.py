@@ -28,6 +28,16 @@ from .sensing import _window
 SHIELD_MARGIN = 0.05
 
 
+def check_shieldable(action_type: str, sensing: str) -> None:
+    """Refuse an env the shield cannot act in: it chooses among arcs, on the rover's sensed map."""
+    if action_type != "arcs":
+        raise InputError(f"the shield chooses among the env's arcs; action_type is {action_type!r}: make the env "
+                         "with action_type='arcs'")
+    if sensing != "lidar":
+        raise InputError("the shield reads the rover's sensed map; with sensing='oracle' there is none: make the env "
+                         "with sensing='lidar'")
+
+
 class ArcShield:
     """The shield of one rover: which arcs are safe on its map, and what to drive instead of an unsafe one.
 
@@ -56,12 +66,7 @@ class ArcShield:
         if not all(hasattr(env, name) for name in ("cfg", "arcs", "sensed")):
             raise InputError(f"the shield drives a rover env's arcs on its sensed map; {type(env).__name__} has no "
                              "rover, arcs or map: use a TerrainRL grid env")
-        if env.cfg.action_type != "arcs":
-            raise InputError(f"the shield chooses among the env's arcs; this env's action_type is "
-                             f"{env.cfg.action_type!r}: make it with action_type='arcs'")
-        if env.cfg.sensing != "lidar":
-            raise InputError("the shield reads the rover's sensed map; with sensing='oracle' there is none: "
-                             "make the env with sensing='lidar'")
+        check_shieldable(env.cfg.action_type, env.cfg.sensing)
         return cls(env.cfg.profile, env.arcs, env.cfg.dt, margin)
 
     def poses(self, arc: int, x: float, y: float, yaw: float) -> np.ndarray:
