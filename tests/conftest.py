@@ -1,9 +1,20 @@
+import importlib.util
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-DATA = __import__("pathlib").Path(__file__).parent / "data"
+DATA = Path(__file__).parent / "data"
+
+
+def load_script(relative: str):
+    """A script of the repo's benchmarks/ or experiments/ (not a package), loaded as a module."""
+    path = Path(__file__).resolve().parents[1] / relative
+    spec = importlib.util.spec_from_file_location("script_" + path.stem, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import ast
-import importlib.util
 import io
 import math
 import subprocess
@@ -11,6 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import load_script
 
 from terrain_rl.results import Target, check_targets
 
@@ -21,13 +21,6 @@ def run_check(targets):
     out, err = io.StringIO(), io.StringIO()
     status = check_targets(targets, out=out, err=err)
     return status, out.getvalue(), err.getvalue()
-
-
-def load_script(relative: str):
-    spec = importlib.util.spec_from_file_location("script_" + Path(relative).stem, ROOT / relative)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_all_met_exits_zero_and_prints_every_target():

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import shlex
@@ -13,6 +12,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import load_script
 
 from terrain_rl import _atomic as atomic
 from terrain_rl.results import MissingMarkersError, markers, require_markers, write_generated
@@ -21,13 +21,6 @@ ROOT = Path(__file__).resolve().parents[1]
 BEGIN, END = markers("demo")
 BEFORE = "# Results\n\nHand-written introduction, kept.\n\n"
 AFTER = "\n\n## Tried and not shipped\n\nHand-written notes, kept.\n"
-
-
-def load_script(relative: str):
-    spec = importlib.util.spec_from_file_location(Path(relative).stem, ROOT / relative)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def block(body: str, name: str = "demo") -> str:
