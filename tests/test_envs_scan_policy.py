@@ -23,7 +23,7 @@ def corridor_undecided(passable, grid, x, y, yaw, start, end, half_width):
     along = (cx - x) * math.cos(yaw) + (cy - y) * math.sin(yaw)
     across = (cy - y) * math.cos(yaw) - (cx - x) * math.sin(yaw)
     inside = (along >= start) & (along <= end) & (np.abs(across) <= half_width)
-    return int(np.count_nonzero(inside & np.isnan(passable)))
+    return int(np.count_nonzero(inside & ~np.isfinite(passable)))
 
 
 def test_the_sensed_map_fuses_every_scan_instead_of_letting_the_newest_win():
@@ -48,6 +48,26 @@ def test_the_sensed_map_fuses_every_scan_instead_of_letting_the_newest_win():
     np.testing.assert_array_equal(np.nan_to_num(sensed.passable, nan=-1),
                                   np.nan_to_num(fused.cost_map(sensed.method).passable, nan=-1))
     assert sensed.scans == 2
+
+
+def test_the_undecided_ground_ahead_is_counted_as_the_corridors_geometry_says_at_any_pose_and_edge():
+    world = build_world(4, size_m=10.0)
+    sensed = SensedMap(world, rng=np.random.default_rng(0))
+    rng = np.random.default_rng(11)
+    sensed.passable[:] = np.where(rng.random(sensed.passable.shape) < 0.4, np.nan, 1.0)
+    sensed.passable[rng.random(sensed.passable.shape) < 0.1] = np.inf  # not finite: undecided too
+    g = sensed.grid
+    counts = []
+    for _ in range(300):
+        # poses inside the map and up to 2 m past its edges, so the corridor is clipped on every side
+        x = g.origin[0] + rng.uniform(-2.0, g.cols * g.resolution + 2.0)
+        y = g.origin[1] + rng.uniform(-2.0, g.rows * g.resolution + 2.0)
+        yaw, start = rng.uniform(-4.0, 4.0), rng.uniform(0.0, 0.8)
+        end, half = start + rng.uniform(0.1, 2.5), rng.uniform(0.05, 0.8)
+        expected = corridor_undecided(sensed.passable, g, x, y, yaw, start, end, half)
+        assert sensed.unknown_ahead(x, y, yaw, start, end, half) == expected
+        counts.append(expected)
+    assert min(counts) == 0 and max(counts) > 20  # empty corridors and full ones were both met
 
 
 @pytest.mark.parametrize("batched", [False, True], ids=["single", "vector"])

@@ -22,8 +22,10 @@ extremes, so the same rock would get a different cost in every scan). Any other
 from __future__ import annotations
 
 import functools
+import math
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from ..costmap import CostMap
@@ -113,6 +115,24 @@ def _window(grid, x: float, y: float, reach: float) -> tuple[slice, slice]:
     return slice(r0, max(r1, r0)), slice(c0, max(c1, c0))
 
 
+@numba.njit(cache=True, nogil=True)
+def corridor_undecided_kernel(passable, xs, ys, r0, r1, c0, c1, x, y, cos, sin, start, end, half_width):
+    """The undecided cells (passable not finite) among rows r0:r1, cols c0:c1 whose centres (``xs`` of the
+    columns, ``ys`` of the rows) lie ``start`` … ``end`` ahead of (x, y) along (cos, sin) and within
+    ``half_width`` of that line. Called at every step of an on-demand env: one pass, no temporaries."""
+    count = 0
+    for r in range(r0, r1):
+        dy = ys[r] - y
+        for c in range(c0, c1):
+            dx = xs[c] - x
+            along = dx * cos + dy * sin
+            if along < start or along > end or abs(-dx * sin + dy * cos) > half_width:
+                continue
+            if not math.isfinite(passable[r, c]):
+                count += 1
+    return count
+
+
 class SensedMap:
     """The episode's world map built from scans, its ``cost`` and ``passable`` after the last stop, and their
     observation channels (cost, lethal, unknown; :func:`~terrain_rl.envs.channels.encode_channels`).
@@ -139,6 +159,7 @@ class SensedMap:
         self.passable = np.full(shape, np.nan, dtype=np.float32)
         self.visibility = np.zeros(shape, dtype=np.int8)
         self.scans = 0
+        self._centres = self.grid.cell_centers()
         self.clear()
 
     def clear(self) -> None:
@@ -209,13 +230,10 @@ class SensedMap:
         g = self.grid
         reach = lookahead + half_width + g.resolution
         rows, cols = _window(g, x, y, reach)
-        xs, ys = g.cell_centers()
-        cx, cy = np.meshgrid(xs[cols], ys[rows])
-        cos, sin = np.cos(yaw), np.sin(yaw)
-        along = (cx - x) * cos + (cy - y) * sin
-        across = -(cx - x) * sin + (cy - y) * cos
-        corridor = (along >= start) & (along <= lookahead) & (np.abs(across) <= half_width)
-        return int(np.count_nonzero(corridor & ~np.isfinite(self.passable[rows, cols])))
+        xs, ys = self._centres
+        return int(corridor_undecided_kernel(self.passable, xs, ys, rows.start, rows.stop, cols.start, cols.stop,
+                                             float(x), float(y), math.cos(yaw), math.sin(yaw), float(start),
+                                             float(lookahead), float(half_width)))
 
     def cost_map(self) -> CostMap:
         """The fused map as a :class:`CostMap` of ``cost``, ``passable`` and ``visibility`` (NaN unknown), for
