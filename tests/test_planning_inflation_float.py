@@ -103,3 +103,25 @@ def test_a_cost_off_nav2s_252_steps_is_kept_exactly():
     costs = traversal_cost(make_map(cost, passable, resolution=RES), weight=1.0, inflation=INFLATION)
     assert costs[0, 7] == 1.0 + float(np.float32(0.499))  # out of reach (7 cells)
     assert costs[0, 3] == 1.0 + float(np.float32(0.499))  # in reach, decay(3) = 0.135 < 0.499
+
+
+@pytest.mark.parametrize("radius_cells", [0, 1, 3, 6])
+def test_the_distance_within_the_reach_is_scipys_exact_transform_on_random_obstacle_fields(radius_cells):
+    from scipy import ndimage
+
+    rng = np.random.default_rng(radius_cells)
+    inflation = Inflation(inflation_radius=radius_cells * RES, cost_scaling_factor=10.0, inscribed_radius=0.1)
+    fields = [rng.random((40, 37)) < p for p in (0.02, 0.2, 0.6)]
+    fields.append(ndimage.binary_dilation(rng.random((40, 37)) < 0.01, iterations=4))  # solid blobs
+    fields.append(np.ones((9, 9), bool))  # lethal everywhere: no free cell to measure from
+    edge = np.zeros((12, 15), bool)
+    edge[:, 0] = edge[0, :] = True  # lethal only along the borders
+    fields.append(edge)
+    cells = inflation.cell_inflation_radius(RES)  # Nav2's ceil(radius / resolution), in floats
+    assert cells in (radius_cells, radius_cells + 1)
+    for lethal in fields:
+        distance, reach = inflation._reach(lethal, RES)
+        exact = ndimage.distance_transform_edt(~lethal)
+        np.testing.assert_array_equal(reach, exact <= cells)
+        np.testing.assert_array_equal(distance[reach], exact[reach])  # bit for bit, not to a tolerance
+        assert np.all(distance[~reach] > cells)

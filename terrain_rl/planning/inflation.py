@@ -23,7 +23,8 @@ Parameter names are Nav2's: ``inflation_radius`` (default 0.55 m), ``cost_scalin
 
 One deliberate difference: Nav2 finds the nearest source with a wavefront over the grid, which in rare
 configurations settles on a source slightly farther than the true nearest one; this module uses the exact
-Euclidean distance transform (``scipy.ndimage.distance_transform_edt``), i.e. the distance Nav2 intends.
+Euclidean distance transform (what ``scipy.ndimage.distance_transform_edt`` gives, computed within the
+inflation radius of the lethal cells only), i.e. the distance Nav2 intends.
 ``exp`` may differ from glibc's by an ulp, which can move a truncated cost by one only when the product lands
 exactly on an integer.
 """
@@ -33,12 +34,47 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
+import numba
 import numpy as np
-from scipy import ndimage
 
 from ..errors import InputError
 from ..rover import K10, RoverProfile
 from .costvalues import FREE_SPACE, INSCRIBED_INFLATED_OBSTACLE, LETHAL_OBSTACLE, NO_INFORMATION
+
+
+@numba.njit(cache=True, nogil=True)
+def bounded_distance_kernel(lethal, reach, out):
+    """Euclidean distance in cells (between centres) from every cell to the nearest ``lethal`` one, written
+    where it is at most ``reach`` and ``inf`` elsewhere: the distance transform the inflation reads, computed
+    around the lethal cells only. The nearest lethal cell of a free cell always has a free 8-neighbour (the
+    neighbour one step towards the free cell is strictly nearer to it), so only those border cells are stamped
+    from. Equal to ``scipy.ndimage.distance_transform_edt(~lethal)`` within the reach (the same ``sqrt`` of the
+    same whole number)."""
+    rows, cols = lethal.shape
+    out[:] = np.inf
+    limit = reach * reach
+    for r in range(rows):
+        for c in range(cols):
+            if not lethal[r, c]:
+                continue
+            out[r, c] = 0.0
+            border = False
+            for dr in range(-1, 2):
+                for dc in range(-1, 2):
+                    rr, cc = r + dr, c + dc
+                    if 0 <= rr < rows and 0 <= cc < cols and not lethal[rr, cc]:
+                        border = True
+            if not border:
+                continue
+            for rr in range(max(r - reach, 0), min(r + reach + 1, rows)):
+                di = rr - r
+                for cc in range(max(c - reach, 0), min(c + reach + 1, cols)):
+                    dj = cc - c
+                    squared = di * di + dj * dj
+                    if squared <= limit:
+                        d = math.sqrt(squared)
+                        if d < out[rr, cc]:
+                            out[rr, cc] = d
 
 
 @dataclass(frozen=True)
@@ -98,9 +134,12 @@ class Inflation:
         return cost.astype(np.uint8)
 
     def _reach(self, lethal: np.ndarray, resolution: float) -> tuple[np.ndarray, np.ndarray]:
-        """(distance in cells to the nearest lethal cell, the cells within ``inflation_radius`` of one)."""
-        distance = ndimage.distance_transform_edt(~lethal)
-        return distance, distance <= self.cell_inflation_radius(resolution)
+        """(distance in cells to the nearest lethal cell, the cells within ``inflation_radius`` of one); the
+        distance is exact within that reach and ``inf`` beyond it, where nothing reads it."""
+        distance = np.empty(lethal.shape)
+        bounded_distance_kernel(np.ascontiguousarray(lethal, dtype=np.bool_),
+                                self.cell_inflation_radius(resolution), distance)
+        return distance, np.isfinite(distance)
 
     def inflation_costs(self, lethal: np.ndarray, resolution: float) -> np.ndarray:
         """The inflation layer's own costs (uint8, 0 where no lethal cell is within reach)."""
