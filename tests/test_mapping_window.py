@@ -122,3 +122,32 @@ def test_changes_are_taken_once_and_a_merge_or_a_move_changes_everything():
     assert tmap.take_changes() == (slice(0, world.map_grid.rows), slice(0, world.map_grid.cols))
     tmap.recentre(2.0, 1.0)
     assert tmap.take_changes() == (slice(0, world.map_grid.rows), slice(0, world.map_grid.cols))
+
+
+def test_the_sensed_map_decided_again_after_each_small_change_equals_the_whole_maps_decision():
+    # a change of one cell moves decisions up to the decision's reach away: the method's (its neighbours' steps)
+    # and the map's own (shadows, depressions, hidden sides, pockets), each stage kept and decided on its margin
+    world = get_world(3, preset="lunar", size_m=16.0)
+    sensed = SensedMap(world, plan=NEAR_SCAN_PLAN, rng=np.random.default_rng(0))
+    for pose in _poses(world, 2, 3):
+        sensed.scan(*pose)
+    g = world.map_grid
+    rng = np.random.default_rng(5)
+    seen = np.argwhere(sensed.visibility == 2)
+    changes = 0
+    for _ in range(120):
+        r, c = seen[rng.integers(len(seen))] + rng.integers(-3, 4, 2)
+        r, c = int(np.clip(r, 0, g.rows - 1)), int(np.clip(c, 0, g.cols - 1))
+        x0, y0 = g.origin[0] + c * g.resolution, g.origin[1] + r * g.resolution
+        ground = float(world.terrain.height_at(x0 + g.resolution / 2, y0 + g.resolution / 2))
+        # a few points of a small rock (or a hole's floor) inside that one cell, seen from straight above it
+        rise = rng.choice([0.25, 0.12, -0.3])
+        xy = rng.uniform(0.05, 0.2, (6, 2)) * g.resolution / 0.25
+        points = np.column_stack([x0 + xy[:, 0], y0 + xy[:, 1], ground + rise + rng.normal(0, 0.005, 6)])
+        before = sensed.passable.copy()
+        sensed.fuse_points(points, (x0 + g.resolution / 2, y0 + g.resolution / 2, ground + 1.5))
+        passable, visibility = _full(sensed)
+        np.testing.assert_array_equal(sensed.passable, passable)
+        np.testing.assert_array_equal(sensed.visibility, visibility)
+        changes += int(np.count_nonzero(np.nan_to_num(before, nan=-1) != np.nan_to_num(passable, nan=-1)) > 1)
+    assert changes > 40  # most changes moved more than their own cell's decision

@@ -164,6 +164,8 @@ class SensedMap:
 
     def clear(self) -> None:
         self.terrain_map = TerrainMap(self.grid, self.world.profile)
+        # the method's decision of every cell, kept between stops (TerrainMap.update_decision): none seen yet
+        self._surface = (np.full(self.grid.shape, np.nan), np.full(self.grid.shape, np.nan))
         self.cost[:] = np.nan
         self.passable[:] = np.nan
         self.visibility[:] = 0
@@ -207,15 +209,11 @@ class SensedMap:
         changed = self.terrain_map.take_changes()
         if changed is None:
             return
-        reach = self.terrain_map.decision_reach(self.method)
-        if reach is None:
+        if self.terrain_map.decision_reach(self.method) is None:
             rows, cols = slice(None), slice(None)
             layers, _ = self.terrain_map.decision_layers(self.method)
         else:
-            g = self.grid
-            rows = slice(max(changed[0].start - reach, 0), min(changed[0].stop + reach, g.rows))
-            cols = slice(max(changed[1].start - reach, 0), min(changed[1].stop + reach, g.cols))
-            layers, _ = self.terrain_map.decision_layers(self.method, rows=rows, cols=cols)
+            (rows, cols), layers = self.terrain_map.update_decision(self.method, changed, self._surface)
         # float32 as a CostMap stores them, so planners reading cost_map() see exactly what the channels encode
         store_decision_kernel(np.ascontiguousarray(layers["passable"], dtype=np.float64),
                               np.ascontiguousarray(layers["cost"], dtype=np.float64),

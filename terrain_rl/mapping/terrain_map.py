@@ -555,6 +555,20 @@ class TerrainMap:
     def _decision(self, method) -> tuple[dict[str, np.ndarray], dict]:
         start = time.perf_counter()
         method = map_cost_method(self.rover) if method is None else method
+        stats, features, decision = self._surface_decision(method)
+        hazards = self._map_hazards(features["elevation"], features["upper_bound"], features["visibility"],
+                                    features["overhead"], stats.count, decision["passable"], decision["cost"])
+        layers = {**features, **decision, **hazards}
+        metadata = {"method": method.describe(), "source": "terrain map", "scans": self.scans,
+                    "points_used": stats.points_used, "seconds": time.perf_counter() - start,
+                    "max_obstacle_height": self.max_obstacle_height}
+        return layers, metadata
+
+    def _surface_decision(self, method) -> tuple[GridStats, dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """The decision's first stage: the statistics, the feature layers and the cost method's decision on them
+        (``passable`` and ``cost`` NaN where unseen), each cell read from the cells within
+        ``FEATURE_REACH_CELLS`` + the method's own reach."""
+        method = map_cost_method(self.rover) if method is None else method
         if not hasattr(method, "decide"):
             raise InputError(f"method must be a cost method with a decide(features) method, got "
                              f"{type(method).__name__}")
@@ -574,16 +588,31 @@ class TerrainMap:
         seen = visibility == 2
         passable[~seen] = np.nan
         cost[~seen] = np.nan
-        entangled = seen & (features["overhead"] > 0)
+        decision.update(passable=passable, cost=cost)
+        return stats, features, decision
+
+    def _hazard_reach(self) -> int:
+        """Cells either side of a cell whose first-stage layers its second stage (:meth:`_map_hazards`) reads."""
+        return HIDDEN_BACK_CELLS + max(self._shadow_radius(), self._depression_cells()) + \
+            pocket_cells(self.rover, self.grid.resolution)
+
+    def _map_hazards(self, elevation, upper_bound, visibility, overhead, count, passable,
+                     cost) -> dict[str, np.ndarray]:
+        """The decision's second stage, the map's own hazards on top of the method's: overhead points, shadows
+        deeper than a step, depressions, an obstacle's hidden far side and pockets, marked lethal in ``passable``
+        and ``cost`` (changed in place); returns their layers. Reads the first stage's layers within
+        :meth:`_hazard_reach` cells."""
+        shape = passable.shape
+        seen = visibility == 2
+        entangled = seen & (overhead > 0)
         # the shadow's ground is what the rover could drive on: cells the decision left passable
-        ground = np.where(passable == 1, features["elevation"], np.nan)
+        ground = np.where(passable == 1, elevation, np.nan)
         negative = np.zeros(shape)
-        radius = self._shadow_radius()
-        negative_obstacle_kernel(stats.count, np.ascontiguousarray(ground),
-                                 np.ascontiguousarray(features["upper_bound"]), self.grid.resolution,
-                                 math.tan(self.rover.max_slope), self.rover.max_step, radius, negative)
+        negative_obstacle_kernel(count, np.ascontiguousarray(ground), np.ascontiguousarray(upper_bound),
+                                 self.grid.resolution, math.tan(self.rover.max_slope), self.rover.max_step,
+                                 self._shadow_radius(), negative)
         depression = np.empty(shape)
-        depression_kernel(np.ascontiguousarray(features["elevation"]), self._depression_cells(), depression)
+        depression_kernel(np.ascontiguousarray(elevation), self._depression_cells(), depression)
         deep = seen & (depression > self.rover.max_step)
         lethal = entangled | (negative == 1) | deep
         passable[lethal] = 0.0
@@ -597,17 +626,68 @@ class TerrainMap:
         cost[hidden] = 1.0
         # an obstacle's top stands above its flanks (or a floor below its walls) by half its height at least: a
         # pocket level with its ring is ground that false alarms shut in, and stays as it was
-        pocket = fill_pockets(passable == 0, pocket_cells(self.rover, self.grid.resolution), features["elevation"],
+        pocket = fill_pockets(passable == 0, pocket_cells(self.rover, self.grid.resolution), elevation,
                               self.rover.max_step / 2.0)
         passable[pocket] = 0.0
         cost[pocket] = 1.0
-        decision.update(passable=passable, cost=cost)
-        layers = {**features, **decision, "negative_obstacle": negative, "depression": depression,
-                  "hidden_obstacle": hidden.astype(np.float64), "pocket": pocket.astype(np.float64)}
-        metadata = {"method": method.describe(), "source": "terrain map", "scans": self.scans,
-                    "points_used": stats.points_used, "seconds": time.perf_counter() - start,
-                    "max_obstacle_height": self.max_obstacle_height}
-        return layers, metadata
+        return {"negative_obstacle": negative, "depression": depression,
+                "hidden_obstacle": hidden.astype(np.float64), "pocket": pocket.astype(np.float64)}
+
+    def update_decision(self, method, changed: tuple[slice, slice],
+                        surface: tuple[np.ndarray, np.ndarray]) -> tuple[tuple[slice, slice], dict[str, np.ndarray]]:
+        """Decide again after a change to the cells ``changed`` (:meth:`take_changes`), for a caller that keeps
+        the decided map: ``surface`` is the caller's (passable, cost) of the first stage over the whole grid
+        (float64, NaN until decided; from :meth:`_surface_decision` or earlier calls), brought up to date here.
+        Returns the box of cells whose decision may have changed and its ``passable``, ``cost`` and
+        ``visibility``, equal to that box of :meth:`decision_layers` of the whole map.
+
+        Why two stages: the method's decision on the features (the costly part) reads a cell's next neighbour,
+        the map's own hazards read the decided cells up to :meth:`_hazard_reach` away. Deciding a window of the
+        whole pipeline needs a margin of the sum of both reaches on each side of the box; keeping the first
+        stage's answers, it is decided on the box with its own small margin, and the second stage on the larger
+        box from the kept answers. Needs a method whose decision is local (``decision_reach`` not None)."""
+        reach = getattr(method, "reach_cells", None)
+        own = reach() if callable(reach) else None
+        if own is None:
+            raise InputError("this cost method decides each cell on the whole map (e.g. minmax or rank "
+                             "normalisation), so it cannot be decided again around a change; decide the whole map")
+        g = self.grid
+        first = _grow(changed, FEATURE_REACH_CELLS + int(own), g.shape)
+        window = _grow(first, FEATURE_REACH_CELLS + int(own), g.shape)
+        _, _, decision = self._cut(*_bounds(window))._surface_decision(method)
+        inner = _inside(first, window)
+        for kept, name in zip(surface, ("passable", "cost"), strict=True):
+            kept[first] = decision[name][inner]
+        hazard = self._hazard_reach()
+        second = _grow(first, hazard, g.shape)
+        window = _grow(second, hazard, g.shape)
+        sub = self._cut(*_bounds(window))
+        stats = sub.stats()
+        shape = stats.count.shape
+        visibility = sub.visibility()
+        passable, cost = surface[0][window].copy(), surface[1][window].copy()
+        sub._map_hazards(np.ascontiguousarray(stats.mean[..., 2]),
+                         np.where(np.isfinite(sub.upper), sub.upper, np.nan).reshape(shape), visibility,
+                         sub.overhead.reshape(shape), stats.count, passable, cost)
+        inner = _inside(second, window)
+        return second, {"passable": passable[inner], "cost": cost[inner], "visibility": visibility[inner]}
+
+
+def _grow(box: tuple[slice, slice], cells: int, shape: tuple[int, int]) -> tuple[slice, slice]:
+    """The (rows, cols) box grown by ``cells`` on every side, clipped to a grid of ``shape``."""
+    rows, cols = box
+    return (slice(max(rows.start - cells, 0), min(rows.stop + cells, shape[0])),
+            slice(max(cols.start - cells, 0), min(cols.stop + cells, shape[1])))
+
+
+def _bounds(box: tuple[slice, slice]) -> tuple[int, int, int, int]:
+    return box[0].start, box[0].stop, box[1].start, box[1].stop
+
+
+def _inside(box: tuple[slice, slice], window: tuple[slice, slice]) -> tuple[slice, slice]:
+    """``box`` as slices of an array that holds ``window``."""
+    return (slice(box[0].start - window[0].start, box[0].stop - window[0].start),
+            slice(box[1].start - window[1].start, box[1].stop - window[1].start))
 
 
 def fill_pockets(lethal: np.ndarray, size: int, elevation: np.ndarray | None = None,
