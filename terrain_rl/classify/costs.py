@@ -172,8 +172,9 @@ class ClassifierCostMethod:
                 labels, rej = classes[np.argmax(p, axis=1)], np.zeros(p.shape[0], dtype=bool)
             proba[valid] = p
             rejected[valid] = rej
-            codes = np.array([_label_code(v) for v in labels], dtype=float)
-            label_code[valid] = codes
+            # one code per distinct label, not per cell: a world map decides thousands of cells a stop
+            distinct, which = np.unique(np.asarray(labels), return_inverse=True)
+            label_code[valid] = np.array([_label_code(v) for v in distinct], dtype=float)[which.ravel()]
         p_lethal = proba[:, self._lethal].sum(axis=1) if self._lethal.any() else np.where(valid, 0.0, np.nan)
         expected = proba @ self._costs
         hazard_class = np.where(valid, (p_lethal >= self.hazard_probability) | rejected, np.nan)
