@@ -556,3 +556,21 @@ def test_cells_a_recentre_brings_in_are_swept_by_the_next_ray_over_them():
     np.testing.assert_array_equal(upper[8, :32], 0.5)  # kept: the ray is higher
     np.testing.assert_array_equal(upper[8, 32:], 1.0)  # brought in by the move, swept by the ray
     assert np.isinf(upper[:8, 32:]).all() and np.isinf(upper[9:, 32:]).all()
+
+
+@pytest.mark.parametrize("cells", [0, 1, 2])
+def test_the_hidden_rest_of_an_obstacle_is_the_unseen_part_of_its_dilation_by_the_square(cells):
+    from scipy import ndimage
+
+    from terrain_rl.mapping._kernels import hidden_kernel
+
+    rng = np.random.default_rng(cells)
+    for _ in range(20):
+        seen = rng.random((23, 31)) < 0.6
+        lethal = rng.random((23, 31)) < 0.15
+        out = np.empty(seen.shape, bool)
+        hidden_kernel(seen, lethal, cells, out)
+        dilated = ndimage.binary_dilation(seen & lethal, structure=np.ones((3, 3), bool), iterations=cells) \
+            if cells else seen & lethal
+        np.testing.assert_array_equal(out, ~seen & dilated)
+        assert cells == 0 or out.any()

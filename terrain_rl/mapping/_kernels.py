@@ -524,6 +524,22 @@ def negative_obstacle_kernel(count, elevation, upper, resolution, tan_slope, max
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def hidden_kernel(seen, lethal, cells, out):
+    """The unseen cells within ``cells`` (Chebyshev distance) of a seen lethal cell: what a binary dilation of
+    ``seen & lethal`` by the 3 × 3 square, ``cells`` times, keeps outside ``seen``."""
+    rows, cols = seen.shape
+    out[:] = False
+    for r in range(rows):
+        for c in range(cols):
+            if not (seen[r, c] and lethal[r, c]):
+                continue
+            for rr in range(max(r - cells, 0), min(r + cells + 1, rows)):
+                for cc in range(max(c - cells, 0), min(c + cells + 1, cols)):
+                    if not seen[rr, cc]:
+                        out[rr, cc] = True
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _side_max(elevation, r, c, dr, dc, radius):
     """The highest known cell along the ray from (r, c) in steps (dr, dc), up to ``radius`` steps; NaN if none."""
     rows, cols = elevation.shape

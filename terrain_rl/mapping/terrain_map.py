@@ -23,7 +23,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from ..costmap import CostMap
 from ..decision import CostMethod, ThresholdBaseline
@@ -38,6 +37,7 @@ from ._kernels import (
     block_max_kernel,
     depression_kernel,
     extend_box_kernel,
+    hidden_kernel,
     image_rays_kernel,
     integrate_kernel,
     merge_cells_kernel,
@@ -619,9 +619,8 @@ class TerrainMap:
         cost[lethal] = 1.0
         # the unseen cells right behind a seen obstacle are most likely the rest of it (a rock's far side): lethal,
         # not unknown, so that a plan does not thread the gap between an obstacle and its own shadow
-        hidden = ~seen & ndimage.binary_dilation(seen & (passable == 0), structure=np.ones((3, 3), bool),
-                                                 iterations=HIDDEN_BACK_CELLS) if HIDDEN_BACK_CELLS else \
-            np.zeros(shape, bool)
+        hidden = np.empty(shape, np.bool_)
+        hidden_kernel(np.ascontiguousarray(seen), np.ascontiguousarray(passable == 0), HIDDEN_BACK_CELLS, hidden)
         passable[hidden] = 0.0
         cost[hidden] = 1.0
         # an obstacle's top stands above its flanks (or a floor below its walls) by half its height at least: a
