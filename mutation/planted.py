@@ -464,6 +464,19 @@ PLANTS = [
           "            for rr in range(max(r - cells, 0), min(r + cells, rows)):", MAPPING),
     Plant("the hidden rest grown from unseen lethal cells too", MAP_KERNELS,
           "            if not (seen[r, c] and lethal[r, c]):", "            if not lethal[r, c]:", MAPPING),
+    Plant("the planner agent does not plan again when it comes within reach of a tentative lethal call",
+          "terrain_rl/envs/baselines.py", "                or near_tentative:", "                or False:",
+          ("tests/test_envs_scan_policy.py",)),
+    Plant("every weak lethal call is tentative, however near", "terrain_rl/envs/baselines.py",
+          "far = np.hypot(xs[cols] - env.x, ys[rows] - env.y) > self.tentative_reach",
+          "far = np.hypot(xs[cols] - env.x, ys[rows] - env.y) >= 0", ("tests/test_envs_scan_policy.py",)),
+    Plant("tentative lethal calls kept lethal", "terrain_rl/envs/baselines.py",
+          "        self._tentative = np.column_stack([xs[cols], ys[rows]])\n"
+          "        passable, cost = cost_map.passable.copy(), cost_map.cost.copy()\n"
+          "        passable[rows, cols], cost[rows, cols] = 1.0, 1.0\n",
+          "        self._tentative = np.column_stack([xs[cols], ys[rows]])\n"
+          "        passable, cost = cost_map.passable.copy(), cost_map.cost.copy()\n"
+          "        cost[rows, cols] = 1.0\n", ("tests/test_envs_scan_policy.py",)),
     Plant("the exported actor leaves the route out of its observation", "terrain_rl/rl/policy.py",
           "        if route is not None:  # the envs' route hint", "        if False:  # the envs' route hint",
           ("tests/test_rl_onnx.py",)),

@@ -311,6 +311,48 @@ def test_the_planner_takes_a_gap_a_little_wider_than_the_rover_rather_than_walk_
     assert clearance >= radius + agent.margin - grid.resolution / 2 and length < 3.6
 
 
+def test_a_weak_lethal_call_far_off_is_planned_through_until_the_rover_comes_within_reach():
+    env, obs, x, y, cos, sin, cx, cy, along, across = _facing_the_centre()
+    count = env.sensed.terrain_map.count.reshape(cx.shape)
+    # a wall 3 m ahead across the way to a goal 5 m ahead, 7 m long: around it is a long walk
+    wall = (np.abs(along - 3.0) < 0.13) & (np.abs(across) < 3.5)
+    env.sensed.passable[:] = 1.0
+    env.sensed.cost[:] = 0.0
+    env.sensed.passable[wall] = 0.0
+    env.sensed.cost[wall] = 1.0
+    env.goal = (x + 5.0 * cos, y + 5.0 * sin)
+
+    def crossings(path):
+        a = (np.asarray(path)[:, 0] - x) * cos + (np.asarray(path)[:, 1] - y) * sin
+        b = (np.asarray(path)[:, 1] - y) * cos - (np.asarray(path)[:, 0] - x) * sin
+        return bool(np.any((np.abs(a - 3.0) < 0.3) & (np.abs(b) < 3.0)))
+
+    def plan(points, **kwargs):
+        count[:] = 20
+        count[wall] = points
+        agent = PlannerAgent(env, "sensed", **kwargs)
+        agent.act(obs)
+        return agent
+
+    weak = plan(3)
+    assert crossings(weak.path) and len(weak._tentative) == int(wall.sum())  # through the weak call, 3 m off
+    assert not crossings(plan(12).path)  # a call on enough points for a plane is a wall
+    assert not crossings(plan(3, tentative_points=0).path)  # turned off
+    assert not crossings(plan(3, tentative_reach=5.0).path)  # all of the wall lies within this reach
+    # driving up to it: once within the reach the agent plans again, and the weak calls within it are a wall
+    env.x, env.y = x + 1.9 * cos, y + 1.9 * sin
+    weak.act(obs)
+    near = wall & (np.hypot(cx - env.x, cy - env.y) <= weak.tentative_reach)
+    assert near.sum() >= 5 and len(weak._tentative) == int((wall & ~near).sum())
+    path = np.asarray(weak.path)
+    gap = np.hypot(path[:, None, 0] - cx[near][None], path[:, None, 1] - cy[near][None]).min()
+    assert gap >= env.cfg.profile.inscribed_radius
+    with pytest.raises(InputError, match="tentative_points"):
+        PlannerAgent(env, "sensed", tentative_points=-1)
+    with pytest.raises(InputError, match="tentative_reach"):
+        PlannerAgent(env, "sensed", tentative_reach=float("nan"))
+
+
 def test_the_physics_rover_never_takes_a_narrow_plan_and_the_grid_rover_does():
     import gymnasium as gym
 

@@ -23,6 +23,7 @@ import numpy as np
 
 from ..costmap import CostMap
 from ..errors import InputError
+from ..features.layers import DEFAULT_MIN_POINTS
 from ..planning import PATH_COST_WEIGHT, Inflation, Planner
 
 MAPS = ("sensed", "oracle")
@@ -30,6 +31,10 @@ MAPS = ("sensed", "oracle")
 FALLBACKS = ("point", "turn")
 #: How much longer than a narrow plan the plan with the full margin may be before the narrow one is taken.
 DETOUR_RATIO = 1.3
+#: A lethal call resting on fewer points than this (the PCA minimum of the map's decision) is tentative while
+#: it lies further than :data:`TENTATIVE_REACH` (m) from the rover: planned through as the dearest ground.
+TENTATIVE_POINTS = DEFAULT_MIN_POINTS
+TENTATIVE_REACH = 1.5
 
 
 class PlannerAgent:
@@ -64,6 +69,16 @@ class PlannerAgent:
             metre of the bumper, ground the guard waits for a stop to decide: guarded there, 6 of 20 validation
             episodes timed out turning back and forth; unguarded, with the stops on demand, all 20 reached the
             goal.
+        tentative_points, tentative_reach: a sensed cell called lethal on fewer than ``tentative_points`` points
+            (too few for its own plane; rock flanks and slopes seen edge-on) that lies more than
+            ``tentative_reach`` m away is planned through as the dearest passable ground, and lethal again once
+            the rover comes within that reach (it plans again there): a weak call far off is not worth a long
+            detour before a nearer look. On 100 validation episodes on demand (success / crashes, cost / oracle):
+            lunar 100 / 0, 1.168 → 100 / 0, 1.125; field 96 / 4, 1.202 → 97 / 3, 1.171; the saliency
+            classifier's maps 99 / 1, 1.146 → 100 / 0, 1.151; one lunar episode's 32 m walk around a rock field
+            shrank to 8 m. A 2 m reach: 1.122 / 1.178 / 1.135 with 1 / 4 / 1 crashes; 3 m gained nothing.
+            Defaults :data:`TENTATIVE_POINTS` and :data:`TENTATIVE_REACH`; 0 points turns it off, as it is on an
+            env whose rover is not ``kinematic`` (not measured on the physics rover).
         fallback: when no plan with the rover's footprint reaches the goal region (every plan may end at the
             nearest cell the rover fits within ``goal_radius`` − half a cell of the goal): ``"point"`` (default)
             plans for a point robot and drives that, straight at the goal if even that fails; ``"turn"`` turns on
@@ -74,7 +89,8 @@ class PlannerAgent:
     def __init__(self, env, map: str = "sensed", lookahead: float = 0.7, margin: float = 0.15,
                  weight: float = PATH_COST_WEIGHT, guard: bool | None = None, cost_scaling_factor: float = 20.0,
                  narrow_margin: float = 0.05, detour_ratio: float | None = None, smooth: bool = True,
-                 fallback: str = "point"):
+                 fallback: str = "point", tentative_points: int | None = None,
+                 tentative_reach: float = TENTATIVE_REACH):
         if map not in MAPS:
             raise InputError(f"map must be one of {MAPS}, got {map!r}")
         if fallback not in FALLBACKS:
@@ -90,6 +106,14 @@ class PlannerAgent:
         if detour_ratio is None:
             detour_ratio = DETOUR_RATIO if getattr(env, "kinematic", True) else math.inf
         self.detour_ratio = float(detour_ratio)
+        if tentative_points is None:
+            tentative_points = TENTATIVE_POINTS if getattr(env, "kinematic", True) else 0
+        if int(tentative_points) != tentative_points or tentative_points < 0:
+            raise InputError(f"tentative_points must be a whole number ≥ 0, got {tentative_points!r}")
+        if not math.isfinite(tentative_reach) or tentative_reach < 0:
+            raise InputError(f"tentative_reach must be a number of metres ≥ 0, got {tentative_reach!r}")
+        self.tentative_points, self.tentative_reach = int(tentative_points), float(tentative_reach)
+        self._tentative = np.zeros((0, 2))  # centres of the cells the current plan took as tentative
         self.guard = guard
         self.smooth = bool(smooth)
         self.path = None
@@ -117,6 +141,7 @@ class PlannerAgent:
                 passable, cost = cost_map.passable.copy(), cost_map.cost.copy()
                 passable[rows, cols], cost[rows, cols] = 1.0, 1.0
                 cost_map = CostMap(cost_map.grid, {"cost": cost, "passable": passable}, cost_map.metadata)
+            cost_map = self._tentative_map(cost_map)
         # with the margin first; a rover already within it (or a sensed map that boxes it in with a false lethal
         # cell) falls back to the plain inscribed radius, then (sensed) to a map where the lethal cells that wall
         # in its start are only the dearest ground, and only then (fallback "point") to a plan without the
@@ -144,6 +169,25 @@ class PlannerAgent:
         else:
             self.path = np.array([goal]) if self.fallback == "point" else np.zeros((0, 2))
 
+    def _tentative_map(self, cost_map: CostMap) -> CostMap:
+        """``cost_map`` with the tentative lethal cells (see ``tentative_points``) made the dearest passable
+        ground; their centres are kept, so the agent plans again once it comes within reach of one."""
+        self._tentative = np.zeros((0, 2))
+        if not self.tentative_points:
+            return cost_map
+        env = self.env
+        count = env.sensed.terrain_map.count.reshape(cost_map.grid.shape)
+        rows, cols = np.nonzero((cost_map.passable == 0) & (count > 0) & (count < self.tentative_points))
+        xs, ys = cost_map.grid.cell_centers()
+        far = np.hypot(xs[cols] - env.x, ys[rows] - env.y) > self.tentative_reach
+        if not far.any():
+            return cost_map
+        rows, cols = rows[far], cols[far]
+        self._tentative = np.column_stack([xs[cols], ys[rows]])
+        passable, cost = cost_map.passable.copy(), cost_map.cost.copy()
+        passable[rows, cols], cost[rows, cols] = 1.0, 1.0
+        return CostMap(cost_map.grid, {"cost": cost, "passable": passable}, cost_map.metadata)
+
     def _start_freed(self, cost_map: CostMap) -> CostMap:
         """``cost_map`` with the lethal cells within the inflated radius of the rover's centre made the dearest
         passable ground: the rover stands beside them already, and a plan must be able to lead it away."""
@@ -159,7 +203,10 @@ class PlannerAgent:
     def act(self, observation=None):
         env = self.env
         scans = -1 if env.sensed is None else env.sensed.scans
-        if self.path is None or env.world is not self._world or (self.map == "sensed" and scans != self._scans):
+        near_tentative = len(self._tentative) and bool(np.any(
+            np.hypot(self._tentative[:, 0] - env.x, self._tentative[:, 1] - env.y) <= self.tentative_reach))
+        if self.path is None or env.world is not self._world or (self.map == "sensed" and scans != self._scans) \
+                or near_tentative:
             self._world, self._scans = env.world, scans
             self._plan()
         if not len(self.path):  # no plan the rover fits: it turns toward the goal until a stop shows a way
@@ -234,6 +281,7 @@ class PlannerAgent:
 
     def reset(self) -> None:
         self.path = None
+        self._tentative = np.zeros((0, 2))
         self._world = None
         self._scans = -1
         self.held = 0
