@@ -1,7 +1,7 @@
 # PPO on TerrainRL/RoverGrid-v1 with the route hint (guidance: route; 8–20 m missions on 32 m lunar and field terrains, scan-on-demand), in the
 # style of RL Baselines3 Zoo. The v0 config's network and PPO settings; the 32 rovers step over 2 worker
 # processes (env_workers), so the LIDAR stops run on both cores.
-# `python experiments/train_seeds.py --config experiments/configs/ppo_rovergrid_v1_route.yaml --seeds 0 1 2 --timesteps 400000`
+# `python experiments/train_seeds.py --config experiments/configs/ppo_rovergrid_v1_route.yaml --seeds 0 1 2 --timesteps 600000`
 TerrainRL/RoverGrid-v1:
   n_envs: 32
   env_workers: 2
