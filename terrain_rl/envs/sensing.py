@@ -203,9 +203,9 @@ class SensedMap:
         return int(len(points))
 
     def _decide(self) -> None:
-        """Decide the map again where the last scans can have changed it: the box around their rays, grown by
-        the reach of the decision (``TerrainMap.decision_reach``); everywhere for a method whose decision is not
-        local. Either way every cell holds what deciding the whole map would give."""
+        """Decide the map again where the last scans can have changed it: around the box of their rays, in two
+        stages from the method's kept answers (``TerrainMap.update_decision``); everywhere for a method whose
+        decision is not local. Either way every cell holds what deciding the whole map would give."""
         changed = self.terrain_map.take_changes()
         if changed is None:
             return

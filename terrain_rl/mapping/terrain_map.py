@@ -525,10 +525,10 @@ class TerrainMap:
         g = self.grid
         r0, r1, _ = (slice(0, g.rows) if rows is None else rows).indices(g.rows)
         c0, c1, _ = (slice(0, g.cols) if cols is None else cols).indices(g.cols)
-        w_r0, w_r1 = max(r0 - reach, 0), min(r1 + reach, g.rows)
-        w_c0, w_c1 = max(c0 - reach, 0), min(c1 + reach, g.cols)
-        layers, metadata = self._cut(w_r0, w_r1, w_c0, w_c1)._decision(method)
-        inner = (slice(r0 - w_r0, r1 - w_r0), slice(c0 - w_c0, c1 - w_c0))
+        box = (slice(r0, r1), slice(c0, c1))
+        window = _grow(box, reach, g.shape)
+        layers, metadata = self._cut(*_bounds(window))._decision(method)
+        inner = _inside(box, window)
         return {name: layer[inner] for name, layer in layers.items()}, metadata
 
     def _cut(self, r0: int, r1: int, c0: int, c1: int) -> TerrainMap:
@@ -645,6 +645,7 @@ class TerrainMap:
         whole pipeline needs a margin of the sum of both reaches on each side of the box; keeping the first
         stage's answers, it is decided on the box with its own small margin, and the second stage on the larger
         box from the kept answers. Needs a method whose decision is local (``decision_reach`` not None)."""
+        method = map_cost_method(self.rover) if method is None else method
         reach = getattr(method, "reach_cells", None)
         own = reach() if callable(reach) else None
         if own is None:
