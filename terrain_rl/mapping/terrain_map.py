@@ -211,18 +211,27 @@ class TerrainMap:
     def decision_reach(self, method: CostMethod | None = None) -> int | None:
         """Cells either side of a cell whose statistics its decision (:meth:`cost_map`) depends on, or None
         when it depends on the whole map (a method without ``reach_cells``, or one that rescales globally)."""
-        method = map_cost_method(self.rover) if method is None else method
-        reach = getattr(method, "reach_cells", None)
-        own = reach() if callable(reach) else None
-        if own is None:
+        decided = self._surface_reach(method)
+        if decided is None:
             return None
-        # the decision reads features (FEATURE_REACH_CELLS) around the method's cells; a shadow's negative
-        # obstacle reads the decided ground within its radius, a depression the heights within its reach, and a
-        # hidden obstacle the lethal cells next to it
-        decided = FEATURE_REACH_CELLS + int(own)
+        # a shadow's negative obstacle reads the decided ground within its radius, a depression the heights within
+        # its reach, and a hidden obstacle the lethal cells next to it
         lethal = HIDDEN_BACK_CELLS + max(decided + self._shadow_radius(), self._depression_cells(), decided)
         # a pocket is judged on the lethal cells around it: its cells and its closing ring lie within its size
         return lethal + pocket_cells(self.rover, self.grid.resolution)
+
+    def _surface_reach(self, method: CostMethod | None) -> int | None:
+        """Cells either side of a cell whose statistics the first stage (:meth:`_surface_decision`) reads: the
+        features' (``FEATURE_REACH_CELLS``) around the method's own; None for a method that decides on the whole
+        map (no ``reach_cells``, or one that rescales globally)."""
+        method = map_cost_method(self.rover) if method is None else method
+        reach = getattr(method, "reach_cells", None)
+        own = reach() if callable(reach) else None
+        return None if own is None else FEATURE_REACH_CELLS + int(own)
+
+    def _upper_bound(self) -> np.ndarray:
+        """The rays' upper bound on each cell's surface, grid-shaped, NaN where no ray passed."""
+        return np.where(np.isfinite(self.upper), self.upper, np.nan).reshape(self.grid.shape)
 
     def _shadow_radius(self) -> int:
         return max(1, min(4, int(math.ceil(SHADOW_REACH / self.grid.resolution))))
@@ -577,7 +586,7 @@ class TerrainMap:
         shape = self.grid.shape
         features["elevation_std"] = np.sqrt(np.clip(stats.covariance[..., 5], 0.0, None))
         features["max_height"] = stats.z_max
-        features["upper_bound"] = np.where(np.isfinite(self.upper), self.upper, np.nan).reshape(shape)
+        features["upper_bound"] = self._upper_bound()
         visibility = self.visibility()
         features["visibility"] = visibility.astype(np.float64)
         features["overhead"] = self.overhead.reshape(shape).astype(np.float64)
@@ -646,14 +655,13 @@ class TerrainMap:
         stage's answers, it is decided on the box with its own small margin, and the second stage on the larger
         box from the kept answers. Needs a method whose decision is local (``decision_reach`` not None)."""
         method = map_cost_method(self.rover) if method is None else method
-        reach = getattr(method, "reach_cells", None)
-        own = reach() if callable(reach) else None
-        if own is None:
+        decided = self._surface_reach(method)
+        if decided is None:
             raise InputError("this cost method decides each cell on the whole map (e.g. minmax or rank "
                              "normalisation), so it cannot be decided again around a change; decide the whole map")
         g = self.grid
-        first = _grow(changed, FEATURE_REACH_CELLS + int(own), g.shape)
-        window = _grow(first, FEATURE_REACH_CELLS + int(own), g.shape)
+        first = _grow(changed, decided, g.shape)
+        window = _grow(first, decided, g.shape)
         _, _, decision = self._cut(*_bounds(window))._surface_decision(method)
         inner = _inside(first, window)
         for kept, name in zip(surface, ("passable", "cost"), strict=True):
@@ -666,8 +674,7 @@ class TerrainMap:
         shape = stats.count.shape
         visibility = sub.visibility()
         passable, cost = surface[0][window].copy(), surface[1][window].copy()
-        sub._map_hazards(np.ascontiguousarray(stats.mean[..., 2]),
-                         np.where(np.isfinite(sub.upper), sub.upper, np.nan).reshape(shape), visibility,
+        sub._map_hazards(np.ascontiguousarray(stats.mean[..., 2]), sub._upper_bound(), visibility,
                          sub.overhead.reshape(shape), stats.count, passable, cost)
         inner = _inside(second, window)
         return second, {"passable": passable[inner], "cost": cost[inner], "visibility": visibility[inner]}
