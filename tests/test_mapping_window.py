@@ -9,7 +9,9 @@ from terrain_rl.decision import ThresholdBaseline
 from terrain_rl.envs.sensing import NEAR_SCAN_PLAN, SensedMap
 from terrain_rl.envs.world import get_world, sample_episode
 from terrain_rl.errors import InputError
+from terrain_rl.grid import GridSpec
 from terrain_rl.mapping import TerrainMap, map_cost_method
+from terrain_rl.rover import K10
 from terrain_rl.sim.lidar import SimulatedLidar
 
 STATS = ("count", "mean", "m2", "z_min", "z_max", "upper", "overhead", "overhang")
@@ -151,3 +153,61 @@ def test_the_sensed_map_decided_again_after_each_small_change_equals_the_whole_m
         np.testing.assert_array_equal(sensed.visibility, visibility)
         changes += int(np.count_nonzero(np.nan_to_num(before, nan=-1) != np.nan_to_num(passable, nan=-1)) > 1)
     assert changes > 40  # most changes moved more than their own cell's decision
+
+
+CHAIN_RES = 0.25
+
+
+def _cell_points(r, c, z, n=3):
+    """n × n survey points on a lattice inside cell (r, c) of a 0.25 m grid at the origin, at heights z."""
+    u = (np.arange(n) + 0.5) / n * CHAIN_RES
+    xx, yy = np.meshgrid(u, u)
+    x, y = c * CHAIN_RES + xx.ravel(), r * CHAIN_RES + yy.ravel()
+    return np.column_stack([x, y, np.broadcast_to(np.asarray(z, float), x.shape)])
+
+
+def _chain_scene(post: float) -> TerrainMap:
+    """Flat ground with the second stage's longest chain, 9 cells end to end along row 15: a post at column 10
+    (``post`` m high) is the high side that makes the slightly low cell (15, 14) a depression (the cells either
+    side of it are read 4 cells out); that cell lethal, the unseen cell behind it (15, 15) is its hidden side;
+    that closes the last gap in a ring of rough cells around a 4 × 4 plateau 7 cm high (columns 16–19), which
+    is then a pocket. Its far column lies 9 cells from the post."""
+    unseen = {(14, 15), (15, 15), (16, 15)}  # the ring's cells by the gap: lethal as the rough ring's hidden sides
+    ring = {(r, c) for r in range(13, 19) for c in range(15, 21) if r in (13, 18) or c in (15, 20)} - unseen
+    plateau = {(r, c) for r in range(14, 18) for c in range(16, 20)}
+    rough = np.tile([0.08, -0.08], 8)  # level on average, lethal by its roughness, below any step
+    cells = []
+    for r in range(30):
+        for c in range(60):
+            if (r, c) in unseen:
+                continue
+            z = (rough if (r, c) in ring else 0.07 if (r, c) in plateau else -0.05 if (r, c) == (15, 14)
+                 else post if (r, c) == (15, 10) else 0.0)
+            cells.append(_cell_points(r, c, z, 4 if (r, c) in ring else 3))
+    tmap = TerrainMap(GridSpec(origin=(0.0, 0.0), resolution=CHAIN_RES, shape=(30, 60)), K10)
+    tmap.integrate_survey(np.concatenate(cells))
+    return tmap
+
+
+def test_the_second_stages_longest_chain_is_decided_in_full_wherever_the_change_lies():
+    # a cell's second-stage decision can hang on a cell 9 away (depression 4 + hidden side 1 + pocket 4): the
+    # window decided after a change must reach that far past the box it returns, wherever the change lies
+    method = map_cost_method(K10)
+    plateau = (slice(14, 18), slice(16, 20))
+    for post, pocket in ((0.3, 1.0), (0.0, 0.0)):  # without the post there is no depression, so no pocket
+        layers, _ = _chain_scene(post).decision_layers(method)
+        assert (layers["pocket"][plateau] == pocket).all()
+        assert layers["passable"][15, 14] == (0.0 if post else 1.0)
+    tmap = _chain_scene(0.3)
+    _, _, first = tmap._surface_decision(method)
+    reached = 0
+    for col in range(20, 56):  # a few ground points added in one cell of row 15, 1 to 36 cells past the plateau
+        changed = tmap.copy()
+        surface = (first["passable"].copy(), first["cost"].copy())
+        changed.take_changes()
+        changed.integrate_survey(_cell_points(15, col, 0.0, 2))
+        box, update = changed.update_decision(method, changed.take_changes(), surface)
+        whole, _ = changed.decision_layers(method)
+        np.testing.assert_array_equal(update["passable"], whole["passable"][box], err_msg=f"change at column {col}")
+        reached += box[1].start <= 19
+    assert 0 < reached < 36  # the plateau both inside and outside the returned box
