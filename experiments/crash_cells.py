@@ -6,8 +6,9 @@ rover's inscribed radius and what its own sensed map held them to be at that mom
 
 Each episode is the evaluation's (terrain ``seeds[k % len]``, ``reset(seed=k)``, the deterministic policy, through
 :class:`~terrain_rl.envs.shield.ArcShield` with ``--shield``). For a crash, every ground-truth lethal cell whose
-centre lies within the inscribed radius of the rover's final centre is looked up in the sensed map: unknown (no
-scan decided it), passable (the map missed it) or lethal (the map had it; the rover drove in anyway). A crash is
+centre lies within the inscribed radius of the centre of the terrain cell the rover ended in (what the crash rule
+measures) is looked up in the sensed map: unknown (no scan decided it), passable (the map missed it) or lethal (the
+map had it; the rover drove in anyway). A crash is
 "missed" if every hit cell was passable or unknown, "seen" if every one was lethal, "part seen" otherwise. The map
 does not change on the crash's step (it changes only at a stop), so this is the map the last action was chosen on.
 """
@@ -22,12 +23,16 @@ import numpy as np
 
 
 def hit_cells(env) -> tuple[np.ndarray, np.ndarray]:
-    """(classes, sensed passable) of the ground-truth lethal cells within the inscribed radius of the rover."""
+    """(classes, sensed passable) of the ground-truth lethal cells within the inscribed radius of the centre of
+    the terrain cell the rover stands in: the crash rule's own measure (``World.blocked``), which the rover's
+    exact position, up to half a cell from that centre, can miss."""
     world = env.world
     _, lethal = world.terrain.hazards(world.profile)
     rows, cols = np.nonzero(lethal)
     x, y = world.fine.cell_to_world(rows, cols)
-    near = np.hypot(x - env.x, y - env.y) <= world.profile.inscribed_radius
+    row, col, _ = world.fine.world_to_cell(env.x, env.y)
+    cx, cy = world.fine.cell_to_world(row, col)
+    near = np.hypot(x - cx, y - cy) <= world.profile.inscribed_radius + 1e-9
     r, c, inside = env.sensed.grid.world_to_cell(x[near], y[near])
     return world.terrain.classes[rows[near], cols[near]], np.where(inside, env.sensed.passable[r, c], np.nan)
 
