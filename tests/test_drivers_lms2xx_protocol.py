@@ -95,3 +95,37 @@ def test_a_b0_too_short_names_how_many_values_it_carries():
 def test_an_oversized_frame_is_refused_with_its_size():
     with pytest.raises(InputError, match="telegram of 813 bytes"):
         P.build_telegram(b"\x30" * 807)
+
+
+@pytest.mark.parametrize("partial, interlaced", [(0, False), (1, False), (2, True), (3, True), (3, False)])
+def test_word_a_carries_the_partial_scan_number_and_the_interlaced_bit(partial, interlaced):
+    # fact sheet, B0: word A bits 0–9 N, bits 11–12 the partial-scan number, bit 13 partial/interlaced, 14–15 units
+    word_a = 3 | (partial << 11) | (int(interlaced) << 13) | (1 << 14)
+    scan = P.parse_b0(P.parse_telegram(_b0(struct.pack("<H", word_a) + struct.pack("<3H", 1000, 2500, 123))))
+    assert (scan.partial, scan.interlaced, scan.units, len(scan)) == (partial, interlaced, "mm", 3)
+    np.testing.assert_allclose(scan.ranges, [1.0, 2.5, 0.123], rtol=0, atol=1e-12)
+
+
+def test_a_b0_reply_of_word_a_alone_is_an_empty_scan_and_a_zero_status_is_kept():
+    scan = P.parse_b0(P.parse_telegram(_b0(struct.pack("<H", 1 << 14), status=0x00)))
+    assert len(scan) == 0 and scan.units == "mm" and scan.status == 0 and scan.extra == b""
+    with pytest.raises(P.LMSProtocolError, match="word A"):
+        P.parse_b0(P.parse_telegram(_b0(b"\x00")))
+
+
+def test_the_fast_crc_equals_the_reference_past_the_end_of_its_table():
+    # frames up to the table's reach use the table, longer ones the shift-by-shift reference: both agree
+    rows = P._crc_tables().shape[0]
+    data = np.random.default_rng(0).integers(0, 256, rows + 12, dtype=np.uint8).tobytes()
+    for n in range(rows - 12, rows + 12):
+        assert P.crc16(data[:n]) == P.crc16_reference(data[:n]), n
+
+
+def test_a_frame_too_short_to_hold_a_command_or_starting_wrong_is_refused_by_what_it_holds():
+    head = bytes([P.STX, 0x00]) + struct.pack("<H", 0)  # no command byte: six bytes with a good CRC
+    with pytest.raises(P.LMSProtocolError, match=r"too short \(6 bytes; at least 7\)"):
+        P.parse_telegram(head + struct.pack("<H", P.crc16(head)))
+    with pytest.raises(P.LMSProtocolError, match="starts with 55, not STX"):
+        P.parse_telegram(b"\x55\x00\x01\x00\x31\x15\x12")
+    with pytest.raises(P.LMSProtocolError, match="says 1 payload bytes but the frame has 2"):
+        P.parse_telegram(b"\x02\x00\x01\x00\x31\x00\x15\x12")

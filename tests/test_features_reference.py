@@ -240,6 +240,16 @@ def test_fill_holes_never_extrapolates_past_the_first_or_last_known_cell():
     assert np.isnan(filled).sum() == 11 and not mask.any()
 
 
+def test_a_gap_closed_on_both_sides_fills_only_its_own_cells_whatever_lies_at_the_lines_other_end():
+    # a row (and, transposed, a column) with an open gap first, then a closed one, and a known cell at its far end:
+    # the closed gap is interpolated, the open one stays unknown however the line ends
+    line = np.array([[nan, nan, 1.0, nan, 3.0, 9.0]])
+    for values in (line, line.T):
+        filled, mask = fill_holes(values)
+        np.testing.assert_array_equal(filled.ravel(), [nan, nan, 1.0, 2.0, 3.0, 9.0])
+        np.testing.assert_array_equal(mask.ravel(), [False, False, False, True, False, False])
+
+
 def test_grid_covering_ignores_points_with_any_non_finite_coordinate():
     cloud = np.array([[0.0, 0.0, 0.0], [2.0, 1.0, 0.0], [50.0, 60.0, nan], [nan, 70.0, 0.0], [80.0, nan, 0.0]])
     grid = GridSpec.covering(cloud, resolution=0.5)
