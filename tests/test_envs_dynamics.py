@@ -273,3 +273,27 @@ def test_the_dynamics_kernel_on_a_hand_worked_grid():
     np.testing.assert_array_equal(reached, [0, 0, 0, 1])
     # progress · 1.5 − 0.7 · 5 · mean cost · ds − 0.05, then −12 on a crash or leaving the map, +9 at the goal
     np.testing.assert_allclose(reward, [0.23125, -12.25625, -12.8, 8.3875], rtol=0, atol=1e-12)
+
+
+def test_the_dynamics_kernel_leaves_the_map_on_every_side_and_keeps_the_heading_in_one_turn():
+    # The hand-worked 4 × 6 grid above: E drives north out through the top edge (row 4 of 4) at its second sample,
+    # F west out through the left edge (column −1) at its first; G turns on the spot from 3.0 rad past π, and its
+    # heading comes back as the same direction within (−π, π].
+    grid = GridSpec((2.0, -3.0), 0.5, (4, 6))
+    cost = np.full((4, 6), 0.25, np.float32)
+    blocked = np.zeros((4, 6), bool)
+    weights = np.array([1.5, 0.7, 5.0, 0.05, 12.0, 9.0, 0.5])
+    goal = np.array([[3.25, 5.0], [0.0, -2.75], [4.75, -2.25]])
+    state = np.array([[3.25, -1.25, np.pi / 2, 0.0], [2.1, -2.75, np.pi, 0.0], [3.25, -2.25, 3.0, 0.0]])
+    state[:, 3] = np.hypot(goal[:, 0] - state[:, 0], goal[:, 1] - state[:, 1])
+    out = np.zeros((3, 6))
+    step_kernel(state, np.array([[0.9, 0.0], [0.9, 0.0], [0.0, 1.0]]), goal, np.tile(blocked.ravel(), (3, 1)),
+                np.tile(cost.ravel(), (3, 1)), grid_parameters(grid), 0.5, weights, out)
+    ds, mean_cost, _, crashed, off_map, reached = out.T
+    np.testing.assert_array_equal(off_map, [1, 1, 0])
+    np.testing.assert_array_equal(crashed, [0, 0, 0])
+    np.testing.assert_allclose(ds, [0.30, 0.15, 0.0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(mean_cost, [(0.25 + 1.0) / 2, 1.0, 0.25], rtol=0, atol=1e-7)
+    np.testing.assert_allclose(state[:2, :2], [[3.25, -0.95], [1.95, -2.75]], rtol=0, atol=1e-12)
+    assert state[2, 2] == pytest.approx(3.5 - 2 * np.pi, abs=1e-12) and -np.pi < state[2, 2] <= np.pi
+    np.testing.assert_allclose(state[2, :2], [3.25, -2.25], rtol=0, atol=1e-12)
