@@ -26,9 +26,11 @@ def add_parser(subparsers) -> None:
     p.add_argument("--table", default=None, help="write the Markdown table here")
     p.add_argument("--figure", default=None, help="write the trajectory figure (PNG) here")
     p.add_argument("--json", default=None, help="write the per-episode results as JSON here")
-    p.add_argument("--scan-policy", choices=("schedule", "on_demand"), default=None,
-                   help="when the rover stops to scan: on a schedule (the config's scan_every / scan_distance) "
-                        "or on demand, whenever the ground ahead is undecided (default: the config's)")
+    p.add_argument("--scan-policy", choices=("schedule", "on_demand", "learned"), default=None,
+                   help="when the rover stops to scan: on a schedule (the config's scan_every / scan_distance), "
+                        "on demand, whenever the ground ahead is undecided, or learned, where the policy takes its "
+                        "stop action (a policy trained so; the planners stop where on demand would) (default: the "
+                        "config's)")
     p.add_argument("--cost-method", default=None, metavar="NAME|MODEL.npz",
                    help="the sensed map's decision: thresholds, saliency (the shipped cell classifier) or a saved "
                         "cell model (default: the config's, else thresholds)")

@@ -20,7 +20,7 @@ from .shield import SHIELD_MARGIN, ArcShield, check_shieldable
 from .world import World, get_world, preset_for, resolve_seeds, sample_episode
 
 SENSING = ("lidar", "oracle")
-SCAN_POLICIES = ("schedule", "on_demand")
+SCAN_POLICIES = ("schedule", "on_demand", "learned")
 #: With ``scan_policy="on_demand"``, a new stop needs the rover to have moved (m) or turned (rad) since the last:
 #: a scan from the same pose sees nothing new.
 RESCAN_MOVE, RESCAN_TURN = 0.05, 0.15
@@ -93,6 +93,8 @@ class RoverConfig:
                                  f"fov_deg, resolution_deg, interlaced, units): {exc}") from None
         check_cost_method(self.cost_method)
         self._validate_shield()
+        if self.scan_policy == "learned":
+            check_learned_scans(self.action_type, self.sensing)
         if self.scan_plan is not None and not isinstance(self.scan_plan, ScanPlan):
             raise InputError(f"scan_plan must be a ScanPlan or a mapping of its fields, "
                              f"got {type(self.scan_plan).__name__}")
@@ -126,12 +128,32 @@ class RoverConfig:
                 "map_resolution": float(self.map_resolution), "profile": self.profile}
 
 
+def check_learned_scans(action_type: str, sensing: str) -> None:
+    """Refuse an env a learned stop cannot act in: the stop is one more discrete action, and it scans."""
+    if action_type != "arcs":
+        raise InputError(f"scan_policy='learned' adds a 'stop and scan' action after the arcs; action_type is "
+                         f"{action_type!r}: make the env with action_type='arcs'")
+    if sensing != "lidar":
+        raise InputError("scan_policy='learned' lets the policy choose its LIDAR stops; with sensing='oracle' there "
+                         "are none: make the env with sensing='lidar'")
+
+
 def arc_table(profile: RoverProfile) -> np.ndarray:
     """The discrete arc set, (9, 2) of (v, ω): seven curvatures at full speed and two turns on the spot."""
     w = profile.max_turn_rate
     arcs = [(profile.max_speed, k * w) for k in np.linspace(-1.0, 1.0, 7)]
     arcs += [(0.0, -w), (0.0, w)]
     return np.array(arcs, dtype=np.float64)
+
+
+def scan_action(cfg: RoverConfig) -> int | None:
+    """The index of the "stop and scan" action (``scan_policy="learned"``: the one after the arcs), else None."""
+    return len(arc_table(cfg.profile)) if cfg.scan_policy == "learned" else None
+
+
+def action_count(cfg: RoverConfig) -> int:
+    """How many discrete actions an arcs env takes: its arcs, and the stop of ``scan_policy="learned"``."""
+    return len(arc_table(cfg.profile)) + (cfg.scan_policy == "learned")
 
 
 def make_spaces(cfg: RoverConfig):
@@ -145,7 +167,7 @@ def make_spaces(cfg: RoverConfig):
         keys["route"] = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
     observation = spaces.Dict(keys)
     if cfg.action_type == "arcs":
-        action = spaces.Discrete(len(arc_table(cfg.profile)))
+        action = spaces.Discrete(action_count(cfg))
     else:
         action = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
     return observation, action
@@ -180,19 +202,29 @@ def pinned_start_goal(world: World, options: dict) -> tuple[tuple, tuple] | None
 
 
 def scan_plan_for(cfg: RoverConfig) -> ScanPlan | None:
-    """The scan plan of a stop: the config's, else the near plan for on-demand stops (None: the default)."""
-    if cfg.scan_plan is None and cfg.scan_policy == "on_demand":
+    """The scan plan of a stop: the config's, else the near plan for on-demand and learned stops (None: the
+    default)."""
+    if cfg.scan_plan is None and cfg.scan_policy in ("on_demand", "learned"):
         return NEAR_SCAN_PLAN
     return cfg.scan_plan
 
 
-def scan_due(cfg: RoverConfig, sensed: SensedMap, pose, scan_pose, since_steps: int, since_m: float) -> bool:
+def scan_due(cfg: RoverConfig, sensed: SensedMap, pose, scan_pose, since_steps: int, since_m: float,
+             requested: bool = False) -> bool:
     """Whether a rover at ``pose`` (x, y, yaw) stops to scan: every ``scan_every`` steps or ``scan_distance`` m
-    (``"schedule"``), or (``"on_demand"``) when undecided cells lie in the corridor its front would sweep over
-    the next ``lookahead`` m (from its bumper, a rover width wide: ground the scanner sees), and it has moved or
-    turned since its last stop at ``scan_pose``."""
+    (``"schedule"``), when the ground ahead is undecided (``"on_demand"``: :func:`undecided_ahead`), or when the
+    policy took the stop action this step (``"learned"``: ``requested``)."""
     if cfg.scan_policy == "schedule":
         return since_steps >= cfg.scan_every or since_m >= cfg.scan_distance
+    if cfg.scan_policy == "learned":
+        return bool(requested)
+    return undecided_ahead(cfg, sensed, pose, scan_pose)
+
+
+def undecided_ahead(cfg: RoverConfig, sensed: SensedMap, pose, scan_pose) -> bool:
+    """The on-demand rule: undecided cells lie in the corridor the rover's front would sweep over the next
+    ``lookahead`` m (from its bumper, a rover width wide: ground the scanner sees), and it has moved or turned
+    since its last stop at ``scan_pose``."""
     x, y, yaw = pose
     moved = math.hypot(x - scan_pose[0], y - scan_pose[1]) >= RESCAN_MOVE
     turned = abs(math.remainder(yaw - scan_pose[2], 2 * math.pi)) >= RESCAN_TURN
@@ -243,6 +275,8 @@ class RoverEnvBase(gym.Env):
         self.shield = (ArcShield(self.cfg.profile, self.arcs, self.cfg.dt, self.cfg.shield_margin)
                        if self.cfg.shield else None)
         self.shielded_steps = 0
+        self.scan_action = scan_action(self.cfg)
+        self._scan_requested = False
 
     # --- episode set-up
     def _setup_world(self, seed_value: int) -> None:
@@ -283,6 +317,7 @@ class RoverEnvBase(gym.Env):
         self.since_scan_steps = 0
         self.since_scan_m = 0.0
         self.shielded_steps = 0
+        self._scan_requested = False
         self.status = "running"
         self._distance = math.hypot(goal[0] - self.x, goal[1] - self.y)
         self._sense(force=True)
@@ -316,12 +351,18 @@ class RoverEnvBase(gym.Env):
         self._scan_pose = (self.x, self.y, self.yaw)
         self.since_scan_steps = 0
         self.since_scan_m = 0.0
+        self._scan_requested = False
         self._replan()
         return True
 
+    @property
+    def scan_pose(self) -> tuple:
+        """(x, y, yaw) of the rover's last LIDAR stop (NaN before the first)."""
+        return self._scan_pose
+
     def _scan_due(self) -> bool:
         return scan_due(self.cfg, self.sensed, (self.x, self.y, self.yaw), self._scan_pose, self.since_scan_steps,
-                        self.since_scan_m)
+                        self.since_scan_m, self._scan_requested)
 
     # --- observation, reward, termination
     def _observation(self) -> dict:
@@ -337,12 +378,16 @@ class RoverEnvBase(gym.Env):
         return observation
 
     def _command(self, action) -> tuple[float, float]:
-        """(v, ω) of an action: arcs index the table; continuous maps [−1, 1]² to [0, v_max] × [−ω_max, ω_max]."""
+        """(v, ω) of an action: arcs index the table; continuous maps [−1, 1]² to [0, v_max] × [−ω_max, ω_max].
+        The stop of ``scan_policy="learned"`` stands still for the step and asks for a scan at its end."""
         p = self.cfg.profile
         if self.cfg.action_type == "arcs":
             a = int(np.asarray(action).reshape(-1)[0]) if np.ndim(action) else int(action)
-            if not 0 <= a < len(self.arcs):
-                raise InputError(f"arc index must be in 0 … {len(self.arcs) - 1}, got {a}")
+            if not 0 <= a < self.action_space.n:
+                raise InputError(f"arc index must be in 0 … {self.action_space.n - 1}, got {a}")
+            if a == self.scan_action:
+                self._scan_requested = True
+                return 0.0, 0.0
             if self.shield is not None:
                 safe = self.shield.filter_env(self, a)
                 self.shielded_steps += safe != a

@@ -8,7 +8,8 @@ footprint) and follows the path with pure pursuit, emitting the env's own action
   ``scan_policy="on_demand"`` it never drives into that ground: before a step that would bring an undecided
   cell within the rover's inscribed radius (where a hazard would be a crash) it turns on the spot instead,
   toward the path, so that the next stop sees the ground first, and plans around what a stop beside it could
-  not decide;
+  not decide. With ``scan_policy="learned"`` it takes the env's stop action wherever the on-demand rule would
+  have stopped, and is guarded as on demand;
 * ``map="oracle"``: plans once on the ground truth at its full resolution.
 
 The inscribed radius is widened by ``margin`` so that pure pursuit, which cuts corners, keeps clear of the
@@ -25,6 +26,7 @@ from ..costmap import CostMap
 from ..errors import InputError
 from ..features.layers import DEFAULT_MIN_POINTS
 from ..planning import PATH_COST_WEIGHT, Inflation, Planner
+from .base import undecided_ahead
 
 MAPS = ("sensed", "oracle")
 #: What the agent does when no plan fits the rover: plan for a point and drive it, or turn on the spot.
@@ -62,9 +64,10 @@ class PlannerAgent:
             1.076 × the oracle's cost; the sensed one 1.137 → 1.151 over its successes (one more episode reached
             its goal, the long way), the same 3 crashes.
         guard: turn on the spot rather than bring undecided ground within the crash radius (``map="sensed"``);
-            default: when the env stops on demand (``scan_policy="on_demand"``), whose stops then decide that
-            ground, and its rover is ``kinematic``. On v0's fixed schedule the scanner sees nothing closer than
-            1.2 m, so a guarded rover would not set off; there it plans and drives optimistically, as before. The
+            default: when the env stops on demand (``scan_policy="on_demand"``, or ``"learned"``, where the agent
+            asks for those stops itself), whose stops then decide that ground, and its rover is ``kinematic``. On
+            v0's fixed schedule the scanner sees nothing closer than 1.2 m, so a guarded rover would not set off;
+            there it plans and drives optimistically, as before. The
             physics rover's scanner rides at the chassis' front face, so a stop sees nothing within about half a
             metre of the bumper, ground the guard waits for a stop to decide: guarded there, 6 of 20 validation
             episodes timed out turning back and forth; unguarded, with the stops on demand, all 20 reached the
@@ -209,6 +212,9 @@ class PlannerAgent:
                 or near_tentative:
             self._world, self._scans = env.world, scans
             self._plan()
+        if self.map == "sensed" and env.sensed is not None and getattr(env, "scan_action", None) is not None \
+                and undecided_ahead(env.cfg, env.sensed, (env.x, env.y, env.yaw), env.scan_pose):
+            return env.scan_action  # the stop the on-demand rule would make here, asked for
         if not len(self.path):  # no plan the rover fits: it turns toward the goal until a stop shows a way
             return self._turn(self._bearing(env.goal))
         bearing = self._bearing(self._target())
@@ -231,7 +237,7 @@ class PlannerAgent:
         """Does the agent hold rather than bring undecided ground within its crash radius (see ``guard``)?"""
         if self.guard is not None:
             return bool(self.guard)
-        return self.env.cfg.scan_policy == "on_demand" and self.env.kinematic
+        return self.env.cfg.scan_policy in ("on_demand", "learned") and self.env.kinematic
 
     def _bearing(self, point) -> float:
         """The angle (rad, −π … π) from the rover's heading to ``point``."""

@@ -23,7 +23,9 @@ class RoverGridEnv(RoverEnvBase):
     ## Action space
     ``action_type="continuous"`` (default): ``Box(-1, 1, (2,), float32)``, speed (−1 → 0, 1 → ``max_speed``)
     and turn rate (±1 → ±``max_turn_rate``). ``action_type="arcs"``: ``Discrete(9)``, seven arcs at full speed
-    with turn rates −1 … 1 × ``max_turn_rate`` and two turns on the spot. Each action holds for ``dt`` s.
+    with turn rates −1 … 1 × ``max_turn_rate`` and two turns on the spot. Each action holds for ``dt`` s. With
+    ``scan_policy="learned"`` (arcs only): ``Discrete(10)``, action 9 the stop: the rover stands still for the step
+    and takes a LIDAR scan at its end, and no other stop is made after the reset's.
 
     ## Observation space
     ``Dict``:
@@ -59,7 +61,10 @@ class RoverGridEnv(RoverEnvBase):
     ``terrain_seeds`` ("train", "heldout" or a list of ints), ``preset`` ("lunar", "field", "office"),
     ``size_m`` (16), ``resolution`` (0.125 m ground truth), ``map_resolution`` (0.25 m), ``crop_size`` (32),
     ``crop_back`` (8), ``sensing`` ("lidar" or "oracle"), ``scan_every`` (8), ``scan_distance`` (2 m),
-    ``scan_plan`` (a :class:`~terrain_rl.rangeimage.ScanPlan`; default ``envs.sensing.ENV_SCAN_PLAN``),
+    ``scan_policy`` ("schedule"; "on_demand": a stop whenever the ground ahead is undecided, see v1; "learned":
+    only where the policy takes the stop action), ``lookahead`` (1.5 m, the on-demand corridor), ``scan_plan`` (a
+    :class:`~terrain_rl.rangeimage.ScanPlan`; default ``envs.sensing.ENV_SCAN_PLAN``, on demand or learned
+    ``NEAR_SCAN_PLAN``),
     ``cost_method`` (the sensed map's decision: "thresholds", the world map's default; "saliency", the shipped
     cell classifier, or the path of a saved cell model ``.npz``, either keeping the world map's step and slope
     limits lethal whatever it says; or a cost method object, used as it is), ``action_type``,
@@ -152,7 +157,9 @@ class RoverGridV1Env(RoverGridEnv):
     * v1 (this): the task above. A v0 policy runs here unchanged (same spaces); its figures are not v0's.
       ``guidance="route"`` (2026-12-24) adds the route hint to the observation; the default, ``"none"``,
       leaves v1's spaces, dynamics and figures as they were, so no new version. ``shield=True`` (2026-12-25)
-      drives every arc through the arc shield; the default, False, leaves v1 as it was.
+      drives every arc through the arc shield; the default, False, leaves v1 as it was. ``scan_policy="learned"``
+      (2026-12-25) makes the stops an action of the policy (action 9, the rover standing still for a step)
+      instead of the on-demand rule; the default stays ``"on_demand"``.
     * v0: missions of 4 … 7 m on 16 m lunar terrains, a scan every 8 steps or 2 m. Kept unchanged so that
       published v0 figures reproduce.
     """

@@ -60,6 +60,9 @@ class RoverMujocoConfig(RoverConfig):
         self.dt = ticks / CONTROL_HZ
         if self.max_steps is None:
             self.max_steps = int(round(EPISODE_SECONDS * CONTROL_HZ / ticks))
+        if self.scan_policy == "learned":
+            raise InputError("the physics rover stops on its schedule (its nodding lines) or on demand; "
+                             "scan_policy='learned' is a RoverGrid option: use 'schedule' or 'on_demand'")
         super().validate()
 
     @property

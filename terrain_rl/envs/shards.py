@@ -25,7 +25,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..errors import InputError, TerrainRLError
-from .base import arc_table
+from .base import action_count
 from .vector import checked_actions, rover_options
 
 #: Seconds a worker may take for one reset or step before the env gives up on it (a reset may build worlds).
@@ -122,7 +122,7 @@ class ShardedVectorEnv(VectorEnv):
             self._stop()
             raise
         self.single_observation_space, self.single_action_space, self.cfg = answers[0]
-        self._arcs = len(arc_table(self.cfg.profile))
+        self._arcs = action_count(self.cfg)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
 

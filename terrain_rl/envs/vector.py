@@ -26,9 +26,11 @@ from .base import (
     GOAL_SCALE,
     RoverConfig,
     RoverConfigV1,
+    action_count,
     arc_table,
     make_spaces,
     pinned_start_goal,
+    scan_action,
     scan_due,
     scan_plan_for,
 )
@@ -129,6 +131,10 @@ class RoverGridVectorEnv(VectorEnv):
         self.terrain_seed = np.zeros(n, dtype=np.int64)
         self.scans = np.zeros(n, dtype=np.int64)
         self.shielded = np.zeros(n, dtype=np.int64)
+        self.scan_action = scan_action(self.cfg)
+        self.scan_requested = np.zeros(n, dtype=bool)
+        # the stop of scan_policy="learned" drives as a last row of the arc table: standing still
+        self._drive = np.vstack([self.arcs, np.zeros((1, 2))]) if self.scan_action is not None else self.arcs
         self.shield = (ArcShield(self.cfg.profile, self.arcs, self.cfg.dt, self.cfg.shield_margin)
                        if self.cfg.shield else None)
         self._weights = dynamics.reward_weights(self.cfg, PATH_COST_WEIGHT)
@@ -177,6 +183,7 @@ class RoverGridVectorEnv(VectorEnv):
         draws are those of the stops taken one by one), then each fused into its own map."""
         self.since_steps[rovers] = 0
         self.since_m[rovers] = 0.0
+        self.scan_requested[rovers] = False
         sensing = [i for i in rovers if self.sensed[i] is not None]
         if not sensing:
             return
@@ -223,18 +230,21 @@ class RoverGridVectorEnv(VectorEnv):
 
     def _commands(self, actions) -> tuple[np.ndarray, np.ndarray]:
         p = self.cfg.profile
-        a = checked_actions(self.cfg, self.num_envs, actions, len(self.arcs))
+        a = checked_actions(self.cfg, self.num_envs, actions, action_count(self.cfg))
         if self.cfg.action_type == "arcs":
+            if self.scan_action is not None:
+                self.scan_requested |= a == self.scan_action
             if self.shield is not None:
                 a = self._shielded(a)
-            return self.arcs[a, 0], self.arcs[a, 1]
+            return self._drive[a, 0], self._drive[a, 1]
         return (a[:, 0] + 1.0) * 0.5 * p.max_speed, a[:, 1] * p.max_turn_rate
 
     def _shielded(self, arcs: np.ndarray) -> np.ndarray:
-        """Each rover's arc through the shield on its own sensed map (``shield=True``)."""
-        safe = np.array([self.shield.filter(arc, m.passable, m.grid, x, y, yaw) for arc, m, x, y, yaw
-                         in zip(arcs.tolist(), self.sensed, self.x.tolist(), self.y.tolist(), self.yaw.tolist(),
-                                strict=True)], dtype=np.intp)
+        """Each rover's arc through the shield on its own sensed map (``shield=True``); a stop stands still, so it
+        is safe as it is."""
+        safe = np.array([arc if arc == self.scan_action else self.shield.filter(arc, m.passable, m.grid, x, y, yaw)
+                         for arc, m, x, y, yaw in zip(arcs.tolist(), self.sensed, self.x.tolist(), self.y.tolist(),
+                                                      self.yaw.tolist(), strict=True)], dtype=np.intp)
         self.shielded += safe != arcs
         return safe
 
@@ -269,6 +279,8 @@ class RoverGridVectorEnv(VectorEnv):
         # as the single env: a truncated episode's last observation still gets its due scan
         if cfg.scan_policy == "schedule":
             due = ~terminated & ((self.since_steps >= cfg.scan_every) | (self.since_m >= cfg.scan_distance))
+        elif cfg.scan_policy == "learned":
+            due = ~terminated & self.scan_requested
         else:
             due = np.array([not terminated[i] and self.sensed[i] is not None and scan_due(
                 cfg, self.sensed[i], (float(self.x[i]), float(self.y[i]), float(self.yaw[i])), self.scan_pose[i],
