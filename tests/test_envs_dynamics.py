@@ -297,3 +297,25 @@ def test_the_dynamics_kernel_leaves_the_map_on_every_side_and_keeps_the_heading_
     np.testing.assert_allclose(state[:2, :2], [[3.25, -0.95], [1.95, -2.75]], rtol=0, atol=1e-12)
     assert state[2, 2] == pytest.approx(3.5 - 2 * np.pi, abs=1e-12) and -np.pi < state[2, 2] <= np.pi
     np.testing.assert_allclose(state[2, :2], [3.25, -2.25], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("batched", [False, True], ids=["single", "vector"])
+def test_the_schedule_stops_at_exactly_its_distance_and_its_step_count_not_a_step_later(batched):
+    env = RoverGridVectorEnv(num_envs=1, terrain_seeds=[0]) if batched else RoverGridEnv(terrain_seeds=[0])
+    env.reset(seed=0)
+    turn = np.array([-1.0, 1.0], np.float32)  # on the spot: the step adds no distance
+    cfg = env.cfg
+
+    def stopped_after(since_m, since_steps):
+        if batched:
+            env.since_m[0], env.since_steps[0] = since_m, since_steps
+        else:
+            env.since_scan_m, env.since_scan_steps = since_m, since_steps
+        scans = int(np.ravel(env.step(turn[None] if batched else turn)[4]["scans"])[0])
+        return scans
+
+    scans = stopped_after(0.0, 0)
+    assert stopped_after(cfg.scan_distance, 0) == scans + 1  # exactly the distance: a stop now
+    assert stopped_after(np.nextafter(cfg.scan_distance, 0.0), 0) == scans + 1  # just short of it: none
+    assert stopped_after(0.0, cfg.scan_every - 1) == scans + 2  # this step is the scan_every-th since the last
+    assert stopped_after(0.0, cfg.scan_every - 2) == scans + 2

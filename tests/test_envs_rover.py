@@ -48,6 +48,17 @@ def test_grid_env_passes_both_checkers(kwargs):
     sb3_check_env(env, warn=False)
 
 
+def test_reset_takes_its_seed_and_options_by_name_only_as_gymnasiums_api_does():
+    env = gym.make(GRID_ID, terrain_seeds=FEW).unwrapped
+    with pytest.raises(TypeError):
+        env.reset(3)  # a positional seed is refused, not taken as something else
+    with pytest.raises(TypeError):
+        env.reset(None, {"terrain_seed": FEW[0]})
+    first, _ = env.reset(seed=3, options={"terrain_seed": FEW[0]})
+    again, _ = env.reset(seed=3, options={"terrain_seed": FEW[0]})
+    np.testing.assert_array_equal(first["map"], again["map"])
+
+
 def test_mujoco_env_passes_both_checkers():
     env = gym.make(MUJOCO_ID, render_mode="rgb_array", terrain_seeds=FEW, max_steps=20).unwrapped
     check_env(env, skip_render_check=False)

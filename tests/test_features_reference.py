@@ -290,12 +290,13 @@ def test_grid_covering_of_a_cloud_far_below_and_left_of_the_origin():
     assert x0 <= -30.0 and -28.0 <= x1 < -25.0 and y0 <= -20.0 and -19.0 <= y1 < -16.0
 
 
-def test_a_grid_that_misses_the_cloud_is_refused_with_the_counts_and_the_extent():
-    cloud = np.array([[10.0, 20.0, 0.0], [11.0, 21.0, 0.0], [nan, 1.0, 0.0]])
+@pytest.mark.parametrize("points", [3, 6])  # 3: as many points as coordinates; 6: not
+def test_a_grid_that_misses_the_cloud_is_refused_with_the_counts_and_the_extent(points):
+    cloud = np.array([[10.0 + k, 20.0 + k, 0.0] for k in range(points - 1)] + [[nan, 1.0, 0.0]])
     grid = GridSpec((-1.0, -2.0), 0.5, (4, 6))  # x −1 … 2, y −2 … 0
     with pytest.raises(InputError) as error:
         bin_points(cloud, grid)
-    assert "none of the 2 finite points lies inside the grid x -1 … 2, y -2 … 0" in str(error.value)
+    assert f"none of the {points - 1} finite points lies inside the grid x -1 … 2, y -2 … 0" in str(error.value)
 
 
 def test_grid_stats_unpack_the_covariance_and_keep_the_points_out_of_their_repr(rng):
