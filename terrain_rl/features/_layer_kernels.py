@@ -161,16 +161,20 @@ def _median_small(values, n):
 def plane_steps_kernel(h, mx, my, zmax, nx, ny, nz, x0, y0, resolution, step_plane, max_rise):
     """The height step after removing the local plane, and the rise of a cell's highest point over its ground.
 
-    ``step_plane``: the largest |(h_n − h_c) − g · (m_n − m_c)| over the known 8-neighbours n, where m are the
-    cells' mean x-y and g the gradient of a cell's PCA plane; each pair is judged with both cells' planes and
-    counts the smaller residual, so a plane tilted by the step it straddles cannot hide nor invent one. A cell
-    without a plane borrows its neighbour's, and counts the smaller of that residual and the raw drop h_c − h_n:
+    ``step_plane``: the largest (h_c − h_n) + g · (m_n − m_c), at least 0, over the known 8-neighbours n (NaN with
+    none), where m are the cells' mean x-y and g the gradient of a cell's PCA plane: how far the cell stands above
+    a neighbour once the plane is taken off, so a step is flagged on the cell on top. Each pair is judged with both
+    cells' planes and counts the smaller residual, so a plane tilted by the step it straddles cannot hide nor
+    invent one. A cell without a plane borrows its neighbour's, and counts the smaller of that residual and the
+    raw drop h_c − h_n:
     a rock's steep flank, extended back under the ground cell beside it, would put that cell "above" the rock; a
     pair with neither plane is the paper's |h_n − h_c|.
 
     ``max_rise``: z_max − ground − slack, where ground is the median over the known neighbours of their plane
     extended to the cell's mean x-y (the cell's own mean where that is lower, or where no neighbour is known),
-    and slack is how high the flattest of those planes climbs from the mean to the cell's farthest corner.
+    and slack is how high the flattest of those planes (the cell's own and its known neighbours'; at a tie the
+    first, the cell's own, then the neighbours row by row) climbs from the mean to the cell's farthest corner, 0
+    with no plane. A plane whose normal is within 1e-6 of horizontal, or unknown, is no plane.
     """
     rows, cols = h.shape
     predictions = np.empty(8)

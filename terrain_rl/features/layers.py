@@ -47,8 +47,9 @@ def height_steps(height) -> dict[str, np.ndarray]:
 def plane_steps(height, mean_x, mean_y, z_max, normals, grid) -> dict[str, np.ndarray]:
     """The step test with the local slope removed, and the small-obstacle test on each cell's highest point.
 
-    * ``step_plane``: the largest height step to a known 8-neighbour after removing the local plane, each
-      pair judged with both cells' PCA planes (the smaller residual counts; see the kernel). On a smooth ramp
+    * ``step_plane``: the largest height step down to a known 8-neighbour after removing the local plane (a step
+      is flagged on the cell on top), each pair judged with both cells' PCA planes (the smaller residual counts;
+      see the kernel). On a smooth ramp
       it is zero at any cell size, where the paper's continuity is the ramp's rise per cell.
     * ``max_rise``: how far the cell's highest point rises above the ground its neighbours' planes predict
       at the cell, less what the flattest plane itself climbs inside the cell: a rock whose points share a
