@@ -46,3 +46,32 @@ def test_function_lines_start_at_the_def_not_the_decorator():
     # decorators are never mutated, whether a target names functions or takes the whole module
     assert run.mutated_lines(source, None) == ["1-3", "5-11"]
     assert run.mutated_lines(source, ["A.g", "f"]) == ["5-6", "10-11"]
+
+
+def test_a_report_rewritten_on_a_machine_without_sessions_keeps_the_other_targets_rows(tmp_path):
+    # a fresh machine has no cosmic-ray sessions: a run of some targets must keep every other target's row
+    row = "| {0} | `{1}` | 10 | 9 | 0 | 1 | 0 | 90.0% | — | yes |"
+    report = tmp_path / "report.md"
+    report.write_text("\n".join([
+        "# Mutation testing report", "", "| target | module | mutants run | killed | timeouts | survived | "
+        "equivalent | score | minutes | met |", "|---|---|---|---|---|---|---|---|---|---|",
+        row.format("alpha", "a.py"), row.format("beta", "b.py").replace("90.0%", "80.0%"),
+        row.format("gamma", "c.py"), "", "## Survivors: alpha", "", "- line 3, `core/X` #0: `x = 1`", "",
+        "## Equivalent: gamma", "", "- line 9, `core/Y`: `y = 2` — why", ""]))
+    readme = tmp_path / "README.md"
+    readme.write_text("\n".join([
+        "intro", "<!-- BEGIN GENERATED: mutation-scores -->", "| target | mutants run | killed | timeouts | "
+        "survived | equivalent | score | minutes | met |", "|---|---|---|---|---|---|---|---|---|",
+        "| alpha | 10 | 9 | 0 | 1 | 0 | 90.0% | — | yes |",  # the same run as the report's
+        "| gamma | 20 | 20 | 0 | 0 | 1 | 100.0% | 3 | yes |",  # a newer run than the report's
+        "| delta | 5 | 5 | 0 | 0 | 0 | 100.0% | — | yes |",  # only the README has it
+        "<!-- END GENERATED: mutation-scores -->", ""]))
+    targets = [{"name": n, "module": m} for n, m in (("alpha", "a.py"), ("beta", "b.py"), ("gamma", "c.py"),
+                                                   ("delta", "d.py"))]
+    kept = run.kept_rows(report, readme, targets)
+    assert kept["alpha"]["row"] == row.format("alpha", "a.py") and kept["alpha"]["sections"] == [
+        ["## Survivors: alpha", "", "- line 3, `core/X` #0: `x = 1`", ""]]
+    assert kept["beta"]["score"] == 0.8  # the report's own
+    assert kept["gamma"]["row"] == "| gamma | `c.py` | 20 | 20 | 0 | 0 | 1 | 100.0% | 3 | yes |"
+    assert kept["gamma"]["sections"] == []  # the report's equivalents were another run's
+    assert kept["delta"]["row"] == "| delta | `d.py` | 5 | 5 | 0 | 0 | 0 | 100.0% | — | yes |"
