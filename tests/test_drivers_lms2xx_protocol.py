@@ -45,8 +45,9 @@ def _b0(data: bytes, status: int = 0x10) -> bytes:
 def test_a_b0_reply_shorter_than_its_count_is_refused_and_extra_bytes_are_kept():
     word_a = 3 | (1 << 14)  # three values, mm
     values = struct.pack("<3H", 1000, 2500, 123)
-    with pytest.raises(P.LMSProtocolError, match="announces 3 values but carries only 2"):
-        P.parse_b0(P.parse_telegram(_b0(struct.pack("<H", word_a) + values[:4])))
+    for carried in (4, 5):  # two whole values, with and without half of a third: "2" either way, and nothing after
+        with pytest.raises(P.LMSProtocolError, match="announces 3 values but carries only 2$"):
+            P.parse_b0(P.parse_telegram(_b0(struct.pack("<H", word_a) + values[:carried])))
     scan = P.parse_b0(P.parse_telegram(_b0(struct.pack("<H", word_a) + values + b"\x07\x09")))
     np.testing.assert_allclose(scan.ranges, [1.0, 2.5, 0.123], rtol=0, atol=1e-12)
     assert scan.extra == b"\x07\x09" and len(scan) == 3
@@ -129,3 +130,25 @@ def test_a_frame_too_short_to_hold_a_command_or_starting_wrong_is_refused_by_wha
         P.parse_telegram(b"\x55\x00\x01\x00\x31\x15\x12")
     with pytest.raises(P.LMSProtocolError, match="says 1 payload bytes but the frame has 2"):
         P.parse_telegram(b"\x02\x00\x01\x00\x31\x00\x15\x12")
+
+
+def test_the_first_code_value_is_a_code_even_alone_and_the_value_below_it_a_range():
+    # fact sheet: "1FF7 above maximum range"; every value from there up is a code, an unlisted one a read error
+    for raw, reason in ((0x1FF7, P.Reason.OUT_OF_RANGE), (0x1FF8, P.Reason.READ_ERROR), (0x1FFE, P.Reason.DAZZLE)):
+        ranges, reasons = P.decode_values(np.array([raw]), 1)  # alone: no other code in the scan
+        assert reasons.tolist() == [reason] and np.isnan(ranges[0]), hex(raw)
+    ranges, reasons = P.decode_values(np.array([0x1FF6]), 1)
+    assert reasons.tolist() == [P.Reason.OK] and ranges[0] == pytest.approx(8.182, abs=1e-12)
+
+
+@pytest.mark.parametrize("frame", ["a string", [300, 2], 3.5], ids=["str", "byte out of range", "float"])
+def test_a_frame_that_is_not_bytes_is_refused_as_a_protocol_error(frame):
+    with pytest.raises(P.LMSProtocolError, match="frame must be bytes"):
+        P.parse_telegram(frame)
+
+
+def test_a_scan_made_by_hand_and_a_b0_parsed_without_a_time_are_whole_clear_scans_at_time_zero():
+    scan = P.Scan(ranges=np.zeros(2), reasons=np.zeros(2, np.uint8), field_a=np.zeros(2, bool),
+                  field_b=np.zeros(2, bool), raw=np.zeros(2, np.uint16), units="mm")
+    assert (scan.partial, scan.interlaced, scan.status, scan.extra, scan.received_at) == (0, False, 0, b"", 0.0)
+    assert P.parse_b0(P.parse_telegram(P.encode_b0([1000]))).received_at == 0.0
