@@ -319,3 +319,15 @@ def test_the_schedule_stops_at_exactly_its_distance_and_its_step_count_not_a_ste
     assert stopped_after(np.nextafter(cfg.scan_distance, 0.0), 0) == scans + 1  # just short of it: none
     assert stopped_after(0.0, cfg.scan_every - 1) == scans + 2  # this step is the scan_every-th since the last
     assert stopped_after(0.0, cfg.scan_every - 2) == scans + 2
+
+
+@pytest.mark.parametrize("batched", [False, True], ids=["single", "vector"])
+def test_a_rover_exactly_the_goal_radius_from_its_goal_has_reached_it(batched):
+    world = get_world(0)
+    x, y = (float(v) for v in world.fine.cell_to_world(*world.free_cells[len(world.free_cells) // 2]))
+    env = RoverGridVectorEnv(num_envs=1, terrain_seeds=[0]) if batched else RoverGridEnv(terrain_seeds=[0])
+    radius = env.cfg.goal_radius  # 0.5 m: the goal 0.5 m east, and the rover turns on the spot
+    env.reset(seed=0, options={"terrain_seed": 0, "start": (x, y, 1.0), "goal": (x + radius, y)})
+    turn = np.array([-1.0, 1.0], np.float32)
+    _, _, terminated, _, info = env.step(turn[None] if batched else turn)
+    assert bool(np.ravel(terminated)[0]) and bool(np.ravel(info["is_success"])[0])
