@@ -29,7 +29,11 @@ def test_every_mutation_target_names_real_code_and_tests(target):
         ranges = run.function_lines(source, target["functions"])
         assert len(ranges) == len(target["functions"])
     for test in target["tests"]:
-        assert test.startswith("--") or (ROOT / test).is_file(), test
+        if test.startswith("--"):
+            continue
+        path, _, function = test.partition("::")  # a file, or one test of it
+        assert (ROOT / path).is_file(), test
+        assert not function or f"def {function.split('[')[0]}(" in (ROOT / path).read_text(), test
 
 
 def test_equivalent_mutants_each_give_a_reason_and_a_line_that_exists():
