@@ -39,9 +39,11 @@ except ModuleNotFoundError:  # Python 3.10
 ROOT = Path(__file__).resolve().parents[1]
 HERE = ROOT / "mutation"
 sys.path.insert(0, str(ROOT))
-from terrain_rl.results import write_generated  # noqa: E402
+from terrain_rl.results import markers, write_generated  # noqa: E402
 
 WORK = Path(os.environ.get("MUTATION_WORKDIR", "/tmp/terrain_rl_mutation"))
+#: The README's generated block that quotes the score table.
+SCORES_BLOCK = "mutation-scores"
 
 #: Operators left out, with the reason. cosmic-ray's core set replaces every binary operator by all eleven
 #: others and every comparison by all seven; most of those (a float ``>>``, ``a is b`` for numbers) only raise
@@ -274,6 +276,12 @@ def classify(target: dict, copy: Path, dump: str) -> dict:
     return out
 
 
+def _kept(name: str, row: str, score: str) -> dict:
+    """A kept row as :func:`write_report` takes it: the row's text, its score cell read back, no sections yet."""
+    value = float(score.rstrip("%")) / 100 if score.endswith("%") else float("nan")
+    return {"name": name, "row": row, "sections": [], "score": value, "seconds": float("nan")}
+
+
 def kept_from_report(path: Path) -> dict[str, dict]:
     """Each target's row and sections as the report at ``path`` has them, for the targets this machine holds no
     session of (a fresh machine keeps only what the repository does): ``{name: {"name", "row", "sections",
@@ -284,9 +292,7 @@ def kept_from_report(path: Path) -> dict[str, dict]:
     for line in path.read_text().splitlines():
         cells = [cell.strip() for cell in line.strip("|").split("|")]
         if line.startswith("| ") and len(cells) == 10 and cells[1].startswith("`"):
-            score = float(cells[7].rstrip("%")) / 100 if cells[7].endswith("%") else float("nan")
-            kept[cells[0]] = {"name": cells[0], "row": line, "sections": [], "score": score,
-                              "seconds": float("nan")}
+            kept[cells[0]] = _kept(cells[0], line, cells[7])
         elif line.startswith(("## Survivors: ", "## Equivalent: ")):
             section = kept.get(line.split(": ", 1)[1].strip())
             if section is not None:
@@ -303,7 +309,7 @@ def kept_from_readme(path: Path, targets: list[dict]) -> dict[str, dict]:
     them, for targets that the report itself no longer lists; their survivors are not kept anywhere else."""
     modules = {t["name"]: t["module"] for t in targets}
     text = path.read_text() if path.exists() else ""
-    begin, end = "<!-- BEGIN GENERATED: mutation-scores -->", "<!-- END GENERATED: mutation-scores -->"
+    begin, end = markers(SCORES_BLOCK)
     if begin not in text or end not in text:
         return {}
     kept = {}
@@ -311,8 +317,7 @@ def kept_from_readme(path: Path, targets: list[dict]) -> dict[str, dict]:
         cells = [cell.strip() for cell in line.strip("|").split("|")]
         if line.startswith("| ") and len(cells) == 9 and cells[0] in modules:
             row = "| " + " | ".join([cells[0], f"`{modules[cells[0]]}`", *cells[1:]]) + " |"
-            score = float(cells[6].rstrip("%")) / 100 if cells[6].endswith("%") else float("nan")
-            kept[cells[0]] = {"name": cells[0], "row": row, "sections": [], "score": score, "seconds": float("nan")}
+            kept[cells[0]] = _kept(cells[0], row, cells[6])
     return kept
 
 
@@ -379,7 +384,7 @@ def write_report(results: list[dict], threshold: float, total_seconds: float) ->
     table = [line for line in lines if line.startswith("|")]
     table = ["|" + "|".join(cell for i, cell in enumerate(row.strip("|").split("|")) if i != 1) + "|"
              for row in table]
-    write_generated(ROOT / "README.md", "mutation-scores",
+    write_generated(ROOT / "README.md", SCORES_BLOCK,
                     "Scores per target (`python mutation/run.py`; survivors in mutation/report.md):\n\n"
                     + "\n".join(table) + "\n")
     return path
