@@ -123,6 +123,7 @@ class ArcShield:
         env = getattr(env, "unwrapped", env)
         if env.sensed is None:
             raise InputError("the rover has no map yet: reset the env before shielding its actions")
-        if action is not None and int(np.asarray(action).reshape(-1)[0]) == getattr(env, "scan_action", None):
-            return int(np.asarray(action).reshape(-1)[0])  # a learned stop stands still: safe as it is
-        return self.filter(action, env.sensed.passable, env.sensed.grid, env.x, env.y, env.yaw)
+        asked = int(np.asarray(action).reshape(-1)[0])
+        if asked == getattr(env, "scan_action", None):
+            return asked  # a learned stop stands still: safe as it is
+        return self.filter(asked, env.sensed.passable, env.sensed.grid, env.x, env.y, env.yaw)
