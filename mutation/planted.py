@@ -38,6 +38,7 @@ EIGEN = "terrain_rl/features/_eigen_kernel.py"
 LAYERS = "terrain_rl/features/_layer_kernels.py"
 MAPPING = ("tests/test_mapping.py",)
 MAP_KERNELS = "terrain_rl/mapping/_kernels.py"
+BASIN = ("tests/test_mapping_basin.py",)
 TILES = ("tests/test_scale_tiles.py",)
 GEOTIFF = ("tests/test_export_geotiff.py",)
 RECORD = ("tests/test_drivers_record.py",)
@@ -285,6 +286,18 @@ PLANTS = [
           ("tests/test_mapping_pockets.py",)),
     Plant("a pocket level with its ring is filled", MAP_KERNELS,
           "abs(a - b) <= rise)", "abs(a - b) < 0.0)", ("tests/test_mapping_pockets.py",)),
+    Plant("a basin drains only over the map's edge, not into unseen ground", MAP_KERNELS,
+          "if not outlet and not math.isfinite(surface[r + dr, c + dc]):", "if False:", BASIN),
+    Plant("a basin's flood is 4-connected", MAP_KERNELS,
+          "if done[k] or not math.isfinite(h):", "if done[k] or not math.isfinite(h) or (rr != r and cc != c):",
+          BASIN),
+    Plant("a basin's swept cells are outlets, not walls at the rays' height", MAP_KERNELS,
+          "mean[k, 2] if count[k] > 0 else upper[k] if math.isfinite(upper[k]) else np.nan",
+          "mean[k, 2] if count[k] > 0 else np.nan", BASIN),
+    Plant("a basin lethal at a step's depth below its rim", "terrain_rl/mapping/terrain_map.py",
+          "(basin > BASIN_DEPTH_FACTOR * self.rover.max_step))", "(basin > self.rover.max_step))", BASIN),
+    Plant("a crater closed far from a scan is not decided again", "terrain_rl/mapping/terrain_map.py",
+          "        if rows.size:  # a crater", "        if False:  # a crater", BASIN),
     Plant("the statistics put a cell's y mean on its column's corner", MAP_KERNELS,
           "mean_out[k, 1] = (y0 + (k // cols) * resolution) + mean[k, 1]",
           "mean_out[k, 1] = (y0 + (k % cols) * resolution) + mean[k, 1]", MAPPING),

@@ -102,6 +102,8 @@ LAYERS: dict[str, LayerSpec] = {
                         "1", "binary"),
     "depression": LayerSpec("depth below the lower of the highest ground either side (a bowl or trench)", "m",
                             "non-negative"),
+    "basin": LayerSpec("depth below the level water would stand at before it spilled over the seen ground "
+                       "(a crater of any width)", "m", "non-negative"),
     "overhead": LayerSpec("points above the rover's clearance and below its height over the ground (entangle)",
                           "points", "non-negative"),
     "overhang": LayerSpec("points above max_obstacle_height over the ground, kept out of the surface", "points",

@@ -11,6 +11,7 @@ from terrain_rl.envs.world import get_world, sample_episode
 from terrain_rl.errors import InputError
 from terrain_rl.grid import GridSpec
 from terrain_rl.mapping import TerrainMap, map_cost_method
+from terrain_rl.mapping.terrain_map import BASIN_DEPTH_FACTOR
 from terrain_rl.rover import K10
 from terrain_rl.sim.lidar import SimulatedLidar
 
@@ -203,7 +204,8 @@ def test_the_second_stages_longest_chain_is_decided_in_full_wherever_the_change_
     reached = 0
     for col in range(20, 56):  # a few ground points added in one cell of row 15, 1 to 36 cells past the plateau
         changed = tmap.copy()
-        surface = (first["passable"].copy(), first["cost"].copy())
+        surface = (first["passable"].copy(), first["cost"].copy(),
+                   tmap.basin() > BASIN_DEPTH_FACTOR * K10.max_step)
         changed.take_changes()
         changed.integrate_survey(_cell_points(15, col, 0.0, 2))
         box, update = changed.update_decision(method, changed.take_changes(), surface)

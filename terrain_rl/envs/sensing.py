@@ -165,7 +165,8 @@ class SensedMap:
     def clear(self) -> None:
         self.terrain_map = TerrainMap(self.grid, self.world.profile)
         # the method's decision of every cell, kept between stops (TerrainMap.update_decision): none seen yet
-        self._surface = (np.full(self.grid.shape, np.nan), np.full(self.grid.shape, np.nan))
+        self._surface = (np.full(self.grid.shape, np.nan), np.full(self.grid.shape, np.nan),
+                         np.zeros(self.grid.shape, np.bool_))
         self.cost[:] = np.nan
         self.passable[:] = np.nan
         self.visibility[:] = 0

@@ -578,6 +578,118 @@ def depression_kernel(elevation, radius, out):
             out[r, c] = depth
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _heap_push(levels, cells, size, level, cell):
+    """Push (level, cell) onto the binary min-heap of the first ``size`` entries; returns the new size."""
+    k = size
+    while k > 0:
+        parent = (k - 1) // 2
+        if levels[parent] <= level:
+            break
+        levels[k] = levels[parent]
+        cells[k] = cells[parent]
+        k = parent
+    levels[k] = level
+    cells[k] = cell
+    return size + 1
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _heap_pop(levels, cells, size):
+    """Remove the lowest entry of the heap (read it from ``levels[0]``, ``cells[0]`` first); returns the new size."""
+    size -= 1
+    last_level = levels[size]
+    last_cell = cells[size]
+    k = 0
+    while True:
+        child = 2 * k + 1
+        if child >= size:
+            break
+        if child + 1 < size and levels[child + 1] < levels[child]:
+            child += 1
+        if levels[child] >= last_level:
+            break
+        levels[k] = levels[child]
+        cells[k] = cells[child]
+        k = child
+    if size > 0:
+        levels[k] = last_level
+        cells[k] = last_cell
+    return size
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def spill_level_kernel(surface, out):
+    """The level water poured on each cell of ``surface`` would stand at before it spilled: the least, over
+    every 8-connected path of known cells from the cell to an outlet, of the highest surface on the path. An
+    outlet is a known cell on the grid's edge or beside an unknown one (NaN), where water may run off into
+    ground nobody has seen; unknown cells get NaN. The priority flood (each outlet at its own height, the
+    lowest of the front taken next, a neighbour raised to the level it was reached at) gives every cell its
+    level in one pass, O(n log n); a neighbour under the water goes to a plain queue at that level instead of
+    the heap, so a basin's floor costs O(1) a cell (Barnes et al. 2014)."""
+    rows, cols = surface.shape
+    n = rows * cols
+    levels = np.empty(n)
+    cells = np.empty(n, np.int64)
+    flooded = np.empty(n, np.int64)  # the plain queue: cells at the level of the cell that reached them
+    done = np.zeros(n, np.bool_)
+    size = 0
+    for r in range(rows):
+        for c in range(cols):
+            out[r, c] = np.nan
+            h = surface[r, c]
+            if not math.isfinite(h):
+                continue
+            outlet = r == 0 or c == 0 or r == rows - 1 or c == cols - 1
+            for dr in range(-1, 2):
+                for dc in range(-1, 2):
+                    if not outlet and not math.isfinite(surface[r + dr, c + dc]):
+                        outlet = True
+            if outlet:
+                done[r * cols + c] = True
+                out[r, c] = h
+                size = _heap_push(levels, cells, size, h, r * cols + c)
+    head = tail = 0
+    while size > 0 or head < tail:
+        if head < tail:
+            cell = flooded[head]
+            head += 1
+        else:
+            cell = cells[0]
+            size = _heap_pop(levels, cells, size)
+        r = cell // cols
+        c = cell - r * cols
+        level = out[r, c]
+        for rr in range(max(r - 1, 0), min(r + 2, rows)):
+            for cc in range(max(c - 1, 0), min(c + 2, cols)):
+                k = rr * cols + cc
+                h = surface[rr, cc]
+                if done[k] or not math.isfinite(h):
+                    continue
+                done[k] = True
+                if h <= level:
+                    out[rr, cc] = level
+                    flooded[tail] = k
+                    tail += 1
+                else:
+                    out[rr, cc] = h
+                    size = _heap_push(levels, cells, size, h, k)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def basin_kernel(count, mean, upper, rows, cols, out):
+    """``TerrainMap.basin``: each seen cell's depth below its spill level (:func:`spill_level_kernel`) over the
+    surface of the seen cells' mean heights and the swept cells' upper bounds; NaN where not seen."""
+    surface = np.empty((rows, cols))
+    for k in range(rows * cols):
+        surface[k // cols, k % cols] = mean[k, 2] if count[k] > 0 else upper[k] if math.isfinite(upper[k]) else np.nan
+    spill_level_kernel(surface, out)
+    for k in range(rows * cols):
+        r = k // cols
+        c = k - r * cols
+        out[r, c] = out[r, c] - surface[r, c] if count[k] > 0 else np.nan
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def merge_cells_kernel(count, mean, m2, z_min, z_max, upper, overhead, overhang, cols, o_count, o_mean, o_m2,
                        o_z_min, o_z_max, o_upper, o_overhead, o_overhang, o_rows, o_cols, r0, c0):

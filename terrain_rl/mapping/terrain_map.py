@@ -11,7 +11,10 @@ lowest and highest z, and the lowest height any sensor ray passed over it at. Fr
   that lies deeper below the ground next to it than any slope the rover climbs explains is a
   ``negative_obstacle`` (a ditch's far side seen past its near edge);
 * overhangs: points more than ``max_obstacle_height`` above the cell's ground (a ceiling, a canopy) stay out
-  of the surface, and points between the rover's clearance and its height count as ``overhead`` (entangle).
+  of the surface, and points between the rover's clearance and its height count as ``overhead`` (entangle);
+* ``depression`` and ``basin``: how far a seen cell lies below the ground beside it (the highest cells either side
+  within ``DEPRESSION_REACH``) and below the level water poured on it would stand at before it spilled over the
+  seen ground (however wide the crater); deeper than a step is lethal.
 
 Cost of a scan is O(its points and the cells its rays cross), never O(the points fused so far).
 """
@@ -33,6 +36,7 @@ from ..grid import MAX_CELLS, WORLD_MAP_BYTES_PER_CELL, GridSpec, as_points, che
 from ..rangeimage import RangeImage, Reason, sensor_rays
 from ..rover import K10, RoverProfile
 from ._kernels import (
+    basin_kernel,
     block_count,
     block_max_kernel,
     depression_kernel,
@@ -59,6 +63,10 @@ HIDDEN_BACK_CELLS = 1
 #: How far either side (m) a seen cell's ``depression`` looks for the ground it lies below: bowls and trenches up
 #: to twice as wide are found, however gentle their sides.
 DEPRESSION_REACH = 1.0
+#: How much deeper than ``max_step`` (as a multiple of it) a seen cell must lie below its ``basin``'s spill level
+#: to be lethal: a crater's raised rim lifts the spill level above the undisturbed ground the truth measures its
+#: depth from.
+BASIN_DEPTH_FACTOR = 1.25
 #: The per-cell arrays a map fuses into: what a copy, a window or a merge carries.
 STATISTICS = ("count", "mean", "m2", "z_min", "z_max", "upper", "overhead", "overhang")
 #: Cells either side of a cell whose statistics its feature layers read (``grid_features``: the 8-neighbours'
@@ -504,6 +512,18 @@ class TerrainMap:
         swept = np.isfinite(self.upper)
         return np.where(seen, 2, np.where(swept, 1, 0)).reshape(self.grid.shape).astype(np.int8)
 
+    def basin(self) -> np.ndarray:
+        """(rows, cols) how far each seen cell's mean height lies below its spill level, NaN where not seen: the
+        level water poured on it would stand at before it ran off over the map's surface to the map's edge or
+        into ground no ray has reached. That surface is each seen cell's mean height and each swept cell's upper
+        bound (its ground lies below the rays, and a crater's near wall, in the shadow of its rim, is swept, not
+        seen); a cell no ray reached is an outlet, so a crater not yet seen all round holds no water. The
+        depression rule looks for the ground within ``DEPRESSION_REACH``; this one finds the floor of a crater of
+        any width, against the lowest point of the rim around it."""
+        depth = np.empty(self.grid.shape)
+        basin_kernel(self.count, self.mean, self.upper, self.grid.rows, self.grid.cols, depth)
+        return depth
+
     def cost_map(self, method: CostMethod | None = None) -> CostMap:
         """The map as a :class:`~terrain_rl.costmap.CostMap`: the feature layers of the fused statistics, the
         cost method's decision on them (default :func:`map_cost_method`), and the map's own layers. Cells
@@ -536,7 +556,7 @@ class TerrainMap:
         c0, c1, _ = (slice(0, g.cols) if cols is None else cols).indices(g.cols)
         box = (slice(r0, r1), slice(c0, c1))
         window = _grow(box, reach, g.shape)
-        layers, metadata = self._cut(*_bounds(window))._decision(method)
+        layers, metadata = self._cut(*_bounds(window))._decision(method, self.basin()[window])
         inner = _inside(box, window)
         return {name: layer[inner] for name, layer in layers.items()}, metadata
 
@@ -561,12 +581,15 @@ class TerrainMap:
         out.scans = self.scans
         return out
 
-    def _decision(self, method) -> tuple[dict[str, np.ndarray], dict]:
+    def _decision(self, method, basin: np.ndarray | None = None) -> tuple[dict[str, np.ndarray], dict]:
+        """The whole pipeline on this map's cells; ``basin``: their :meth:`basin` depths on the map this one was
+        cut from (a basin's spill level depends on ground however far away), default this map's own."""
         start = time.perf_counter()
         method = map_cost_method(self.rover) if method is None else method
         stats, features, decision = self._surface_decision(method)
         hazards = self._map_hazards(features["elevation"], features["upper_bound"], features["visibility"],
-                                    features["overhead"], stats.count, decision["passable"], decision["cost"])
+                                    features["overhead"], stats.count, decision["passable"], decision["cost"],
+                                    self.basin() if basin is None else basin)
         layers = {**features, **decision, **hazards}
         metadata = {"method": method.describe(), "source": "terrain map", "scans": self.scans,
                     "points_used": stats.points_used, "seconds": time.perf_counter() - start,
@@ -606,11 +629,11 @@ class TerrainMap:
             pocket_cells(self.rover, self.grid.resolution)
 
     def _map_hazards(self, elevation, upper_bound, visibility, overhead, count, passable,
-                     cost) -> dict[str, np.ndarray]:
+                     cost, basin) -> dict[str, np.ndarray]:
         """The decision's second stage, the map's own hazards on top of the method's: overhead points, shadows
-        deeper than a step, depressions, an obstacle's hidden far side and pockets, marked lethal in ``passable``
-        and ``cost`` (changed in place); returns their layers. Reads the first stage's layers within
-        :meth:`_hazard_reach` cells."""
+        deeper than a step, depressions and basins, an obstacle's hidden far side and pockets, marked lethal in
+        ``passable`` and ``cost`` (changed in place); returns their layers. Reads the first stage's layers within
+        :meth:`_hazard_reach` cells, and ``basin`` (:meth:`basin` of the whole map, on these cells)."""
         shape = passable.shape
         seen = visibility == 2
         entangled = seen & (overhead > 0)
@@ -622,7 +645,7 @@ class TerrainMap:
                                  self._shadow_radius(), negative)
         depression = np.empty(shape)
         depression_kernel(np.ascontiguousarray(elevation), self._depression_cells(), depression)
-        deep = seen & (depression > self.rover.max_step)
+        deep = seen & ((depression > self.rover.max_step) | (basin > BASIN_DEPTH_FACTOR * self.rover.max_step))
         lethal = entangled | (negative == 1) | deep
         passable[lethal] = 0.0
         cost[lethal] = 1.0
@@ -638,22 +661,26 @@ class TerrainMap:
                               self.rover.max_step / 2.0)
         passable[pocket] = 0.0
         cost[pocket] = 1.0
-        return {"negative_obstacle": negative, "depression": depression,
+        return {"negative_obstacle": negative, "depression": depression, "basin": basin,
                 "hidden_obstacle": hidden.astype(np.float64), "pocket": pocket.astype(np.float64)}
 
     def update_decision(self, method, changed: tuple[slice, slice],
-                        surface: tuple[np.ndarray, np.ndarray]) -> tuple[tuple[slice, slice], dict[str, np.ndarray]]:
+                        surface: tuple[np.ndarray, np.ndarray, np.ndarray]
+                        ) -> tuple[tuple[slice, slice], dict[str, np.ndarray]]:
         """Decide again after a change to the cells ``changed`` (:meth:`take_changes`), for a caller that keeps
         the decided map: ``surface`` is the caller's (passable, cost) of the first stage over the whole grid
-        (float64, NaN until decided; from :meth:`_surface_decision` or earlier calls), brought up to date here.
-        Returns the box of cells whose decision may have changed and its ``passable``, ``cost`` and
-        ``visibility``, equal to that box of :meth:`decision_layers` of the whole map.
+        (float64, NaN until decided; from :meth:`_surface_decision` or earlier calls) and the cells the last
+        decision found lethal basins (bool; :meth:`basin`), all brought up to date here. Returns the box of
+        cells whose decision may have changed and its ``passable``, ``cost`` and ``visibility``, equal to that
+        box of :meth:`decision_layers` of the whole map.
 
         Why two stages: the method's decision on the features (the costly part) reads a cell's next neighbour,
         the map's own hazards read the decided cells up to :meth:`_hazard_reach` away. Deciding a window of the
         whole pipeline needs a margin of the sum of both reaches on each side of the box; keeping the first
         stage's answers, it is decided on the box with its own small margin, and the second stage on the larger
-        box from the kept answers. Needs a method whose decision is local (``decision_reach`` not None)."""
+        box from the kept answers. A basin's spill level is the exception: it depends on ground however far
+        away, so it is flooded over the whole map, and the box grows to take in every cell whose basin changed
+        its call. Needs a method whose decision is local (``decision_reach`` not None)."""
         method = map_cost_method(self.rover) if method is None else method
         decided = self._surface_reach(method)
         if decided is None:
@@ -664,10 +691,18 @@ class TerrainMap:
         window = _grow(first, decided, g.shape)
         _, _, decision = self._cut(*_bounds(window))._surface_decision(method)
         inner = _inside(first, window)
-        for kept, name in zip(surface, ("passable", "cost"), strict=True):
+        for kept, name in zip(surface[:2], ("passable", "cost"), strict=True):
             kept[first] = decision[name][inner]
         hazard = self._hazard_reach()
         second = _grow(first, hazard, g.shape)
+        basin = self.basin()
+        lethal_basin = basin > BASIN_DEPTH_FACTOR * self.rover.max_step
+        rows, cols = np.nonzero(lethal_basin != surface[2])
+        if rows.size:  # a crater closed (or opened) far from the scan: its cells and what their call reaches
+            called = _grow((slice(rows.min(), rows.max() + 1), slice(cols.min(), cols.max() + 1)), hazard, g.shape)
+            second = (slice(min(second[0].start, called[0].start), max(second[0].stop, called[0].stop)),
+                      slice(min(second[1].start, called[1].start), max(second[1].stop, called[1].stop)))
+        surface[2][:] = lethal_basin
         window = _grow(second, hazard, g.shape)
         sub = self._cut(*_bounds(window))
         stats = sub.stats()
@@ -675,7 +710,7 @@ class TerrainMap:
         visibility = sub.visibility()
         passable, cost = surface[0][window].copy(), surface[1][window].copy()
         sub._map_hazards(np.ascontiguousarray(stats.mean[..., 2]), sub._upper_bound(), visibility,
-                         sub.overhead.reshape(shape), stats.count, passable, cost)
+                         sub.overhead.reshape(shape), stats.count, passable, cost, basin[window])
         inner = _inside(second, window)
         return second, {"passable": passable[inner], "cost": cost[inner], "visibility": visibility[inner]}
 

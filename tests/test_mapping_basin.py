@@ -1,0 +1,189 @@
+"""Basins: a seen cell's depth below the level water poured on it would stand at before it spilled (a crater of
+any width), flooded over the whole map, also when the map is decided again around a scan."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from terrain_rl.grid import GridSpec
+from terrain_rl.mapping import TerrainMap, map_cost_method
+from terrain_rl.mapping._kernels import spill_level_kernel
+from terrain_rl.mapping.terrain_map import BASIN_DEPTH_FACTOR
+from terrain_rl.rover import K10
+
+RES = 0.25
+FLOOR_DEPTH = -0.2
+RIM = 0.05
+
+
+def spill_levels_by_definition(surface):
+    """The least, over 8-connected paths of known cells to an outlet (a known cell on the edge or beside a NaN),
+    of the highest surface on the path: relaxed until nothing changes, in plain Python."""
+    rows, cols = surface.shape
+    known = np.isfinite(surface)
+    level = np.full(surface.shape, math.inf)
+    for r in range(rows):
+        for c in range(cols):
+            if not known[r, c]:
+                continue
+            beside = [(r + a, c + b) for a in (-1, 0, 1) for b in (-1, 0, 1)]
+            if r in (0, rows - 1) or c in (0, cols - 1) or any(not known[x, y] for x, y in beside):
+                level[r, c] = surface[r, c]
+    changed = True
+    while changed:
+        changed = False
+        for r in range(rows):
+            for c in range(cols):
+                if not known[r, c]:
+                    continue
+                for a in (-1, 0, 1):
+                    for b in (-1, 0, 1):
+                        x, y = r + a, c + b
+                        if 0 <= x < rows and 0 <= y < cols and known[x, y]:
+                            through = max(surface[r, c], level[x, y])
+                            if through < level[r, c]:
+                                level[r, c] = through
+                                changed = True
+    level[~known] = np.nan
+    return level
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_spill_level_is_the_lowest_highest_point_of_any_way_out(seed):
+    rng = np.random.default_rng(seed)
+    for _ in range(40):
+        shape = (int(rng.integers(1, 11)), int(rng.integers(1, 11)))
+        # few distinct heights, so ties between the flood's front and a cell's own height are common
+        surface = rng.integers(0, 6, shape).astype(float) * 0.1 if rng.random() < 0.5 else rng.normal(size=shape)
+        surface[rng.random(shape) < 0.15] = np.nan
+        level = np.empty(shape)
+        spill_level_kernel(surface, level)
+        np.testing.assert_array_equal(level, spill_levels_by_definition(surface))
+
+
+def test_a_bowl_holds_water_to_its_lowest_rim_cell_and_a_notch_lets_it_out():
+    surface = np.full((7, 7), 1.0)
+    surface[1:6, 1:6] = 0.0  # a 5 × 5 floor inside a rim 1.0 high
+    surface[0, 3] = 0.4  # the rim's lowest point
+    level = np.empty(surface.shape)
+    spill_level_kernel(surface, level)
+    assert (level[1:6, 1:6] == 0.4).all()
+    surface[6, 6] = np.nan  # a corner nobody has seen: the floor's corner cell beside it is an outlet
+    spill_level_kernel(surface, level)
+    assert (level[1:6, 1:6] == 0.0).all()
+
+
+def crater_height(x, y, floor_radius, centre):
+    """A crater with a flat floor ``FLOOR_DEPTH`` deep, a wall rising 1 m out to a rim ``RIM`` above the ground,
+    and an outer slope back down to the ground over 0.5 m: every slope under the rover's limit and every cell's
+    rise under a step, so only its depth below the rim makes the floor a hazard."""
+    r = np.hypot(x - centre[0], y - centre[1]) - floor_radius
+    wall = FLOOR_DEPTH + (RIM - FLOOR_DEPTH) * np.clip(r, 0.0, 1.0)
+    outer = RIM * np.clip(1.0 - (r - 1.25) / 0.5, 0.0, 1.0)
+    return np.where(r < 1.25, wall, outer)
+
+
+def crater_map(cells=40, floor_radius=1.5, unseen=None, rover=K10):
+    """A survey (3 × 3 points a cell) of a crater in the middle of a ``cells`` × ``cells`` grid of 0.25 m cells;
+    ``unseen(x, y)`` picks the cells left without points."""
+    grid = GridSpec(origin=(0.0, 0.0), resolution=RES, shape=(cells, cells))
+    centre = (cells * RES / 2, cells * RES / 2)
+    u = (np.arange(3) + 0.5) / 3 * RES
+    xc, yc = grid.cell_centers()
+    keep = np.ones(grid.shape, bool) if unseen is None else ~unseen(*np.meshgrid(xc, yc))
+    rows, cols = np.nonzero(keep)
+    x = (cols[:, None] * RES + np.tile(u, 3)[None, :]).ravel()
+    y = (rows[:, None] * RES + np.repeat(u, 3)[None, :]).ravel()
+    tmap = TerrainMap(grid, rover)
+    tmap.integrate_survey(np.column_stack([x, y, crater_height(x, y, floor_radius, centre)]))
+    return tmap, (cells // 2, cells // 2)
+
+
+def test_a_crater_wider_than_the_depression_rule_reaches_is_lethal_on_its_whole_floor():
+    tmap, centre = crater_map()
+    layers, _ = tmap.decision_layers(map_cost_method(K10))
+    assert layers["depression"][centre] < K10.max_step  # the ground within 1 m of the middle is all floor
+    assert RIM - FLOOR_DEPTH - 0.02 < layers["basin"][centre] <= RIM - FLOOR_DEPTH
+    floor = np.hypot(*np.meshgrid(np.arange(40) - 19.5, np.arange(40) - 19.5)) * RES < 1.4
+    assert (layers["passable"][floor] == 0).all()
+    assert (layers["passable"][:4, :] == 1).all() and (layers["basin"][:4, :] == 0).all()  # the ground outside
+
+
+def test_a_floor_is_lethal_once_it_lies_a_quarter_deeper_than_a_step_below_its_rim():
+    tmap, centre = crater_map()
+    depth = tmap.basin()[centre]
+    for max_step, lethal in ((depth / BASIN_DEPTH_FACTOR - 0.005, True), (depth / BASIN_DEPTH_FACTOR + 0.005, False)):
+        rover = dataclasses.replace(K10, max_step=max_step)
+        tmap, _ = crater_map(rover=rover)
+        layers, _ = tmap.decision_layers(map_cost_method(rover))
+        assert layers["passable"][centre] == (0 if lethal else 1), max_step
+
+
+def test_a_crater_not_yet_seen_all_round_holds_no_water():
+    # a wedge from the floor's edge out to the map's edge has no points and no rays: the floor may drain there
+    def wedge(x, y):
+        return (np.abs(np.arctan2(y - 5.0, x - 5.0)) < 0.3) & (np.hypot(x - 5.0, y - 5.0) > 1.3)
+
+    tmap, centre = crater_map(unseen=wedge)
+    layers, _ = tmap.decision_layers(map_cost_method(K10))
+    assert layers["basin"][centre] == 0.0
+    assert layers["passable"][centre] == 1
+
+
+def test_a_swept_gap_in_the_rim_is_a_wall_at_the_rays_height():
+    def wedge(x, y):
+        return (np.abs(np.arctan2(y - 5.0, x - 5.0)) < 0.3) & (np.hypot(x - 5.0, y - 5.0) > 1.3)
+
+    tmap, centre = crater_map(unseen=wedge)
+    # beams from 3 m above the crater's middle passed over the wedge and gave no echo
+    angles = np.linspace(-0.45, 0.45, 400)
+    far = np.column_stack([5.0 + 6.0 * np.cos(angles), 5.0 + 6.0 * np.sin(angles), np.full(angles.size, 1.0)])
+    origin = (5.0, 5.0, 3.0)
+    tmap.integrate(np.array([[5.1, 5.1, FLOOR_DEPTH]]), origin, misses=far)
+    gap = wedge(*np.meshgrid(*tmap.grid.cell_centers()))
+    assert (tmap.visibility()[gap] == 1).all()
+    layers, _ = tmap.decision_layers(map_cost_method(K10))
+    assert RIM - FLOOR_DEPTH - 0.02 < layers["basin"][centre] <= RIM - FLOOR_DEPTH
+    assert layers["passable"][centre] == 0
+
+
+def test_a_plane_holds_no_water_at_any_tilt():
+    grid = GridSpec(origin=(0.0, 0.0), resolution=RES, shape=(30, 30))
+    rng = np.random.default_rng(3)
+    for tilt in (0.0, 5.0, 19.0):
+        x, y = rng.uniform(0.0, 7.5, (2, 20_000))
+        direction = rng.uniform(0, 2 * math.pi)
+        z = math.tan(math.radians(tilt)) * (x * math.cos(direction) + y * math.sin(direction))
+        tmap = TerrainMap(grid, K10)
+        tmap.integrate_survey(np.column_stack([x, y, z]))
+        assert np.nanmax(tmap.basin()) < 1e-12
+
+
+def test_a_crater_closed_far_from_the_change_is_decided_again_in_the_returned_box():
+    # a crater's floor 10 m across, its only way out an unseen wedge; a survey of the wedge closes the crater
+    # more than twice the second stage's reach from the floor's middle, which must then be called lethal there
+    def wedge(x, y):
+        return (np.abs(np.arctan2(y - 9.0, x - 9.0)) < 0.3) & (np.hypot(x - 9.0, y - 9.0) > 4.9)
+
+    tmap, centre = crater_map(cells=72, floor_radius=5.0, unseen=wedge)
+    method = map_cost_method(K10)
+    whole, _ = tmap.decision_layers(method)
+    assert whole["passable"][centre] == 1
+    _, _, first = tmap._surface_decision(method)
+    surface = (first["passable"].copy(), first["cost"].copy(), tmap.basin() > BASIN_DEPTH_FACTOR * K10.max_step)
+    tmap.take_changes()
+    gap = wedge(*np.meshgrid(*tmap.grid.cell_centers()))
+    rows, cols = np.nonzero(gap)
+    assert cols.min() - centre[1] > 2 * tmap._hazard_reach()
+    u = (np.arange(3) + 0.5) / 3 * RES
+    x = (cols[:, None] * RES + np.tile(u, 3)[None, :]).ravel()
+    y = (rows[:, None] * RES + np.repeat(u, 3)[None, :]).ravel()
+    tmap.integrate_survey(np.column_stack([x, y, crater_height(x, y, 5.0, (9.0, 9.0))]))
+    box, update = tmap.update_decision(method, tmap.take_changes(), surface)
+    whole, _ = tmap.decision_layers(method)
+    assert whole["passable"][centre] == 0
+    assert box[0].start <= centre[0] < box[0].stop and box[1].start <= centre[1] < box[1].stop
+    np.testing.assert_array_equal(update["passable"], whole["passable"][box])
+    np.testing.assert_array_equal(surface[2], tmap.basin() > BASIN_DEPTH_FACTOR * K10.max_step)
