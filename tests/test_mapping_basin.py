@@ -101,6 +101,14 @@ def crater_map(cells=40, floor_radius=1.5, unseen=None, rover=K10):
     return tmap, (cells // 2, cells // 2)
 
 
+def east_wedge(x, y):
+    return (np.abs(np.arctan2(y - 5.0, x - 5.0)) < 0.3) & (np.hypot(x - 5.0, y - 5.0) > 1.3)
+
+
+def east_side(x, y):
+    return x > 6.6  # the crater's east wall and rim and all the ground beyond, out to the map's edge
+
+
 def test_a_crater_wider_than_the_depression_rule_reaches_is_lethal_on_its_whole_floor():
     tmap, centre = crater_map()
     layers, _ = tmap.decision_layers(map_cost_method(K10))
@@ -121,29 +129,26 @@ def test_a_floor_is_lethal_once_it_lies_a_quarter_deeper_than_a_step_below_its_r
         assert layers["passable"][centre] == (0 if lethal else 1), max_step
 
 
-def test_a_crater_not_yet_seen_all_round_holds_no_water():
-    # a wedge from the floor's edge out to the map's edge has no points and no rays: the floor may drain there
-    def wedge(x, y):
-        return (np.abs(np.arctan2(y - 5.0, x - 5.0)) < 0.3) & (np.hypot(x - 5.0, y - 5.0) > 1.3)
-
-    tmap, centre = crater_map(unseen=wedge)
+@pytest.mark.parametrize("gap", [east_wedge, east_side])
+def test_a_crater_not_yet_seen_all_round_holds_no_water(gap):
+    # no points and no rays east of the floor's edge, out to the map's edge: the floor may drain there
+    tmap, centre = crater_map(unseen=gap)
     layers, _ = tmap.decision_layers(map_cost_method(K10))
-    assert layers["basin"][centre] == 0.0
+    assert layers["basin"][centre] < 0.03  # at most the wall's rise to where the unknown begins
     assert layers["passable"][centre] == 1
 
 
-def test_a_swept_gap_in_the_rim_is_a_wall_at_the_rays_height():
-    def wedge(x, y):
-        return (np.abs(np.arctan2(y - 5.0, x - 5.0)) < 0.3) & (np.hypot(x - 5.0, y - 5.0) > 1.3)
-
-    tmap, centre = crater_map(unseen=wedge)
-    # beams from 3 m above the crater's middle passed over the wedge and gave no echo
-    angles = np.linspace(-0.45, 0.45, 400)
+@pytest.mark.parametrize("gap", [east_wedge, east_side])
+def test_a_swept_gap_in_the_rim_is_a_wall_at_the_rays_height(gap):
+    tmap, centre = crater_map(unseen=gap)
+    # beams from 3 m above the crater's middle passed over the gap and gave no echo
+    angles = np.linspace(-1.2, 1.2, 3000)
     far = np.column_stack([5.0 + 6.0 * np.cos(angles), 5.0 + 6.0 * np.sin(angles), np.full(angles.size, 1.0)])
     origin = (5.0, 5.0, 3.0)
     tmap.integrate(np.array([[5.1, 5.1, FLOOR_DEPTH]]), origin, misses=far)
-    gap = wedge(*np.meshgrid(*tmap.grid.cell_centers()))
-    assert (tmap.visibility()[gap] == 1).all()
+    xx, yy = np.meshgrid(*tmap.grid.cell_centers())
+    near = gap(xx, yy) & (np.hypot(xx - 5.0, yy - 5.0) < 3.5)
+    assert (tmap.visibility()[near] == 1).all()
     layers, _ = tmap.decision_layers(map_cost_method(K10))
     assert RIM - FLOOR_DEPTH - 0.02 < layers["basin"][centre] <= RIM - FLOOR_DEPTH
     assert layers["passable"][centre] == 0
@@ -187,3 +192,24 @@ def test_a_crater_closed_far_from_the_change_is_decided_again_in_the_returned_bo
     assert box[0].start <= centre[0] < box[0].stop and box[1].start <= centre[1] < box[1].stop
     np.testing.assert_array_equal(update["passable"], whole["passable"][box])
     np.testing.assert_array_equal(surface[2], tmap.basin() > BASIN_DEPTH_FACTOR * K10.max_step)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_maps_basin_is_its_surfaces_depth_below_the_spill_level(seed):
+    # seen cells at their mean height, swept ones at the rays' bound, the rest unknown, anywhere on the grid
+    rng = np.random.default_rng(seed)
+    grid = GridSpec(origin=(0.0, 0.0), resolution=RES, shape=(14, 16))
+    tmap = TerrainMap(grid, K10)
+    r0, c0 = rng.integers(0, 5, 2)
+    r1, c1 = r0 + rng.integers(3, 9), c0 + rng.integers(3, 11)
+    rows, cols = np.nonzero(rng.random((r1 - r0, c1 - c0)) < 0.8)
+    x = (cols + c0 + rng.uniform(0.1, 0.9, cols.size)) * RES
+    y = (rows + r0 + rng.uniform(0.1, 0.9, rows.size)) * RES
+    tmap.integrate(np.column_stack([x, y, rng.normal(0.0, 0.2, x.size)]), (float(x.mean()), float(y.mean()), 2.0),
+                   misses=np.array([[float(x.max()) + 1.0, float(y.min()), 1.5]]))
+    stats = tmap.stats()
+    seen = stats.count > 0
+    surface = np.where(seen, stats.mean[..., 2], tmap._upper_bound())
+    assert (~seen & np.isfinite(surface)).any() and not np.isfinite(surface[0]).all()  # swept cells, unknown ones
+    expected = np.where(seen, spill_levels_by_definition(surface) - surface, np.nan)
+    np.testing.assert_allclose(tmap.basin(), expected, rtol=0, atol=1e-12)
