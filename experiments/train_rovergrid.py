@@ -37,6 +37,14 @@ BLOCK = "rovergrid"
 TARGET_SUCCESS, TARGET_COST_VS_ORACLE, TARGET_TRAINING_MIN = 0.90, 1.3, 30.0
 
 
+def _shown(path: Path) -> str:
+    """``path`` relative to the repository where it lies inside it (what a reader can find), else as given."""
+    try:
+        return str(path.relative_to(ROOT))
+    except ValueError:
+        return str(path)
+
+
 def main(argv=None) -> int:
     from terrain_rl.envs.oracle import ORACLE_RULE
     from terrain_rl.planning import PATH_COST_WEIGHT
@@ -76,7 +84,8 @@ def main(argv=None) -> int:
     policy, oracle = table["policy"], table["planner (oracle)"]
     train_line = (f"Training: {summary.get('timesteps', '?')} steps in {summary.get('seconds', 0) / 60:.1f} min "
                   f"({summary.get('steps_per_second', 0):.0f} steps/s) on this 2-core machine."
-                  if summary else "Training: see runs/ppo_rovergrid/train.json.")
+                  if summary else f"Training: not recorded ({_shown(run / 'train.json')} is absent: the model "
+                  "was trained in another run folder).")
     verdict = (f"Targets: success ≥ {TARGET_SUCCESS * 100:g} % → {policy['success_rate']:.0%}; path cost ≤ "
                f"{TARGET_COST_VS_ORACLE:g} × oracle → {policy['cost_vs_oracle']:.2f} × (on the episodes it "
                f"reached); ground-truth planner success {oracle['success_rate']:.0%}.")
