@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import shlex
-import sys
 import time
 from pathlib import Path
 
@@ -61,9 +60,9 @@ def main(argv=None) -> int:
     parser.add_argument("--fine-tuned", default=None, help="a policy fine-tuned in MuJoCo, evaluated beside")
     parser.add_argument("--route", action="store_true",
                         help="the shipped route-guided v1 policy instead, with its stops on demand")
-    argv = sys.argv[1:] if argv is None else list(argv)
-    route = "--route" in argv
-    args, argv = parse_results_args(parser, argv, (RESULTS, README), ROUTE_BLOCK if route else BLOCK)
+    args, argv = parse_results_args(parser, argv, (RESULTS, README),
+                                    lambda options: ROUTE_BLOCK if options.route else BLOCK)
+    route = args.route
     if route and args.fine_tuned:
         parser.error("--fine-tuned compares with the v0 policy; leave it out with --route")
     began = time.perf_counter()

@@ -144,15 +144,18 @@ def write_atomic(path, text: str) -> Path:
     return write_text_atomic(path, text)
 
 
-def parse_results_args(parser, argv, paths, block: str):
+def parse_results_args(parser, argv, paths, block):
     """A results script's command line: ``parser``'s options plus ``--write`` (fill the generated block
-    ``block`` of ``paths``), whose markers are checked before the long run. Returns ``(args, argv as a list)``."""
+    ``block`` of ``paths``), whose markers are checked before the long run. ``block``: the block's name, or a
+    function of the parsed options that gives it (a script whose options pick the block). Returns ``(args, argv
+    as a list)``."""
     import sys
 
     parser.add_argument("--write", action="store_true", help="write the table into the docs' generated blocks")
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
     if args.write:
+        name = block(args) if callable(block) else block
         for path in paths:
-            require_markers(path, block)
+            require_markers(path, name)
     return args, argv

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import shlex
@@ -15,7 +16,7 @@ import pytest
 from conftest import load_script
 
 from terrain_rl import _atomic as atomic
-from terrain_rl.results import MissingMarkersError, markers, require_markers, write_generated
+from terrain_rl.results import MissingMarkersError, markers, parse_results_args, require_markers, write_generated
 
 ROOT = Path(__file__).resolve().parents[1]
 BEGIN, END = markers("demo")
@@ -84,6 +85,27 @@ def test_file_without_its_markers_is_refused_and_untouched(tmp_path, text):
     assert path.read_text() == text
     assert sorted(p.name for p in tmp_path.iterdir()) == ["hand.md"]
     assert isinstance(caught.value, ValueError)  # an InputError: the command line prints it as one line
+
+
+def test_a_results_command_line_checks_the_block_its_options_pick(tmp_path):
+    # a script whose options pick the block (mujoco_transfer.py --route) checks that block's markers before the
+    # run, for an abbreviated option too (argparse takes --rou for --route)
+    path = tmp_path / "page.md"
+    path.write_text(block("route's table", "route") + "\n")
+
+    def pick(options):
+        return "route" if options.route else "demo"
+
+    def parser():
+        made = argparse.ArgumentParser()
+        made.add_argument("--route", action="store_true")
+        return made
+
+    args, argv = parse_results_args(parser(), ["--rou", "--write"], (path,), pick)
+    assert args.route and args.write and argv == ["--rou", "--write"]
+    with pytest.raises(MissingMarkersError, match="demo"):
+        parse_results_args(parser(), ["--write"], (path,), pick)
+    parse_results_args(parser(), [], (path,), pick)  # without --write no block is needed
 
 
 def test_mode_of_an_existing_file_is_kept(page):
