@@ -75,26 +75,47 @@ def load_targets() -> list[dict]:
     return tomllib.loads((HERE / "targets.toml").read_text())["target"]
 
 
-def load_equivalents() -> list[dict]:
-    path = HERE / "equivalent.toml"
-    return tomllib.loads(path.read_text()).get("equivalent", []) if path.exists() else []
+EQUIVALENT_KEYS = ("module", "function", "operator", "line", "reason")
 
 
-def function_lines(source: str, names: list[str]) -> list[str]:
-    """Line ranges ("first-last") of the named functions, methods ("Class.method") or classes in a module."""
-    tree = ast.parse(source)
+def load_equivalents(path: Path = HERE / "equivalent.toml") -> list[dict]:
+    """The listed equivalent mutants. Each names its function (``Class.method``, ``outer.inner`` or
+    ``<module>``) besides its line: the same text in another function (``cc = c + dc`` in two kernels) is another
+    mutant, which may well change a result."""
+    entries = tomllib.loads(path.read_text()).get("equivalent", []) if path.exists() else []
+    for entry in entries:
+        missing = [key for key in EQUIVALENT_KEYS if key not in entry]
+        if missing:
+            raise SystemExit(f"{path.name}: the entry for {entry.get('line')!r} in {entry.get('module')} lacks "
+                             f"{', '.join(missing)}; every entry names {', '.join(EQUIVALENT_KEYS)}")
+    return entries
+
+
+def definitions(source: str) -> dict[str, tuple[int, int]]:
+    """Every function, method ("Class.method"), nested function ("outer.inner") and class of a module, with the
+    lines it spans, from its def line (a decorator's arguments, numba's cache=True, are not its logic)."""
     found: dict[str, tuple[int, int]] = {}
 
     def visit(node, prefix=""):
         for child in ast.iter_child_nodes(node):
             if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
                 name = prefix + child.name
-                # from the def line: a decorator's arguments (numba's cache=True) are not the function's logic
                 found[name] = (child.lineno, child.end_lineno)
-                if isinstance(child, ast.ClassDef):
-                    visit(child, name + ".")
+                visit(child, name + ".")
 
-    visit(tree)
+    visit(ast.parse(source))
+    return found
+
+
+def enclosing(found: dict[str, tuple[int, int]], line: int) -> str:
+    """The innermost of ``found`` (:func:`definitions`) that holds ``line``, or ``<module>``."""
+    holders = [(last - first, name) for name, (first, last) in found.items() if first <= line <= last]
+    return min(holders)[1] if holders else "<module>"
+
+
+def function_lines(source: str, names: list[str]) -> list[str]:
+    """Line ranges ("first-last") of the named functions, methods ("Class.method") or classes in a module."""
+    found = definitions(source)
     missing = [n for n in names if n not in found]
     if missing:
         raise SystemExit(f"mutation/targets.toml names {missing}, which the module does not define")
@@ -238,9 +259,14 @@ def reported(target: dict) -> dict:
     return result
 
 
-def classify(target: dict, copy: Path, dump: str) -> dict:
-    source_lines = (copy / target["module"]).read_text().splitlines()
-    equivalents = [e for e in load_equivalents() if e["module"] == target["module"]]
+def classify(target: dict, copy: Path, dump: str, equivalents: list[dict] | None = None) -> dict:
+    """Each mutant of cosmic-ray's ``dump`` of ``target`` (run on the tree at ``copy``) killed, survived,
+    incompetent or equivalent (an entry of ``equivalents``, default :func:`load_equivalents`, for its module,
+    function, operator and line)."""
+    source = (copy / target["module"]).read_text()
+    source_lines, found = source.splitlines(), definitions(source)
+    equivalents = [e for e in (load_equivalents() if equivalents is None else equivalents)
+                   if e["module"] == target["module"]]
     out = {"name": target["name"], "module": target["module"], "killed": 0, "timeouts": 0, "equivalent": 0,
            "incompetent": 0, "survivors": [], "equivalent_items": []}
     out["pending"] = 0
@@ -255,12 +281,12 @@ def classify(target: dict, copy: Path, dump: str) -> dict:
         line_no = mutation["start_pos"][0]
         text = source_lines[line_no - 1].strip()
         record = {"line": line_no, "operator": mutation["operator_name"], "occurrence": mutation["occurrence"],
-                  "source": text, "diff": result.get("diff") or ""}
+                  "source": text, "function": enclosing(found, line_no), "diff": result.get("diff") or ""}
         outcome = result.get("test_outcome")
         mutant = next((d[1:].strip() for d in record["diff"].splitlines() if d.startswith("+")
                        and not d.startswith("+++")), "")
         match = next((e for e in equivalents if e["operator"] == record["operator"] and e["line"].strip() == text
-                      and e.get("mutant", mutant).strip() == mutant), None)
+                      and e["function"] == record["function"] and e.get("mutant", mutant).strip() == mutant), None)
         if outcome == "killed":
             out["killed"] += 1
             out["timeouts"] += (result.get("output") or "").strip() == "timeout"

@@ -138,3 +138,22 @@ def test_at_a_tie_the_rise_takes_the_first_of_the_flattest_planes_row_by_row():
     # predictions: six flat neighbours 0, (0, 1) 0 − 0.1 · 0, (2, 1) 0 − 0.1 · 0.7; their median 0, so the ground is
     # 0; the slack is the plane of (0, 1), 0.1 × the 0.5 m across: 1 − 0 − 0.05 (with (2, 1)'s, 0.1 × 0.8: 0.92)
     assert rise == pytest.approx(0.95, abs=1e-12)
+
+
+def test_at_a_tie_within_a_row_the_rise_takes_the_left_neighbours_plane():
+    # as above, the two equally flat planes now left and right of the centre, in its own row
+    grid = GridSpec((0.0, 0.0), 1.0, (3, 3))
+    xs, ys = grid.cell_centers()
+    mean_x, mean_y = np.meshgrid(xs, ys)
+    mean_y[1, 1] = 1.8
+    h = np.zeros((3, 3))
+    z_max = np.full((3, 3), nan)
+    z_max[1, 1] = 1.0
+    normals = [np.full((3, 3), nan) for _ in range(3)]
+    for (r, c), (gx, gy) in {(1, 0): (0.1, 0.0), (1, 2): (0.0, 0.1)}.items():  # the left one is met first
+        norm = math.sqrt(gx * gx + gy * gy + 1.0)
+        normals[0][r, c], normals[1][r, c], normals[2][r, c] = -gx / norm, -gy / norm, 1.0 / norm
+    rise = plane_steps(h, mean_x, mean_y, z_max, normals, grid)["max_rise"][1, 1]
+    # predictions: six flat neighbours 0, (1, 0) 0 − 0.1 · (−1) = 0.1, (1, 2) 0 − 0.1 · (−0.3) = 0.03; their median
+    # 0, the ground 0; the slack is (1, 0)'s plane, 0.1 × the 0.5 m across: 0.95 (with (1, 2)'s, 0.1 × 0.8: 0.92)
+    assert rise == pytest.approx(0.95, abs=1e-12)

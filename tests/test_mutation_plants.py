@@ -1,5 +1,6 @@
 """The mutation set-up stays in step with the code it mutates (the mutation runs themselves are `make mutation`)."""
 
+import json
 import sys
 from pathlib import Path
 
@@ -36,11 +37,43 @@ def test_every_mutation_target_names_real_code_and_tests(target):
         assert not function or f"def {function.split('[')[0]}(" in (ROOT / path).read_text(), test
 
 
-def test_equivalent_mutants_each_give_a_reason_and_a_line_that_exists():
+def test_equivalent_mutants_each_give_a_reason_and_a_line_that_exists_in_their_function():
     for entry in run.load_equivalents():
         assert len(entry["reason"]) > 20, entry
-        lines = [line.strip() for line in (ROOT / entry["module"]).read_text().splitlines()]
-        assert entry["line"].strip() in lines, entry
+        source = (ROOT / entry["module"]).read_text()
+        found = run.definitions(source)
+        holders = {run.enclosing(found, number) for number, line in enumerate(source.splitlines(), 1)
+                   if line.strip() == entry["line"].strip()}
+        assert entry["function"] in holders, entry
+
+
+def test_an_equivalent_line_counts_only_in_the_function_it_names(tmp_path):
+    # the same text in two kernels: listed as equivalent in one, a survivor in the other is still a survivor
+    module = "pkg/kernels.py"
+    (tmp_path / "pkg").mkdir()
+    (tmp_path / module).write_text("def first(c, dc):\n    cc = c + dc\n    return cc\n\n\n"
+                                   "class Grid:\n    def second(self, c, dc):\n"
+                                   "        cc = c + dc\n        return cc\n")
+    operator = "core/ReplaceBinaryOperator_Add_Sub"
+    diff = "--- a\n+++ b\n-    cc = c + dc\n+    cc = c - dc\n"
+
+    def survived(line):
+        item = {"mutations": [{"start_pos": [line, 9], "operator_name": operator, "occurrence": 0}]}
+        return json.dumps([item, {"test_outcome": "survived", "worker_outcome": "normal", "diff": diff}])
+
+    listed = [{"module": module, "function": "first", "operator": operator, "line": "cc = c + dc",
+               "reason": "a reason long enough to be one"}]
+    result = run.classify({"name": "demo", "module": module}, tmp_path, "\n".join([survived(2), survived(8)]),
+                          listed)
+    assert result["equivalent"] == 1 and result["equivalent_items"][0]["function"] == "first"
+    assert [(s["line"], s["function"]) for s in result["survivors"]] == [(8, "Grid.second")]
+
+
+def test_an_equivalent_entry_without_its_function_is_refused(tmp_path):
+    path = tmp_path / "equivalent.toml"
+    path.write_text('[[equivalent]]\nmodule = "m.py"\noperator = "core/X"\nline = "x = 1"\nreason = "r"\n')
+    with pytest.raises(SystemExit, match="lacks function"):
+        run.load_equivalents(path)
 
 
 def test_function_lines_start_at_the_def_not_the_decorator():
