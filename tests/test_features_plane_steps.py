@@ -121,8 +121,13 @@ def test_plane_steps_follow_their_definitions_on_random_grids_with_holes_and_deg
     assert np.any(rise > 0.01) and np.any(rise == 0.0) and np.any(step > 0.1)
 
 
-def test_at_a_tie_the_rise_takes_the_first_of_the_flattest_planes_row_by_row():
-    # 1 m cells; every height 0; the centre's mean sits 0.8 m from its cell's bottom edge, 0.5 m from its sides
+@pytest.mark.parametrize("planes", [
+    {(0, 1): (0.1, 0.0), (2, 1): (0.0, 0.1)},  # above and below the centre: the row below is met first
+    {(1, 0): (0.1, 0.0), (1, 2): (0.0, 0.1)},  # left and right of it, in its own row: the left one first
+], ids=["two rows", "one row"])
+def test_at_a_tie_the_rise_takes_the_first_of_the_flattest_planes_row_by_row(planes):
+    # 1 m cells; every height 0; the centre's mean sits 0.8 m from its cell's bottom edge, 0.5 m from its sides;
+    # two equally flat planes, one tilted along x, one along y, so the slack tells which was taken
     grid = GridSpec((0.0, 0.0), 1.0, (3, 3))
     xs, ys = grid.cell_centers()
     mean_x, mean_y = np.meshgrid(xs, ys)
@@ -131,29 +136,11 @@ def test_at_a_tie_the_rise_takes_the_first_of_the_flattest_planes_row_by_row():
     z_max = np.full((3, 3), nan)
     z_max[1, 1] = 1.0
     normals = [np.full((3, 3), nan) for _ in range(3)]
-    for (r, c), (gx, gy) in {(0, 1): (0.1, 0.0), (2, 1): (0.0, 0.1)}.items():  # equally flat, the row below first
+    for (r, c), (gx, gy) in planes.items():
         norm = math.sqrt(gx * gx + gy * gy + 1.0)
         normals[0][r, c], normals[1][r, c], normals[2][r, c] = -gx / norm, -gy / norm, 1.0 / norm
     rise = plane_steps(h, mean_x, mean_y, z_max, normals, grid)["max_rise"][1, 1]
-    # predictions: six flat neighbours 0, (0, 1) 0 − 0.1 · 0, (2, 1) 0 − 0.1 · 0.7; their median 0, so the ground is
-    # 0; the slack is the plane of (0, 1), 0.1 × the 0.5 m across: 1 − 0 − 0.05 (with (2, 1)'s, 0.1 × 0.8: 0.92)
-    assert rise == pytest.approx(0.95, abs=1e-12)
-
-
-def test_at_a_tie_within_a_row_the_rise_takes_the_left_neighbours_plane():
-    # as above, the two equally flat planes now left and right of the centre, in its own row
-    grid = GridSpec((0.0, 0.0), 1.0, (3, 3))
-    xs, ys = grid.cell_centers()
-    mean_x, mean_y = np.meshgrid(xs, ys)
-    mean_y[1, 1] = 1.8
-    h = np.zeros((3, 3))
-    z_max = np.full((3, 3), nan)
-    z_max[1, 1] = 1.0
-    normals = [np.full((3, 3), nan) for _ in range(3)]
-    for (r, c), (gx, gy) in {(1, 0): (0.1, 0.0), (1, 2): (0.0, 0.1)}.items():  # the left one is met first
-        norm = math.sqrt(gx * gx + gy * gy + 1.0)
-        normals[0][r, c], normals[1][r, c], normals[2][r, c] = -gx / norm, -gy / norm, 1.0 / norm
-    rise = plane_steps(h, mean_x, mean_y, z_max, normals, grid)["max_rise"][1, 1]
-    # predictions: six flat neighbours 0, (1, 0) 0 − 0.1 · (−1) = 0.1, (1, 2) 0 − 0.1 · (−0.3) = 0.03; their median
-    # 0, the ground 0; the slack is (1, 0)'s plane, 0.1 × the 0.5 m across: 0.95 (with (1, 2)'s, 0.1 × 0.8: 0.92)
+    # predictions: six flat neighbours 0 and the two planes' (at most 0.1 either way): their median 0, so the ground
+    # is 0; the slack is the first plane's, tilted along x, 0.1 × the 0.5 m across: 1 − 0 − 0.05 (with the other,
+    # along y, 0.1 × 0.8: 0.92)
     assert rise == pytest.approx(0.95, abs=1e-12)
