@@ -14,6 +14,7 @@ from terrain_rl.mapping.terrain_map import BASIN_DEPTH_FACTOR
 from terrain_rl.rover import K10
 
 RES = 0.25
+NO_OBSTACLE = np.full((40, 40), np.nan)  # no first-stage call: nothing holds water but the ground
 FLOOR_DEPTH = -0.2
 RIM = 0.05
 
@@ -121,7 +122,7 @@ def test_a_crater_wider_than_the_depression_rule_reaches_is_lethal_on_its_whole_
 
 def test_a_floor_is_lethal_once_it_lies_a_quarter_deeper_than_a_step_below_its_rim():
     tmap, centre = crater_map()
-    depth = tmap.basin()[centre]
+    depth = tmap.basin(NO_OBSTACLE)[centre]
     for max_step, lethal in ((depth / BASIN_DEPTH_FACTOR - 0.005, True), (depth / BASIN_DEPTH_FACTOR + 0.005, False)):
         rover = dataclasses.replace(K10, max_step=max_step)
         tmap, _ = crater_map(rover=rover)
@@ -163,7 +164,7 @@ def test_a_plane_holds_no_water_at_any_tilt():
         z = math.tan(math.radians(tilt)) * (x * math.cos(direction) + y * math.sin(direction))
         tmap = TerrainMap(grid, K10)
         tmap.integrate_survey(np.column_stack([x, y, z]))
-        assert np.nanmax(tmap.basin()) < 1e-12
+        assert np.nanmax(tmap.basin(np.full(grid.shape, np.nan))) < 1e-12
 
 
 def test_a_crater_closed_far_from_the_change_is_decided_again_in_the_returned_box():
@@ -177,7 +178,8 @@ def test_a_crater_closed_far_from_the_change_is_decided_again_in_the_returned_bo
     whole, _ = tmap.decision_layers(method)
     assert whole["passable"][centre] == 1
     _, _, first = tmap._surface_decision(method)
-    surface = (first["passable"].copy(), first["cost"].copy(), tmap.basin() > BASIN_DEPTH_FACTOR * K10.max_step)
+    surface = (first["passable"].copy(), first["cost"].copy(),
+               tmap.basin(first["passable"]) > BASIN_DEPTH_FACTOR * K10.max_step)
     tmap.take_changes()
     gap = wedge(*np.meshgrid(*tmap.grid.cell_centers()))
     rows, cols = np.nonzero(gap)
@@ -191,7 +193,7 @@ def test_a_crater_closed_far_from_the_change_is_decided_again_in_the_returned_bo
     assert whole["passable"][centre] == 0
     assert box[0].start <= centre[0] < box[0].stop and box[1].start <= centre[1] < box[1].stop
     np.testing.assert_array_equal(update["passable"], whole["passable"][box])
-    np.testing.assert_array_equal(surface[2], tmap.basin() > BASIN_DEPTH_FACTOR * K10.max_step)
+    np.testing.assert_array_equal(surface[2], tmap.basin(surface[0]) > BASIN_DEPTH_FACTOR * K10.max_step)
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -202,14 +204,62 @@ def test_the_maps_basin_is_its_surfaces_depth_below_the_spill_level(seed):
     tmap = TerrainMap(grid, K10)
     r0, c0 = rng.integers(0, 5, 2)
     r1, c1 = r0 + rng.integers(3, 9), c0 + rng.integers(3, 11)
-    rows, cols = np.nonzero(rng.random((r1 - r0, c1 - c0)) < 0.8)
+    keep = rng.random((r1 - r0, c1 - c0)) < 0.8
+    pit = ((r1 - r0) // 2, (c1 - c0) // 2)
+    keep[pit[0] - 1:pit[0] + 2, pit[1] - 1:pit[1] + 2] = True  # a pit, known all round, so some cell holds water
+    rows, cols = np.nonzero(keep)
     x = (cols + c0 + rng.uniform(0.1, 0.9, cols.size)) * RES
     y = (rows + r0 + rng.uniform(0.1, 0.9, rows.size)) * RES
-    tmap.integrate(np.column_stack([x, y, rng.normal(0.0, 0.2, x.size)]), (float(x.mean()), float(y.mean()), 2.0),
+    z = rng.normal(0.0, 0.2, x.size) - np.where((rows == pit[0]) & (cols == pit[1]), 1.0, 0.0)
+    tmap.integrate(np.column_stack([x, y, z]), (float(x.mean()), float(y.mean()), 2.0),
                    misses=np.array([[float(x.max()) + 1.0, float(y.min()), 1.5]]))
     stats = tmap.stats()
     seen = stats.count > 0
     surface = np.where(seen, stats.mean[..., 2], tmap._upper_bound())
     assert (~seen & np.isfinite(surface)).any() and not np.isfinite(surface[0]).all()  # swept cells, unknown ones
-    expected = np.where(seen, spill_levels_by_definition(surface) - surface, np.nan)
-    np.testing.assert_allclose(tmap.basin(), expected, rtol=0, atol=1e-12)
+    level = spill_levels_by_definition(surface)
+    expected = np.where(seen, level - surface, np.nan)
+    np.testing.assert_allclose(tmap.basin(np.full(grid.shape, np.nan)), expected, rtol=0, atol=1e-12)
+    assert (expected > 0).any()
+    # with obstacles (lethal cells): each stands at the lowest known non-obstacle height beside it, or is
+    # unknown, and has no depth of its own
+    obstacle = seen & (rng.random(grid.shape) < 0.3)
+    lowered = surface.copy()
+    for r, c in zip(*np.nonzero(obstacle), strict=True):
+        beside = [surface[rr, cc] for rr in range(max(r - 1, 0), min(r + 2, grid.rows))
+                  for cc in range(max(c - 1, 0), min(c + 2, grid.cols))
+                  if not obstacle[rr, cc] and np.isfinite(surface[rr, cc])]
+        lowered[r, c] = min(beside) if beside else np.nan
+    level = spill_levels_by_definition(lowered)
+    expected = np.where(seen & ~obstacle, level - lowered, np.where(seen, 0.0, np.nan))
+    passable = np.where(obstacle, 0.0, np.where(seen, 1.0, np.nan))
+    np.testing.assert_allclose(tmap.basin(passable), expected, rtol=0, atol=1e-12)
+
+
+def test_a_closed_room_is_no_pit_but_a_crater_in_it_is():
+    # walls 1.8 m high all round a 7 m floor, seen whole: the water would stand at the walls' lowest top, but it
+    # is a wall that holds it, not ground, so the floor is no basin; a crater in that floor still is one
+    grid = GridSpec(origin=(0.0, 0.0), resolution=RES, shape=(36, 36))
+    rng = np.random.default_rng(1)
+    points = []
+    for r in range(2, 34):
+        for c in range(2, 34):
+            x, y = c * RES + rng.uniform(0.02, 0.23, 9), r * RES + rng.uniform(0.02, 0.23, 9)
+            if r in (2, 33) or c in (2, 33):
+                z = rng.uniform(0.0, 1.8, 9)
+            else:
+                z = crater_height(x, y, 1.0, (4.5, 4.5))
+            points.append(np.column_stack([x, y, z]))
+    tmap = TerrainMap(grid, K10)
+    tmap.integrate_survey(np.concatenate(points))
+    layers, _ = tmap.decision_layers(map_cost_method(K10))
+    assert (layers["passable"][[2, 33], 2:34] == 0).all()  # the walls
+    inside = np.zeros(grid.shape, bool)
+    inside[3:33, 3:33] = True
+    away = np.zeros(grid.shape, bool)  # the floor three cells or more from the walls (their own rules' reach)
+    away[6:30, 6:30] = True
+    xx, yy = np.meshgrid(*grid.cell_centers())
+    crater = np.hypot(xx - 4.5, yy - 4.5) < 2.6
+    assert (layers["basin"][inside & ~crater] == 0).all()
+    assert (layers["passable"][away & ~crater] == 1).all()
+    assert (layers["passable"][np.hypot(xx - 4.5, yy - 4.5) < 0.9] == 0).all()  # the crater's floor

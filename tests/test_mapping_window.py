@@ -205,7 +205,7 @@ def test_the_second_stages_longest_chain_is_decided_in_full_wherever_the_change_
     for col in range(20, 56):  # a few ground points added in one cell of row 15, 1 to 36 cells past the plateau
         changed = tmap.copy()
         surface = (first["passable"].copy(), first["cost"].copy(),
-                   tmap.basin() > BASIN_DEPTH_FACTOR * K10.max_step)
+                   tmap.basin(first["passable"]) > BASIN_DEPTH_FACTOR * K10.max_step)
         changed.take_changes()
         changed.integrate_survey(_cell_points(15, col, 0.0, 2))
         box, update = changed.update_decision(method, changed.take_changes(), surface)

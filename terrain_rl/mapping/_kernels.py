@@ -677,17 +677,32 @@ def spill_level_kernel(surface, out):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def basin_kernel(count, mean, upper, rows, cols, out):
+def basin_kernel(count, mean, upper, obstacle, rows, cols, out):
     """``TerrainMap.basin``: each seen cell's depth below its spill level (:func:`spill_level_kernel`) over the
-    surface of the seen cells' mean heights and the swept cells' upper bounds; NaN where not seen."""
-    surface = np.empty((rows, cols))
+    surface of the seen cells' mean heights and the swept cells' upper bounds, an ``obstacle`` cell taken at the
+    lowest height of the known ground beside it (unknown with none): an obstacle holds no water, the ground
+    does (a closed room's walls are no crater rim, and a crater inside the room is still one); NaN where not
+    seen."""
+    height = np.empty((rows, cols))
     for k in range(rows * cols):
-        surface[k // cols, k % cols] = mean[k, 2] if count[k] > 0 else upper[k] if math.isfinite(upper[k]) else np.nan
+        height[k // cols, k % cols] = mean[k, 2] if count[k] > 0 else upper[k] if math.isfinite(upper[k]) else np.nan
+    surface = height.copy()
+    for r in range(rows):
+        for c in range(cols):
+            if not obstacle[r * cols + c]:
+                continue
+            lowest = np.inf
+            for rr in range(max(r - 1, 0), min(r + 2, rows)):
+                for cc in range(max(c - 1, 0), min(c + 2, cols)):
+                    h = height[rr, cc]
+                    if not obstacle[rr * cols + cc] and h < lowest:  # NaN compares False: unknown is no ground
+                        lowest = h
+            surface[r, c] = lowest if lowest < np.inf else np.nan
     spill_level_kernel(surface, out)
     for k in range(rows * cols):
         r = k // cols
         c = k - r * cols
-        out[r, c] = out[r, c] - surface[r, c] if count[k] > 0 else np.nan
+        out[r, c] = out[r, c] - surface[r, c] if count[k] > 0 and not obstacle[k] else 0.0 if count[k] > 0 else np.nan
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")

@@ -512,16 +512,22 @@ class TerrainMap:
         swept = np.isfinite(self.upper)
         return np.where(seen, 2, np.where(swept, 1, 0)).reshape(self.grid.shape).astype(np.int8)
 
-    def basin(self) -> np.ndarray:
+    def basin(self, passable: np.ndarray) -> np.ndarray:
         """(rows, cols) how far each seen cell's mean height lies below its spill level, NaN where not seen: the
         level water poured on it would stand at before it ran off over the map's surface to the map's edge or
         into ground no ray has reached. That surface is each seen cell's mean height and each swept cell's upper
         bound (its ground lies below the rays, and a crater's near wall, in the shadow of its rim, is swept, not
         seen); a cell no ray reached is an outlet, so a crater not yet seen all round holds no water. The
         depression rule looks for the ground within ``DEPRESSION_REACH``; this one finds the floor of a crater of
-        any width, against the lowest point of the rim around it."""
+        any width, against the lowest point of the rim around it.
+
+        ``passable``: the cost method's call on every cell (the decision's first stage, 0 lethal). A lethal cell
+        is an obstacle, not ground: it holds no water, standing at the lowest known ground beside it (a closed
+        room's walls or a ring of rocks hold none, a crater inside the room still does), and its depth is 0
+        (it is lethal already); a pit is ground lower than the ground around it."""
         depth = np.empty(self.grid.shape)
-        basin_kernel(self.count, self.mean, self.upper, self.grid.rows, self.grid.cols, depth)
+        obstacle = np.ascontiguousarray(np.asarray(passable).reshape(-1) == 0)
+        basin_kernel(self.count, self.mean, self.upper, obstacle, self.grid.rows, self.grid.cols, depth)
         return depth
 
     def cost_map(self, method: CostMethod | None = None) -> CostMap:
@@ -556,7 +562,8 @@ class TerrainMap:
         c0, c1, _ = (slice(0, g.cols) if cols is None else cols).indices(g.cols)
         box = (slice(r0, r1), slice(c0, c1))
         window = _grow(box, reach, g.shape)
-        layers, metadata = self._cut(*_bounds(window))._decision(method, self.basin()[window])
+        basin = self.basin(self._surface_decision(method)[2]["passable"])  # the whole map's first stage
+        layers, metadata = self._cut(*_bounds(window))._decision(method, basin[window])
         inner = _inside(box, window)
         return {name: layer[inner] for name, layer in layers.items()}, metadata
 
@@ -589,7 +596,7 @@ class TerrainMap:
         stats, features, decision = self._surface_decision(method)
         hazards = self._map_hazards(features["elevation"], features["upper_bound"], features["visibility"],
                                     features["overhead"], stats.count, decision["passable"], decision["cost"],
-                                    self.basin() if basin is None else basin)
+                                    self.basin(decision["passable"]) if basin is None else basin)
         layers = {**features, **decision, **hazards}
         metadata = {"method": method.describe(), "source": "terrain map", "scans": self.scans,
                     "points_used": stats.points_used, "seconds": time.perf_counter() - start,
@@ -695,7 +702,7 @@ class TerrainMap:
             kept[first] = decision[name][inner]
         hazard = self._hazard_reach()
         second = _grow(first, hazard, g.shape)
-        basin = self.basin()
+        basin = self.basin(surface[0])
         lethal_basin = basin > BASIN_DEPTH_FACTOR * self.rover.max_step
         rows, cols = np.nonzero(lethal_basin != surface[2])
         if rows.size:  # a crater closed (or opened) far from the scan: its cells and what their call reaches
