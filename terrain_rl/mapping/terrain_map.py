@@ -218,7 +218,9 @@ class TerrainMap:
 
     def decision_reach(self, method: CostMethod | None = None) -> int | None:
         """Cells either side of a cell whose statistics its decision (:meth:`cost_map`) depends on, or None
-        when it depends on the whole map (a method without ``reach_cells``, or one that rescales globally)."""
+        when it depends on the whole map (a method without ``reach_cells``, or one that rescales globally). The
+        :meth:`basin` is the exception either way: a crater's spill level reads the whole map, and the windowed
+        decisions flood it there."""
         decided = self._surface_reach(method)
         if decided is None:
             return None
@@ -545,9 +547,12 @@ class TerrainMap:
         layers (the envs), the map's float32 copies and their checks would cost as much as the decision.
 
         With ``rows`` and ``cols`` (slices of the grid), the layers of just that box, equal to the whole map's
-        there: the box is decided on a copy of the statistics around it, :meth:`decision_reach` cells wider,
-        so a box around a scan's changes costs what the box costs, not the map (the metadata then describe the
-        box's statistics). Needs a method whose decision is local (``decision_reach`` not None)."""
+        there: the box is decided on a copy of the statistics around it, :meth:`decision_reach` cells wider
+        (the metadata then describe the box's statistics), all but its :meth:`basin`, which depends on ground
+        however far away and is flooded over the whole map from the whole map's first stage; a caller that
+        decides again after every scan keeps that stage between calls (:meth:`update_decision`), where a box
+        around a scan's changes costs what the box costs plus one flood. Needs a method whose decision is local
+        (``decision_reach`` not None)."""
         if rows is not None or cols is not None:
             return self._window_decision(method, rows, cols)
         return self._decision(method)
