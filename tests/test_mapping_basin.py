@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from terrain_rl.errors import InputError
 from terrain_rl.grid import GridSpec
 from terrain_rl.mapping import TerrainMap, map_cost_method
 from terrain_rl.mapping._kernels import spill_level_kernel
@@ -263,3 +264,10 @@ def test_a_closed_room_is_no_pit_but_a_crater_in_it_is():
     assert (layers["basin"][inside & ~crater] == 0).all()
     assert (layers["passable"][away & ~crater] == 1).all()
     assert (layers["passable"][np.hypot(xx - 4.5, yy - 4.5) < 0.9] == 0).all()  # the crater's floor
+
+
+@pytest.mark.parametrize("shape", [(40, 39), (1600,), (40, 40, 1)])
+def test_a_passable_layer_off_the_maps_grid_is_refused(shape):
+    tmap, _ = crater_map()
+    with pytest.raises(InputError, match=r"shape \(40, 40\)"):
+        tmap.basin(np.ones(shape))

@@ -527,8 +527,12 @@ class TerrainMap:
         is an obstacle, not ground: it holds no water, standing at the lowest known ground beside it (a closed
         room's walls or a ring of rocks hold none, a crater inside the room still does), and its depth is 0
         (it is lethal already); a pit is ground lower than the ground around it."""
+        passable = np.asarray(passable)
+        if passable.shape != self.grid.shape:
+            raise InputError(f"basin needs the first stage's passable layer on the map's grid, shape "
+                             f"{self.grid.shape}; got an array of shape {passable.shape}")
         depth = np.empty(self.grid.shape)
-        obstacle = np.ascontiguousarray(np.asarray(passable).reshape(-1) == 0)
+        obstacle = np.ascontiguousarray(passable.reshape(-1) == 0)
         basin_kernel(self.count, self.mean, self.upper, obstacle, self.grid.rows, self.grid.cols, depth)
         return depth
 
