@@ -14,7 +14,8 @@ lowest and highest z, and the lowest height any sensor ray passed over it at. Fr
   of the surface, and points between the rover's clearance and its height count as ``overhead`` (entangle);
 * ``depression`` and ``basin``: how far a seen cell lies below the ground beside it (the highest cells either side
   within ``DEPRESSION_REACH``) and below the level water poured on it would stand at before it spilled over the
-  seen ground (however wide the crater); deeper than a step is lethal.
+  seen ground (however wide the crater, obstacles holding none); deeper than a step is lethal (below a basin's
+  spill level, ``BASIN_DEPTH_FACTOR`` steps: a crater's rim stands above the ground around it).
 
 Cost of a scan is O(its points and the cells its rays cross), never O(the points fused so far).
 """
