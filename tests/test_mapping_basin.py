@@ -87,17 +87,22 @@ def crater_height(x, y, floor_radius, centre):
     return np.where(r < 1.25, wall, outer)
 
 
+def lattice(rows, cols):
+    """x and y of 3 × 3 survey points inside each of the 0.25 m cells (rows[i], cols[i]) of a grid at the origin."""
+    u = (np.arange(3) + 0.5) / 3 * RES
+    x = cols[:, None] * RES + np.tile(u, 3)[None, :]
+    y = rows[:, None] * RES + np.repeat(u, 3)[None, :]
+    return x.ravel(), y.ravel()
+
+
 def crater_map(cells=40, floor_radius=1.5, unseen=None, rover=K10):
     """A survey (3 × 3 points a cell) of a crater in the middle of a ``cells`` × ``cells`` grid of 0.25 m cells;
     ``unseen(x, y)`` picks the cells left without points."""
     grid = GridSpec(origin=(0.0, 0.0), resolution=RES, shape=(cells, cells))
     centre = (cells * RES / 2, cells * RES / 2)
-    u = (np.arange(3) + 0.5) / 3 * RES
     xc, yc = grid.cell_centers()
     keep = np.ones(grid.shape, bool) if unseen is None else ~unseen(*np.meshgrid(xc, yc))
-    rows, cols = np.nonzero(keep)
-    x = (cols[:, None] * RES + np.tile(u, 3)[None, :]).ravel()
-    y = (rows[:, None] * RES + np.repeat(u, 3)[None, :]).ravel()
+    x, y = lattice(*np.nonzero(keep))
     tmap = TerrainMap(grid, rover)
     tmap.integrate_survey(np.column_stack([x, y, crater_height(x, y, floor_radius, centre)]))
     return tmap, (cells // 2, cells // 2)
@@ -185,9 +190,7 @@ def test_a_crater_closed_far_from_the_change_is_decided_again_in_the_returned_bo
     gap = wedge(*np.meshgrid(*tmap.grid.cell_centers()))
     rows, cols = np.nonzero(gap)
     assert cols.min() - centre[1] > 2 * tmap._hazard_reach()
-    u = (np.arange(3) + 0.5) / 3 * RES
-    x = (cols[:, None] * RES + np.tile(u, 3)[None, :]).ravel()
-    y = (rows[:, None] * RES + np.repeat(u, 3)[None, :]).ravel()
+    x, y = lattice(rows, cols)
     tmap.integrate_survey(np.column_stack([x, y, crater_height(x, y, 5.0, (9.0, 9.0))]))
     box, update = tmap.update_decision(method, tmap.take_changes(), surface)
     whole, _ = tmap.decision_layers(method)

@@ -683,10 +683,10 @@ def basin_kernel(count, mean, upper, obstacle, rows, cols, out):
     lowest height of the known ground beside it (unknown with none): an obstacle holds no water, the ground
     does (a closed room's walls are no crater rim, and a crater inside the room is still one); NaN where not
     seen."""
-    height = np.empty((rows, cols))
+    surface = np.empty((rows, cols))
     for k in range(rows * cols):
-        height[k // cols, k % cols] = mean[k, 2] if count[k] > 0 else upper[k] if math.isfinite(upper[k]) else np.nan
-    surface = height.copy()
+        surface[k // cols, k % cols] = mean[k, 2] if count[k] > 0 else upper[k] if math.isfinite(upper[k]) else np.nan
+    # in place: an obstacle reads only its ground neighbours' heights, which no obstacle's change touches
     for r in range(rows):
         for c in range(cols):
             if not obstacle[r * cols + c]:
@@ -694,7 +694,7 @@ def basin_kernel(count, mean, upper, obstacle, rows, cols, out):
             lowest = np.inf
             for rr in range(max(r - 1, 0), min(r + 2, rows)):
                 for cc in range(max(c - 1, 0), min(c + 2, cols)):
-                    h = height[rr, cc]
+                    h = surface[rr, cc]
                     if not obstacle[rr * cols + cc] and h < lowest:  # NaN compares False: unknown is no ground
                         lowest = h
             surface[r, c] = lowest if lowest < np.inf else np.nan
@@ -702,7 +702,12 @@ def basin_kernel(count, mean, upper, obstacle, rows, cols, out):
     for k in range(rows * cols):
         r = k // cols
         c = k - r * cols
-        out[r, c] = out[r, c] - surface[r, c] if count[k] > 0 and not obstacle[k] else 0.0 if count[k] > 0 else np.nan
+        if count[k] == 0:
+            out[r, c] = np.nan
+        elif obstacle[k]:
+            out[r, c] = 0.0
+        else:
+            out[r, c] -= surface[r, c]
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")

@@ -717,8 +717,7 @@ class TerrainMap:
         rows, cols = np.nonzero(lethal_basin != surface[2])
         if rows.size:  # a crater closed (or opened) far from the scan: its cells and what their call reaches
             called = _grow((slice(rows.min(), rows.max() + 1), slice(cols.min(), cols.max() + 1)), hazard, g.shape)
-            second = (slice(min(second[0].start, called[0].start), max(second[0].stop, called[0].stop)),
-                      slice(min(second[1].start, called[1].start), max(second[1].stop, called[1].stop)))
+            second = _union(second, called)
         surface[2][:] = lethal_basin
         window = _grow(second, hazard, g.shape)
         sub = self._cut(*_bounds(window))
@@ -737,6 +736,11 @@ def _grow(box: tuple[slice, slice], cells: int, shape: tuple[int, int]) -> tuple
     rows, cols = box
     return (slice(max(rows.start - cells, 0), min(rows.stop + cells, shape[0])),
             slice(max(cols.start - cells, 0), min(cols.stop + cells, shape[1])))
+
+
+def _union(a: tuple[slice, slice], b: tuple[slice, slice]) -> tuple[slice, slice]:
+    """The smallest (rows, cols) box that holds both boxes."""
+    return tuple(slice(min(x.start, y.start), max(x.stop, y.stop)) for x, y in zip(a, b, strict=True))
 
 
 def _bounds(box: tuple[slice, slice]) -> tuple[int, int, int, int]:
