@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import tokenize
 import zipfile
 import zlib
 from contextlib import contextmanager
@@ -12,9 +13,11 @@ import numpy as np
 from .errors import FileFormatError
 
 #: What numpy, zipfile and json raise on a truncated, corrupt or foreign file.
-#: (zlib.error: a damaged deflate stream; NotImplementedError: a damaged header naming no known compression.)
+#: (zlib.error: a damaged deflate stream; NotImplementedError: a damaged header naming no known compression;
+#: tokenize.TokenError: a damaged .npy header, which numpy, failing to read it as Python literals, retokenises
+#: (version 1 and 2 headers) without catching what the tokeniser raises.)
 CORRUPT_FILE_ERRORS = (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile, json.JSONDecodeError,
-                       zlib.error, NotImplementedError)
+                       zlib.error, NotImplementedError, tokenize.TokenError)
 
 
 @contextmanager

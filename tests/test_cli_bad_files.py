@@ -89,6 +89,24 @@ def _check(command: str, name: str, data: bytes) -> None:
             assert written == [], (command, name, written)
 
 
+@pytest.mark.parametrize("command", ["costmap", "map"])
+def test_a_scan_whose_array_header_is_damaged_exits_2(good_files, tmp_path, command):
+    # a bit flip the property test below once drew: a byte of an array's .npy header damaged, which numpy's
+    # header parser met with a tokenizer error of its own, not one of the errors it wraps
+    with np.load(io.BytesIO(good_files["scan.npz"]), allow_pickle=False) as data:
+        arrays = {name: data[name] for name in data.files}
+    stored = io.BytesIO()
+    np.savez(stored, **arrays)  # stored, not deflated: the header's bytes lie in the file as they are
+    raw = stored.getvalue()
+    at = raw.index(b"False", raw.index(b"ranges.npy"))
+    bad = tmp_path / "scan.npz"
+    bad.write_bytes(raw[:at] + b"Fal{e" + raw[at + 5:])
+    code, err = _run(COMMANDS[command](bad, tmp_path / "out"))
+    assert code == 2, err
+    assert err.strip().splitlines() == [err.strip()] and "corrupt or unreadable range image" in err, err
+    assert not (tmp_path / "out").exists()
+
+
 @pytest.mark.parametrize("command", sorted(COMMANDS))
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(corruption=CORRUPTION, which=st.integers(0, 4))
