@@ -4,6 +4,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
+
+# The property tests draw the same examples on every run (derandomised from each test's name, no example
+# database), so a CI run is as repeatable as the rest of the suite; HYPOTHESIS_PROFILE=explore draws afresh
+# (and remembers failures in .hypothesis/) for a search beyond the fixed examples.
+settings.register_profile("deterministic", derandomize=True, database=None)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "deterministic"))
 
 DATA = Path(__file__).parent / "data"
 
