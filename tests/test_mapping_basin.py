@@ -207,10 +207,11 @@ def test_the_maps_basin_is_its_surfaces_depth_below_the_spill_level(seed):
     grid = GridSpec(origin=(0.0, 0.0), resolution=RES, shape=(14, 16))
     tmap = TerrainMap(grid, K10)
     r0, c0 = rng.integers(0, 5, 2)
-    r1, c1 = r0 + rng.integers(3, 9), c0 + rng.integers(3, 11)
+    r1, c1 = r0 + rng.integers(5, 9), c0 + rng.integers(9, 11)
     keep = rng.random((r1 - r0, c1 - c0)) < 0.8
     pit = ((r1 - r0) // 2, (c1 - c0) // 2)
     keep[pit[0] - 1:pit[0] + 2, pit[1] - 1:pit[1] + 2] = True  # a pit, known all round, so some cell holds water
+    keep[pit[0] - 2:pit[0] + 3, pit[1] - 2:pit[1] + 5] = True  # seen: the block of obstacles below and round it
     rows, cols = np.nonzero(keep)
     x = (cols + c0 + rng.uniform(0.1, 0.9, cols.size)) * RES
     y = (rows + r0 + rng.uniform(0.1, 0.9, rows.size)) * RES
@@ -225,19 +226,45 @@ def test_the_maps_basin_is_its_surfaces_depth_below_the_spill_level(seed):
     expected = np.where(seen, level - surface, np.nan)
     np.testing.assert_allclose(tmap.basin(np.full(grid.shape, np.nan)), expected, rtol=0, atol=1e-12)
     assert (expected > 0).any()
-    # with obstacles (lethal cells): each stands at the lowest known non-obstacle height beside it, or is
-    # unknown, and has no depth of its own
-    obstacle = seen & (rng.random(grid.shape) < 0.3)
-    lowered = surface.copy()
-    for r, c in zip(*np.nonzero(obstacle), strict=True):
-        beside = [surface[rr, cc] for rr in range(max(r - 1, 0), min(r + 2, grid.rows))
-                  for cc in range(max(c - 1, 0), min(c + 2, grid.cols))
-                  if not obstacle[rr, cc] and np.isfinite(surface[rr, cc])]
-        lowered[r, c] = min(beside) if beside else np.nan
+    # with obstacles (lethal cells), a draw of them at each of several densities, and a solid 3 × 3 block beside
+    # the pit whose middle has no ground beside it
+    inside_mattered = False
+    for density in (0.15, 0.3, 0.5):
+        obstacle = seen & (rng.random(grid.shape) < density)
+        obstacle[r0 + pit[0] - 1:r0 + pit[0] + 2, c0 + pit[1] + 1:c0 + pit[1] + 4] = True
+        obstacle[r0 + pit[0] - 1:r0 + pit[0] + 2, c0 + pit[1] - 1:c0 + pit[1] + 1] = False  # the pit is ground
+        passable = np.where(obstacle, 0.0, np.where(seen, 1.0, np.nan))
+        expected = depth_with_obstacles(surface, seen, obstacle)
+        np.testing.assert_allclose(tmap.basin(passable), expected, rtol=0, atol=1e-12)
+        with_holes = depth_with_obstacles(surface, seen, obstacle, inside_unknown=True)
+        inside_mattered |= not np.array_equal(np.isnan(expected), np.isnan(with_holes)) or bool(
+            np.nanmax(np.abs(expected - with_holes)) > 0)
+    assert inside_mattered  # some draw where an obstacle's inside taken as unknown would let water out
+
+
+def depth_with_obstacles(surface, seen, obstacle, inside_unknown=False):
+    """The basin by its definition with obstacles: each stands at the lowest known non-obstacle height beside it,
+    one with none at the lowest of the obstacles beside it that stand somewhere, ring by ring inward (or, with
+    ``inside_unknown``, is unknown), one that never stands anywhere is unknown; an obstacle has no depth."""
+    rows, cols = surface.shape
+    lowered = np.where(obstacle, np.nan, surface)
+    placed = ~obstacle
+    while True:
+        ring = {}
+        for r, c in zip(*np.nonzero(~placed), strict=True):
+            beside = [lowered[rr, cc] for rr in range(max(r - 1, 0), min(r + 2, rows))
+                      for cc in range(max(c - 1, 0), min(c + 2, cols))
+                      if placed[rr, cc] and np.isfinite(lowered[rr, cc])]
+            if beside:
+                ring[r, c] = min(beside)
+        if not ring:
+            break
+        for (r, c), h in ring.items():
+            lowered[r, c], placed[r, c] = h, True
+        if inside_unknown:
+            break
     level = spill_levels_by_definition(lowered)
-    expected = np.where(seen & ~obstacle, level - lowered, np.where(seen, 0.0, np.nan))
-    passable = np.where(obstacle, 0.0, np.where(seen, 1.0, np.nan))
-    np.testing.assert_allclose(tmap.basin(passable), expected, rtol=0, atol=1e-12)
+    return np.where(seen & ~obstacle, level - lowered, np.where(seen, 0.0, np.nan))
 
 
 def test_a_closed_room_is_no_pit_but_a_crater_in_it_is():
@@ -274,3 +301,23 @@ def test_a_passable_layer_off_the_maps_grid_is_refused(shape):
     tmap, _ = crater_map()
     with pytest.raises(InputError, match=r"shape \(40, 40\)"):
         tmap.basin(np.ones(shape))
+
+
+def test_a_boulder_on_a_craters_floor_lets_no_water_out():
+    # a block 6 cells across on the floor, lethal in every cell: the cells inside it have no ground beside them,
+    # yet they are no way out into unseen ground, so the floor around the block is still a basin
+    grid = GridSpec(origin=(0.0, 0.0), resolution=RES, shape=(48, 48))
+    rows, cols = np.nonzero(np.ones(grid.shape, bool))
+    x, y = lattice(rows, cols)
+    z = crater_height(x, y, 2.5, (6.0, 6.0))
+    block = np.repeat((np.abs(rows - 23.5) < 3) & (np.abs(cols - 23.5) < 3), 9)
+    z[block] += np.random.default_rng(2).uniform(0.0, 0.8, block.sum())
+    tmap = TerrainMap(grid, K10)
+    tmap.integrate_survey(np.column_stack([x, y, z]))
+    layers, _ = tmap.decision_layers(map_cost_method(K10))
+    assert (layers["passable"][21:27, 21:27] == 0).all()  # the block, inside included
+    index = np.abs(np.arange(48) - 23.5)
+    floor = (np.hypot(*np.meshgrid(index, index)) * RES < 2.4) & (np.maximum.outer(index, index) > 6)
+    assert floor.sum() > 100  # the floor more than 3 cells from the block (the other rules' reach)
+    assert (layers["basin"][floor] > BASIN_DEPTH_FACTOR * K10.max_step).all()
+    assert (layers["passable"][floor] == 0).all()

@@ -680,24 +680,57 @@ def spill_level_kernel(surface, out):
 def basin_kernel(count, mean, upper, obstacle, rows, cols, out):
     """``TerrainMap.basin``: each seen cell's depth below its spill level (:func:`spill_level_kernel`) over the
     surface of the seen cells' mean heights and the swept cells' upper bounds, an ``obstacle`` cell taken at the
-    lowest height of the known ground beside it (unknown with none): an obstacle holds no water, the ground
-    does (a closed room's walls are no crater rim, and a crater inside the room is still one); NaN where not
-    seen."""
+    lowest height of the known ground beside it: an obstacle holds no water, the ground does (a closed room's
+    walls are no crater rim, and a crater inside the room is still one). An obstacle with no known ground beside
+    it (inside a boulder) takes the lowest height of the obstacles beside it that have one, ring by ring inward,
+    so a boulder is no hole into unseen ground; one whose obstacles touch no known ground is unknown. NaN where
+    not seen."""
     surface = np.empty((rows, cols))
     for k in range(rows * cols):
         surface[k // cols, k % cols] = mean[k, 2] if count[k] > 0 else upper[k] if math.isfinite(upper[k]) else np.nan
-    # in place: an obstacle reads only its ground neighbours' heights, which no obstacle's change touches
-    for r in range(rows):
-        for c in range(cols):
-            if not obstacle[r * cols + c]:
-                continue
+    # ring 0: the ground (known or not); ring 1: obstacles beside known ground; ring k: beside ring k - 1. Each
+    # ring's cells are listed, so the rings cost O(cells) however thick an obstacle is.
+    ring = np.where(obstacle, -1, 0).reshape(rows, cols)
+    listed = np.empty(rows * cols, np.int64)  # this ring's cells, then the next ring's after them
+    candidates = np.empty(rows * cols, np.int64)
+    size = 0
+    for k in range(rows * cols):
+        if ring[k // cols, k % cols] == 0:
+            listed[size] = k
+            size += 1
+    first, current = 0, 0
+    while first < size:
+        current += 1
+        n_candidates = 0
+        for i in range(first, size):
+            r, c = listed[i] // cols, listed[i] % cols
+            for rr in range(max(r - 1, 0), min(r + 2, rows)):
+                for cc in range(max(c - 1, 0), min(c + 2, cols)):
+                    if ring[rr, cc] == -1:
+                        ring[rr, cc] = -2  # a candidate of this ring, listed once
+                        candidates[n_candidates] = rr * cols + cc
+                        n_candidates += 1
+        first = size
+        for i in range(n_candidates):
+            r, c = candidates[i] // cols, candidates[i] % cols
             lowest = np.inf
             for rr in range(max(r - 1, 0), min(r + 2, rows)):
                 for cc in range(max(c - 1, 0), min(c + 2, cols)):
                     h = surface[rr, cc]
-                    if not obstacle[rr * cols + cc] and h < lowest:  # NaN compares False: unknown is no ground
+                    # NaN compares False: unknown ground gives no height
+                    if ring[rr, cc] == current - 1 and h < lowest:
                         lowest = h
-            surface[r, c] = lowest if lowest < np.inf else np.nan
+            if lowest < np.inf:
+                surface[r, c] = lowest
+                listed[size] = candidates[i]
+                size += 1
+        for i in range(n_candidates):  # the rest wait for a later ring
+            ring[candidates[i] // cols, candidates[i] % cols] = -1
+        for i in range(first, size):  # the placed ones join this ring
+            ring[listed[i] // cols, listed[i] % cols] = current
+    for k in range(rows * cols):
+        if ring[k // cols, k % cols] == -1:  # an obstacle whose blob touches no known ground
+            surface[k // cols, k % cols] = np.nan
     spill_level_kernel(surface, out)
     for k in range(rows * cols):
         r = k // cols

@@ -526,8 +526,9 @@ class TerrainMap:
 
         ``passable``: the cost method's call on every cell (the decision's first stage, 0 lethal). A lethal cell
         is an obstacle, not ground: it holds no water, standing at the lowest known ground beside it (a closed
-        room's walls or a ring of rocks hold none, a crater inside the room still does), and its depth is 0
-        (it is lethal already); a pit is ground lower than the ground around it."""
+        room's walls or a ring of rocks hold none, a crater inside the room still does), one inside a boulder at
+        the lowest of the obstacles beside it, ring by ring inward (a boulder on a crater's floor is no way out),
+        and its depth is 0 (it is lethal already); a pit is ground lower than the ground around it."""
         passable = np.asarray(passable)
         if passable.shape != self.grid.shape:
             raise InputError(f"basin needs the first stage's passable layer on the map's grid, shape "
