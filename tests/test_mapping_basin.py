@@ -6,11 +6,11 @@ import math
 
 import numpy as np
 import pytest
+from basin_definitions import depth_with_obstacles, spill_levels_by_definition
 
 from terrain_rl.errors import InputError
 from terrain_rl.grid import GridSpec
 from terrain_rl.mapping import TerrainMap, map_cost_method
-from terrain_rl.mapping._kernels import spill_level_kernel
 from terrain_rl.mapping.terrain_map import BASIN_DEPTH_FACTOR
 from terrain_rl.rover import K10
 
@@ -18,63 +18,6 @@ RES = 0.25
 NO_OBSTACLE = np.full((40, 40), np.nan)  # no first-stage call: nothing holds water but the ground
 FLOOR_DEPTH = -0.2
 RIM = 0.05
-
-
-def spill_levels_by_definition(surface):
-    """The least, over 8-connected paths of known cells to an outlet (a known cell on the edge or beside a NaN),
-    of the highest surface on the path: relaxed until nothing changes, in plain Python."""
-    rows, cols = surface.shape
-    known = np.isfinite(surface)
-    level = np.full(surface.shape, math.inf)
-    for r in range(rows):
-        for c in range(cols):
-            if not known[r, c]:
-                continue
-            beside = [(r + a, c + b) for a in (-1, 0, 1) for b in (-1, 0, 1)]
-            if r in (0, rows - 1) or c in (0, cols - 1) or any(not known[x, y] for x, y in beside):
-                level[r, c] = surface[r, c]
-    changed = True
-    while changed:
-        changed = False
-        for r in range(rows):
-            for c in range(cols):
-                if not known[r, c]:
-                    continue
-                for a in (-1, 0, 1):
-                    for b in (-1, 0, 1):
-                        x, y = r + a, c + b
-                        if 0 <= x < rows and 0 <= y < cols and known[x, y]:
-                            through = max(surface[r, c], level[x, y])
-                            if through < level[r, c]:
-                                level[r, c] = through
-                                changed = True
-    level[~known] = np.nan
-    return level
-
-
-@pytest.mark.parametrize("seed", range(6))
-def test_the_spill_level_is_the_lowest_highest_point_of_any_way_out(seed):
-    rng = np.random.default_rng(seed)
-    for _ in range(40):
-        shape = (int(rng.integers(1, 11)), int(rng.integers(1, 11)))
-        # few distinct heights, so ties between the flood's front and a cell's own height are common
-        surface = rng.integers(0, 6, shape).astype(float) * 0.1 if rng.random() < 0.5 else rng.normal(size=shape)
-        surface[rng.random(shape) < 0.15] = np.nan
-        level = np.empty(shape)
-        spill_level_kernel(surface, level)
-        np.testing.assert_array_equal(level, spill_levels_by_definition(surface))
-
-
-def test_a_bowl_holds_water_to_its_lowest_rim_cell_and_a_notch_lets_it_out():
-    surface = np.full((7, 7), 1.0)
-    surface[1:6, 1:6] = 0.0  # a 5 × 5 floor inside a rim 1.0 high
-    surface[0, 3] = 0.4  # the rim's lowest point
-    level = np.empty(surface.shape)
-    spill_level_kernel(surface, level)
-    assert (level[1:6, 1:6] == 0.4).all()
-    surface[6, 6] = np.nan  # a corner nobody has seen: the floor's corner cell beside it is an outlet
-    spill_level_kernel(surface, level)
-    assert (level[1:6, 1:6] == 0.0).all()
 
 
 def crater_height(x, y, floor_radius, centre):
@@ -240,31 +183,6 @@ def test_the_maps_basin_is_its_surfaces_depth_below_the_spill_level(seed):
         inside_mattered |= not np.array_equal(np.isnan(expected), np.isnan(with_holes)) or bool(
             np.nanmax(np.abs(expected - with_holes)) > 0)
     assert inside_mattered  # some draw where an obstacle's inside taken as unknown would let water out
-
-
-def depth_with_obstacles(surface, seen, obstacle, inside_unknown=False):
-    """The basin by its definition with obstacles: each stands at the lowest known non-obstacle height beside it,
-    one with none at the lowest of the obstacles beside it that stand somewhere, ring by ring inward (or, with
-    ``inside_unknown``, is unknown), one that never stands anywhere is unknown; an obstacle has no depth."""
-    rows, cols = surface.shape
-    lowered = np.where(obstacle, np.nan, surface)
-    placed = ~obstacle
-    while True:
-        ring = {}
-        for r, c in zip(*np.nonzero(~placed), strict=True):
-            beside = [lowered[rr, cc] for rr in range(max(r - 1, 0), min(r + 2, rows))
-                      for cc in range(max(c - 1, 0), min(c + 2, cols))
-                      if placed[rr, cc] and np.isfinite(lowered[rr, cc])]
-            if beside:
-                ring[r, c] = min(beside)
-        if not ring:
-            break
-        for (r, c), h in ring.items():
-            lowered[r, c], placed[r, c] = h, True
-        if inside_unknown:
-            break
-    level = spill_levels_by_definition(lowered)
-    return np.where(seen & ~obstacle, level - lowered, np.where(seen, 0.0, np.nan))
 
 
 def test_a_closed_room_is_no_pit_but_a_crater_in_it_is():
