@@ -157,6 +157,19 @@ def _read_npy(path: Path) -> PointCloud:
     return _columns_to_cloud(path, np.asarray(array, dtype=np.float64))
 
 
+def _what_npz_is(data) -> str:
+    """What a terrain_rl file read as a point cloud holds instead, and where it goes."""
+    key = "__format__" if "__format__" in data.files else "format"
+    kind = str(data[key]) if data[key].shape == () and data[key].dtype.kind == "U" else "?"
+    if kind == "terrain_rl.costmap":
+        return ("this .npz is a terrain_rl cost map (a command's output), not a point cloud; plan on it with "
+                "`terrain-rl plan` or export it with `terrain-rl export`")
+    if kind == "terrain_rl.range_image":
+        return ("this .npz is a terrain_rl range image, not a point cloud; `terrain-rl costmap` and `terrain-rl "
+                "map` take it as it is")
+    return f"this .npz is a terrain_rl file of format {kind!r}, not a point cloud"
+
+
 def _read_npz(path: Path) -> PointCloud:
     with np.load(path, allow_pickle=False) as data:
         files = data.files
@@ -165,8 +178,7 @@ def _read_npz(path: Path) -> PointCloud:
         elif {"x", "y", "z"} <= set(files):
             points = np.stack([data["x"], data["y"], data["z"]], axis=1)
         elif "__format__" in files or "format" in files:
-            raise FileFormatError(f"{path}: this .npz is a terrain_rl cost map or range image, not a point "
-                                  "cloud; pass a range image to `terrain-rl costmap` directly")
+            raise FileFormatError(f"{path}: {_what_npz_is(data)}")
         else:
             raise FileFormatError(f"{path}: an .npz point cloud needs an array 'points' (N, 3) or arrays x, y, z; "
                                   f"found {files}")

@@ -175,3 +175,20 @@ def test_an_output_that_is_one_of_the_inputs_is_refused_and_the_input_kept(good_
     assert code == 2 and "is the input" in err and labels.read_bytes() == good_files["cloud.npy"], err
     code, err = _run(["scan", "--emulate", "-o", str(tmp_path / "s.npz"), "--map", str(tmp_path / "s.npz")])
     assert code == 2 and "--map" in err and not (tmp_path / "s.npz").exists(), err
+
+
+@pytest.mark.parametrize(("command", "name", "says"), [
+    ("costmap", "map.npz", ["a terrain_rl cost map", "terrain-rl plan", "terrain-rl export"]),
+    ("classify", "map.npz", ["a terrain_rl cost map", "terrain-rl plan"]),
+    ("classify", "scan.npz", ["a terrain_rl range image", "terrain-rl costmap"]),
+])
+def test_a_terrain_rl_file_where_a_point_cloud_belongs_is_named_for_what_it_is(good_files, tmp_path, command,
+                                                                                 name, says):
+    (tmp_path / name).write_bytes(good_files[name])
+    argv = {"costmap": ["costmap", str(tmp_path / name), "-o", str(tmp_path / "out.npz")],
+            "classify": ["classify", str(tmp_path / name), "-o", str(tmp_path / "out.npz"), "--model",
+                         "oakland-3class"]}[command]
+    code, err = _run(argv)
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert all(text in err for text in says), err
+    assert not (tmp_path / "out.npz").exists()
