@@ -5,7 +5,25 @@ import numpy as np
 import pytest
 from basin_definitions import depth_with_obstacles, spill_levels_by_definition
 
-from terrain_rl.mapping._kernels import basin_kernel, spill_level_kernel
+from terrain_rl.mapping._kernels import _heap_pop, _heap_push, basin_kernel, spill_level_kernel
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_floods_heap_gives_back_what_it_holds_lowest_first(seed):
+    # pushes and pops interleaved, many ties: each pop is one of the lowest entries then held, each entry once
+    rng = np.random.default_rng(seed)
+    levels, cells = np.empty(300), np.empty(300, np.int64)
+    size, held = 0, []
+    for cell, level in enumerate(rng.integers(0, 12, 300).astype(float)):
+        size = _heap_push(levels, cells, size, level, cell)
+        held.append((level, cell))
+        while size and (rng.random() < 0.4 or cell == 299):
+            popped = (levels[0], cells[0])
+            size = _heap_pop(levels, cells, size)
+            assert popped in held and popped[0] == min(held)[0], (popped, min(held))
+            held.remove(popped)
+            assert size == len(held)
+    assert held == []
 
 
 def random_surface(rng, largest):

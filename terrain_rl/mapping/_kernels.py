@@ -691,7 +691,7 @@ def basin_kernel(count, mean, upper, obstacle, rows, cols, out):
     # ring 0: the ground (known or not); ring 1: obstacles beside known ground; ring k: beside ring k - 1. Each
     # ring's cells are listed, so the rings cost O(cells) however thick an obstacle is.
     ring = np.where(obstacle, -1, 0).reshape(rows, cols)
-    listed = np.empty(rows * cols, np.int64)  # this ring's cells, then the next ring's after them
+    listed = np.zeros(rows * cols, np.int64)  # this ring's cells, then the next ring's after them
     candidates = np.empty(rows * cols, np.int64)
     size = 0
     for k in range(rows * cols):
