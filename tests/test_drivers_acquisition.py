@@ -26,9 +26,9 @@ FACT_SHEET_TOL_S = 0.005e-3
 PAPER_90_LINES_S = {1.0: 1.2, 0.25: 4.8}
 PAPER_TOL_S = 0.05
 # Deadlines far above the few ms the emulators need to answer, so that no timeout fires in a clean scan even on
-# a loaded machine.
-PATIENT = {"lms_timeouts": L.LMSTimeouts(ack=0.5, reply=1.0, probe=0.5),
-           "tilt_timeouts": T.TiltTimeouts(reply=2.0, poll=1.0)}
+# a loaded machine (0.5 s for the ACK was once too short on a clean clone's CI run beside other work: one retry).
+PATIENT = {"lms_timeouts": L.LMSTimeouts(ack=3.0, reply=5.0, probe=3.0),
+           "tilt_timeouts": T.TiltTimeouts(reply=5.0, poll=1.0)}
 
 
 @pytest.fixture(scope="module")
