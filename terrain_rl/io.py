@@ -165,8 +165,8 @@ def _what_npz_is(data) -> str:
         return ("this .npz is a terrain_rl cost map (a command's output), not a point cloud; plan on it with "
                 "`terrain-rl plan` or export it with `terrain-rl export`")
     if kind == "terrain_rl.range_image":
-        return ("this .npz is a terrain_rl range image, not a point cloud; `terrain-rl costmap` and `terrain-rl "
-                "map` take it as it is")
+        return ("this .npz is a terrain_rl range image, not a point cloud; `terrain-rl costmap`, `map` and "
+                "`classify` take it as it is")
     return f"this .npz is a terrain_rl file of format {kind!r}, not a point cloud"
 
 

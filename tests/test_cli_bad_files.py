@@ -180,14 +180,17 @@ def test_an_output_that_is_one_of_the_inputs_is_refused_and_the_input_kept(good_
 @pytest.mark.parametrize(("command", "name", "says"), [
     ("costmap", "map.npz", ["a terrain_rl cost map", "terrain-rl plan", "terrain-rl export"]),
     ("classify", "map.npz", ["a terrain_rl cost map", "terrain-rl plan"]),
-    ("classify", "scan.npz", ["a terrain_rl range image", "terrain-rl costmap"]),
+    ("evaluate", "scan.npz", ["a terrain_rl range image", "terrain-rl costmap"]),
 ])
 def test_a_terrain_rl_file_where_a_point_cloud_belongs_is_named_for_what_it_is(good_files, tmp_path, command,
                                                                                  name, says):
     (tmp_path / name).write_bytes(good_files[name])
+    (tmp_path / f"test_{name}").write_bytes(good_files[name])
     argv = {"costmap": ["costmap", str(tmp_path / name), "-o", str(tmp_path / "out.npz")],
             "classify": ["classify", str(tmp_path / name), "-o", str(tmp_path / "out.npz"), "--model",
-                         "oakland-3class"]}[command]
+                         "oakland-3class"],
+            "evaluate": ["evaluate", "--train", str(tmp_path / name), "--test", str(tmp_path / f"test_{name}"),
+                         "--labels", "asprs", "--json", str(tmp_path / "out.json")]}[command]
     code, err = _run(argv)
     assert code == 2 and len(err.strip().splitlines()) == 1, err
     assert all(text in err for text in says), err

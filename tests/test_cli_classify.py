@@ -71,3 +71,25 @@ def test_the_shipped_oakland_models_load_by_name_and_label_a_cloud(tmp_path):
     truth, mapped = LabelMapping.named("oakland-3class").apply(read_points(AJ).fields["classification"])
     # this crop is part of the training files, so this checks the model is the trained one, not how good it is
     assert np.mean(labels[mapped] == truth[mapped].astype(str)) > 0.9
+
+
+def test_classify_labels_a_range_images_points_in_the_base_frame(tmp_path, capsys):
+    from terrain_rl.rangeimage import ScanPlan, to_points
+    from terrain_rl.sim.lidar import SimulatedLidar
+    from terrain_rl.sim.presets import generate_terrain
+
+    image = SimulatedLidar(generate_terrain(2, preset="field"), seed=2).scan(
+        ScanPlan(lines=12, tilt_start_deg=-50, tilt_end_deg=-10))
+    image.save(tmp_path / "scan.npz")
+    model, path = _model(tmp_path)
+    tiles = tmp_path / "tiles"
+    for argv in (["classify", str(tmp_path / "scan.npz"), "-o", str(tmp_path / "labels.npz")],
+                 ["classify", str(tmp_path / "scan.npz"), str(AJ), "-o", str(tiles)]):  # one labels file a tile
+        assert main([*argv, "--model", str(path), "--no-progress"]) == 0
+    expected = to_points(image)
+    for labels_file in (tmp_path / "labels.npz", tiles / "scan.labels.npz"):
+        with np.load(labels_file, allow_pickle=False) as out:
+            np.testing.assert_array_equal(out["points"], expected)
+            np.testing.assert_allclose(out["probability"],
+                                       model.predict_proba(saliency_features(expected, (0.5, 1.0, 2.0))),
+                                       rtol=0, atol=1e-6)

@@ -10,14 +10,16 @@ from ._common import add_cloud_arguments, check_output, print_missing
 def add_parser(subparsers):
     p = subparsers.add_parser(
         "classify", help="label every point of a cloud with a trained point classifier",
-        description="Label the points of a cloud (any format terrain-rl reads) with a point model: a shipped one "
+        description="Label the points of a cloud (any format terrain-rl reads, or a range image's points in the "
+                    "scanner's base frame) with a point model: a shipped one "
                     "by name (oakland-3class, oakland-5class) or a .npz written by save_model. The model's own "
                     "feature names say which features at which radii it needs; they are computed from the "
                     "cloud's points. Writes an .npz of points, label (class name), probability (one column per "
                     "class) and classes.",
     )
     p.add_argument("inputs", nargs="+", metavar="INPUT",
-                   help="point cloud file; several tiles write one labels file each into the -o folder")
+                   help="point cloud or range image file; several tiles write one labels file each into the -o "
+                        "folder")
     p.add_argument("-o", "--output", required=True, help="labels to write (.npz), or a folder for several tiles")
     p.add_argument("--model", required=True, help="a shipped model name or a model .npz")
     add_cloud_arguments(p)
@@ -45,14 +47,14 @@ def run(args) -> int:
 
     from ..classify.labelling import class_counts, label_points, save_labels
     from ..classify.persistence import load_model
-    from ..io import read_points
+    from ..io import load_cloud
 
     start = time.perf_counter()
     if len(args.inputs) > 1 or args.workers is not None or args.scheduler is not None:
         return run_tiles(args, start)
     output = check_output(args.output, (".npz",), what="labels", inputs=args.inputs)
     model = load_model(args.model)
-    cloud = read_points(args.inputs[0], units=args.units, format=args.format)
+    cloud, _ = load_cloud(args.inputs[0], units=args.units, format=args.format)
     n = len(cloud)
     show = not args.no_progress and sys.stderr.isatty()
     with tqdm(total=n, unit="pt", unit_scale=True, disable=not show, desc="classify", file=sys.stderr) as bar:

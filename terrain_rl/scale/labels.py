@@ -51,11 +51,11 @@ def classify_tile(path, model: str, folder, units: str | None = None) -> dict:
     """One tile's task: its labels file written; returns the points, the class counts and the file (or the
     failure)."""
     from ..classify.labelling import class_counts, label_points, save_labels
-    from ..io import read_points
+    from ..io import load_cloud
 
     name = str(path)
     try:
-        cloud = read_points(path, units=units)
+        cloud, _ = load_cloud(path, units=units)
     except (InputError, OSError, ValueError) as exc:
         return {"failed": (name, _reason(exc))}
     fitted = loaded_model(model)
