@@ -39,6 +39,12 @@ LAYERS = "terrain_rl/features/_layer_kernels.py"
 MAPPING = ("tests/test_mapping.py",)
 MAP_KERNELS = "terrain_rl/mapping/_kernels.py"
 BASIN = ("tests/test_mapping_basin_kernel.py", "tests/test_mapping_basin.py")
+#: The basin kernel's surface and its rings' start, from the obstacles' heights to their ring marks.
+BASIN_SURFACE = """(np.nan if obstacle[k] else mean[k, 2] if count[k] > 0
+                                        else upper[k] if math.isfinite(upper[k]) else np.nan)
+    # ring 0: the ground (known or not); ring 1: obstacles beside known ground; ring k: beside ring k - 1. Each
+    # ring's cells are listed, so the rings cost O(cells) however thick an obstacle is.
+    ring = np.where(obstacle, -1, 0)"""
 TILES = ("tests/test_scale_tiles.py",)
 GEOTIFF = ("tests/test_export_geotiff.py",)
 RECORD = ("tests/test_drivers_record.py",)
@@ -292,10 +298,10 @@ PLANTS = [
           "if done[k] or not math.isfinite(h):", "if done[k] or not math.isfinite(h) or (rr != r and cc != c):",
           BASIN),
     Plant("a basin's swept cells are outlets, not walls at the rays' height", MAP_KERNELS,
-          "mean[k, 2] if count[k] > 0 else upper[k] if math.isfinite(upper[k]) else np.nan",
-          "mean[k, 2] if count[k] > 0 else np.nan", BASIN),
+          "else upper[k] if math.isfinite(upper[k]) else np.nan)", "else np.nan)", BASIN),
     Plant("a basin's obstacles hold water at their own height (a closed room's floor a pit)", MAP_KERNELS,
-          "ring = np.where(obstacle, -1, 0)", "ring = np.where(obstacle & False, -1, 0)", BASIN),
+          BASIN_SURFACE, BASIN_SURFACE.replace("np.nan if obstacle[k] else ", "").replace(
+              "np.where(obstacle, -1, 0)", "np.where(obstacle & False, -1, 0)"), BASIN),
     Plant("a basin's obstacles are outlets, as if unknown", MAP_KERNELS,
           "if ring[rr, cc] == current - 1 and h < lowest:", "if ring[rr, cc] == current - 1 and h < -lowest:",
           BASIN),

@@ -687,7 +687,9 @@ def basin_kernel(count, mean, upper, obstacle, rows, cols, out):
     not seen."""
     surface = np.empty((rows, cols))
     for k in range(rows * cols):
-        surface[k // cols, k % cols] = mean[k, 2] if count[k] > 0 else upper[k] if math.isfinite(upper[k]) else np.nan
+        # an obstacle's own height is never read: it stands where a ring below places it, or stays unknown
+        surface[k // cols, k % cols] = (np.nan if obstacle[k] else mean[k, 2] if count[k] > 0
+                                        else upper[k] if math.isfinite(upper[k]) else np.nan)
     # ring 0: the ground (known or not); ring 1: obstacles beside known ground; ring k: beside ring k - 1. Each
     # ring's cells are listed, so the rings cost O(cells) however thick an obstacle is.
     ring = np.where(obstacle, -1, 0).reshape(rows, cols)
@@ -728,9 +730,6 @@ def basin_kernel(count, mean, upper, obstacle, rows, cols, out):
             ring[candidates[i] // cols, candidates[i] % cols] = -1
         for i in range(first, size):  # the placed ones join this ring
             ring[listed[i] // cols, listed[i] % cols] = current
-    for k in range(rows * cols):
-        if ring[k // cols, k % cols] == -1:  # an obstacle whose blob touches no known ground
-            surface[k // cols, k % cols] = np.nan
     spill_level_kernel(surface, out)
     for k in range(rows * cols):
         r = k // cols
