@@ -161,10 +161,10 @@ def _what_npz_is(data) -> str:
     """What a terrain_rl file read as a point cloud holds instead, and where it goes."""
     key = "__format__" if "__format__" in data.files else "format"
     kind = str(data[key]) if data[key].shape == () and data[key].dtype.kind == "U" else "?"
-    if kind == "terrain_rl.costmap":
+    if kind == "terrain_rl.costmap":  # costmap.COSTMAP_FORMAT, a room io may not import (a test reads a real map)
         return ("this .npz is a terrain_rl cost map (a command's output), not a point cloud; plan on it with "
                 "`terrain-rl plan` or export it with `terrain-rl export`")
-    if kind == "terrain_rl.range_image":
+    if kind == RANGE_IMAGE_FORMAT:
         return ("this .npz is a terrain_rl range image, not a point cloud; `terrain-rl costmap`, `map` and "
                 "`classify` take it as it is")
     return f"this .npz is a terrain_rl file of format {kind!r}, not a point cloud"
