@@ -312,7 +312,7 @@ PLANTS = [
           "if child + 1 < size and levels[child + 1] < levels[child]:",
           "if child + 2 < size and levels[child + 1] < levels[child]:", BASIN),
     Plant("the inside of a boulder is unknown, a basin's way out", MAP_KERNELS,
-          "    while first < size:\n", "    while first < size and current < 1:\n", BASIN),
+          "    while n_candidates:\n", "    while n_candidates and current < 1:\n", BASIN),
     Plant("a basin lethal at a step's depth below its rim", "terrain_rl/mapping/terrain_map.py",
           "(basin > BASIN_DEPTH_FACTOR * self.rover.max_step))", "(basin > self.rover.max_step))", BASIN),
     Plant("a crater closed far from a scan is not decided again", "terrain_rl/mapping/terrain_map.py",

@@ -693,25 +693,16 @@ def basin_kernel(count, mean, upper, obstacle, rows, cols, out):
     # ring 0: the ground (known or not); ring 1: obstacles beside known ground; ring k: beside ring k - 1. Each
     # ring's cells are listed, so the rings cost O(cells) however thick an obstacle is.
     ring = np.where(obstacle, -1, 0).reshape(rows, cols)
-    listed = np.zeros(rows * cols, np.int64)  # this ring's cells, then the next ring's after them
+    listed = np.empty(rows * cols, np.int64)  # the placed obstacles, ring after ring
     candidates = np.empty(rows * cols, np.int64)
-    size = 0
+    n_candidates = 0
     for k in range(rows * cols):
-        if ring[k // cols, k % cols] == 0:
-            listed[size] = k
-            size += 1
-    first, current = 0, 0
-    while first < size:
+        if obstacle[k]:  # ring 1's candidates: every obstacle (one beside no known ground waits)
+            candidates[n_candidates] = k
+            n_candidates += 1
+    size = current = 0
+    while n_candidates:
         current += 1
-        n_candidates = 0
-        for i in range(first, size):
-            r, c = listed[i] // cols, listed[i] % cols
-            for rr in range(max(r - 1, 0), min(r + 2, rows)):
-                for cc in range(max(c - 1, 0), min(c + 2, cols)):
-                    if ring[rr, cc] == -1:
-                        ring[rr, cc] = -2  # a candidate of this ring, listed once
-                        candidates[n_candidates] = rr * cols + cc
-                        n_candidates += 1
         first = size
         for i in range(n_candidates):
             r, c = candidates[i] // cols, candidates[i] % cols
@@ -730,6 +721,15 @@ def basin_kernel(count, mean, upper, obstacle, rows, cols, out):
             ring[candidates[i] // cols, candidates[i] % cols] = -1
         for i in range(first, size):  # the placed ones join this ring
             ring[listed[i] // cols, listed[i] % cols] = current
+        n_candidates = 0
+        for i in range(first, size):
+            r, c = listed[i] // cols, listed[i] % cols
+            for nr in range(max(r - 1, 0), min(r + 2, rows)):
+                for nc in range(max(c - 1, 0), min(c + 2, cols)):
+                    if ring[nr, nc] == -1:
+                        ring[nr, nc] = -2  # a candidate of the next ring, listed once
+                        candidates[n_candidates] = nr * cols + nc
+                        n_candidates += 1
     spill_level_kernel(surface, out)
     for k in range(rows * cols):
         r = k // cols
