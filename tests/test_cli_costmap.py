@@ -48,7 +48,10 @@ def test_every_command_has_help():
     sub = next(a for a in parser._actions if a.dest == "command")
     assert {"costmap", "demo"} <= set(sub.choices)
     for name, sub_parser in sub.choices.items():
-        assert sub_parser.format_help().startswith("usage: terrain-rl " + name)
+        text = sub_parser.format_help()
+        assert text.startswith("usage: terrain-rl " + name)
+        # argparse %-formats an argument's help but prints a description as written: "%%" there shows doubled
+        assert "%%" not in text, f"{name}'s help shows a doubled %"
 
 
 def test_sparse_clouds_get_a_grid_size_hint(tmp_path, capsys):

@@ -17,7 +17,7 @@ def add_parser(subparsers):
         "costmap", help="build the paper's cost map from a point cloud or range image",
         description="Build the paper's cost map (ThresholdBaseline: 10 cm step, 0.5 normalised roughness) "
         "from a point cloud (.npy/.npz/.xyz/.csv/.txt/.ply/.las/.laz) or a range image (.npz from "
-        "`terrain-rl simulate` or `terrain-rl scan`). The grid covers the 0.1–99.9 %% quantiles of the points' "
+        "`terrain-rl simulate` or `terrain-rl scan`). The grid covers the 0.1–99.9 % quantiles of the points' "
         "x and y widened by a tenth of their span (a few outliers do not stretch it; --full-extent for all of "
         "them) unless --bounds is given.",
     )
