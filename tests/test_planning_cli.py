@@ -163,3 +163,31 @@ def test_serve_refuses_public_address_without_token(tmp_path):
                             env={k: v for k, v in os.environ.items() if k != "TERRAIN_RL_TOKEN"})
     assert result.returncode == 2
     assert "pass a token" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_a_failed_plan_says_what_to_do_about_it_in_the_commands_flags(tmp_path, capsys):
+    passable = np.ones((40, 60))
+    passable[0:30, 30] = 0  # a wall, open at the top
+    passable[2, 2] = np.nan  # a cell no point fell in
+    passable[34:39, 50] = passable[34:39, 54] = passable[34, 50:55] = passable[38, 50:55] = 0  # a walled-in yard
+    path = tmp_path / "map.npz"
+    make_map(np.where(passable == 1, 0.1, 1.0), passable).save(path)
+    footprint = ["--inscribed-radius", "0.15", "--inflation-radius", "0.3"]
+
+    def error(*flags):
+        assert main(["plan", str(path), *footprint, *flags]) == 2
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == 1
+        return lines[0]
+
+    assert "inside the map's extent" in error("--start", "0.5,0.5", "--goal", "50,0.5")
+    unseen = error("--start", "0.25,0.25", "--goal", "5.5,0.5")  # the cell (2, 2)
+    assert "start_blocked" in unseen and "--unknown free" in unseen and "goal-tolerance" not in unseen
+    assert main(["plan", str(path), *footprint, "--start", "0.25,0.25", "--goal", "5.5,0.5", "--unknown", "free"]) == 0
+    on_wall = error("--start", "0.5,0.5", "--goal", "3.05,1.0")
+    assert "pick a passable goal" in on_wall and "--goal-tolerance" in on_wall
+    beside_wall = error("--start", "2.95,1.0", "--goal", "0.5,0.5")  # one cell from the wall, inside 0.15 m
+    assert "inscribed radius" in beside_wall and "--no-inflation" in beside_wall and "tolerance" not in beside_wall
+    walled_in = error("--start", "0.5,0.5", "--goal", "5.25,3.65")
+    assert "no_path" in walled_in and "wall the goal off" in walled_in
+    capsys.readouterr()

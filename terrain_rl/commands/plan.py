@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 
 from ..errors import InputError
@@ -66,7 +67,6 @@ def add_parser(subparsers):
 
 
 def run(args) -> int:
-    import math
     import time
 
     from ..costmap import CostMap
@@ -84,7 +84,8 @@ def run(args) -> int:
     prepared = time.perf_counter() - began
     result = planner.plan(start, goal, smooth=args.smooth, goal_tolerance=args.goal_tolerance)
     if not result.success:  # an error like any other: one line on stderr, exit 2, nothing written
-        print(f"terrain-rl plan: error: no plan ({result.status.value}): {result.message}", file=sys.stderr)
+        print(f"terrain-rl plan: error: no plan ({result.status.value}): {result.message}; "
+              f"{remedy(result.status, cost_map, start, goal)}", file=sys.stderr)
         return 2
     if args.figure:
         from ..plotting import path_figure
@@ -101,3 +102,27 @@ def run(args) -> int:
               f"the tolerance of {args.goal_tolerance:g} m)")
     print(f"time        {result.seconds * 1000:.2f} ms planning, {prepared * 1000:.2f} ms cost field")
     return 0
+
+
+def remedy(status, cost_map, start, goal) -> str:
+    """What the user can do about a failed plan, in this command's flags."""
+    from ..planning import PlanStatus
+
+    if status in (PlanStatus.START_OFF_MAP, PlanStatus.GOAL_OFF_MAP):
+        return "pass a point inside the map's extent (or build the map over a larger area: costmap --bounds)"
+    if status is PlanStatus.NO_PATH:
+        return ("lethal or unknown cells wall the goal off from the start: --unknown free (or a cost in [0, 1]) "
+                "plans through unseen ground, --goal-tolerance M ends near a goal that is walled in, and a smaller "
+                "--inscribed-radius (or --no-inflation) fits narrower gaps")
+    which, xy = ("start", start) if status is PlanStatus.START_BLOCKED else ("goal", goal)
+    cell = cost_map.grid.cell_of(*xy)
+    passable, cost = float(cost_map.passable[cell]), float(cost_map.cost[cell])
+    beside = " or --goal-tolerance M to end at the nearest reachable cell within M metres" if which == "goal" else ""
+    if not (math.isfinite(passable) and math.isfinite(cost)):
+        return (f"no point fell in the {which}'s cell (a scan never sees the ground under its own rover): "
+                f"--unknown free (or a cost in [0, 1]) lets the plan cross unseen cells, or pick a seen {which}"
+                f"{beside}")
+    if passable == 0:
+        return f"pick a passable {which} (`terrain-rl costmap --figure` draws which cells are){beside}"
+    return (f"the {which} lies within the rover's inscribed radius of a lethal cell: a smaller --inscribed-radius "
+            f"or --no-inflation{beside}")
