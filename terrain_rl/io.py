@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ._atomic import atomic_path
-from ._npz import CORRUPT_FILE_ERRORS
+from ._npz import CORRUPT_FILE_ERRORS, describe_npz
 from .crs import Units, las_units, units_option
 from .errors import FileFormatError, InputError
 from .grid import as_points
@@ -159,15 +159,7 @@ def _read_npy(path: Path) -> PointCloud:
 
 def _what_npz_is(data) -> str:
     """What a terrain_rl file read as a point cloud holds instead, and where it goes."""
-    key = "__format__" if "__format__" in data.files else "format"
-    kind = str(data[key]) if data[key].shape == () and data[key].dtype.kind == "U" else "?"
-    if kind == "terrain_rl.costmap":  # costmap.COSTMAP_FORMAT, a room io may not import (a test reads a real map)
-        return ("this .npz is a terrain_rl cost map (a command's output), not a point cloud; plan on it with "
-                "`terrain-rl plan` or export it with `terrain-rl export`")
-    if kind == RANGE_IMAGE_FORMAT:
-        return ("this .npz is a terrain_rl range image, not a point cloud; `terrain-rl costmap`, `map` and "
-                "`classify` take it as it is")
-    return f"this .npz is a terrain_rl file of format {kind!r}, not a point cloud"
+    return f"this .npz is not a point cloud: it is {describe_npz(data)}"
 
 
 def _read_npz(path: Path) -> PointCloud:

@@ -195,3 +195,27 @@ def test_a_terrain_rl_file_where_a_point_cloud_belongs_is_named_for_what_it_is(g
     assert code == 2 and len(err.strip().splitlines()) == 1, err
     assert all(text in err for text in says), err
     assert not (tmp_path / "out.npz").exists()
+
+
+@pytest.mark.parametrize(("command", "name", "says"), [
+    ("plan", "scan.npz", ["not a terrain_rl cost map", "a terrain_rl range image", "terrain-rl costmap"]),
+    ("export", "scan.npz", ["not a terrain_rl cost map", "a terrain_rl range image", "terrain-rl costmap"]),
+    ("plan", "points.npz", ["not a terrain_rl cost map", "a point cloud", "terrain-rl costmap"]),
+    ("export-policy", "map.npz", ["not a terrain_rl policy weights file", "a terrain_rl cost map", "terrain-rl plan"]),
+    ("plan", "other.npz", ["not a terrain_rl cost map", "arrays ['counts']"]),
+])
+def test_a_terrain_rl_file_where_another_belongs_is_named_for_what_it_is(good_files, tmp_path, command, name, says):
+    path = tmp_path / name
+    if name == "points.npz":
+        np.savez(path, points=np.zeros((4, 3)))
+    elif name == "other.npz":
+        np.savez(path, counts=np.zeros(4))
+    else:
+        path.write_bytes(good_files[name])
+    argv = {"plan": ["plan", str(path), "--start", "0,0", "--goal", "1,1"],
+            "export": ["export", str(path), "--format", "nav2", "-o", str(tmp_path / "out")],
+            "export-policy": ["export-policy", str(path), "-o", str(tmp_path / "out.onnx")]}[command]
+    code, err = _run(argv)
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert all(text in err for text in says), err
+    assert not (tmp_path / "out").exists() and not (tmp_path / "out.onnx").exists()
