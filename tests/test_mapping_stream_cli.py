@@ -132,6 +132,29 @@ def test_map_command_takes_point_clouds_without_poses_as_survey_tiles(tmp_path):
     assert CostMap.load(tmp_path / "w.npz")["certainty"].sum() == 500
 
 
+@pytest.mark.parametrize("how", ["same name", "relative path", "symbolic link", "survey tile"])
+def test_map_command_refuses_a_file_given_twice(tmp_path, monkeypatch, how):
+    """Fused twice, a scan's points would count twice: cells would cross the decision's point minimum."""
+    _, paths = _two_images(tmp_path)
+    first, again = str(paths[0]), str(paths[0])
+    if how == "relative path":
+        monkeypatch.chdir(tmp_path)
+        again = paths[0].name
+    elif how == "symbolic link":
+        (tmp_path / "link.npz").symlink_to(paths[0])
+        again = str(tmp_path / "link.npz")
+    elif how == "survey tile":
+        write_points(tmp_path / "tile.npy", np.random.default_rng(0).uniform(0, 5, (500, 3)))
+        first = again = str(tmp_path / "tile.npy")
+    result = subprocess.run([sys.executable, "-m", "terrain_rl.cli", "map", first, str(paths[1]), again,
+                             "-o", str(tmp_path / "w.npz")] if how != "survey tile" else
+                            [sys.executable, "-m", "terrain_rl.cli", "map", first, again, "-o",
+                             str(tmp_path / "w.npz")], capture_output=True, text=True)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert "is the same file as" in result.stderr and "give each scan once" in result.stderr, result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and not (tmp_path / "w.npz").exists()
+
+
 def test_scan_command_fuses_the_lines_into_a_world_map_as_they_arrive(tmp_path, capsys):
     rc = main(["scan", "--emulate", "--lines", "12", "--tilt-start", "-60", "--tilt-end", "0", "-o",
                str(tmp_path / "s.npz"), "--map", str(tmp_path / "w.npz"), "--pose", "1,2,0,90", "--no-progress"])

@@ -175,6 +175,28 @@ def bag_scans(name, args, pose):
     return [("image", dataclasses.replace(image, pose=pose), pose) for image in images]
 
 
+def check_distinct_inputs(inputs) -> None:
+    """Refuse a file given twice (by another name, a link, a relative path): fused twice, its points would count
+    twice, and the map would claim a certainty it does not have (cells cross the decision's point minimum)."""
+    import os
+
+    from ..errors import InputError
+
+    seen = {}
+    for k, name in enumerate(inputs, start=1):
+        try:
+            stat = os.stat(name)
+            key = (stat.st_dev, stat.st_ino)
+        except OSError:  # the reader names a missing file
+            key = os.path.realpath(name)
+        if key in seen:
+            first, other = seen[key]
+            raise InputError(f"{name} (INPUT {k}) is the same file as {other} (INPUT {first}): a scan fused twice "
+                             "counts its points twice, which the map would read as twice the certainty; give each "
+                             "scan once")
+        seen[key] = (k, name)
+
+
 def run(args) -> int:
     import numpy as np
 
@@ -185,6 +207,7 @@ def run(args) -> int:
 
     start = time.perf_counter()
     check_output(args.output, (".npz",), what="world map", inputs=args.inputs)
+    check_distinct_inputs(args.inputs)
     if args.figure:
         check_figure(args.figure)
     if not math.isfinite(args.resolution) or args.resolution <= 0:
