@@ -20,6 +20,21 @@ CORRUPT_FILE_ERRORS = (OSError, ValueError, KeyError, TypeError, EOFError, zipfi
                        zlib.error, NotImplementedError, tokenize.TokenError)
 
 
+#: What a NumPy archive (.npz: a zip file, empty or not) or array (.npy) begins with.
+NUMPY_MAGICS = (b"PK\x03\x04", b"PK\x05\x06", b"\x93NUMPY")
+
+
+def load_npz(path):
+    """``np.load(path, allow_pickle=False)``, but a file that begins as no NumPy file does raises a ValueError that
+    says so: numpy takes any such file for a pickle and answers with advice to load it unsafely, which no file
+    terrain_rl reads should ever be (a pickle can run code)."""
+    with open(path, "rb") as handle:
+        head = handle.read(6)
+    if head and not head.startswith(NUMPY_MAGICS):
+        raise ValueError(f"not a NumPy .npz or .npy file (it begins {head!r})")
+    return np.load(path, allow_pickle=False)
+
+
 #: terrain_rl's own .npz files by their format tag: what each is, and which commands take it. Held here, below
 #: every room, because each file's reader names the others when it is handed one (the tags are the writers'
 #: constants, which this module may not import: tests/test_npz_files.py holds the two lists equal).
@@ -72,7 +87,7 @@ def read_versioned_npz(path, *, format_key: str, version_key: str, expected_form
     :class:`FileFormatError` that names the file and the ``kind`` of file expected.
     """
     try:
-        loaded = np.load(path, allow_pickle=False)
+        loaded = load_npz(path)
         if not hasattr(loaded, "files"):  # a bare .npy array, not an archive of named arrays
             raise FileFormatError(f"{path}: a single array, not a terrain_rl {kind} (expected an .npz written by "
                                   f"{writer})")

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ._atomic import atomic_path
-from ._npz import CORRUPT_FILE_ERRORS, describe_npz
+from ._npz import CORRUPT_FILE_ERRORS, describe_npz, load_npz
 from .crs import Units, las_units, units_option
 from .errors import FileFormatError, InputError
 from .grid import as_points
@@ -132,7 +132,7 @@ def is_range_image(path) -> bool:
     if _suffix(path) != ".npz" or not path.is_file():
         return False
     try:
-        with np.load(path, allow_pickle=False) as data:
+        with load_npz(path) as data:
             return "format" in data.files and str(data["format"]) == RANGE_IMAGE_FORMAT
     except CORRUPT_FILE_ERRORS as exc:
         raise FileFormatError(f"{path}: an empty, truncated or corrupt .npz ({type(exc).__name__}: {exc}); "
@@ -147,7 +147,7 @@ def _columns_to_cloud(path: Path, array: np.ndarray) -> PointCloud:
 
 def _read_npy(path: Path) -> PointCloud:
     try:
-        array = np.load(path, allow_pickle=False)
+        array = load_npz(path)
     except ValueError as exc:
         if "pickle" in str(exc):
             raise FileFormatError(f"{path}: holds pickled objects, which are never loaded; save a plain "
@@ -163,7 +163,7 @@ def _what_npz_is(data) -> str:
 
 
 def _read_npz(path: Path) -> PointCloud:
-    with np.load(path, allow_pickle=False) as data:
+    with load_npz(path) as data:
         files = data.files
         if "points" in files:
             points = data["points"]

@@ -90,9 +90,9 @@ def file_source(path) -> Callable:
 
     def scan():
         if path.suffix.lower() == ".npz":
-            import numpy as np
+            from ._npz import load_npz
 
-            with np.load(path, allow_pickle=False) as data:
+            with load_npz(path) as data:
                 is_costmap = "__format__" in data.files
             if is_costmap:
                 return CostMap.load(path)

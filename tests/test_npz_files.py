@@ -1,9 +1,11 @@
 """Every terrain_rl .npz format is described for the errors that name a file handed over in place of another."""
 
 import ast
+import pickle
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from terrain_rl._npz import TERRAIN_RL_FILES, describe_npz
 
@@ -45,3 +47,44 @@ def test_a_real_file_of_each_kind_is_described_as_what_it_is(tmp_path):
                        ("cloud.npz", "a point cloud")):
         with np.load(tmp_path / name) as data:
             assert describe_npz(data).startswith(says), name
+
+
+def _readers():
+    from terrain_rl.classify import load_model
+    from terrain_rl.classify.boosted import BoostedTerrainClassifier
+    from terrain_rl.classify.contextual import ContextualPointClassifier
+    from terrain_rl.costmap import CostMap
+    from terrain_rl.io import is_range_image, load_points
+    from terrain_rl.planning.export import OccupancyGrid, load_costmap_2d
+    from terrain_rl.rangeimage import RangeImage
+    from terrain_rl.rl.policy import load_policy
+
+    return {"cost map": CostMap.load, "range image": RangeImage.load, "point cloud": load_points,
+            "classifier": load_model, "boosted classifier": BoostedTerrainClassifier.load,
+            "contextual classifier": ContextualPointClassifier.load, "policy": load_policy,
+            "OccupancyGrid": OccupancyGrid.load, "costmap_2d": load_costmap_2d, "range image test": is_range_image}
+
+
+@pytest.mark.parametrize("content", ["python source", "pickle", "text"])
+@pytest.mark.parametrize("reader", sorted(_readers()))
+def test_a_file_that_is_no_numpy_archive_is_named_so_and_no_reader_advises_unpickling_it(tmp_path, reader, content):
+    """numpy takes a file that begins as no archive for a pickle and suggests loading it unsafely."""
+    from terrain_rl.errors import FileFormatError
+
+    path = tmp_path / "model.npz"
+    data = {"python source": b"import os\nos.system('echo hi')\n", "pickle": pickle.dumps({"weights": [1, 2]}),
+            "text": b"0 0 0\n1 1 1\n"}[content]
+    path.write_bytes(data)
+    with pytest.raises(FileFormatError) as error:
+        _readers()[reader](path)
+    message = str(error.value)
+    assert "not a NumPy .npz or .npy file" in message and str(path) in message, message
+    assert "allow_pickle" not in message and "unsafe" not in message and "pickle.load" not in message, message
+
+
+def test_a_learning_curve_of_no_numpy_archive_is_named_so(tmp_path):
+    from terrain_rl.rl.report import learning_curve_figure
+
+    (tmp_path / "evaluations.npz").write_bytes(b"#!/bin/sh\n")
+    with pytest.raises(ValueError, match="not a NumPy .npz or .npy file"):
+        learning_curve_figure(tmp_path, tmp_path / "curve.png")

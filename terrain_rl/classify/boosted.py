@@ -413,10 +413,10 @@ class BoostedTerrainClassifier(ClassifierMixin, BaseEstimator):
     @classmethod
     def load(cls, path) -> BoostedTerrainClassifier:
         """Read a model written by :meth:`save`; refuse any other file with a :class:`FileFormatError`."""
-        from .._npz import CORRUPT_FILE_ERRORS
+        from .._npz import CORRUPT_FILE_ERRORS, load_npz
 
         try:
-            with np.load(path, allow_pickle=False) as data:
+            with load_npz(path) as data:
                 files = set(data.files)
                 if "__format__" not in files or str(data["__format__"]) != BOOSTED_FORMAT:
                     raise FileFormatError(f"{path}: not a terrain_rl boosted classifier (expected format "

@@ -14,6 +14,7 @@ import numpy as np
 from sklearn.mixture import GaussianMixture
 
 from .._atomic import save_npz_atomic, write_text_atomic
+from .._npz import load_npz
 from ..errors import FileFormatError, InputError
 from ..features.cells import CELL_FEATURES
 from .gmm import SaliencyGMMClassifier
@@ -111,7 +112,7 @@ def _read(path: Path) -> tuple[dict, dict]:
             arrays = {k: np.asarray(v["data"], dtype=np.float64).reshape(v["shape"])
                       for k, v in header.pop("arrays", {}).items()}
         else:
-            with np.load(path, allow_pickle=False) as data:
+            with load_npz(path) as data:
                 if "__header__" not in data.files:
                     raise FileFormatError(f"{path}: not a terrain_rl model (no header)")
                 header = json.loads(str(data["__header__"]))
@@ -143,7 +144,7 @@ def load_model(path):
         raise FileFormatError(f"{path}: no such file{hint}")
     if path.suffix.lower() == ".npz":
         try:
-            with np.load(path, allow_pickle=False) as data:
+            with load_npz(path) as data:
                 kind = str(data["__format__"]) if "__format__" in data.files else None
         except (OSError, ValueError, EOFError) as exc:
             raise FileFormatError(f"{path}: corrupt or unreadable model ({type(exc).__name__}: {exc})") from exc

@@ -48,7 +48,7 @@ import numpy as np
 import yaml
 
 from .._atomic import atomic_file, atomic_path, save_npz_atomic, write_bytes_atomic, write_text_atomic
-from .._npz import CORRUPT_FILE_ERRORS
+from .._npz import CORRUPT_FILE_ERRORS, load_npz
 from ..costmap import CostMap
 from ..errors import FileFormatError, InputError
 from .costvalues import costmap_to_occupancy, costmap_values
@@ -128,7 +128,7 @@ class OccupancyGrid:
 
 def _load_export(path, expected: str):
     try:
-        with np.load(path, allow_pickle=False) as archive:
+        with load_npz(path) as archive:
             if "__format__" not in archive.files or str(archive["__format__"]) != expected:
                 raise FileFormatError(f"{path}: not a {expected} file written by terrain_rl")
             if int(archive["__version__"]) > EXPORT_VERSION:

@@ -89,7 +89,9 @@ def learning_curve_figure(run_dir, path) -> None:
     file = Path(run_dir) / "evaluations.npz"
     if not file.is_file():
         raise InputError(f"{file}: no evaluations (the EvalCallback writes it during training)")
-    with np.load(file) as data:
+    from .._npz import load_npz
+
+    with load_npz(file) as data:
         steps = data["timesteps"]
         reward = data["results"].mean(axis=1)
         success = data["successes"].mean(axis=1) if "successes" in data.files and data["successes"].size else None

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from .._atomic import save_npz_atomic
-from .._npz import CORRUPT_FILE_ERRORS
+from .._npz import CORRUPT_FILE_ERRORS, load_npz
 from ..grid import GridSpec
 from .presets import generate_terrain
 from .primitives import Primitive
@@ -82,7 +82,7 @@ def save_terrain(terrain: Terrain, path) -> Path:
 def load_terrain(path) -> Terrain:
     """A terrain saved by :func:`save_terrain`; raises one of ``CORRUPT_FILE_ERRORS`` (or ValueError for a
     foreign file) when the file cannot be read."""
-    with np.load(path, allow_pickle=False) as data:
+    with load_npz(path) as data:
         if str(data["format"]) != FORMAT or int(data["version"]) > VERSION:
             raise ValueError(f"{path}: not a terrain_rl terrain of version ≤ {VERSION}")
         header = json.loads(str(data["header"]))
