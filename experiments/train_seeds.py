@@ -125,7 +125,7 @@ def main(argv=None) -> int:
     curves_figure(runs, args.seeds, curve, f"PPO on {env_id}: validation success over {len(args.seeds)} seeds")
     mean_std = spread(tables, KEYS)
     minutes = [s["seconds"] / 60 for s in summaries]
-    shares = [s.get("env_share", float("nan")) for s in summaries]
+    shares = [float("nan") if s.get("env_share") is None else s["env_share"] for s in summaries]
 
     def pm(key, percent=True):
         mean, std = mean_std[key]
@@ -134,11 +134,11 @@ def main(argv=None) -> int:
     command = shlex.join(["python", "experiments/train_seeds.py", *argv])
     rows = ["| seed | success | crash | timeout | cost / oracle | IQM score | training (min) | env share |",
             "|---|---|---|---|---|---|---|---|"]
-    for seed, table, s_iqm, summary, minute in zip(args.seeds, tables, seed_iqms, summaries, minutes, strict=True):
+    for seed, table, s_iqm, share, minute in zip(args.seeds, tables, seed_iqms, shares, minutes, strict=True):
         rows.append(f"| {seed}{' (shipped: the median)' if seed == args.seeds[median] else ''} | "
                     f"{table['success_rate']:.0%} | {table['crash_rate']:.0%} | {table['timeout_rate']:.0%} | "
                     f"{table['cost_vs_oracle']:.2f} | {s_iqm:.3f} | {minute:.1f} | "
-                    f"{summary.get('env_share', float('nan')):.0%} |")
+                    f"{share:.0%} |")
     rows.append(f"| **mean ± sd over {len(args.seeds)} seeds** | {pm('success_rate')} | {pm('crash_rate')} | "
                 f"{pm('timeout_rate')} | {pm('cost_vs_oracle', False)} | **{iqm:.3f}** [{low:.3f}, {high:.3f}] | "
                 f"{np.mean(minutes):.1f} | {np.nanmean(shares):.0%} |")

@@ -91,7 +91,26 @@ def test_training_resumes_from_a_checkpoint(smoke_run, tmp_path):
     summary = train(load_config(cfg_path), tmp_path, timesteps=512, resume=ckpt, progress_bar=False,
                     trust_pickle=True)
     assert summary["timesteps"] == before + 512  # one more rollout, counted on from the checkpoint
+    assert summary["trained_timesteps"] == 512  # and the rate is of the steps this run trained
+    assert summary["steps_per_second"] == pytest.approx(512 / summary["seconds"])
     assert summary["resumed_from"] == str(ckpt)
+
+
+def test_a_run_shorter_than_a_rollout_reports_the_steps_it_trained_in_strict_json(smoke_run, tmp_path, capsys):
+    _, cfg_path, _ = smoke_run
+    assert main(["train", "--config", str(cfg_path), "--timesteps", "100", "--out", str(tmp_path),
+                 "--no-progress"]) == 0
+    out = capsys.readouterr().out
+
+    def refuse(constant):
+        raise ValueError(f"{constant} is not JSON")
+
+    summary = json.loads((tmp_path / "train.json").read_text(), parse_constant=refuse)
+    # 4 envs x 128 steps: one whole rollout of 512 for the 100 asked; no evaluation ran within it
+    assert (summary["requested_timesteps"], summary["trained_timesteps"], summary["timesteps"]) == (100, 512, 512)
+    assert summary["steps_per_second"] == pytest.approx(512 / summary["seconds"])
+    assert summary["best_mean_reward"] is None
+    assert "trained 512 steps (asked for 100" in out and f"{summary['steps_per_second']:.0f} steps/s" in out
 
 
 def test_a_checkpoint_from_another_observation_space_is_refused(smoke_run, tmp_path):

@@ -26,7 +26,6 @@ def add_parser(subparsers) -> None:
 
 
 def run(args) -> int:
-    import math
     from pathlib import Path
 
     from ..rl.config import load_config
@@ -37,10 +36,14 @@ def run(args) -> int:
     summary = train(config, out, timesteps=args.timesteps, resume=args.resume, progress_bar=not args.no_progress,
                     verbose=args.verbose, trust_pickle=args.trust_pickle, init_weights=args.init_weights)
     # SB3's process-per-env wrapper does not time its envs
-    share = ("the env's share not measured" if math.isnan(summary["env_share"])
+    share = ("the env's share not measured" if summary["env_share"] is None
              else f"{summary['env_share']:.0%} of it in the env")
-    print(f"trained {summary['timesteps']} steps in {summary['seconds']:.0f} s "
-          f"({summary['steps_per_second']:.0f} steps/s, {share}); best policy "
+    rate = "" if summary["steps_per_second"] is None else f"{summary['steps_per_second']:.0f} steps/s, "
+    # whole rollouts: SB3 may train past the steps asked for
+    asked = ("" if summary["trained_timesteps"] == summary["requested_timesteps"] else
+             f" (asked for {summary['requested_timesteps']}: PPO collects whole rollouts of n_envs × n_steps)")
+    print(f"trained {summary['trained_timesteps']} steps{asked} in {summary['seconds']:.0f} s "
+          f"({rate}{share}); best policy "
           f"{out / 'best_policy.npz'} (weights only, "
           f"what evaluate-policy loads), resumable model {out / 'best_model.zip'}")
     return 0

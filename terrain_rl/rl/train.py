@@ -16,6 +16,7 @@ import time
 import warnings
 from pathlib import Path
 
+from .._atomic import write_text_atomic
 from ..errors import InputError
 from .config import TrainConfig
 
@@ -109,7 +110,7 @@ def train(config: TrainConfig, out, timesteps: int | None = None, resume=None, p
         progress_bar = False
 
     # 4. learn
-    began = time.perf_counter()
+    began, steps_before = time.perf_counter(), int(model.num_timesteps) if not reset else 0
     model.learn(total_timesteps=timesteps, callback=CallbackList([eval_cb, ckpt_cb]), progress_bar=progress_bar,
                 reset_num_timesteps=reset, tb_log_name="ppo")
     seconds = time.perf_counter() - began
@@ -121,11 +122,18 @@ def train(config: TrainConfig, out, timesteps: int | None = None, resume=None, p
         model.save(out / "best_model.zip")
         save_policy(model, out / "best_policy.npz", config)
     env_seconds = _env_seconds(env) + _env_seconds(eval_env)
-    summary = {"timesteps": int(model.num_timesteps), "seconds": seconds,
-               "steps_per_second": timesteps / seconds if seconds > 0 else math.inf,
-               "env_seconds": env_seconds, "env_share": env_seconds / seconds if seconds > 0 else math.nan,
-               "best_mean_reward": float(eval_cb.best_mean_reward), "resumed_from": str(resume) if resume else None}
-    (out / "train.json").write_text(json.dumps(summary, indent=2))
+    # SB3 collects whole rollouts (n_envs × n_steps), so it may train past the steps asked for; a resumed model
+    # counts its checkpoint's steps too: the rate is of the steps this call trained
+    trained = int(model.num_timesteps) - steps_before
+    summary = {"timesteps": int(model.num_timesteps), "trained_timesteps": trained, "requested_timesteps": timesteps,
+               "seconds": seconds, "steps_per_second": _finite(trained / seconds if seconds > 0 else math.nan),
+               # None where unknown (SubprocVecEnv does not time its envs; no evaluation ran: SB3's -inf), for
+               # strict JSON readers refuse NaN and Infinity
+               "env_seconds": _finite(env_seconds),
+               "env_share": _finite(env_seconds / seconds if seconds > 0 else math.nan),
+               "best_mean_reward": _finite(float(eval_cb.best_mean_reward)),
+               "resumed_from": str(resume) if resume else None}
+    write_text_atomic(out / "train.json", json.dumps(summary, indent=2, allow_nan=False))
     env.close()
     eval_env.close()
     return summary
@@ -141,6 +149,10 @@ def start_from_weights(model, path) -> None:
     except RuntimeError as exc:
         raise InputError(f"{path}: its network is not this config's ({str(exc).splitlines()[0]}); use the "
                          "policy_kwargs it was trained with") from None
+
+
+def _finite(value: float) -> float | None:
+    return float(value) if math.isfinite(value) else None
 
 
 def _env_seconds(venv) -> float:
