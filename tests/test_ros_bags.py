@@ -259,6 +259,19 @@ def test_a_path_that_is_not_a_bag_is_named(tmp_path):
     (tmp_path / "notes.bag").write_text("not a bag")
     with pytest.raises(FileFormatError, match="notes.bag"):
         bag_info(tmp_path / "notes.bag")
+    # a file of another kind, a folder of other files: named as no bag, not as a torn recording to reindex
+    (tmp_path / "scan.npz").write_bytes(b"PK\x05\x06" + bytes(18))
+    with pytest.raises(FileFormatError, match=r"scan.npz: not a ROS bag \(a bag is a rosbag2 folder") as error:
+        bag_info(tmp_path / "scan.npz")
+    assert "reindex" not in str(error.value)
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "folder" / "notes.txt").write_text("")
+    with pytest.raises(FileFormatError, match="folder without metadata.yaml") as error:
+        bag_info(tmp_path / "folder")
+    assert "reindex" not in str(error.value)
+    (tmp_path / "folder" / "run_0.mcap").write_bytes(b"")  # a recording whose metadata.yaml was lost
+    with pytest.raises(FileFormatError, match=r"holds run_0.mcap: `ros2 bag reindex` rebuilds"):
+        bag_info(tmp_path / "folder")
 
 
 # ------------------------------------------------------------------------------ poses from /tf

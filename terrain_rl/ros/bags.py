@@ -48,6 +48,8 @@ NUMBER_TYPES = ("std_msgs/msg/Float32", "std_msgs/msg/Float64", "std_msgs/msg/In
 TILT_TYPES = (JOINT_TYPE, *NUMBER_TYPES)
 TF_TYPE = "tf2_msgs/msg/TFMessage"
 TF_TOPICS = ("/tf", "/tf_static")
+#: What a bag file's name ends with (a rosbag2 bag's folder aside).
+BAG_SUFFIXES = (".mcap", ".db3", ".bag")
 #: PointField datatypes (sensor_msgs/PointField) as numpy types.
 POINT_FIELD_TYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
 
@@ -69,6 +71,15 @@ def open_bag(path):
     path = Path(path)
     if not path.exists():
         raise FileFormatError(f"{path}: no such bag (a rosbag2 folder, a .mcap or .db3 file, or a ROS 1 .bag)")
+    kinds = "a bag is a rosbag2 folder (with its metadata.yaml), a .mcap or .db3 file, or a ROS 1 .bag"
+    if path.is_file() and path.suffix.lower() not in BAG_SUFFIXES:
+        raise FileFormatError(f"{path}: not a ROS bag ({kinds}); `terrain-rl costmap` and `map` read point clouds "
+                              "and range images")
+    if path.is_dir() and not (path / "metadata.yaml").is_file():
+        recorded = sorted(p.name for p in path.iterdir() if p.suffix.lower() in (".mcap", ".db3"))
+        raise FileFormatError(f"{path}: a folder without metadata.yaml, so not a rosbag2 bag ({kinds})" + (
+            f"; it holds {', '.join(recorded)}: `ros2 bag reindex` rebuilds a lost metadata.yaml, or pass the "
+            ".mcap file itself" if recorded else ""))
     if path.is_file() and path.suffix.lower() == ".db3":
         path = path.parent  # a sqlite3 bag is its folder, with metadata.yaml
     try:
