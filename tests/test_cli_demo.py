@@ -90,3 +90,28 @@ def test_demo_names_an_output_folder_it_cannot_create(tmp_path, capsys):
     assert main(["demo", "--out", str(blocker / "demo"), "--lines", "40"]) == 2
     err = capsys.readouterr().err
     assert "cannot create the output folder" in err and str(blocker / "demo") in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("preset", ["lunar", "field"])
+def test_on_open_ground_the_demo_plans_to_the_nearest_cell_it_reaches_ahead(tmp_path, capsys, preset):
+    """The office's door is no goal on open ground: the default there is 3.5 m ahead, reached as near as it can."""
+    from terrain_rl.commands.demo import OPEN_GROUND_GOAL, OPEN_GROUND_TOLERANCE_M
+
+    out = tmp_path / preset
+    assert main(["demo", "--out", str(out), "--lines", "60", "--preset", preset]) == 0
+    plan = json.loads((out / "plan.json").read_text())
+    assert plan["success"], plan["message"]
+    end = np.asarray(plan["path"][-1])
+    assert np.hypot(*(end - OPEN_GROUND_GOAL)) <= OPEN_GROUND_TOLERANCE_M
+    assert "ended" in capsys.readouterr().out
+    # a goal given is the goal: the plan ends at its cell or fails, as before
+    assert main(["demo", "--out", str(out), "--lines", "60", "--preset", preset, "--goal", "0,0"]) == 0
+    assert "plan        failed" in capsys.readouterr().out
+
+
+def test_the_demos_sparse_scan_hint_names_the_flag_the_demo_has(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path / "d"), "--lines", "2"]) == 0
+    hint = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("hint"))
+    assert "--resolution" in hint and "--cells" not in hint
+    resolution = float(hint.rsplit("--resolution", 1)[1])
+    assert 0.1 < resolution < 5.0  # coarser than the demo's 0.1 m cells, the map's side still in several cells

@@ -5,12 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 
 
-def print_summary(cost_map, seconds: float, *, warm_up: float | None = None) -> None:
+def print_summary(cost_map, seconds: float, *, warm_up: float | None = None, cell_flag: str = "--cells") -> None:
     """The summary lines of a built cost map. ``warm_up``: the seconds the compiled kernels took to get ready
-    (compiled on first use, loaded from cache after), reported apart so the cost-map time is the warm one."""
+    (compiled on first use, loaded from cache after), reported apart so the cost-map time is the warm one.
+    ``cell_flag``: how the command sizes its cells ("--cells" or "--resolution"), for the sparse-cloud hint."""
     s = cost_map.summary()
     meta = cost_map.metadata
-    rows, cols = cost_map.grid.shape
+    grid = cost_map.grid
+    rows, cols = grid.shape
     print(f"grid        {rows} × {cols} cells of {cost_map.grid.resolution:.4g} m")
     print(f"cells       passable {s['passable']}, impassable {s['impassable']}, unknown {s['unknown']}")
     dropped = meta.get("points_dropped_nonfinite", 0)
@@ -24,7 +26,10 @@ def print_summary(cost_map, seconds: float, *, warm_up: float | None = None) -> 
         # The paper: PCA wants about 20 points per bin; a 1° scan suits a 20 × 20 grid.
         suggestion = int((used / 20) ** 0.5)
         if 1 <= suggestion < max(rows, cols):
-            advice = f"try --cells {suggestion}"
+            if cell_flag == "--cells":
+                advice = f"try --cells {suggestion}"
+            else:  # the same grid's side in that many cells, as a cell size
+                advice = f"try --resolution {float(f'{max(rows, cols) * grid.resolution / suggestion:.2g}'):g}"
         else:
             advice = "the cloud is too sparse for this grid at any cell count; scan denser or merge scans"
         print(f"hint        {per_cell:.1f} points per cell on average, too few for PCA in most cells (the paper "

@@ -10,6 +10,7 @@ classes (the saliency classifier) and a plan to the door, exported for Nav2.
 from __future__ import annotations
 
 import json
+import math
 import time
 from pathlib import Path
 
@@ -17,6 +18,11 @@ from pathlib import Path
 ROUGHNESS_SCALE = 8e-4
 #: The demo's world map reaches this far (m) to either side of the rover and ahead of it.
 WORLD_HALF_M = 8.0
+#: Where the demo plans to (m, in the rover's frame): the office's door; on open ground a point ahead, reached
+#: as near as the scan allows.
+OFFICE_GOAL = (3.5, 0.4)
+OPEN_GROUND_GOAL = (3.5, 0.0)
+OPEN_GROUND_TOLERANCE_M = 1.0
 
 
 def add_parser(subparsers):
@@ -29,7 +35,10 @@ def add_parser(subparsers):
     p.add_argument("--preset", default="office", choices=("office", "lunar", "field"),
                    help="simulated scene (default office, the paper's test scene)")
     p.add_argument("--lines", type=int, default=180, help="tilt lines per interlaced image (default 180)")
-    p.add_argument("--goal", default="3.5,0.4", help="plan goal X,Y in metres (default 3.5,0.4: at the door)")
+    p.add_argument("--goal", default=None,
+                   help="plan goal X,Y in metres (default: 3.5,0.4, at the door, in the office scene; on lunar and "
+                        f"field ground, {OPEN_GROUND_GOAL[0]:g},{OPEN_GROUND_GOAL[1]:g} straight ahead, the plan "
+                        f"ending at the nearest cell it reaches within {OPEN_GROUND_TOLERANCE_M:g} m of it)")
     p.add_argument("--resolution", type=float, default=0.1,
                    help="cost-map cell size in metres (default 0.1: about the paper's 20 points per bin at 4 m)")
     p.set_defaults(func=run)
@@ -67,7 +76,14 @@ def run(args) -> int:
     except OSError as exc:
         raise InputError(f"--out {out}: cannot create the output folder ({exc.strerror or exc}); choose a folder "
                          "you can write to") from None
-    goal = parse_xy(args.goal, "goal")
+    # the door is the office's goal; open ground has none, so the default there is a point ahead, reached as near
+    # as the scan allows (a fixed point may fall on a rock or in a shadow)
+    if args.goal is not None:
+        goal, tolerance = parse_xy(args.goal, "goal"), 0.0
+    elif args.preset == "office":
+        goal, tolerance = OFFICE_GOAL, 0.0
+    else:
+        goal, tolerance = OPEN_GROUND_GOAL, OPEN_GROUND_TOLERANCE_M
     plan = ScanPlan(lines=args.lines, fov_deg=180.0, resolution_deg=0.5, interlaced=True)
     print(f"terrain-rl demo: {args.preset} scene, seed {args.seed}, {plan.lines} × 2 interlaced lines, "
           f"{plan.fov_deg:g}° at {plan.resolution_deg:g}°")
@@ -106,16 +122,19 @@ def run(args) -> int:
     inflation = Inflation.from_rover()
     start = (0.6, 0.0)
     # Unseen cells (shadows, dark cloth, sparse far field) cost as much as the roughest passable ground.
-    result = plan_path(cost_map, start, goal, unknown=1.0, inflation=inflation)
+    result = plan_path(cost_map, start, goal, unknown=1.0, inflation=inflation, goal_tolerance=tolerance)
     path_figure(cost_map, result, out / "plan.png", start=start, goal=goal, title="Plan on the paper's cost map")
     export_costmap(cost_map, out / "nav2", "nav2")
     write_text_atomic(out / "plan.json", json.dumps(result.to_dict(), indent=1))
     outputs += ["plan.png", "plan.json", "nav2/"]
     t = _step("plan (Nav2 inflation, K10) + Nav2 map export", t)
     print()
-    print_summary(cost_map, t - t0)
+    print_summary(cost_map, t - t0, cell_flag="--resolution")
     if result.success:
-        print(f"plan        {result.length:.2f} m, cost {result.cost:.2f}, {result.seconds * 1000:.1f} ms")
+        end = cost_map.grid.cell_to_world(*(int(v) for v in result.cells[-1]))
+        short = math.hypot(end[0] - goal[0], end[1] - goal[1])
+        ended = f", ended {short:.2f} m from the goal {goal[0]:g},{goal[1]:g}" if tolerance > 0 else ""
+        print(f"plan        {result.length:.2f} m, cost {result.cost:.2f}, {result.seconds * 1000:.1f} ms{ended}")
     else:
         print(f"plan        failed: {result.message}")
     visibility = world_map["visibility"]
