@@ -290,6 +290,7 @@ def _snapshot(tm):
     (lambda tm, p: tm.integrate(p + [100.0, 0.0, 0.0], [100.0, 0.0, 1.0]), "outside the map's window"),
     (lambda tm, p: tm.merge(TerrainMap(GridSpec(origin=(0.0, 0.0), resolution=0.5, shape=(20, 20)))),
      "different grids"),
+    (lambda tm, p: tm.merge(tm), "itself"),
     (lambda tm, p: tm.integrate(np.full((5, 3), np.nan), [0.0, 0.0, 1.0]), "NaN or infinite"),
     (lambda tm, p: tm.integrate(np.empty((0, 3)), [0.0, 0.0, 1.0]), "empty"),
 ])

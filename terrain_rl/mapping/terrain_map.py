@@ -403,6 +403,9 @@ class TerrainMap:
         of both maps' points and rays, whatever the order. Returns self."""
         if not isinstance(other, TerrainMap):
             raise InputError(f"merge needs a TerrainMap, got {type(other).__name__}")
+        if other is self:
+            raise InputError("a map merged with itself would count each of its points twice, and read that as twice "
+                             "the certainty; merge maps of other scans (a copy of this one is the same data)")
         if other.grid != self.grid:
             raise InputError(f"cannot merge maps on different grids: {self.grid} and {other.grid}; build the "
                              "maps on one shared GridSpec (same origin, resolution and shape)")
