@@ -399,6 +399,28 @@ def test_a_pinned_start_off_the_terrain_is_refused():
         env.reset(seed=0, options={"terrain_seed": 0, "start": (50.0, 0.0, 0.0), "goal": (0.0, 0.0)})
 
 
+@pytest.mark.parametrize("options, message", [
+    ({"terrain_seeds": 3}, "unknown reset option"),  # misspelt: the episode would have been drawn at random
+    ({"foo": 1, "terrain_seed": 0}, "unknown reset option.*foo"),
+    ({"terrain_seed": "x"}, "terrain_seed must be a whole number"),
+    ({"terrain_seed": 1.5}, "terrain_seed must be a whole number"),
+    ({"terrain_seed": True}, "terrain_seed must be a whole number"),
+    ([("terrain_seed", 0)], "must be a dict"),
+])
+@pytest.mark.parametrize("kind", ["single", "vector", "mujoco"])
+def test_bad_reset_options_are_named_not_ignored(options, message, kind):
+    if kind == "single":
+        env = RoverGridEnv(terrain_seeds=FEW)
+    elif kind == "vector":
+        env = RoverGridVectorEnv(2, terrain_seeds=FEW)
+    else:
+        env = gym.make(MUJOCO_ID, size_m=6.0, goal_distance=(1.0, 2.0)).unwrapped
+    with pytest.raises(InputError, match=message):
+        env.reset(seed=0, options=options)
+    env.reset(seed=0, options={"terrain_seed": np.int64(FEW[0])})  # numpy's integers are whole numbers too
+    assert int(np.atleast_1d(env.terrain_seed)[0]) == FEW[0]
+
+
 def test_mujoco_rover_driving_off_the_terrain_ends_the_episode_off_map_and_never_raises():
     """Full speed straight ahead on a 6 m terrain: some episodes leave it (the scanner, half a rover ahead,
     leaves first). Each must end with a status, never an error from the simulator."""

@@ -181,6 +181,34 @@ def goal_features(x, y, yaw, gx, gy):
     return min(distance / GOAL_SCALE, 1.0), math.sin(bearing), math.cos(bearing), distance
 
 
+#: The keys ``reset(options=...)`` reads: a terrain, and a start and goal pinned together.
+RESET_OPTIONS = ("terrain_seed", "start", "goal")
+
+
+def check_reset_options(options) -> dict:
+    """``options`` of a reset, checked: a mapping of :data:`RESET_OPTIONS` only (a misspelt key would be ignored and
+    the episode drawn at random, silently)."""
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise InputError(f"reset options must be a dict of {', '.join(RESET_OPTIONS)}, got {type(options).__name__}")
+    unknown = sorted(str(key) for key in options if key not in RESET_OPTIONS)
+    if unknown:
+        raise InputError(f"unknown reset option(s) {', '.join(unknown)}; the options are "
+                         f"{', '.join(RESET_OPTIONS)}")
+    return options
+
+
+def option_terrain_seed(options: dict):
+    """The terrain seed ``options`` pin (a whole number), or None."""
+    seed = options.get("terrain_seed")
+    if seed is None:
+        return None
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+        raise InputError(f"reset option terrain_seed must be a whole number, got {seed!r}")
+    return int(seed)
+
+
 def pinned_start_goal(world: World, options: dict) -> tuple[tuple, tuple] | None:
     """The (start (x, y, yaw), goal (x, y)) that reset options pin, validated; None when they pin neither."""
     if "start" not in options and "goal" not in options:
@@ -294,9 +322,9 @@ class RoverEnvBase(gym.Env):
             self.sensed = SensedMap(world, interior, scan_plan_for(self.cfg), self.cost_method, self.np_random)
 
     def _new_episode(self, options: dict | None) -> None:
-        options = options or {}
+        options = check_reset_options(options)
         seeds = self.cfg.terrain_seeds
-        terrain_seed = options.get("terrain_seed")
+        terrain_seed = option_terrain_seed(options)
         if terrain_seed is None:
             terrain_seed = seeds[int(self.np_random.integers(len(seeds)))]
         self._setup_world(int(terrain_seed))

@@ -28,7 +28,9 @@ from .base import (
     RoverConfigV1,
     action_count,
     arc_table,
+    check_reset_options,
     make_spaces,
+    option_terrain_seed,
     pinned_start_goal,
     scan_action,
     scan_due,
@@ -64,6 +66,7 @@ def rover_options(options: dict | None, num_envs: int, rovers) -> dict:
     """The reset options of rover ``rovers`` (an index, or a slice for a block of rovers): the single env's keys
     (``terrain_seed``, ``start``, ``goal``), each one value for all rovers or a sequence of ``num_envs`` values,
     one per rover, of which the selected ones are kept."""
+    options = check_reset_options(options)
     if not options:
         return {}
     single_ndim = {"terrain_seed": 0, "start": 1, "goal": 1}
@@ -148,7 +151,7 @@ class RoverGridVectorEnv(VectorEnv):
         """A new episode for rover ``i``, in the single env's order of random draws (terrain, sensor, start)."""
         cfg, rng = self.cfg, self.np_random
         options = options or {}
-        seed = options.get("terrain_seed")
+        seed = option_terrain_seed(options)
         if seed is None:
             seed = cfg.terrain_seeds[int(rng.integers(len(cfg.terrain_seeds)))]
         world = get_world(int(seed), **cfg.world_kwargs())
