@@ -116,8 +116,17 @@ def test_single_class_is_an_error(rng):
 def test_fewer_samples_than_components_is_an_error(rng):
     X, y = blobs(rng)
     X, y = np.vstack([X, X[:2] + 10]), np.concatenate([y, [7, 7]])
-    with pytest.raises(InputError, match="n_components=3 needs at least that many samples per class.*7: 2"):
+    with pytest.raises(InputError, match="n_components=3 needs at least 3 training samples per class.*7: 2"):
         SaliencyGMMClassifier(n_components=3).fit(X, y)
+
+
+@pytest.mark.parametrize("n_components", ["bic", 1])
+def test_a_class_of_one_sample_is_named_whatever_the_components(rng, n_components):
+    """One sample spreads over nothing: scikit-learn's mixture said 'Found array with 1 sample(s)'."""
+    X, y = blobs(rng)
+    X, y = np.vstack([X, X[:1] + 10]), np.concatenate([y, [7]])
+    with pytest.raises(InputError, match=r"needs at least 2 training samples per class.*\(7: 1\)"):
+        SaliencyGMMClassifier(n_components=n_components).fit(X, y)
 
 
 def test_a_different_feature_set_is_refused(rng):

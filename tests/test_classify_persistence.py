@@ -85,3 +85,9 @@ def test_bad_files_raise_file_format_errors(tmp_path, rng):
     (tmp_path / "broken.json").write_text(json.dumps(data))
     with pytest.raises(FileFormatError, match="inconsistent model file"):
         load_model(tmp_path / "broken.json")
+
+
+@pytest.mark.parametrize("name", [None, 3, ["oakland-3class"]])
+def test_a_model_named_by_neither_a_name_nor_a_path_is_refused_with_the_shipped_names(name):
+    with pytest.raises(InputError, match="shipped model's name.*oakland-3class.*or a path"):
+        load_model(name)

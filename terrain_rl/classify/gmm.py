@@ -144,12 +144,16 @@ class SaliencyGMMClassifier(ClassifierMixin, BaseEstimator):
         if classes.size < 2:
             raise InputError(f"fitting needs at least two classes, got one class ({classes[0]!r}) in "
                              f"{y.size} samples: a classifier of one class has nothing to decide")
-        if not isinstance(self.n_components, str):
-            small = [(c, int(n)) for c, n in zip(classes, counts, strict=True) if n < self.n_components]
-            if small:
-                listed = ", ".join(f"{c.item() if isinstance(c, np.generic) else c!r}: {n}" for c, n in small)
-                raise InputError(f"n_components={self.n_components} needs at least that many samples per class; "
-                                 f"these classes have fewer ({listed}); lower n_components or use 'bic'")
+        # a Gaussian needs two samples to spread over, a mixture of k components k of them
+        least = 2 if isinstance(self.n_components, str) else max(2, self.n_components)
+        small = [(c, int(n)) for c, n in zip(classes, counts, strict=True) if n < least]
+        if small:
+            listed = ", ".join(f"{c.item() if isinstance(c, np.generic) else c!r}: {n}" for c, n in small)
+            remedy = ("label more samples of them, or leave them out" if isinstance(self.n_components, str)
+                      else "lower n_components, use 'bic', or label more samples of them")
+            raise InputError(f"n_components={self.n_components!r} needs at least {least} training samples per class "
+                             f"(a Gaussian needs two to spread over); these classes have fewer ({listed}); "
+                             f"{remedy}")
         self.classes_ = classes
         self.feature_set_ = names
         self.n_dropped_nan_ = dropped

@@ -8,6 +8,7 @@ factors: everything prediction reads, so a loaded model predicts bit-for-bit wha
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -136,6 +137,9 @@ def load_model(path):
     from .boosted import BOOSTED_FORMAT, BoostedTerrainClassifier
     from .contextual import CONTEXTUAL_FORMAT, ContextualPointClassifier
 
+    if not isinstance(path, (str, os.PathLike)):
+        raise InputError(f"load_model takes a shipped model's name ({', '.join(shipped_models())}) or a path to a "
+                         f"saved model, got {type(path).__name__}")
     if isinstance(path, str) and path in shipped_models():
         path = MODELS_DIR / f"{path}.npz"
     path = Path(path)
