@@ -203,30 +203,60 @@ def _read_oakland(path: Path) -> PointCloud:
                                      "confidence": array[:, 4]})
 
 
+#: Column separators a text cloud may use, by the name an error calls them (whitespace when none of them).
+#: Semicolons first: a file with both separates by semicolons and writes decimal commas.
+TEXT_DELIMITERS = {";": "semicolons", ",": "commas", "\t": "tabs"}
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _first_bad_row(numbered, split, separated: str) -> str:
+    """Where a text cloud stops being rows of numbers, as an error names it (numpy's own message offers its API)."""
+    width = None
+    for lineno, line in numbered:
+        values = split(line)
+        if not all(_is_number(v) for v in values):
+            return (f"line {lineno} is not numbers separated by {separated}: {line.strip()[:60]!r}" +
+                    ("; decimal commas are not read, write decimal points" if separated == "semicolons" and ","
+                     in line else ""))
+        if width is None:
+            width = len(values)
+        elif len(values) != width:
+            return f"line {lineno} has {len(values)} columns where the rows before it have {width}"
+    return f"rows must be numbers separated by {separated}"
+
+
 def _read_text(path: Path) -> PointCloud:
     text = path.read_text(encoding="utf-8", errors="strict")
-    lines = [line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")]
-    if not lines:
+    numbered = [(k, line) for k, line in enumerate(text.splitlines(), start=1)
+                if line.strip() and not line.lstrip().startswith("#")]
+    if not numbered:
         raise FileFormatError(f"{path}: the file holds no points")
-    delimiter = "," if "," in lines[0] or (len(lines) > 1 and "," in lines[1]) else None
+    head = " ".join(line for _, line in numbered[:2])
+    delimiter = next((d for d in TEXT_DELIMITERS if d in head), None)
+    separated = TEXT_DELIMITERS.get(delimiter, "spaces")
 
     def split(line):
         return [v.strip() for v in (line.split(delimiter) if delimiter else line.split())]
 
     header = None
-    first = split(lines[0])
-    try:
-        [float(v) for v in first]
-    except ValueError:
+    first = split(numbered[0][1])
+    if not any(_is_number(v) for v in first):  # a header names every column; a row with one number is data
         header = [h.strip().strip('"').lower() for h in first]
-        lines = lines[1:]
-        if not lines:
+        numbered = numbered[1:]
+        if not numbered:
             raise FileFormatError(f"{path}: the file has a header but no points") from None
     try:
-        array = np.loadtxt(_io.StringIO("\n".join(lines)), delimiter=delimiter, ndmin=2, dtype=np.float64)
-    except ValueError as exc:
-        raise FileFormatError(f"{path}: rows must be numbers separated by {'commas' if delimiter else 'spaces'} "
-                              f"({exc})") from exc
+        array = np.loadtxt(_io.StringIO("\n".join(line for _, line in numbered)), delimiter=delimiter, ndmin=2,
+                           dtype=np.float64)
+    except ValueError:
+        raise FileFormatError(f"{path}: {_first_bad_row(numbered, split, separated)}") from None
     if header is None:
         return _columns_to_cloud(path, array)
     if len(header) != array.shape[1]:

@@ -47,6 +47,29 @@ def test_text_with_header_and_comma(tmp_path):
     np.testing.assert_array_equal(read_points(plain).points, [[1, 2, 3], [4, 5, 6]])
 
 
+@pytest.mark.parametrize("text", ["1;2;3\n4;5;6\n", "x;y;z\n1;2;3\n4;5;6\n", "1\t2\t3\n4\t5\t6\n",
+                                  "1,2,3\r\n4,5,6\r\n", "1 2 3\n4 5 6\n"])
+def test_text_clouds_separated_by_semicolons_commas_tabs_or_spaces_read_alike(tmp_path, text):
+    path = tmp_path / "pts.csv"
+    path.write_text(text)
+    np.testing.assert_array_equal(read_points(path).points, [[1, 2, 3], [4, 5, 6]])
+
+
+@pytest.mark.parametrize("name, text, message", [
+    ("ragged.xyz", "0 0 0\n1 0\n", r"line 2 has 2 columns where the rows before it have 3"),
+    ("words.xyz", "# x y z\n0 0 0\n1 0 zero\n", r"line 3 is not numbers separated by spaces: '1 0 zero'"),
+    # a European spreadsheet's export: the first row is data, not a header to drop
+    ("comma.csv", "0,5;1;2\n1;0;0\n", r"line 1 is not numbers separated by semicolons.*decimal commas"),
+    ("half.csv", "1.5,x,2\n1,2,3\n", r"line 1 is not numbers separated by commas"),
+])
+def test_a_text_row_that_is_not_numbers_is_named_by_its_line(tmp_path, name, text, message):
+    path = tmp_path / name
+    path.write_text(text)
+    with pytest.raises(FileFormatError, match=message) as info:
+        read_points(path)
+    assert "usecols" not in str(info.value)  # numpy's advice on its own API
+
+
 @pytest.mark.parametrize(
     "name, content, message",
     [
