@@ -96,6 +96,14 @@ def test_map_command_fuses_range_images_and_point_clouds_and_draws_the_visibilit
     np.testing.assert_array_equal(mixed["certainty"], both["certainty"])
     out = capsys.readouterr().out
     assert "2 scans fused on 64 × 56 cells of 0.25 m" in out
+    # the lethal cells no point fell in (an obstacle's hidden side, a deep shadow) are counted apart: guesses
+    decision = [line for line in out.splitlines() if line.startswith("decision")]
+    lethal = both.passable == 0
+    unseen = int((lethal & (both["visibility"] < 2)).sum())
+    assert 0 < unseen < lethal.sum()
+    assert decision[0] == (f"decision    {int((both.passable == 1).sum())} passable, {int(lethal.sum())} lethal "
+                           f"({unseen} of them unseen ground: the hidden side of an obstacle, or a shadow deeper "
+                           f"than a step), {int(np.isnan(both.passable).sum())} unknown")
 
 
 @pytest.mark.parametrize("extra, message", [

@@ -243,13 +243,12 @@ def run(args) -> int:
                         lambda path: paper_panels(cost_map, path, title=f"World map of {len(scans)} scans",
                                                   visibility=True))
     visibility = cost_map["visibility"]
-    passable = cost_map.passable
     print(f"wrote {args.output}: {len(scans)} scans fused on {grid.rows} × {grid.cols} cells of "
           f"{grid.resolution:g} m ({terrain_map.count.sum()} surface points, "
           f"{int(terrain_map.overhang.sum())} overhangs kept out)")
     print(f"visibility  {int((visibility == 2).sum())} seen, {int((visibility == 1).sum())} swept, "
           f"{int((visibility == 0).sum())} unseen cells")
-    return print_decision(passable, args.figure, start)
+    return print_decision(cost_map, args.figure, start)
 
 
 def run_tiles(args, start: float) -> int:
@@ -288,21 +287,26 @@ def run_tiles(args, start: float) -> int:
                         lambda path: paper_panels(cost_map, path, title=f"Survey map of {result.tiles} tiles",
                                                   visibility=True))
     grid = result.map.grid
-    passable = cost_map.passable
     print(f"wrote {args.output}: {result.tiles} tiles mapped on {grid.rows} × {grid.cols} cells of "
           f"{grid.resolution:g} m ({result.engine})")
     print(f"points      {result.points} read, {result.fused} fused, {result.outside} outside the grid, "
           f"{result.dropped_nonfinite} NaN/inf dropped" + (f", {result.filtered} left out by --classes"
                                                             if args.classes else ""))
     print_missing(result.failed)
-    return print_decision(passable, args.figure, start)
+    return print_decision(cost_map, args.figure, start)
 
 
-def print_decision(passable, figure, start: float) -> int:
-    """The summary's last lines, shared by scans and tiles: the decision's counts, the figure, the time."""
+def print_decision(cost_map, figure, start: float) -> int:
+    """The summary's last lines, shared by scans and tiles: the decision's counts (the lethal cells no point fell
+    in told apart: guesses from the rays, not sightings), the figure, the time."""
     import numpy as np
 
-    print(f"decision    {int((passable == 1).sum())} passable, {int((passable == 0).sum())} lethal, "
+    passable = cost_map.passable
+    lethal = passable == 0
+    unseen = int((lethal & (cost_map["visibility"] < 2)).sum())
+    guessed = (f" ({unseen} of them unseen ground: the hidden side of an obstacle, or a shadow deeper than a "
+               "step)") if unseen else ""
+    print(f"decision    {int((passable == 1).sum())} passable, {int(lethal.sum())} lethal{guessed}, "
           f"{int(np.isnan(passable).sum())} unknown")
     if figure:
         print(f"wrote {figure}")
