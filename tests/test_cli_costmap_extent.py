@@ -60,6 +60,9 @@ def test_classes_and_max_range_filter_the_points(tmp_path, capsys):
     assert main(["costmap", str(tmp_path / "plain.npy"), "-o", str(tmp_path / "x.npz"), "--classes", "2"]) == 2
     assert "no per-point classes" in capsys.readouterr().err
     assert main(["costmap", str(tmp_path / "c.las"), "-o", str(tmp_path / "x.npz"), "--classes", "two"]) == 2
+    # classes the file does not hold: the error lists those it does
+    assert main(["costmap", str(tmp_path / "c.las"), "-o", str(tmp_path / "x.npz"), "--classes", "6,9"]) == 2
+    assert capsys.readouterr().err.strip().endswith("not of classes 6,9; the file's classes are 2,5)")
     assert main(["costmap", str(tmp_path / "c.las"), "-o", str(tmp_path / "x.npz"), "--max-range", "0.001"]) == 2
     assert "no point" in capsys.readouterr().err.splitlines()[-1]
     assert not (tmp_path / "x.npz").exists()

@@ -84,7 +84,9 @@ def select_points(args, cloud):
             raise InputError(f"{args.input} has no per-point classes; --classes needs a LAS/LAZ file or a cloud "
                              "with a 'classification' field")
         kept = np.isin(fields["classification"], classes)
-        notes.append(f"{int((~kept).sum())} not of classes {','.join(map(str, classes))}")
+        present = ",".join(str(int(c)) for c in np.unique(fields["classification"]))
+        notes.append(f"{int((~kept).sum())} not of classes {','.join(map(str, classes))}"
+                     + ("" if kept.any() else f"; the file's classes are {present}"))
         keep &= kept
     if args.max_range is not None:
         if not np.isfinite(args.max_range) or args.max_range <= 0:
