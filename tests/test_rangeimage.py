@@ -78,6 +78,15 @@ def test_range_image_validation():
         RangeImage(image.ranges, np.zeros_like(image.reasons), image.beam_angles, image.tilt_angles, image.timestamps)
     with pytest.raises(InputError, match="beam_angles"):
         RangeImage(image.ranges, image.reasons, image.beam_angles[:-1], image.tilt_angles, image.timestamps)
+    # a negative range would put a point behind the scanner; a NaN angle every point of its line nowhere
+    ranges = image.ranges.copy()
+    ranges[tuple(np.argwhere(np.isfinite(ranges))[0])] = -2.0
+    with pytest.raises(InputError, match="1 ranges are zero or negative.*-2 m"):
+        RangeImage(ranges, image.reasons, image.beam_angles, image.tilt_angles, image.timestamps)
+    tilts = image.tilt_angles.copy()
+    tilts[1] = np.nan
+    with pytest.raises(InputError, match="tilt_angles must be finite"):
+        RangeImage(image.ranges, image.reasons, image.beam_angles, tilts, image.timestamps)
 
 
 def test_save_load_roundtrip_and_bad_files(tmp_path):

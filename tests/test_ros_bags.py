@@ -120,6 +120,16 @@ def test_a_servo_in_degrees_is_interpolated_in_time_and_scans_outside_it_dropped
     np.testing.assert_allclose(np.degrees(scaled.tilt_angles), expected_deg, rtol=0, atol=1e-9)
 
 
+def test_a_range_of_zero_is_no_distance_even_where_range_min_is_zero():
+    """Drivers publish 0 for no return; as a range it would put a point at the scanner (and a RangeImage refuses
+    ranges of zero or less)."""
+    from terrain_rl.ros.bags import _lines
+
+    ranges, reasons = _lines(np.array([[0.0, 1.0, -1.0, 8.5]], np.float32), np.array([0.0]), np.array([8.0]))
+    assert reasons[0].tolist() == [Reason.OUT_OF_RANGE, Reason.OK, Reason.OUT_OF_RANGE, Reason.OUT_OF_RANGE]
+    assert ranges[0, 1] == 1.0 and np.isnan(ranges[0, [0, 2, 3]]).all()
+
+
 def _cloud_message(t, points, *, dtype="<f4", intensity=None, pad=0, height=1, row_pad=0, bigendian=False):
     field_type = {"<f4": 7, ">f4": 7, "<f8": 8, ">f8": 8, "<i2": 3}[dtype]
     size = np.dtype(dtype).itemsize

@@ -209,7 +209,9 @@ def _lines(ranges: np.ndarray, range_min: np.ndarray, range_max: np.ndarray) -> 
     reasons[np.isnan(ranges)] = Reason.MISSING
     reasons[np.isposinf(ranges)] = Reason.NO_ECHO
     with np.errstate(invalid="ignore"):
-        outside = np.isfinite(ranges) & ((ranges < range_min[:, None]) | (ranges > range_max[:, None]))
+        # a range of 0 or less is no distance (drivers publish 0 for no return even where range_min is 0)
+        outside = np.isfinite(ranges) & ((ranges < range_min[:, None]) | (ranges > range_max[:, None])
+                                         | (ranges <= 0.0))
     reasons[outside] = Reason.OUT_OF_RANGE
     ranges[reasons != Reason.OK] = np.nan
     return ranges, reasons
