@@ -81,7 +81,7 @@ def test_range_image_validation():
     # a negative range would put a point behind the scanner; a NaN angle every point of its line nowhere
     ranges = image.ranges.copy()
     ranges[tuple(np.argwhere(np.isfinite(ranges))[0])] = -2.0
-    with pytest.raises(InputError, match="1 ranges are zero or negative.*-2 m"):
+    with pytest.raises(InputError, match="1 ranges are negative.*-2 m"):
         RangeImage(ranges, image.reasons, image.beam_angles, image.tilt_angles, image.timestamps)
     tilts = image.tilt_angles.copy()
     tilts[1] = np.nan

@@ -122,7 +122,7 @@ def test_a_servo_in_degrees_is_interpolated_in_time_and_scans_outside_it_dropped
 
 def test_a_range_of_zero_is_no_distance_even_where_range_min_is_zero():
     """Drivers publish 0 for no return; as a range it would put a point at the scanner (and a RangeImage refuses
-    ranges of zero or less)."""
+    negative ranges)."""
     from terrain_rl.ros.bags import _lines
 
     ranges, reasons = _lines(np.array([[0.0, 1.0, -1.0, 8.5]], np.float32), np.array([0.0]), np.array([8.0]))
