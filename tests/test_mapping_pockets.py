@@ -59,6 +59,19 @@ def test_a_pocket_level_with_its_ring_is_ground_that_false_alarms_shut_in():
     assert fill_pockets(lethal, 4, elevation, 0.04)[inside].all()
 
 
+def test_the_first_group_found_is_judged_by_its_heights_like_every_other():
+    """Groups are numbered in row-major order of their first cell; with the top row lethal, the first is inland."""
+    lethal = np.ones((6, 9), bool)
+    lethal[1:3, 1:3] = False  # group 0: a 2 x 2 pocket level with its ring
+    lethal[1:3, 5:7] = False  # group 1: the same
+    lethal[4, 1:8] = False  # a long row, too long to be a pocket
+    elevation = np.zeros(lethal.shape)
+    assert not fill_pockets(lethal, 4, elevation, 0.05).any()
+    elevation[1:3, 1:3] = elevation[1:3, 5:7] = 0.1  # both crowns: both marked
+    pocket = fill_pockets(lethal, 4, elevation, 0.05)
+    assert pocket[1:3, 1:3].all() and pocket[1:3, 5:7].all() and pocket.sum() == 8
+
+
 def boulder_map():
     rng = np.random.default_rng(0)
     grid = GridSpec(origin=(-2.0, -2.0), resolution=0.25, shape=(16, 16))
