@@ -248,6 +248,13 @@ def guarded(target: dict, timeout: float, survivors_only: bool) -> dict:
                 "error": str(exc)}
 
 
+def current_session(target: dict) -> bool:
+    """Is there a session of ``target`` on disk, run on the module as it is now?"""
+    copy = WORK / target["name"]
+    return (copy / "session.sqlite").exists() and (copy / target["module"]).is_file() and \
+        (copy / target["module"]).read_text() == (ROOT / target["module"]).read_text()
+
+
 def reported(target: dict) -> dict:
     """A target's result read back from its last session, without running anything."""
     copy = WORK / target["name"]
@@ -443,9 +450,11 @@ def main() -> int:
     total = time.perf_counter() - start
     # The report covers every target: this run's results and the others' read back from their last sessions, so
     # `--only NAME` updates its own rows and no run can overwrite a newer result with an older copy.
+    # A session of code that has changed since is not read back: the equivalent entries follow today's code, so
+    # its mutants of the old lines would no longer match them; that target keeps the row its run recorded.
     fresh = {r["name"]: r for r in results}
     kept = kept_rows(HERE / "report.md", ROOT / "README.md", load_targets())
-    ordered = [fresh.get(t["name"]) or (reported(t) if (WORK / t["name"] / "session.sqlite").exists()
+    ordered = [fresh.get(t["name"]) or (reported(t) if current_session(t) or t["name"] not in kept
                                         else kept[t["name"]])
                for t in load_targets()
                if t["name"] in fresh or (WORK / t["name"] / "session.sqlite").exists() or t["name"] in kept]

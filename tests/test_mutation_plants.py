@@ -112,3 +112,20 @@ def test_a_report_rewritten_on_a_machine_without_sessions_keeps_the_other_target
     assert kept["gamma"]["row"] == "| gamma | `c.py` | 20 | 20 | 0 | 0 | 1 | 100.0% | 3 | yes |"
     assert kept["gamma"]["sections"] == []  # the report's equivalents were another run's
     assert kept["delta"]["row"] == "| delta | `d.py` | 5 | 5 | 0 | 0 | 0 | 100.0% | — | yes |"
+
+
+def test_a_session_of_code_that_has_changed_since_is_not_read_back(tmp_path, monkeypatch):
+    """Its mutants of old lines would be judged against equivalent entries that follow today's code."""
+    root, work = tmp_path / "repo", tmp_path / "work"
+    (root / "pkg").mkdir(parents=True)
+    (root / "pkg" / "m.py").write_text("x = 1\n")
+    monkeypatch.setattr(run, "ROOT", root)
+    monkeypatch.setattr(run, "WORK", work)
+    target = {"name": "t", "module": "pkg/m.py"}
+    assert not run.current_session(target)  # no session at all
+    (work / "t" / "pkg").mkdir(parents=True)
+    (work / "t" / "session.sqlite").write_bytes(b"")
+    (work / "t" / "pkg" / "m.py").write_text("x = 1\n")
+    assert run.current_session(target)
+    (root / "pkg" / "m.py").write_text("x = 2\n")  # the code changed after the run
+    assert not run.current_session(target)
