@@ -181,6 +181,12 @@ def test_malformed_requests_get_4xx_with_a_message(server):
         ("/scan", "GET", None, 405, "POST"),
         ("/map.yaml?mode=fancy", "GET", None, 400, "mode"),
         ("/map?map_id=abc", "GET", None, 400, "map_id"),
+        # a query parameter no endpoint reads is refused, not left silently unread
+        ("/scan?timeout=5", "POST", b"{}", 400, "/scan takes no query parameters (its fields go in the JSON body)"),
+        ("/map?mapid=1", "GET", None, 400, "unknown query parameters ['mapid']; /map takes the query parameters "
+                                           "map_id"),
+        ("/map.png?mode=scale&dpi=300", "GET", None, 400, "['dpi']; /map.png takes the query parameters map_id, mode"),
+        ("/health?verbose", "GET", None, 400, "/health takes no query parameters"),
     ]
     for path, method, raw, expected, words in cases:
         status, body, headers = call(server.url + path, method, raw=raw)

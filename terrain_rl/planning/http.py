@@ -109,6 +109,10 @@ _ROUTES = {
     "/map.png": ("GET",),
     "/plan": ("POST",),
 }
+#: The query parameters each endpoint reads (the others take theirs in the JSON body); any other is refused, so
+#: a misspelt or misplaced one does not go silently unread.
+_QUERY = {"/map": ("map_id",), "/map.json": ("map_id",), "/map.npz": ("map_id",),
+          "/map.yaml": ("map_id", "mode"), "/map.pgm": ("map_id", "mode"), "/map.png": ("map_id", "mode")}
 
 _PLAN_KEYS = {"start", "goal", "weight", "unknown", "inflation", "map_id", "smooth", "goal_tolerance"}
 _INFLATION_KEYS = {"inflation_radius", "cost_scaling_factor", "inscribed_radius", "inflate_unknown"}
@@ -175,6 +179,12 @@ class _Handler(BaseHTTPRequestHandler):
             self._check_token()
             body = self._read_body() if method == "POST" else None
             query = parse_qs(url.query, keep_blank_values=True)
+            unread = sorted(set(query) - set(_QUERY.get(route, ())))
+            if unread:
+                takes = (f"takes the query parameters {', '.join(_QUERY[route])}" if route in _QUERY else
+                         "takes no query parameters" + (" (its fields go in the JSON body)" if method == "POST"
+                                                        else ""))
+                raise HTTPError(HTTPStatus.BAD_REQUEST, f"unknown query parameters {unread}; {route} {takes}")
             handler = getattr(self, "_route_" + route.strip("/").replace(".", "_"))
             handler(query, body)
         except HTTPError as exc:
