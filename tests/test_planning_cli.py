@@ -7,6 +7,7 @@ import urllib.request
 from pathlib import Path
 
 import numpy as np
+import pytest
 from planning_helpers import make_map
 
 from terrain_rl.cli import main
@@ -104,6 +105,28 @@ def test_export_every_format(tmp_path, capsys):
     assert (tmp_path / "site.yaml").is_file() and (tmp_path / "site.pgm").is_file()
     assert load_nav2_map(tmp_path / "site.yaml").array[0, 30] == 100
     assert main(["export", str(path), "--format", "nav2", "-o", str(tmp_path / "b.yaml"), "--name", "c"]) == 2
+
+
+@pytest.mark.parametrize("fmt, flags, says", [
+    ("occupancy", ["--mode", "raw"], "--mode apply to --format nav2"),
+    ("costmap", ["--occupied-thresh", "0.8", "--free-thresh", "0.1"], "--occupied-thresh, --free-thresh apply to"),
+    ("occupancy", ["--image-format", "png"], "--image-format apply to --format nav2"),
+    ("nav2", ["--frame-id", "odom"], "--frame-id applies to --format occupancy, mcap and rosbag2, not nav2"),
+])
+def test_an_export_option_another_format_would_not_read_is_refused(tmp_path, capsys, fmt, flags, says):
+    path = write_map(tmp_path)
+    assert main(["export", str(path), "--format", fmt, "-o", str(tmp_path / "out"), *flags]) == 2
+    assert says in capsys.readouterr().err and not (tmp_path / "out").exists()
+
+
+def test_an_occupancy_export_carries_the_frame_it_is_given(tmp_path):
+    path = write_map(tmp_path)
+    assert main(["export", str(path), "--format", "occupancy", "-o", str(tmp_path / "out"), "--frame-id",
+                 "odom"]) == 0
+    assert json.loads((tmp_path / "out" / "map_occupancy.json").read_text())["frame_id"] == "odom"
+    assert OccupancyGrid.load(tmp_path / "out" / "map_occupancy.npz").frame_id == "odom"
+    assert main(["export", str(path), "--format", "occupancy", "-o", str(tmp_path / "plain")]) == 0
+    assert OccupancyGrid.load(tmp_path / "plain" / "map_occupancy.npz").frame_id == "map"
 
 
 def _signal_masks(pid) -> str:

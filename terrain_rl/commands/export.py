@@ -23,12 +23,14 @@ def add_parser(subparsers):
     p.add_argument("-o", "--output", required=True, help="output folder (for nav2, also the map's .yaml, the "
                    "image written beside it; for geotiff, also a .tif file)")
     p.add_argument("--name", default="map", help="file name stem (default map)")
-    p.add_argument("--mode", default="trinary", choices=("trinary", "scale", "raw"),
+    p.add_argument("--mode", default=None, choices=("trinary", "scale", "raw"),
                    help="map_server mode for --format nav2 (default trinary)")
     p.add_argument("--image-format", choices=("pgm", "png"), help="image for --format nav2 (default pgm; png "
                    "in scale mode)")
-    p.add_argument("--occupied-thresh", type=float, default=0.65, help="map_server occupied_thresh (default 0.65)")
-    p.add_argument("--free-thresh", type=float, default=0.196, help="map_server free_thresh (default 0.196)")
+    p.add_argument("--occupied-thresh", type=float, default=None,
+                   help="--format nav2: map_server occupied_thresh (default 0.65)")
+    p.add_argument("--free-thresh", type=float, default=None,
+                   help="--format nav2: map_server free_thresh (default 0.196)")
     p.add_argument("--cog", action="store_true", help="--format geotiff: a Cloud-Optimized GeoTIFF")
     p.add_argument("--layers", metavar="L1,L2,...",
                    help="--format geotiff, mcap, rosbag2: these layers only (default all)")
@@ -36,7 +38,8 @@ def add_parser(subparsers):
     p.add_argument("--goal", help="--format mcap, rosbag2: the plan's goal X,Y (m)")
     p.add_argument("--smooth", action="store_true",
                    help="with --start and --goal: the plan shortcut into straight legs (as `terrain-rl plan --smooth`)")
-    p.add_argument("--frame-id", default="map", help="--format mcap, rosbag2: the messages' frame (default map)")
+    p.add_argument("--frame-id", default=None,
+                   help="--format occupancy, mcap, rosbag2: the grid's and messages' frame (default map)")
     add_inflation_arguments(p)
     p.set_defaults(func=run)
 
@@ -44,11 +47,20 @@ def add_parser(subparsers):
 def run(args) -> int:
     from ..costmap import CostMap
     from ..errors import InputError
-    from ..planning.export import export_costmap
+    from ..planning.export import DEFAULT_FREE_THRESH, DEFAULT_OCCUPIED_THRESH, export_costmap
 
     ros = args.format in ("mcap", "rosbag2")
     if args.cog and args.format != "geotiff":
         raise InputError("--cog applies to --format geotiff")
+    # map_server's options, and the frame of a ROS message: given for another format they would go unread
+    nav2_only = [flag for flag, value in (("--mode", args.mode), ("--image-format", args.image_format),
+                                          ("--occupied-thresh", args.occupied_thresh),
+                                          ("--free-thresh", args.free_thresh)) if value is not None]
+    if nav2_only and args.format != "nav2":
+        raise InputError(f"{', '.join(nav2_only)} apply to --format nav2 (map_server's YAML and image), not "
+                         f"{args.format}")
+    if args.frame_id is not None and args.format not in ("occupancy", "mcap", "rosbag2"):
+        raise InputError(f"--frame-id applies to --format occupancy, mcap and rosbag2, not {args.format}")
     if args.layers and args.format not in ("geotiff", "mcap", "rosbag2"):
         raise InputError("--layers applies to --format geotiff, mcap and rosbag2")
     if (args.start or args.goal) and not ros:
@@ -61,11 +73,14 @@ def run(args) -> int:
     cost_map = CostMap.load(args.map)
     path_xy = planned_path(cost_map, args) if args.start else None
     inflation = inflation_from_args(args, default_on=False)
-    files = export_costmap(cost_map, output, args.format, name=name, mode=args.mode,
+    files = export_costmap(cost_map, output, args.format, name=name, mode=args.mode or "trinary",
                            image_format=args.image_format, inflation=inflation,
-                           occupied_thresh=args.occupied_thresh, free_thresh=args.free_thresh, cog=args.cog,
+                           occupied_thresh=DEFAULT_OCCUPIED_THRESH if args.occupied_thresh is None
+                           else args.occupied_thresh,
+                           free_thresh=DEFAULT_FREE_THRESH if args.free_thresh is None else args.free_thresh,
+                           cog=args.cog,
                            layers=[v.strip() for v in args.layers.split(",") if v.strip()] if args.layers else None,
-                           path_xy=path_xy, frame_id=args.frame_id)
+                           path_xy=path_xy, frame_id=args.frame_id or "map")
     for path in files:
         print(f"wrote {path}")
     if args.format == "geotiff":

@@ -571,7 +571,7 @@ def export_costmap(cost_map: CostMap, directory, fmt: str, *, name: str = "map",
                               occupied_thresh=occupied_thresh, free_thresh=free_thresh, inflation=inflation)
         return [files.yaml_path, files.image_path]
     if fmt == "occupancy":
-        grid = to_occupancy_grid(cost_map, inflation)
+        grid = to_occupancy_grid(cost_map, inflation, frame_id=frame_id)
         npz = grid.save(directory / f"{name}_occupancy.npz")
         side = directory / f"{name}_occupancy.json"
         write_text_atomic(side, json.dumps({"info": grid.info(), "frame_id": grid.frame_id,
