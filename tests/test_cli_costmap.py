@@ -2,6 +2,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 from PIL import Image
 
 from terrain_rl import CostMap
@@ -62,3 +63,14 @@ def test_sparse_clouds_get_a_grid_size_hint(tmp_path, capsys):
     assert "0.2 points per cell" in out and "--cells 10" in out
     assert main(["costmap", str(tmp_path / "sparse.npy"), "-o", str(tmp_path / "m.npz"), "--cells", "10"]) == 0
     assert "hint" not in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv", [["simulate", "-o", "s.npz"], ["demo"], ["scan", "--emulate", "-o", "s.npz"],
+                                  ["serve"]])
+def test_a_negative_seed_is_refused_by_the_command_line_not_by_numpy(argv, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as stop:
+        main([*argv, "--seed", "-1"])
+    assert stop.value.code == 2
+    assert "argument --seed: a seed is a whole number ≥ 0, got -1" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())

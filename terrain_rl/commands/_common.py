@@ -102,6 +102,20 @@ def save_map_and_figure(cost_map, output, figure=None, draw=None) -> None:
         cost_map.save(output)
 
 
+def seed_value(text: str) -> int:
+    """argparse type of a ``--seed``: a whole number ≥ 0, as numpy's generators take (its own error for -1 is
+    'expected non-negative integer')."""
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a seed is a whole number ≥ 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"a seed is a whole number ≥ 0, got {value}")
+    return value
+
+
 def parse_xy(text: str, name: str) -> tuple[float, float]:
     """'X,Y' in metres → (x, y); ``name`` is the option without dashes, for the error message."""
     from ..errors import InputError

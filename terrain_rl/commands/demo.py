@@ -14,6 +14,8 @@ import math
 import time
 from pathlib import Path
 
+from ._common import seed_value
+
 #: m²; normalised roughness 0.5 (the paper's hazard threshold) is then λmin = 4e-4 m², a 2 cm rms surface.
 ROUGHNESS_SCALE = 8e-4
 #: The demo's world map reaches this far (m) to either side of the rover and ahead of it.
@@ -31,7 +33,7 @@ def add_parser(subparsers):
         description=__doc__.split("\n\n", 1)[1], formatter_class=__import__("argparse").RawDescriptionHelpFormatter,
     )
     p.add_argument("--out", default="demo_output", help="output folder (default demo_output)")
-    p.add_argument("--seed", type=int, default=0, help="scene and sensor-noise seed (default 0)")
+    p.add_argument("--seed", type=seed_value, default=0, help="scene and sensor-noise seed (default 0)")
     p.add_argument("--preset", default="office", choices=("office", "lunar", "field"),
                    help="simulated scene (default office, the paper's test scene)")
     p.add_argument("--lines", type=int, default=180, help="tilt lines per interlaced image (default 180)")

@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from ._common import add_scan_plan_arguments, check_output, same_file, scan_plan_from_args
+from ._common import add_scan_plan_arguments, check_output, same_file, scan_plan_from_args, seed_value
 
 
 def add_parser(subparsers):
@@ -25,7 +25,7 @@ def add_parser(subparsers):
     p.add_argument("--baud", type=int, default=38400, help="LMS200 line rate to switch to (default 38400)")
     p.add_argument("--tilt-baud", type=int, default=19200, help="tilt unit line rate (default 19200)")
     p.add_argument("--preset", default="office", help="emulated scene preset (default office)")
-    p.add_argument("--seed", type=int, default=0, help="emulated scene seed (default 0)")
+    p.add_argument("--seed", type=seed_value, default=0, help="emulated scene seed (default 0)")
     p.add_argument("--realtime", action="store_true", help="emulators keep real device timing")
     record = p.add_mutually_exclusive_group()
     record.add_argument("--resume", action="store_true",

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import os
 
+from ._common import seed_value
+
 
 def add_parser(subparsers):
     p = subparsers.add_parser(
@@ -17,7 +19,7 @@ def add_parser(subparsers):
     p.add_argument("--port", type=int, default=8765, help="port (default 8765; 0 picks a free one)")
     p.add_argument("--source", default="synthetic",
                    help="scan source: synthetic (default), emulator, simulator or file:PATH")
-    p.add_argument("--seed", type=int, default=0, help="seed of the synthetic, emulated or simulated scene")
+    p.add_argument("--seed", type=seed_value, default=0, help="seed of the synthetic, emulated or simulated scene")
     p.add_argument("--maps-dir", default="served_maps",
                    help="where every served map is written (maps already there are served again)")
     p.add_argument("--keep", type=int, default=None, help="keep only the newest N maps on disk (default all)")

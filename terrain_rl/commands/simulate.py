@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 
-from ._common import add_scan_plan_arguments, check_output, scan_plan_from_args
+from ._common import add_scan_plan_arguments, check_output, scan_plan_from_args, seed_value
 
 
 def add_parser(subparsers):
@@ -16,7 +16,7 @@ def add_parser(subparsers):
                     "`terrain-rl costmap OUTPUT` turns it into a cost map.",
     )
     p.add_argument("--preset", default="lunar", help="terrain preset: lunar, field or office (default lunar)")
-    p.add_argument("--seed", type=int, default=0, help="terrain and noise seed (default 0)")
+    p.add_argument("--seed", type=seed_value, default=0, help="terrain and noise seed (default 0)")
     p.add_argument("--size", type=float, default=20.0, help="terrain side, m (default 20)")
     p.add_argument("--terrain-resolution", type=float, default=0.05, help="terrain cell, m (default 0.05)")
     add_scan_plan_arguments(p, units_default="cm")
