@@ -112,6 +112,21 @@ def test_a_global_decision_is_decided_whole():
     np.testing.assert_array_equal(sensed.passable, layers["passable"].astype(np.float32))
 
 
+@pytest.mark.parametrize("rows, message", [
+    ((5, 2), r"rows must be a slice of the grid's rows \(e.g. rows=slice\(10, 40\)\), got \(5, 2\)"),
+    (slice(0, 10, 2), "step 1"),
+    (slice(8, 8), "holds none of the grid's"),
+    (slice(500, 600), "holds none of the grid's"),
+])
+def test_a_box_that_is_not_a_slice_of_cells_is_named(rows, message):
+    world = get_world(2, preset="lunar", size_m=16.0)
+    tmap = TerrainMap(world.map_grid, world.profile)
+    with pytest.raises(InputError, match=message):
+        tmap.decision_layers(map_cost_method(world.profile), rows=rows)
+    with pytest.raises(InputError, match=message.replace("rows", "cols")):
+        tmap.decision_layers(map_cost_method(world.profile), cols=rows)
+
+
 def test_changes_are_taken_once_and_a_merge_or_a_move_changes_everything():
     world = get_world(2, preset="lunar", size_m=16.0)
     tmap = TerrainMap(world.map_grid, world.profile)

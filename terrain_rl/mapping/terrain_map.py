@@ -572,8 +572,8 @@ class TerrainMap:
             raise InputError("this cost method decides each cell on the whole map (e.g. minmax or rank "
                              "normalisation), so a window of it cannot be decided alone; decide the whole map")
         g = self.grid
-        r0, r1, _ = (slice(0, g.rows) if rows is None else rows).indices(g.rows)
-        c0, c1, _ = (slice(0, g.cols) if cols is None else cols).indices(g.cols)
+        r0, r1 = _box_side(rows, g.rows, "rows")
+        c0, c1 = _box_side(cols, g.cols, "cols")
         box = (slice(r0, r1), slice(c0, c1))
         window = _grow(box, reach, g.shape)
         basin = self.basin(self._surface_decision(method)[2]["passable"])  # the whole map's first stage
@@ -776,6 +776,20 @@ def fill_pockets(lethal: np.ndarray, size: int, elevation: np.ndarray | None = N
     heights = np.zeros((1, 1)) if elevation is None else np.ascontiguousarray(elevation, dtype=np.float64)
     pockets_kernel(lethal, int(size), heights, elevation is not None, float(rise), pocket)
     return pocket
+
+
+def _box_side(side, size: int, name: str) -> tuple[int, int]:
+    """(start, stop) of a window's ``rows`` or ``cols`` (a slice of the grid, step 1, None for all of it)."""
+    if side is None:
+        return 0, size
+    if not isinstance(side, slice):
+        raise InputError(f"{name} must be a slice of the grid's {name} (e.g. {name}=slice(10, 40)), got {side!r}")
+    start, stop, step = side.indices(size)
+    if step != 1:
+        raise InputError(f"{name} must be a slice of step 1 (a box of cells), got {side!r}")
+    if stop <= start:
+        raise InputError(f"{name} {side!r} holds none of the grid's {size} {name}: the box would be empty")
+    return start, stop
 
 
 def lattice_offset(grid: GridSpec, other: GridSpec) -> tuple[int, int]:
