@@ -334,6 +334,29 @@ def test_bad_actions_raise():
     cont.reset(seed=0)
     with pytest.raises(InputError, match="finite"):
         cont.step(np.array([np.nan, 0.0]))
+    # a fraction or a second value would pick another arc than the one meant, silently
+    for action in (1.5, np.array([3, 4]), "two", np.array([np.inf])):
+        with pytest.raises(InputError, match="one whole number"):
+            env.step(action)
+    env.step(np.int64(3))  # numpy's integers, and one-element arrays (SB3's), are arcs
+    env.step(np.array([2]))
+
+
+def test_bad_batched_actions_raise_naming_the_shape_they_need():
+    arcs = RoverGridVectorEnv(2, terrain_seeds=FEW, action_type="arcs")
+    arcs.reset(seed=0)
+    with pytest.raises(InputError, match=r"2 arc indices, one per rover, got shape \(3,\)"):
+        arcs.step(np.array([0, 1, 2]))
+    with pytest.raises(InputError, match="whole numbers"):
+        arcs.step(np.array([0.5, 1.2]))
+    cont = RoverGridVectorEnv(2, terrain_seeds=FEW)
+    cont.reset(seed=0)
+    with pytest.raises(InputError, match=r"\(2, 2\), speed and turn per rover, got shape \(3, 2\)"):
+        cont.step(np.zeros((3, 2), np.float32))
+    with pytest.raises(InputError, match="finite"):  # an infinity is no full command
+        cont.step(np.array([[np.inf, 0.0], [0.0, 0.0]]))
+    with pytest.raises(InputError, match="must be numbers"):
+        cont.step([["fast", 0.0], [0.0, 0.0]])
 
 
 def test_mujoco_env_drives_and_senses_line_by_line():

@@ -209,6 +209,18 @@ def option_terrain_seed(options: dict):
     return int(seed)
 
 
+def _arc_index(action) -> int:
+    """An arc action that is not a plain integer (a one-element array, SB3's), as one: a fraction would be
+    truncated to another arc than the one meant, a second value dropped."""
+    try:
+        value = np.asarray(action, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        value = np.empty(0)
+    if value.size != 1 or not math.isfinite(value[0]) or value[0] != round(value[0]):
+        raise InputError(f"an arc action is one whole number (the arc's index), got {action!r}")
+    return int(value[0])
+
+
 def pinned_start_goal(world: World, options: dict) -> tuple[tuple, tuple] | None:
     """The (start (x, y, yaw), goal (x, y)) that reset options pin, validated; None when they pin neither."""
     if "start" not in options and "goal" not in options:
@@ -410,7 +422,7 @@ class RoverEnvBase(gym.Env):
         The stop of ``scan_policy="learned"`` stands still for the step and asks for a scan at its end."""
         p = self.cfg.profile
         if self.cfg.action_type == "arcs":
-            a = int(np.asarray(action).reshape(-1)[0]) if np.ndim(action) else int(action)
+            a = int(action) if isinstance(action, (int, np.integer)) else _arc_index(action)
             if not 0 <= a < self.action_space.n:
                 raise InputError(f"arc index must be in 0 … {self.action_space.n - 1}, got {a}")
             if a == self.scan_action:

@@ -50,16 +50,27 @@ def checked_actions(cfg: RoverConfig, num_envs: int, actions, arcs: int) -> np.n
     """A batch of actions as the step reads them: (N,) indices into an arc table of ``arcs`` arcs, or (N, 2)
     finite values clipped to ±1; raises :class:`InputError` for indices outside the table and for NaN or infinite
     values."""
-    a = np.asarray(actions)
+    try:
+        a = np.asarray(actions, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"actions must be numbers, one row per rover, got {actions!r}") from None
     if cfg.action_type == "arcs":
-        a = a.reshape(num_envs).astype(np.intp)
+        if a.size != num_envs:
+            raise InputError(f"actions must be {num_envs} arc indices, one per rover, got shape {a.shape}")
+        a = a.reshape(num_envs)
+        # a fraction would be truncated to another arc than the one meant
+        if not (np.isfinite(a).all() and np.all(a == np.round(a))):
+            raise InputError(f"arc indices must be whole numbers, got {a}")
+        a = a.astype(np.intp)
         if a.min() < 0 or a.max() >= arcs:
             raise InputError(f"arc indices must be in 0 … {arcs - 1}")
         return a
-    a = np.clip(np.asarray(a, dtype=np.float64).reshape(num_envs, 2), -1.0, 1.0)
-    if not np.isfinite(a).all():
+    if a.size != 2 * num_envs:
+        raise InputError(f"continuous actions must be ({num_envs}, 2), speed and turn per rover, got shape "
+                         f"{a.shape}")
+    if not np.isfinite(a).all():  # before the clip, which would make an infinity a full command
         raise InputError("continuous actions must be finite")
-    return a
+    return np.clip(a.reshape(num_envs, 2), -1.0, 1.0)
 
 
 def rover_options(options: dict | None, num_envs: int, rovers) -> dict:
