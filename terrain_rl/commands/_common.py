@@ -66,17 +66,21 @@ def check_output(path, suffixes: tuple[str, ...] | None = None, *, what: str = "
     return path
 
 
-def same_file(a, b) -> bool:
-    """Are the paths ``a`` and ``b`` one file (the same path, or links to one file)?"""
+def file_identity(path):
+    """What makes two paths one file: an existing file's (device, inode), whatever name or link reaches it; else
+    the resolved path (a file not written yet)."""
     import os
 
-    a, b = Path(a), Path(b)
     try:
-        if a.exists() and b.exists():
-            return os.path.samefile(a, b)
+        stat = os.stat(path)
     except OSError:
-        pass
-    return a.resolve() == b.resolve()
+        return str(Path(path).resolve())
+    return stat.st_dev, stat.st_ino
+
+
+def same_file(a, b) -> bool:
+    """Are the paths ``a`` and ``b`` one file (the same path, or links to one file)?"""
+    return file_identity(a) == file_identity(b)
 
 
 #: What ``--figure`` may be called: the formats matplotlib's Agg, PDF, PS and SVG backends write.

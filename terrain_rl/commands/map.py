@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 import time
 
-from ._common import add_cloud_arguments, check_figure, check_output, print_missing, save_map_and_figure
+from ._common import add_cloud_arguments, check_figure, check_output, file_identity, print_missing, save_map_and_figure
 
 
 def add_parser(subparsers):
@@ -178,17 +178,11 @@ def bag_scans(name, args, pose):
 def check_distinct_inputs(inputs) -> None:
     """Refuse a file given twice (by another name, a link, a relative path): fused twice, its points would count
     twice, and the map would claim a certainty it does not have (cells cross the decision's point minimum)."""
-    import os
-
     from ..errors import InputError
 
     seen = {}
     for k, name in enumerate(inputs, start=1):
-        try:
-            stat = os.stat(name)
-            key = (stat.st_dev, stat.st_ino)
-        except OSError:  # the reader names a missing file
-            key = os.path.realpath(name)
+        key = file_identity(name)  # a missing file is left to the reader to name
         if key in seen:
             first, other = seen[key]
             raise InputError(f"{name} (INPUT {k}) is the same file as {other} (INPUT {first}): a scan fused twice "
