@@ -47,20 +47,22 @@ def add_parser(subparsers):
 def run(args) -> int:
     from ..costmap import CostMap
     from ..errors import InputError
-    from ..planning.export import DEFAULT_FREE_THRESH, DEFAULT_OCCUPIED_THRESH, export_costmap
+    from ..planning.export import export_costmap
 
     ros = args.format in ("mcap", "rosbag2")
     if args.cog and args.format != "geotiff":
         raise InputError("--cog applies to --format geotiff")
-    # map_server's options, and the frame of a ROS message: given for another format they would go unread
-    nav2_only = [flag for flag, value in (("--mode", args.mode), ("--image-format", args.image_format),
-                                          ("--occupied-thresh", args.occupied_thresh),
-                                          ("--free-thresh", args.free_thresh)) if value is not None]
-    if nav2_only and args.format != "nav2":
-        raise InputError(f"{', '.join(nav2_only)} apply to --format nav2 (map_server's YAML and image), not "
-                         f"{args.format}")
+    # map_server's options, and the frame of a ROS message, only where given: the library holds their defaults,
+    # and given for another format they would go unread
+    nav2_options = {key: value for key, value in (("mode", args.mode), ("image_format", args.image_format),
+                                                  ("occupied_thresh", args.occupied_thresh),
+                                                  ("free_thresh", args.free_thresh)) if value is not None}
+    if nav2_options and args.format != "nav2":
+        raise InputError(f"{', '.join('--' + key.replace('_', '-') for key in nav2_options)} apply to --format "
+                         f"nav2 (map_server's YAML and image), not {args.format}")
     if args.frame_id is not None and args.format not in ("occupancy", "mcap", "rosbag2"):
         raise InputError(f"--frame-id applies to --format occupancy, mcap and rosbag2, not {args.format}")
+    frame = {} if args.frame_id is None else {"frame_id": args.frame_id}
     if args.layers and args.format not in ("geotiff", "mcap", "rosbag2"):
         raise InputError("--layers applies to --format geotiff, mcap and rosbag2")
     if (args.start or args.goal) and not ros:
@@ -73,14 +75,9 @@ def run(args) -> int:
     cost_map = CostMap.load(args.map)
     path_xy = planned_path(cost_map, args) if args.start else None
     inflation = inflation_from_args(args, default_on=False)
-    files = export_costmap(cost_map, output, args.format, name=name, mode=args.mode or "trinary",
-                           image_format=args.image_format, inflation=inflation,
-                           occupied_thresh=DEFAULT_OCCUPIED_THRESH if args.occupied_thresh is None
-                           else args.occupied_thresh,
-                           free_thresh=DEFAULT_FREE_THRESH if args.free_thresh is None else args.free_thresh,
-                           cog=args.cog,
+    files = export_costmap(cost_map, output, args.format, name=name, inflation=inflation, cog=args.cog,
                            layers=[v.strip() for v in args.layers.split(",") if v.strip()] if args.layers else None,
-                           path_xy=path_xy, frame_id=args.frame_id or "map")
+                           path_xy=path_xy, **nav2_options, **frame)
     for path in files:
         print(f"wrote {path}")
     if args.format == "geotiff":
