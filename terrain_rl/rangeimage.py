@@ -284,10 +284,10 @@ class RangeImage:
         if np.any(finite != (self.reasons == Reason.OK)):
             raise InputError("reasons must be OK exactly where ranges are finite (NaN marks no echo)")
         # (zero stays: the LMS2xx can send a value of 0, a point at its mirror)
-        if np.any(self.ranges[finite] < 0):
-            bad = int(np.count_nonzero(self.ranges[finite] < 0))
-            raise InputError(f"{bad} ranges are negative (e.g. {float(self.ranges[finite].min()):g} m); a range is "
-                             "a distance in metres, NaN where there is no echo")
+        negative = self.ranges < 0  # NaN compares false: no copy of the finite ranges on every image (a stop's)
+        if negative.any():
+            raise InputError(f"{int(negative.sum())} ranges are negative (e.g. {float(np.nanmin(self.ranges)):g} "
+                             "m); a range is a distance in metres, NaN where there is no echo")
         if not np.all(np.isfinite(self.beam_angles)):
             raise InputError("beam_angles must be finite (radians in the scanner frame)")
         echoed = finite.any(axis=1)  # a line never captured (a resumed scan's gap) has no angle or time yet
