@@ -13,7 +13,7 @@ def print_summary(cost_map, seconds: float, *, warm_up: float | None = None, cel
     meta = cost_map.metadata
     grid = cost_map.grid
     rows, cols = grid.shape
-    print(f"grid        {rows} × {cols} cells of {cost_map.grid.resolution:.4g} m")
+    print(f"grid        {rows} × {cols} cells of {grid.resolution:.4g} m")
     print(f"cells       passable {s['passable']}, impassable {s['impassable']}, unknown {s['unknown']}")
     dropped = meta.get("points_dropped_nonfinite", 0)
     print(f"points      used {meta.get('points_used', 0)}, dropped (NaN/inf) {dropped}, "
